@@ -1,0 +1,135 @@
+"""Assembly of the weighted graph Laplacian of the grounded unknowns, as a canonical CSR matrix.
+
+Kirchhoff's current law at unknown node u: sum_v G_uv (x_u - x_v) + sum_D G_uD (x_u - V_D) = I_u.
+Edges to Dirichlet (voltage electrode) nodes only add to the diagonal and to the right-hand side.
+A numba kernel writes rows directly (count, fill, sort and merge duplicates): scipy's COO route costs
+several times more at a million nodes.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+
+@nb.njit(cache=True)
+def _count(n, eu, ev):
+    deg = np.ones(n, np.int64)  # the diagonal
+    for e in range(eu.shape[0]):
+        u, v = eu[e], ev[e]
+        if u >= 0 and v >= 0:
+            deg[u] += 1
+            deg[v] += 1
+    return deg
+
+
+@nb.njit(cache=True)
+def _fill(n, eu, ev, g, diag_extra, indptr):
+    nnz = indptr[n]
+    indices = np.empty(nnz, np.int64)
+    data = np.zeros(nnz)
+    w = indptr[:-1].copy()
+    for u in range(n):
+        indices[w[u]] = u
+        data[w[u]] = diag_extra[u]
+        w[u] += 1
+    for e in range(eu.shape[0]):
+        u, v, ge = eu[e], ev[e], g[e]
+        if u >= 0:
+            data[indptr[u]] += ge
+        if v >= 0:
+            data[indptr[v]] += ge
+        if u >= 0 and v >= 0:
+            indices[w[u]] = v
+            data[w[u]] = -ge
+            w[u] += 1
+            indices[w[v]] = u
+            data[w[v]] = -ge
+            w[v] += 1
+    return indices, data
+
+
+@nb.njit(cache=True, parallel=True)
+def _sort_merge(n, indptr, indices, data, counts):
+    for u in nb.prange(n):
+        a, b = indptr[u], indptr[u + 1]
+        # insertion sort: rows hold ~13 entries
+        for k in range(a + 1, b):
+            ck, dk = indices[k], data[k]
+            m = k - 1
+            while m >= a and indices[m] > ck:
+                indices[m + 1] = indices[m]
+                data[m + 1] = data[m]
+                m -= 1
+            indices[m + 1] = ck
+            data[m + 1] = dk
+        w = a
+        for k in range(a + 1, b):
+            if indices[k] == indices[w]:
+                data[w] += data[k]
+            else:
+                w += 1
+                indices[w] = indices[k]
+                data[w] = data[k]
+        counts[u] = w - a + 1 if b > a else 0
+
+
+@nb.njit(cache=True)
+def _compact(n, indptr, indices, data, counts):
+    newptr = np.zeros(n + 1, np.int64)
+    for u in range(n):
+        newptr[u + 1] = newptr[u] + counts[u]
+    ni = np.empty(newptr[n], np.int32)
+    nd = np.empty(newptr[n])
+    for u in range(n):
+        a = indptr[u]
+        for k in range(counts[u]):
+            ni[newptr[u] + k] = indices[a + k]
+            nd[newptr[u] + k] = data[a + k]
+    return newptr, ni, nd
+
+
+def laplacian(n: int, eu, ev, g, diag_extra=None) -> sp.csr_matrix:
+    """CSR matrix (n x n) [S] of sum_e g_e (e_u - e_v)(e_u - e_v)^T plus diag(diag_extra).
+
+    eu, ev: (k,) int64 unknown indices of the edge ends, -1 for an end that is not an unknown
+    (a Dirichlet node: the edge then adds g to the diagonal of the other end only); g: (k,) [S]."""
+    eu = np.ascontiguousarray(eu, np.int64)
+    ev = np.ascontiguousarray(ev, np.int64)
+    g = np.ascontiguousarray(g, np.float64)
+    extra = np.zeros(n) if diag_extra is None else np.ascontiguousarray(diag_extra, np.float64)
+    deg = _count(n, eu, ev)
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(deg, out=indptr[1:])
+    indices, data = _fill(n, eu, ev, g, extra, indptr)
+    counts = np.zeros(n, np.int64)
+    _sort_merge(n, indptr, indices, data, counts)
+    newptr, ni, nd = _compact(n, indptr, indices, data, counts)
+    if newptr[-1] >= 2**31:
+        ni = ni.astype(np.int64)
+    else:
+        newptr = newptr.astype(np.int32)
+    A = sp.csr_matrix((nd, ni, newptr), shape=(n, n))
+    A.has_sorted_indices = True
+    A.has_canonical_format = True
+    return A
+
+
+def laplacian_reference(n, eu, ev, g, diag_extra=None) -> sp.csr_matrix:
+    """Slow obvious reference of `laplacian` via scipy COO (duplicates summed)."""
+    rows, cols, vals = [], [], []
+    for u, v, ge in zip(eu, ev, g):
+        if u >= 0:
+            rows.append(u), cols.append(u), vals.append(ge)
+        if v >= 0:
+            rows.append(v), cols.append(v), vals.append(ge)
+        if u >= 0 and v >= 0:
+            rows += [u, v]
+            cols += [v, u]
+            vals += [-ge, -ge]
+    A = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+    if diag_extra is not None:
+        A = A + sp.diags(diag_extra)
+    A.sum_duplicates()
+    return A.tocsr()

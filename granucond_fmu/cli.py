@@ -1,0 +1,124 @@
+"""The `granucond` command line: solve a packing, run benchmarks.
+
+Every error a user can cause is reported as one line naming the key, the value and the file; no
+traceback reaches the user (set GRANUCOND_DEBUG=1 to see one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from .errors import GranuCondError
+
+
+def _fmt(v, unit=""):
+    if v is None:
+        return "n/a"
+    return f"{v:.6g} {unit}".rstrip()
+
+
+def print_summary(scene, result, out=sys.stdout):
+    from .outputs import floating_particles
+
+    st = result.state
+    net = result.network
+    n = len(scene.particles.radius)
+    w = out.write
+    w(f"GranuCond solve: {scene.file or '<scene>'}\n")
+    w(f"  particles        {n} ({int((net.node_of_particle >= 0).sum())} conducting, "
+      f"{net.n_nodes} electric nodes)\n")
+    w(f"  floating         {floating_particles(result)} particles in {st.floating_clusters} "
+      "clusters without a path to a voltage electrode\n")
+    w(f"  contacts         {len(net.G)} particle-particle, {len(net.wG)} particle-mesh\n")
+    w(f"  {'mesh':<16} {'voltage [V]':>16} {'current [A]':>16}\n")
+    for k, m in enumerate(st.mesh_ids):
+        w(f"  {m:<16} {st.mesh_voltage[k]:>16.9g} {st.mesh_current[k]:>16.9g}\n")
+    w(f"  electric resistance  {_fmt(result.electric_resistance, 'Ohm')}\n")
+    w(f"  joule power          {_fmt(result.joule_power, 'W')}\n")
+    if result.heating_power is not None:
+        w(f"  electric heating     {_fmt(result.heating_power, 'W')} (beta R I^2)\n")
+    for k, v in result.probes.items():
+        if isinstance(v, dict):
+            for m, x in v.items():
+                w(f"  calculate {k}: {m} {_fmt(x, 'V')}\n")
+        else:
+            w(f"  calculate {k}: {_fmt(v)}\n")
+    w(f"  solver           {st.method}, {st.iterations} iterations, {st.n_unknowns} unknowns\n")
+    w(f"  checks           node residual {st.residual:.2e}, error estimate "
+      f"{st.error_estimate:.2e}, current balance {st.current_balance:.2e}, power balance "
+      f"{st.power_balance:.2e} (relative)\n")
+    t = result.timings
+    w("  time [s]         " + ", ".join(f"{k} {v:.3f}" for k, v in t.items()) + "\n")
+
+
+def cmd_solve(args):
+    from .outputs import summary, write_all
+    from .scene import load_scene
+    from .simulation import Simulation
+
+    scene = load_scene(args.scene)
+    if args.solver:
+        scene.conductivity.solver = args.solver
+    sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
+    result = sim.solve()
+    if args.out:
+        write_all(args.out, scene, result)
+    if args.json:
+        print(json.dumps(summary(result)))
+    else:
+        print_summary(scene, result)
+        if args.out:
+            print(f"  written          {args.out}/particles.csv, particle_contact_network.csv, "
+                  "wall_contact_network.csv, summary.json")
+    return 0
+
+
+def cmd_bench(args):
+    from . import bench
+
+    return bench.main(args)
+
+
+def build_parser():
+    from .solvers import SOLVERS
+
+    p = argparse.ArgumentParser(prog="granucond", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("solve", help="solve the contact network of a static packing")
+    s.add_argument("scene", help="scene file (TOML)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--out", metavar="DIR", help="write particle and contact-network CSV files")
+    s.add_argument("--solver", choices=["auto", *SOLVERS], help="override the scene's solver")
+    s.set_defaults(func=cmd_solve)
+    b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
+    bsub = b.add_subparsers(dest="what", required=True)
+    be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
+    be.add_argument("--particles", type=int, default=100_000)
+    be.add_argument("--solver", default="all", choices=["all", *SOLVERS])
+    be.add_argument("--tol", type=float, default=1e-7)
+    be.add_argument("--contrast", type=float, default=1.0,
+                    help="conductance contrast of a second material (1 = one material)")
+    be.add_argument("--json", action="store_true")
+    be.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except GranuCondError as e:
+        if os.environ.get("GRANUCOND_DEBUG"):
+            raise
+        print(f"granucond: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("granucond: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

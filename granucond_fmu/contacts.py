@@ -1,0 +1,61 @@
+"""Geometric contacts of a static packing: sphere-sphere and sphere-mesh, as plain arrays.
+
+These carry geometry only (who touches whom, how deep, where); the contact network turns them into
+conductances. A network built from another DEM engine's contact output skips this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .neighbors import sphere_pairs
+
+
+@dataclass
+class PairContacts:
+    """Sphere-sphere contacts: i < j sphere indices, centre distance d [m] (< ri + rj)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    d: np.ndarray
+
+
+@dataclass
+class WallContacts:
+    """Sphere-mesh contacts: sphere index, mesh index, closest point (k, 3) [m], centre distance h [m]."""
+
+    particle: np.ndarray
+    mesh: np.ndarray
+    point: np.ndarray
+    h: np.ndarray
+
+    @staticmethod
+    def empty():
+        return WallContacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3)),
+                            np.empty(0))
+
+
+def pair_contacts(x, radius) -> PairContacts:
+    """Every overlapping pair of spheres (centres x [m], radii [m])."""
+    i, j, d = sphere_pairs(x, radius, 0.0)
+    return PairContacts(i, j, d)
+
+
+def wall_contacts(x, radius, meshes) -> WallContacts:
+    """Every contact of a sphere with a mesh of `meshes` (a list of TriMesh), each counted once per
+    mesh feature (face, or a shared edge or vertex), tagged with the position of the mesh in the list."""
+    from .mesh_contacts import sphere_mesh_contacts
+
+    parts = []
+    for m, mesh in enumerate(meshes):
+        c = sphere_mesh_contacts(x, radius, mesh, 0.0)
+        parts.append(WallContacts(np.asarray(c.particle, np.int64),
+                                  np.full(len(c.particle), m, np.int64),
+                                  np.asarray(c.point, float).reshape(-1, 3),
+                                  np.asarray(c.distance, float)))
+    if not parts:
+        return WallContacts.empty()
+    return WallContacts(*(np.concatenate([getattr(p, f) for p in parts])
+                          for f in ("particle", "mesh", "point", "h")))

@@ -1,0 +1,81 @@
+"""Laws of one electrical contact: contact area, wire length and conductance, each a pure function.
+
+Conductance, not resistance, is the quantity carried through the code: a vanishing contact is a zero
+conductance, never an infinite resistance (ARCHITECTURE.md). All functions work elementwise on numpy
+arrays (or scalars) in SI units.
+
+    G = A_c / (alpha l_c rho)                  seed, eq. (1), inverted
+    overlap area  A = pi a^2,  a^2 = ((ri+rj)^2 - d^2)(d^2 - (ri-rj)^2) / (4 d^2)   (sphere-sphere)
+                               a^2 = r^2 - h^2                                        (sphere-wall)
+    hertz area    A = pi R* delta,  R* = ri rj / (ri + rj)  (R* = r at a wall)
+    area correction (use_heat_conduction_area, LIGGGHTS fix heat/gran/conduction):
+                  delta -> delta (Y*/Y*_orig)^(2/3) before the area is taken
+    length        l_c = sqrt(A/pi) (contact radius) or, with use_central_distance,
+                  |x_i - x_c| + |x_j - x_c| = d (sphere-sphere), h (sphere-wall)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def effective_modulus(E1, nu1, E2, nu2):
+    """Y* [Pa] of two elastic bodies: 1/Y* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2."""
+    return 1.0 / ((1.0 - nu1 * nu1) / E1 + (1.0 - nu2 * nu2) / E2)
+
+
+def overlap_correction_ratio(Y_eff, Y_eff_original):
+    """Factor (Y*/Y*_orig)^(2/3) [-] that maps the overlap of softened particles onto the overlap the
+    real (original-stiffness) particles would have under the same force (Hertz: delta ~ Y*^(-2/3))."""
+    return (Y_eff / Y_eff_original) ** (2.0 / 3.0)
+
+
+def overlap_area_pair(ri, rj, d):
+    """Area [m^2] of the circle in which spheres of radii ri, rj [m] at centre distance d [m]
+    intersect; 0 for separated spheres, pi min(ri, rj)^2 for one inside the other."""
+    ri, rj, d = np.broadcast_arrays(np.asarray(ri, float), np.asarray(rj, float),
+                                    np.asarray(d, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a2 = ((ri + rj) ** 2 - d * d) * (d * d - (ri - rj) ** 2) / (4.0 * d * d)
+    rmin = np.minimum(ri, rj)
+    a2 = np.where(d <= np.abs(ri - rj), rmin * rmin, a2)
+    return np.pi * np.clip(a2, 0.0, None)
+
+
+def overlap_area_wall(r, h):
+    """Area [m^2] of the circle cut from a sphere of radius r [m] by a plane at distance h [m]."""
+    r = np.asarray(r, float)
+    h = np.asarray(h, float)
+    return np.pi * np.clip(r * r - h * h, 0.0, None)
+
+
+def hertz_area(R_eff, delta):
+    """Hertz contact area pi R* delta [m^2] for effective radius R* [m] and overlap delta [m]."""
+    return np.pi * np.asarray(R_eff, float) * np.clip(np.asarray(delta, float), 0.0, None)
+
+
+def contact_radius(area):
+    """Radius sqrt(A/pi) [m] of a circular contact of area A [m^2]."""
+    return np.sqrt(np.asarray(area, float) / np.pi)
+
+
+def conductance(area, length, alpha, rho):
+    """G = A / (alpha l rho) [S] of a contact of area A [m^2], wire length l [m], prefactor alpha [-]
+    and resistivity rho [Ohm m]; a zero area gives G = 0."""
+    area = np.asarray(area, float)
+    length = np.asarray(length, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = area / (alpha * length * rho)
+    return np.where(area > 0.0, g, 0.0)
+
+
+def conductance_contact_radius(area, alpha, rho):
+    """G [S] with the wire length equal to the contact radius: A/(alpha sqrt(A/pi) rho) =
+    sqrt(pi A)/(alpha rho); written so that A -> 0 gives G -> 0 without 0/0."""
+    return np.sqrt(np.pi * np.asarray(area, float)) / (alpha * rho)
+
+
+def pair_resistivity(rho_a, rho_b):
+    """Resistivity [Ohm m] of a contact between materials a and b: the mean (rho_a + rho_b)/2, as two
+    half-contacts in series (Holm: R = (rho_1 + rho_2)/(4 a))."""
+    return 0.5 * (np.asarray(rho_a, float) + np.asarray(rho_b, float))

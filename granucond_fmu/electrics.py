@@ -1,0 +1,281 @@
+"""DC electrics of a contact network: electrode boundary conditions, connected components, the
+reduced Kirchhoff system, its solve, and the certified result.
+
+Nodes are the particle nodes 0..N-1 of the network and one node per electrode mesh, N..N+M-1.
+A voltage electrode is a Dirichlet node; a current electrode (a zero-current one included) is one
+unknown node whose Kirchhoff row is its current balance, so the prescribed current is met to solver
+precision. Only nodes that a path of positive conductance joins to a voltage electrode are unknowns;
+the rest are floating: their potential is NaN and their currents zero.
+
+Checks reported with every solve (ARCHITECTURE.md): the per-node scaled residual
+max |b - A x|_u / (A_uu span), the error estimate the solver stopped on, the balance of the electrode
+currents |sum_m I_m| / max |I_m| (fails for an unconverged solve), and the power balance
+sum G dV^2 = sum V_m I_m (holds even for unconverged CG, so it certifies the bookkeeping only).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from . import solvers
+from .assembly import laplacian
+from .errors import SetupError, SolverError
+from .network import ContactNetwork
+
+
+@nb.njit(cache=True)
+def _find(parent, a):
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@nb.njit(cache=True)
+def _components(n, eu, ev, g):
+    """Component label (0..n-1 root ids) of each node over edges of positive conductance."""
+    parent = np.arange(n)
+    for e in range(eu.shape[0]):
+        if g[e] > 0.0:
+            a = _find(parent, eu[e])
+            b = _find(parent, ev[e])
+            if a != b:
+                if a < b:
+                    parent[b] = a
+                else:
+                    parent[a] = b
+    for k in range(n):
+        parent[k] = _find(parent, k)
+    return parent
+
+
+def components_reference(n, eu, ev, g):
+    """Reference of `_components` with scipy.sparse.csgraph (labels differ, partition equal)."""
+    from scipy.sparse.csgraph import connected_components
+
+    m = g > 0
+    adj = sp.coo_matrix((np.ones(m.sum()), (eu[m], ev[m])), shape=(n, n))
+    return connected_components(adj, directed=False)[1]
+
+
+@dataclass
+class ElectricState:
+    """Result of one solve; potentials [V], currents [A], conductance-weighted checks [-]."""
+
+    potential: np.ndarray  # (N_nodes,) node potentials, NaN where floating
+    mesh_ids: list
+    mesh_voltage: np.ndarray  # (M,) [V], NaN for a floating non-voltage electrode
+    mesh_current: np.ndarray  # (M,) [A] from the mesh into the bed (prescribed for current meshes)
+    mesh_current_kirchhoff: np.ndarray  # (M,) [A] summed over the mesh's contacts
+    current: np.ndarray  # (k,) [A] particle-particle, from node ni to node nj
+    wall_current: np.ndarray  # (kw,) [A] from the mesh into the particle
+    method: str
+    iterations: int
+    converged: bool
+    residual: float  # max per-node scaled residual / span
+    error_estimate: float  # max |z| / span the iterative solver stopped on (0 for direct)
+    power_balance: float  # |sum G dV^2 - sum V I| / sum G dV^2
+    current_balance: float  # |sum_m I_m| / max_m |I_m|
+    joule_power_unit: float  # sum G dV^2 [W] (beta = 1)
+    span: float  # voltage span the tolerances refer to [V]
+    n_unknowns: int
+    floating_nodes: int
+    floating_clusters: int
+    setup_seconds: float = 0.0
+    solve_seconds: float = 0.0
+    history: list = field(default_factory=list)
+
+    def mesh(self, mesh_id):
+        k = self.mesh_ids.index(mesh_id)
+        return float(self.mesh_voltage[k]), float(self.mesh_current[k])
+
+
+class ElectricSystem:
+    """The Kirchhoff system of one network with fixed electrode kinds; electrode values may change
+    between solves without re-assembly (only the right-hand side depends on them).
+
+    kinds: per mesh of net.mesh_ids, "voltage" or "current" (a zero-current electrode is "current"
+    with value 0). The solver is set up at the first solve and kept."""
+
+    def __init__(self, net: ContactNetwork, kinds, *, solver: str = "auto", tol: float = 1e-7,
+                 maxiter: int = 10000, log=None, full_output: bool = False):
+        t0 = time.perf_counter()
+        self.net = net
+        self.kinds = list(kinds)
+        if len(self.kinds) != net.n_meshes:
+            raise ValueError("one kind per electrode mesh is needed")
+        for k in self.kinds:
+            if k not in ("voltage", "current"):
+                raise ValueError(f"electrode kind must be 'voltage' or 'current', got {k!r}")
+        self.solver_name, self.tol, self.maxiter = solver, tol, maxiter
+        self.log, self.full_output = log, full_output
+        N, M = net.n_nodes, net.n_meshes
+        self.is_voltage = np.array([k == "voltage" for k in self.kinds], bool)
+        if not self.is_voltage.any():
+            raise SetupError("no voltage electrode: the potentials have no reference; give at "
+                             "least one mesh a voltage (e.g. the floor at 0 V)")
+        # full graph: particle nodes then mesh nodes
+        eu = np.concatenate([net.ni, net.wn])
+        ev = np.concatenate([net.nj, N + net.wm])
+        g = np.concatenate([net.G, net.wG])
+        label = _components(N + M, eu, ev, g)
+        grounded_roots = np.unique(label[N + np.flatnonzero(self.is_voltage)])
+        grounded = np.isin(label, grounded_roots)
+        self.mesh_grounded = grounded[N:]
+        unknown = grounded.copy()
+        unknown[N + np.flatnonzero(self.is_voltage)] = False
+        self.uidx = np.full(N + M, -1, np.int64)
+        self.unknown_nodes = np.flatnonzero(unknown)
+        self.uidx[self.unknown_nodes] = np.arange(len(self.unknown_nodes))
+        self.n_unknowns = len(self.unknown_nodes)
+        floating = ~grounded[:N]
+        self.floating_nodes = int(floating.sum())
+        self.floating_clusters = int(len(np.unique(label[:N][floating])))
+        # reduced system: particle-particle and wall edges in unknown indices (-1 = Dirichlet)
+        pe = grounded[net.ni]
+        we = grounded[net.wn]
+        wu = self.uidx[net.wn[we]]
+        wv = self.uidx[N + net.wm[we]]
+        self.A = laplacian(self.n_unknowns, np.concatenate([self.uidx[net.ni[pe]], wu]),
+                           np.concatenate([self.uidx[net.nj[pe]], wv]),
+                           np.concatenate([net.G[pe], net.wG[we]]))
+        # right-hand side = C @ mesh voltages + injected currents
+        wm = net.wm[we]
+        vmask = self.is_voltage[wm]
+        self.C = sp.csr_matrix((net.wG[we][vmask], (wu[vmask], wm[vmask])),
+                               shape=(self.n_unknowns, M))
+        self.assembly_seconds = time.perf_counter() - t0
+        self._solver = None
+        self._x = None
+
+    # ------------------------------------------------------------------------------------------
+    def rhs(self, values) -> np.ndarray:
+        """b [A] for electrode values (V for voltage meshes, A for current meshes)."""
+        values = np.asarray(values, float)
+        N = self.net.n_nodes
+        b = self.C @ np.where(self.is_voltage, values, 0.0)
+        for m in np.flatnonzero(~self.is_voltage):
+            u = self.uidx[N + m]
+            if u >= 0:
+                b[u] += values[m]
+        return b
+
+    def _check_values(self, values):
+        values = np.asarray(values, float)
+        if values.shape != (self.net.n_meshes,):
+            raise ValueError(f"expected {self.net.n_meshes} electrode values, got {values.shape}")
+        for m, v in enumerate(values):
+            if not np.isfinite(v):
+                raise SetupError(f"electrode {self.net.mesh_ids[m]!r}: value {v!r} is not finite")
+            if not self.is_voltage[m] and v != 0.0 and not self.mesh_grounded[m]:
+                raise SetupError(
+                    f"current electrode {self.net.mesh_ids[m]!r} ({v:g} A) has no conducting path "
+                    "to a voltage electrode: the current cannot flow (the bed does not join them)")
+        return values
+
+    def _span(self, values):
+        v = values[self.is_voltage]
+        span = float(v.max() - v.min())
+        if span > 0:
+            return span
+        cur = np.abs(values[~self.is_voltage])
+        if cur.size and cur.max() > 0:
+            # a lower bound of the drop that the currents cause: the drop across their own contacts
+            N = self.net.n_nodes
+            gm = np.bincount(self.net.wm, weights=self.net.wG, minlength=self.net.n_meshes)
+            drops = [abs(values[m]) / gm[m] for m in np.flatnonzero(~self.is_voltage)
+                     if gm[m] > 0 and values[m] != 0 and self.uidx[N + m] >= 0]
+            if drops:
+                return float(min(drops))
+        return max(float(np.abs(v).max()), 1.0)
+
+    def solve(self, values, x0=None) -> ElectricState:
+        """Potentials and currents for electrode `values`; x0: node potentials (N + M,) or unknown
+        vector to warm-start from (default: the previous solution of this system)."""
+        values = self._check_values(values)
+        N, M = self.net.n_nodes, self.net.n_meshes
+        b = self.rhs(values)
+        span = self._span(values)
+        if x0 is not None:
+            x0 = np.asarray(x0, float)
+            if x0.shape == (N + M,) or x0.shape == (N,):
+                full = np.zeros(N + M)
+                full[: len(x0)] = np.nan_to_num(x0)
+                x0 = full[self.unknown_nodes]
+            elif x0.shape != (self.n_unknowns,):
+                raise ValueError("x0 must hold node potentials or the unknown vector")
+        elif self._x is not None:
+            x0 = self._x
+        if self._solver is None:
+            name = solvers.choose(self.n_unknowns, self.solver_name)
+            self._solver = solvers.SOLVERS[name](self.A) if self.n_unknowns else None
+        if self.n_unknowns == 0:
+            x = np.zeros(0)
+            info = solvers.SolveInfo("none")
+        else:
+            atol = self.tol * span
+            x, info = self._solver.solve(b, x0, atol=atol, maxiter=self.maxiter)
+        self._x = x
+        if not self.is_voltage.any() or np.ptp(values[self.is_voltage]) == 0.0:
+            # current-driven: the span is known only now; tolerances are reported against it
+            if x.size:
+                span = max(span, float(np.ptp(np.r_[x, values[self.is_voltage]])))
+        state = self._state(values, x, b, info, span)
+        if self.log is not None:
+            self.log(f"electrics: {state.method} {state.iterations} it, residual "
+                     f"{state.residual:.2e}, error estimate {state.error_estimate:.2e}, current "
+                     f"balance {state.current_balance:.2e}, {state.solve_seconds:.3f} s")
+            if self.full_output:
+                for k, z in enumerate(info.history):
+                    self.log(f"  iteration {k + 1}: max|z|/span = {z / span:.3e}")
+        if not info.converged:
+            raise SolverError(
+                f"{info.method} did not reach hypre_convergence_tolerance = {self.tol:g} in "
+                f"hypre_max_iterations = {self.maxiter} (error estimate "
+                f"{info.z_inf / span:.2e} of the span); raise hypre_max_iterations or choose "
+                "solver = 'direct' or 'cg_amg'", result=state)
+        return state
+
+    def _state(self, values, x, b, info, span) -> ElectricState:
+        net = self.net
+        N, M = net.n_nodes, net.n_meshes
+        phi = np.full(N + M, np.nan)
+        phi[self.unknown_nodes] = x
+        phi[N + np.flatnonzero(self.is_voltage)] = values[self.is_voltage]
+        with np.errstate(invalid="ignore"):
+            cur = (phi[net.ni] - phi[net.nj]) * net.G
+            wcur = (phi[N + net.wm] - phi[net.wn]) * net.wG
+        cur = np.where(np.isfinite(cur), cur, 0.0)
+        wcur = np.where(np.isfinite(wcur), wcur, 0.0)
+        kirchhoff = np.bincount(net.wm, weights=wcur, minlength=M)
+        mesh_current = np.where(self.is_voltage, kirchhoff, values)
+        mesh_voltage = phi[N:].copy()
+        # residual per node, scaled by its conductance: the potential correction it implies [V]
+        if self.n_unknowns:
+            r = b - self.A @ x
+            residual = float(np.max(np.abs(r) / self.A.diagonal())) / span
+        else:
+            residual = 0.0
+        with np.errstate(invalid="ignore"):
+            p_edges = float(np.nansum(net.G * (phi[net.ni] - phi[net.nj]) ** 2)
+                            + np.nansum(net.wG * (phi[N + net.wm] - phi[net.wn]) ** 2))
+        vm = np.nan_to_num(mesh_voltage)
+        p_mesh = float(np.sum(vm * kirchhoff))
+        power_balance = abs(p_edges - p_mesh) / p_edges if p_edges > 0 else 0.0
+        imax = float(np.max(np.abs(kirchhoff))) if M else 0.0
+        current_balance = abs(float(kirchhoff.sum())) / imax if imax > 0 else 0.0
+        return ElectricState(
+            potential=phi[:N], mesh_ids=list(net.mesh_ids), mesh_voltage=mesh_voltage,
+            mesh_current=mesh_current, mesh_current_kirchhoff=kirchhoff, current=cur,
+            wall_current=wcur, method=info.method, iterations=info.iterations,
+            converged=info.converged, residual=residual, error_estimate=info.z_inf / span,
+            power_balance=power_balance, current_balance=current_balance,
+            joule_power_unit=p_edges, span=span, n_unknowns=self.n_unknowns,
+            floating_nodes=self.floating_nodes, floating_clusters=self.floating_clusters,
+            setup_seconds=info.setup_seconds, solve_seconds=info.solve_seconds,
+            history=info.history)

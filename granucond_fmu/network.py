@@ -1,0 +1,246 @@
+"""The contact network: electric nodes (one per conducting body) and edges with conductances.
+
+The network does not know where its contacts came from (ARCHITECTURE.md): `build_network` makes it
+from a Scene and its geometric contacts; `ContactNetwork(...)` takes arrays exported by any DEM code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import electrical_contact as law
+from .contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
+from .errors import SceneError
+
+
+@dataclass
+class ContactNetwork:
+    """Nodes and edges of the electric network; all arrays plain numpy, SI units.
+
+    Particle-particle edges join nodes ni-nj (spheres pi-pj) with conductance G [S], heating prefactor
+    beta [-] and contact point pos [m]; wall edges join node wn (sphere wp) to electrode mesh wm
+    (index into mesh_ids) with wG, wbeta, wpos. node_of_particle maps each sphere to its node
+    (-1: not conducting); spheres of one rigid body share a node."""
+
+    n_nodes: int
+    node_of_particle: np.ndarray
+    node_pos: np.ndarray
+    mesh_ids: list
+    pi: np.ndarray
+    pj: np.ndarray
+    ni: np.ndarray
+    nj: np.ndarray
+    G: np.ndarray
+    beta: np.ndarray
+    pos: np.ndarray
+    wp: np.ndarray
+    wn: np.ndarray
+    wm: np.ndarray
+    wG: np.ndarray
+    wbeta: np.ndarray
+    wpos: np.ndarray
+
+    @property
+    def n_meshes(self) -> int:
+        return len(self.mesh_ids)
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.G) + len(self.wG)
+
+    @staticmethod
+    def from_edges(n_nodes, mesh_ids, ni, nj, G, wn, wm, wG, *, beta=None, wbeta=None,
+                   node_pos=None) -> "ContactNetwork":
+        """A network given as bare edge lists (nodes 0..n_nodes-1; meshes by index into mesh_ids),
+        as another DEM engine or a circuit would give it; spheres = nodes."""
+        ni, nj, wn, wm = (np.asarray(a, np.int64) for a in (ni, nj, wn, wm))
+        G, wG = np.asarray(G, float), np.asarray(wG, float)
+        for name, g in (("G", G), ("wG", wG)):
+            if len(g) and not (np.isfinite(g).all() and (g >= 0).all()):
+                raise SceneError(f"network conductances {name} must be finite and >= 0",
+                                 key=name, value=float(g[~(np.isfinite(g) & (g >= 0))][0]))
+        return ContactNetwork(
+            n_nodes=int(n_nodes), node_of_particle=np.arange(n_nodes, dtype=np.int64),
+            node_pos=np.zeros((n_nodes, 3)) if node_pos is None else np.asarray(node_pos, float),
+            mesh_ids=list(mesh_ids), pi=ni, pj=nj, ni=ni, nj=nj, G=G,
+            beta=np.ones(len(G)) if beta is None else np.asarray(beta, float),
+            pos=np.zeros((len(G), 3)), wp=wn, wn=wn, wm=wm, wG=wG,
+            wbeta=np.ones(len(wG)) if wbeta is None else np.asarray(wbeta, float),
+            wpos=np.zeros((len(wG), 3)))
+
+
+@dataclass
+class PairTables:
+    """Per material pair (indices a, b): alpha, beta, mean resistivity and the overlap correction."""
+
+    alpha: np.ndarray
+    beta: np.ndarray
+    rho: np.ndarray
+    ratio: np.ndarray
+    defined: np.ndarray
+    R_star_E: np.ndarray
+
+
+def pair_tables(scene) -> PairTables:
+    """Material-pair tables (nm x nm) of alpha, beta, rho = (rho_a + rho_b)/2 and (Y*/Y*_orig)^(2/3)."""
+    mats = scene.materials
+    nm = len(mats)
+    alpha = np.full((nm, nm), np.nan)
+    beta = np.zeros((nm, nm))
+    defined = np.zeros((nm, nm), bool)
+    idx = scene.material_index()
+    heating = scene.conductivity.enable_electric_heating
+    for it in scene.interactions:
+        a, b = idx[it.materials[0]], idx[it.materials[1]]
+        defined[a, b] = defined[b, a] = True
+        if it.contactResistancePrefactor is not None:
+            alpha[a, b] = alpha[b, a] = it.contactResistancePrefactor
+        if it.electricHeatingPrefactor is not None:
+            beta[a, b] = beta[b, a] = it.electricHeatingPrefactor
+        elif heating:
+            beta[a, b] = beta[b, a] = np.nan  # missing, reported if such a contact exists
+    rho1 = np.array([m.specificElectricalResistance or np.nan for m in mats])
+    rho = law.pair_resistivity(rho1[:, None], rho1[None, :])
+    ratio = np.ones((nm, nm))
+    c = scene.conductivity
+    if c.use_heat_conduction_area and any(m.youngsModulusOriginal is not None for m in mats):
+        for a, ma in enumerate(mats):
+            for b, mb in enumerate(mats):
+                if None in (ma.youngsModulus, mb.youngsModulus, ma.poissonsRatio, mb.poissonsRatio):
+                    continue
+                y = law.effective_modulus(ma.youngsModulus, ma.poissonsRatio, mb.youngsModulus,
+                                          mb.poissonsRatio)
+                y0 = law.effective_modulus(ma.youngsModulusOriginal or ma.youngsModulus,
+                                           ma.poissonsRatio,
+                                           mb.youngsModulusOriginal or mb.youngsModulus,
+                                           mb.poissonsRatio)
+                ratio[a, b] = law.overlap_correction_ratio(y, y0)
+    return PairTables(alpha, beta, rho, ratio, defined, np.zeros(0))
+
+
+def _check_pairs(scene, tab: PairTables, ma, mb, what):
+    """A contact between materials without [[material_interaction]] (or without the prefactor the
+    solve needs) is an error naming the pair."""
+    names = [m.name for m in scene.materials]
+    nm = len(names)
+    if len(ma) == 0:
+        return
+    present = np.unique(ma * nm + mb)
+    for code in present:
+        a, b = divmod(int(code), nm)
+        pair = f"materials = [{names[a]!r}, {names[b]!r}]"
+        if not tab.defined[a, b]:
+            raise SceneError(f"{what} of {names[a]!r} and {names[b]!r} touch, but no "
+                             f"[[material_interaction]] has {pair}", key="material_interaction",
+                             value=[names[a], names[b]], file=scene.file)
+        if np.isnan(tab.alpha[a, b]):
+            raise SceneError(f"[[material_interaction]] {pair} needs contactResistancePrefactor",
+                             key="contactResistancePrefactor", value=None, file=scene.file)
+        if np.isnan(tab.beta[a, b]):
+            raise SceneError(f"[[material_interaction]] {pair} needs electricHeatingPrefactor "
+                             "(enable_electric_heating is on)", key="electricHeatingPrefactor",
+                             value=None, file=scene.file)
+
+
+def _body_nodes(scene, conducting_sphere):
+    """Node index per sphere (-1 if not conducting) and the node positions: one node per body, at
+    the centre of the bounding box of its spheres (the seed puts it at the bounding-sphere centre)."""
+    p = scene.particles
+    n = len(p.radius)
+    node = np.full(n, -1, np.int64)
+    if p.body is None:
+        idx = np.flatnonzero(conducting_sphere)
+        node[idx] = np.arange(len(idx))
+        return node, np.asarray(p.x, float)[idx]
+    body = np.asarray(p.body, np.int64)
+    cond_bodies, inv = np.unique(body[conducting_sphere], return_inverse=True)
+    node[conducting_sphere] = inv
+    lo = np.full((len(cond_bodies), 3), np.inf)
+    hi = np.full((len(cond_bodies), 3), -np.inf)
+    xs = np.asarray(p.x, float)[conducting_sphere]
+    rs = np.asarray(p.radius, float)[conducting_sphere]
+    np.minimum.at(lo, inv, xs - rs[:, None])
+    np.maximum.at(hi, inv, xs + rs[:, None])
+    return node, 0.5 * (lo + hi)
+
+
+def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts | None = None,
+                  meshes=None) -> ContactNetwork:
+    """The electric contact network of a scene: conductances from the contact area model
+    (`contact_area`, corrected by `use_heat_conduction_area`) and the wire length model
+    (`use_central_distance`). Contacts are detected unless given; `meshes` are the TriMesh objects of
+    the electrodes (built from the scene when None)."""
+    p = scene.particles
+    x = np.asarray(p.x, float)
+    r = np.asarray(p.radius, float)
+    c = scene.conductivity
+    midx = scene.material_index()
+    mat = np.array([midx[m] for m in p.material], np.int64) if len(r) else np.zeros(0, np.int64)
+    conducting_names = scene.conducting_materials()
+    conducting_mat = np.array([m.name in conducting_names for m in scene.materials])
+    conducting = conducting_mat[mat]
+    node, node_pos = _body_nodes(scene, conducting)
+    tab = pair_tables(scene)
+    electrodes = scene.electrodes()
+
+    # --- particle-particle ---------------------------------------------------------------------
+    if pairs is None:
+        pairs = pair_contacts(x, r)
+    i, j, d = pairs.i, pairs.j, pairs.d
+    keep = conducting[i] & conducting[j] & (node[i] != node[j])
+    i, j, d = i[keep], j[keep], d[keep]
+    ma, mb = mat[i], mat[j]
+    _check_pairs(scene, tab, ma, mb, "particles")
+    ri, rj = r[i], r[j]
+    delta = ri + rj - d
+    dc = ri + rj - delta * tab.ratio[ma, mb]  # distance the unsoftened spheres would have
+    if c.contact_area == "overlap":
+        area = law.overlap_area_pair(ri, rj, dc)
+    else:
+        area = law.hertz_area(ri * rj / (ri + rj), delta * tab.ratio[ma, mb])
+    alpha, rho = tab.alpha[ma, mb], tab.rho[ma, mb]
+    if c.use_central_distance:
+        G = law.conductance(area, d, alpha, rho)
+    else:
+        G = law.conductance_contact_radius(area, alpha, rho)
+    # contact point on the centre line at ri - delta/2 from sphere i
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(d > 0, (ri - 0.5 * delta) / d, 0.5)
+    pos = x[i] + (x[j] - x[i]) * t[:, None]
+
+    # --- particle-mesh -------------------------------------------------------------------------
+    if walls is None:
+        if meshes is None:
+            meshes = electrode_trimeshes(scene)
+        walls = wall_contacts(x, r, meshes)
+    wp, wm, h = walls.particle, walls.mesh, walls.h
+    keep = conducting[wp]
+    wp, wm, h, wpos = wp[keep], wm[keep], h[keep], walls.point[keep]
+    mesh_mat = np.array([midx[m.material] for m in electrodes], np.int64)
+    mwa, mwb = mat[wp], mesh_mat[wm] if len(wm) else np.zeros(0, np.int64)
+    _check_pairs(scene, tab, mwa, mwb, "particles and meshes")
+    rw = r[wp]
+    deltaw = (rw - h) * tab.ratio[mwa, mwb]
+    if c.contact_area == "overlap":
+        warea = law.overlap_area_wall(rw, rw - deltaw)
+    else:
+        warea = law.hertz_area(rw, deltaw)
+    walpha, wrho = tab.alpha[mwa, mwb], tab.rho[mwa, mwb]
+    if c.use_central_distance:
+        wG = law.conductance(warea, h, walpha, wrho)
+    else:
+        wG = law.conductance_contact_radius(warea, walpha, wrho)
+    return ContactNetwork(
+        n_nodes=len(node_pos), node_of_particle=node, node_pos=node_pos,
+        mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=node[i], nj=node[j], G=G,
+        beta=tab.beta[ma, mb], pos=pos, wp=wp, wn=node[wp], wm=wm, wG=wG,
+        wbeta=tab.beta[mwa, mwb], wpos=wpos)
+
+
+def electrode_trimeshes(scene):
+    """TriMesh objects of the scene's electrode meshes, in the order of conductivity.meshes."""
+    from .mesh_contacts import TriMesh
+
+    return [TriMesh(np.asarray(m.triangles, float)) for m in scene.electrodes()]

@@ -1,0 +1,454 @@
+"""The scene: materials, their interactions, electrode meshes, particles and the conductivity settings.
+
+A scene is read from a TOML file (`load_scene`) or built in Python (`Scene(...)`, as the gallery does).
+Either way `Scene.validate()` checks it, and every problem is a `SceneError` that names the key, the
+value and, for a file, the line.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import schema
+from .errors import SceneError, closest
+
+
+@dataclass
+class Material:
+    """Material properties in SI units (key names as in Aspherix's material_properties)."""
+
+    name: str
+    specificElectricalResistance: float | None = None  # rho [Ohm m]
+    density: float | None = None  # [kg m^-3]
+    youngsModulus: float | None = None  # [Pa]
+    youngsModulusOriginal: float | None = None  # [Pa]
+    poissonsRatio: float | None = None  # [-]
+    thermalConductivity: float | None = None  # [W m^-1 K^-1]
+    thermalCapacity: float | None = None  # [J kg^-1 K^-1]
+
+
+@dataclass
+class MaterialInteraction:
+    """Properties of a pair of materials (Aspherix's material_interaction_properties)."""
+
+    materials: tuple[str, str]
+    contactResistancePrefactor: float | None = None  # alpha [-]
+    electricHeatingPrefactor: float | None = None  # beta [-]
+    coefficientRestitution: float | None = None
+    coefficientFriction: float | None = None
+
+
+@dataclass
+class Mesh:
+    """An electrode (or plain) mesh: triangles (m, 3, 3) [m] and its boundary condition.
+
+    voltage [V] set: a voltage electrode; current [A] set: a current electrode with that current
+    flowing from the mesh into the bed; neither: a zero-current electrode (a floating conductor)."""
+
+    id: str
+    triangles: np.ndarray
+    material: str
+    voltage: float | None = None
+    current: float | None = None
+    file: str | None = None
+
+    @property
+    def kind(self) -> str:
+        if self.voltage is not None:
+            return "voltage"
+        return "current" if self.current is not None else "zero_current"
+
+
+@dataclass
+class Particles:
+    """Spheres: centres x (N, 3) [m], radius (N,) [m], material names per sphere and the rigid body
+    (multisphere) id of each sphere (spheres of one body are one electric node)."""
+
+    x: np.ndarray
+    radius: np.ndarray
+    material: np.ndarray  # (N,) object array of material names
+    body: np.ndarray | None = None  # (N,) int64, None = every sphere its own body
+    file: str | None = None
+
+
+@dataclass
+class Probe:
+    """A `calculate` probe of the seed: voltage (probes vs ground), electric_current, resistance."""
+
+    id: str
+    type: str
+    probes: list[str] | None = None
+    ground: str | None = None
+    mesh: str | None = None
+    meshes: list[str] | None = None
+
+
+@dataclass
+class ConductivitySettings:
+    """The keywords of `enable_electrical_conductivity`, under their seed names and defaults."""
+
+    meshes: list[str]
+    id: str = "conductivity"
+    particle_group: str | list[str] = "all"
+    enable_electric_heating: bool = False
+    use_heat_conduction_area: bool = True
+    use_central_distance: bool = False
+    solve_system: bool = True
+    skin_distance: float | None = None  # [m]; None = half of the smallest radius
+    verbose: bool = False
+    hypre_max_iterations: int = 10000
+    hypre_convergence_tolerance: float = 1e-7
+    hypre_full_output: bool = False
+    contact_area: str = "overlap"  # overlap | hertz
+    solver: str = "auto"  # auto | direct | cg_jacobi | cg_amg
+
+
+@dataclass
+class Scene:
+    """Everything a solve needs; `validate()` before use (load_scene does it)."""
+
+    materials: list[Material]
+    interactions: list[MaterialInteraction]
+    meshes: list[Mesh]
+    particles: Particles
+    conductivity: ConductivitySettings
+    calculate: list[Probe] = field(default_factory=list)
+    file: str | None = None
+    _src: schema.SourceText = field(default_factory=lambda: schema.SourceText(None, None),
+                                    repr=False)
+
+    # --- lookups --------------------------------------------------------------------------------
+    def material_index(self) -> dict[str, int]:
+        return {m.name: k for k, m in enumerate(self.materials)}
+
+    def mesh_by_id(self, mesh_id: str) -> Mesh:
+        for m in self.meshes:
+            if m.id == mesh_id:
+                return m
+        raise SceneError(f"unknown mesh id {mesh_id!r}", key="mesh", value=mesh_id, file=self.file,
+                         hint=closest(mesh_id, [m.id for m in self.meshes]))
+
+    def electrodes(self) -> list[Mesh]:
+        """The meshes of enable_electrical_conductivity.meshes, in that order."""
+        return [self.mesh_by_id(i) for i in self.conductivity.meshes]
+
+    def conducting_materials(self) -> set[str]:
+        g = self.conductivity.particle_group
+        return {m.name for m in self.materials} if g == "all" else set(g)
+
+    def interaction(self, a: str, b: str) -> MaterialInteraction | None:
+        for it in self.interactions:
+            if set(it.materials) == {a, b} and (a != b or it.materials[0] == it.materials[1]):
+                return it
+        return None
+
+    def skin_distance(self) -> float:
+        """skin_distance [m]: the set value, or half of the smallest radius (the seed's default)."""
+        s = self.conductivity.skin_distance
+        if s is not None:
+            return s
+        r = self.particles.radius
+        return 0.5 * float(r.min()) if len(r) else 0.0
+
+    # --- checks ---------------------------------------------------------------------------------
+    def _err(self, msg, *, table, index, key, value, hint=None):
+        return SceneError(msg, key=key, value=value, file=self.file,
+                          line=self._src.line_of(table, index, key), hint=hint)
+
+    def validate(self) -> "Scene":
+        """Check cross references and values; raise SceneError naming the key and value."""
+        names = [m.name for m in self.materials]
+        if not names:
+            raise SceneError("the scene has no [[material]]", key="material", value=None,
+                             file=self.file)
+        for k, name in enumerate(names):
+            if names.index(name) != k:
+                raise self._err(f"material {name!r} is defined twice", table="material", index=k,
+                                key="name", value=name)
+        known = set(names)
+
+        def need_material(name, table, index, key):
+            if name not in known:
+                raise self._err(f"[{table}] {key}: unknown material {name!r}", table=table,
+                                index=index, key=key, value=name,
+                                hint=closest(name, names) or "materials: " + ", ".join(names))
+
+        for k, it in enumerate(self.interactions):
+            for name in it.materials:
+                need_material(name, "material_interaction", k, "materials")
+        ids = [m.id for m in self.meshes]
+        for k, m in enumerate(self.meshes):
+            if ids.index(m.id) != k:
+                raise self._err(f"mesh id {m.id!r} is defined twice", table="mesh", index=k,
+                                key="id", value=m.id)
+            need_material(m.material, "mesh", k, "material")
+            if m.voltage is not None and m.current is not None:
+                raise self._err(f"mesh {m.id!r} sets both voltage ({m.voltage} V) and current "
+                                f"({m.current} A); an electrode takes one of them",
+                                table="mesh", index=k, key="current", value=m.current)
+            tri = np.asarray(m.triangles, float)
+            if tri.ndim != 3 or tri.shape[1:] != (3, 3) or len(tri) == 0:
+                raise self._err(f"mesh {m.id!r} has no triangles", table="mesh", index=k,
+                                key="file", value=m.file)
+            if not np.isfinite(tri).all():
+                raise self._err(f"mesh {m.id!r} has non-finite coordinates", table="mesh",
+                                index=k, key="file", value=m.file)
+        c = self.conductivity
+        tab = "enable_electrical_conductivity"
+        for mid in c.meshes:
+            if mid not in ids:
+                raise self._err(f"[{tab}] meshes: unknown mesh id {mid!r}", table=tab, index=None,
+                                key="meshes", value=mid,
+                                hint=closest(mid, ids) or "meshes: " + ", ".join(ids))
+        if len(set(c.meshes)) != len(c.meshes):
+            raise self._err(f"[{tab}] meshes lists a mesh twice: {c.meshes}", table=tab,
+                            index=None, key="meshes", value=c.meshes)
+        if len(c.meshes) < 2:
+            raise self._err(f"[{tab}] meshes: at least two electrode meshes are needed, got "
+                            f"{c.meshes}", table=tab, index=None, key="meshes", value=c.meshes)
+        electrodes = self.electrodes()
+        if not any(m.kind == "voltage" for m in electrodes):
+            raise self._err(
+                f"[{tab}] meshes {c.meshes}: no electrode has a voltage; the potentials have no "
+                "reference. Give at least one mesh `voltage = ...` (e.g. the floor at 0 V)",
+                table=tab, index=None, key="meshes", value=c.meshes)
+        if c.particle_group != "all":
+            if isinstance(c.particle_group, str):
+                c.particle_group = [c.particle_group]
+            if not (isinstance(c.particle_group, list)
+                    and all(isinstance(s, str) for s in c.particle_group)):
+                raise self._err(f"[{tab}] particle_group must be 'all' or a list of material "
+                                f"names, got {c.particle_group!r}", table=tab, index=None,
+                                key="particle_group", value=c.particle_group)
+            for name in c.particle_group:
+                need_material(name, tab, None, "particle_group")
+        if c.contact_area not in ("overlap", "hertz"):
+            raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
+                            f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
+                            value=c.contact_area)
+        self._validate_particles(known, names)
+        conducting = self.conducting_materials() | {m.material for m in electrodes}
+        for k, m in enumerate(self.materials):
+            if m.name in conducting and m.specificElectricalResistance is None:
+                raise self._err(f"material {m.name!r} conducts but has no "
+                                "specificElectricalResistance [Ohm m]", table="material", index=k,
+                                key="specificElectricalResistance", value=None)
+            for key in ("specificElectricalResistance", "youngsModulus", "youngsModulusOriginal",
+                        "density", "thermalConductivity", "thermalCapacity"):
+                v = getattr(m, key)
+                if v is not None and not (math.isfinite(v) and v > 0):
+                    raise self._err(f"material {m.name!r} {key} must be a finite number > 0, got "
+                                    f"{v!r}", table="material", index=k, key=key, value=v)
+            if m.youngsModulusOriginal is not None and (m.youngsModulus is None
+                                                        or m.poissonsRatio is None):
+                raise self._err(f"material {m.name!r} sets youngsModulusOriginal but not "
+                                "youngsModulus and poissonsRatio, which the area correction "
+                                "needs", table="material", index=k, key="youngsModulus",
+                                value=m.youngsModulus)
+            if m.poissonsRatio is not None and not (-1.0 < m.poissonsRatio < 0.5):
+                raise self._err(f"material {m.name!r} poissonsRatio must lie in (-1, 0.5), got "
+                                f"{m.poissonsRatio!r}", table="material", index=k,
+                                key="poissonsRatio", value=m.poissonsRatio)
+        for k, p in enumerate(self.calculate):
+            self._validate_probe(k, p, ids)
+        return self
+
+    def _validate_particles(self, known, names):
+        p = self.particles
+        x = np.asarray(p.x, float)
+        r = np.asarray(p.radius, float)
+        where = p.file or self.file
+        if x.ndim != 2 or x.shape[1] != 3 or r.shape != (len(x),):
+            raise SceneError(f"particles: x must be (N, 3) and radius (N,), got {x.shape} and "
+                             f"{r.shape}", key="particles", value=None, file=where)
+        for name, arr in (("x", x[:, 0]), ("y", x[:, 1]), ("z", x[:, 2]), ("radius", r)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if len(bad):
+                raise SceneError(f"particle {bad[0]}: {name} is {arr[bad[0]]!r}; every value must "
+                                 "be finite", key=name, value=float(arr[bad[0]]), file=where,
+                                 line=int(bad[0]) + 2 if p.file else None)
+        bad = np.flatnonzero(~(r > 0))
+        if len(bad):
+            raise SceneError(f"particle {bad[0]}: radius must be > 0, got {r[bad[0]]!r}",
+                             key="radius", value=float(r[bad[0]]), file=where,
+                             line=int(bad[0]) + 2 if p.file else None)
+        mats = np.asarray(p.material, dtype=object)
+        if mats.shape != (len(x),):
+            raise SceneError("particles: one material per particle is needed", key="material",
+                             value=None, file=where)
+        for name in set(mats.tolist()):
+            if name not in known:
+                row = int(np.flatnonzero(mats == name)[0])
+                raise SceneError(f"particle {row}: unknown material {name!r}", key="material",
+                                 value=name, file=where, line=row + 2 if p.file else None,
+                                 hint=closest(str(name), names) or "materials: " + ", ".join(names))
+        if p.body is not None and np.asarray(p.body).shape != (len(x),):
+            raise SceneError("particles: one body id per particle is needed", key="body",
+                             value=None, file=where)
+
+    def _validate_probe(self, k, p: Probe, ids):
+        def need(mid, key):
+            if mid not in ids:
+                raise self._err(f"[[calculate]] {p.id!r} {key}: unknown mesh id {mid!r}",
+                                table="calculate", index=k, key=key, value=mid,
+                                hint=closest(mid, ids))
+
+        if p.type == "voltage":
+            if not p.probes or p.ground is None:
+                raise self._err(f"[[calculate]] {p.id!r} of type voltage needs probes = [...] and "
+                                "ground = mesh", table="calculate", index=k, key="probes",
+                                value=p.probes)
+            for mid in p.probes:
+                need(mid, "probes")
+            need(p.ground, "ground")
+        elif p.type == "electric_current":
+            if p.mesh is None:
+                raise self._err(f"[[calculate]] {p.id!r} of type electric_current needs mesh = ...",
+                                table="calculate", index=k, key="mesh", value=None)
+            need(p.mesh, "mesh")
+        elif p.type == "electric_resistance":
+            if not p.meshes or len(p.meshes) != 2:
+                raise self._err(f"[[calculate]] {p.id!r} of type electric_resistance needs "
+                                "meshes = [a, b]", table="calculate", index=k, key="meshes",
+                                value=p.meshes)
+            for mid in p.meshes:
+                need(mid, "meshes")
+
+
+# --- reading ------------------------------------------------------------------------------------
+
+_PARTICLE_COLUMNS = ("x", "y", "z", "radius", "material", "body", "id")
+
+
+def read_particles_csv(path: Path, default_material: str | None) -> Particles:
+    """Read spheres from a CSV with header x,y,z,radius and optional material, body, id columns.
+    Lengths in metres."""
+    if not path.is_file():
+        raise SceneError(f"particle file not found: {path}", key="particles.file", value=str(path))
+    with open(path, encoding="utf-8") as fh:
+        header_line = fh.readline()
+    cols = [c.strip() for c in header_line.strip().split(",")]
+    for c in cols:
+        if c not in _PARTICLE_COLUMNS:
+            raise SceneError(f"unknown column {c!r} in the header", key="particles.file",
+                             value=c, file=str(path), line=1,
+                             hint=closest(c, _PARTICLE_COLUMNS)
+                             or "columns: x,y,z,radius[,material][,body][,id]")
+    for c in ("x", "y", "z", "radius"):
+        if c not in cols:
+            raise SceneError(f"the header misses the column {c!r} (header: {header_line.strip()!r})",
+                             key="particles.file", value=c, file=str(path), line=1)
+    num = [cols.index(c) for c in ("x", "y", "z", "radius")]
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=num, ndmin=2, dtype=float)
+        mats = None
+        if "material" in cols:
+            mats = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[cols.index("material")],
+                              dtype=str, ndmin=1)
+            mats = np.char.strip(mats).astype(object)
+        body = None
+        if "body" in cols:
+            body = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[cols.index("body")],
+                              dtype=np.int64, ndmin=1)
+    except ValueError as e:
+        line = None
+        text = str(e)
+        import re
+        m = re.search(r"row (\d+)", text)
+        if m:
+            line = int(m.group(1)) + 1
+        raise SceneError(f"malformed particle file: {text}", key="particles.file", value=str(path),
+                         file=str(path), line=line) from None
+    if len(data) == 0:
+        raise SceneError("the particle file has no rows", key="particles.file", value=str(path),
+                         file=str(path))
+    if mats is None:
+        if default_material is None:
+            raise SceneError("the particle file has no material column and [particles] sets no "
+                             "material", key="particles.material", value=None, file=str(path))
+        mats = np.full(len(data), default_material, dtype=object)
+    return Particles(x=np.ascontiguousarray(data[:, :3]), radius=np.ascontiguousarray(data[:, 3]),
+                     material=mats, body=body, file=str(path))
+
+
+def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
+    from .stl import read_stl
+
+    if not path.is_file():
+        raise SceneError(f"mesh file not found: {path}", key="file", value=str(path), file=src.file,
+                         line=src.line_of("mesh", index, "file"))
+    return read_stl(path, scale=scale)
+
+
+def parse_scene(text: str, *, file: str | None = None, base: Path | None = None) -> Scene:
+    """Build and validate a Scene from TOML text; relative paths are taken from `base`."""
+    src = schema.SourceText(text, file)
+    base = base or Path(".")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"not valid TOML: {e}", key=None, value=None, file=file) from None
+    for name, value in doc.items():
+        if name not in schema.TABLES:
+            raise SceneError(f"unknown table [{name}]", key=name, value=None, file=file,
+                             line=src.line_of(name, None, None),
+                             hint=closest(name, schema.TABLES)
+                             or "tables: " + ", ".join(schema.TABLES))
+        shape = schema.TABLES[name][0]
+        if shape == "array" and not isinstance(value, list):
+            raise SceneError(f"[{name}] must be an array of tables: write [[{name}]]", key=name,
+                             value=None, file=file, line=src.line_of(name, None, None))
+        if shape == "table" and not isinstance(value, dict):
+            raise SceneError(f"[[{name}]] must be a single table: write [{name}]", key=name,
+                             value=None, file=file, line=src.line_of(name, 0, None))
+
+    def array(name):
+        return [schema.check_table(t, schema.TABLES[name][1], table=name, index=k, src=src)
+                for k, t in enumerate(doc.get(name, []))]
+
+    def table(name):
+        if name not in doc:
+            raise SceneError(f"the scene has no [{name}] table", key=name, value=None, file=file)
+        return schema.check_table(doc[name], schema.TABLES[name][1], table=name, index=None,
+                                  src=src)
+
+    materials = [Material(**t) for t in array("material")]
+    interactions = []
+    for t in array("material_interaction"):
+        t["materials"] = tuple(t["materials"])
+        interactions.append(MaterialInteraction(**t))
+    meshes = []
+    for k, t in enumerate(array("mesh")):
+        path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(t["file"])
+        tri = _read_mesh_triangles(path, t["scale"], src, k)
+        meshes.append(Mesh(id=t["id"], triangles=tri, material=t["material"], voltage=t["voltage"],
+                           current=t["current"], file=str(path)))
+    pt = table("particles")
+    ppath = Path(pt["file"])
+    ppath = ppath if ppath.is_absolute() else (base / ppath)
+    if not ppath.is_file():
+        raise SceneError(f"particle file not found: {ppath}", key="file", value=pt["file"],
+                         file=file, line=src.line_of("particles", None, "file"))
+    particles = read_particles_csv(ppath, pt["material"])
+    cond = ConductivitySettings(**table("enable_electrical_conductivity"))
+    probes = [Probe(**t) for t in array("calculate")]
+    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src)
+    return scene.validate()
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file (TOML); paths inside are relative to the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file not found: {path}", key="scene", value=str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"scene file is not UTF-8 text: {e}", key="scene", value=str(path),
+                         file=str(path)) from None
+    return parse_scene(text, file=str(path), base=path.parent)

@@ -1,0 +1,229 @@
+"""Typed keys of the scene file: each table is a dict of `Key`s; checking a table names the bad key,
+its value and the line it stands on.
+
+The key names follow the seed (Aspherix `enable_electrical_conductivity`, `material_properties`,
+`material_interaction_properties`) verbatim, so that a scene reads like an Aspherix input.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from .errors import SceneError, closest
+
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a table: its kind, default (`_MISSING` = required) and a one-line meaning with unit."""
+
+    kind: str  # float | positive | nonnegative | int | posint | bool | str | strlist | strpair | value
+    default: Any = _MISSING
+    doc: str = ""
+    choices: tuple = ()
+
+    @property
+    def required(self) -> bool:
+        return self.default is _MISSING
+
+
+def required(kind: str, doc: str = "", choices: tuple = ()) -> Key:
+    return Key(kind, _MISSING, doc, choices)
+
+
+class SourceText:
+    """The text of a scene file, for finding the line of a key of the n-th [[table]] or of a [table]."""
+
+    _header = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
+
+    def __init__(self, text: str | None, file: str | None):
+        self.lines = text.splitlines() if text else []
+        self.file = file
+
+    def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
+        """1-based line of `key` inside occurrence `index` of table `table` (None: a plain [table]);
+        the table's header line when the key is absent; None when the text is unknown."""
+        if not self.lines:
+            return None
+        seen = -1
+        inside = False
+        header_line = None
+        key_re = re.compile(r"^\s*[\"']?" + re.escape(key) + r"[\"']?\s*=") if key else None
+        for n, line in enumerate(self.lines, start=1):
+            m = self._header.match(line)
+            if m:
+                if inside:
+                    break
+                if m.group(2) == table:
+                    seen += 1
+                    if index is None or seen == index:
+                        inside, header_line = True, n
+                continue
+            if inside and key_re is not None and key_re.match(line):
+                return n
+        return header_line
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
+    if kind in ("float", "positive", "nonnegative"):
+        if not _is_number(v):
+            raise say(f"must be a number, got {type(v).__name__} {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise say(f"must be a finite number, got {v!r}")
+        if kind == "positive" and not v > 0.0:
+            raise say(f"must be > 0, got {v!r}")
+        if kind == "nonnegative" and v < 0.0:
+            raise say(f"must be >= 0, got {v!r}")
+        return v
+    if kind in ("int", "posint"):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise say(f"must be an integer, got {v!r}")
+        if kind == "posint" and v <= 0:
+            raise say(f"must be a positive integer, got {v!r}")
+        return v
+    if kind == "bool":
+        # the seed writes yes/no; TOML writes true/false: both are accepted
+        if isinstance(v, bool):
+            return v
+        if isinstance(v, str) and v.lower() in ("yes", "no"):
+            return v.lower() == "yes"
+        raise say(f"must be yes/no or true/false, got {v!r}")
+    if kind == "str":
+        if not isinstance(v, str) or not v:
+            raise say(f"must be a non-empty string, got {v!r}")
+        if choices and v not in choices:
+            hint = closest(v, choices)
+            raise say(f"must be one of {', '.join(map(repr, choices))}, got {v!r}"
+                      + (f"; {hint}" if hint else ""))
+        return v
+    if kind == "strlist":
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(s, str) and s for s in v):
+            raise say(f"must be a list of names, got {v!r}")
+        return list(v)
+    if kind == "strpair":
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
+            raise say(f"must be a list of two names, got {v!r}")
+        return list(v)
+    raise AssertionError(kind)
+
+
+def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | None,
+                src: SourceText) -> dict:
+    """Check one table against its keys: unknown keys (with the closest known name), missing required
+    keys, types and ranges. Returns the table with defaults filled in."""
+    label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+    if not isinstance(raw, dict):
+        raise SceneError(f"{label} must be a table, got {raw!r}", key=table, value=raw,
+                         file=src.file, line=src.line_of(table, index, None))
+    out = {}
+    for k, v in raw.items():
+        if k not in keys:
+            hint = closest(k, keys)
+            raise SceneError(f"unknown key {k!r} in {label}", key=k, value=v, file=src.file,
+                             line=src.line_of(table, index, k),
+                             hint=hint or "known keys: " + ", ".join(keys))
+    for k, spec in keys.items():
+        line = src.line_of(table, index, k)
+
+        def say(msg, k=k, line=line):
+            return SceneError(f"{label} {k}: {msg}", key=k, value=raw.get(k), file=src.file,
+                              line=line)
+
+        if k not in raw:
+            if spec.required:
+                raise SceneError(f"{label} misses the required key {k!r}"
+                                 + (f" ({spec.doc})" if spec.doc else ""), key=k, value=None,
+                                 file=src.file, line=src.line_of(table, index, None))
+            out[k] = spec.default
+            continue
+        if spec.kind == "value":
+            out[k] = raw[k]
+            continue
+        out[k] = _coerce(spec.kind, raw[k], say, spec.choices)
+    return out
+
+
+# --- the tables of the scene file ------------------------------------------------------------------
+
+MATERIAL = {
+    "name": required("str", "material name"),
+    "density": Key("positive", None, "kg m^-3"),
+    "youngsModulus": Key("positive", None, "Young's modulus [Pa]"),
+    "youngsModulusOriginal": Key("positive", None,
+                                 "unsoftened Young's modulus [Pa], for the area correction"),
+    "poissonsRatio": Key("float", None, "Poisson's ratio [-]"),
+    "specificElectricalResistance": Key("positive", None, "rho [Ohm m]"),
+    "thermalConductivity": Key("positive", None, "k [W m^-1 K^-1]"),
+    "thermalCapacity": Key("positive", None, "specific heat capacity c_p [J kg^-1 K^-1]"),
+}
+
+MATERIAL_INTERACTION = {
+    "materials": required("strpair", "the two material names"),
+    "contactResistancePrefactor": Key("positive", None, "alpha [-]"),
+    "electricHeatingPrefactor": Key("nonnegative", None, "beta [-]"),
+    "coefficientRestitution": Key("positive", None, "e [-]"),
+    "coefficientFriction": Key("nonnegative", None, "mu [-]"),
+}
+
+MESH = {
+    "id": required("str", "mesh id"),
+    "file": required("str", "STL file, relative to the scene file"),
+    "material": required("str", "material name"),
+    "voltage": Key("float", None, "voltage electrode [V]"),
+    "current": Key("float", None, "current electrode, current into the bed [A]"),
+    "scale": Key("positive", 1.0, "factor applied to the STL coordinates (0.001 for mm)"),
+}
+
+PARTICLES = {
+    "file": required("str", "CSV with header x,y,z,radius[,material][,body]"),
+    "material": Key("str", None, "default material of rows without a material column"),
+}
+
+SOLVERS = ("auto", "direct", "cg_jacobi", "cg_amg")
+
+ELECTRICAL_CONDUCTIVITY = {
+    "id": Key("str", "conductivity", "command id"),
+    "meshes": required("strlist", "electrode meshes"),
+    "particle_group": Key("value", "all", "'all' or a list of conducting material names"),
+    "enable_electric_heating": Key("bool", False),
+    "use_heat_conduction_area": Key("bool", True),
+    "use_central_distance": Key("bool", False),
+    "solve_system": Key("bool", True),
+    "skin_distance": Key("positive", None, "[m]; default half of the smallest radius"),
+    "verbose": Key("bool", False),
+    "hypre_max_iterations": Key("posint", 10000),
+    "hypre_convergence_tolerance": Key("positive", 1e-7,
+                                       "error estimate of the potentials / voltage span"),
+    "hypre_full_output": Key("bool", False),
+    "contact_area": Key("str", "overlap", choices=("overlap", "hertz")),
+    "solver": Key("str", "auto", choices=SOLVERS),
+}
+
+CALCULATE = {
+    "id": required("str"),
+    "type": required("str", choices=("voltage", "electric_current", "electric_resistance")),
+    "probes": Key("strlist", None, "meshes whose voltage is measured (type voltage)"),
+    "ground": Key("str", None, "reference mesh (type voltage)"),
+    "mesh": Key("str", None, "mesh (type electric_current)"),
+    "meshes": Key("strlist", None, "two meshes (type electric_resistance)"),
+}
+
+TABLES = {
+    "material": ("array", MATERIAL),
+    "material_interaction": ("array", MATERIAL_INTERACTION),
+    "mesh": ("array", MESH),
+    "particles": ("table", PARTICLES),
+    "enable_electrical_conductivity": ("table", ELECTRICAL_CONDUCTIVITY),
+    "calculate": ("array", CALCULATE),
+}

@@ -1,0 +1,162 @@
+"""Linear solvers of the reduced network system A x = b behind one interface.
+
+A is the symmetric positive definite M-matrix of the grounded unknowns (units S), x the potentials
+[V], b the injected currents [A]. Every solver works on the diagonally scaled matrix
+D^-1/2 A D^-1/2 (unit diagonal), which is what keeps a conductance contrast of 1e12 solvable; the
+iterative ones are CG on A with the preconditioner D^-1/2 M^-1 D^-1/2, so that the preconditioned
+residual z = M^-1 r is in volts:
+
+    direct     Cholesky (CHOLMOD, from scikit-sparse, when installed) or scipy's SuperLU in
+               symmetric mode; exact to rounding; cost grows fast in 3D (fill-in)
+    cg_jacobi  CG with Jacobi; z = r_i / A_ii is the per-node scaled residual; cheap per iteration,
+               but the iteration count grows with the bed height and z misleads at high contrast
+    cg_amg     CG with an aggregation AMG V-cycle (granucond_fmu.amg); z estimates the error itself
+
+The iterative solvers stop when max_i |z_i| <= tolerance * voltage span (the seed's
+hypre_convergence_tolerance, read as an error estimate relative to the applied span), or after
+hypre_max_iterations. `auto` picks direct for small systems and cg_amg otherwise.
+
+A distributed engine (PETSc + hypre BoomerAMG) fits behind the same two calls: setup(A), solve(b, x0).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+try:  # CHOLMOD: two orders of magnitude faster than SuperLU on 3D contact networks
+    from sksparse.cholmod import cholesky as _cholmod
+except Exception:  # pragma: no cover - depends on the machine
+    _cholmod = None
+
+DIRECT_LIMIT_CHOLMOD = 30_000  # unknowns; CHOLMOD factors an FCC network of 2e4 in ~0.4 s
+DIRECT_LIMIT_SUPERLU = 3_000  # SuperLU needs ~7 s at 2e4 in 3D: keep it to small systems
+
+
+@dataclass
+class SolveInfo:
+    """What a solve did: method, iterations, the error estimate max|z| [V] it stopped on, seconds."""
+
+    method: str
+    iterations: int = 0
+    converged: bool = True
+    z_inf: float = 0.0
+    setup_seconds: float = 0.0
+    solve_seconds: float = 0.0
+    history: list = field(default_factory=list)
+
+
+class _Scaled:
+    """A with its symmetric diagonal scaling s = 1/sqrt(diag A)."""
+
+    def __init__(self, A: sp.csr_matrix):
+        self.A = A.tocsr()
+        d = self.A.diagonal()
+        if not (d > 0).all():
+            raise ValueError("the system has a row without conductance (zero diagonal)")
+        self.s = 1.0 / np.sqrt(d)
+        S = sp.diags(self.s)
+        self.As = (S @ self.A @ S).tocsr()
+
+
+class DirectSolver:
+    """Cholesky / LU factorisation of the scaled system; solve() costs two triangular sweeps."""
+
+    name = "direct"
+
+    def __init__(self, A, **_):
+        t = time.perf_counter()
+        self.sc = _Scaled(A)
+        As = self.sc.As
+        if _cholmod is not None:
+            self._factor = _cholmod(As.tocsc())
+            self.backend = "cholmod"
+        else:
+            lu = spla.splu(As.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
+            self._factor = lu.solve
+            self.backend = "superlu"
+        self.setup_seconds = time.perf_counter() - t
+
+    def solve(self, b, x0=None, *, atol, maxiter):
+        t = time.perf_counter()
+        s = self.sc.s
+        x = s * self._factor(s * b)
+        # one step of iterative refinement: cheap, and it recovers digits lost to the contrast
+        r = b - self.sc.A @ x
+        x = x + s * self._factor(s * r)
+        return x, SolveInfo(self.name, iterations=1, converged=True, z_inf=0.0,
+                            setup_seconds=self.setup_seconds,
+                            solve_seconds=time.perf_counter() - t)
+
+
+class _CGSolver:
+    name = "cg"
+
+    def solve(self, b, x0=None, *, atol, maxiter):
+        from .amg import pcg
+
+        t = time.perf_counter()
+        x, info = pcg(self.sc.A, b, x0, self.precond, atol_z=atol, maxiter=maxiter)
+        return x, SolveInfo(self.name, iterations=int(info["iterations"]),
+                            converged=bool(info["converged"]), z_inf=float(info["z_inf"]),
+                            setup_seconds=self.setup_seconds,
+                            solve_seconds=time.perf_counter() - t, history=info["history"])
+
+
+class JacobiCG(_CGSolver):
+    """CG with the Jacobi preconditioner: no setup, many cheap iterations."""
+
+    name = "cg_jacobi"
+
+    def __init__(self, A, **_):
+        t = time.perf_counter()
+        self.sc = _Scaled(A)
+        inv = self.sc.s * self.sc.s
+        self.precond = lambda r: inv * r
+        self.setup_seconds = time.perf_counter() - t
+
+
+class AMGCG(_CGSolver):
+    """CG with an aggregation-AMG V-cycle built on the scaled system."""
+
+    name = "cg_amg"
+
+    def __init__(self, A, **tuning):
+        from .amg import AMGPreconditioner
+
+        t = time.perf_counter()
+        self.sc = _Scaled(A)
+        self.amg = AMGPreconditioner(self.sc.As, **tuning)
+        s = self.sc.s
+        amg = self.amg
+        self.precond = lambda r: s * amg(s * r)
+        self.setup_seconds = time.perf_counter() - t
+
+
+SOLVERS = {"direct": DirectSolver, "cg_jacobi": JacobiCG, "cg_amg": AMGCG}
+
+
+def choose(n_unknowns: int, requested: str = "auto") -> str:
+    """The solver name for a system of n unknowns: the requested one, or for `auto` a direct
+    factorisation while it is cheap and CG with AMG beyond."""
+    if requested != "auto":
+        if requested not in SOLVERS:
+            raise ValueError(f"unknown solver {requested!r}; choose from auto, "
+                             + ", ".join(SOLVERS))
+        return requested
+    limit = DIRECT_LIMIT_CHOLMOD if _cholmod is not None else DIRECT_LIMIT_SUPERLU
+    return "direct" if n_unknowns <= limit else "cg_amg"
+
+
+def setup(A: sp.csr_matrix, method: str = "auto"):
+    """Build the solver `method` (after `choose`) for the matrix A [S]."""
+    return SOLVERS[choose(A.shape[0], method)](A)
+
+
+def direct_backend() -> str:
+    return "cholmod" if _cholmod is not None else "superlu"
