@@ -632,7 +632,11 @@ def sphere_mesh_contacts_ref(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> M
                 owners = by_edge[key[1]] if reg == EDGE else by_vertex[key[1]]
                 if min(owners) != t or any(feature(t2, c)[2] != key for t2 in owners if t2 != t):
                     continue
-            nrm = (c - np.array(pt)) / d if d > 0 else np.full(3, np.nan)
+            if d > 0:
+                nrm = (c - np.array(pt)) / d
+            else:  # centre on the mesh: the face normal of the reporting triangle
+                nrm = np.cross(tri[t, 1] - tri[t, 0], tri[t, 2] - tri[t, 0])
+                nrm = nrm / np.linalg.norm(nrm)
             rows.append((p, int(t), pt, d, nrm, reg))
     rows.sort(key=lambda r: (r[0], r[1]))
     k = len(rows)
