@@ -74,6 +74,15 @@ class Particles:
     material: np.ndarray  # (N,) object array of material names
     body: np.ndarray | None = None  # (N,) int64, None = every sphere its own body
     file: str | None = None
+    line: np.ndarray | None = None  # (N,) line of each sphere in `file` (for error messages)
+
+    def line_of(self, k: int) -> int | None:
+        """The line of sphere k in the particle file, None when not read from a file."""
+        if self.file is None:
+            return None
+        if self.line is not None and len(self.line) > k:
+            return int(self.line[k])
+        return k + 2
 
 
 @dataclass
@@ -174,7 +183,8 @@ class Scene:
 
         def need_material(name, table, index, key):
             if name not in known:
-                raise self._err(f"[{table}] {key}: unknown material {name!r}", table=table,
+                label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+                raise self._err(f"{label} {key}: unknown material {name!r}", table=table,
                                 index=index, key=key, value=name,
                                 hint=closest(name, names) or "materials: " + ", ".join(names))
 
@@ -189,7 +199,7 @@ class Scene:
             need_material(m.material, "mesh", k, "material")
             if m.voltage is not None and m.current is not None:
                 raise self._err(f"mesh {m.id!r} sets both voltage ({m.voltage} V) and current "
-                                f"({m.current} A); an electrode takes one of them",
+                                f"({m.current} A); an electrode takes one of them: remove the other",
                                 table="mesh", index=k, key="current", value=m.current)
             tri = np.asarray(m.triangles, float)
             if tri.ndim != 3 or tri.shape[1:] != (3, 3) or len(tri) == 0:
@@ -231,6 +241,15 @@ class Scene:
             raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
                             f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
                             value=c.contact_area)
+        if c.enable_electric_heating:
+            for k, it in enumerate(self.interactions):
+                if it.electricHeatingPrefactor is None:
+                    raise self._err(
+                        f"[[material_interaction]] #{k + 1} materials = {list(it.materials)} has no "
+                        "electricHeatingPrefactor, which enable_electric_heating = yes needs",
+                        table="material_interaction", index=k, key="electricHeatingPrefactor",
+                        value=None, hint="add electricHeatingPrefactor = 1.0 (beta) to the table, "
+                        "or set enable_electric_heating = no")
         self._validate_particles(known, names)
         conducting = self.conducting_materials() | {m.material for m in electrodes}
         for k, m in enumerate(self.materials):
@@ -269,14 +288,15 @@ class Scene:
         for name, arr in (("x", x[:, 0]), ("y", x[:, 1]), ("z", x[:, 2]), ("radius", r)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if len(bad):
-                raise SceneError(f"particle {bad[0]}: {name} is {arr[bad[0]]!r}; every value must "
-                                 "be finite", key=name, value=float(arr[bad[0]]), file=where,
-                                 line=int(bad[0]) + 2 if p.file else None)
+                raise SceneError(f"particle {bad[0]}: {name} is {float(arr[bad[0]])!r}; every "
+                                 "value must be a finite number", key=name,
+                                 value=float(arr[bad[0]]), file=where,
+                                 line=p.line_of(int(bad[0])))
         bad = np.flatnonzero(~(r > 0))
         if len(bad):
-            raise SceneError(f"particle {bad[0]}: radius must be > 0, got {r[bad[0]]!r}",
-                             key="radius", value=float(r[bad[0]]), file=where,
-                             line=int(bad[0]) + 2 if p.file else None)
+            raise SceneError(f"particle {bad[0]}: radius must be > 0 [m], got "
+                             f"{float(r[bad[0]])!r}", key="radius", value=float(r[bad[0]]),
+                             file=where, line=p.line_of(int(bad[0])))
         mats = np.asarray(p.material, dtype=object)
         if mats.shape != (len(x),):
             raise SceneError("particles: one material per particle is needed", key="material",
@@ -285,7 +305,7 @@ class Scene:
             if name not in known:
                 row = int(np.flatnonzero(mats == name)[0])
                 raise SceneError(f"particle {row}: unknown material {name!r}", key="material",
-                                 value=name, file=where, line=row + 2 if p.file else None,
+                                 value=name, file=where, line=p.line_of(row),
                                  hint=closest(str(name), names) or "materials: " + ", ".join(names))
         if p.body is not None and np.asarray(p.body).shape != (len(x),):
             raise SceneError("particles: one body id per particle is needed", key="body",
@@ -325,63 +345,103 @@ class Scene:
 _PARTICLE_COLUMNS = ("x", "y", "z", "radius", "material", "body", "id")
 
 
+def _csv_number(text: str, column: str, path: Path, line: int, integer: bool = False):
+    t = text.strip()
+    try:
+        return int(t) if integer else float(t)
+    except ValueError:
+        want = "an integer" if integer else "a number"
+        raise SceneError(f"column {column!r}: {t!r} is not {want}", key=column, value=t,
+                         file=str(path), line=line,
+                         hint="every row needs " + ("an integer body id" if integer else
+                                                    "numbers in x, y, z, radius [m]")) from None
+
+
 def read_particles_csv(path: Path, default_material: str | None) -> Particles:
     """Read spheres from a CSV with header x,y,z,radius and optional material, body, id columns.
-    Lengths in metres."""
+    Lengths in metres. Blank lines are skipped; every error names the file, line, column and value."""
+    import csv
+
     if not path.is_file():
-        raise SceneError(f"particle file not found: {path}", key="particles.file", value=str(path))
-    with open(path, encoding="utf-8") as fh:
-        header_line = fh.readline()
-    cols = [c.strip() for c in header_line.strip().split(",")]
+        raise SceneError(f"particle file not found: {path}", key="particles.file", value=str(path),
+                         hint="the path is relative to the scene file")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"particle file is not UTF-8 text: {e}", key="particles.file",
+                         value=str(path), file=str(path)) from None
+    rows = csv.reader(text.splitlines())
+    header, header_no = None, None
+    for header in rows:
+        header_no = rows.line_num
+        if any(c.strip() for c in header):
+            break
+    else:
+        header = None
+    if header is None:
+        raise SceneError("the particle file is empty: it needs the header x,y,z,radius and one "
+                         "row per sphere", key="particles.file", value=str(path), file=str(path))
+    cols = [c.strip() for c in header]
     for c in cols:
         if c not in _PARTICLE_COLUMNS:
-            raise SceneError(f"unknown column {c!r} in the header", key="particles.file",
-                             value=c, file=str(path), line=1,
+            raise SceneError(f"unknown column {c!r} in the header", key=c or "particles.file",
+                             value=c, file=str(path), line=header_no,
                              hint=closest(c, _PARTICLE_COLUMNS)
                              or "columns: x,y,z,radius[,material][,body][,id]")
+        if cols.count(c) > 1:
+            raise SceneError(f"column {c!r} appears twice in the header", key=c, value=c,
+                             file=str(path), line=header_no)
     for c in ("x", "y", "z", "radius"):
         if c not in cols:
-            raise SceneError(f"the header misses the column {c!r} (header: {header_line.strip()!r})",
-                             key="particles.file", value=c, file=str(path), line=1)
+            raise SceneError(f"the header misses the column {c!r} (header: {','.join(cols)!r})",
+                             key=c, value=",".join(cols), file=str(path), line=header_no,
+                             hint="the header must name x,y,z,radius[,material][,body][,id]")
     num = [cols.index(c) for c in ("x", "y", "z", "radius")]
-    try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=num, ndmin=2, dtype=float)
-        mats = None
-        if "material" in cols:
-            mats = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[cols.index("material")],
-                              dtype=str, ndmin=1)
-            mats = np.char.strip(mats).astype(object)
-        body = None
-        if "body" in cols:
-            body = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[cols.index("body")],
-                              dtype=np.int64, ndmin=1)
-    except ValueError as e:
-        line = None
-        text = str(e)
-        import re
-        m = re.search(r"row (\d+)", text)
-        if m:
-            line = int(m.group(1)) + 1
-        raise SceneError(f"malformed particle file: {text}", key="particles.file", value=str(path),
-                         file=str(path), line=line) from None
-    if len(data) == 0:
-        raise SceneError("the particle file has no rows", key="particles.file", value=str(path),
-                         file=str(path))
-    if mats is None:
+    imat = cols.index("material") if "material" in cols else None
+    ibody = cols.index("body") if "body" in cols else None
+    data, mats, body, lines = [], [], [], []
+    for row in rows:
+        if not any(f.strip() for f in row):
+            continue
+        n = rows.line_num
+        if len(row) != len(cols):
+            raise SceneError(f"the row has {len(row)} fields, the header {len(cols)} "
+                             f"({','.join(cols)})", key="particles.file", value=",".join(row),
+                             file=str(path), line=n)
+        data.append([_csv_number(row[k], cols[k], path, n) for k in num])
+        if imat is not None:
+            m = row[imat].strip()
+            if not m:
+                raise SceneError("column 'material': empty material name", key="material",
+                                 value=m, file=str(path), line=n)
+            mats.append(m)
+        if ibody is not None:
+            body.append(_csv_number(row[ibody], "body", path, n, integer=True))
+        lines.append(n)
+    if not data:
+        raise SceneError("the particle file has no rows (only the header)", key="particles.file",
+                         value=str(path), file=str(path))
+    data = np.asarray(data, dtype=float)
+    if imat is None:
         if default_material is None:
             raise SceneError("the particle file has no material column and [particles] sets no "
-                             "material", key="particles.material", value=None, file=str(path))
+                             "material", key="particles.material", value=None, file=str(path),
+                             hint="add material = \"<name>\" to [particles]")
         mats = np.full(len(data), default_material, dtype=object)
+    else:
+        mats = np.asarray(mats, dtype=object)
     return Particles(x=np.ascontiguousarray(data[:, :3]), radius=np.ascontiguousarray(data[:, 3]),
-                     material=mats, body=body, file=str(path))
+                     material=mats, body=np.asarray(body, np.int64) if ibody is not None else None,
+                     file=str(path), line=np.asarray(lines, np.int64))
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
     from .stl import read_stl
 
     if not path.is_file():
-        raise SceneError(f"mesh file not found: {path}", key="file", value=str(path), file=src.file,
-                         line=src.line_of("mesh", index, "file"))
+        raise SceneError(f"[[mesh]] #{index + 1} file: mesh file not found: {path}", key="file",
+                         value=str(path), file=src.file, line=src.line_of("mesh", index, "file"),
+                         hint="the path is relative to the scene file")
     return read_stl(path, scale=scale)
 
 
@@ -392,7 +452,15 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"not valid TOML: {e}", key=None, value=None, file=file) from None
+        import re
+
+        m = re.search(r"at line (\d+)", str(e))
+        line = int(m.group(1)) if m else getattr(e, "lineno", None)
+        bad = src.lines[line - 1].strip() if line and 0 < line <= len(src.lines) else None
+        raise SceneError(f"not valid TOML: {e}" + (f": {bad!r}" if bad else ""), key=None,
+                         value=bad, file=file, line=line,
+                         hint="keys are written key = value, strings in quotes, tables as "
+                              "[table] or [[table]]") from None
     for name, value in doc.items():
         if name not in schema.TABLES:
             raise SceneError(f"unknown table [{name}]", key=name, value=None, file=file,
@@ -432,8 +500,9 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
     ppath = Path(pt["file"])
     ppath = ppath if ppath.is_absolute() else (base / ppath)
     if not ppath.is_file():
-        raise SceneError(f"particle file not found: {ppath}", key="file", value=pt["file"],
-                         file=file, line=src.line_of("particles", None, "file"))
+        raise SceneError(f"[particles] file: particle file not found: {ppath}", key="file",
+                         value=pt["file"], file=file, line=src.line_of("particles", None, "file"),
+                         hint="the path is relative to the scene file")
     particles = read_particles_csv(ppath, pt["material"])
     cond = ConductivitySettings(**table("enable_electrical_conductivity"))
     probes = [Probe(**t) for t in array("calculate")]

@@ -75,7 +75,8 @@ def _is_number(v) -> bool:
 def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
     if kind in ("float", "positive", "nonnegative"):
         if not _is_number(v):
-            raise say(f"must be a number, got {type(v).__name__} {v!r}")
+            fix = "; write the number without quotes" if isinstance(v, str) else ""
+            raise say(f"must be a number, got {type(v).__name__} {v!r}{fix}")
         v = float(v)
         if not math.isfinite(v):
             raise say(f"must be a finite number, got {v!r}")
