@@ -137,16 +137,26 @@ class ElectricSystem:
         self.floating_nodes = int(floating.sum())
         self.floating_clusters = int(len(np.unique(label[:N][floating])))
         # reduced system: particle-particle and wall edges in unknown indices (-1 = Dirichlet)
-        pe = grounded[net.ni]
-        we = grounded[net.wn]
+        # a zero-conductance edge may join a grounded node to a floating one: both ends must be in
+        pe = grounded[net.ni] & grounded[net.nj]
+        we = grounded[net.wn] & grounded[N + net.wm]
         wu = self.uidx[net.wn[we]]
         wv = self.uidx[N + net.wm[we]]
-        self.A = laplacian(self.n_unknowns, np.concatenate([self.uidx[net.ni[pe]], wu]),
-                           np.concatenate([self.uidx[net.nj[pe]], wv]),
-                           np.concatenate([net.G[pe], net.wG[we]]))
+        ea = np.concatenate([self.uidx[net.ni[pe]], wu])
+        eb = np.concatenate([self.uidx[net.nj[pe]], wv])
+        eg = np.concatenate([net.G[pe], net.wG[we]])
+        self.A = laplacian(self.n_unknowns, ea, eb, eg)
         # right-hand side = C @ mesh voltages + injected currents
         wm = net.wm[we]
         vmask = self.is_voltage[wm]
+        # edge form of the system, for residuals that keep a tiny conductance beside a huge one:
+        # in A's diagonal (1e6 + 1e-6) the small one has lost most of its digits
+        self.vmeshes = np.flatnonzero(self.is_voltage)
+        vslot = np.full(M, -1, np.int64)
+        vslot[self.vmeshes] = self.n_unknowns + np.arange(len(self.vmeshes))
+        eb = eb.copy()
+        eb[len(ea) - len(wu):][vmask] = vslot[wm[vmask]]
+        self.e_a, self.e_b, self.e_g = ea, eb, eg
         self.C = sp.csr_matrix((net.wG[we][vmask], (wu[vmask], wm[vmask])),
                                shape=(self.n_unknowns, M))
         self.assembly_seconds = time.perf_counter() - t0
@@ -164,6 +174,21 @@ class ElectricSystem:
             if u >= 0:
                 b[u] += values[m]
         return b
+
+    def residual(self, x, values) -> np.ndarray:
+        """Kirchhoff residual [A] at the unknowns, b - A x, summed edge by edge from potential
+        differences, so that it is accurate where A's assembled diagonal is not."""
+        nU = self.n_unknowns
+        phi = np.concatenate([x, np.asarray(values, float)[self.vmeshes]])
+        f = self.e_g * (phi[self.e_a] - phi[self.e_b])
+        n = nU + len(self.vmeshes)
+        r = np.bincount(self.e_b, f, minlength=n)[:nU] - np.bincount(self.e_a, f, minlength=n)[:nU]
+        N = self.net.n_nodes
+        for m in np.flatnonzero(~self.is_voltage):
+            u = self.uidx[N + m]
+            if u >= 0:
+                r[u] += values[m]
+        return r
 
     def _check_values(self, values):
         values = np.asarray(values, float)
@@ -220,6 +245,7 @@ class ElectricSystem:
         else:
             atol = self.tol * span
             x, info = self._solver.solve(b, x0, atol=atol, maxiter=self.maxiter)
+            x, info = self._refine(x, values, info, atol, span)
         self._x = x
         if not self.is_voltage.any() or np.ptp(values[self.is_voltage]) == 0.0:
             # current-driven: the span is known only now; tolerances are reported against it
@@ -241,6 +267,23 @@ class ElectricSystem:
                 "solver = 'direct' or 'cg_amg'", result=state)
         return state
 
+    def _refine(self, x, values, info, atol, span, max_steps=6):
+        """Iterative refinement with the edge-form residual: corrections solved with the same
+        solver until they fall below the tolerance (and rounding) -- the stored A has rounded away
+        the small conductances of a node that also has huge ones, the residual has not."""
+        floor = 64 * np.finfo(float).eps * span
+        for _ in range(max_steps):
+            r = self.residual(x, values)
+            dx, step = self._solver.solve(r, None, atol=max(atol, floor), maxiter=self.maxiter)
+            x = x + dx
+            info.iterations += step.iterations
+            info.solve_seconds += step.solve_seconds
+            info.converged = info.converged and step.converged
+            info.refinements = getattr(info, "refinements", 0) + 1
+            if np.max(np.abs(dx)) <= max(atol, floor):
+                break
+        return x, info
+
     def _state(self, values, x, b, info, span) -> ElectricState:
         net = self.net
         N, M = net.n_nodes, net.n_meshes
@@ -257,7 +300,7 @@ class ElectricSystem:
         mesh_voltage = phi[N:].copy()
         # residual per node, scaled by its conductance: the potential correction it implies [V]
         if self.n_unknowns:
-            r = b - self.A @ x
+            r = self.residual(x, values)
             residual = float(np.max(np.abs(r) / self.A.diagonal())) / span
         else:
             residual = 0.0

@@ -110,8 +110,9 @@ def zero_current_bridge(r=0.5e-3, delta=1e-6, voltage=1.0):
     zbridge = zA + r - delta
     zB = zbridge + r - delta
     zlid = zB + r - delta
-    x = np.array([[0.0, 0.0, zA], [0.0, 0.0, zB]])
-    size = 4 * r
+    # side by side, 2.2 r apart: A and B touch only through the bridge
+    x = np.array([[-1.1 * r, 0.0, zA], [1.1 * r, 0.0, zB]])
+    size = 8 * r
     meshes = [plate_mesh("floor", 0.0, size, voltage=0.0), plate_mesh("bridge", zbridge, size),
               plate_mesh("lid", zlid, size, voltage=voltage)]
     return make_scene(x, r, meshes=meshes), 4.0 / contact_conductance_wall(r, delta)

@@ -48,6 +48,7 @@ class SolveInfo:
     setup_seconds: float = 0.0
     solve_seconds: float = 0.0
     history: list = field(default_factory=list)
+    refinements: int = 0
 
 
 class _Scaled:
@@ -86,9 +87,6 @@ class DirectSolver:
         t = time.perf_counter()
         s = self.sc.s
         x = s * self._factor(s * b)
-        # one step of iterative refinement: cheap, and it recovers digits lost to the contrast
-        r = b - self.sc.A @ x
-        x = x + s * self._factor(s * r)
         return x, SolveInfo(self.name, iterations=1, converged=True, z_inf=0.0,
                             setup_seconds=self.setup_seconds,
                             solve_seconds=time.perf_counter() - t)

@@ -1,0 +1,218 @@
+"""Electrics against analytic answers, conservation laws and a direct solve (the gallery cases)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granucond_fmu import gallery, probes
+from granucond_fmu.electrics import ElectricSystem, components_reference, _components
+from granucond_fmu.errors import SetupError
+from granucond_fmu.network import ContactNetwork, build_network
+from granucond_fmu.simulation import Simulation
+
+
+def solve(scene, solver="direct"):
+    scene.conductivity.solver = solver
+    return Simulation(scene).solve()
+
+
+@pytest.mark.parametrize("solver", ["direct", "cg_jacobi", "cg_amg"])
+def test_chain_resistance_matches_series_formula(solver):
+    scene, R = gallery.chain(n=12)
+    res = solve(scene, solver)
+    assert res.electric_resistance == pytest.approx(R, rel=1e-6 if solver != "direct" else 1e-12)
+    st = res.state
+    # the same current through every contact of a series chain
+    I = st.mesh_current[1]
+    assert np.allclose(-st.current, I, rtol=1e-6)
+    assert st.mesh_current[0] == pytest.approx(-I, rel=1e-9)
+
+
+def test_cubic_lattice_is_columns_in_parallel():
+    scene, R = gallery.cubic_lattice(nx=4, ny=3, nz=6)
+    res = solve(scene)
+    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+    net, st = res.network, res.state
+    lateral = np.abs(net.pos[:, 2] - scene.particles.x[net.pi, 2]) < 1e-9
+    assert lateral.sum() > 0
+    # lateral contacts join equal potentials: no current across them
+    assert np.max(np.abs(st.current[lateral])) < 1e-12 * np.max(np.abs(st.current))
+
+
+def test_current_electrode_gives_V_equal_IR_and_exact_balance():
+    I = 2.5e-3
+    scene, R = gallery.chain(n=7, lid_current=I)
+    res = solve(scene)
+    v_floor, i_floor = res.state.mesh("floor")
+    v_lid, i_lid = res.state.mesh("lid")
+    assert v_lid == pytest.approx(I * R, rel=1e-12)
+    assert i_lid == I
+    # the Kirchhoff sum of the lid's contacts meets the prescribed current
+    assert res.state.mesh_current_kirchhoff[1] == pytest.approx(I, rel=1e-12)
+    assert i_floor == pytest.approx(-I, rel=1e-12)
+    assert probes.electric_resistance(res.state, "lid", "floor") == pytest.approx(R, rel=1e-12)
+
+
+def test_zero_current_electrode_bridges_two_spheres():
+    scene, R = gallery.zero_current_bridge()
+    res = solve(scene)
+    st = res.state
+    v, i = st.mesh("bridge")
+    assert i == 0.0
+    assert st.mesh_current_kirchhoff[1] == pytest.approx(0.0, abs=1e-12 * abs(st.mesh_current[2]))
+    assert v == pytest.approx(0.5, rel=1e-12)  # symmetric: half the lid voltage
+    assert probes.electric_resistance(st, "lid", "floor") == pytest.approx(R, rel=1e-12)
+
+
+def test_multisphere_body_is_one_node():
+    scene, R = gallery.multisphere_dumbbell()
+    res = solve(scene)
+    assert res.network.n_nodes == 1
+    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+    assert res.particle_potential[0] == res.particle_potential[1] == pytest.approx(0.5)
+
+
+def test_floating_clusters_are_nan_with_zero_current():
+    scene, R = gallery.chain(n=5)
+    x = scene.particles.x
+    r = scene.particles.radius[0]
+    # a touching triplet far to the side and a single sphere: two floating clusters
+    off = np.array([[10 * r, 0, 3 * r], [10 * r + 1.99 * r, 0, 3 * r], [10 * r + 3.98 * r, 0, 3 * r],
+                    [-10 * r, 0, 3 * r]])
+    scene = gallery.make_scene(np.vstack([x, off]), r, meshes=scene.meshes)
+    res = solve(scene)
+    st = res.state
+    assert st.floating_nodes == 4 and st.floating_clusters == 2
+    assert np.isnan(res.particle_potential[5:]).all()
+    assert np.isfinite(res.particle_potential[:5]).all()
+    floating_edges = (res.network.pi >= 5)
+    assert floating_edges.sum() == 2 and np.all(st.current[floating_edges] == 0.0)
+    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+
+
+def test_unsolvable_current_electrode_is_refused_with_its_name():
+    scene, _ = gallery.chain(n=3, lid_current=1e-3)
+    scene.particles.x[:, 0] += 1.0  # the chain leaves both plates: nothing touches the lid
+    with pytest.raises(SetupError, match="'lid'.*1e-03 A|'lid' \\(0.001 A\\)"):
+        solve(scene)
+
+
+def test_power_balance_and_current_balance_on_a_polydisperse_packing():
+    scene = gallery.fcc_bed(1500, polydisperse=0.02, jitter=2e-6, seed=3,
+                            enable_electric_heating=True)
+    res = solve(scene)
+    st = res.state
+    R_I2 = float(np.sum(st.current ** 2 / res.network.G) + np.sum(st.wall_current ** 2
+                                                                  / res.network.wG))
+    VI = float(np.nansum(st.mesh_voltage * st.mesh_current))
+    assert R_I2 == pytest.approx(VI, rel=1e-10)
+    assert st.current_balance < 1e-10 and st.power_balance < 1e-10
+    # beta = 1: heat equals the power, and every watt lands on a particle
+    assert res.heating_power == pytest.approx(VI, rel=1e-10)
+    assert res.particle_heat.sum() == pytest.approx(res.heating_power, rel=1e-12)
+
+
+def test_heating_split_half_to_each_particle_all_to_the_particle_at_a_mesh():
+    scene, _ = gallery.chain(n=3, beta=0.7, enable_electric_heating=True)
+    res = solve(scene)
+    net, st = res.network, res.state
+    P_pair = 0.7 * st.current ** 2 / net.G
+    P_wall = 0.7 * st.wall_current ** 2 / net.wG
+    q = res.particle_heat
+    # sphere 0: half of the contact 0-1 and all of the floor contact
+    w0 = P_wall[net.wp == 0].sum()
+    assert q[0] == pytest.approx(0.5 * P_pair[0] + w0, rel=1e-12)
+    assert q[1] == pytest.approx(0.5 * P_pair[0] + 0.5 * P_pair[1], rel=1e-12)
+
+
+def test_no_heating_arrays_without_heating():
+    scene, _ = gallery.chain(n=3)
+    res = solve(scene)
+    assert res.particle_heat is None and res.heating_power is None
+
+
+@pytest.mark.parametrize("contrast", [1e10, 1e12])
+def test_high_contrast_packing_auto_and_amg_agree_with_direct(contrast):
+    scene = gallery.fcc_bed(2500, contrast=contrast, fraction_b=0.3, seed=5)
+    ref = solve(scene, "direct").state.potential
+    for method in ("auto", "cg_amg"):
+        pot = solve(scene, method).state.potential
+        assert np.nanmax(np.abs(pot - ref)) < 1e-6  # of the 1 V span
+
+
+def test_high_contrast_blob_weakly_linked_is_solved_to_1e_6():
+    """A highly conductive blob in a resistive bed: its uniform shift is the mode that fools the
+    relative residual; CG-AMG stopping on its error estimate must still be within 1e-6 V."""
+    scene = gallery.fcc_bed(3000, seed=2)
+    c = scene.particles.x.mean(axis=0)
+    blob = np.linalg.norm(scene.particles.x - c, axis=1) < 4e-3
+    scene.materials.append(gallery.copper("b", rho=gallery.RHO_CU / 1e12))
+    scene.interactions = []
+    scene.particles.material = np.where(blob, "b", "copper").astype(object)
+    scene = gallery.make_scene(scene.particles.x, scene.particles.radius, meshes=scene.meshes,
+                               materials=scene.materials, material=scene.particles.material)
+    ref = solve(scene, "direct").state.potential
+    st = solve(scene, "cg_amg").state
+    assert np.nanmax(np.abs(st.potential - ref)) < 1e-6
+    assert np.ptp(ref[blob[np.arange(len(blob))]]) < 1e-6  # the blob is an equipotential
+
+
+def test_vanishing_contacts_carry_no_current_and_do_not_join_clusters():
+    # G = 0 edges (zero area) must not connect; the sphere they hang on stays floating
+    net = ContactNetwork.from_edges(3, ["floor", "lid"], ni=[0, 1], nj=[1, 2], G=[1.0, 0.0],
+                                    wn=[0, 1], wm=[0, 1], wG=[2.0, 3.0])
+    st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
+    assert st.floating_nodes == 1 and np.isnan(st.potential[2])
+    # series 1/2 + 1/1 + 1/3 Ohm
+    assert st.mesh_current[1] == pytest.approx(1.0 / (0.5 + 1.0 + 1.0 / 3.0), rel=1e-12)
+
+
+def test_tiny_and_huge_conductances_in_series():
+    G = np.array([1e-6, 1e6, 1e-6, 1e6])
+    net = ContactNetwork.from_edges(4, ["a", "b"], ni=[0, 1, 2], nj=[1, 2, 3], G=G[1:],
+                                    wn=[0, 3], wm=[0, 1], wG=[G[0], 1.0])
+    st = ElectricSystem(net, ["voltage", "voltage"]).solve([1.0, 0.0])
+    R = 1 / G[0] + 1 / G[1] + 1 / G[2] + 1 / G[3] + 1.0
+    assert st.mesh_current[0] == pytest.approx(1.0 / R, rel=1e-12)
+
+
+def test_no_voltage_electrode_is_an_error():
+    net = ContactNetwork.from_edges(1, ["a", "b"], ni=[], nj=[], G=[], wn=[0, 0], wm=[0, 1],
+                                    wG=[1.0, 1.0])
+    with pytest.raises(SetupError, match="no voltage electrode"):
+        ElectricSystem(net, ["current", "current"])
+
+
+def test_warm_start_from_previous_solution_takes_fewer_iterations():
+    scene = gallery.fcc_bed(2000, seed=4)
+    net = build_network(scene)
+    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-9)
+    first = system.solve([0.0, 1.0])
+    again = system.solve([0.0, 1.0])  # warm-started from the first solution
+    assert again.iterations < first.iterations
+    scaled = system.solve([0.0, 2.0])
+    assert np.allclose(scaled.potential, 2 * first.potential, atol=1e-8)
+
+
+def test_components_kernel_matches_scipy():
+    rng = np.random.default_rng(0)
+    n = 300
+    eu, ev = rng.integers(0, n, 250), rng.integers(0, n, 250)
+    g = rng.random(250) * (rng.random(250) > 0.2)
+    a = _components(n, eu, ev, g)
+    b = components_reference(n, eu, ev, g)
+    # same partition: the map label_a -> label_b is one-to-one
+    pairs = set(zip(a.tolist(), b.tolist()))
+    assert len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
+
+
+def test_electrode_values_change_without_reassembly_linearly():
+    scene, R = gallery.chain(n=4)
+    sim = Simulation(scene)
+    r1 = sim.solve([0.0, 1.0])
+    A = sim.system.A
+    r2 = sim.solve([0.0, -3.0])
+    assert sim.system.A is A
+    assert r2.state.mesh_current[1] == pytest.approx(-3.0 * r1.state.mesh_current[1], rel=1e-12)
+    assert math.isclose(r2.electric_resistance, R, rel_tol=1e-12)

@@ -1,0 +1,140 @@
+"""Contact laws and the network builder: areas, corrections, wire lengths, pair rules, kernels."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granucond_fmu import electrical_contact as law
+from granucond_fmu import gallery
+from granucond_fmu.assembly import laplacian, laplacian_reference
+from granucond_fmu.errors import SceneError
+from granucond_fmu.neighbors import sphere_pairs, sphere_pairs_reference
+from granucond_fmu.network import build_network
+
+
+def test_overlap_area_of_equal_and_unequal_spheres():
+    # equal spheres: a^2 = r^2 - (d/2)^2
+    r, d = 1e-3, 1.9e-3
+    assert law.overlap_area_pair(r, r, d) == pytest.approx(math.pi * (r * r - d * d / 4), rel=1e-14)
+    # unequal: the radius of the intersection circle from the two right triangles
+    ri, rj, d = 1e-3, 0.5e-3, 1.4e-3
+    xi = (d * d + ri * ri - rj * rj) / (2 * d)
+    assert law.overlap_area_pair(ri, rj, d) == pytest.approx(math.pi * (ri * ri - xi * xi),
+                                                             rel=1e-12)
+    assert law.overlap_area_pair(ri, rj, 1.6e-3) == 0.0
+    assert law.overlap_area_pair(ri, rj, 0.2e-3) == pytest.approx(math.pi * rj * rj)
+
+
+def test_hertz_area_and_wall_area():
+    assert law.hertz_area(0.5e-3, 1e-6) == pytest.approx(math.pi * 0.5e-3 * 1e-6)
+    assert law.overlap_area_wall(1e-3, 0.999e-3) == pytest.approx(
+        math.pi * (1e-6 - 0.999e-3 ** 2), rel=1e-12)
+    # to first order the geometric intersection pi (r delta - delta^2/4) is twice Hertz's pi R* delta
+    r, delta = 1e-3, 1e-9
+    pair_overlap = law.overlap_area_pair(r, r, 2 * r - delta)
+    assert pair_overlap == pytest.approx(2 * law.hertz_area(r / 2, delta), rel=1e-5)
+
+
+def test_conductance_vanishes_with_the_area_without_nan():
+    g = law.conductance_contact_radius(np.array([0.0, 1e-30, 1e-12]), 1.0, 1.7e-8)
+    assert g[0] == 0.0 and np.all(np.isfinite(g)) and g[1] < g[2]
+    assert law.conductance(0.0, 0.0, 1.0, 1.0) == 0.0
+
+
+def _two_spheres(**kw):
+    r, delta = 0.5e-3, 4e-6
+    x = np.array([[0.0, 0.0, r - 1e-6], [0.0, 0.0, r - 1e-6 + 2 * r - delta]])
+    meshes = [gallery.plate_mesh("floor", 0.0, 4 * r, voltage=0.0),
+              gallery.plate_mesh("lid", x[1, 2] + r - 1e-6, 4 * r, voltage=1.0)]
+    return gallery.make_scene(x, r, meshes=meshes, **kw), r, delta
+
+
+def test_central_distance_length_is_the_centre_distance():
+    scene, r, delta = _two_spheres(use_central_distance=True)
+    net = build_network(scene)
+    A = law.overlap_area_pair(r, r, 2 * r - delta)
+    assert net.G[0] == pytest.approx(A / (2 * r - delta) / gallery.RHO_CU, rel=1e-12)
+    # wall: the distance from the centre to the closest point
+    Aw = math.pi * (r * r - (r - 1e-6) ** 2)
+    assert np.allclose(net.wG, Aw / (r - 1e-6) / gallery.RHO_CU, rtol=1e-9)
+    # the contact point lies on the centre line at r - delta/2 from sphere i
+    assert net.pos[0, 2] == pytest.approx(scene.particles.x[0, 2] + r - delta / 2, rel=1e-12)
+
+
+def test_contact_radius_length_and_hertz_model():
+    scene, r, delta = _two_spheres(contact_area="hertz")
+    net = build_network(scene)
+    A = law.hertz_area(r / 2, delta)
+    assert net.G[0] == pytest.approx(A / (math.sqrt(A / math.pi)) / gallery.RHO_CU, rel=1e-12)
+
+
+def test_area_correction_scales_the_overlap_by_modulus_ratio_to_two_thirds():
+    soft = gallery.copper(youngsModulusOriginal=1.1e11)
+    soft.youngsModulus = 1.1e9  # softened 100x
+    scene, r, delta = _two_spheres(materials=[soft], contact_area="hertz")
+    net = build_network(scene)
+    ratio = (1.1e9 / 1.1e11) ** (2 / 3)
+    A = law.hertz_area(r / 2, delta * ratio)
+    assert net.G[0] == pytest.approx(math.sqrt(math.pi * A) / gallery.RHO_CU, rel=1e-12)
+    # use_heat_conduction_area = no: the uncorrected overlap
+    scene.conductivity.use_heat_conduction_area = False
+    net2 = build_network(scene)
+    assert net2.G[0] / net.G[0] == pytest.approx(ratio ** -0.5, rel=1e-12)
+
+
+def test_two_materials_take_the_mean_resistivity():
+    b = gallery.copper("b", rho=5 * gallery.RHO_CU)
+    scene, r, delta = _two_spheres(materials=[gallery.copper(), b],
+                                   material=np.array(["copper", "b"], object))
+    net = build_network(scene)
+    G_cu = gallery.contact_conductance_pair(r, delta)
+    assert net.G[0] == pytest.approx(G_cu / 3.0, rel=1e-12)  # rho = (1 + 5)/2 rho_cu
+
+
+def test_missing_interaction_of_touching_materials_is_an_error():
+    b = gallery.copper("b")
+    scene, _, _ = _two_spheres(materials=[gallery.copper(), b],
+                               material=np.array(["copper", "b"], object))
+    scene.interactions = [it for it in scene.interactions if set(it.materials) != {"copper", "b"}]
+    with pytest.raises(SceneError, match="'copper' and 'b' touch.*material_interaction"):
+        build_network(scene)
+
+
+def test_particle_group_excludes_insulators():
+    glass = gallery.copper("glass")
+    scene, _, _ = _two_spheres(materials=[gallery.copper(), glass],
+                               material=np.array(["copper", "glass"], object),
+                               particle_group=["copper"])
+    net = build_network(scene)
+    assert net.n_nodes == 1 and len(net.G) == 0 and set(net.wp.tolist()) == {0}
+    assert net.node_of_particle.tolist() == [0, -1]
+
+
+def test_cell_binning_pairs_match_the_brute_force_reference():
+    rng = np.random.default_rng(7)
+    x = rng.random((700, 3)) * 2e-3
+    r = rng.uniform(0.5e-4, 1.5e-4, 700)
+    for cutoff in (0.0, 3e-5):
+        i, j, d = sphere_pairs(x, r, cutoff)
+        ir, jr, dr = sphere_pairs_reference(x, r, cutoff)
+        got = sorted(zip(i.tolist(), j.tolist()))
+        assert got == sorted(zip(ir.tolist(), jr.tolist())) and len(got) > 50
+        assert np.allclose(np.sort(d), np.sort(dr), rtol=1e-14)
+
+
+def test_fast_laplacian_equals_reference_with_duplicates_and_dirichlet_ends():
+    rng = np.random.default_rng(1)
+    n = 60
+    eu = rng.integers(-1, n, 400)
+    ev = rng.integers(0, n, 400)
+    ev[:20] = eu[:20] = rng.integers(0, n, 20)  # self loops cancel
+    eu[20:40] = 3  # many duplicates in one row
+    g = rng.random(400)
+    A = laplacian(n, eu, ev, g)
+    B = laplacian_reference(n, eu, ev, g)
+    assert abs(A - B).max() < 1e-12
+    assert A.has_sorted_indices and (np.diff(A.indptr) > 0).all()
+    assert abs(A - A.T).max() < 1e-14
+    assert isinstance(A, sp.csr_matrix)
