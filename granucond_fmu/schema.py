@@ -131,7 +131,8 @@ def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | Non
     for k, v in raw.items():
         if k not in keys:
             hint = closest(k, keys)
-            raise SceneError(f"unknown key {k!r} in {label}", key=k, value=v, file=src.file,
+            raise SceneError(f"unknown key {k!r} (= {v!r}) in {label}", key=k, value=v,
+                             file=src.file,
                              line=src.line_of(table, index, k),
                              hint=hint or "known keys: " + ", ".join(keys))
     for k, spec in keys.items():
