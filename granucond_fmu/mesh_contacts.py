@@ -461,75 +461,112 @@ def _cell_range(xd, q, glo, h, nc):
     return True, lo, hi
 
 
+@nb.njit(cache=True)
+def _write(tri, t, px, py, pz, qx, qy, qz, reg, f, p, w, out_p, out_t, out_q, out_h, out_n,
+           out_r, out_f):
+    """Write contact row w: sphere p (centre px, py, pz), triangle t, closest point q."""
+    dx, dy, dz = px - qx, py - qy, pz - qz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist > 0.0:
+        nx, ny, nz = dx / dist, dy / dist, dz / dist
+    else:  # centre on the mesh: the face normal of t
+        e1x = tri[t, 1, 0] - tri[t, 0, 0]
+        e1y = tri[t, 1, 1] - tri[t, 0, 1]
+        e1z = tri[t, 1, 2] - tri[t, 0, 2]
+        e2x = tri[t, 2, 0] - tri[t, 0, 0]
+        e2y = tri[t, 2, 1] - tri[t, 0, 1]
+        e2z = tri[t, 2, 2] - tri[t, 0, 2]
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / ln, ny / ln, nz / ln
+    out_p[w] = p
+    out_t[w] = t
+    out_q[w, 0], out_q[w, 1], out_q[w, 2] = qx, qy, qz
+    out_h[w] = dist
+    out_n[w, 0], out_n[w, 1], out_n[w, 2] = nx, ny, nz
+    out_r[w] = reg
+    out_f[w] = f
+
+
+@nb.njit(cache=True)
+def _search(p, x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, faces,
+            face_edges, ef_start, ef_list, vf_start, vf_list, tol, fill, wpos, slots,
+            out_p, out_t, out_q, out_h, out_n, out_r, out_f):
+    """Contacts of sphere p: their count; the first slots.shape[1] triangles go to slots[p]
+    (fill=False), or all rows are written from wpos on (fill=True)."""
+    q = radius[p] + cutoff
+    px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+    ok0, lx, hx = _cell_range(px, q, glo[0], h, nc[0])
+    ok1, ly, hy = _cell_range(py, q, glo[1], h, nc[1])
+    ok2, lz, hz = _cell_range(pz, q, glo[2], h, nc[2])
+    if not (q > 0.0 and ok0 and ok1 and ok2):
+        return 0
+    nslot = slots.shape[1]
+    q2 = q * q
+    c = 0
+    for iz in range(lz, hz + 1):
+        for iy in range(ly, hy + 1):
+            for ix in range(lx, hx + 1):
+                cell = (iz * nc[1] + iy) * nc[0] + ix
+                for s in range(start[cell], start[cell + 1]):
+                    t = entries[s]
+                    # a triangle is listed in all cells of its box: test it only in the first cell
+                    # of the overlap of its box with the query box
+                    if (ix != max(lx, cell_lo[t, 0]) or iy != max(ly, cell_lo[t, 1])
+                            or iz != max(lz, cell_lo[t, 2])):
+                        continue
+                    if (px + q < tbox[t, 0] or px - q > tbox[t, 3] or py + q < tbox[t, 1]
+                            or py - q > tbox[t, 4] or pz + q < tbox[t, 2] or pz - q > tbox[t, 5]):
+                        continue
+                    qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
+                    dx, dy, dz = px - qx, py - qy, pz - qz
+                    if dx * dx + dy * dy + dz * dz >= q2:
+                        continue
+                    reg, k = _snap(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
+                    f = _accept(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list,
+                                vf_start, vf_list, tol)
+                    if f < 0:
+                        continue
+                    if fill:
+                        _write(tri, t, px, py, pz, qx, qy, qz, reg, f, p, wpos + c, out_p, out_t,
+                               out_q, out_h, out_n, out_r, out_f)
+                    elif c < nslot:
+                        slots[p, c] = t
+                    c += 1
+    return c
+
+
 @nb.njit(cache=True, parallel=True)
 def _contact_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, faces,
                   face_edges, ef_start, ef_list, vf_start, vf_list, tol, fill, counts, offsets,
-                  out_p, out_t, out_q, out_h, out_n, out_r, out_f):
-    """Count (fill=False) or write (fill=True) the contacts of every sphere; parallel over spheres."""
+                  slots, out_p, out_t, out_q, out_h, out_n, out_r, out_f):
+    """Count the contacts of every sphere and remember the first few triangles (fill=False), or
+    write them (fill=True): from the remembered triangles, or by a new search when there were more.
+    Parallel over spheres."""
     n = x.shape[0]
+    nslot = slots.shape[1]
     for p in nb.prange(n):
-        q = radius[p] + cutoff
-        c = 0
-        wpos = offsets[p] if fill else 0
-        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
-        ok0, lx, hx = _cell_range(px, q, glo[0], h, nc[0])
-        ok1, ly, hy = _cell_range(py, q, glo[1], h, nc[1])
-        ok2, lz, hz = _cell_range(pz, q, glo[2], h, nc[2])
-        ok = q > 0.0 and ok0 and ok1 and ok2
-        if ok:
-            q2 = q * q
-            for iz in range(lz, hz + 1):
-                for iy in range(ly, hy + 1):
-                    for ix in range(lx, hx + 1):
-                        cell = (iz * nc[1] + iy) * nc[0] + ix
-                        for s in range(start[cell], start[cell + 1]):
-                            t = entries[s]
-                            # a triangle is listed in all cells of its box: test it only in the
-                            # first cell of the overlap of its box with the query box
-                            if (ix != max(lx, cell_lo[t, 0]) or iy != max(ly, cell_lo[t, 1])
-                                    or iz != max(lz, cell_lo[t, 2])):
-                                continue
-                            if (px + q < tbox[t, 0] or px - q > tbox[t, 3] or py + q < tbox[t, 1]
-                                    or py - q > tbox[t, 4] or pz + q < tbox[t, 2]
-                                    or pz - q > tbox[t, 5]):
-                                continue
-                            qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
-                            dx, dy, dz = px - qx, py - qy, pz - qz
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 >= q2:
-                                continue
-                            reg, k = _snap(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
-                            f = _accept(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start,
-                                        ef_list, vf_start, vf_list, tol)
-                            if f < 0:
-                                continue
-                            if fill:
-                                dist = math.sqrt(d2)
-                                if dist > 0.0:
-                                    nx, ny, nz = dx / dist, dy / dist, dz / dist
-                                else:  # centre on the mesh: the face normal of t
-                                    e1x = tri[t, 1, 0] - tri[t, 0, 0]
-                                    e1y = tri[t, 1, 1] - tri[t, 0, 1]
-                                    e1z = tri[t, 1, 2] - tri[t, 0, 2]
-                                    e2x = tri[t, 2, 0] - tri[t, 0, 0]
-                                    e2y = tri[t, 2, 1] - tri[t, 0, 1]
-                                    e2z = tri[t, 2, 2] - tri[t, 0, 2]
-                                    nx = e1y * e2z - e1z * e2y
-                                    ny = e1z * e2x - e1x * e2z
-                                    nz = e1x * e2y - e1y * e2x
-                                    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-                                    nx, ny, nz = nx / ln, ny / ln, nz / ln
-                                out_p[wpos] = p
-                                out_t[wpos] = t
-                                out_q[wpos, 0], out_q[wpos, 1], out_q[wpos, 2] = qx, qy, qz
-                                out_h[wpos] = dist
-                                out_n[wpos, 0], out_n[wpos, 1], out_n[wpos, 2] = nx, ny, nz
-                                out_r[wpos] = reg
-                                out_f[wpos] = f
-                                wpos += 1
-                            c += 1
         if not fill:
-            counts[p] = c
+            counts[p] = _search(p, x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start,
+                                entries, faces, face_edges, ef_start, ef_list, vf_start, vf_list,
+                                tol, False, 0, slots, out_p, out_t, out_q, out_h, out_n, out_r,
+                                out_f)
+        elif counts[p] <= nslot:
+            px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+            for j in range(counts[p]):
+                t = slots[p, j]
+                # the accepted triangle's closest point and feature again (deterministic)
+                qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
+                reg, k = _snap(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
+                f = t if reg == 0 else (face_edges[t, k] if reg == 1 else faces[t, k])
+                _write(tri, t, px, py, pz, qx, qy, qz, reg, f, p, offsets[p] + j, out_p, out_t,
+                       out_q, out_h, out_n, out_r, out_f)
+        else:
+            _search(p, x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, faces,
+                    face_edges, ef_start, ef_list, vf_start, vf_list, tol, True, offsets[p], slots,
+                    out_p, out_t, out_q, out_h, out_n, out_r, out_f)
 
 
 @dataclass
@@ -567,12 +604,15 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
     radius = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,)))
     glo, h, nc, cell_lo, start, entries, tbox = mesh.grid()
     counts = np.zeros(n, np.int64)
+    # the count pass remembers up to 3 triangles per sphere (a box corner), so that the fill pass
+    # does not search again: halves the time when most spheres touch the mesh
+    slots = np.empty((n, 3), np.int64)
     args = (x, radius, float(cutoff), mesh._tri, tbox, glo, h, nc, cell_lo, start, entries,
             mesh.faces, mesh.face_edges, mesh.edge_face_start, mesh.edge_face,
             mesh.vertex_face_start, mesh.vertex_face, float(mesh.snap_tol))
     e_i, e_f, e_f2, e_i8 = (np.empty(0, np.int64), np.empty(0), np.empty((0, 3)),
                             np.empty(0, np.int8))
-    _contact_pass(*args, False, counts, counts, e_i, e_i, e_f2, e_f, e_f2, e_i8, e_i)
+    _contact_pass(*args, False, counts, counts, slots, e_i, e_i, e_f2, e_f, e_f2, e_i8, e_i)
     offsets = np.zeros(n, np.int64)
     if n:
         np.cumsum(counts[:-1], out=offsets[1:])
@@ -580,7 +620,7 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
     out = MeshContacts(np.empty(total, np.int64), np.empty(total, np.int64), np.empty((total, 3)),
                        np.empty(total), np.empty((total, 3)), np.empty(total, np.int8),
                        np.empty(total, np.int64))
-    _contact_pass(*args, True, counts, offsets, out.particle, out.triangle, out.point,
+    _contact_pass(*args, True, counts, offsets, slots, out.particle, out.triangle, out.point,
                   out.distance, out.normal, out.region, out.feature)
     return out
 
