@@ -45,7 +45,8 @@ def read_stl(path, scale: float = 1.0, *, return_info: bool = False):
     "name" (solid name or header text), "n_triangles", "n_degenerate".
 
     Raises SceneError (with file and, for ASCII, line) for a missing or unreadable file, an empty
-    mesh, a truncated binary file, a malformed ASCII line and non-finite coordinates.
+    mesh, a truncated binary file (or one longer than its count), a malformed ASCII line and
+    non-finite vertex coordinates. The stored facet normals are ignored, even when malformed.
     """
     path = Path(path)
     fname = str(path)
@@ -57,6 +58,9 @@ def read_stl(path, scale: float = 1.0, *, return_info: bool = False):
         raise SceneError(f"cannot read STL file: {exc.strerror or exc}", key="stl", value=fname,
                          file=fname) from None
     size = len(data)
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark before "solid"
+        data = data[3:]
+        size -= 3
     is_solid = data.lstrip()[:5].lower() == b"solid"
     binary = False
     if size >= 84:
@@ -67,14 +71,17 @@ def read_stl(path, scale: float = 1.0, *, return_info: bool = False):
         if size < 84:
             raise SceneError(f"not an STL file: {size} bytes, shorter than the 84-byte binary header "
                              "and not starting with 'solid'", key="stl", value=fname, file=fname)
-        raise SceneError(f"truncated or corrupt binary STL: header announces {m_bin} triangles = "
+        what = "truncated" if size < 84 + 50 * m_bin else "corrupt (size mismatch)"
+        raise SceneError(f"{what} binary STL, or not an STL file (it does not start with 'solid'): "
+                         f"header announces {m_bin} triangles = "
                          f"{84 + 50 * m_bin} bytes, the file has {size} bytes", key="stl",
                          value=fname, file=fname)
     if not binary and b"\x00" in data[:84] and size >= 84:
         # "solid" header but NUL bytes: a binary file whose size does not match its count
-        raise SceneError(f"truncated or corrupt binary STL (header starts with 'solid' but is binary): "
-                         f"header announces {m_bin} triangles = {84 + 50 * m_bin} bytes, the file "
-                         f"has {size} bytes", key="stl", value=fname, file=fname)
+        what = "truncated" if size < 84 + 50 * m_bin else "corrupt (size mismatch)"
+        raise SceneError(f"{what} binary STL (its header starts with 'solid'): header announces "
+                         f"{m_bin} triangles = {84 + 50 * m_bin} bytes, the file has {size} bytes",
+                         key="stl", value=fname, file=fname)
 
     if binary:
         rec = np.frombuffer(data, dtype=_BINARY_RECORD, count=m_bin, offset=84)
@@ -135,12 +142,9 @@ def _parse_ascii(data: bytes, fname: str):
             if kw == "endsolid":
                 state = "solid"  # several solids in one file are concatenated
             elif kw == "facet":
+                # the normal's numbers are not used (nor checked: some writers put NaN there)
                 if len(tok) != 5 or tok[1].lower() != "normal":
                     fail("'facet normal <nx> <ny> <nz>'", raw.strip())
-                try:
-                    [float(s) for s in tok[2:]]
-                except ValueError:
-                    fail("'facet normal <nx> <ny> <nz>' with three numbers", raw.strip())
                 state = "outer"
             else:
                 fail("'facet normal ...' or 'endsolid'", raw.strip())

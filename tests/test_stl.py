@@ -169,10 +169,26 @@ def test_non_finite_binary(tmp_path, tri):
         read_stl(p)
 
 
+def test_binary_with_trailing_bytes_is_an_error(tmp_path, tri):
+    p = tmp_path / "long.stl"
+    write_stl(p, tri)
+    p.write_bytes(p.read_bytes() + b"xx")
+    with pytest.raises(SceneError, match=r"size mismatch.*436 bytes"):
+        read_stl(p)
+
+
+def test_ascii_with_bom_crlf_and_nan_normal(tmp_path):
+    p = tmp_path / "bom.stl"
+    p.write_bytes(b"\xef\xbb\xbfsolid w\r\nfacet normal nan nan nan\r\nouter loop\r\n"
+                  b"vertex 0 0 0\r\nvertex 1 0 0\r\nvertex 0 1 0\r\nendloop\r\nendfacet\r\n"
+                  b"endsolid w\r\n")
+    assert np.array_equal(read_stl(p), [[[0, 0, 0], [1, 0, 0], [0, 1, 0]]])
+
+
 def test_not_stl(tmp_path):
     p = tmp_path / "x.stl"
     p.write_bytes(b"hello, world " * 20)
-    with pytest.raises(SceneError, match="corrupt binary"):
+    with pytest.raises(SceneError, match="not an STL file"):
         read_stl(p)
 
 
