@@ -59,7 +59,12 @@ def cmd_solve(args):
     from .scene import load_scene
     from .simulation import Simulation
 
-    scene = load_scene(args.scene)
+    if args.scene is None:
+        from .gallery import default_scene
+
+        scene = default_scene()
+    else:
+        scene = load_scene(args.scene)
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
@@ -88,7 +93,8 @@ def build_parser():
     p = argparse.ArgumentParser(prog="granucond", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve the contact network of a static packing")
-    s.add_argument("scene", help="scene file (TOML)")
+    s.add_argument("scene", nargs="?", default=None,
+                   help="scene file (TOML); without it, the built-in default bed")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", metavar="DIR", help="write particle and contact-network CSV files")
     s.add_argument("--solver", choices=["auto", *SOLVERS], help="override the scene's solver")

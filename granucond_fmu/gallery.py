@@ -154,3 +154,11 @@ def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltag
     meshes = [plate_mesh("floor", zlo, size, center_xy=c[:2], voltage=0.0),
               plate_mesh("lid", zhi, size, center_xy=c[:2], voltage=voltage)]
     return make_scene(x, radius, meshes=meshes, materials=materials, material=mats, **kw)
+
+
+def default_scene() -> Scene:
+    """The built-in static bed: about 2000 copper spheres of 0.5 mm radius in a perturbed FCC
+    packing between a floor at 0 V and a lid at 1 mV, with electric heating (beta = 1)."""
+    scene = fcc_bed(2000, jitter=1e-6, seed=11, voltage=1e-3, enable_electric_heating=True)
+    scene.file = "<built-in default bed>"
+    return scene
