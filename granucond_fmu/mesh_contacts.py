@@ -55,7 +55,12 @@ class TriMesh:
     edges (ne, 2) int64 vertex pairs (lo, hi); face_edges (m, 3) int64, edge k of a face joins its
     local vertices k and (k + 1) % 3; degenerate (m,) bool (zero area, or two vertices welded);
     bbox_lo, bbox_hi (3,) [m]; n_boundary_edges (edges with one non-degenerate face),
-    n_nonmanifold_edges (more than two); snap_tol [m] (see the module docstring).
+    n_nonmanifold_edges (more than two); weld_tol, snap_tol: the absolute tolerances [m];
+    edge_face_start/edge_face and vertex_face_start/vertex_face: CSR lists of the non-degenerate
+    faces containing each edge / vertex, ascending.
+
+    Arguments: weld_tol and snap_tol are relative to the bounding-box diagonal (dimensionless);
+    weld_tol=0 welds exact duplicates only.
     """
 
     def __init__(self, triangles, weld_tol: float = 1e-9, snap_tol: float = 1e-10):

@@ -278,3 +278,12 @@ def test_fast_search_matches_reference():
     assert set(np.unique(fast.region)) == {FACE, EDGE, VERTEX}
     # every contact is a true distance below radius + cutoff
     assert (fast.distance < r[fast.particle] + 0.01).all()
+
+
+def test_empty_nan_and_huge_inputs():
+    m = TriMesh(plate((0, 0, 0), 1.0, 1.0, n=2))
+    assert len(sphere_mesh_contacts(np.empty((0, 3)), np.empty(0), m)) == 0
+    c = sphere_mesh_contacts([[np.nan, 0, 0], [0.1, 0.1, 0.1]], 0.2, m)  # scalar radius
+    assert c.particle.tolist() == [1] and c.distance[0] == pytest.approx(0.1, rel=REL)
+    c = sphere_mesh_contacts([[0.1, 0.2, 0.1]], [1e9], m)  # query box far larger than the grid
+    assert len(c) == 1 and c.distance[0] == pytest.approx(0.1, rel=REL)
