@@ -20,8 +20,10 @@ def _fmt(v, unit=""):
     return f"{v:.6g} {unit}".rstrip()
 
 
-def print_summary(scene, result, out=sys.stdout):
+def print_summary(scene, result, out=None):
     from .outputs import floating_particles
+
+    out = sys.stdout if out is None else out  # looked up per call: redirect_stdout must work
 
     st = result.state
     net = result.network

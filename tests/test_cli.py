@@ -1,0 +1,263 @@
+"""`granucond solve`: summary, --json and --out checked against the analytic chain of spheres, the
+seed's two examples (linearity of voltage and current driving), and errors without traceback."""
+
+from __future__ import annotations
+
+import csv
+import filecmp
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granucond_fmu.cli import main
+from granucond_fmu.gallery import contact_conductance_pair, contact_conductance_wall
+from granucond_fmu.mesh_primitives import plate
+from granucond_fmu.stl import write_stl
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+R = 0.5e-3  # sphere radius [m]
+N = 5  # spheres in the chain
+DELTA = 2e-6  # sphere-sphere overlap [m]
+DW = 1e-6  # floor overlap [m]
+V_LID = 100.0
+
+SCENE = """\
+[[material]]
+name = "copper"
+specificElectricalResistance = 1.7e-8
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+electricHeatingPrefactor = 1.0
+
+[[mesh]]
+id = "floor"
+file = "floor.stl"
+material = "copper"
+voltage = 0.0
+
+[[mesh]]
+id = "lid"
+file = "lid.stl"
+material = "copper"
+voltage = 100.0
+
+[particles]
+file = "particles.csv"
+material = "copper"
+
+[enable_electrical_conductivity]
+id = "conductivity"
+meshes = ["floor", "lid"]
+"""
+
+
+def chain(d: Path, text: str = SCENE):
+    """A chain of N spheres stacked along z plus one isolated sphere, between a floor at z = 0 and
+    a lid at a float32-exact height. Writes the files; returns (scene path, expected) with the
+    analytic G_floor, G_lid, G_pair [S], R [Ohm] of R = 1/G_floor + 1/G_lid + (N-1)/G_pair."""
+    z = R - DW + np.arange(N) * (2 * R - DELTA)
+    x = np.zeros((N + 1, 3))
+    x[:N, 2] = z
+    x[N] = (6e-3, 0.0, 1e-3)  # isolated: floating
+    z_lid = float(np.float32(z[-1] + R - DW))
+    write_stl(d / "floor.stl", plate((0, 0, 0.0), 4 * R, 4 * R, "z"))
+    write_stl(d / "lid.stl", plate((0, 0, z_lid), 4 * R, 4 * R, "z", flip=True), binary=False)
+    np.savetxt(d / "particles.csv", np.column_stack([x, np.full(N + 1, R)]), delimiter=",",
+               header="x,y,z,radius", comments="", fmt="%.17g")
+    (d / "scene.toml").write_text(text)
+    gf = contact_conductance_wall(R, DW)
+    gl = contact_conductance_wall(R, z[-1] + R - z_lid)
+    gp = contact_conductance_pair(R, DELTA)
+    return d / "scene.toml", dict(gf=gf, gl=gl, gp=gp, R=1 / gf + 1 / gl + (N - 1) / gp)
+
+
+def run_json(capsys, *args):
+    assert main(["solve", *map(str, args), "--json"]) == 0
+    out = capsys.readouterr().out
+    return json.loads(out)
+
+
+def test_json_matches_the_analytic_chain(tmp_path, capsys):
+    path, ex = chain(tmp_path)
+    s = run_json(capsys, path)
+    assert set(s) >= {"meshes", "electric_resistance", "joule_power", "floating_particles",
+                      "solver"}
+    assert set(s["meshes"]) == {"floor", "lid"}
+    assert set(s["meshes"]["lid"]) == {"voltage", "current"}
+    assert set(s["solver"]) >= {"method", "iterations", "residual", "power_balance"}
+    I = V_LID / ex["R"]
+    assert s["meshes"]["lid"]["voltage"] == V_LID and s["meshes"]["floor"]["voltage"] == 0.0
+    assert s["meshes"]["lid"]["current"] == pytest.approx(I, rel=1e-9)
+    assert s["meshes"]["floor"]["current"] == pytest.approx(-I, rel=1e-9)
+    assert s["electric_resistance"] == pytest.approx(ex["R"], rel=1e-9)
+    assert s["joule_power"] == pytest.approx(V_LID * I, rel=1e-9)
+    assert s["floating_particles"] == 1
+    assert isinstance(s["solver"]["method"], str) and s["solver"]["iterations"] >= 1
+    assert s["solver"]["residual"] < 1e-10 and abs(s["solver"]["power_balance"]) < 1e-10
+
+
+@pytest.mark.parametrize("solver", ["cg_jacobi", "cg_amg"])
+def test_solver_override_agrees(tmp_path, capsys, solver):
+    path, ex = chain(tmp_path)
+    s = run_json(capsys, path, "--solver", solver)
+    assert s["solver"]["method"] == solver
+    assert s["electric_resistance"] == pytest.approx(ex["R"], rel=1e-6)
+
+
+def test_summary_prints_meshes_and_resistance(tmp_path, capsys):
+    path, ex = chain(tmp_path)
+    assert main(["solve", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"electric resistance  {ex['R']:.6g} Ohm" in out
+    lid = next(line for line in out.splitlines() if line.strip().startswith("lid"))
+    v, i = map(float, lid.split()[1:3])
+    assert v == V_LID and i == pytest.approx(V_LID / ex["R"], rel=1e-8)
+    assert "floating         1 particles" in out
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_out_dir_writes_consistent_networks(tmp_path, capsys):
+    path, ex = chain(tmp_path)
+    out = tmp_path / "out"
+    assert main(["solve", str(path), "--out", str(out)]) == 0
+    assert "written" in capsys.readouterr().out
+    I = V_LID / ex["R"]
+
+    parts = read_csv(out / "particles.csv")
+    assert len(parts) == N + 1
+    pot = np.array([float(p["conductivity_potential"]) for p in parts])
+    assert np.isnan(pot[N])  # the isolated sphere
+    chain_pot = pot[:N]
+    assert np.all((chain_pot >= 0.0) & (chain_pot <= V_LID))
+    # V_k = I (1/G_floor + k/G_pair): the potential rises linearly up the chain
+    expect = I * (1 / ex["gf"] + np.arange(N) / ex["gp"])
+    np.testing.assert_allclose(chain_pot, expect, rtol=1e-9)
+    np.testing.assert_allclose([float(p["z"]) for p in parts[:N]],
+                               R - DW + np.arange(N) * (2 * R - DELTA), rtol=1e-15)
+
+    pairs = read_csv(out / "particle_contact_network.csv")
+    assert len(pairs) == N - 1
+    assert sorted((int(p["id_i"]), int(p["id_j"])) for p in pairs) == [
+        (k, k + 1) for k in range(N - 1)]
+    for p in pairs:
+        assert float(p["electricConductance"]) == pytest.approx(ex["gp"], rel=1e-12)
+        assert float(p["electricCurrent"]) == pytest.approx(I, rel=1e-9)
+        i, j = int(p["id_i"]), int(p["id_j"])
+        # signed current from i to j is G (V_i - V_j)
+        assert float(p["signed_current"]) == pytest.approx(
+            ex["gp"] * (chain_pot[i] - chain_pot[j]), rel=1e-9)
+
+    walls = read_csv(out / "wall_contact_network.csv")
+    by_mesh = {}
+    for w in walls:
+        by_mesh.setdefault(w["id_mesh"], []).append(w)
+    assert {m: [int(w["id_particle"]) for w in ws] for m, ws in by_mesh.items()} == {
+        "floor": [0], "lid": [N - 1]}
+    summary = json.loads((out / "summary.json").read_text())
+    for m, g in (("floor", ex["gf"]), ("lid", ex["gl"])):
+        total = sum(float(w["signed_current"]) for w in by_mesh[m])
+        assert total == pytest.approx(summary["meshes"][m]["current"], rel=1e-12)
+        assert float(by_mesh[m][0]["electricConductance"]) == pytest.approx(g, rel=1e-12)
+    lid_total = sum(float(w["signed_current"]) for w in by_mesh["lid"])
+    assert lid_total == pytest.approx(I, rel=1e-9)
+    # the wall current into sphere N-1 is G_lid (V_lid - V_{N-1})
+    assert lid_total == pytest.approx(ex["gl"] * (V_LID - chain_pot[-1]), rel=1e-9)
+
+
+def test_bad_scene_is_one_error_line_and_exit_code_2(tmp_path, capsys):
+    path, _ = chain(tmp_path, SCENE.replace('meshes = ["floor", "lid"]',
+                                            'meshes = ["floor", "lid"]\nskin_distanse = 1e-4'))
+    assert main(["solve", str(path)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    (line,) = cap.err.splitlines()
+    assert line.startswith(f"granucond: error: {path}:29: unknown key 'skin_distanse'")
+    assert "did you mean 'skin_distance'" in line
+
+
+def test_subprocess_bad_file_no_traceback(tmp_path):
+    path, _ = chain(tmp_path, SCENE.replace("voltage = 100.0", "voltage = 100.0\ncurrent = 1e-5"))
+    env = {k: v for k, v in os.environ.items() if k != "GRANUCOND_DEBUG"}
+    for args in ([str(path)], [str(tmp_path / "missing.toml"), "--json"]):
+        p = subprocess.run([sys.executable, "-m", "granucond_fmu.cli", "solve", *args],
+                           capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
+        assert p.returncode == 2, p.stderr
+        assert p.stdout == ""
+        assert "Traceback" not in p.stderr
+        lines = p.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("granucond: error: "), p.stderr
+    assert "scene file not found" in lines[0] and "missing.toml" in lines[0]
+
+
+def test_missing_interaction_reported_by_the_cli(tmp_path, capsys):
+    """Raised while the network is built, still one error line."""
+    path, _ = chain(tmp_path)
+    rows = (tmp_path / "particles.csv").read_text().splitlines()
+    mats = ["copper", "copper", "brass", "copper", "copper", "copper"]
+    (tmp_path / "particles.csv").write_text(
+        "\n".join([rows[0] + ",material"] + [r + "," + m for r, m in zip(rows[1:], mats)]) + "\n")
+    text = SCENE.replace('[[material_interaction]]',
+                         '[[material]]\nname = "brass"\nspecificElectricalResistance = 7e-8\n\n'
+                         '[[material_interaction]]')
+    (tmp_path / "scene.toml").write_text(text)
+    assert main(["solve", str(path)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("granucond: error:") and "brass" in line and "material_interaction" in line
+
+
+# --- the seed's examples ---------------------------------------------------------------------
+
+def test_seed_examples_are_what_make_examples_writes(tmp_path):
+    subprocess.run([sys.executable, str(EXAMPLES / "make_examples.py"), str(tmp_path)], check=True,
+                   capture_output=True, timeout=60)
+    for name in ("seed_voltage", "seed_current"):
+        for f in ("floor.stl", "lid.stl", "particles.csv", "scene.toml"):
+            assert filecmp.cmp(tmp_path / name / f, EXAMPLES / name / f, shallow=False), (name, f)
+
+
+def test_seed_examples_current_and_voltage_driving_are_linear(capsys):
+    sv = run_json(capsys, EXAMPLES / "seed_voltage" / "scene.toml")
+    sc = run_json(capsys, EXAMPLES / "seed_current" / "scene.toml")
+    # seed_voltage: floor 0 V, lid 100 V
+    assert sv["meshes"]["floor"]["voltage"] == 0.0 and sv["meshes"]["lid"]["voltage"] == 100.0
+    i_v = sv["meshes"]["lid"]["current"]
+    assert i_v > 0 and sv["meshes"]["floor"]["current"] == pytest.approx(-i_v, rel=1e-9)
+    r_bed = sv["electric_resistance"]
+    assert r_bed == pytest.approx(100.0 / i_v, rel=1e-12)
+    assert sv["probes"]["R_bed"] == pytest.approx(r_bed, rel=1e-12)
+    assert sv["joule_power"] == pytest.approx(100.0 * i_v, rel=1e-9)
+    assert sv["floating_particles"] == 0
+    # 5 x 5 FCC cells: 10 layers of 50 spheres, each touching <= 4 of the next layer. Shorting
+    # every layer gives a strict lower bound (wall overlaps <= 1 um, pair overlaps <= 1 um + the
+    # jitter, < 2.1 um); the same with nominal 1 um pair overlaps is ~15 % below the bed (edge
+    # spheres have fewer contacts), so twice it is a loose upper bound.
+    g_w = contact_conductance_wall(R, 1e-6)
+    r_lower = 2 / (50 * g_w) + 9 / (200 * contact_conductance_pair(R, 2.1e-6))
+    r_nominal = 2 / (50 * g_w) + 9 / (200 * contact_conductance_pair(R, 1e-6))
+    assert r_lower < r_bed < 2 * r_nominal
+    # seed_current: floor 0 V, lid current 1e-5 A
+    i_c = sc["meshes"]["lid"]["current"]
+    assert i_c == pytest.approx(1e-5, rel=1e-12)
+    assert sc["meshes"]["floor"]["current"] == pytest.approx(-1e-5, rel=1e-9)
+    assert sc["meshes"]["floor"]["voltage"] == 0.0
+    # linearity: V_lid = I R with R from the voltage example
+    assert sc["meshes"]["lid"]["voltage"] == pytest.approx(1e-5 * r_bed, rel=1e-9)
+    assert sc["electric_resistance"] == pytest.approx(r_bed, rel=1e-9)
+    assert sc["joule_power"] == pytest.approx(1e-10 * r_bed, rel=1e-9)
+    for s in (sv, sc):
+        assert s["solver"]["residual"] < 1e-9 and abs(s["solver"]["power_balance"]) < 1e-9
+        assert not any(math.isnan(v) for v in (s["electric_resistance"], s["joule_power"]))
