@@ -72,7 +72,12 @@ def cmd_solve(args):
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     result = sim.solve()
     if args.out:
-        write_all(args.out, scene, result)
+        try:
+            write_all(args.out, scene, result)
+        except OSError as e:
+            raise GranuCondError(f"--out {args.out}: cannot write the output files: "
+                                 f"{e.strerror or e} (give a directory that can be created or "
+                                 "written)") from None
     if args.json:
         print(json.dumps(summary(result)))
     else:

@@ -203,6 +203,14 @@ def test_subprocess_bad_file_no_traceback(tmp_path):
     assert "scene file not found" in lines[0] and "missing.toml" in lines[0]
 
 
+def test_out_that_is_a_file_is_an_error_line(tmp_path, capsys):
+    path, _ = chain(tmp_path)
+    (tmp_path / "taken").write_text("x")
+    assert main(["solve", str(path), "--out", str(tmp_path / "taken")]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("granucond: error: --out ") and "taken" in line
+
+
 def test_missing_interaction_reported_by_the_cli(tmp_path, capsys):
     """Raised while the network is built, still one error line."""
     path, _ = chain(tmp_path)
