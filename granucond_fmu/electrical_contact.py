@@ -79,3 +79,57 @@ def pair_resistivity(rho_a, rho_b):
     """Resistivity [Ohm m] of a contact between materials a and b: the mean (rho_a + rho_b)/2, as two
     half-contacts in series (Holm: R = (rho_1 + rho_2)/(4 a))."""
     return 0.5 * (np.asarray(rho_a, float) + np.asarray(rho_b, float))
+
+
+# --- the same laws as one fused kernel over all particle pairs ----------------------------------
+# A million-sphere bed has six million contacts: one pass that reads each contact once replaces a
+# dozen numpy temporaries (4 s -> 0.1 s). tests/test_network.py checks it against the laws above.
+
+import numba as _nb  # noqa: E402
+
+
+@_nb.njit(cache=True, parallel=True)
+def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
+    """G [S] of sphere pairs (i, j) at centre distance d [m]: per material pair (mat indices) the
+    tables alpha [-], rho [Ohm m] and the overlap correction ratio [-]; hertz: area model pi R* delta
+    (else the overlap circle); central: wire length d (else the contact radius)."""
+    n = i.shape[0]
+    G = np.empty(n)
+    for e in _nb.prange(n):
+        a = mat[i[e]]
+        b = mat[j[e]]
+        ri = r[i[e]]
+        rj = r[j[e]]
+        delta = (ri + rj - d[e]) * ratio[a, b]
+        if delta <= 0.0:
+            G[e] = 0.0
+            continue
+        if hertz:
+            area = np.pi * ri * rj / (ri + rj) * delta
+        else:
+            dc = ri + rj - delta
+            if dc <= abs(ri - rj):
+                rm = min(ri, rj)
+                a2 = rm * rm
+            else:
+                a2 = ((ri + rj) ** 2 - dc * dc) * (dc * dc - (ri - rj) ** 2) / (4.0 * dc * dc)
+            area = np.pi * max(a2, 0.0)
+        if central:
+            G[e] = area / (alpha[a, b] * d[e] * rho[a, b]) if d[e] > 0.0 else 0.0
+        else:
+            G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho[a, b])
+    return G
+
+
+@_nb.njit(cache=True, parallel=True)
+def pair_contact_points(i, j, d, x, r):
+    """Contact points (k, 3) [m] on the centre lines at r_i - delta/2 from sphere i."""
+    n = i.shape[0]
+    out = np.empty((n, 3))
+    for e in _nb.prange(n):
+        ri = r[i[e]]
+        delta = ri + r[j[e]] - d[e]
+        t = (ri - 0.5 * delta) / d[e] if d[e] > 0.0 else 0.5
+        for k in range(3):
+            out[e, k] = x[i[e], k] + (x[j[e], k] - x[i[e], k]) * t
+    return out

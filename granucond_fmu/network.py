@@ -33,14 +33,24 @@ class ContactNetwork:
     ni: np.ndarray
     nj: np.ndarray
     G: np.ndarray
-    beta: np.ndarray
-    pos: np.ndarray
+    beta: np.ndarray | None  # None: no heating asked for
+    _pos: np.ndarray | None
     wp: np.ndarray
     wn: np.ndarray
     wm: np.ndarray
     wG: np.ndarray
-    wbeta: np.ndarray
+    wbeta: np.ndarray | None
     wpos: np.ndarray
+    pd: np.ndarray | None = None  # centre distances [m] of the pairs, for the contact points
+    x: np.ndarray | None = None  # sphere centres [m] (a reference, not a copy)
+    r: np.ndarray | None = None
+
+    @property
+    def pos(self) -> np.ndarray:
+        """Contact points (k, 3) [m] of the particle pairs, computed when first asked for."""
+        if self._pos is None:
+            self._pos = law.pair_contact_points(self.pi, self.pj, self.pd, self.x, self.r)
+        return self._pos
 
     @property
     def n_meshes(self) -> int:
@@ -66,7 +76,7 @@ class ContactNetwork:
             node_pos=np.zeros((n_nodes, 3)) if node_pos is None else np.asarray(node_pos, float),
             mesh_ids=list(mesh_ids), pi=ni, pj=nj, ni=ni, nj=nj, G=G,
             beta=np.ones(len(G)) if beta is None else np.asarray(beta, float),
-            pos=np.zeros((len(G), 3)), wp=wn, wn=wn, wm=wm, wG=wG,
+            _pos=np.zeros((len(G), 3)), wp=wn, wn=wn, wm=wm, wG=wG,
             wbeta=np.ones(len(wG)) if wbeta is None else np.asarray(wbeta, float),
             wpos=np.zeros((len(wG), 3)))
 
@@ -80,7 +90,6 @@ class PairTables:
     rho: np.ndarray
     ratio: np.ndarray
     defined: np.ndarray
-    R_star_E: np.ndarray
 
 
 def pair_tables(scene) -> PairTables:
@@ -117,17 +126,22 @@ def pair_tables(scene) -> PairTables:
                                            mb.youngsModulusOriginal or mb.youngsModulus,
                                            mb.poissonsRatio)
                 ratio[a, b] = law.overlap_correction_ratio(y, y0)
-    return PairTables(alpha, beta, rho, ratio, defined, np.zeros(0))
+    return PairTables(alpha, beta, rho, ratio, defined)
 
 
-def _check_pairs(scene, tab: PairTables, ma, mb, what):
+def _check_pairs(scene, tab: PairTables, mat, i, j, what, mat_j=None):
     """A contact between materials without [[material_interaction]] (or without the prefactor the
-    solve needs) is an error naming the pair."""
+    solve needs) is an error naming the pair. Contacts are sphere i with sphere j, or with mesh j
+    (mat_j: the mesh materials)."""
     names = [m.name for m in scene.materials]
     nm = len(names)
-    if len(ma) == 0:
+    if len(i) == 0:
         return
-    present = np.unique(ma * nm + mb)
+    mat_j = mat if mat_j is None else mat_j
+    if nm == 1 and len(mat_j) and (mat_j == 0).all():
+        present = np.array([0])
+    else:
+        present = np.unique(mat[i] * nm + mat_j[j])
     for code in present:
         a, b = divmod(int(code), nm)
         pair = f"materials = [{names[a]!r}, {names[b]!r}]"
@@ -177,7 +191,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     r = np.asarray(p.radius, float)
     c = scene.conductivity
     midx = scene.material_index()
-    mat = np.array([midx[m] for m in p.material], np.int64) if len(r) else np.zeros(0, np.int64)
+    mat = material_indices(scene)
     conducting_names = scene.conducting_materials()
     conducting_mat = np.array([m.name in conducting_names for m in scene.materials])
     conducting = conducting_mat[mat]
@@ -189,26 +203,13 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     if pairs is None:
         pairs = pair_contacts(x, r)
     i, j, d = pairs.i, pairs.j, pairs.d
-    keep = conducting[i] & conducting[j] & (node[i] != node[j])
-    i, j, d = i[keep], j[keep], d[keep]
-    ma, mb = mat[i], mat[j]
-    _check_pairs(scene, tab, ma, mb, "particles")
-    ri, rj = r[i], r[j]
-    delta = ri + rj - d
-    dc = ri + rj - delta * tab.ratio[ma, mb]  # distance the unsoftened spheres would have
-    if c.contact_area == "overlap":
-        area = law.overlap_area_pair(ri, rj, dc)
-    else:
-        area = law.hertz_area(ri * rj / (ri + rj), delta * tab.ratio[ma, mb])
-    alpha, rho = tab.alpha[ma, mb], tab.rho[ma, mb]
-    if c.use_central_distance:
-        G = law.conductance(area, d, alpha, rho)
-    else:
-        G = law.conductance_contact_radius(area, alpha, rho)
-    # contact point on the centre line at ri - delta/2 from sphere i
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(d > 0, (ri - 0.5 * delta) / d, 0.5)
-    pos = x[i] + (x[j] - x[i]) * t[:, None]
+    if not (conducting.all() and p.body is None):
+        keep = conducting[i] & conducting[j] & (node[i] != node[j])
+        i, j, d = i[keep], j[keep], d[keep]
+    _check_pairs(scene, tab, mat, i, j, "particles")
+    G = law.pair_conductances(i, j, d, r, mat, tab.alpha, tab.rho, tab.ratio,
+                              c.contact_area == "hertz", c.use_central_distance)
+    beta = tab.beta[mat[i], mat[j]] if c.enable_electric_heating else None
 
     # --- particle-mesh -------------------------------------------------------------------------
     if walls is None:
@@ -220,7 +221,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     wp, wm, h, wpos = wp[keep], wm[keep], h[keep], walls.point[keep]
     mesh_mat = np.array([midx[m.material] for m in electrodes], np.int64)
     mwa, mwb = mat[wp], mesh_mat[wm] if len(wm) else np.zeros(0, np.int64)
-    _check_pairs(scene, tab, mwa, mwb, "particles and meshes")
+    _check_pairs(scene, tab, mat, wp, wm, "particles and meshes", mat_j=mesh_mat)
     rw = r[wp]
     deltaw = (rw - h) * tab.ratio[mwa, mwb]
     if c.contact_area == "overlap":
@@ -235,8 +236,19 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     return ContactNetwork(
         n_nodes=len(node_pos), node_of_particle=node, node_pos=node_pos,
         mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=node[i], nj=node[j], G=G,
-        beta=tab.beta[ma, mb], pos=pos, wp=wp, wn=node[wp], wm=wm, wG=wG,
-        wbeta=tab.beta[mwa, mwb], wpos=wpos)
+        beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
+        wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
+        pd=d, x=x, r=r)
+
+
+def material_indices(scene) -> np.ndarray:
+    """Material index (into scene.materials) of each sphere, int64 (N,)."""
+    names = np.asarray(scene.particles.material, dtype=object)
+    out = np.zeros(len(names), np.int64)
+    if len(scene.materials) > 1:
+        for k, m in enumerate(scene.materials):
+            out[names == m.name] = k
+    return out
 
 
 def electrode_trimeshes(scene):

@@ -138,3 +138,29 @@ def test_fast_laplacian_equals_reference_with_duplicates_and_dirichlet_ends():
     assert A.has_sorted_indices and (np.diff(A.indptr) > 0).all()
     assert abs(A - A.T).max() < 1e-14
     assert isinstance(A, sp.csr_matrix)
+
+
+@pytest.mark.parametrize("hertz,central", [(False, False), (True, False), (False, True),
+                                           (True, True)])
+def test_fused_pair_kernel_equals_the_numpy_laws(hertz, central):
+    rng = np.random.default_rng(3)
+    n, k = 50, 400
+    r = rng.uniform(0.4e-3, 0.6e-3, n)
+    mat = rng.integers(0, 2, n)
+    i = rng.integers(0, n, k)
+    j = (i + 1 + rng.integers(0, n - 1, k)) % n
+    d = (r[i] + r[j]) * rng.uniform(0.9, 1.01, k)
+    alpha = np.array([[1.0, 2.0], [2.0, 0.5]])
+    rho = np.array([[1e-8, 3e-8], [3e-8, 5e-8]])
+    ratio = np.array([[1.0, 0.7], [0.7, 0.5]])
+    G = law.pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central)
+    a, b = mat[i], mat[j]
+    delta = (r[i] + r[j] - d) * ratio[a, b]
+    if hertz:
+        A = law.hertz_area(r[i] * r[j] / (r[i] + r[j]), delta)
+    else:
+        A = law.overlap_area_pair(r[i], r[j], r[i] + r[j] - delta)
+    A = np.where(delta > 0, A, 0.0)
+    ref = (law.conductance(A, d, alpha[a, b], rho[a, b]) if central
+           else law.conductance_contact_radius(A, alpha[a, b], rho[a, b]))
+    assert np.allclose(G, ref, rtol=1e-12, atol=0) and (G == 0).sum() > 5 and (G > 0).sum() > 100
