@@ -71,6 +71,17 @@ def cmd_solve(args):
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     result = sim.solve()
+    if result is None:  # solve_system = no: the network is built, nothing is solved
+        net = sim.network
+        if args.json:
+            print(json.dumps({"solve_system": False,
+                              "contacts": {"particle_particle": int(len(net.G)),
+                                           "particle_wall": int(len(net.wG))}}))
+        else:
+            print(f"GranuCond solve: {scene.file or '<scene>'}\n  solve_system = no: the network "
+                  f"was built ({len(net.G)} particle-particle, {len(net.wG)} particle-mesh "
+                  "contacts) but not solved")
+        return 0
     if args.out:
         try:
             write_all(args.out, scene, result)

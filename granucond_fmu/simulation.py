@@ -65,10 +65,14 @@ class Simulation:
         self.timings["assembly"] = self.system.assembly_seconds
         return self.network
 
-    def solve(self, values=None) -> Result:
-        """Solve the bed for electrode values (default: those of the scene)."""
+    def solve(self, values=None) -> Result | None:
+        """Solve the bed for electrode values (default: those of the scene). With
+        solve_system = no the network is built but nothing is solved and no heat is made: None."""
         if self.system is None:
             self.build()
+        if not self.scene.conductivity.solve_system:
+            self.result = None
+            return None
         values = self.electrode_values() if values is None else np.asarray(values, float)
         state = self.system.solve(values)
         self.timings["solver_setup"] = state.setup_seconds

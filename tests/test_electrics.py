@@ -216,3 +216,36 @@ def test_electrode_values_change_without_reassembly_linearly():
     assert sim.system.A is A
     assert r2.state.mesh_current[1] == pytest.approx(-3.0 * r1.state.mesh_current[1], rel=1e-12)
     assert math.isclose(r2.electric_resistance, R, rel_tol=1e-12)
+
+
+def test_verbose_full_output_logs_each_iteration():
+    scene = gallery.fcc_bed(800, seed=6, verbose=True, hypre_full_output=True, solver="cg_jacobi")
+    lines = []
+    Simulation(scene, log=lines.append).solve()
+    its = [s for s in lines if s.strip().startswith("iteration")]
+    assert lines[0].startswith("electrics: cg_jacobi") and len(its) > 5
+    # the logged error estimates fall to the tolerance
+    assert float(its[-1].split("=")[-1]) <= scene.conductivity.hypre_convergence_tolerance
+
+
+@pytest.mark.slow
+def test_million_particle_network_auto_solve_certified():
+    scene = gallery.fcc_bed(1_000_000, seed=1)
+    res = Simulation(scene).solve()
+    st = res.state
+    assert st.n_unknowns > 990_000 and st.method == "cg_amg"
+    assert st.current_balance < 1e-5 and st.power_balance < 1e-9
+    # the bed is a near-uniform conductor: potentials rise monotonically with height on average
+    z = scene.particles.x[:, 2]
+    layers = np.digitize(z, np.linspace(z.min(), z.max(), 11))
+    means = [np.nanmean(res.particle_potential[layers == k]) for k in range(1, 11)]
+    assert np.all(np.diff(means) > 0)
+
+
+def test_solve_system_no_builds_the_network_but_solves_nothing():
+    scene, _ = gallery.chain(n=3, solve_system=False, enable_electric_heating=True)
+    sim = Simulation(scene)
+    assert sim.solve() is None
+    assert sim.network is not None and len(sim.network.G) == 2 and sim.system._solver is None
+    scene.conductivity.solve_system = True  # switched on: solved
+    assert sim.solve().heating_power > 0
