@@ -58,15 +58,9 @@ def print_summary(scene, result, out=None):
 
 def cmd_solve(args):
     from .outputs import summary, write_all
-    from .scene import load_scene
     from .simulation import Simulation
 
-    if args.scene is None:
-        from .gallery import default_scene
-
-        scene = default_scene()
-    else:
-        scene = load_scene(args.scene)
+    scene = load_scene_arg(args.scene)
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
@@ -100,9 +94,30 @@ def cmd_solve(args):
 
 
 def cmd_bench(args):
+    if args.what == "dem":
+        from .dem import bench as dem_bench
+
+        return dem_bench.main(args)
     from . import bench
 
     return bench.main(args)
+
+
+def load_scene_arg(path):
+    """The scene of a command line: the file given, or the built-in default bed."""
+    if path is None:
+        from .gallery import default_scene
+
+        return default_scene()
+    from .scene import load_scene
+
+    return load_scene(path)
+
+
+def cmd_netlist(args):
+    from . import netlist
+
+    return netlist.main(args)
 
 
 def build_parser():
@@ -127,6 +142,20 @@ def build_parser():
                     help="conductance contrast of a second material (1 = one material)")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench)
+    bd = bsub.add_parser("dem", help="DEM particle-steps per second of a settled bed")
+    bd.add_argument("--particles", type=int, default=10_000)
+    bd.add_argument("--steps", type=int, default=2000)
+    bd.add_argument("--lammps", action="store_true",
+                    help="also run LAMMPS (lmp) on the same bed and print the ratio")
+    bd.add_argument("--json", action="store_true")
+    bd.set_defaults(func=cmd_bench)
+    n = sub.add_parser("netlist", help="export the solved contact network as a SPICE netlist")
+    n.add_argument("scene", nargs="?", default=None, help="scene file (TOML); default: built-in bed")
+    n.add_argument("-o", "--output", metavar="FILE", help="netlist file (default: stdout)")
+    n.add_argument("--rshunt", type=float, default=None,
+                   help="tie floating clusters to ground through this resistance [Ohm] instead of "
+                        "leaving them out")
+    n.set_defaults(func=cmd_netlist)
     return p
 
 
