@@ -41,6 +41,7 @@ class MaterialInteraction:
     electricHeatingPrefactor: float | None = None  # beta [-]
     coefficientRestitution: float | None = None
     coefficientFriction: float | None = None
+    coefficientRollingFriction: float | None = None
 
 
 @dataclass

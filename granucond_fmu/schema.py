@@ -176,6 +176,7 @@ MATERIAL_INTERACTION = {
     "electricHeatingPrefactor": Key("nonnegative", None, "beta [-]"),
     "coefficientRestitution": Key("positive", None, "e [-]"),
     "coefficientFriction": Key("nonnegative", None, "mu [-]"),
+    "coefficientRollingFriction": Key("nonnegative", None, "rolling resistance mu_r [-]"),
 }
 
 MESH = {
