@@ -1,0 +1,115 @@
+"""The electrode port relation of an unchanged network, from k basis solves (ARCHITECTURE.md).
+
+The potentials are linear in the electrode values u (V for voltage electrodes, A for current ones):
+x = X u with X (n_unknowns, k) the responses to unit values. The electrodes then obey the hybrid
+relation y = H u, y holding the current [A] of each voltage electrode and the voltage [V] of each
+current electrode. A co-simulation step with an unchanged network costs H @ u, O(k^2), not a sparse
+solve; potentials, contact currents and heat follow by superposition when they are asked for.
+
+The port conductance matrix Y (k, k) [S] gives I = Y V for all electrodes as if each were
+voltage-driven: symmetric (reciprocity), rows summing to zero on a connected bed; it is what an FMI
+host needs to couple the bed implicitly (dI/dV).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .electrics import ElectricState, ElectricSystem
+
+
+@dataclass
+class PortRelation:
+    """H, the basis X and the port conductance matrix Y of one ElectricSystem."""
+
+    system: ElectricSystem
+    X: np.ndarray  # (n_unknowns, k) [V per unit value]
+    H: np.ndarray  # (k, k) hybrid matrix: y = H u
+    basis_states: list  # ElectricState per unit electrode value
+
+    @property
+    def is_voltage(self) -> np.ndarray:
+        return self.system.is_voltage
+
+    def outputs(self, u) -> np.ndarray:
+        """y = H u: currents [A] of voltage electrodes, voltages [V] of current electrodes."""
+        return self.H @ np.asarray(u, float)
+
+    def mesh_values(self, u):
+        """(mesh voltages [V], mesh currents [A]) for electrode values u, in O(k^2)."""
+        u = np.asarray(u, float)
+        y = self.outputs(u)
+        v = np.where(self.is_voltage, u, y)
+        i = np.where(self.is_voltage, y, u)
+        return v, i
+
+    def conductance_matrix(self) -> np.ndarray:
+        """Y (k, k) [S] with I = Y V for all electrodes (partial inversion of H); NaN rows and
+        columns for current electrodes that are cut off from every voltage electrode."""
+        a = np.flatnonzero(self.is_voltage)
+        b = np.flatnonzero(~self.is_voltage)
+        k = len(self.is_voltage)
+        Y = np.full((k, k), np.nan)
+        H = self.H
+        Haa, Hab, Hba, Hbb = H[np.ix_(a, a)], H[np.ix_(a, b)], H[np.ix_(b, a)], H[np.ix_(b, b)]
+        if len(b) == 0:
+            Y[np.ix_(a, a)] = Haa
+            return Y
+        grounded = self.system.mesh_grounded[b]
+        bg = b[grounded]
+        if len(bg):
+            g = np.flatnonzero(grounded)
+            Hbb_g = Hbb[np.ix_(g, g)]
+            inv = np.linalg.inv(Hbb_g)
+            Hab_g, Hba_g = Hab[:, g], Hba[g, :]
+            Y[np.ix_(a, a)] = Haa - Hab_g @ inv @ Hba_g
+            Y[np.ix_(a, bg)] = Hab_g @ inv
+            Y[np.ix_(bg, a)] = -inv @ Hba_g
+            Y[np.ix_(bg, bg)] = inv
+        else:
+            Y[np.ix_(a, a)] = Haa
+        return Y
+
+    def state(self, u) -> ElectricState:
+        """The full ElectricState for electrode values u by superposition of the basis (no
+        solve); its checks are evaluated anew for the combination."""
+        u = np.asarray(u, float)
+        s = self.system
+        s._check_values(u)
+        x = self.X @ u
+        b = s.rhs(u)
+        first = self.basis_states[0]
+        from .solvers import SolveInfo
+
+        info = SolveInfo("superposition", iterations=0, converged=all(
+            st.converged for st in self.basis_states))
+        return s._state(u, x, b, info, s._span(u) if np.any(u) else first.span)
+
+
+def port_relation(system: ElectricSystem) -> PortRelation:
+    """Solve the k unit problems of `system` and assemble H (k basis solves, then O(k^2) a step).
+    A current electrode that is cut off from the voltage electrodes gets a zero column (its unit
+    current cannot flow; only u = 0 is admissible there)."""
+    k = system.net.n_meshes
+    N = system.net.n_nodes
+    X = np.zeros((system.n_unknowns, k))
+    H = np.zeros((k, k))
+    states = []
+    for m in range(k):
+        if not system.is_voltage[m] and not system.mesh_grounded[m]:
+            H[m, m] = np.nan  # its voltage is undetermined (floating electrode)
+            continue
+        u = np.zeros(k)
+        u[m] = 1.0
+        st = system.solve(u, x0=np.zeros(system.n_unknowns))
+        X[:, m] = system._x
+        states.append(st)
+        for n in range(k):
+            if system.is_voltage[n]:
+                H[n, m] = st.mesh_current_kirchhoff[n]
+            else:
+                uidx = system.uidx[N + n]
+                H[n, m] = st.mesh_voltage[n] if uidx >= 0 else np.nan
+    return PortRelation(system, X, H, states)

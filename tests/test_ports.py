@@ -1,0 +1,54 @@
+"""Port relation: k basis solves give the hybrid matrix H and the port conductances Y."""
+
+import numpy as np
+import pytest
+
+from granucond_fmu import gallery
+from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu.network import build_network
+from granucond_fmu.ports import port_relation
+
+
+def _system(scene):
+    kinds = ["voltage" if m.kind == "voltage" else "current" for m in scene.electrodes()]
+    return ElectricSystem(build_network(scene), kinds, solver="direct")
+
+
+def test_two_plate_chain_port_matrix_is_one_over_R():
+    scene, R = gallery.chain(n=6)
+    pr = port_relation(_system(scene))
+    assert np.allclose(pr.H, np.array([[1, -1], [-1, 1]]) / R, rtol=1e-12)
+    assert np.allclose(pr.conductance_matrix(), pr.H, rtol=1e-12)
+
+
+def test_bridge_port_conductances_follow_the_circuit():
+    scene, R = gallery.zero_current_bridge()
+    pr = port_relation(_system(scene))
+    g = 2.0 / R  # floor-bridge and bridge-lid: two wall contacts in series each, R = 4/G_wall
+    Y = pr.conductance_matrix()
+    expect = g * np.array([[1, -1, 0], [-1, 2, -1], [0, -1, 1]])
+    assert np.allclose(Y, expect, rtol=1e-10, atol=1e-12 * g)
+    assert np.allclose(Y, Y.T, rtol=1e-12) and np.allclose(Y.sum(axis=1), 0, atol=1e-9 * g)
+    # hybrid outputs: the bridge voltage for a 3 mA injection, floor 0 V, lid 2 V
+    v, i = pr.mesh_values([0.0, 3e-3, 2.0])
+    assert v[1] == pytest.approx(1.0 + 3e-3 / (2 * g), rel=1e-10)
+    assert i[0] + i[2] == pytest.approx(-3e-3, rel=1e-10)
+
+
+def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrode():
+    scene = gallery.fcc_bed(1200, seed=8, polydisperse=0.02)
+    scene.meshes[1].voltage, scene.meshes[1].current = None, 2.0
+    system = _system(scene)
+    pr = port_relation(system)
+    u = np.array([0.3, 5.0])
+    st = pr.state(u)
+    ref = system.solve(u)
+    span = np.nanmax(ref.potential) - np.nanmin(ref.potential)
+    assert np.nanmax(np.abs(st.potential - ref.potential)) < 1e-12 * span
+    assert np.allclose(st.current, ref.current, rtol=1e-9, atol=1e-12 * np.abs(ref.current).max())
+    v, i = pr.mesh_values(u)
+    assert v[1] == pytest.approx(ref.mesh_voltage[1], rel=1e-12)
+    assert i[0] == pytest.approx(-5.0, rel=1e-10)
+    Y = pr.conductance_matrix()
+    assert np.allclose(Y, Y.T, rtol=1e-9)
+    assert Y[0, 0] == pytest.approx(1.0 / (ref.mesh_voltage[1] - 0.3) * 5.0, rel=1e-9)
