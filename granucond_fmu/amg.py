@@ -1,0 +1,685 @@
+"""Smoothed-aggregation AMG preconditioner and preconditioned CG, with numba kernels.
+
+Built for the reduced conductance Laplacian of a granular bed (symmetric M-matrix, Dirichlet plates
+folded into the diagonal), already scaled symmetrically to (about) unit diagonal by the caller.
+
+Design
+------
+* Strength of connection, symmetric and scale invariant: j is a strong neighbour of i when
+  ``|a_ij| >= theta * sqrt(a_ii a_jj)``. On the unit-diagonal scaled system this is ``|a_ij| >= theta``;
+  an edge between a 1e12-conductance cluster and ordinary material scales to ~1e-6 and is weak, so
+  aggregates never straddle the two materials. The same test on every coarse Galerkin matrix (with its
+  own diagonal) makes a highly conductive cluster, once contracted, strongly coupled to its
+  surroundings, so its "uniform shift" mode is represented and corrected by the coarser levels.
+* Greedy standard aggregation (Vanek's three passes) on the strength graph.
+* Prolongation: tentative piecewise-constant P0 smoothed by one damped Jacobi step on the *filtered*
+  matrix (weak entries dropped and lumped into the diagonal, so the row sums are kept):
+  ``P = (I - omega D_f^-1 A_f) P0``; the smoothing never leaks across weak (material) interfaces.
+* Galerkin coarse operator ``R A P`` with ``R = P^T`` by two parallel Gustavson sparse products.
+* Smoother: hybrid Gauss-Seidel (Gauss-Seidel inside fixed row blocks, Jacobi between blocks, which
+  runs the blocks in parallel). Pre-smoothing sweeps forward, post-smoothing backward (the adjoint),
+  so the V-cycle is a symmetric positive definite operator, a valid CG preconditioner. The block
+  partition is fixed per level (not per thread count), so results do not depend on the thread count.
+* Coarsest level: dense Cholesky of the diagonally scaled coarse matrix.
+
+Every kernel is ``@numba.njit(cache=True)``. Kernels that pay on several cores exist in a parallel and a
+serial build of the same source (small levels use the serial one: thread start-up costs more than the
+work there). Slow obvious references (scipy) sit beside the fast kernels for the tests.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba as nb
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+_PAR_MIN_ROWS = 20000  # below this a level uses the serial kernels
+
+
+def _both(f):
+    """Compile `f` twice: parallel (prange) and serial (prange acts as range)."""
+    return nb.njit(cache=True, parallel=True)(f), nb.njit(cache=True)(f)
+
+
+# --------------------------------------------------------------------------------------------------
+# setup kernels
+# --------------------------------------------------------------------------------------------------
+def _diag_src(indptr, indices, data):
+    n = indptr.shape[0] - 1
+    d = np.zeros(n)
+    for i in nb.prange(n):
+        for k in range(indptr[i], indptr[i + 1]):
+            if indices[k] == i:
+                d[i] += data[k]
+    return d
+
+
+_diag_par, _diag_ser = _both(_diag_src)
+
+
+def _strength_src(indptr, indices, data, diag, theta, w):
+    """Mask of strong off-diagonal entries and the filtered, lumped diagonal
+    d_f,i = a_ii + sum_{weak j} a_ij w_j / w_i (so that A_f w = A w for the near-null candidate w)."""
+    n = indptr.shape[0] - 1
+    strong = np.zeros(indices.shape[0], np.uint8)
+    dfil = np.empty(n)
+    for i in nb.prange(n):
+        di = diag[i]
+        acc = di
+        ssum = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            if j == i:
+                continue
+            a = data[k]
+            if abs(a) >= theta * np.sqrt(abs(di * diag[j])) and a != 0.0:
+                strong[k] = 1
+                ssum += abs(a) * w[j] / w[i]
+            else:
+                acc += a * w[j] / w[i]
+        # never below the strong w-weighted row sum: keeps rho(D_f^-1 A_f) <= 2 for any candidate
+        dfil[i] = max(acc, ssum)
+    return strong, dfil
+
+
+_strength_par, _strength_ser = _both(_strength_src)
+
+
+@nb.njit(cache=True)
+def _components(indptr, indices, strong):
+    """Connected components of the strength graph: labels (n,) and sizes."""
+    n = indptr.shape[0] - 1
+    label = np.full(n, -1, np.int64)
+    stack = np.empty(n, np.int64)
+    sizes = np.zeros(n, np.int64)
+    nc = 0
+    for s0 in range(n):
+        if label[s0] >= 0:
+            continue
+        label[s0] = nc
+        top = 0
+        stack[0] = s0
+        m = 1
+        while top >= 0:
+            i = stack[top]
+            top -= 1
+            for k in range(indptr[i], indptr[i + 1]):
+                if strong[k]:
+                    j = indices[k]
+                    if label[j] < 0:
+                        label[j] = nc
+                        top += 1
+                        stack[top] = j
+                        m += 1
+        sizes[nc] = m
+        nc += 1
+    return label, sizes[:nc]
+
+
+def auto_near_null(A, theta, max_component=20000):
+    """Near-null candidate for a diagonally scaled Laplacian, computed from the matrix alone.
+
+    The strength graph splits a multi-material network into strongly coupled components joined by
+    weak links. A component that hangs on weak links (e.g. a cluster of 1e12-conductance spheres) has
+    a near-null mode ("uniform shift" of the unscaled potentials = D^1/2 1 in the scaled ones) that
+    the constant candidate misses; on such a component the mode is the lowest eigenvector of the
+    principal submatrix A_CC, taken by one step of inverse iteration, w_C = A_CC^-1 1 (positive for an
+    M-matrix; one sparse LU over the union of these components). The largest component and any of
+    more than `max_component` nodes keep the constant candidate. Returns (w, number of components
+    treated)."""
+    ip, ij, ix = _csr_arrays(A)
+    n = A.shape[0]
+    d = _diag_par(ip, ij, ix)
+    strong, _ = _strength_par(ip, ij, ix, d, theta, np.ones(n))
+    label, sizes = _components(ip, ij, strong)
+    w = np.ones(n)
+    if sizes.shape[0] <= 1:
+        return w, 0
+    big = int(np.argmax(sizes))
+    pick = (sizes >= 2) & (sizes <= max_component)
+    pick[big] = False
+    if not pick.any():
+        return w, 0
+    U = np.flatnonzero(pick[label])
+    sub = A[U][:, U].tocoo()
+    lu_ = label[U]
+    keep = lu_[sub.row] == lu_[sub.col]
+    sub = sp.csc_matrix((sub.data[keep], (sub.row[keep], sub.col[keep])), shape=(U.size, U.size))
+    import scipy.sparse.linalg as spla
+    wu = spla.splu(sub, permc_spec="MMD_AT_PLUS_A").solve(np.ones(U.size))
+    wu = np.abs(wu)
+    cmax = np.zeros(sizes.shape[0])
+    np.maximum.at(cmax, lu_, wu)
+    wu = wu / cmax[lu_]
+    w[U] = np.maximum(wu, 1e-300)
+    return w, int(pick.sum())
+
+
+@nb.njit(cache=True)
+def _aggregate(indptr, indices, data, strong):
+    """Standard (Vanek) greedy aggregation on the strength graph. Returns agg (n,) with -1 for
+    isolated nodes (no strong neighbour: left to the smoother) and the number of aggregates."""
+    n = indptr.shape[0] - 1
+    agg = np.full(n, -1, np.int64)
+    nagg = 0
+    # pass 1: a node whose strong neighbours are all free seeds an aggregate with them
+    for i in range(n):
+        if agg[i] >= 0:
+            continue
+        has_nb = False
+        free = True
+        for k in range(indptr[i], indptr[i + 1]):
+            if strong[k]:
+                has_nb = True
+                if agg[indices[k]] >= 0:
+                    free = False
+                    break
+        if not has_nb:
+            agg[i] = -2  # isolated
+            continue
+        if free:
+            agg[i] = nagg
+            for k in range(indptr[i], indptr[i + 1]):
+                if strong[k]:
+                    agg[indices[k]] = nagg
+            nagg += 1
+    # pass 2: free nodes join the aggregate of their strongest pass-1 neighbour
+    agg1 = agg.copy()
+    for i in range(n):
+        if agg1[i] != -1:
+            continue
+        best = -1
+        bestv = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            if strong[k]:
+                a = agg1[indices[k]]
+                if a >= 0 and abs(data[k]) > bestv:
+                    bestv = abs(data[k])
+                    best = a
+        if best >= 0:
+            agg[i] = best
+    # pass 3: still free nodes form new aggregates with their free strong neighbours
+    for i in range(n):
+        if agg[i] != -1:
+            continue
+        agg[i] = nagg
+        for k in range(indptr[i], indptr[i + 1]):
+            if strong[k] and agg[indices[k]] == -1:
+                agg[indices[k]] = nagg
+        nagg += 1
+    for i in range(n):
+        if agg[i] == -2:
+            agg[i] = -1
+    return agg, nagg
+
+
+def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0):
+    """P = (I - omega D_f^-1 A_f) P0 with P0[i, agg[i]] = p0[i] (the candidate, normalised per
+    aggregate). A_f: strong entries plus the lumped diagonal dfil. Rows are written with an upper
+    bound length, compacted by the caller."""
+    n = indptr.shape[0] - 1
+    cnt = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        c = 0
+        if agg[i] >= 0:
+            c = 1
+        for k in range(indptr[i], indptr[i + 1]):
+            if strong[k] and agg[indices[k]] >= 0:
+                c += 1
+        cnt[i + 1] = cnt[i] + c
+    pj = np.empty(cnt[n], np.int32)
+    px = np.empty(cnt[n])
+    rowlen = np.zeros(n, np.int64)
+    for i in nb.prange(n):
+        s = cnt[i]
+        m = 0
+        w = omega / dfil[i] if dfil[i] != 0.0 else 0.0
+        if agg[i] >= 0:
+            pj[s] = agg[i]
+            px[s] = (1.0 - omega) * p0[i]  # the diagonal of D_f^-1 A_f is 1
+            m = 1
+        for k in range(indptr[i], indptr[i + 1]):
+            if not strong[k]:
+                continue
+            a = agg[indices[k]]
+            if a < 0:
+                continue
+            v = -w * data[k] * p0[indices[k]]
+            found = False
+            for t in range(s, s + m):
+                if pj[t] == a:
+                    px[t] += v
+                    found = True
+                    break
+            if not found:
+                pj[s + m] = a
+                px[s + m] = v
+                m += 1
+        rowlen[i] = m
+    return cnt, rowlen, pj, px
+
+
+_smooth_p_par, _smooth_p_ser = _both(_smooth_p_src)
+
+
+@nb.njit(cache=True)
+def _compact(cnt, rowlen, pj, px):
+    n = rowlen.shape[0]
+    ip = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        ip[i + 1] = ip[i] + rowlen[i]
+    oj = np.empty(ip[n], np.int32)
+    ox = np.empty(ip[n])
+    for i in range(n):
+        s = cnt[i]
+        o = ip[i]
+        for t in range(rowlen[i]):
+            oj[o + t] = pj[s + t]
+            ox[o + t] = px[s + t]
+    return ip, oj, ox
+
+
+@nb.njit(cache=True)
+def _transpose(indptr, indices, data, ncols):
+    n = indptr.shape[0] - 1
+    tp = np.zeros(ncols + 1, np.int64)
+    for k in range(indptr[n]):
+        tp[indices[k] + 1] += 1
+    for c in range(ncols):
+        tp[c + 1] += tp[c]
+    pos = tp[:-1].copy()
+    tj = np.empty(indptr[n], np.int32)
+    tx = np.empty(indptr[n])
+    for i in range(n):
+        for k in range(indptr[i], indptr[i + 1]):
+            c = indices[k]
+            tj[pos[c]] = i
+            tx[pos[c]] = data[k]
+            pos[c] += 1
+    return tp, tj, tx
+
+
+def _spgemm_count_src(ap, aj, bp, bj, ncols, nchunks):
+    n = ap.shape[0] - 1
+    counts = np.zeros(n + 1, np.int64)
+    for c in nb.prange(nchunks):
+        lo = n * c // nchunks
+        hi = n * (c + 1) // nchunks
+        mark = np.full(ncols, -1, np.int64)
+        for i in range(lo, hi):
+            m = 0
+            for k in range(ap[i], ap[i + 1]):
+                j = aj[k]
+                for t in range(bp[j], bp[j + 1]):
+                    col = bj[t]
+                    if mark[col] != i:
+                        mark[col] = i
+                        m += 1
+            counts[i + 1] = m
+    return counts
+
+
+def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, cp, ncols, nchunks):
+    n = ap.shape[0] - 1
+    cj = np.empty(cp[n], np.int32)
+    cx = np.empty(cp[n])
+    for c in nb.prange(nchunks):
+        lo = n * c // nchunks
+        hi = n * (c + 1) // nchunks
+        mark = np.full(ncols, -1, np.int64)
+        for i in range(lo, hi):
+            s = cp[i]
+            m = s
+            for k in range(ap[i], ap[i + 1]):
+                j = aj[k]
+                a = ax[k]
+                for t in range(bp[j], bp[j + 1]):
+                    col = bj[t]
+                    q = mark[col]
+                    if q < s:
+                        mark[col] = m
+                        cj[m] = col
+                        cx[m] = a * bx[t]
+                        m += 1
+                    else:
+                        cx[q] += a * bx[t]
+    return cj, cx
+
+
+_spgemm_count_par, _spgemm_count_ser = _both(_spgemm_count_src)
+_spgemm_fill_par, _spgemm_fill_ser = _both(_spgemm_fill_src)
+
+
+def spgemm(a, b, ncols, parallel=True, nchunks=16):
+    """C = A @ B for CSR triplets a=(indptr, indices, data), b likewise; returns a CSR triplet."""
+    cnt_k, fill_k = (_spgemm_count_par, _spgemm_fill_par) if parallel else (_spgemm_count_ser, _spgemm_fill_ser)
+    counts = cnt_k(a[0], a[1], b[0], b[1], ncols, nchunks)
+    cp = np.cumsum(counts)
+    cj, cx = fill_k(a[0], a[1], a[2], b[0], b[1], b[2], cp, ncols, nchunks)
+    return cp, cj, cx
+
+
+def galerkin(A_csr, P_csr, parallel=True):
+    """Fast R A P with R = P^T (numba); returns a scipy csr_matrix (column indices unsorted)."""
+    a = (np.asarray(A_csr.indptr, np.int64), A_csr.indices, A_csr.data)
+    p = (np.asarray(P_csr.indptr, np.int64), P_csr.indices, P_csr.data)
+    nc = P_csr.shape[1]
+    r = _transpose(p[0], p[1], p[2], nc)
+    ap_ = spgemm(a, p, nc, parallel)
+    c = spgemm(r, ap_, nc, parallel)
+    return sp.csr_matrix((c[2], c[1], c[0]), shape=(nc, nc))
+
+
+def galerkin_reference(A_csr, P_csr):
+    """Slow obvious reference for `galerkin`."""
+    return (P_csr.T @ A_csr @ P_csr).tocsr()
+
+
+# --------------------------------------------------------------------------------------------------
+# solve-phase kernels
+# --------------------------------------------------------------------------------------------------
+def _gs_src(indptr, indices, data, dinv, b, x, xold, nblocks, forward, zero_init):
+    """One hybrid Gauss-Seidel sweep, in place on x. Inside each of `nblocks` contiguous row blocks a
+    true Gauss-Seidel sweep (forward or backward); columns outside the block read xold (the iterate
+    before the sweep). zero_init: x is taken as 0 on entry (xold unused, x need not be initialised)."""
+    n = indptr.shape[0] - 1
+    for c in nb.prange(nblocks):
+        lo = n * c // nblocks
+        hi = n * (c + 1) // nblocks
+        if zero_init:
+            for i in range(lo, hi):
+                x[i] = 0.0
+        for t in range(lo, hi):
+            i = t if forward else lo + hi - 1 - t
+            s = b[i]
+            for k in range(indptr[i], indptr[i + 1]):
+                j = indices[k]
+                if j >= lo and j < hi:
+                    s -= data[k] * x[j]
+                elif not zero_init:
+                    s -= data[k] * xold[j]
+            x[i] += s * dinv[i]
+
+
+_gs_par, _gs_ser = _both(_gs_src)
+
+
+def _residual_src(indptr, indices, data, b, x, r):
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = b[i]
+        for k in range(indptr[i], indptr[i + 1]):
+            s -= data[k] * x[indices[k]]
+        r[i] = s
+
+
+_residual_par, _residual_ser = _both(_residual_src)
+
+
+def _spmv_src(indptr, indices, data, x, y):
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * x[indices[k]]
+        y[i] = s
+
+
+_spmv_par, _spmv_ser = _both(_spmv_src)
+
+
+def _spmv_add_src(indptr, indices, data, x, y):
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * x[indices[k]]
+        y[i] += s
+
+
+_spmv_add_par, _spmv_add_ser = _both(_spmv_add_src)
+
+
+@nb.njit(cache=True, parallel=True)
+def _spmv_dot(indptr, indices, data, p, q):
+    """q = A p; returns p.q"""
+    n = indptr.shape[0] - 1
+    acc = 0.0
+    for i in nb.prange(n):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * p[indices[k]]
+        q[i] = s
+        acc += s * p[i]
+    return acc
+
+
+@nb.njit(cache=True, parallel=True)
+def _axpy2(x, r, p, q, alpha):
+    """x += alpha p; r -= alpha q"""
+    for i in nb.prange(x.shape[0]):
+        x[i] += alpha * p[i]
+        r[i] -= alpha * q[i]
+
+
+@nb.njit(cache=True, parallel=True)
+def _dot_max(r, z):
+    """returns (r.z, max|z|)"""
+    acc = 0.0
+    m = 0.0
+    for i in nb.prange(r.shape[0]):
+        acc += r[i] * z[i]
+        m = max(m, abs(z[i]))
+    return acc, m
+
+
+@nb.njit(cache=True, parallel=True)
+def _xpby(z, beta, p):
+    """p = z + beta p"""
+    for i in nb.prange(z.shape[0]):
+        p[i] = z[i] + beta * p[i]
+
+
+# --------------------------------------------------------------------------------------------------
+# hierarchy
+# --------------------------------------------------------------------------------------------------
+class _Level:
+    __slots__ = ("n", "A", "ip", "ij", "ix", "dinv", "P", "R", "par", "blocks", "x", "b", "r")
+
+
+def _csr_arrays(M):
+    return np.asarray(M.indptr, np.int64), np.asarray(M.indices, np.int32), np.asarray(M.data, np.float64)
+
+
+@nb.njit(cache=True)
+def _fit_candidate(agg, nagg, w):
+    """Tentative prolongator values p0 = w / ||w_aggregate|| and the coarse candidate ||w_agg||."""
+    wc = np.zeros(nagg)
+    for i in range(agg.shape[0]):
+        if agg[i] >= 0:
+            wc[agg[i]] += w[i] * w[i]
+    wc = np.sqrt(wc)
+    p0 = np.zeros(agg.shape[0])
+    for i in range(agg.shape[0]):
+        if agg[i] >= 0:
+            p0[i] = w[i] / wc[agg[i]]
+    return p0, wc
+
+
+def build_prolongation(A, theta, omega, w=None, parallel=True):
+    """Aggregation + candidate-fitted tentative prolongator + filtered Jacobi smoothing.
+    w: near-null candidate (default ones). Returns (P csr, agg, coarse candidate)."""
+    ip, ij, ix = _csr_arrays(A)
+    if w is None:
+        w = np.ones(A.shape[0])
+    d = (_diag_par if parallel else _diag_ser)(ip, ij, ix)
+    strong, dfil = (_strength_par if parallel else _strength_ser)(ip, ij, ix, d, theta, w)
+    agg, nagg = _aggregate(ip, ij, ix, strong)
+    p0, wc = _fit_candidate(agg, nagg, w)
+    cnt, rowlen, pj, px = (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0)
+    pp, pj, px = _compact(cnt, rowlen, pj, px)
+    return sp.csr_matrix((px, pj, pp), shape=(A.shape[0], nagg)), agg, wc
+
+
+class AMGPreconditioner:
+    """Aggregation AMG V-cycle for a symmetric M-matrix. Built on the matrix as given (the caller has
+    already scaled it to unit diagonal, but do not rely on exactly 1.0).
+
+    Smoothed aggregation (see the module docstring). Tuning keywords:
+    omega (prolongation smoothing weight on D_f^-1 A_f, default 2/3 = (4/3)/2, 2 bounding its spectral
+    radius), presweeps/postsweeps (hybrid Gauss-Seidel sweeps, default 1/1, equal), blocks (row blocks
+    of the hybrid Gauss-Seidel on large levels, default 8), max_levels (default 25).
+    """
+
+    def __init__(self, A, *, strength_theta: float = 0.05, max_coarse: int = 400, **tuning):
+        t0 = time.perf_counter()
+        omega = float(tuning.pop("omega", 2.0 / 3.0))
+        self.sweeps = int(tuning.pop("sweeps", 1))
+        blocks = int(tuning.pop("blocks", 8))
+        max_levels = int(tuning.pop("max_levels", 25))
+        w = tuning.pop("near_null", "auto")
+        max_component = int(tuning.pop("max_component", 20000))
+        if tuning:
+            raise TypeError(f"unknown tuning keywords {sorted(tuning)}")
+        A = sp.csr_matrix(A)
+        if A.shape[0] != A.shape[1]:
+            raise ValueError("A must be square")
+        self.n_clusters = 0
+        if isinstance(w, str) and w == "auto":
+            w, self.n_clusters = auto_near_null(A, strength_theta, max_component)
+        elif w is None:
+            w = np.ones(A.shape[0])
+        else:
+            w = np.asarray(w, np.float64)
+            if w.shape != (A.shape[0],) or not np.all(w > 0):
+                raise ValueError("near_null must be a positive vector of length n")
+        self.levels = []
+        nnz_total = 0
+        while True:
+            L = _Level()
+            L.n = A.shape[0]
+            L.A = A
+            L.ip, L.ij, L.ix = _csr_arrays(A)
+            L.par = L.n >= _PAR_MIN_ROWS
+            L.blocks = blocks if L.par else 1
+            d = (_diag_par if L.par else _diag_ser)(L.ip, L.ij, L.ix)
+            if np.any(d <= 0.0):
+                raise ValueError("AMGPreconditioner needs a positive diagonal")
+            L.dinv = 1.0 / d
+            L.x = np.zeros(L.n)
+            L.b = np.zeros(L.n)
+            L.r = np.zeros(L.n)
+            nnz_total += A.nnz
+            self.levels.append(L)
+            if L.n <= max_coarse or len(self.levels) >= max_levels:
+                break
+            P, _, w = build_prolongation(A, strength_theta, omega, w, L.par)
+            if P.shape[1] == 0 or P.shape[1] >= L.n * 0.95:  # no coarsening progress
+                break
+            Ac = galerkin(A, P, L.par)
+            L.P = _csr_arrays(P)
+            L.R = _transpose(L.P[0], L.P[1], L.P[2], P.shape[1])
+            A = Ac
+        # coarsest: dense Cholesky of the diagonally scaled matrix
+        C = self.levels[-1]
+        Ad = C.A.toarray()
+        s = 1.0 / np.sqrt(np.diag(Ad))
+        self._cs = s
+        self._chol = scipy.linalg.cho_factor(Ad * s[:, None] * s[None, :], lower=True)
+        self.n_levels = len(self.levels)
+        self.operator_complexity = nnz_total / self.levels[0].A.nnz
+        self.setup_seconds = time.perf_counter() - t0
+
+    # V-cycle -------------------------------------------------------------------------------------
+    def _cycle(self, lev, b, x):
+        """x <- V-cycle approximation of A_lev^-1 b (x overwritten, x initial value ignored)."""
+        L = self.levels[lev]
+        if lev == len(self.levels) - 1:
+            x[:] = self._cs * scipy.linalg.cho_solve(self._chol, self._cs * b)
+            return
+        gs = _gs_par if L.par else _gs_ser
+        res = _residual_par if L.par else _residual_ser
+        spmv = _spmv_par if L.par else _spmv_ser
+        spmv_add = _spmv_add_par if L.par else _spmv_add_ser
+        xold = L.r  # scratch
+        for s in range(self.sweeps):  # pre: forward sweeps
+            if s > 0:
+                xold[:] = x
+            gs(L.ip, L.ij, L.ix, L.dinv, b, x, xold, L.blocks, True, s == 0)
+        res(L.ip, L.ij, L.ix, b, x, L.r)
+        C = self.levels[lev + 1]
+        spmv(L.R[0], L.R[1], L.R[2], L.r, C.b)
+        self._cycle(lev + 1, C.b, C.x)
+        spmv_add(L.P[0], L.P[1], L.P[2], C.x, x)
+        for s in range(self.sweeps):  # post: backward sweeps (adjoint of the pre-smoother)
+            xold[:] = x
+            gs(L.ip, L.ij, L.ix, L.dinv, b, x, xold, L.blocks, False, False)
+
+    def apply(self, r, out):
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        self._cycle(0, r, out)
+        return out
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        return self.apply(r, np.empty(self.levels[0].n))
+
+
+# --------------------------------------------------------------------------------------------------
+# preconditioned CG
+# --------------------------------------------------------------------------------------------------
+def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int):
+    """Preconditioned CG. Stops when max_i |z_i| <= atol_z, where z = M^-1 r is the preconditioned
+    residual (with a good AMG it estimates the error of x, in the units of x), or after maxiter.
+    precond is any callable r -> z (AMGPreconditioner, or a Jacobi lambda), or None for plain CG.
+    Returns x and info = {"iterations", "converged", "z_inf", "residual_norm" (||b - A x||_2 of the
+    returned x, recomputed), "history": z_inf after 0, 1, ... iterations}.
+    b = 0 returns the exact solution 0 at once. maxiter reached: converged False, last x (the CG
+    iterate of least A-norm error) returned."""
+    A = sp.csr_matrix(A)
+    ip, ij, ix = _csr_arrays(A)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    n = b.shape[0]
+    if not np.any(b):
+        return np.zeros(n), {"iterations": 0, "converged": True, "z_inf": 0.0, "residual_norm": 0.0,
+                             "history": [0.0]}
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64)
+    r = np.empty(n)
+    _residual_par(ip, ij, ix, b, x, r)
+    amg = precond if isinstance(precond, AMGPreconditioner) else None
+    zbuf = np.empty(n)
+
+    def M(v):
+        if precond is None:
+            return v
+        if amg is not None:
+            return amg.apply(v, zbuf)
+        return np.ascontiguousarray(precond(v), dtype=np.float64)
+
+    z = M(r)
+    rz, zinf = _dot_max(r, z)
+    hist = [float(zinf)]
+    it = 0
+    converged = zinf <= atol_z
+    if not converged:
+        p = z.copy()
+        q = np.empty(n)
+        while it < maxiter:
+            pq = _spmv_dot(ip, ij, ix, p, q)
+            if not pq > 0.0:
+                break  # breakdown (exact solution reached or operator not SPD)
+            _axpy2(x, r, p, q, rz / pq)
+            it += 1
+            z = M(r)
+            rz_new, zinf = _dot_max(r, z)
+            hist.append(float(zinf))
+            if zinf <= atol_z:
+                converged = True
+                break
+            _xpby(z, rz_new / rz, p)
+            rz = rz_new
+    _residual_par(ip, ij, ix, b, x, r)
+    return x, {"iterations": it, "converged": bool(converged), "z_inf": float(zinf),
+               "residual_norm": float(np.linalg.norm(r)), "history": hist}
