@@ -30,6 +30,7 @@ work there). Slow obvious references (scipy) sit beside the fast kernels for the
 from __future__ import annotations
 
 import time
+import types
 
 import numba as nb
 import numpy as np
@@ -40,8 +41,12 @@ _PAR_MIN_ROWS = 20000  # below this a level uses the serial kernels
 
 
 def _both(f):
-    """Compile `f` twice: parallel (prange) and serial (prange acts as range)."""
-    return nb.njit(cache=True, parallel=True)(f), nb.njit(cache=True)(f)
+    """Compile `f` twice: parallel (prange) and serial (prange acts as range). The serial build gets
+    its own qualified name: numba's on-disk cache is keyed by it, and the two builds must not share
+    (or overwrite) each other's cache entries."""
+    g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_serial", f.__defaults__, f.__closure__)
+    g.__qualname__ = f.__qualname__ + "_serial"
+    return nb.njit(cache=True, parallel=True)(f), nb.njit(cache=True)(g)
 
 
 # --------------------------------------------------------------------------------------------------
