@@ -226,20 +226,12 @@ def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0):
     aggregate). A_f: strong entries plus the lumped diagonal dfil. Rows are written with an upper
     bound length, compacted by the caller."""
     n = indptr.shape[0] - 1
-    cnt = np.zeros(n + 1, np.int64)
-    for i in range(n):
-        c = 0
-        if agg[i] >= 0:
-            c = 1
-        for k in range(indptr[i], indptr[i + 1]):
-            if strong[k] and agg[indices[k]] >= 0:
-                c += 1
-        cnt[i + 1] = cnt[i] + c
-    pj = np.empty(cnt[n], np.int32)
-    px = np.empty(cnt[n])
+    # row i has at most (row length of A) entries: the own aggregate plus one per strong neighbour
+    pj = np.empty(indptr[n], np.int32)
+    px = np.empty(indptr[n])
     rowlen = np.zeros(n, np.int64)
     for i in nb.prange(n):
-        s = cnt[i]
+        s = indptr[i]
         m = 0
         w = omega / dfil[i] if dfil[i] != 0.0 else 0.0
         if agg[i] >= 0:
@@ -264,27 +256,27 @@ def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0):
                 px[s + m] = v
                 m += 1
         rowlen[i] = m
-    return cnt, rowlen, pj, px
+    return rowlen, pj, px
 
 
 _smooth_p_par, _smooth_p_ser = _both(_smooth_p_src)
 
 
-@nb.njit(cache=True)
-def _compact(cnt, rowlen, pj, px):
-    n = rowlen.shape[0]
-    ip = np.zeros(n + 1, np.int64)
-    for i in range(n):
-        ip[i + 1] = ip[i] + rowlen[i]
+def _compact_src(cnt, ip, pj, px):
+    """Rows of (pj, px) start at cnt[i]; copy them to the exact CSR with row pointer ip."""
+    n = ip.shape[0] - 1
     oj = np.empty(ip[n], np.int32)
     ox = np.empty(ip[n])
-    for i in range(n):
+    for i in nb.prange(n):
         s = cnt[i]
         o = ip[i]
-        for t in range(rowlen[i]):
+        for t in range(ip[i + 1] - o):
             oj[o + t] = pj[s + t]
             ox[o + t] = px[s + t]
-    return ip, oj, ox
+    return oj, ox
+
+
+_compact_par, _compact_ser = _both(_compact_src)
 
 
 @nb.njit(cache=True)
@@ -307,37 +299,33 @@ def _transpose(indptr, indices, data, ncols):
     return tp, tj, tx
 
 
-def _spgemm_count_src(ap, aj, bp, bj, ncols, nchunks):
+def _spgemm_bound_src(ap, aj, bp, nchunks):
+    """Upper bound of the entries of each row chunk of A @ B (the multiply count)."""
     n = ap.shape[0] - 1
-    counts = np.zeros(n + 1, np.int64)
+    bound = np.zeros(nchunks + 1, np.int64)
+    for c in nb.prange(nchunks):
+        lo = n * c // nchunks
+        hi = n * (c + 1) // nchunks
+        m = 0
+        for k in range(ap[lo], ap[hi]):
+            j = aj[k]
+            m += bp[j + 1] - bp[j]
+        bound[c + 1] = m
+    return bound
+
+
+def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, ncols, nchunks, start, tj, tx, rowcnt):
+    """Gustavson product, one pass: chunk c writes its rows contiguously from start[c] of the
+    scratch (tj, tx); rowcnt gets the row lengths."""
+    n = ap.shape[0] - 1
+    used = np.zeros(nchunks, np.int64)
     for c in nb.prange(nchunks):
         lo = n * c // nchunks
         hi = n * (c + 1) // nchunks
         mark = np.full(ncols, -1, np.int64)
+        m = start[c]
         for i in range(lo, hi):
-            m = 0
-            for k in range(ap[i], ap[i + 1]):
-                j = aj[k]
-                for t in range(bp[j], bp[j + 1]):
-                    col = bj[t]
-                    if mark[col] != i:
-                        mark[col] = i
-                        m += 1
-            counts[i + 1] = m
-    return counts
-
-
-def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, cp, ncols, nchunks):
-    n = ap.shape[0] - 1
-    cj = np.empty(cp[n], np.int32)
-    cx = np.empty(cp[n])
-    for c in nb.prange(nchunks):
-        lo = n * c // nchunks
-        hi = n * (c + 1) // nchunks
-        mark = np.full(ncols, -1, np.int64)
-        for i in range(lo, hi):
-            s = cp[i]
-            m = s
+            s = m
             for k in range(ap[i], ap[i + 1]):
                 j = aj[k]
                 a = ax[k]
@@ -346,24 +334,51 @@ def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, cp, ncols, nchunks):
                     q = mark[col]
                     if q < s:
                         mark[col] = m
-                        cj[m] = col
-                        cx[m] = a * bx[t]
+                        tj[m] = col
+                        tx[m] = a * bx[t]
                         m += 1
                     else:
-                        cx[q] += a * bx[t]
-    return cj, cx
+                        tx[q] += a * bx[t]
+            rowcnt[i] = m - s
+        used[c] = m - start[c]
+    return used
 
 
-_spgemm_count_par, _spgemm_count_ser = _both(_spgemm_count_src)
+def _spgemm_gather_src(n, nchunks, start, tj, tx, cp, cj, cx):
+    for c in nb.prange(nchunks):
+        lo = n * c // nchunks
+        hi = n * (c + 1) // nchunks
+        o = cp[lo]
+        s = start[c]
+        for t in range(cp[hi] - o):
+            cj[o + t] = tj[s + t]
+            cx[o + t] = tx[s + t]
+
+
+_spgemm_bound_par, _spgemm_bound_ser = _both(_spgemm_bound_src)
 _spgemm_fill_par, _spgemm_fill_ser = _both(_spgemm_fill_src)
+_spgemm_gather_par, _spgemm_gather_ser = _both(_spgemm_gather_src)
 
 
 def spgemm(a, b, ncols, parallel=True, nchunks=16):
-    """C = A @ B for CSR triplets a=(indptr, indices, data), b likewise; returns a CSR triplet."""
-    cnt_k, fill_k = (_spgemm_count_par, _spgemm_fill_par) if parallel else (_spgemm_count_ser, _spgemm_fill_ser)
-    counts = cnt_k(a[0], a[1], b[0], b[1], ncols, nchunks)
-    cp = np.cumsum(counts)
-    cj, cx = fill_k(a[0], a[1], a[2], b[0], b[1], b[2], cp, ncols, nchunks)
+    """C = A @ B for CSR triplets a=(indptr, indices, data), b likewise; returns a CSR triplet
+    (column indices unsorted). One numeric pass into a scratch sized by the multiply count (only
+    the used part of which is ever touched), then a compaction."""
+    n = a[0].shape[0] - 1
+    if not parallel:
+        nchunks = 1
+    bound_k, fill_k, gather_k = ((_spgemm_bound_par, _spgemm_fill_par, _spgemm_gather_par) if parallel
+                                 else (_spgemm_bound_ser, _spgemm_fill_ser, _spgemm_gather_ser))
+    start = np.cumsum(bound_k(a[0], a[1], b[0], nchunks))
+    tj = np.empty(start[-1], np.int32)
+    tx = np.empty(start[-1])
+    rowcnt = np.empty(n + 1, np.int64)
+    rowcnt[0] = 0
+    fill_k(a[0], a[1], a[2], b[0], b[1], b[2], ncols, nchunks, start, tj, tx, rowcnt[1:])
+    cp = np.cumsum(rowcnt)
+    cj = np.empty(cp[-1], np.int32)
+    cx = np.empty(cp[-1])
+    gather_k(n, nchunks, start, tj, tx, cp, cj, cx)
     return cp, cj, cx
 
 
@@ -524,8 +539,10 @@ def build_prolongation(A, theta, omega, w=None, parallel=True):
     strong, dfil = (_strength_par if parallel else _strength_ser)(ip, ij, ix, d, theta, w)
     agg, nagg = _aggregate(ip, ij, ix, strong)
     p0, wc = _fit_candidate(agg, nagg, w)
-    cnt, rowlen, pj, px = (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0)
-    pp, pj, px = _compact(cnt, rowlen, pj, px)
+    rowlen, pj, px = (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0)
+    pp = np.zeros(A.shape[0] + 1, np.int64)
+    np.cumsum(rowlen, out=pp[1:])
+    pj, px = (_compact_par if parallel else _compact_ser)(ip, pp, pj, px)
     return sp.csr_matrix((px, pj, pp), shape=(A.shape[0], nagg)), agg, wc
 
 
