@@ -1,0 +1,217 @@
+"""The contact law, composed: Hertz normal + Tsuji damping + Mindlin tangential + EPSD2 rolling.
+
+One kernel (`contact`) evaluates a contact from its geometry and relative motion using the family
+kernels of normal.py, tangential.py and rolling.py; the per-material-pair parameters come from
+`ContactTables`, built from the scene's Material and MaterialInteraction entries:
+
+    1/E* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b                      [Pa]
+    1/G* = 2 (2 - nu_a)(1 + nu_a)/E_a + 2 (2 - nu_b)(1 + nu_b)/E_b  [Pa]
+    alpha = tsuji alpha of coefficientRestitution,  mu = coefficientFriction,
+    mu_r = coefficientRollingFriction (0 = no rolling resistance)
+
+Meshes take part with their own material (a wall has R* = r and m* = m of the sphere).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..errors import SceneError
+from .normal import hertz, tsuji_alpha_exact, tsuji_alpha_polynomial, tsuji_eta
+from .rolling import epsd2
+from .tangential import mindlin
+
+
+@dataclass
+class ContactTables:
+    """Per material pair (nm, nm) tables: Estar [Pa], Gstar [Pa], alpha [-] (Tsuji), mu [-],
+    mu_roll [-]; restitution [-] as given. Index = the scene's material order."""
+
+    names: list
+    Estar: np.ndarray
+    Gstar: np.ndarray
+    alpha: np.ndarray
+    mu: np.ndarray
+    mu_roll: np.ndarray
+    restitution: np.ndarray
+
+    @property
+    def rolling(self) -> bool:
+        return bool((self.mu_roll > 0).any())
+
+
+def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> ContactTables:
+    """Tables for the materials of `scene`; `used` (material names) are checked for the keys the DEM
+    needs (youngsModulus, poissonsRatio, density for particles; the interactions' coefficientRestitution
+    and coefficientFriction). tsuji: "exact" (restitution matches e) or "polynomial" (LAMMPS's fit)."""
+    if tsuji not in ("exact", "polynomial"):
+        raise SceneError(f"tsuji must be 'exact' or 'polynomial', got {tsuji!r}", key="tsuji",
+                         value=tsuji)
+    mats = scene.materials
+    names = [m.name for m in mats]
+    used = set(names) if used is None else set(used)
+    nm = len(mats)
+    E = np.zeros(nm)
+    nu = np.zeros(nm)
+    for k, m in enumerate(mats):
+        if m.name not in used:
+            continue
+        for key in ("youngsModulus", "poissonsRatio"):
+            if getattr(m, key) is None:
+                raise SceneError(f"material {m.name!r} has no {key}, which the DEM needs",
+                                 key=key, value=None, hint=f"add {key} to material {m.name!r}")
+        E[k], nu[k] = m.youngsModulus, m.poissonsRatio
+    tabs = {k: np.zeros((nm, nm)) for k in ("Estar", "Gstar", "alpha", "mu", "mu_roll", "e")}
+    for a in range(nm):
+        for b in range(nm):
+            if names[a] not in used or names[b] not in used:
+                continue
+            it = scene.interaction(names[a], names[b])
+            if it is None:
+                raise SceneError(f"no [[material_interaction]] for materials {names[a]!r} and "
+                                 f"{names[b]!r}, which the DEM needs", key="material_interaction",
+                                 value=[names[a], names[b]])
+            for key in ("coefficientRestitution", "coefficientFriction"):
+                v = getattr(it, key)
+                if v is None or not math.isfinite(v) or v < 0:
+                    raise SceneError(f"material_interaction {list(it.materials)} {key} must be a "
+                                     f"number >= 0 for the DEM, got {v!r}", key=key, value=v)
+            e = float(it.coefficientRestitution)
+            mur = it.coefficientRollingFriction or 0.0
+            if mur < 0:
+                raise SceneError(f"coefficientRollingFriction must be >= 0, got {mur!r}",
+                                 key="coefficientRollingFriction", value=mur)
+            tabs["Estar"][a, b] = 1.0 / ((1 - nu[a] ** 2) / E[a] + (1 - nu[b] ** 2) / E[b])
+            tabs["Gstar"][a, b] = 1.0 / (2 * (2 - nu[a]) * (1 + nu[a]) / E[a]
+                                         + 2 * (2 - nu[b]) * (1 + nu[b]) / E[b])
+            if tsuji == "exact":
+                tabs["alpha"][a, b] = tsuji_alpha_exact(e)
+            else:
+                if not 0 < e <= 1:
+                    raise SceneError(f"coefficientRestitution must lie in (0, 1], got {e!r}",
+                                     key="coefficientRestitution", value=e)
+                tabs["alpha"][a, b] = tsuji_alpha_polynomial(e) if e < 1 else 0.0
+            tabs["mu"][a, b] = it.coefficientFriction
+            tabs["mu_roll"][a, b] = mur
+            tabs["e"][a, b] = e
+    return ContactTables(names, tabs["Estar"], tabs["Gstar"], tabs["alpha"], tabs["mu"],
+                         tabs["mu_roll"], tabs["e"])
+
+
+@nb.njit(cache=True)
+def contact(delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, Estar, Gstar, alpha, mu, mur, Rstar, meff,
+            h, hr, e, rolling, dt):
+    """One contact: overlap delta [m] > 0, unit normal n from body 1 to body 2, relative velocity v of
+    body 1 against body 2 at the contact point [m/s], relative angular velocity w = w1 - w2 [rad/s].
+    Updates the tangential history h[e] [m] and rolling torque hr[e] [N m] in place.
+
+    Returns (force on body 1 (3) [N], its tangential part (3) [N] (for the lever-arm torques),
+    rolling torque on body 1 (3) [N m])."""
+    fel, kn, a = hertz(Estar, Rstar, delta)
+    eta = tsuji_eta(alpha, meff, kn)
+    vn = vx * nx + vy * ny + vz * nz  # > 0: approaching
+    fn = fel + eta * vn
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    ftx, fty, ftz, h0, h1, h2 = mindlin(h[e, 0], h[e, 1], h[e, 2], nx, ny, nz, vtx, vty, vtz,
+                                        8.0 * Gstar * a, eta, mu * abs(fn), dt)
+    h[e, 0] = h0
+    h[e, 1] = h1
+    h[e, 2] = h2
+    mx = my = mz = 0.0
+    if rolling and mur > 0.0:
+        kr = 2.25 * (2.0 * Estar * a) * mur * mur * Rstar * Rstar
+        mx, my, mz = epsd2(hr[e, 0], hr[e, 1], hr[e, 2], nx, ny, nz, wx, wy, wz, kr,
+                           mur * Rstar * abs(fn), dt)
+        hr[e, 0] = mx
+        hr[e, 1] = my
+        hr[e, 2] = mz
+    return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, ftx, fty, ftz, mx, my, mz)
+
+
+def _pair_forces_py(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur,
+                rolling, dt, fbuf, tbuf):
+    """Forces [N] and torques [N m] of all pairs of the half list (pi < pj by index, j displaced by
+    shifts[pimg] for periodic images), scattered into per-chunk buffers fbuf, tbuf (nc, N, 3): chunk c
+    owns a contiguous range of pairs and its own buffer, so the parallel loop has no write races.
+    Histories of separated pairs are zeroed."""
+    nc = fbuf.shape[0]
+    n = x.shape[0]
+    npair = pi.shape[0]
+    for c in nb.prange(nc):
+        fb = fbuf[c]
+        tb = tbuf[c]
+        for p in range(n):
+            for k in range(3):
+                fb[p, k] = 0.0
+                tb[p, k] = 0.0
+        e0 = npair * c // nc
+        e1 = npair * (c + 1) // nc
+        for e in range(e0, e1):
+            i = pi[e]
+            j = pj[e]
+            s = pimg[e]
+            dx = x[j, 0] + shifts[s, 0] - x[i, 0]
+            dy = x[j, 1] + shifts[s, 1] - x[i, 1]
+            dz = x[j, 2] + shifts[s, 2] - x[i, 2]
+            ri = r[i]
+            rj = r[j]
+            d2 = dx * dx + dy * dy + dz * dz
+            rs = ri + rj
+            if d2 >= rs * rs:
+                h[e, 0] = 0.0
+                h[e, 1] = 0.0
+                h[e, 2] = 0.0
+                if rolling:
+                    hr[e, 0] = 0.0
+                    hr[e, 1] = 0.0
+                    hr[e, 2] = 0.0
+                continue
+            d = math.sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            delta = rs - d
+            # contact-point velocity of i against j: v_i - v_j + (r_i w_i + r_j w_j) x n
+            ox = ri * w[i, 0] + rj * w[j, 0]
+            oy = ri * w[i, 1] + rj * w[j, 1]
+            oz = ri * w[i, 2] + rj * w[j, 2]
+            vx = v[i, 0] - v[j, 0] + (oy * nz - oz * ny)
+            vy = v[i, 1] - v[j, 1] + (oz * nx - ox * nz)
+            vz = v[i, 2] - v[j, 2] + (ox * ny - oy * nx)
+            a = mat[i]
+            b = mat[j]
+            mi = m[i]
+            mj = m[j]
+            fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
+                delta, nx, ny, nz, vx, vy, vz, w[i, 0] - w[j, 0], w[i, 1] - w[j, 1],
+                w[i, 2] - w[j, 2], Estar[a, b], Gstar[a, b], alpha[a, b], mu[a, b], mur[a, b],
+                ri * rj / rs, mi * mj / (mi + mj), h, hr, e, rolling, dt)
+            fb[i, 0] += fx
+            fb[i, 1] += fy
+            fb[i, 2] += fz
+            fb[j, 0] -= fx
+            fb[j, 1] -= fy
+            fb[j, 2] -= fz
+            # lever arms to the contact point (r - delta/2, as LAMMPS): torque = arm n x F_t on both
+            cx = ny * tz - nz * ty
+            cy = nz * tx - nx * tz
+            cz = nx * ty - ny * tx
+            ai = ri - 0.5 * delta
+            aj = rj - 0.5 * delta
+            tb[i, 0] += ai * cx + mx
+            tb[i, 1] += ai * cy + my
+            tb[i, 2] += ai * cz + mz
+            tb[j, 0] += aj * cx - mx
+            tb[j, 1] += aj * cy - my
+            tb[j, 2] += aj * cz - mz
+
+
+pair_forces = nb.njit(cache=True, parallel=True)(_pair_forces_py)
+pair_forces_serial = nb.njit(cache=True)(_pair_forces_py)  # small systems: no thread launches

@@ -1,0 +1,458 @@
+"""`DEM`: spheres and moving meshes under Hertz-Mindlin-Tsuji contacts and gravity.
+
+Built from a `Scene` (materials, interactions, particles, meshes) plus plain settings objects:
+
+    dem = DEM(scene, DEMSettings(gravity=(0, 0, -9.81)), motions={"lid": MeshMotion("servo", ...)},
+              heat=HeatSettings(initial_temperature=300.0))
+    dem.step(1000)
+    dem.mesh_force("lid"), dem.mesh_position("lid"), dem.positions(), dem.contacts()
+
+Per step (velocity Verlet, integrate.py): half kick + drift, mesh motion, then the forces of the
+Verlet-list pairs (contact_model.pair_forces, parallel over chunks of pairs with per-chunk buffers)
+and of the wall candidates (walls.wall_forces), gravity, second half kick. Steps run inside one numba
+loop until a sphere has moved more than skin/2 (or a mesh more than skin/2) since the last build; the
+list is then rebuilt: periodic wrap, spatial sort of the spheres (cache locality), cell binning of
+neighbors.py, contact history carried by particle tags.
+
+Particles are stored in the sorted order internally; everything readable is in the scene's order.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from ..contacts import PairContacts, WallContacts, wall_contacts
+from ..errors import SceneError, closest
+from ..mesh_contacts import TriMesh
+from .contact_model import build_tables, pair_forces, pair_forces_serial
+from .integrate import kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial
+from .neighbor_list import (build_pairs, carry_history, moved_beyond, moved_beyond_serial,
+                            pair_keys, spatial_order)
+
+# below this many spheres the thread launches of the parallel kernels cost more than they save
+PARALLEL_MIN = 4000
+from .timestep import choose_dt, step_limits
+from .walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
+
+
+@dataclass
+class DEMSettings:
+    """DEM settings, SI units.
+
+    dt [s] (None: dt_fraction * the smallest Rayleigh time; a larger user dt than the stable limit is
+    warned about, see timestep.py); gravity (3,) [m/s^2]; skin [m] of the Verlet list (None: 0.1 of
+    the mean diameter); periodic (3,) bool with box_lo, box_hi (3,) [m] for the periodic axes;
+    tsuji: "exact" (collision restitution = coefficientRestitution) or "polynomial" (LAMMPS's fit);
+    characteristic_velocity [m/s] for the Hertz-time check; sort: spatially sort at rebuilds;
+    velocities (N, 3) [m/s] initial (default 0)."""
+
+    dt: float | None = None
+    dt_fraction: float = 0.1
+    gravity: tuple = (0.0, 0.0, -9.81)
+    skin: float | None = None
+    periodic: tuple = (False, False, False)
+    box_lo: tuple | None = None
+    box_hi: tuple | None = None
+    tsuji: str = "exact"
+    characteristic_velocity: float = 1.0
+    sort: bool = True
+    velocities: np.ndarray | None = None
+
+
+@nb.njit(cache=True)
+def _run(nsteps, pending, par, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
+         pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
+         cp, ct, wh, whr, was, now, dist, tri, mesh_of, faces, face_edges, ef_start, ef_list,
+         vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
+    """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
+    the next step is then done and its forces pending)."""
+    s = 0
+    while s < nsteps:
+        if not pending:
+            if par:
+                kick_drift(x, v, w, f, tq, minv, iinv, dt)
+                far = moved_beyond(x, xref, half_skin) > 0
+            else:
+                kick_drift_serial(x, v, w, f, tq, minv, iinv, dt)
+                far = moved_beyond_serial(x, xref, half_skin) > 0
+            mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
+            for k in range(off.shape[0]):
+                d0 = off[k, 0] - offref[k, 0]
+                d1 = off[k, 1] - offref[k, 1]
+                d2 = off[k, 2] - offref[k, 2]
+                if d0 * d0 + d1 * d1 + d2 * d2 > half_skin * half_skin:
+                    far = True
+            if far:
+                return s, True
+        pending = False
+        if par:
+            pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
+                        mur, rolling, dt, fbuf, tbuf)
+        else:
+            pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha,
+                               mu, mur, rolling, dt, fbuf, tbuf)
+        wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
+                    face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
+                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist)
+        if par:
+            reduce_kick(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
+        else:
+            reduce_kick_serial(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
+        s += 1
+    return s, False
+
+
+class DEM:
+    """A DEM of the scene's spheres and meshes (see the module docstring)."""
+
+    def __init__(self, scene, settings: DEMSettings | None = None,
+                 motions: dict | None = None, heat=None):
+        s = settings or DEMSettings()
+        self.settings = s
+        self.scene = scene
+        p = scene.particles
+        x = np.ascontiguousarray(p.x, float).reshape(-1, 3)
+        n = len(x)
+        r = np.ascontiguousarray(p.radius, float).reshape(n)
+        if p.body is not None and len(np.unique(p.body)) != n:
+            raise SceneError("the DEM moves single spheres; multisphere bodies (the body column) "
+                             "are not supported", key="body", value=None)
+        midx = scene.material_index()
+        names = [mm.name for mm in scene.materials]
+        pmat_names = list(dict.fromkeys(np.asarray(p.material, dtype=object).tolist()))
+        for nm_ in pmat_names:
+            if nm_ not in midx:
+                raise SceneError(f"unknown particle material {nm_!r}", key="material", value=nm_,
+                                 hint=closest(nm_, names))
+        mat = np.array([midx[a] for a in np.asarray(p.material, dtype=object)], np.int64)
+        used = set(pmat_names) | {mm.material for mm in scene.meshes}
+        self.tables = build_tables(scene, used, s.tsuji)
+        rho = np.zeros(len(names))
+        E = np.zeros(len(names))
+        nu = np.zeros(len(names))
+        for k, mm in enumerate(scene.materials):
+            if mm.name in pmat_names:
+                if mm.density is None:
+                    raise SceneError(f"material {mm.name!r} has no density, which the DEM needs",
+                                     key="density", value=None)
+                rho[k], E[k], nu[k] = mm.density, mm.youngsModulus, mm.poissonsRatio
+        mass = rho[mat] * 4.0 / 3.0 * np.pi * r ** 3
+        self.n = n
+        self.t_rayleigh, self.dt_limit = (step_limits(r, rho[mat], E[mat], nu[mat],
+                                                      s.characteristic_velocity) if n else
+                                          (np.inf, np.inf))
+        self.dt = choose_dt(s.dt, s.dt_fraction, r, rho[mat], E[mat], nu[mat],
+                            s.characteristic_velocity) if n else (s.dt or 1e-6)
+        self.skin = float(s.skin) if s.skin is not None else 0.2 * float(r.mean() if n else 0.0)
+        if not self.skin > 0:
+            raise SceneError(f"skin must be > 0 [m], got {self.skin!r}", key="skin", value=self.skin)
+        self.g = np.asarray(s.gravity, float).reshape(3)
+        self.periodic = np.asarray(s.periodic, bool).reshape(3)
+        if self.periodic.any():
+            if s.box_lo is None or s.box_hi is None:
+                raise SceneError("periodic axes need box_lo and box_hi [m]", key="box_lo",
+                                 value=s.box_lo)
+            self.box_lo = np.asarray(s.box_lo, float)
+            self.box_hi = np.asarray(s.box_hi, float)
+            span = (self.box_hi - self.box_lo)[self.periodic]
+            if (span < 2 * (2 * r.max() + self.skin)).any():
+                raise SceneError("a periodic box side must be at least twice the interaction "
+                                 "range 2 (2 r_max + skin)", key="box_hi", value=s.box_hi)
+        else:
+            self.box_lo = self.box_hi = None
+        # --- per-particle state (internal order) ---
+        self.tag = np.arange(n, dtype=np.int64)
+        self.x = x.copy()
+        self.v = (np.zeros((n, 3)) if s.velocities is None
+                  else np.ascontiguousarray(s.velocities, float).reshape(n, 3).copy())
+        self.w = np.zeros((n, 3))
+        self.f = np.zeros((n, 3))
+        self.tq = np.zeros((n, 3))
+        self.r = r.copy()
+        self.m = mass
+        self.minv = 1.0 / mass
+        inertia = 0.4 * mass * r * r
+        self.I = inertia
+        self.iinv = 1.0 / inertia
+        self.mat = mat
+        # --- meshes ---
+        motions = dict(motions or {})
+        ids = [mm.id for mm in scene.meshes]
+        for mid in motions:
+            if mid not in ids:
+                raise SceneError(f"motion for unknown mesh id {mid!r}", key="motions", value=mid,
+                                 hint=closest(mid, ids))
+        trimeshes = [TriMesh(np.asarray(mm.triangles, float)) for mm in scene.meshes]
+        self.meshes = MeshSet(trimeshes, [midx[mm.material] for mm in scene.meshes],
+                              [motions.get(mid, MeshMotion()) for mid in ids], ids)
+        self.time = 0.0
+        self.steps = 0
+        self.n_builds = 0
+        self.timings = {"build": 0.0, "run": 0.0, "heat": 0.0}
+        nc = nb.get_num_threads() if self.n >= PARALLEL_MIN else 1
+        self._nc = nc
+        self.fbuf = np.zeros((nc, n, 3))
+        self.tbuf = np.zeros((nc, n, 3))
+        self.pi = self.pj = self.pimg = np.empty(0, np.int32)
+        self.h = self.hr = np.zeros((0, 3))
+        self.shifts = np.zeros((27, 3))
+        self.cp = self.ct = np.empty(0, np.int32)
+        self.wh = self.whr = np.zeros((0, 3))
+        self.was = np.zeros(0, np.int8)
+        self._pending = False
+        self._build()
+        # --- heat ---
+        self.heat = None
+        if heat is not None:
+            from ..heat import HeatTransfer
+
+            self.heat = HeatTransfer(scene, heat, mass=self.m[np.argsort(self.tag)])
+        # forces of the start configuration, so the first half kick uses them
+        self._forces_only()
+
+    # --- neighbour list -------------------------------------------------------------------------
+    def _build(self):
+        t0 = time.perf_counter()
+        n = self.n
+        old_tag = self.tag.copy()
+        if self.periodic.any():
+            L = self.box_hi - self.box_lo
+            ax = self.periodic
+            self.x[:, ax] = self.box_lo[ax] + np.mod(self.x[:, ax] - self.box_lo[ax], L[ax])
+        # keys of the old list, before the permutation
+        ok, oh, ohr = self._old_pair_history()
+        wk, wh_, wwas = self._old_wall_history()
+        if self.settings.sort and n > 1:
+            perm = spatial_order(self.x, 2.0 * float(self.r.max()) + self.skin)
+            for name in ("x", "v", "w", "f", "tq", "r", "m", "minv", "I", "iinv", "mat", "tag"):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
+        if n > 1:
+            self.pi, self.pj, self.pimg, self.shifts = build_pairs(
+                self.x, self.r, self.skin, self.box_lo, self.box_hi, self.periodic)
+        keys, sign = pair_keys(self.tag, self.pi, self.pj, max(n, 1))
+        self.h = carry_history(ok, oh, keys, sign)
+        self.hr = carry_history(ok, ohr, keys, sign) if self.tables.rolling else np.zeros((0, 3))
+        self.cp, self.ct = self.meshes.candidates(self.x, self.r, self.skin)
+        ntri = max(len(self.meshes.tri), 1)
+        nk = self.tag[self.cp].astype(np.int64) * ntri + self.ct
+        ones = np.ones(len(nk))
+        self.wh = carry_history(wk, wh_, nk, ones)
+        self.whr = carry_history(wk, np.zeros((len(wk), 3)) if wwas is None else wwas[1], nk, ones)
+        self.was = carry_history(wk, (wwas[0] if wwas is not None else np.zeros((0, 1))), nk,
+                                 ones)[:, 0].astype(np.int8) if len(wk) else np.zeros(len(nk),
+                                                                                       np.int8)
+        self.now = np.zeros(len(nk), np.int8)
+        self.dist = np.zeros(len(nk))
+        self.xref = self.x.copy()
+        self.meshes.offset_ref[:] = self.meshes.offset
+        self.n_builds += 1
+        self.timings["build"] += time.perf_counter() - t0
+
+    def _old_pair_history(self):
+        if len(self.pi) == 0:
+            return np.empty(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        keys, sign = pair_keys(self.tag, self.pi, self.pj, max(self.n, 1))
+        o = np.argsort(keys)
+        hr = self.hr[o] * sign[o, None] if self.tables.rolling else np.zeros((len(o), 3))
+        return keys[o], self.h[o] * sign[o, None], hr
+
+    def _old_wall_history(self):
+        if len(self.cp) == 0:
+            return np.empty(0, np.int64), np.zeros((0, 3)), None
+        ntri = max(len(self.meshes.tri), 1)
+        keys = self.tag[self.cp].astype(np.int64) * ntri + self.ct
+        o = np.argsort(keys)
+        return keys[o], self.wh[o], (self.was[o].astype(float)[:, None], self.whr[o])
+
+    # --- stepping -------------------------------------------------------------------------------
+    def _args(self):
+        ms, t = self.meshes, self.tables
+        return (self.dt, 0.5 * self.skin, self.x, self.v, self.w, self.f, self.tq, self.r, self.m,
+                self.minv, self.iinv, self.mat, self.xref, self.pi, self.pj, self.pimg,
+                self.shifts, self.h, self.hr if t.rolling else np.zeros((len(self.pi), 3)),
+                t.Estar, t.Gstar, t.alpha, t.mu, t.mu_roll, t.rolling, self.g, self.fbuf,
+                self.tbuf, self.cp, self.ct, self.wh,
+                self.whr if t.rolling else np.zeros((len(self.cp), 3)), self.was, self.now,
+                self.dist, ms.tri, ms.mesh_of, ms.faces, ms.face_edges, ms.ef_start, ms.ef_list,
+                ms.vf_start, ms.vf_list, ms.tol, ms.mat, ms.kind, ms.par, ms.offset,
+                ms.offset_ref, ms.velocity, ms.force)
+
+    @property
+    def _par(self) -> bool:
+        return self.n >= PARALLEL_MIN and nb.get_num_threads() > 1
+
+    def _check_threads(self):
+        nc = nb.get_num_threads() if self._par else 1
+        if nc != self._nc:
+            self._nc = nc
+            self.fbuf = np.zeros((nc, self.n, 3))
+            self.tbuf = np.zeros((nc, self.n, 3))
+
+    def _forces_only(self):
+        """Forces of the current configuration into f, tq, without moving (dt = 0 kick)."""
+        a = list(self._args())
+        dt = a[0]
+        a[0] = 0.0
+        # pending=True: skip the drift, compute forces; a zero step leaves v and history alone
+        # (the history increment v_t dt is 0)
+        _run(1, True, self._par, self.time, *a)
+        a[0] = dt
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps of dt [s] (heat transfer, if on, every settings.interval steps)."""
+        if self.heat is None:
+            self._advance(n)
+            return
+        k = self.heat.settings.interval
+        done = 0
+        while done < n:
+            m = min(k - self.steps % k, n - done)
+            self._advance(m)
+            done += m
+            if self.steps % k == 0:
+                t0 = time.perf_counter()
+                self.heat.set_contacts(*self.contacts())
+                self.heat.step(k * self.dt)
+                self.timings["heat"] += time.perf_counter() - t0
+
+    def _advance(self, n):
+        self._check_threads()
+        left = n
+        while left > 0:
+            t0 = time.perf_counter()
+            done, stop = _run(left, self._pending, self._par, self.time, *self._args())
+            self.timings["run"] += time.perf_counter() - t0
+            self.time += done * self.dt
+            self.steps += done
+            left -= done
+            self._pending = stop
+            if stop:
+                self._build()
+
+    # --- readable quantities (scene order) ------------------------------------------------------
+    def _scene_order(self, a):
+        out = np.empty_like(a)
+        out[self.tag] = a
+        return out
+
+    def positions(self) -> np.ndarray:
+        """Centres (N, 3) [m]."""
+        return self._scene_order(self.x)
+
+    def velocities(self) -> np.ndarray:
+        """Velocities (N, 3) [m/s]."""
+        return self._scene_order(self.v)
+
+    def angular_velocities(self) -> np.ndarray:
+        """Angular velocities (N, 3) [rad/s]."""
+        return self._scene_order(self.w)
+
+    def forces(self) -> np.ndarray:
+        """Total force on each sphere (N, 3) [N] of the last step (contacts + gravity)."""
+        return self._scene_order(self.f)
+
+    def _mesh_index(self, mesh) -> int:
+        if isinstance(mesh, (int, np.integer)):
+            return int(mesh)
+        ids = self.meshes.ids
+        if mesh not in ids:
+            raise SceneError(f"unknown mesh id {mesh!r}", key="mesh", value=mesh,
+                             hint=closest(mesh, ids))
+        return ids.index(mesh)
+
+    def mesh_force(self, mesh) -> np.ndarray:
+        """Force of the bed on the mesh (id or index) in the last step (3,) [N]."""
+        return self.meshes.force[self._mesh_index(mesh)].copy()
+
+    def mesh_displacement(self, mesh) -> np.ndarray:
+        """Displacement of the mesh since the start (3,) [m]."""
+        return self.meshes.offset[self._mesh_index(mesh)].copy()
+
+    def mesh_position(self, mesh) -> np.ndarray:
+        """Vertex centroid of the mesh now (3,) [m]."""
+        k = self._mesh_index(mesh)
+        return self.meshes.centroid0[k] + self.meshes.offset[k]
+
+    def mesh_velocity(self, mesh) -> np.ndarray:
+        """Velocity of the mesh (3,) [m/s]."""
+        return self.meshes.velocity[self._mesh_index(mesh)].copy()
+
+    def trimeshes(self) -> list:
+        """The meshes as TriMesh objects at their current positions (scene mesh order)."""
+        return [m.translated(self.meshes.offset[k]) for k, m in enumerate(self.meshes.meshes)]
+
+    def kinetic_energy(self) -> float:
+        """Translational plus rotational kinetic energy [J]."""
+        return float(0.5 * (self.m @ (self.v ** 2).sum(axis=1))
+                     + 0.5 * (self.I @ (self.w ** 2).sum(axis=1)))
+
+    def potential_energy(self) -> float:
+        """Gravitational potential -sum m g.x [J]."""
+        return float(-(self.m @ (self.x @ self.g)))
+
+    def elastic_energy(self) -> float:
+        """Hertz elastic energy of the pair contacts, sum 8/15 E* sqrt(R*) delta^(5/2) [J]."""
+        i, j, d = self._pair_geometry()
+        dl = self.r[i] + self.r[j] - d
+        k = dl > 0
+        i, j, dl = i[k], j[k], dl[k]
+        Es = self.tables.Estar[self.mat[i], self.mat[j]]
+        Rs = self.r[i] * self.r[j] / (self.r[i] + self.r[j])
+        return float((8.0 / 15.0 * Es * np.sqrt(Rs) * dl ** 2.5).sum())
+
+    def _pair_geometry(self):
+        if len(self.pi) == 0:
+            return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
+        i = self.pi.astype(np.int64)
+        j = self.pj.astype(np.int64)
+        dx = self.x[j] + self.shifts[self.pimg] - self.x[i]
+        return i, j, np.sqrt((dx * dx).sum(axis=1))
+
+    def contacts(self, mesh_order: str = "electrodes"):
+        """The current contacts in the electrics' form (contacts.PairContacts, WallContacts), scene
+        particle indices: pairs i < j with centre distance d [m] (periodic: the image distance);
+        wall contacts with particle, mesh index, closest point [m] and distance h [m]. mesh_order
+        "electrodes" indexes scene.conductivity.meshes (what build_network expects), "scene" the
+        scene's mesh list."""
+        i, j, d = self._pair_geometry()
+        k = d < self.r[i] + self.r[j]
+        ti, tj = self.tag[i[k]], self.tag[j[k]]
+        lo, hi = np.minimum(ti, tj), np.maximum(ti, tj)
+        o = np.lexsort((hi, lo))
+        pairs = PairContacts(lo[o], hi[o], d[k][o])
+        meshes = self.trimeshes()
+        ids = self.meshes.ids
+        if mesh_order == "electrodes":
+            order = list(self.scene.conductivity.meshes) if self.scene.conductivity else []
+        elif mesh_order == "scene":
+            order = ids
+        else:
+            raise SceneError(f"mesh_order must be 'electrodes' or 'scene', got {mesh_order!r}",
+                             key="mesh_order", value=mesh_order)
+        walls = wall_contacts(self.positions(), self._scene_order(self.r),
+                              [meshes[ids.index(mid)] for mid in order])
+        return pairs, walls
+
+    def update_scene(self) -> None:
+        """Write the current centres into scene.particles.x (for a new electric solve)."""
+        self.scene.particles.x = self.positions()
+
+    def set_joule_heat(self, q) -> None:
+        """Heat sources [W] per particle (scene order), overwriting the last ones."""
+        if self.heat is None:
+            raise SceneError("heat sources need heat transfer: construct the DEM with heat=",
+                             key="enable_heat_transfer", value=None)
+        self.heat.set_sources(q)
+
+    def thermal_energy(self) -> float:
+        """Total thermal energy sum m c T [J] (heat transfer on)."""
+        return self.heat.thermal_energy() if self.heat is not None else 0.0
+
+    def temperatures(self) -> np.ndarray:
+        """Particle temperatures (N,) [K] (heat transfer on)."""
+        return self.heat.T.copy()

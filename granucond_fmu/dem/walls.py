@@ -1,0 +1,357 @@
+"""Sphere-mesh contacts in the DEM: candidate lists, the per-step contact rule, moving meshes.
+
+A wall contact is a contact like any other (contact_model.contact) with R* = r and m* = m of the
+sphere. Which (sphere, triangle) pairs touch follows mesh_contacts' rule (face, edge and vertex
+contacts, each counted once across shared edges and vertices), evaluated every step with its kernels
+on a candidate list: every triangle closer than r + skin at the last neighbour-list build. The list
+stays complete while no sphere has moved more than skin/2 and no mesh more than skin/2 (the engine
+rebuilds otherwise).
+
+Meshes move by translation only: each mesh keeps its triangles and an offset [m] (the displacement
+since the start); contact geometry is computed for the sphere centre minus the offset, so no vertex
+is rewritten in a step. Motions (`MeshMotion`): a prescribed velocity, a prescribed oscillation
+x(t) = A sin(2 pi f t + phase) along a direction, or a servo that moves the mesh along a direction
+until the bed pushes back with a target force (or pressure times area).
+
+The tangential history of a contact that moves from one triangle to a neighbouring one (a sphere
+sliding over a shared edge of a flat plate) is handed over when, in the same step, one candidate of
+the same sphere and mesh stops touching and another starts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from ..errors import SceneError
+from ..mesh_contacts import TriMesh, _accept, _closest, _snap
+from .contact_model import contact
+
+FIXED, VELOCITY, OSCILLATION, SERVO = 0, 1, 2, 3
+_KINDS = {"fixed": FIXED, "velocity": VELOCITY, "oscillation": OSCILLATION, "servo": SERVO}
+
+
+@dataclass
+class MeshMotion:
+    """How a mesh moves (translation only). SI units.
+
+    kind = "fixed" | "velocity" | "oscillation" | "servo".
+    velocity (3,) [m/s] for "velocity".
+    direction (3,) (normalised here), amplitude [m], frequency [Hz], phase [rad] for "oscillation":
+    displacement A sin(2 pi f t + phase) along direction.
+    For "servo": direction = the way the mesh moves to press on the bed (e.g. (0, 0, -1) for a lid);
+    target_force [N] or target_pressure [Pa] (then area [m^2], by default the mesh area projected on
+    the direction); max_velocity [m/s], the speed far from the target; the mesh velocity is
+    max_velocity * clip(gain * (F_target - F) / F_target, -1, 1) along direction, F = the force of the
+    bed on the mesh against direction [N].
+    """
+
+    kind: str = "fixed"
+    velocity: tuple = (0.0, 0.0, 0.0)
+    direction: tuple = (0.0, 0.0, -1.0)
+    amplitude: float = 0.0
+    frequency: float = 0.0
+    phase: float = 0.0
+    target_force: float | None = None
+    target_pressure: float | None = None
+    area: float | None = None
+    max_velocity: float = 0.01
+    gain: float = 1.0
+
+    def params(self, mesh: TriMesh, key: str = "motion") -> tuple[int, np.ndarray]:
+        """(kind code, parameters (10,)) for the kernels; raises SceneError on a bad setting."""
+        if self.kind not in _KINDS:
+            from ..errors import closest
+
+            raise SceneError(f"mesh motion kind must be one of {sorted(_KINDS)}, got {self.kind!r}",
+                             key=f"{key}.kind", value=self.kind,
+                             hint=closest(self.kind, list(_KINDS)))
+        code = _KINDS[self.kind]
+        p = np.zeros(10)
+        d = np.asarray(self.direction, float)
+        if code in (OSCILLATION, SERVO):
+            nd = float(np.linalg.norm(d))
+            if not nd > 0:
+                raise SceneError("mesh motion direction must be a non-zero vector",
+                                 key=f"{key}.direction", value=self.direction)
+            d = d / nd
+        p[0:3] = d
+        if code == VELOCITY:
+            p[0:3] = np.asarray(self.velocity, float)
+        elif code == OSCILLATION:
+            p[3], p[4], p[5] = self.amplitude, self.frequency, self.phase
+        elif code == SERVO:
+            if (self.target_force is None) == (self.target_pressure is None):
+                raise SceneError("a servo needs exactly one of target_force [N] and "
+                                 "target_pressure [Pa]", key=f"{key}.target_force",
+                                 value=self.target_force)
+            if self.target_force is not None:
+                target = float(self.target_force)
+            else:
+                area = self.area if self.area is not None else projected_area(mesh, d)
+                if not area > 0:
+                    raise SceneError("servo target_pressure needs an area > 0 [m^2]",
+                                     key=f"{key}.area", value=area)
+                target = float(self.target_pressure) * area
+            if not target > 0:
+                raise SceneError(f"servo target force must be > 0 [N], got {target!r}",
+                                 key=f"{key}.target_force", value=target)
+            if not self.max_velocity > 0:
+                raise SceneError("servo max_velocity must be > 0 [m/s]",
+                                 key=f"{key}.max_velocity", value=self.max_velocity)
+            p[3], p[4], p[5] = target, self.max_velocity, self.gain
+        return code, p
+
+
+def projected_area(mesh: TriMesh, d) -> float:
+    """Area [m^2] of the mesh projected on the plane normal to d (each triangle counted once)."""
+    t = mesh.triangles
+    c = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    return float(0.5 * np.abs(c @ np.asarray(d, float)).sum())
+
+
+@nb.njit(cache=True)
+def mesh_kinematics(kind, par, t, force, off, vel, dt):
+    """Advance mesh offsets off (M, 3) [m] and velocities vel (M, 3) [m/s] over dt [s] to time t+dt,
+    given the bed's force on each mesh force (M, 3) [N] of the last step (for the servos)."""
+    for k in range(kind.shape[0]):
+        c = kind[k]
+        if c == VELOCITY:
+            for a in range(3):
+                vel[k, a] = par[k, a]
+                off[k, a] += par[k, a] * dt
+        elif c == OSCILLATION:
+            w = 2.0 * math.pi * par[k, 4]
+            s1 = math.sin(w * (t + dt) + par[k, 5]) - math.sin(par[k, 5])
+            c1 = math.cos(w * (t + dt) + par[k, 5])
+            for a in range(3):
+                off[k, a] = par[k, 3] * s1 * par[k, a]
+                vel[k, a] = par[k, 3] * w * c1 * par[k, a]
+        elif c == SERVO:
+            push = -(force[k, 0] * par[k, 0] + force[k, 1] * par[k, 1] + force[k, 2] * par[k, 2])
+            u = par[k, 5] * (par[k, 3] - push) / par[k, 3]
+            u = min(1.0, max(-1.0, u))
+            for a in range(3):
+                vel[k, a] = par[k, 4] * u * par[k, a]
+                off[k, a] += vel[k, a] * dt
+
+
+class MeshSet:
+    """All meshes of the DEM as one set of arrays (triangle, edge, vertex ids offset per mesh), so one
+    kernel serves them all. mesh_of (T,) the mesh of each global triangle; mat (M,) material index."""
+
+    def __init__(self, meshes: list[TriMesh], materials: list[int], motions: list[MeshMotion],
+                 ids: list[str]):
+        self.meshes = meshes
+        self.ids = ids
+        M = len(meshes)
+        self.mat = np.asarray(materials, np.int64).reshape(M)
+        tri, mesh_of, faces, fedges, efs, efl, vfs, vfl, tol = ([] for _ in range(9))
+        vo = eo = to = 0
+        efs_o = vfs_o = 0
+        for k, m in enumerate(meshes):
+            nt = len(m)
+            tri.append(m._tri)
+            mesh_of.append(np.full(nt, k, np.int64))
+            faces.append(m.faces + vo)
+            fedges.append(m.face_edges + eo)
+            efs.append(m.edge_face_start[:-1] + efs_o)
+            efl.append(m.edge_face + to)
+            vfs.append(m.vertex_face_start[:-1] + vfs_o)
+            vfl.append(m.vertex_face + to)
+            tol.append(m.snap_tol)
+            vo += len(m.vertices)
+            eo += len(m.edges)
+            to += nt
+            efs_o += len(m.edge_face)
+            vfs_o += len(m.vertex_face)
+        cat = (lambda a, dt, shape: np.ascontiguousarray(np.concatenate(a), dt) if a
+               else np.zeros(shape, dt))
+        self.tri = cat(tri, np.float64, (0, 3, 3))
+        self.mesh_of = cat(mesh_of, np.int64, (0,))
+        self.faces = cat(faces, np.int64, (0, 3))
+        self.face_edges = cat(fedges, np.int64, (0, 3))
+        self.ef_start = np.append(cat(efs, np.int64, (0,)), efs_o).astype(np.int64)
+        self.ef_list = cat(efl, np.int64, (0,))
+        self.vf_start = np.append(cat(vfs, np.int64, (0,)), vfs_o).astype(np.int64)
+        self.vf_list = cat(vfl, np.int64, (0,))
+        self.tol = np.asarray(tol, float).reshape(M)
+        self.good = (~np.concatenate([m.degenerate for m in meshes]) if meshes
+                     else np.zeros(0, bool))
+        self.kind = np.zeros(M, np.int64)
+        self.par = np.zeros((M, 10))
+        for k, (m, mo) in enumerate(zip(meshes, motions)):
+            self.kind[k], self.par[k] = mo.params(m, key=f"mesh[{ids[k]}].motion")
+        self.offset = np.zeros((M, 3))
+        self.velocity = np.zeros((M, 3))
+        self.force = np.zeros((M, 3))
+        self.offset_ref = np.zeros((M, 3))
+        self.centroid0 = np.array([m.vertices.mean(axis=0) for m in meshes]).reshape(M, 3)
+
+    def __len__(self):
+        return len(self.meshes)
+
+    def candidates(self, x, r, skin):
+        """(particle, triangle) int32 pairs (sorted by particle) with the triangle closer than
+        r + skin [m] to the sphere centre, for the current offsets."""
+        ps, ts = [], []
+        for k, m in enumerate(self.meshes):
+            glo, h, nc, cell_lo, start, entries, tbox = m.grid()
+            base = int(np.flatnonzero(self.mesh_of == k)[0]) if len(m) else 0
+            xs = np.ascontiguousarray(x - self.offset[k])
+            cnt = np.zeros(len(x), np.int64)
+            _cand_pass(xs, r, skin, m._tri, tbox, glo, h, nc, cell_lo, start, entries, cnt, cnt,
+                       np.empty(0, np.int64), False)
+            off = np.zeros(len(x), np.int64)
+            np.cumsum(cnt[:-1], out=off[1:])
+            out = np.empty(int(cnt.sum()), np.int64)
+            _cand_pass(xs, r, skin, m._tri, tbox, glo, h, nc, cell_lo, start, entries, cnt, off,
+                       out, True)
+            ps.append(np.repeat(np.arange(len(x)), cnt))
+            ts.append(out + base)
+        if not ps:
+            return np.empty(0, np.int32), np.empty(0, np.int32)
+        p = np.concatenate(ps)
+        t = np.concatenate(ts)
+        o = np.lexsort((t, p))
+        return np.ascontiguousarray(p[o], np.int32), np.ascontiguousarray(t[o], np.int32)
+
+
+@nb.njit(cache=True, parallel=True)
+def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, counts, offsets,
+               out, fill):
+    """Count (fill=False) or list (fill=True) the triangles closer than r + cutoff to each sphere."""
+    n = x.shape[0]
+    for p in nb.prange(n):
+        q = radius[p] + cutoff
+        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+        c = 0
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        inside = True
+        for a in range(3):
+            flo = (x[p, a] - q - glo[a]) / h
+            fhi = (x[p, a] + q - glo[a]) / h
+            if not (flo < nc[a] and fhi >= 0.0):
+                inside = False
+                break
+            lo[a] = 0 if flo < 0.0 else int(flo)
+            hi[a] = nc[a] - 1 if fhi >= nc[a] else int(fhi)
+        if inside:
+            q2 = q * q
+            for iz in range(lo[2], hi[2] + 1):
+                for iy in range(lo[1], hi[1] + 1):
+                    for ix in range(lo[0], hi[0] + 1):
+                        cell = (iz * nc[1] + iy) * nc[0] + ix
+                        for s in range(start[cell], start[cell + 1]):
+                            t = entries[s]
+                            # a triangle sits in every cell of its box: take it in the first one
+                            if (ix != max(lo[0], cell_lo[t, 0]) or iy != max(lo[1], cell_lo[t, 1])
+                                    or iz != max(lo[2], cell_lo[t, 2])):
+                                continue
+                            if (px + q < tbox[t, 0] or px - q > tbox[t, 3] or py + q < tbox[t, 1]
+                                    or py - q > tbox[t, 4] or pz + q < tbox[t, 2]
+                                    or pz - q > tbox[t, 5]):
+                                continue
+                            qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
+                            dx, dy, dz = px - qx, py - qy, pz - qz
+                            if dx * dx + dy * dy + dz * dz < q2:
+                                if fill:
+                                    out[offsets[p] + c] = t
+                                c += 1
+        if not fill:
+            counts[p] = c
+
+
+@nb.njit(cache=True)
+def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces, face_edges,
+                ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar, Gstar, alpha,
+                mu, mur, rolling, dt, fp, tp, fmesh, dist):
+    """Forces of the wall contacts among the candidates (cp particle, ct global triangle), added to
+    fp, tp (N, 3) [N], [N m]; the reaction on each mesh into fmesh (M, 3) [N] (zeroed here).
+    was/now (k,) int8: the candidate touched in the last / this step; dist (k,) scratch [m]: the
+    centre-to-mesh distance h of the touching ones. Serial: the candidates are few against the pairs."""
+    for k in range(fmesh.shape[0]):
+        fmesh[k, 0] = 0.0
+        fmesh[k, 1] = 0.0
+        fmesh[k, 2] = 0.0
+    nc = cp.shape[0]
+    s0 = 0
+    while s0 < nc:
+        p = cp[s0]
+        s1 = s0
+        while s1 < nc and cp[s1] == p:
+            s1 += 1
+        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+        rp = r[p]
+        for e in range(s0, s1):
+            t = ct[e]
+            mk = mesh_of[t]
+            qx = px - off[mk, 0]
+            qy = py - off[mk, 1]
+            qz = pz - off[mk, 2]
+            cx, cy, cz, reg, kk, u, vv, ww = _closest(tri, t, qx, qy, qz)
+            dx, dy, dz = cx - qx, cy - qy, cz - qz
+            d2 = dx * dx + dy * dy + dz * dz
+            now[e] = 0
+            if d2 < rp * rp and d2 > 0.0:
+                reg, kk = _snap(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
+                if _accept(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
+                           vf_start, vf_list, tol[mk]) >= 0:
+                    now[e] = 1
+                    dist[e] = math.sqrt(d2)
+        # a contact sliding onto a neighbouring triangle of the same mesh keeps its history
+        for e in range(s0, s1):
+            if now[e] == 1 and was[e] == 0:
+                for e2 in range(s0, s1):
+                    if (was[e2] == 1 and now[e2] == 0 and mesh_of[ct[e2]] == mesh_of[ct[e]]):
+                        for a in range(3):
+                            h[e, a] = h[e2, a]
+                            hr[e, a] = hr[e2, a]
+                            h[e2, a] = 0.0
+                            hr[e2, a] = 0.0
+                        was[e2] = 2  # handed over
+                        break
+        for e in range(s0, s1):
+            if now[e] == 0:
+                for a in range(3):
+                    h[e, a] = 0.0
+                    hr[e, a] = 0.0
+                was[e] = 0
+                continue
+            was[e] = 1
+            t = ct[e]
+            mk = mesh_of[t]
+            cx, cy, cz, reg, kk, u, vv, ww = _closest(tri, t, px - off[mk, 0], py - off[mk, 1],
+                                                      pz - off[mk, 2])
+            hd = dist[e]
+            nx = (cx + off[mk, 0] - px) / hd
+            ny = (cy + off[mk, 1] - py) / hd
+            nz = (cz + off[mk, 2] - pz) / hd
+            delta = rp - hd
+            ox = rp * w[p, 0]
+            oy = rp * w[p, 1]
+            oz = rp * w[p, 2]
+            vx = v[p, 0] - mvel[mk, 0] + (oy * nz - oz * ny)
+            vy = v[p, 1] - mvel[mk, 1] + (oz * nx - ox * nz)
+            vz = v[p, 2] - mvel[mk, 2] + (ox * ny - oy * nx)
+            a_ = mat[p]
+            b_ = mmat[mk]
+            fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
+                delta, nx, ny, nz, vx, vy, vz, w[p, 0], w[p, 1], w[p, 2], Estar[a_, b_],
+                Gstar[a_, b_], alpha[a_, b_], mu[a_, b_], mur[a_, b_], rp, m[p], h, hr, e, rolling,
+                dt)
+            fp[p, 0] += fx
+            fp[p, 1] += fy
+            fp[p, 2] += fz
+            arm = rp - 0.5 * delta
+            tp[p, 0] += arm * (ny * tz - nz * ty) + mx
+            tp[p, 1] += arm * (nz * tx - nx * tz) + my
+            tp[p, 2] += arm * (nx * ty - ny * tx) + mz
+            fmesh[mk, 0] -= fx
+            fmesh[mk, 1] -= fy
+            fmesh[mk, 2] -= fz
+        s0 = s1

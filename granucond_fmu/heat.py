@@ -1,0 +1,253 @@
+"""Heat transfer through the contact network (Aspherix's `enable_heat_transfer`): conduction, sources.
+
+    H_ij = 2 k_ij a_ij                  contact conductance [W/K], k_ij = 2 k_i k_j / (k_i + k_j)
+    a = sqrt(A / pi)                    contact radius [m] of the same area model as the electrics
+                                        (overlap circle or Hertz pi R* delta, delta corrected by
+                                        (Y*/Y*_orig)^(2/3) when use_heat_conduction_area is on)
+    C_i dT_i/dt = sum_j H_ij (T_j - T_i) + sum_walls H_iw (T_w - T_i) + q_i     C_i = m_i c_i [J/K]
+
+(Batchelor & O'Brien 1977 give H = 2 k a for a small contact; LIGGGHTS fix heat/gran/conduction.)
+Integrated explicitly (forward Euler, as LIGGGHTS); the step must satisfy dt <= min_i C_i / sum H_i
+(Gershgorin bound of the conduction matrix: the update is then a convex combination, so no
+temperature leaves the range of its neighbours). Meshes with a temperature are heat baths; the others
+are adiabatic. The sources q_i [W] are overwritten by each electric solve with its Joule heat
+(`set_sources`), not accumulated. Pair fluxes are antisymmetric, so without baths and sources the
+total thermal energy sum C_i T_i is conserved to round-off.
+
+Works on any contact list (PairContacts / WallContacts of contacts.py): a static packing, the DEM's
+contacts, or another engine's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .contacts import PairContacts, WallContacts
+from .errors import SceneError
+
+
+@dataclass
+class HeatSettings:
+    """Settings of heat transfer, SI units.
+
+    initial_temperature [K] of every particle (or an (N,) array); mesh_temperature: {mesh id: T [K]}
+    for meshes that are heat baths (others exchange no heat); contact_area "overlap" | "hertz";
+    area_correction: correct the overlap by (Y*/Y*_orig)^(2/3) (use_heat_conduction_area);
+    interval: DEM steps per heat step (the heat step is interval * dt)."""
+
+    initial_temperature: float | np.ndarray = 293.15
+    mesh_temperature: dict = field(default_factory=dict)
+    contact_area: str = "overlap"
+    area_correction: bool = True
+    interval: int = 1
+
+
+@nb.njit(cache=True, parallel=True)
+def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
+    """H = 2 k a [W/K] of sphere pairs (i, j) at centre distance d [m]; k_pair (nm, nm) [W/m/K] the
+    harmonic mean of the conductivities, ratio (nm, nm) the overlap correction; hertz: area pi R*
+    delta (else the overlap circle)."""
+    n = i.shape[0]
+    H = np.empty(n)
+    for e in nb.prange(n):
+        a = mat[i[e]]
+        b = mat[j[e]]
+        ri = r[i[e]]
+        rj = r[j[e]]
+        delta = (ri + rj - d[e]) * ratio[a, b]
+        if delta <= 0.0:
+            H[e] = 0.0
+            continue
+        if hertz:
+            a2 = ri * rj / (ri + rj) * delta
+        else:
+            dc = ri + rj - delta
+            if dc <= abs(ri - rj):
+                rm = min(ri, rj)
+                a2 = rm * rm
+            else:
+                a2 = ((ri + rj) ** 2 - dc * dc) * (dc * dc - (ri - rj) ** 2) / (4.0 * dc * dc)
+        H[e] = 2.0 * k_pair[a, b] * math.sqrt(max(a2, 0.0))
+    return H
+
+
+def wall_conductance(r, h, k, ratio, hertz):
+    """H = 2 k a [W/K] of sphere-wall contacts: radius r [m], centre distance h [m], k [W/m/K]."""
+    r = np.asarray(r, float)
+    delta = np.clip(r - np.asarray(h, float), 0.0, None) * ratio
+    a2 = r * delta if hertz else r * r - (r - delta) ** 2
+    return 2.0 * np.asarray(k, float) * np.sqrt(np.clip(a2, 0.0, None))
+
+
+@nb.njit(cache=True)
+def heat_rates(T, pi, pj, H, wp, wH, wT, q):
+    """dE_i/dt [W] of each particle: conduction of pairs (pi, pj, H [W/K]) and of wall contacts
+    (wp, wH [W/K], bath temperature wT [K]) plus the sources q [W]; also the heat into the baths [W]."""
+    out = q.copy()
+    for e in range(pi.shape[0]):
+        flow = H[e] * (T[pj[e]] - T[pi[e]])
+        out[pi[e]] += flow
+        out[pj[e]] -= flow
+    into_baths = 0.0
+    for e in range(wp.shape[0]):
+        flow = wH[e] * (wT[e] - T[wp[e]])
+        out[wp[e]] += flow
+        into_baths -= flow
+    return out, into_baths
+
+
+def heat_rates_reference(T, pi, pj, H, wp, wH, wT, q):
+    """numpy version of `heat_rates` (for tests)."""
+    out = np.array(q, float)
+    flow = H * (T[pj] - T[pi])
+    np.add.at(out, pi, flow)
+    np.add.at(out, pj, -flow)
+    wflow = wH * (wT - T[wp])
+    np.add.at(out, wp, wflow)
+    return out, -float(wflow.sum())
+
+
+class HeatTransfer:
+    """Particle temperatures of a scene (scene particle order) under conduction and sources.
+
+    Needs thermalConductivity [W/m/K], thermalCapacity [J/kg/K] and density [kg/m^3] of the particle
+    materials (and thermalConductivity of the bath meshes). mass (N,) [kg] may be given (the DEM's)."""
+
+    def __init__(self, scene, settings: HeatSettings | None = None, mass=None):
+        from .network import material_indices, pair_tables
+
+        s = settings or HeatSettings()
+        if s.contact_area not in ("overlap", "hertz"):
+            raise SceneError(f"contact_area must be 'overlap' or 'hertz', got {s.contact_area!r}",
+                             key="contact_area", value=s.contact_area)
+        if not (isinstance(s.interval, int) and s.interval >= 1):
+            raise SceneError(f"heat interval must be an integer >= 1, got {s.interval!r}",
+                             key="interval", value=s.interval)
+        self.settings = s
+        self.scene = scene
+        p = scene.particles
+        self.r = np.ascontiguousarray(p.radius, float)
+        n = len(self.r)
+        self.mat = material_indices(scene)
+        mats = scene.materials
+        used = sorted(set(self.mat.tolist()))
+        for k in used:
+            m = mats[k]
+            keys = ["thermalConductivity", "thermalCapacity"] + (["density"] if mass is None
+                                                                 else [])
+            for key in keys:
+                if getattr(m, key) is None:
+                    raise SceneError(f"material {m.name!r} has no {key}, which heat transfer "
+                                     "needs", key=key, value=None)
+        kk = np.array([m.thermalConductivity or np.nan for m in mats], float)
+        self.k_pair = np.ascontiguousarray(2 * kk[:, None] * kk[None, :] / (kk[:, None] + kk[None, :]))
+        if mass is None:
+            rho = np.array([m.density or np.nan for m in mats])[self.mat]
+            mass = rho * 4.0 / 3.0 * np.pi * self.r ** 3
+        cap = np.array([m.thermalCapacity or np.nan for m in mats])[self.mat]
+        self.C = np.asarray(mass, float) * cap  # [J/K]
+        self.ratio = (pair_tables(scene).ratio if s.area_correction
+                      else np.ones((len(mats), len(mats))))
+        self.ratio = np.ascontiguousarray(self.ratio)
+        self.T = np.broadcast_to(np.asarray(s.initial_temperature, float), (n,)).copy()
+        if not np.isfinite(self.T).all():
+            raise SceneError("initial_temperature must be finite [K]", key="initial_temperature",
+                             value=s.initial_temperature)
+        self.source = np.zeros(n)
+        ids = [m.id for m in scene.meshes]
+        midx = scene.material_index()
+        self.bath = {}
+        for mid, T in s.mesh_temperature.items():
+            if mid not in ids:
+                from .errors import closest
+
+                raise SceneError(f"mesh_temperature: unknown mesh id {mid!r}",
+                                 key="mesh_temperature", value=mid, hint=closest(mid, ids))
+            mm = mats[midx[scene.mesh_by_id(mid).material]]
+            if mm.thermalConductivity is None:
+                raise SceneError(f"mesh {mid!r} has a temperature but its material {mm.name!r} has "
+                                 "no thermalConductivity", key="thermalConductivity", value=None)
+            self.bath[mid] = float(T)
+        self.heat_to_baths = 0.0  # [J], integrated
+        self.time = 0.0
+        self.set_contacts(PairContacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)),
+                          WallContacts.empty())
+
+    # --- contacts and sources ------------------------------------------------------------------
+    def set_contacts(self, pairs: PairContacts, walls: WallContacts, mesh_ids=None):
+        """The contacts to conduct through; walls.mesh indexes mesh_ids (default: the scene's
+        electrode order, as the electrics use)."""
+        hertz = self.settings.contact_area == "hertz"
+        self.pi = np.ascontiguousarray(pairs.i, np.int64)
+        self.pj = np.ascontiguousarray(pairs.j, np.int64)
+        self.H = pair_conductance(self.pi, self.pj, np.ascontiguousarray(pairs.d, float), self.r,
+                                  self.mat, self.k_pair, self.ratio, hertz)
+        if mesh_ids is None:
+            mesh_ids = self.scene.conductivity.meshes if self.scene.conductivity else []
+        midx = self.scene.material_index()
+        wk, wT, wH = [], [], []
+        for c, mid in enumerate(mesh_ids):
+            if mid not in self.bath:
+                continue
+            sel = np.flatnonzero(walls.mesh == c)
+            wk.append(sel)
+            mb = midx[self.scene.mesh_by_id(mid).material]
+            p = walls.particle[sel]
+            k = self.k_pair[self.mat[p], mb]
+            wH.append(wall_conductance(self.r[p], walls.h[sel], k, self.ratio[self.mat[p], mb],
+                                       hertz))
+            wT.append(np.full(len(sel), self.bath[mid]))
+        sel = np.concatenate(wk) if wk else np.empty(0, np.int64)
+        self.wp = np.ascontiguousarray(walls.particle[sel], np.int64)
+        self.wH = np.concatenate(wH) if wH else np.empty(0)
+        self.wT = np.concatenate(wT) if wT else np.empty(0)
+
+    def set_sources(self, q):
+        """Heat sources [W] per particle, overwriting the last ones (the Joule heat of a solve)."""
+        q = np.asarray(q, float)
+        if q.shape != self.source.shape:
+            raise SceneError(f"heat sources must have shape {self.source.shape}, got {q.shape}",
+                             key="heat_source", value=q.shape)
+        self.source[:] = q
+
+    # --- integration ---------------------------------------------------------------------------
+    def stable_step(self) -> float:
+        """The largest explicit step [s]: min_i C_i / sum of the conductances at i."""
+        s = np.zeros(len(self.T))
+        np.add.at(s, self.pi, self.H)
+        np.add.at(s, self.pj, self.H)
+        np.add.at(s, self.wp, self.wH)
+        with np.errstate(divide="ignore"):
+            lim = np.where(s > 0, self.C / s, np.inf)
+        return float(lim.min()) if len(lim) else math.inf
+
+    def step(self, dt: float) -> None:
+        """One explicit step of dt [s]; SceneError when dt exceeds the stable step."""
+        lim = self.stable_step()
+        if not dt <= lim:
+            raise SceneError(f"heat step dt = {dt:.4g} s exceeds the explicit stability limit "
+                             f"{lim:.4g} s (min C/sum H); use a smaller step or advance(), which "
+                             "sub-steps", key="dt", value=dt)
+        rate, baths = heat_rates(self.T, self.pi, self.pj, self.H, self.wp, self.wH, self.wT,
+                                 self.source)
+        self.T += dt * rate / self.C
+        self.heat_to_baths += dt * baths
+        self.time += dt
+
+    def advance(self, duration: float, safety: float = 0.9) -> int:
+        """Integrate over duration [s] in equal sub-steps within safety * the stable step; returns
+        the number of steps."""
+        lim = self.stable_step() * safety
+        n = max(1, int(math.ceil(duration / lim))) if math.isfinite(lim) else 1
+        for _ in range(n):
+            self.step(duration / n)
+        return n
+
+    # --- probes --------------------------------------------------------------------------------
+    def thermal_energy(self) -> float:
+        """Total thermal energy sum C_i T_i [J] (relative to 0 K)."""
+        return float(self.C @ self.T)
