@@ -1,0 +1,89 @@
+"""The CI subset of the validation suite: every cross-check family against ngspice and the
+longdouble reference, at the thresholds of validation/compare.py, plus the hard cases. The full
+suite is marked slow (python -m pytest -m slow tests/test_validation_fast.py)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the top-level validation/ package
+
+from granucond_fmu import spice  # noqa: E402
+from validation import cases, compare, hard, reference  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not spice.available(),
+                                reason="ngspice not installed (apt-get install -y ngspice "
+                                       "libngspice0)")
+
+FAST = cases.fast_cases()
+
+
+@pytest.mark.parametrize("case", FAST, ids=[c.name for c in FAST])
+def test_fast_case_meets_its_thresholds(case):
+    r = compare.run_case(case, "shared")
+    assert r.passed, r.failures
+    # GranuCond (refined direct) is at rounding level against the reference on every case
+    assert r.gc["dV"] <= 1e-14
+    if r.analytic_error is not None:
+        assert r.analytic_error <= 1e-12 or case.name.startswith("random chain")
+
+
+def test_ngspice_is_the_weak_side_at_1e12_contrast():
+    """At 1e12 contrast ngspice's assembled diagonal keeps ~4 digits of the small conductances:
+    its potential error is ~eps kappa of the span, GranuCond's refined solve stays at rounding."""
+    r = compare.run_case(cases.settled(400, contrast=1e12), "shared")
+    assert r.passed
+    eps_kappa = np.finfo(float).eps * r.kappa
+    assert 1e-3 * eps_kappa < r.ng["dV"] <= compare.C_SAFE * eps_kappa
+    assert r.gc["dV"] < 1e-14 < 1e-6 * r.ng["dV"]
+
+
+def test_batch_runner_gives_the_same_answer_as_the_shared_library():
+    c = cases.settled(300, contrast=1e6)
+    a = compare.run_case(c, "shared")
+    b = compare.run_case(c, "batch")
+    assert a.passed and b.passed and b.runner == "batch"
+    assert a.ng["dV"] == b.ng["dV"]
+
+
+def test_reference_agrees_with_exact_series_on_a_12_decade_chain():
+    c = cases.random_chain(500, decades=12, seed=3)
+    ref = reference.solve(c.net, c.kinds, c.values)
+    # the current through the contact with the largest drop (the smallest G) has all its digits;
+    # one through a 1e15 S contact is a tiny drop beside 1 V, in the reference as in any tool
+    k = int(np.argmin(c.net.G))
+    I = -float(ref["cur_ld"][k])
+    assert abs(I * c.analytic["R"] - 1.0) < 1e-15
+    # potentials: every node against the exact partial series sums
+    G = np.concatenate([[c.net.wG[0]], c.net.G])
+    partial = np.cumsum(1.0 / G.astype(np.longdouble))
+    v_exact = partial / np.longdouble(c.analytic["R"])  # floor 0 V, lid 1 V
+    assert np.max(np.abs(ref["phi_ld"][:500] - v_exact)) < 1e-15
+
+
+@pytest.mark.parametrize("name", ["near_zero_areas", "floating_electrode", "current_only",
+                                  "servo_overshoot"])
+def test_hard_case(name):
+    h = getattr(hard, name)()
+    assert h.passed, h.detail
+
+
+def test_hard_contrast_1e12_direct_within_tolerance():
+    h = hard.contrast_1e12(400)
+    assert h.passed, h.detail
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", range(len(cases.full_builders())))
+def test_full_case(k):
+    c = cases.full_builders()[k]()
+    r = compare.run_case(c, "shared")
+    assert r.passed, (c.name, r.failures)
+
+
+@pytest.mark.slow
+def test_million_particle_network():
+    h = hard.million()
+    assert h.passed, h.detail

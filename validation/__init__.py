@@ -1,0 +1,1 @@
+"""GranuCond validation suite: cross-checks against ngspice and references (see README.md)."""

@@ -1,0 +1,209 @@
+"""Hard cases for numerical stability: each is solved to its stated accuracy or refused with a clear
+message (issue 6, item 5).
+
+    contrast 1e12        two-material bed: GranuCond (auto solver, default tolerance 1e-7 of the
+                         span, and the direct solve) against the longdouble reference
+    near-zero areas      contacts of G = 1e-30 S and 1e-300 S in series with 1e4 S ones, and G = 0
+                         (open): GranuCond and ngspice (R up to 1e300 Ohm) against the exact series
+    floating electrode   a voltage plate touching nothing (0 A), a zero-current plate touching
+                         nothing (NaN V), a current plate touching nothing (refused)
+    current only         no voltage electrode: refused by the solve and by the netlist export
+    million particles    100^3 cubic lattice (full suite only): CG-AMG against the analytic
+                         layer potentials
+    servo overshoot      needs the DEM (granucond_fmu.dem): skipped until it exists
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from granucond_fmu import gallery, netlist, spice
+from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu.errors import GranuCondError, SetupError
+from granucond_fmu.network import ContactNetwork
+from granucond_fmu.simulation import Simulation
+
+from . import cases, compare, reference
+
+
+@dataclass
+class HardResult:
+    name: str
+    passed: bool
+    outcome: str  # "solved" / "refused" / "skipped"
+    detail: str
+    seconds: float
+
+
+def _dv(st, ref):
+    g = ref["grounded"]
+    return float(np.max(np.abs(st.potential[g] - ref["phi"][g]))) / ref["span"]
+
+
+def contrast_1e12(n=2000) -> HardResult:
+    """Stated accuracy: GranuCond's hypre_convergence_tolerance (1e-7 of the span, the default)
+    for `auto` and `direct`. CG-AMG is measured and reported too; it is flagged, not failed, when
+    it misses the tolerance (its stopping test is an error estimate, weakest at this contrast)."""
+    t = time.perf_counter()
+    c = cases.settled(n, contrast=1e12)
+    ref = reference.solve(c.net, c.kinds, c.values)
+    out = []
+    ok = True
+    for solver, tol in (("auto", 1e-7), ("direct", 1e-7), ("cg_amg", 1e-7)):
+        st = ElectricSystem(c.net, c.kinds, solver=solver, tol=tol).solve(c.values)
+        dv = _dv(st, ref)
+        good = dv <= tol
+        if solver != "cg_amg":
+            ok &= good
+        out.append(f"{solver} ({st.method}) dV {dv:.1e} " + ("<=" if good else "EXCEEDS")
+                   + f" tol {tol:g}")
+    return HardResult(f"contrast 1e12, {c.size} particles", ok, "solved", "; ".join(out),
+                      time.perf_counter() - t)
+
+
+def near_zero_areas(runner="auto", with_spice=True) -> HardResult:
+    """floor - 1e4 S - n0 - g_small - n1 - 1e4 S - n2 - 1e4 S - lid, plus a G = 0 branch n1-n3
+    (n3 also touches the lid with G = 0): n3 floats; R = fsum(1/G).
+
+    Stated accuracy: the potentials and contact currents to the cross-check thresholds, and the
+    current through the small contact itself, G_small (phi_0 - phi_1), to 1e-14 relative in both
+    tools. The mesh current is a sum of G_wall (V_m - phi) over the electrode's contacts: when the
+    small contact takes almost all the voltage, that drop is below eps V and the mesh current has
+    no correct digit (its error bound 4 eps span G_wall ~ 1e-11 A is what the threshold allows)."""
+    t = time.perf_counter()
+    details, ok = [], True
+    for g_small in (1e-6, 1e-30, 1e-300):
+        net = ContactNetwork.from_edges(4, ["floor", "lid"], ni=[0, 1, 1], nj=[1, 2, 3],
+                                        G=[g_small, 1e4, 0.0], wn=[0, 2, 3], wm=[0, 1, 1],
+                                        wG=[1e4, 1e4, 0.0])
+        R = math.fsum([1e-4, 1.0 / g_small, 1e-4, 1e-4])
+        case = compare.Case(f"G={g_small:g}", net, ["voltage", "voltage"], np.array([0.0, 1.0]))
+        r = compare.run_case(case, runner, with_spice=with_spice)
+        st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
+        e_gc = abs(-st.current[0] * R - 1.0)  # current n0 -> n1 is negative (lid at 1 V)
+        ok &= r.passed and e_gc <= 1e-14 and st.floating_nodes == 1
+        d = (f"G={g_small:g} S: small-contact current |I R - 1| GranuCond {e_gc:.1e}; mesh "
+             f"current error GranuCond {r.gc['dIm']:.1e} (bound {r.thr_gc['dIm']:.1e})")
+        if with_spice:
+            nl = netlist.build_netlist(net, ["voltage", "voltage"], [0.0, 1.0])
+            res = spice.run(nl.text, runner)
+            I_ng = (res.voltages["n1"] - res.voltages["n0"]) / nl.R[0]
+            e_ng = abs(I_ng * R - 1.0)
+            ok &= e_ng <= 1e-14 and "n3" not in res.voltages
+            d += f"; ngspice small-contact {e_ng:.1e}, mesh current {r.ng['dIm']:.1e}"
+        ok &= not r.failures
+        details.append(d + ("" if not r.failures else " FAIL " + "; ".join(r.failures)))
+    return HardResult("contacts with areas near zero (G 1e-6 .. 1e-300 S, G = 0)", ok, "solved",
+                      " / ".join(details), time.perf_counter() - t)
+
+
+def floating_electrode() -> HardResult:
+    t = time.perf_counter()
+    scene, R = gallery.chain(n=5)
+    far = gallery.plate_mesh("far", 1.0, 1e-3, voltage=5.0)  # 1 m above: touches nothing
+    probe = gallery.plate_mesh("probe", -1.0, 1e-3)  # zero current, touches nothing
+    sc = gallery.make_scene(scene.particles.x, scene.particles.radius,
+                            meshes=list(scene.meshes) + [far, probe])
+    res = Simulation(sc).solve()
+    st = res.state
+    v_far, i_far = st.mesh("far")
+    v_probe, i_probe = st.mesh("probe")
+    ok = (i_far == 0.0 and v_far == 5.0 and math.isnan(v_probe) and i_probe == 0.0
+          and abs(st.mesh("lid")[1] * R - 1.0) < 1e-12)
+    nl = netlist.build_netlist(Simulation(sc))
+    ok &= nl.mesh_names[3] == "" and "V2 e2 0 DC 5.0" in nl.text
+    detail = (f"voltage plate touching nothing: {v_far:g} V, {i_far:g} A; zero-current plate "
+              f"touching nothing: {v_probe} V (left out of the netlist)")
+    # a current plate touching nothing: refused
+    cur = gallery.plate_mesh("far", 1.0, 1e-3, current=1e-3)
+    sc2 = gallery.make_scene(scene.particles.x, scene.particles.radius,
+                             meshes=list(scene.meshes) + [cur])
+    msgs = []
+    for what, f in (("solve", lambda: Simulation(sc2).solve()),
+                    ("netlist", lambda: netlist.build_netlist(Simulation(sc2)))):
+        try:
+            f()
+            ok = False
+            msgs.append(f"{what}: NOT refused")
+        except SetupError as e:
+            ok &= "'far'" in str(e) and "no conducting path" in str(e)
+            msgs.append(f"{what} refused: {e}")
+    return HardResult("floating electrode", ok, "solved + refused", detail + "; " + "; ".join(msgs),
+                      time.perf_counter() - t)
+
+
+def current_only() -> HardResult:
+    t = time.perf_counter()
+    scene, _ = gallery.chain(n=4)
+    for m in scene.meshes:
+        m.voltage, m.current = None, 1e-3 if m.id == "lid" else -1e-3
+    msgs, ok = [], True
+    for what, f in (("solve", lambda: Simulation(scene).solve()),
+                    ("netlist", lambda: netlist.build_netlist(Simulation(scene)))):
+        try:
+            f()
+            ok = False
+            msgs.append(f"{what}: NOT refused")
+        except GranuCondError as e:
+            ok &= "no voltage electrode" in str(e)
+            msgs.append(f"{what} refused: {e}")
+    return HardResult("only current electrodes", ok, "refused", "; ".join(msgs),
+                      time.perf_counter() - t)
+
+
+def million(n_side=100) -> HardResult:
+    """n_side^3 simple-cubic lattice between plates, CG-AMG at tolerance 1e-9: every layer's
+    potential against the analytic series value."""
+    t = time.perf_counter()
+    r, delta = 0.5e-3, 2e-6
+    scene, R = gallery.cubic_lattice(n_side, n_side, n_side, r=r, delta=delta)
+    scene.conductivity.solver = "cg_amg"
+    scene.conductivity.hypre_convergence_tolerance = 1e-9
+    res = Simulation(scene).solve()
+    st = res.state
+    gw = gallery.contact_conductance_wall(r, delta / 2)
+    gp = gallery.contact_conductance_pair(r, delta)
+    s = 2 * r - delta
+    layer = np.rint((scene.particles.x[:, 2] - s / 2) / s).astype(int)
+    Rcol = 2 / gw + (n_side - 1) / gp
+    v_an = (1 / gw + layer / gp) / Rcol  # floor 0 V, lid 1 V
+    dv = float(np.max(np.abs(res.particle_potential - v_an)))
+    dR = abs(res.electric_resistance - R) / R
+    ok = dv <= 1e-8 and dR <= 1e-7  # tolerance 1e-9 of the span, x10 for the geometric formula
+    return HardResult(f"million-particle network ({n_side ** 3} spheres)", ok, "solved",
+                      f"cg_amg {st.iterations} it, max |V - V_analytic| {dv:.1e} V of 1 V, "
+                      f"R error {dR:.1e}, solve {st.solve_seconds:.1f} s, setup "
+                      f"{st.setup_seconds:.1f} s", time.perf_counter() - t)
+
+
+def servo_overshoot() -> HardResult:
+    try:
+        import granucond_fmu.dem  # noqa: F401
+    except ImportError:
+        return HardResult("bed where a servo overshoots", True, "skipped", "skipped: needs the DEM",
+                          0.0)
+    return HardResult("bed where a servo overshoots", True, "skipped",
+                      "granucond_fmu.dem exists but this case is not written yet", 0.0)
+
+
+def run(full=False, runner="auto", log=print):
+    out = [contrast_1e12(2000 if full else 400), near_zero_areas(runner), floating_electrode(),
+           current_only()]
+    if full:
+        out.append(million())
+    out.append(servo_overshoot())
+    for h in out:
+        log(f"  hard: {h.name:<44} {h.outcome:<16} {'ok' if h.passed else 'FAIL'}  {h.detail}")
+    return out
+
+
+def table(results) -> str:
+    lines = ["| hard case | outcome | pass | detail | time [s] |", "|---|---|---|---|---|"]
+    for h in results:
+        lines.append(f"| {h.name} | {h.outcome} | {'yes' if h.passed else 'NO'} | "
+                     f"{h.detail.replace('|', '/')} | {h.seconds:.2f} |")
+    return "\n".join(lines)
