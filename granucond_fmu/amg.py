@@ -560,6 +560,7 @@ class AMGPreconditioner:
         t0 = time.perf_counter()
         omega = float(tuning.pop("omega", 2.0 / 3.0))
         self.sweeps = int(tuning.pop("sweeps", 1))
+        self.coarse_sweeps = int(tuning.pop("coarse_sweeps", 1))
         blocks = int(tuning.pop("blocks", 8))
         max_levels = int(tuning.pop("max_levels", 25))
         w = tuning.pop("near_null", "auto")
@@ -627,7 +628,8 @@ class AMGPreconditioner:
         spmv = _spmv_par if L.par else _spmv_ser
         spmv_add = _spmv_add_par if L.par else _spmv_add_ser
         xold = L.r  # scratch
-        for s in range(self.sweeps):  # pre: forward sweeps
+        nsw = self.sweeps if lev == 0 else self.coarse_sweeps
+        for s in range(nsw):  # pre: forward sweeps
             if s > 0:
                 xold[:] = x
             gs(L.ip, L.ij, L.ix, L.dinv, b, x, xold, L.blocks, True, s == 0)
@@ -636,7 +638,7 @@ class AMGPreconditioner:
         spmv(L.R[0], L.R[1], L.R[2], L.r, C.b)
         self._cycle(lev + 1, C.b, C.x)
         spmv_add(L.P[0], L.P[1], L.P[2], C.x, x)
-        for s in range(self.sweeps):  # post: backward sweeps (adjoint of the pre-smoother)
+        for s in range(nsw):  # post: backward sweeps (adjoint of the pre-smoother)
             xold[:] = x
             gs(L.ip, L.ij, L.ix, L.dinv, b, x, xold, L.blocks, False, False)
 
