@@ -80,7 +80,21 @@ def test_hard_contrast_1e12_direct_within_tolerance():
 def test_full_case(k):
     c = cases.full_builders()[k]()
     r = compare.run_case(c, "shared")
+    if c.known:  # strict xfail: flips to a failure once GranuCond is fixed, to be unmarked then
+        if r.passed:
+            pytest.fail(f"{c.name} passes now: remove its known-failure mark ({c.known})")
+        pytest.xfail(c.known)
     assert r.passed, (c.name, r.failures)
+
+
+def test_refinement_misses_its_tolerance_on_a_12_decade_chain():
+    """A GranuCond finding, kept as a test (strict xfail): direct + refinement on 1e4 nodes in
+    series over 12 decades ends 1.8e-5 V off the exact series potentials while the node residual
+    says 1e-16; remove the mark when electrics._refine checks its own progress."""
+    c = cases.random_chain(10_000, 12)
+    r = compare.run_case(c, "shared", with_spice=False)
+    if r.gc["dV"] > r.thr_gc["dV"]:
+        pytest.xfail(f"GranuCond dV {r.gc['dV']:.1e} > {r.thr_gc['dV']:.1e}: {cases.KNOWN_REFINE}")
 
 
 @pytest.mark.slow

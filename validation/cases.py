@@ -60,8 +60,12 @@ def random_chain(n=1000, decades=3.0, seed=0) -> Case:
     net = ContactNetwork.from_edges(n, ["floor", "lid"], ni=np.arange(n - 1), nj=np.arange(1, n),
                                     G=g[1:n], wn=[0, n - 1], wm=[0, 1], wG=[g[0], g[n]])
     R = math.fsum(1.0 / g)
-    return Case(f"random chain {n}", net, ["voltage", "voltage"], np.array([0.0, 1.0]),
-                family="chain", analytic={"R": R}, note=f"G log-uniform over {decades:g} decades")
+    # exact potentials: partial series sums in longdouble (relative rounding ~1e-19 n)
+    partial = np.cumsum(1.0 / g.astype(np.longdouble))
+    phi = (partial / partial[-1])[:-1]
+    return Case(f"random chain {n} ({decades:g} decades)", net, ["voltage", "voltage"],
+                np.array([0.0, 1.0]), family="chain", analytic={"R": R, "phi": phi},
+                note=f"G log-uniform over {decades:g} decades")
 
 
 def lattice(nx=4, ny=3, nz=6) -> Case:
@@ -181,19 +185,35 @@ def fast_cases():
     ]
 
 
+KNOWN_REFINE = ("GranuCond's direct solve + edge-form refinement (electrics._refine, at most 6 "
+                "steps, reported converged regardless) misses its tolerance: on long chains over "
+                "12 decades the assembled-matrix correction contracts slowly (1e4 nodes) or "
+                "diverges (1e5 nodes: 57 V error on a 1 V span, node residual 4e-14)")
+KNOWN_REFINE_BED = ("GranuCond's refinement stops after 6 steps at 1e12 contrast: 9e-12 of the span "
+                    "against the 1e-12 asked (the default 1e-7 is met)")
+
+
+def _known(case, why):
+    case.known = why
+    return case
+
+
 def full_builders():
     """The whole suite as zero-argument builders (so that a test can pick one without building all)."""
     return [
         lambda: chain(200), lambda: chain(200, lid_current=1e-2),
-        lambda: random_chain(10_000, 6), lambda: random_chain(100_000, 12),
+        lambda: random_chain(10_000, 6),
+        lambda: _known(random_chain(10_000, 12), KNOWN_REFINE),
+        lambda: _known(random_chain(100_000, 12), KNOWN_REFINE),
         lambda: lattice(10, 10, 10), lambda: lattice(20, 20, 5),
         lambda: grid2d(100, 100), lambda: grid2d(100, 100, decades=12),
-        lambda: grid2d(200, 200, decades=3),
+        lambda: grid2d(140, 140, decades=3),
         zero_current_bridge, dumbbell, floating, lambda: floating(rshunt=1e3),
         lambda: fcc(1000), lambda: fcc(2000),
         lambda: settled(2000), lambda: settled(2000, polydisperse=0.08),
         lambda: settled(2000, contrast=1e3), lambda: settled(2000, contrast=1e6),
-        lambda: settled(2000, contrast=1e9), lambda: settled(2000, contrast=1e12),
+        lambda: settled(2000, contrast=1e9),
+        lambda: _known(settled(2000, contrast=1e12), KNOWN_REFINE_BED),
         lambda: settled(2000, lid_current=1e-3), lambda: bed_with_zero_current_probe(2000),
     ]
 

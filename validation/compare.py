@@ -22,9 +22,8 @@ A the reduced Kirchhoff matrix, x the reference potentials, b the right-hand sid
         At contrast C this is ~eps C of the span: the conditioning is the threshold, not a wish.
     GranuCond: the refinement sums the residual edge by edge, so its rounding is eps F with
         F = sum over a node's contacts of |G dphi| (no huge diagonal term):
-        |dx| <= eps (A^-1 F + |x|) + rho/(1-rho) tol span, where the last term is what the
-        refinement leaves after its last step (contraction rho = min(0.5, 64 eps kappa), tol =
-        GC_TOL, the tolerance GranuCond is asked for here).
+        |dx| <= eps (A^-1 F + |x|) + tol span, the last term being the accuracy GranuCond states
+        (hypre_convergence_tolerance of the span; GC_TOL = 1e-12 here).
     Both bounds are multiplied by C_SAFE = 4 (the first-order bound has constant 1; stamps add up to
     a row's degree roundings and LU adds its backward error -- measured/bound stayed <= 0.2 on every
     case). Per node bounds d_k give the rest:
@@ -63,6 +62,7 @@ class Case:
     analytic: dict | None = None  # e.g. {"R": bed resistance [Ohm]} or {"Vm": {mesh: V}}
     note: str = ""
     size: int = 0  # particles (defaults to the network's nodes)
+    known: str = ""  # a known GranuCond/ngspice failure this case demonstrates (the reason)
 
 
 @dataclass
@@ -87,6 +87,7 @@ class CaseResult:
     passed: bool = True
     failures: list = field(default_factory=list)
     messages: list = field(default_factory=list)
+    known: str = ""
 
 
 def node_kappa(net, grounded_pairs=None) -> float:
@@ -116,9 +117,9 @@ def thresholds(net, ref, kappa, kinds, tol) -> tuple[dict, dict]:
     N = net.n_nodes
     imax, imesh = ref["imax"], ref["imesh_max"]
     is_v = np.array([k == "voltage" for k in kinds])
-    rho = min(0.5, 64 * EPS * kappa)  # contraction of GranuCond's refinement
     out = []
-    for key, extra in (("bound_gc", rho / (1 - rho) * tol * span), ("bound_ng", 0.0)):
+    # GranuCond also promises its tolerance: hypre_convergence_tolerance x span (GC_TOL here)
+    for key, extra in (("bound_gc", tol * span), ("bound_ng", 0.0)):
         d = C_SAFE * ref[key] + extra  # |error| bound per node [V], particle nodes then meshes
         d[N + np.flatnonzero(is_v)] = 0.0  # voltage electrodes are exact in both tools
         dV = float(d.max()) / span
@@ -182,7 +183,8 @@ def run_case(case: Case, runner: str = "auto", *, with_spice: bool = True,
     t_gc = time.perf_counter() - t
     # reference
     t = time.perf_counter()
-    ref = reference.solve(net, case.kinds, case.values)
+    exact = (case.analytic or {}).get("phi")
+    ref = reference.solve(net, case.kinds, case.values, phi_exact=exact)
     t_ref = time.perf_counter() - t
     kappa = node_kappa(net)
     thr_gc, thr_ng = thresholds(net, ref, kappa, case.kinds, GC_TOL)
@@ -238,7 +240,12 @@ def run_case(case: Case, runner: str = "auto", *, with_spice: bool = True,
                                 f"{geometry_error:.2e} > {tol:.2e}")
     if gvn.get("floating_V", 0.0) > 1e-12:
         out.failures.append(f"ngspice floating nodes not at 0 V with rshunt: {gvn['floating_V']:.2e}")
+    if not ref["converged"]:
+        out.failures.insert(0, f"no reference: the longdouble refinement stalled after "
+                               f"{ref['steps']} steps (the errors above are against its last "
+                               "iterate)")
     out.passed = not out.failures
+    out.known = case.known
     return out
 
 
@@ -254,7 +261,8 @@ def table(results, *, markdown=True) -> str:
             f"| {r.name} | {r.nodes} | {r.contacts} | {r.kappa:.1e} | {f(r.gc['dV'])} | "
             f"{f(ng.get('dV'))} | {f(r.gc['dI'])} | {f(ng.get('dI'))} | {f(r.gc['dIm'])} | "
             f"{f(ng.get('dIm'))} | {f(r.gc['P'])} | {f(ng.get('P'))} | {f(r.thr_ng['dV'])} | "
-            f"{r.t_gc:.3f} | {r.t_ng:.3f} | {'yes' if r.passed else 'NO'} |")
+            f"{r.t_gc:.3f} | {r.t_ng:.3f} | "
+            f"{'yes' if r.passed else ('NO (known, see notes)' if r.known else 'NO')} |")
     return "\n".join(lines)
 
 

@@ -48,8 +48,11 @@ def main(argv=None) -> int:
     except GranuCondError as e:
         print(f"validation: error: {e}", file=sys.stderr)
         return 2
+    notes = "".join(f"- {r.name}: {r.known}\n" for r in results if r.known)
     text = ("## Cross-check against ngspice and the high-precision reference\n\n"
-            + compare.table(results) + "\n\n## Hard cases\n\n" + hard.table(hard_results) + "\n")
+            + compare.table(results) + "\n\n" + (f"Notes (known failures):\n\n{notes}\n" if notes
+                                                   else "")
+            + "## Hard cases\n\n" + hard.table(hard_results) + "\n")
     print(text)
     if a.output:
         with open(a.output, "w") as fh:
@@ -58,6 +61,11 @@ def main(argv=None) -> int:
         with open(a.json, "w") as fh:
             json.dump({"cases": [compare.as_dict(r) for r in results],
                        "hard": [h.__dict__ for h in hard_results]}, fh, indent=1, default=float)
+    known = [r for r in results if not r.passed and r.known]
+    if known:
+        print("Known failures (each demonstrates an issue, with its reason):")
+        for r in known:
+            print(f"  {r.name}: {r.known}")
     failed = [r.name for r in results if not r.passed] + [h.name for h in hard_results
                                                            if not h.passed]
     if failed:

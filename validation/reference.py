@@ -24,9 +24,18 @@ from granucond_fmu.electrics import components_reference
 LD = np.longdouble
 
 
-def solve(net, kinds, values, *, max_steps=40, tol=None) -> dict:
+def solve(net, kinds, values, *, max_steps=60, tol=None, phi_exact=None) -> dict:
     """Reference potentials and currents as a dict: phi (N,), mesh_phi (M,), cur, wcur, im (mesh
-    current into the bed), grounded masks, span, imax, imesh_max; longdouble arrays in *_ld."""
+    current into the bed), grounded masks, span, imax, imesh_max; longdouble arrays in *_ld;
+    converged (False when the refinement stalled or diverged: then there is no reference), steps.
+
+    phi_exact: exact particle-node potentials (longdouble, e.g. the series reduction of a chain;
+    all meshes must be voltage electrodes) used instead of the refinement.
+
+    The refinement converges when the assembled matrix is a good enough approximation: its
+    contraction is ~ the accumulated relative perturbation of the small conductances (eps kappa per
+    node, adding up along series paths). On a 1e5-node chain with conductances over 12 decades it
+    diverges (measured): that is detected (|dx| grows) and reported, not returned as a reference."""
     values = np.asarray(values, float)
     N, M = net.n_nodes, net.n_meshes
     is_v = np.array([k == "voltage" for k in kinds], bool)
@@ -54,6 +63,7 @@ def solve(net, kinds, values, *, max_steps=40, tol=None) -> dict:
     span = float(np.ptp(vv)) if len(vv) else 0.0
     bound_ng = np.zeros(N + M)
     bound_gc = np.zeros(N + M)
+    converged, steps = True, 0
     if n:
         ua, ub = uidx[a], uidx[b]
         both = (ua >= 0) & (ub >= 0)
@@ -80,14 +90,28 @@ def solve(net, kinds, values, *, max_steps=40, tol=None) -> dict:
             r += inj
             return r[uk]
         scale = None
-        for _ in range(max_steps):
-            r = residual()
-            dx = s * fac(s * r.astype(np.float64))
-            phi[uk] += dx.astype(LD)
-            if scale is None:
-                scale = max(span, float(np.max(np.abs(phi[uk]))), 1e-300)
-            if np.max(np.abs(dx)) <= (tol or 1e-18) * scale:
-                break
+        converged = False
+        steps = 0
+        last = np.inf
+        if phi_exact is not None:
+            if not is_v.all():
+                raise ValueError("phi_exact needs every mesh to be a voltage electrode")
+            phi[:N] = np.asarray(phi_exact, LD)
+            converged = True
+        else:
+            for steps in range(1, max_steps + 1):
+                r = residual()
+                dx = s * fac(s * r.astype(np.float64))
+                size = float(np.max(np.abs(dx)))
+                if steps > 2 and size > 0.7 * last:
+                    break  # stalled or diverging: the last iterate is kept, flagged not converged
+                phi[uk] += dx.astype(LD)
+                last = size
+                if scale is None:
+                    scale = max(span, float(np.max(np.abs(phi[uk]))), 1e-300)
+                if size <= (tol or 1e-18) * scale:
+                    converged = True
+                    break
         if span == 0:
             span = float(np.ptp(phi[grounded].astype(float)))
         # componentwise first-order error bounds (module docstring of validation.compare):
@@ -123,5 +147,5 @@ def solve(net, kinds, values, *, max_steps=40, tol=None) -> dict:
                 cur=cur.astype(float), wcur=wcur.astype(float), im=im.astype(float),
                 phi_ld=phi, cur_ld=cur, wcur_ld=wcur, im_ld=im,
                 grounded=grounded[:N], mesh_grounded=gm, span=span, imax=imax,
-                bound_ng=bound_ng, bound_gc=bound_gc,
+                bound_ng=bound_ng, bound_gc=bound_gc, converged=converged, steps=steps,
                 imesh_max=float(np.max(np.abs(im[gm]), initial=0.0)))
