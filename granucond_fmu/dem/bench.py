@@ -106,19 +106,19 @@ def parts(dem, steps: int) -> dict:
                   else (kick_drift_serial, pair_forces_serial, reduce_kick_serial))
     a = dem._args()
     (dt, hs, x, v, w, f, tq, r, m, minv, iinv, mat, xref, pi, pj, pimg, shifts, h, hr, Es, Gs, al,
-     mu, mur, roll, g, fbuf, tbuf, cp, ct, wh, whr, was, now, dist, tri, mesh_of, faces, fe, efs,
+     mu, mur, roll, g, fbuf, tbuf, cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, fe, efs,
      efl, vfs, vfl, tol, mmat, mk, mp, off, offr, mvel, fmesh) = a
     t = dict(integrate=0.0, pair_forces=0.0, wall_forces=0.0)
     for _ in range(steps):
         t0 = time.perf_counter()
-        kd(x, v, w, f, tq, minv, iinv, dt)
+        kd(x, v, w, f, tq, minv, iinv, dt, xref, hs)
         t1 = time.perf_counter()
         pf(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Es, Gs, al, mu, mur, roll, dt, fbuf,
            tbuf)
         t2 = time.perf_counter()
         wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces, fe, efs,
                     efl, vfs, vfl, tol, mmat, off, mvel, Es, Gs, al, mu, mur, roll, dt, fbuf[0],
-                    tbuf[0], fmesh, dist)
+                    tbuf[0], fmesh, dist, cq)
         t3 = time.perf_counter()
         rk(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
         t4 = time.perf_counter()
@@ -130,6 +130,7 @@ def parts(dem, steps: int) -> dict:
 
 def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:
     rx = max(1, int(round(n_particles / 10_000)))
+    make_dem(1).step(2)  # load the compiled kernels first: their memory is not the bed's
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     dem = make_dem(rx)
     dem.step(warm)
@@ -147,6 +148,7 @@ def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:
                 seconds=wall, particle_steps_per_s=n * steps / wall, builds=builds,
                 pairs=int(len(dem.pi)), seconds_per_step=prof,
                 peak_memory_bytes_per_particle=max(rss1 - rss0, 0) * 1024 / n,
+                array_bytes_per_particle=dem.memory_bytes() / n,
                 ke=dem.kinetic_energy())
 
 
@@ -192,7 +194,8 @@ def main(args) -> int:
           f"{r['pairs']} list pairs)")
     for k, s in r["seconds_per_step"].items():
         print(f"  {k:15s} {s * 1e3:8.3f} ms/step")
-    print(f"  peak memory    {r['peak_memory_bytes_per_particle']:8.0f} B/particle")
+    print(f"  peak memory    {r['peak_memory_bytes_per_particle']:8.0f} B/particle (RSS growth; "
+          f"arrays {r['array_bytes_per_particle']:.0f} B/particle)")
     if args.lammps:
         if out.get("lammps") is None:
             print("LAMMPS: " + out["lammps_note"])

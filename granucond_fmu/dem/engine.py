@@ -31,8 +31,7 @@ from ..errors import SceneError, closest
 from ..mesh_contacts import TriMesh
 from .contact_model import build_tables, pair_forces, pair_forces_serial
 from .integrate import kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial
-from .neighbor_list import (build_pairs, carry_history, moved_beyond, moved_beyond_serial,
-                            pair_keys, spatial_order)
+from .neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
 
 # below this many spheres the thread launches of the parallel kernels cost more than they save
 PARALLEL_MIN = 4000
@@ -67,7 +66,7 @@ class DEMSettings:
 @nb.njit(cache=True)
 def _run(nsteps, pending, par, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
          pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
-         cp, ct, wh, whr, was, now, dist, tri, mesh_of, faces, face_edges, ef_start, ef_list,
+         cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, face_edges, ef_start, ef_list,
          vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
     """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
     the next step is then done and its forces pending)."""
@@ -75,11 +74,9 @@ def _run(nsteps, pending, par, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, ii
     while s < nsteps:
         if not pending:
             if par:
-                kick_drift(x, v, w, f, tq, minv, iinv, dt)
-                far = moved_beyond(x, xref, half_skin) > 0
+                far = kick_drift(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
             else:
-                kick_drift_serial(x, v, w, f, tq, minv, iinv, dt)
-                far = moved_beyond_serial(x, xref, half_skin) > 0
+                far = kick_drift_serial(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
             mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
             for k in range(off.shape[0]):
                 d0 = off[k, 0] - offref[k, 0]
@@ -98,7 +95,7 @@ def _run(nsteps, pending, par, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, ii
                                mu, mur, rolling, dt, fbuf, tbuf)
         wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
                     face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
-                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist)
+                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist, cq)
         if par:
             reduce_kick(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
         else:
@@ -248,6 +245,7 @@ class DEM:
                                                                                        np.int8)
         self.now = np.zeros(len(nk), np.int8)
         self.dist = np.zeros(len(nk))
+        self.cq = np.zeros((len(nk), 3))
         self.xref = self.x.copy()
         self.meshes.offset_ref[:] = self.meshes.offset
         self.n_builds += 1
@@ -278,13 +276,19 @@ class DEM:
                 t.Estar, t.Gstar, t.alpha, t.mu, t.mu_roll, t.rolling, self.g, self.fbuf,
                 self.tbuf, self.cp, self.ct, self.wh,
                 self.whr if t.rolling else np.zeros((len(self.cp), 3)), self.was, self.now,
-                self.dist, ms.tri, ms.mesh_of, ms.faces, ms.face_edges, ms.ef_start, ms.ef_list,
+                self.dist, self.cq, ms.tri, ms.mesh_of, ms.faces, ms.face_edges, ms.ef_start, ms.ef_list,
                 ms.vf_start, ms.vf_list, ms.tol, ms.mat, ms.kind, ms.par, ms.offset,
                 ms.offset_ref, ms.velocity, ms.force)
 
     @property
     def _par(self) -> bool:
         return self.n >= PARALLEL_MIN and nb.get_num_threads() > 1
+
+    def memory_bytes(self) -> int:
+        """Bytes held in the DEM's arrays (state, lists, histories, buffers, meshes)."""
+        tot = sum(a.nbytes for a in self.__dict__.values() if isinstance(a, np.ndarray))
+        tot += sum(a.nbytes for a in self.meshes.__dict__.values() if isinstance(a, np.ndarray))
+        return int(tot)
 
     def _check_threads(self):
         nc = nb.get_num_threads() if self._par else 1

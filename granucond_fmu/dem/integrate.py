@@ -11,14 +11,24 @@ from __future__ import annotations
 import numba as nb
 
 
-def _kick_drift_py(x, v, w, f, t, minv, iinv, dt):
-    """Half kick with the last forces f [N], torques t [N m], then a full drift of x [m]."""
+def _kick_drift_py(x, v, w, f, t, minv, iinv, dt, xref, limit):
+    """Half kick with the last forces f [N], torques t [N m], then a full drift of x [m]. Returns the
+    number of spheres now farther than limit [m] from xref (the Verlet-list check, fused here to
+    save a pass over the particles)."""
     h = 0.5 * dt
+    lim2 = limit * limit
+    c = 0
     for p in nb.prange(x.shape[0]):
+        d2 = 0.0
         for k in range(3):
             v[p, k] += h * f[p, k] * minv[p]
             w[p, k] += h * t[p, k] * iinv[p]
             x[p, k] += dt * v[p, k]
+            dd = x[p, k] - xref[p, k]
+            d2 += dd * dd
+        if d2 > lim2:
+            c += 1
+    return c
 
 
 def _reduce_kick_py(v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt):

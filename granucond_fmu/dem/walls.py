@@ -269,11 +269,11 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
 @nb.njit(cache=True)
 def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces, face_edges,
                 ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar, Gstar, alpha,
-                mu, mur, rolling, dt, fp, tp, fmesh, dist):
+                mu, mur, rolling, dt, fp, tp, fmesh, dist, cq):
     """Forces of the wall contacts among the candidates (cp particle, ct global triangle), added to
     fp, tp (N, 3) [N], [N m]; the reaction on each mesh into fmesh (M, 3) [N] (zeroed here).
-    was/now (k,) int8: the candidate touched in the last / this step; dist (k,) scratch [m]: the
-    centre-to-mesh distance h of the touching ones. Serial: the candidates are few against the pairs."""
+    was/now (k,) int8: the candidate touched in the last / this step; dist (k,), cq (k, 3) scratch
+    [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. Serial: the candidates are few against the pairs."""
     for k in range(fmesh.shape[0]):
         fmesh[k, 0] = 0.0
         fmesh[k, 1] = 0.0
@@ -303,6 +303,9 @@ def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces
                            vf_start, vf_list, tol[mk]) >= 0:
                     now[e] = 1
                     dist[e] = math.sqrt(d2)
+                    cq[e, 0] = cx
+                    cq[e, 1] = cy
+                    cq[e, 2] = cz
         # a contact sliding onto a neighbouring triangle of the same mesh keeps its history
         for e in range(s0, s1):
             if now[e] == 1 and was[e] == 0:
@@ -325,8 +328,7 @@ def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces
             was[e] = 1
             t = ct[e]
             mk = mesh_of[t]
-            cx, cy, cz, reg, kk, u, vv, ww = _closest(tri, t, px - off[mk, 0], py - off[mk, 1],
-                                                      pz - off[mk, 2])
+            cx, cy, cz = cq[e, 0], cq[e, 1], cq[e, 2]
             hd = dist[e]
             nx = (cx + off[mk, 0] - px) / hd
             ny = (cy + off[mk, 1] - py) / hd
