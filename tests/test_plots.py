@@ -1,0 +1,112 @@
+"""plots: fitted Hertz exponent on synthetic probes, PNGs written and valid, missing columns."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from granucond_fmu import plots
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _write_probes(path, columns):
+    names = list(columns)
+    n = len(columns[names[0]])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for i in range(n):
+            w.writerow([repr(float(columns[k][i])) for k in names])
+    return path
+
+
+def _compaction_probes(n=60, c=2.0e-2):
+    t = np.linspace(0.0, 0.1, n)
+    F = np.geomspace(0.5, 500.0, n)            # lid load [N], three decades
+    R = c * F ** (-1.0 / 3.0)                  # Hertz: R ~ F^(-1/3) [Ohm]
+    I = 1.0 / R                                # 1 V across the bed [A]
+    return {
+        "time": t, "lid.voltage": np.ones(n), "lid.current": I,
+        "lid.fx": np.zeros(n), "lid.fy": np.zeros(n), "lid.fz": -F,  # the bed pushes back
+        "lid.z": 0.02 - 1e-5 * t, "floor.voltage": np.zeros(n), "floor.current": -I,
+        "electric_resistance": R, "joule_power": I ** 2 * R,
+        "temperature_mean": 293.15 + 10 * t, "temperature_max": 293.15 + 30 * t,
+        "solves": np.arange(n),
+    }
+
+
+def _is_png(path):
+    data = path.read_bytes()
+    return len(data) > 1000 and data[:8] == PNG_MAGIC and data[12:16] == b"IHDR"
+
+
+def test_hertz_exponent_and_pngs(tmp_path):
+    cols = _compaction_probes()
+    f = _write_probes(tmp_path / "probes.csv", cols)
+    panels = plots.plot_run(f, tmp_path / "run.png")
+    assert panels == ["resistance", "currents", "temperature"]
+    assert _is_png(tmp_path / "run.png")
+    e = plots.plot_compaction(f, tmp_path / "compaction.png")
+    assert abs(e - (-1.0 / 3.0)) < 1e-6
+    assert _is_png(tmp_path / "compaction.png")
+    # pressure instead of force: same exponent, axis in Pa
+    e2 = plots.plot_compaction(f, tmp_path / "pressure.png", area=4e-4)
+    assert abs(e2 + 1.0 / 3.0) < 1e-6 and _is_png(tmp_path / "pressure.png")
+
+
+def test_fit_numbers():
+    F = np.geomspace(1.0, 1000.0, 31)
+    R = 3.0e-3 * F ** -0.5  # not Hertzian: the least-squares exponent must say so
+    e, c, split = plots.hertz_fit(F, R)
+    assert e == pytest.approx(-0.5, abs=1e-12)
+    assert split == pytest.approx(math.sqrt(1000.0))
+    up = F >= split
+    # the Hertz prefactor is the geometric mean of R F^(1/3) on the upper half
+    assert c == pytest.approx(np.exp(np.mean(np.log(R[up] * F[up] ** (1 / 3)))), rel=1e-12)
+    # no path yet (inf) and unloaded (F = 0) rows are left out, not fitted
+    F2 = np.concatenate([[0.0, 0.1], F])
+    R2 = np.concatenate([[1.0, np.inf], 5.0 * F ** (-1 / 3)])
+    e, c, _ = plots.hertz_fit(F2, R2)
+    assert e == pytest.approx(-1 / 3, abs=1e-12) and c == pytest.approx(5.0, rel=1e-12)
+    assert math.isnan(plots.hertz_fit([2.0, 2.0], [1.0, 1.0])[0])  # one load: no slope
+
+
+def test_missing_columns(tmp_path):
+    cols = _compaction_probes(n=20)
+    for k in ["temperature_mean", "temperature_max", "lid.current", "floor.current"]:
+        del cols[k]
+    cols["electric_resistance"][:3] = np.inf  # no conducting path at the start
+    f = _write_probes(tmp_path / "probes.csv", cols)
+    assert plots.plot_run(f, tmp_path / "run.png", title="partial") == ["resistance"]
+    assert _is_png(tmp_path / "run.png")
+    del cols["lid.fz"]
+    f = _write_probes(tmp_path / "nolid.csv", cols)
+    with pytest.raises(ValueError, match="lid.fz"):
+        plots.plot_compaction(f, tmp_path / "c.png")
+    out = plots.plot_all(f, tmp_path / "figs")
+    assert out["compaction"] is None and _is_png(out["run"])
+    out = plots.plot_all(_write_probes(tmp_path / "full.csv", _compaction_probes()),
+                         tmp_path / "figs2")
+    assert abs(out["exponent"] + 1 / 3) < 1e-6 and _is_png(out["compaction"])
+
+
+def test_resistance_axis_scale(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    scales = []
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, *a, **k):  # record the resistance axis' scale as the figure is saved
+        scales.append(fig.axes[0].get_yscale())
+        return real_savefig(fig, *a, **k)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    cols = _compaction_probes(n=30)
+    for name, r in [("a", np.linspace(1.0, 9.0, 30)),     # less than a decade: linear
+                    ("b", np.geomspace(1e-3, 1.0, 30)),   # three decades: log
+                    ("c", np.r_[np.inf, np.linspace(1.0, 9.0, 29)])]:  # inf is no data
+        cols["electric_resistance"] = r
+        plots.plot_run(_write_probes(tmp_path / f"{name}.csv", cols), tmp_path / f"{name}.png")
+    assert scales == ["linear", "log", "linear"]

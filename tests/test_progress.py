@@ -1,0 +1,134 @@
+"""Progress: non-TTY lines every 10 %, TTY redraws with \\r and throttling, ETA from a
+controlled clock, units on fields, quiet."""
+
+import io
+
+import pytest
+
+from granucond_fmu.progress import Progress, format_duration, format_field
+
+
+class Clock:
+    def __init__(self):
+        self.now = 1000.0  # arbitrary origin: only differences matter
+
+    def __call__(self):
+        return self.now
+
+
+class FakeTTY(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_eta_numbers():
+    c = Clock()
+    p = Progress(2.0, stream=io.StringIO(), clock=c)
+    c.now += 10.0
+    p.update(0.5)
+    # 0.5 s simulated in 10 s wall: 0.05 s/s, 1.5 s left -> 30 s
+    assert p.last["elapsed"] == pytest.approx(10.0)
+    assert p.last["eta"] == pytest.approx(30.0)
+    assert p.last["fraction"] == pytest.approx(0.25)
+    c.now += 50.0
+    p.update(1.0)  # slower: 1.0 s in 60 s -> 1.0 s left at 1/60 -> 60 s
+    assert p.last["eta"] == pytest.approx(60.0)
+    # a restarted run measures its rate from where it started
+    c2 = Clock()
+    q = Progress(2.0, stream=io.StringIO(), clock=c2, t0=1.0)
+    c2.now += 20.0
+    q.update(1.5)  # 0.5 s in 20 s; 0.5 s left -> 20 s (not 0.5 * 20 / 1.5)
+    assert q.last["eta"] == pytest.approx(20.0)
+    # nothing done yet: unknown
+    c3 = Clock()
+    r = Progress(2.0, stream=io.StringIO(), clock=c3)
+    r.update(0.0)
+    assert r.last["eta"] is None and "ETA --:--" in r.line()
+
+
+def test_non_tty_every_ten_percent():
+    c, s = Clock(), io.StringIO()
+    p = Progress(1.0, stream=s, clock=c)
+    for i in range(101):  # 100 updates of 0.01 s, 1 s wall each
+        c.now += 1.0
+        p.update(i * 0.01, resistance=1.2e-5, solves=i)
+    p.close(summary="101 solves")
+    out = s.getvalue()
+    assert "\r" not in out
+    lines = out.splitlines()
+    assert len(lines) == 11 + 1  # 0 %, 10 %, ..., 100 % and the summary
+    assert lines[-1] == "101 solves"
+    assert lines[3].startswith("t=0.3/1 s  30.0% ")
+    # at 30 %: 31 s elapsed for 0.3 s -> 0.7 s left at 0.3/31 s/s = 72.33 s
+    assert "elapsed 0:31 ETA 1:12" in lines[3]
+    assert "resistance=1.2e-05 Ohm solves=30" in lines[3]
+    assert lines[10].startswith("t=1/1 s 100.0% elapsed 1:41 ETA 0:00")
+
+
+def test_non_tty_close_prints_the_last_state_once():
+    c, s = Clock(), io.StringIO()
+    p = Progress(10.0, stream=s, clock=c)
+    p.update(0.0)
+    c.now += 5
+    p.update(2.5, **{"lid.current": 1e-3})   # crosses 10 % and 20 %: one line
+    c.now += 5
+    p.update(2.7)                             # same decile: held back ...
+    p.close()                                 # ... until close
+    p.close()                                 # idempotent
+    lines = s.getvalue().splitlines()
+    assert len(lines) == 3
+    assert "lid.current=0.001 A" in lines[1]
+    assert lines[2].startswith("t=2.7/10 s  27.0% elapsed 0:10 ETA 0:27")
+
+
+def test_tty_redraws_in_place_and_throttles():
+    c, s = Clock(), FakeTTY()
+    p = Progress(1.0, stream=s, clock=c, min_interval=0.2, width=200)
+    p.update(0.1, temperature_max=301.5)
+    c.now += 0.1
+    p.update(0.2, temperature_max=302.0)  # 0.1 s after the last draw: skipped
+    c.now += 0.15
+    p.update(0.3, temperature_max=303.0)  # 0.25 s after: drawn
+    assert s.getvalue().count("\r") == 2
+    frames = s.getvalue().split("\r")[1:]
+    assert frames[0].startswith("[##..................] t=0.1/1 s  10.0%")
+    assert "temperature_max=303 K" in frames[1]
+    # 0.3 s in 0.25 s wall -> 0.7 s left at 1.2 s/s: ETA 0.583 s, rounds to 0:01
+    assert "elapsed 0:00 ETA 0:01" in frames[1]
+    assert "\n" not in s.getvalue()
+    c.now += 0.01
+    p.update(1.0)  # the end is always drawn, throttled or not
+    assert s.getvalue().count("\r") == 3
+    p.close(summary={"resistance": 2.5e-3, "solves": 7})
+    out = s.getvalue()
+    assert out.endswith("\nresistance=0.0025 Ohm solves=7\n")
+    assert out.count("\n") == 2
+
+
+def test_tty_blanks_leftovers_and_fits_width():
+    c, s = Clock(), FakeTTY()
+    p = Progress(1.0, stream=s, clock=c, min_interval=0.0, width=80)
+    p.update(0.1, note="a rather long status text " * 5)
+    first = s.getvalue().split("\r")[1]
+    assert len(first) == 79  # cut: a wrapped line could not be redrawn with \r
+    c.now += 2.0
+    p.update(0.2)  # 0.2 s in 2 s: 0.8 s left at 0.1 s/s -> 8 s
+    second = s.getvalue().split("\r")[2]
+    assert len(second) == 79 and second.rstrip(" ").endswith("elapsed 0:02 ETA 0:08")
+
+
+def test_quiet_and_formatting():
+    s = FakeTTY()
+    p = Progress(1.0, stream=s, quiet=True, clock=Clock())
+    p.update(0.5, solves=1)
+    p.close("done")
+    assert s.getvalue() == ""
+    assert p.last["fraction"] == 0.5  # still tracks the numbers
+    assert format_duration(59.4) == "0:59"
+    assert format_duration(3725) == "1:02:05"
+    assert format_duration(float("inf")) == "--:--"
+    assert format_field("electric_resistance", 1.234e-5) == "electric_resistance=1.23e-05 Ohm"
+    assert format_field("joule_power", 2.0) == "joule_power=2 W"
+    assert format_field("solves", 12) == "solves=12"
+    with pytest.raises(ValueError):
+        Progress(0.0)
