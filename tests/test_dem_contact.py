@@ -189,3 +189,35 @@ def test_missing_restitution_is_a_scene_error():
     with pytest.raises(SceneError) as ei:
         DEM(s)
     assert ei.value.key == "coefficientRestitution"
+
+
+def test_oblique_collision_matches_lammps():
+    """With tsuji = "polynomial" the law is LAMMPS's `pair granular hertz/material ... tangential
+    mindlin NULL 1.0 mu damping tsuji`: an oblique impact with spin gives LAMMPS 2022's velocities
+    and spins to 9 digits. Reference values from lmp (Debian LAMMPS 2022): two 1 mm spheres at
+    (-0.5005, 0, 0) and (0.5005, 0.2, 0.1) mm, velocities (0.5, 0.3, 0) and (-0.5, 0, 0) m/s,
+    pair_coeff * * hertz/material 1e8 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji,
+    density 8900, fix nve/sphere, dt = 1e-8 s, 30000 steps."""
+    x = [[-0.0005005, 0, 0], [0.0005005, 0.0002, 0.0001]]
+    v = np.array([[0.5, 0.3, 0], [-0.5, 0, 0]])
+    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), dt=1e-8, tsuji="polynomial",
+                                         velocities=v))
+    d.step(30000)
+    u, w = d.velocities(), d.angular_velocities()
+    lammps = {"vx1": -0.3142048424, "vy1": 0.1283634318, "vz1": -0.07240766152,
+              "wx1": 18.55782605, "wy1": -61.85942018, "wz1": -62.04499844, "vy2": 0.1716365682}
+    ours = {"vx1": u[0, 0], "vy1": u[0, 1], "vz1": u[0, 2], "wx1": w[0, 0], "wy1": w[0, 1],
+            "wz1": w[0, 2], "vy2": u[1, 1]}
+    for k, ref in lammps.items():
+        assert ours[k] == pytest.approx(ref, rel=1e-8), k
+    np.testing.assert_allclose(w[1], w[0], rtol=1e-9)  # equal spheres: equal spins, as LAMMPS
+
+
+def test_head_on_polynomial_gives_lammps_restitution():
+    # LAMMPS 2022 gives 0.61607198 for e = 0.5 (its alpha fit); the exact alpha gives 0.5
+    x = [[-0.0005005, 0, 0], [0.0005005, 0, 0]]
+    v = np.array([[0.5, 0, 0], [-0.5, 0, 0]])
+    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), dt=1e-8, tsuji="polynomial",
+                                         velocities=v))
+    d.step(30000)
+    assert d.velocities()[1, 0] == pytest.approx(0.30803599, rel=1e-7)
