@@ -57,6 +57,8 @@ class Mesh:
     voltage: float | None = None
     current: float | None = None
     file: str | None = None
+    temperature: float | None = None  # [K] heat bath (enable_heat_transfer); None = adiabatic
+    motion: dict | None = None  # the checked keys of [mesh.motion] (schema.MOTION); None = fixed
 
     @property
     def kind(self) -> str:
@@ -131,6 +133,17 @@ class Scene:
     file: str | None = None
     _src: schema.SourceText = field(default_factory=lambda: schema.SourceText(None, None),
                                     repr=False)
+    # --- the dynamic part (all optional: a scene without [simulation] is a static bed) ---------
+    simulation: dict | None = None  # checked keys of [simulation] (schema.SIMULATION)
+    heat_transfer: dict | None = None  # [enable_heat_transfer]; None = no heat transfer
+    modifications: list = field(default_factory=list)  # [[modify]], sorted by time
+    frozen: bool = False  # [particles] frozen: no DEM steps even with [simulation]
+
+    @property
+    def is_static(self) -> bool:
+        """True when nothing moves: no [simulation], or frozen particles (model only what the scene
+        needs: no DEM steps then)."""
+        return self.simulation is None or self.frozen
 
     # --- lookups --------------------------------------------------------------------------------
     def material_index(self) -> dict[str, int]:
@@ -276,7 +289,39 @@ class Scene:
                                 key="poissonsRatio", value=m.poissonsRatio)
         for k, p in enumerate(self.calculate):
             self._validate_probe(k, p, ids)
+        for k, m in enumerate(self.modifications):
+            self._validate_modify(k, m, ids)
         return self
+
+    def _validate_modify(self, k, m, ids):
+        """A [[modify]] (the seed's modify_command): its mesh exists and keeps its electrode kind."""
+        def err(msg, key):
+            return self._err(f"[[modify]] #{k + 1} at t = {m['time']} s: {msg}", table="modify",
+                             index=k, key=key, value=m.get(key))
+
+        changes = [key for key in ("voltage", "current", "motion") if m.get(key) is not None]
+        if changes and m.get("mesh") is None:
+            raise err(f"{changes[0]} needs mesh = ...", "mesh")
+        if m.get("mesh") is not None:
+            if m["mesh"] not in ids:
+                raise self._err(f"[[modify]] #{k + 1}: unknown mesh id {m['mesh']!r}",
+                                table="modify", index=k, key="mesh", value=m["mesh"],
+                                hint=closest(m["mesh"], ids))
+            mesh = self.mesh_by_id(m["mesh"])
+            if m.get("voltage") is not None and m.get("current") is not None:
+                raise err("sets both voltage and current", "current")
+            if m.get("voltage") is not None and mesh.kind != "voltage":
+                raise err(f"mesh {mesh.id!r} is a {mesh.kind.replace('_', '-')} electrode; a "
+                          "voltage cannot be set on it (the electrode kind is fixed)", "voltage")
+            if m.get("current") is not None and mesh.kind == "voltage":
+                raise err(f"mesh {mesh.id!r} is a voltage electrode; a current cannot be set on "
+                          "it (the electrode kind is fixed)", "current")
+            if m.get("motion") is not None:
+                m["motion"] = schema.check_table(m["motion"], schema.MOTION, table="modify.motion",
+                                                 index=None, src=self._src)
+        if not changes and m.get("solve_system") is None:
+            raise err("changes nothing: give solve_system, or mesh with voltage, current or "
+                      "motion", "time")
 
     def _validate_particles(self, known, names):
         p = self.particles
@@ -493,22 +538,137 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
         interactions.append(MaterialInteraction(**t))
     meshes = []
     for k, t in enumerate(array("mesh")):
-        path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(t["file"])
-        tri = _read_mesh_triangles(path, t["scale"], src, k)
+        motion = None
+        if t["motion"] is not None:
+            motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
+                                        src=src)
+        if (t["file"] is None) == (t["type"] is None):
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
+                             "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",
+                             key="file",
+                             value=t["file"], file=file, line=src.line_of("mesh", k, "file"))
+        if t["file"] is not None:
+            path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(
+                t["file"])
+            tri = _read_mesh_triangles(path, t["scale"], src, k)
+            where = str(path)
+        else:
+            tri = _primitive_triangles(t, src, k)
+            where = None
         meshes.append(Mesh(id=t["id"], triangles=tri, material=t["material"], voltage=t["voltage"],
-                           current=t["current"], file=str(path)))
-    pt = table("particles")
-    ppath = Path(pt["file"])
-    ppath = ppath if ppath.is_absolute() else (base / ppath)
-    if not ppath.is_file():
-        raise SceneError(f"[particles] file: particle file not found: {ppath}", key="file",
-                         value=pt["file"], file=file, line=src.line_of("particles", None, "file"),
-                         hint="the path is relative to the scene file")
-    particles = read_particles_csv(ppath, pt["material"])
+                           current=t["current"], file=where, temperature=t["temperature"],
+                           motion=motion))
+    sim = table("simulation") if "simulation" in doc else None
+    insertions = array("insertion")
+    pt = table("particles") if "particles" in doc else None
+    if pt is None and not insertions:
+        raise SceneError("the scene has no particles: give [particles] file = \"bed.csv\" or "
+                         "[[insertion]] tables", key="particles", value=None, file=file)
+    parts = []
+    if pt is not None and pt["file"] is not None:
+        ppath = Path(pt["file"])
+        ppath = ppath if ppath.is_absolute() else (base / ppath)
+        if not ppath.is_file():
+            raise SceneError(f"[particles] file: particle file not found: {ppath}", key="file",
+                             value=pt["file"], file=file,
+                             line=src.line_of("particles", None, "file"),
+                             hint="the path is relative to the scene file")
+        parts.append(read_particles_csv(ppath, pt["material"]))
+    if not parts and not insertions:
+        raise SceneError("[particles] needs file = \"bed.csv\" (or add [[insertion]] tables)",
+                         key="file", value=None, file=file,
+                         line=src.line_of("particles", None, None))
+    seed = sim["seed"] if sim is not None else 0
+    for k, t in enumerate(insertions):
+        parts.append(_insert(t, seed + k if t["seed"] is None else t["seed"], src, k))
+    particles = _join_particles(parts)
     cond = ConductivitySettings(**table("enable_electrical_conductivity"))
     probes = [Probe(**t) for t in array("calculate")]
-    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src)
+    heat = table("enable_heat_transfer") if "enable_heat_transfer" in doc else None
+    mods = sorted(array("modify"), key=lambda m: m["time"])
+    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
+                  simulation=sim, heat_transfer=heat, modifications=mods,
+                  frozen=bool(pt["frozen"]) if pt is not None else False)
     return scene.validate()
+
+
+def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
+    """Triangles (m, 3, 3) [m] of a generated [[mesh]] (type plate | box | cylinder)."""
+    from . import mesh_primitives as mp
+
+    def need(key, n=None):
+        v = t[key]
+        if v is None or (n is not None and len(v) != n):
+            what = f"{n} numbers" if n else "a value"
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r} of type {t['type']} needs {key} "
+                             f"({what})", key=key, value=v, file=src.file,
+                             line=src.line_of("mesh", k, key))
+        return v
+
+    if t["type"] == "plate":
+        size = need("size")
+        return mp.plate(need("center", 3), size[0], size[1], t["normal"], n=t["n"], flip=t["flip"])
+    if t["type"] == "box":
+        lo, hi = need("lo"), need("hi")
+        if not all(a < b for a, b in zip(lo, hi)):
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: box needs lo < hi on every axis, got "
+                             f"lo = {lo}, hi = {hi}", key="hi", value=hi, file=src.file,
+                             line=src.line_of("mesh", k, "hi"))
+        return mp.box(lo, hi, open_top=t["open_top"], n=t["n"])
+    c = need("center")
+    z0, z1 = need("z0"), need("z1")
+    if not z0 < z1:
+        raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: cylinder needs z0 < z1, got {z0}, {z1}",
+                         key="z1", value=z1, file=src.file, line=src.line_of("mesh", k, "z1"))
+    return mp.cylinder(c[:2], need("radius"), z0, z1, segments=t["segments"], caps=t["caps"],
+                       n_z=t["n"])
+
+
+def _insert(t: dict, seed: int, src, k: int) -> Particles:
+    """Spheres of one [[insertion]] table (dem.insertion does the packing)."""
+    from .dem import insertion as ins
+
+    def need(key):
+        if t[key] is None:
+            raise SceneError(f"[[insertion]] #{k + 1} region {t['region']} needs {key}", key=key,
+                             value=None, file=src.file, line=src.line_of("insertion", k, None))
+        return t[key]
+
+    if t["region"] == "box":
+        region = ins.BoxRegion(tuple(need("lo")), tuple(need("hi")))
+    else:
+        region = ins.CylinderRegion(tuple(need("center")), need("radius"), need("z0"), need("z1"))
+    dist = ins.SizeDistribution(t["distribution"], t["radius_min"], t["radius_max"], t["mean"],
+                                t["std"], t["median"], t["sigma"], tuple(t["values"] or ()),
+                                tuple(t["weights"] or ()))
+    try:
+        return ins.insert(ins.Insertion(region, count=t["count"],
+                                        volume_fraction=t["volume_fraction"], distribution=dist,
+                                        method=t["method"], material=t["material"], seed=seed,
+                                        gap=t["gap"]))
+    except SceneError as e:
+        raise SceneError(f"[[insertion]] #{k + 1}: {e}", key=e.key, value=e.value, file=src.file,
+                         line=src.line_of("insertion", k, e.key if e.key in t else None)) from None
+
+
+def _join_particles(parts: list) -> Particles:
+    """One Particles of several sources (a CSV and insertions), bodies kept apart."""
+    if len(parts) == 1:
+        return parts[0]
+    x = np.concatenate([p.x for p in parts])
+    r = np.concatenate([p.radius for p in parts])
+    mats = np.concatenate([np.asarray(p.material, dtype=object) for p in parts])
+    body = None
+    if any(p.body is not None for p in parts):
+        bodies, off = [], 0
+        for p in parts:
+            b = np.arange(len(p.radius)) if p.body is None else np.asarray(p.body, np.int64)
+            b = b - (b.min() if len(b) else 0) + off
+            bodies.append(b)
+            off = int(b.max()) + 1 if len(b) else off
+        body = np.concatenate(bodies)
+    return Particles(x=x, radius=r, material=mats, body=body,
+                     file=next((p.file for p in parts if p.file), None))
 
 
 def load_scene(path: str | Path) -> Scene:

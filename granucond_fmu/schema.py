@@ -112,6 +112,29 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
         if not isinstance(v, list) or not all(isinstance(s, str) and s for s in v):
             raise say(f"must be a list of names, got {v!r}")
         return list(v)
+    if kind in ("vec3", "vec2", "numlist"):
+        want = {"vec3": 3, "vec2": 2}.get(kind)
+        if not (isinstance(v, list) and all(_is_number(a) for a in v)
+                and (want is None or len(v) == want) and len(v) > 0):
+            what = f"a list of {want} numbers" if want else "a list of numbers"
+            raise say(f"must be {what}, got {v!r}")
+        if not all(math.isfinite(float(a)) for a in v):
+            raise say(f"must hold finite numbers, got {v!r}")
+        return [float(a) for a in v]
+    if kind == "bool3":
+        if not (isinstance(v, list) and len(v) == 3 and all(isinstance(a, bool) for a in v)):
+            raise say(f"must be a list of three booleans, got {v!r}")
+        return list(v)
+    if kind == "auto_positive":
+        if v == "auto":
+            return None
+        if not _is_number(v) or not math.isfinite(float(v)) or not float(v) > 0:
+            raise say(f"must be \"auto\" or a number > 0, got {v!r}")
+        return float(v)
+    if kind == "table":
+        if not isinstance(v, dict):
+            raise say(f"must be a table, got {v!r}")
+        return v
     if kind == "strpair":
         if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
             raise say(f"must be a list of two names, got {v!r}")
@@ -181,16 +204,107 @@ MATERIAL_INTERACTION = {
 
 MESH = {
     "id": required("str", "mesh id"),
-    "file": required("str", "STL file, relative to the scene file"),
+    "file": Key("str", None, "STL file, relative to the scene file (or give type)"),
+    "type": Key("str", None, "generated primitive instead of a file", ("plate", "box", "cylinder")),
     "material": required("str", "material name"),
+    "center": Key("numlist", None, "plate: centre (3) [m]; cylinder: axis (x, y) [m]"),
+    "size": Key("vec2", None, "plate: edge lengths [m]"),
+    "normal": Key("str", "z", "plate: normal axis", ("x", "y", "z")),
+    "n": Key("posint", 1, "subdivisions per side"),
+    "flip": Key("bool", False, "plate: normal towards -normal"),
+    "lo": Key("vec3", None, "box: lower corner [m]"),
+    "hi": Key("vec3", None, "box: upper corner [m]"),
+    "open_top": Key("bool", False, "box without lid"),
+    "radius": Key("positive", None, "cylinder radius [m]"),
+    "z0": Key("float", None, "cylinder bottom [m]"),
+    "z1": Key("float", None, "cylinder top [m]"),
+    "segments": Key("posint", 48, "cylinder facets around"),
+    "caps": Key("bool", False, "cylinder with end caps"),
+    "temperature": Key("positive", None, "heat bath temperature [K] (enable_heat_transfer)"),
+    "motion": Key("table", None, "[mesh.motion]: how the mesh moves"),
     "voltage": Key("float", None, "voltage electrode [V]"),
     "current": Key("float", None, "current electrode, current into the bed [A]"),
     "scale": Key("positive", 1.0, "factor applied to the STL coordinates (0.001 for mm)"),
 }
 
 PARTICLES = {
-    "file": required("str", "CSV with header x,y,z,radius[,material][,body]"),
+    "file": Key("str", None, "CSV with header x,y,z,radius[,material][,body] (or [[insertion]])"),
     "material": Key("str", None, "default material of rows without a material column"),
+    "frozen": Key("bool", False, "particles do not move: a static bed even with [simulation]"),
+}
+
+MOTION = {
+    "kind": required("str", "fixed | velocity | oscillation | servo",
+                     ("fixed", "velocity", "oscillation", "servo")),
+    "velocity": Key("vec3", [0.0, 0.0, 0.0], "velocity [m/s]"),
+    "direction": Key("vec3", [0.0, 0.0, -1.0], "oscillation axis / servo pressing direction"),
+    "amplitude": Key("nonnegative", 0.0, "oscillation amplitude [m]"),
+    "frequency": Key("nonnegative", 0.0, "oscillation frequency [Hz]"),
+    "phase": Key("float", 0.0, "oscillation phase [rad]"),
+    "target_force": Key("positive", None, "servo target force [N]"),
+    "target_pressure": Key("positive", None, "servo target pressure [Pa]"),
+    "area": Key("positive", None, "servo area [m^2] (default: projected mesh area)"),
+    "max_velocity": Key("positive", 0.01, "servo speed far from the target [m/s]"),
+    "gain": Key("positive", 1.0, "servo gain [-]"),
+    "start": Key("nonnegative", 0.0, "time [s] at which the motion starts"),
+}
+
+SIMULATION = {
+    "duration": required("positive", "simulated time [s]"),
+    "timestep": Key("auto_positive", None, "DEM time step [s] or \"auto\""),
+    "timestep_fraction": Key("positive", 0.1, "auto step as a fraction of the Rayleigh time"),
+    "gravity": Key("vec3", [0.0, 0.0, -9.81], "[m s^-2]"),
+    "seed": Key("int", 0, "random seed of insertions"),
+    "skin": Key("positive", None, "Verlet skin of the DEM [m]"),
+    "output_interval": Key("positive", None, "probes.csv interval [s]; default duration/100"),
+    "vtk": Key("bool", True, "write VTK files for ParaView"),
+    "vtk_interval": Key("positive", None, "VTK interval [s]; default 10 output intervals"),
+    "restart_interval": Key("positive", None, "restart file interval [s]; default at the end"),
+    "periodic": Key("bool3", [False, False, False], "periodic axes"),
+    "box_lo": Key("vec3", None, "periodic box lower corner [m]"),
+    "box_hi": Key("vec3", None, "periodic box upper corner [m]"),
+    "tsuji": Key("str", "exact", "damping: exact restitution or LAMMPS's polynomial",
+                 ("exact", "polynomial")),
+}
+
+INSERTION = {
+    "region": required("str", "box | cylinder", ("box", "cylinder")),
+    "lo": Key("vec3", None, "box lower corner [m]"),
+    "hi": Key("vec3", None, "box upper corner [m]"),
+    "center": Key("vec2", None, "cylinder axis (x, y) [m]"),
+    "radius": Key("positive", None, "cylinder radius [m]"),
+    "z0": Key("float", None, "cylinder bottom [m]"),
+    "z1": Key("float", None, "cylinder top [m]"),
+    "count": Key("posint", None, "number of spheres"),
+    "volume_fraction": Key("positive", None, "solid fraction of the region [-]"),
+    "method": Key("str", "random", "random | lattice", ("random", "lattice")),
+    "material": required("str", "material of the spheres"),
+    "seed": Key("int", None, "default: [simulation] seed + index"),
+    "gap": Key("nonnegative", 0.0, "lattice gap between spheres [m]"),
+    "distribution": Key("str", "uniform", "radius distribution",
+                        ("uniform", "normal", "lognormal", "discrete")),
+    "radius_min": Key("positive", None, "[m]"),
+    "radius_max": Key("positive", None, "[m]"),
+    "mean": Key("positive", None, "normal: mean radius [m]"),
+    "std": Key("nonnegative", None, "normal: standard deviation [m]"),
+    "median": Key("positive", None, "lognormal: median radius [m]"),
+    "sigma": Key("nonnegative", None, "lognormal: sigma of ln r [-]"),
+    "values": Key("numlist", None, "discrete: radii [m]"),
+    "weights": Key("numlist", None, "discrete: weights [-]"),
+}
+
+HEAT_TRANSFER = {
+    "initial_temperature": Key("positive", 293.15, "[K]"),
+    "interval": Key("posint", 1, "DEM steps per heat step"),
+}
+
+MODIFY = {
+    "time": required("nonnegative", "when [s]"),
+    "solve_system": Key("bool", None, "switch the electric solve on or off"),
+    "mesh": Key("str", None, "mesh whose voltage / current / motion changes"),
+    "voltage": Key("float", None, "new voltage [V]"),
+    "current": Key("float", None, "new current [A]"),
+    "motion": Key("table", None, "new motion of the mesh (keys of [mesh.motion])"),
 }
 
 SOLVERS = ("auto", "direct", "cg_jacobi", "cg_amg")
@@ -229,4 +343,8 @@ TABLES = {
     "particles": ("table", PARTICLES),
     "enable_electrical_conductivity": ("table", ELECTRICAL_CONDUCTIVITY),
     "calculate": ("array", CALCULATE),
+    "simulation": ("table", SIMULATION),
+    "insertion": ("array", INSERTION),
+    "enable_heat_transfer": ("table", HEAT_TRANSFER),
+    "modify": ("array", MODIFY),
 }

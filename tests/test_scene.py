@@ -278,11 +278,19 @@ def test_unknown_choice_suggests(tmp_path):
               line=line_no(text, "contact_area"))
 
 
+@pytest.mark.parametrize("table,anchor,message", [
+    ("mesh", 'file = "floor.stl"\n', "give either file"),
+    ("particles", 'file = "particles.csv"\n', "needs file"),
+])
+def test_missing_geometry_source_points_at_its_table(tmp_path, table, anchor, message):
+    text = edit(anchor, "")
+    header = f"[[{table}]]" if table == "mesh" else f"[{table}]"
+    raises_at(write_files(tmp_path, text), message, line=line_no(text, header))
+
+
 @pytest.mark.parametrize("table,key,anchor", [
-    ("mesh", "file", 'file = "floor.stl"\n'),
     ("mesh", "material", 'material = "copper"\nvoltage = 0.0\n'),
     ("material", "name", 'name = "copper"\n'),
-    ("particles", "file", 'file = "particles.csv"\n'),
     ("enable_electrical_conductivity", "meshes", 'meshes = ["floor", "lid"]\n'),
 ])
 def test_missing_required_key_points_at_its_table(tmp_path, table, key, anchor):
