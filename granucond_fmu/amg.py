@@ -164,7 +164,7 @@ def auto_near_null(A, theta, max_component=20000):
 
 
 @nb.njit(cache=True)
-def _aggregate(indptr, indices, data, strong):
+def _aggregate(indptr, indices, data, strong, keep_isolated):
     """Standard (Vanek) greedy aggregation on the strength graph. Returns agg (n,) with -1 for
     isolated nodes (no strong neighbour: left to the smoother) and the number of aggregates."""
     n = indptr.shape[0] - 1
@@ -183,7 +183,11 @@ def _aggregate(indptr, indices, data, strong):
                     free = False
                     break
         if not has_nb:
-            agg[i] = -2  # isolated
+            if keep_isolated[i]:  # a weakly hung, not grounded node: its own aggregate
+                agg[i] = nagg
+                nagg += 1
+            else:
+                agg[i] = -2  # isolated, diagonally dominant: left to the smoother
             continue
         if free:
             agg[i] = nagg
@@ -463,8 +467,7 @@ def _spmv_add_src(indptr, indices, data, x, y):
 _spmv_add_par, _spmv_add_ser = _both(_spmv_add_src)
 
 
-@nb.njit(cache=True, parallel=True)
-def _spmv_dot(indptr, indices, data, p, q):
+def _spmv_dot_src(indptr, indices, data, p, q):
     """q = A p; returns p.q"""
     n = indptr.shape[0] - 1
     acc = 0.0
@@ -477,30 +480,36 @@ def _spmv_dot(indptr, indices, data, p, q):
     return acc
 
 
-@nb.njit(cache=True, parallel=True)
-def _axpy2(x, r, p, q, alpha):
+def _axpy2_src(x, r, p, q, alpha):
     """x += alpha p; r -= alpha q"""
     for i in nb.prange(x.shape[0]):
         x[i] += alpha * p[i]
         r[i] -= alpha * q[i]
 
 
-@nb.njit(cache=True, parallel=True)
-def _dot_max(r, z):
-    """returns (r.z, max|z|)"""
+def _dot_max_src(r, z, w, weighted):
+    """returns (r.z, max|z|) or, weighted, (r.z, max|w z|)"""
     acc = 0.0
     m = 0.0
     for i in nb.prange(r.shape[0]):
         acc += r[i] * z[i]
-        m = max(m, abs(z[i]))
+        if weighted:
+            m = max(m, abs(w[i] * z[i]))
+        else:
+            m = max(m, abs(z[i]))
     return acc, m
 
 
-@nb.njit(cache=True, parallel=True)
-def _xpby(z, beta, p):
+def _xpby_src(z, beta, p):
     """p = z + beta p"""
     for i in nb.prange(z.shape[0]):
         p[i] = z[i] + beta * p[i]
+
+
+_spmv_dot_par, _spmv_dot_ser = _both(_spmv_dot_src)
+_axpy2_par, _axpy2_ser = _both(_axpy2_src)
+_dot_max_par, _dot_max_ser = _both(_dot_max_src)
+_xpby_par, _xpby_ser = _both(_xpby_src)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -529,7 +538,23 @@ def _fit_candidate(agg, nagg, w):
     return p0, wc
 
 
-def build_prolongation(A, theta, omega, w=None, parallel=True):
+def _offdiag_ratio_src(indptr, indices, data, diag, w):
+    """sum_j |a_ij| w_j / (a_ii w_i): ~1 for a node that is not grounded (A w ~ 0 there)."""
+    n = indptr.shape[0] - 1
+    out = np.empty(n)
+    for i in nb.prange(n):
+        acc = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            if indices[k] != i:
+                acc += abs(data[k]) * w[indices[k]]
+        out[i] = acc / (diag[i] * w[i])
+    return out
+
+
+_offdiag_ratio_par, _offdiag_ratio_ser = _both(_offdiag_ratio_src)
+
+
+def build_prolongation(A, theta, omega, w=None, parallel=True, keep_isolated=False):
     """Aggregation + candidate-fitted tentative prolongator + filtered Jacobi smoothing.
     w: near-null candidate (default ones). Returns (P csr, agg, coarse candidate)."""
     ip, ij, ix = _csr_arrays(A)
@@ -537,7 +562,11 @@ def build_prolongation(A, theta, omega, w=None, parallel=True):
         w = np.ones(A.shape[0])
     d = (_diag_par if parallel else _diag_ser)(ip, ij, ix)
     strong, dfil = (_strength_par if parallel else _strength_ser)(ip, ij, ix, d, theta, w)
-    agg, nagg = _aggregate(ip, ij, ix, strong)
+    if keep_isolated:
+        keep = (_offdiag_ratio_par if parallel else _offdiag_ratio_ser)(ip, ij, ix, d, w) > 0.5
+    else:
+        keep = np.zeros(A.shape[0], np.bool_)
+    agg, nagg = _aggregate(ip, ij, ix, strong, keep)
     p0, wc = _fit_candidate(agg, nagg, w)
     rowlen, pj, px = (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0)
     pp = np.zeros(A.shape[0] + 1, np.int64)
@@ -551,9 +580,17 @@ class AMGPreconditioner:
     already scaled it to unit diagonal, but do not rely on exactly 1.0).
 
     Smoothed aggregation (see the module docstring). Tuning keywords:
-    omega (prolongation smoothing weight on D_f^-1 A_f, default 2/3 = (4/3)/2, 2 bounding its spectral
-    radius), presweeps/postsweeps (hybrid Gauss-Seidel sweeps, default 1/1, equal), blocks (row blocks
-    of the hybrid Gauss-Seidel on large levels, default 8), max_levels (default 25).
+    near_null: "auto" (default: constant, plus the lowest mode of every weakly hung strong component
+    of up to max_component=20000 nodes, see auto_near_null), None (constant), or a positive vector;
+    for A = S A0 S with S = diag(A0)^-1/2 the exact candidate is 1/S = sqrt(diag(A0)) (free if the
+    caller has it). omega (prolongation smoothing weight on D_f^-1 A_f, default 2/3 = (4/3)/2, 2
+    bounding its spectral radius; 0.75-0.8 saves an iteration on uniform beds but doubles the
+    iterations on two-material beds), sweeps / coarse_sweeps (hybrid Gauss-Seidel sweeps on the finest /
+    coarser levels, default 1 / 1; forward before, backward after), blocks (row blocks of the hybrid
+    Gauss-Seidel on levels of >= 20000 rows, default 8), max_levels (default 25), keep_isolated
+    (give isolated but not grounded nodes their own aggregate; default False, measured no effect).
+    Attributes: n_levels, operator_complexity, setup_seconds, n_clusters (components given their own
+    candidate), n_isolated (nodes left out of the aggregates, per coarsened level).
     """
 
     def __init__(self, A, *, strength_theta: float = 0.05, max_coarse: int = 400, **tuning):
@@ -561,6 +598,8 @@ class AMGPreconditioner:
         omega = float(tuning.pop("omega", 2.0 / 3.0))
         self.sweeps = int(tuning.pop("sweeps", 1))
         self.coarse_sweeps = int(tuning.pop("coarse_sweeps", 1))
+        self.keep_isolated = bool(tuning.pop("keep_isolated", False))
+        self.n_isolated = []
         blocks = int(tuning.pop("blocks", 8))
         max_levels = int(tuning.pop("max_levels", 25))
         w = tuning.pop("near_null", "auto")
@@ -599,7 +638,8 @@ class AMGPreconditioner:
             self.levels.append(L)
             if L.n <= max_coarse or len(self.levels) >= max_levels:
                 break
-            P, _, w = build_prolongation(A, strength_theta, omega, w, L.par)
+            P, agg, w = build_prolongation(A, strength_theta, omega, w, L.par, self.keep_isolated)
+            self.n_isolated.append(int((agg < 0).sum()))
             if P.shape[1] == 0 or P.shape[1] >= L.n * 0.95:  # no coarsening progress
                 break
             Ac = galerkin(A, P, L.par)
@@ -654,9 +694,12 @@ class AMGPreconditioner:
 # --------------------------------------------------------------------------------------------------
 # preconditioned CG
 # --------------------------------------------------------------------------------------------------
-def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int):
+def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int, z_weights=None):
     """Preconditioned CG. Stops when max_i |z_i| <= atol_z, where z = M^-1 r is the preconditioned
     residual (with a good AMG it estimates the error of x, in the units of x), or after maxiter.
+    Optional z_weights (n,): test max_i |z_weights_i z_i| instead; for the scaled system
+    As y = bs, x = s y, passing s makes the test in the units of x (volts), which matters at high
+    contrast where s varies by orders of magnitude.
     precond is any callable r -> z (AMGPreconditioner, or a Jacobi lambda), or None for plain CG.
     Returns x and info = {"iterations", "converged", "z_inf", "residual_norm" (||b - A x||_2 of the
     returned x, recomputed), "history": z_inf after 0, 1, ... iterations}.
@@ -671,7 +714,13 @@ def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int):
                              "history": [0.0]}
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64)
     r = np.empty(n)
-    _residual_par(ip, ij, ix, b, x, r)
+    par = n >= _PAR_MIN_ROWS
+    _residual = _residual_par if par else _residual_ser
+    _spmv_dot = _spmv_dot_par if par else _spmv_dot_ser
+    _axpy2 = _axpy2_par if par else _axpy2_ser
+    _dot_max = _dot_max_par if par else _dot_max_ser
+    _xpby = _xpby_par if par else _xpby_ser
+    _residual(ip, ij, ix, b, x, r)
     amg = precond if isinstance(precond, AMGPreconditioner) else None
     zbuf = np.empty(n)
 
@@ -682,8 +731,12 @@ def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int):
             return amg.apply(v, zbuf)
         return np.ascontiguousarray(precond(v), dtype=np.float64)
 
+    weighted = z_weights is not None
+    zw = np.ascontiguousarray(z_weights, dtype=np.float64) if weighted else np.empty(0)
+    if weighted and zw.shape != (n,):
+        raise ValueError("z_weights must have the length of b")
     z = M(r)
-    rz, zinf = _dot_max(r, z)
+    rz, zinf = _dot_max(r, z, zw, weighted)
     hist = [float(zinf)]
     it = 0
     converged = zinf <= atol_z
@@ -697,13 +750,13 @@ def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int):
             _axpy2(x, r, p, q, rz / pq)
             it += 1
             z = M(r)
-            rz_new, zinf = _dot_max(r, z)
+            rz_new, zinf = _dot_max(r, z, zw, weighted)
             hist.append(float(zinf))
             if zinf <= atol_z:
                 converged = True
                 break
             _xpby(z, rz_new / rz, p)
             rz = rz_new
-    _residual_par(ip, ij, ix, b, x, r)
+    _residual(ip, ij, ix, b, x, r)
     return x, {"iterations": it, "converged": bool(converged), "z_inf": float(zinf),
                "residual_norm": float(np.linalg.norm(r)), "history": hist}

@@ -228,6 +228,17 @@ def test_other_preconditioners():
         assert np.abs(s * y - x_ref).max() < 1e-8
 
 
+def test_weighted_stopping_test(fcc20k):
+    As, bs, s, M = fcc20k
+    y, info = pcg(As, bs, None, M, atol_z=1e-6, maxiter=100, z_weights=s)
+    assert info["converged"] and info["z_inf"] <= 1e-6
+    y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14, maxiter=100, z_weights=s)
+    # max|z| estimates, not bounds, the error: measured 1.55e-6 V here for max|s z| <= 1e-6
+    assert np.abs(s * (y - y_ref)).max() < 3e-6
+    with pytest.raises(ValueError):
+        pcg(As, bs, None, M, atol_z=1e-6, maxiter=10, z_weights=s[:-1])
+
+
 def test_bad_input():
     A, b = grid_laplacian((10, 10))
     with pytest.raises(TypeError):
@@ -260,10 +271,14 @@ def test_contrast_1e8_within_1e6():
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
     assert info["converged"] and info["iterations"] <= 60
     assert np.abs(s * y - x_ref).max() < 1e-6
-    M = AMGPreconditioner(As, near_null=1.0 / s)
-    y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
+    y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200, z_weights=s)  # test in volts
     assert info["converged"] and info["iterations"] <= 60
     assert np.abs(s * y - x_ref).max() < 1e-6
+    for kw in (dict(near_null=1.0 / s), dict(keep_isolated=True)):
+        M = AMGPreconditioner(As, **kw)
+        y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
+        assert info["converged"] and info["iterations"] <= 60
+        assert np.abs(s * y - x_ref).max() < 1e-6
     # the test is discriminating: the constant candidate does not get there
     M = AMGPreconditioner(As, near_null=None)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=60)
