@@ -101,3 +101,14 @@ def test_refinement_misses_its_tolerance_on_a_12_decade_chain():
 def test_million_particle_network():
     h = hard.million()
     assert h.passed, h.detail
+
+
+def test_report_dem_section_is_skipped_without_the_dem(monkeypatch, tmp_path, capsys):
+    from validation import report
+
+    monkeypatch.setitem(sys.modules, "granucond_fmu.dem", None)  # import now raises ImportError
+    text = report.dem_section(str(tmp_path))
+    assert "skipped: needs the DEM" in text
+    assert "skipped: needs the DEM" in capsys.readouterr().out
+    h = hard.servo_overshoot()
+    assert h.outcome == "skipped" and h.detail == "skipped: needs the DEM"

@@ -57,6 +57,8 @@ def gc_point(case, solver, tol, ref, repeats=3):
         except SolverError as e:
             st, ok = e.result, False
         best = min(best, time.perf_counter() - t)
+        if best > 1.0:
+            break  # slow configurations: one run is precise enough
     g = ref["grounded"]
     dv = float(np.max(np.abs(st.potential[g] - ref["phi"][g]))) / ref["span"]
     return best, dv, st.iterations, ok
