@@ -163,6 +163,13 @@ class ElectricSystem:
         self._solver = None
         self._x = None
 
+    def __getstate__(self):
+        # a factorisation (CHOLMOD) cannot be pickled and a logger need not be: both are rebuilt
+        d = dict(self.__dict__)
+        d["_solver"] = None
+        d["log"] = None
+        return d
+
     # ------------------------------------------------------------------------------------------
     def rhs(self, values) -> np.ndarray:
         """b [A] for electrode values (V for voltage meshes, A for current meshes)."""

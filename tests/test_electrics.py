@@ -247,5 +247,5 @@ def test_solve_system_no_builds_the_network_but_solves_nothing():
     sim = Simulation(scene)
     assert sim.solve() is None
     assert sim.network is not None and len(sim.network.G) == 2 and sim.system._solver is None
-    scene.conductivity.solve_system = True  # switched on: solved
-    assert sim.solve().heating_power > 0
+    sim.set_solve_system(True)  # switched on (the seed's modify_command): solved
+    assert sim.solves == 1 and sim.result.heating_power > 0
