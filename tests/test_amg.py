@@ -306,7 +306,8 @@ def test_benchmark_200k_network():
     A, b = fcc_network(200000)
     As, bs, s = scaled(A, b)
     M = AMGPreconditioner(As)
-    y, info = pcg(As, bs, None, M, atol_z=1e-6 / s.max(), maxiter=100)
-    assert info["converged"] and info["iterations"] <= 12
-    y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14 / s.max(), maxiter=100)
+    # max|s z| <= 1e-6 V left 1.2e-6 V of error here: z estimates, it does not bound; 2x margin
+    y, info = pcg(As, bs, None, M, atol_z=5e-7, maxiter=100, z_weights=s)
+    assert info["converged"] and info["iterations"] <= 14
+    y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14, maxiter=100, z_weights=s)
     assert np.abs(s * (y - y_ref)).max() < 1e-6
