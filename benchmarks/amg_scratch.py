@@ -35,8 +35,8 @@ def rss_gb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 
 
-def main(N, tol_v=5e-7, pyamg_tol=1e-6, theta=0.05, exact_candidate=False, reps=3):
-    """Stops at max|s z| <= tol_v [V] (z underestimates the error by up to ~1.5x: 2x margin for 1e-6 V)."""
+def main(N, tol_v=3.3e-7, pyamg_tol=1e-6, theta=0.05, exact_candidate=False, reps=3):
+    """Stops at max|s z| <= tol_v [V] (the error measured 2.5-2.8x max|s z|: 3x margin for 1e-6 V)."""
     from granucond_fmu.amg import AMGPreconditioner, pcg
     t = time.perf_counter(); A, b, s = build(N); tb = time.perf_counter() - t
     n = A.shape[0]

@@ -306,8 +306,9 @@ def test_benchmark_200k_network():
     A, b = fcc_network(200000)
     As, bs, s = scaled(A, b)
     M = AMGPreconditioner(As)
-    # max|s z| <= 1e-6 V left 1.2e-6 V of error here: z estimates, it does not bound; 2x margin
-    y, info = pcg(As, bs, None, M, atol_z=5e-7, maxiter=100, z_weights=s)
+    # measured here: error = 2.5-2.8 x max|s z| at every iteration 6..15 (z estimates, it does not
+    # bound the error; ~1/(1 - 0.52), the asymptotic V-cycle factor): stop at 1/3 of the target
+    y, info = pcg(As, bs, None, M, atol_z=3.3e-7, maxiter=100, z_weights=s)
     assert info["converged"] and info["iterations"] <= 14
     y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14, maxiter=100, z_weights=s)
     assert np.abs(s * (y - y_ref)).max() < 1e-6
