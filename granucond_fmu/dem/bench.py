@@ -136,8 +136,10 @@ def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:
     dem.step(warm)
     b0, t0 = dem.n_builds, dem.timings["build"]
     t = time.perf_counter()
+    c = time.process_time()
     dem.step(steps)
     wall = time.perf_counter() - t
+    cpu = time.process_time() - c
     builds = dem.n_builds - b0
     build_s = dem.timings["build"] - t0
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -145,7 +147,8 @@ def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:
     prof["neighbor_build"] = build_s / steps
     n = dem.n
     return dict(engine="granucond", particles=n, steps=steps, threads=nb.get_num_threads(),
-                seconds=wall, particle_steps_per_s=n * steps / wall, builds=builds,
+                seconds=wall, particle_steps_per_s=n * steps / wall, cpu_seconds=cpu,
+                particle_steps_per_cpu_s=n * steps / cpu, builds=builds,
                 pairs=int(len(dem.pi)), seconds_per_step=prof,
                 peak_memory_bytes_per_particle=max(rss1 - rss0, 0) * 1024 / n,
                 array_bytes_per_particle=dem.memory_bytes() / n,
@@ -169,8 +172,12 @@ def run_lammps(n_particles: int, steps: int, ranks: int = 1) -> dict | None:
         log = (Path(tmp) / "log.b").read_text()
     loop = [s for s in log.splitlines() if s.startswith("Loop time")][-1].split()
     sec, st, n = float(loop[3]), int(loop[8]), int(loop[-2])
+    # "94.1% CPU use with 1 MPI tasks": the loop's CPU time per rank, for a load-independent figure
+    cpu_pct = [float(s.split("%")[0]) for s in log.splitlines() if "% CPU use" in s][-1]
+    cpu = sec * cpu_pct / 100.0 * ranks
     return dict(engine="lammps", particles=n, steps=st, ranks=ranks, seconds=sec,
-                particle_steps_per_s=n * st / sec)
+                particle_steps_per_s=n * st / sec, cpu_seconds=cpu,
+                particle_steps_per_cpu_s=n * st / cpu)
 
 
 def main(args) -> int:
@@ -185,13 +192,14 @@ def main(args) -> int:
             lm = run_lammps(args.particles, args.steps, ranks)
             out["lammps"] = lm
             out["ratio"] = res["particle_steps_per_s"] / lm["particle_steps_per_s"]
+            out["ratio_cpu"] = res["particle_steps_per_cpu_s"] / lm["particle_steps_per_cpu_s"]
     if args.json:
         print(json.dumps(out))
         return 0
     r = res
     print(f"granucond DEM: {r['particles']} spheres, {r['steps']} steps, {r['threads']} threads: "
           f"{r['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s ({r['builds']} list builds, "
-          f"{r['pairs']} list pairs)")
+          f"{r['pairs']} list pairs); {r['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU second")
     for k, s in r["seconds_per_step"].items():
         print(f"  {k:15s} {s * 1e3:8.3f} ms/step")
     print(f"  peak memory    {r['peak_memory_bytes_per_particle']:8.0f} B/particle (RSS growth; "
@@ -202,6 +210,8 @@ def main(args) -> int:
         else:
             lm = out["lammps"]
             print(f"LAMMPS ({lm['ranks']} rank(s)): {lm['particle_steps_per_s'] / 1e6:.2f} M "
-                  f"particle-steps/s; ratio granucond/LAMMPS = {out['ratio']:.2f}")
+                  f"particle-steps/s ({lm['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU second); "
+                  f"ratio granucond/LAMMPS = {out['ratio']:.2f} (per CPU second "
+                  f"{out['ratio_cpu']:.2f})")
     print(f"load average {out['load']:.2f}")
     return 0

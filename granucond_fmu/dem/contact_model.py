@@ -134,16 +134,36 @@ def contact(delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, Estar, Gstar, alpha, mu, 
     return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, ftx, fty, ftz, mx, my, mz)
 
 
-def _pair_forces_py(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur,
+@nb.njit(cache=True, parallel=True)
+def pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur,
                 rolling, dt, fbuf, tbuf):
     """Forces [N] and torques [N m] of all pairs of the half list (pi < pj by index, j displaced by
     shifts[pimg] for periodic images), scattered into per-chunk buffers fbuf, tbuf (nc, N, 3): chunk c
     owns a contiguous range of pairs and its own buffer, so the parallel loop has no write races.
     Histories of separated pairs are zeroed."""
+    for c in nb.prange(fbuf.shape[0]):
+        _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
+                    mur, rolling, dt, fbuf, tbuf)
+
+
+@nb.njit(cache=True)
+def pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
+                       mur, rolling, dt, fbuf, tbuf):
+    """Serial `pair_forces` (small systems: no thread launches); a separate function, since numba's
+    cache would mix two jitted variants of one function."""
+    for c in range(fbuf.shape[0]):
+        _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
+                    mur, rolling, dt, fbuf, tbuf)
+
+
+@nb.njit(cache=True)
+def _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur,
+                rolling, dt, fbuf, tbuf):
+    """Chunk c of the pairs into buffer c."""
     nc = fbuf.shape[0]
     n = x.shape[0]
     npair = pi.shape[0]
-    for c in nb.prange(nc):
+    if True:
         fb = fbuf[c]
         tb = tbuf[c]
         for p in range(n):
@@ -212,6 +232,3 @@ def _pair_forces_py(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gsta
             tb[j, 1] += aj * cy - my
             tb[j, 2] += aj * cz - mz
 
-
-pair_forces = nb.njit(cache=True, parallel=True)(_pair_forces_py)
-pair_forces_serial = nb.njit(cache=True)(_pair_forces_py)  # small systems: no thread launches

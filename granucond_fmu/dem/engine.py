@@ -30,7 +30,8 @@ from ..contacts import PairContacts, WallContacts, wall_contacts
 from ..errors import SceneError, closest
 from ..mesh_contacts import TriMesh
 from .contact_model import build_tables, pair_forces, pair_forces_serial
-from .integrate import kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial
+from .integrate import (finish_and_start, finish_and_start_serial, kick_drift, kick_drift_serial,
+                        reduce_kick, reduce_kick_serial)
 from .neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
 
 # below this many spheres the thread launches of the parallel kernels cost more than they save
@@ -64,44 +65,80 @@ class DEMSettings:
 
 
 @nb.njit(cache=True)
-def _run(nsteps, pending, par, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
+def _mesh_far(off, offref, half_skin):
+    """Has a mesh moved more than half_skin [m] since the last list build?"""
+    for k in range(off.shape[0]):
+        d0 = off[k, 0] - offref[k, 0]
+        d1 = off[k, 1] - offref[k, 1]
+        d2 = off[k, 2] - offref[k, 2]
+        if d0 * d0 + d1 * d1 + d2 * d2 > half_skin * half_skin:
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _run_parallel(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
          pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
          cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, face_edges, ef_start, ef_list,
          vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
     """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
     the next step is then done and its forces pending)."""
+    if nsteps <= 0:
+        return 0, pending
+    if not pending:
+        far = kick_drift(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
+        mesh_kinematics(mkind, mpar, t0, fmesh, off, mvel, dt)
+        if far or _mesh_far(off, offref, half_skin):
+            return 0, True
     s = 0
-    while s < nsteps:
-        if not pending:
-            if par:
-                far = kick_drift(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
-            else:
-                far = kick_drift_serial(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
-            mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
-            for k in range(off.shape[0]):
-                d0 = off[k, 0] - offref[k, 0]
-                d1 = off[k, 1] - offref[k, 1]
-                d2 = off[k, 2] - offref[k, 2]
-                if d0 * d0 + d1 * d1 + d2 * d2 > half_skin * half_skin:
-                    far = True
-            if far:
-                return s, True
-        pending = False
-        if par:
-            pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
-                        mur, rolling, dt, fbuf, tbuf)
-        else:
-            pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha,
-                               mu, mur, rolling, dt, fbuf, tbuf)
+    while True:
+        pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling,
+           dt, fbuf, tbuf)
         wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
                     face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
                     Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist, cq)
-        if par:
-            reduce_kick(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
-        else:
-            reduce_kick_serial(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
         s += 1
-    return s, False
+        if s == nsteps:
+            reduce_kick(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
+            return s, False
+        far = finish_and_start(x, v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt, xref, half_skin) > 0
+        mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
+        if far or _mesh_far(off, offref, half_skin):
+            return s, True
+
+
+# The same loop with the serial kernels. Not one loop with an `if par` branch: a jitted function that
+# merely contains calls of parallel kernels runs its serial path 10-30x slower (measured: 2 spheres,
+# 2 us -> 30-100 us per step), so the two variants are separate functions.
+@nb.njit(cache=True)
+def _run_serial(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
+         pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
+         cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, face_edges, ef_start, ef_list,
+         vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
+    """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
+    the next step is then done and its forces pending)."""
+    if nsteps <= 0:
+        return 0, pending
+    if not pending:
+        far = kick_drift_serial(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
+        mesh_kinematics(mkind, mpar, t0, fmesh, off, mvel, dt)
+        if far or _mesh_far(off, offref, half_skin):
+            return 0, True
+    s = 0
+    while True:
+        pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling,
+           dt, fbuf, tbuf)
+        wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
+                    face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
+                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist, cq)
+        s += 1
+        if s == nsteps:
+            reduce_kick_serial(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
+            return s, False
+        far = finish_and_start_serial(x, v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt, xref, half_skin) > 0
+        mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
+        if far or _mesh_far(off, offref, half_skin):
+            return s, True
 
 
 class DEM:
@@ -304,7 +341,7 @@ class DEM:
         a[0] = 0.0
         # pending=True: skip the drift, compute forces; a zero step leaves v and history alone
         # (the history increment v_t dt is 0)
-        _run(1, True, self._par, self.time, *a)
+        (_run_parallel if self._par else _run_serial)(1, True, self.time, *a)
         a[0] = dt
 
     def step(self, n: int = 1) -> None:
@@ -329,7 +366,8 @@ class DEM:
         left = n
         while left > 0:
             t0 = time.perf_counter()
-            done, stop = _run(left, self._pending, self._par, self.time, *self._args())
+            run = _run_parallel if self._par else _run_serial
+            done, stop = run(left, self._pending, self.time, *self._args())
             self.timings["run"] += time.perf_counter() - t0
             self.time += done * self.dt
             self.steps += done

@@ -126,7 +126,8 @@ def pair_keys(tag, i, j, ntag):
     return lo * ntag + hi, np.where(ti < tj, 1.0, -1.0)
 
 
-def _moved_beyond_py(x, xref, limit):
+@nb.njit(cache=True, parallel=True)
+def moved_beyond(x, xref, limit):
     """Number of spheres displaced by more than `limit` [m] since xref."""
     c = 0
     lim2 = limit * limit
@@ -138,6 +139,3 @@ def _moved_beyond_py(x, xref, limit):
             c += 1
     return c
 
-
-moved_beyond = nb.njit(cache=True, parallel=True)(_moved_beyond_py)
-moved_beyond_serial = nb.njit(cache=True)(_moved_beyond_py)  # small systems: no thread launches
