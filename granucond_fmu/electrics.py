@@ -54,6 +54,16 @@ def _components(n, eu, ev, g):
     return parent
 
 
+@nb.njit(cache=True)
+def _edge_flux(a, b, g, phi, out):
+    """out[b] += f, out[a] -= f for the edge currents f = g (phi_a - phi_b) [A]: the net current
+    into each node, summed from potential differences (serial: the scatter has no races)."""
+    for e in range(a.shape[0]):
+        f = g[e] * (phi[a[e]] - phi[b[e]])
+        out[b[e]] += f
+        out[a[e]] -= f
+
+
 def components_reference(n, eu, ev, g):
     """Reference of `_components` with scipy.sparse.csgraph (labels differ, partition equal)."""
     from scipy.sparse.csgraph import connected_components
@@ -187,9 +197,9 @@ class ElectricSystem:
         differences, so that it is accurate where A's assembled diagonal is not."""
         nU = self.n_unknowns
         phi = np.concatenate([x, np.asarray(values, float)[self.vmeshes]])
-        f = self.e_g * (phi[self.e_a] - phi[self.e_b])
-        n = nU + len(self.vmeshes)
-        r = np.bincount(self.e_b, f, minlength=n)[:nU] - np.bincount(self.e_a, f, minlength=n)[:nU]
+        r = np.zeros(nU + len(self.vmeshes))
+        _edge_flux(self.e_a, self.e_b, self.e_g, phi, r)
+        r = r[:nU]
         N = self.net.n_nodes
         for m in np.flatnonzero(~self.is_voltage):
             u = self.uidx[N + m]
@@ -274,21 +284,81 @@ class ElectricSystem:
                 "solver = 'direct' or 'cg_amg'", result=state)
         return state
 
-    def _refine(self, x, values, info, atol, span, max_steps=6):
-        """Iterative refinement with the edge-form residual: corrections solved with the same
-        solver until they fall below the tolerance (and rounding) -- the stored A has rounded away
-        the small conductances of a node that also has huge ones, the residual has not."""
+    def apply_edges(self, p) -> np.ndarray:
+        """A p [A] for a correction p [V] (Dirichlet nodes held at 0), summed edge by edge."""
+        phi = np.concatenate([p, np.zeros(len(self.vmeshes))])
+        y = np.zeros(len(phi))
+        _edge_flux(self.e_a, self.e_b, self.e_g, phi, y)
+        return -y[: self.n_unknowns]
+
+    def _refine(self, x, values, info, atol, span, max_steps=200):
+        """Refinement as preconditioned CG on the edge-form operator, preconditioned by the solver
+        itself (the factorisation of the assembled A, or one AMG / Jacobi cycle).
+
+        The assembled A has rounded away the small conductances of a node that also has huge ones;
+        the edge form has not. Plain fixed-point refinement x += A_rounded^-1 r contracts only
+        while eps * kappa stays below one, which long series paths over 12 decades exceed (it
+        diverged on a 1e5-node chain); CG on top of the same correction converges there. Stops when
+        the preconditioned residual (the correction, in volts) is below the tolerance or rounding.
+        """
         floor = 64 * np.finfo(float).eps * span
-        for _ in range(max_steps):
+        # a factorisation is refined to rounding: its steps are cheap, and it is the reference
+        tol = floor if getattr(self._solver, "exact", False) else max(atol, floor)
+        M = self._solver.precondition
+        t = time.perf_counter()
+        r = self.residual(x, values)
+        z = M(r)
+        steps = 0
+        best = (float(np.max(np.abs(z))) if z.size else 0.0, x)
+        since_best = 0
+        # fixed-point steps first, while they contract well: each uses a fresh residual, so they
+        # reach rounding where CG's recurrences would be disturbed by it
+        while best[0] > tol and steps < max_steps:
+            x_new = x + z
+            steps += 1
+            r = self.residual(x_new, values)
+            z_new = M(r)
+            zmax = float(np.max(np.abs(z_new)))
+            if zmax < best[0]:
+                best = (zmax, x_new)
+            if not zmax < 0.25 * float(np.max(np.abs(z))):
+                break  # slow or diverging: CG from the best point
+            x, z = x_new, z_new
+        x = best[1]
+        if best[0] > tol:
             r = self.residual(x, values)
-            dx, step = self._solver.solve(r, None, atol=max(atol, floor), maxiter=self.maxiter)
-            x = x + dx
-            info.iterations += step.iterations
-            info.solve_seconds += step.solve_seconds
-            info.converged = info.converged and step.converged
-            info.refinements = getattr(info, "refinements", 0) + 1
-            if np.max(np.abs(dx)) <= max(atol, floor):
-                break
+            z = M(r)
+            p = z.copy()
+            rz = float(r @ z)
+            # stop at the tolerance, or when rounding stalls it (no new best in 8 steps)
+            while steps < max_steps and since_best < 8:
+                q = self.apply_edges(p)
+                pq = float(p @ q)
+                if not pq > 0.0:
+                    break
+                alpha = rz / pq
+                x = x + alpha * p
+                steps += 1
+                r = self.residual(x, values)
+                z = M(r)
+                zmax = float(np.max(np.abs(z)))
+                if zmax < best[0]:
+                    best = (zmax, x)
+                    since_best = 0
+                else:
+                    since_best += 1
+                if zmax <= tol:
+                    break
+                rz_new = float(r @ z)
+                p = z + (rz_new / rz) * p
+                rz = rz_new
+            x = best[1]
+        info.refinements = steps
+        info.iterations += steps
+        info.solve_seconds += time.perf_counter() - t
+        info.z_inf = max(info.z_inf if steps == 0 else 0.0, best[0])
+        if best[0] > max(atol, floor):
+            info.converged = False
         return x, info
 
     def _state(self, values, x, b, info, span) -> ElectricState:

@@ -68,6 +68,7 @@ class DirectSolver:
     """Cholesky / LU factorisation of the scaled system; solve() costs two triangular sweeps."""
 
     name = "direct"
+    exact = True  # refined to rounding, not to the tolerance
 
     def __init__(self, A, **_):
         t = time.perf_counter()
@@ -83,6 +84,11 @@ class DirectSolver:
             self.backend = "superlu"
         self.setup_seconds = time.perf_counter() - t
 
+    def precondition(self, r):
+        """The exact solve of the assembled (rounded) A: the refinement's preconditioner."""
+        s = self.sc.s
+        return s * self._factor(s * r)
+
     def solve(self, b, x0=None, *, atol, maxiter):
         t = time.perf_counter()
         s = self.sc.s
@@ -94,6 +100,10 @@ class DirectSolver:
 
 class _CGSolver:
     name = "cg"
+
+    def precondition(self, r):
+        """One application of the preconditioner [V per A] (the refinement's preconditioner)."""
+        return self.precond(r)
 
     def solve(self, b, x0=None, *, atol, maxiter):
         from .amg import pcg

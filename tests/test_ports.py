@@ -32,7 +32,9 @@ def test_bridge_port_conductances_follow_the_circuit():
     # hybrid outputs: the bridge voltage for a 3 mA injection, floor 0 V, lid 2 V
     v, i = pr.mesh_values([0.0, 3e-3, 2.0])
     assert v[1] == pytest.approx(1.0 + 3e-3 / (2 * g), rel=1e-10)
-    assert i[0] + i[2] == pytest.approx(-3e-3, rel=1e-10)
+    # Kirchhoff: the injection leaves through floor and lid; the sum of two ~1.5 kA currents is
+    # exact to their rounding
+    assert i[0] + i[2] == pytest.approx(-3e-3, abs=1e-14 * abs(i[0]))
 
 
 def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrode():
