@@ -374,6 +374,15 @@ class ElectricSystem:
         wcur = np.where(np.isfinite(wcur), wcur, 0.0)
         kirchhoff = np.bincount(net.wm, weights=wcur, minlength=M)
         mesh_current = np.where(self.is_voltage, kirchhoff, values)
+        if M == 2 and self.is_voltage.all() and values[0] != values[1]:
+            # two voltage electrodes: I = P / dV. The power is a sum of positive terms, each from
+            # a large potential drop; a Kirchhoff sum over one mesh's contacts loses every digit
+            # when a far contact takes nearly all the voltage (its own drops fall below eps V)
+            with np.errstate(invalid="ignore"):
+                p_pos = float(np.nansum(net.G * (phi[net.ni] - phi[net.nj]) ** 2)
+                              + np.nansum(net.wG * (phi[N + net.wm] - phi[net.wn]) ** 2))
+            i0 = p_pos / (values[0] - values[1])
+            mesh_current = np.array([i0, -i0])
         mesh_voltage = phi[N:].copy()
         # residual per node, scaled by its conductance: the potential correction it implies [V]
         if self.n_unknowns:

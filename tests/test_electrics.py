@@ -249,3 +249,14 @@ def test_solve_system_no_builds_the_network_but_solves_nothing():
     assert sim.network is not None and len(sim.network.G) == 2 and sim.system._solver is None
     sim.set_solve_system(True)  # switched on (the seed's modify_command): solved
     assert sim.solves == 1 and sim.result.heating_power > 0
+
+
+def test_near_zero_contact_current_is_exact_at_both_electrodes():
+    """One contact of 1e-30 S takes the whole volt: the floor contact's drop (1e-33 V) is below
+    eps; the mesh currents come from the power, I = P / dV, and stay exact at both meshes."""
+    net = ContactNetwork.from_edges(1, ["floor", "lid"], ni=[], nj=[], G=[], wn=[0, 0],
+                                    wm=[0, 1], wG=[1e3, 1e-30])
+    st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
+    I = 1.0 / (1e-3 + 1e30)
+    assert st.mesh_current[1] == pytest.approx(I, rel=1e-12)
+    assert st.mesh_current[0] == pytest.approx(-I, rel=1e-12)
