@@ -35,6 +35,7 @@ from .integrate import (finish_and_start, finish_and_start_serial, kick_drift, k
 from .neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
 
 # below this many spheres the thread launches of the parallel kernels cost more than they save
+# (and the serial loop is used; see _run_serial)
 PARALLEL_MIN = 4000
 from .timestep import choose_dt, step_limits
 from .walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
@@ -107,9 +108,12 @@ def _run_parallel(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv
             return s, True
 
 
-# The same loop with the serial kernels. Not one loop with an `if par` branch: a jitted function that
-# merely contains calls of parallel kernels runs its serial path 10-30x slower (measured: 2 spheres,
-# 2 us -> 30-100 us per step), so the two variants are separate functions.
+# The same loop with the serial kernels, for small systems (below PARALLEL_MIN spheres), where the
+# thread launches of the parallel kernels dominate (2 spheres: 2.6 us per step here, 30-100 us with
+# the parallel kernels). Not one loop with an `if par` branch: a jitted function that merely contains
+# calls of parallel kernels runs its serial path as slowly. Large systems take the parallel loop even
+# on one thread: there the serial kernels, inlined into one big loop, ran at 3.0 M particle-steps
+# per CPU second against 5.2 M for the parallel loop on one thread (settled 1e4 bed).
 @nb.njit(cache=True)
 def _run_serial(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
          pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
@@ -319,7 +323,7 @@ class DEM:
 
     @property
     def _par(self) -> bool:
-        return self.n >= PARALLEL_MIN and nb.get_num_threads() > 1
+        return self.n >= PARALLEL_MIN
 
     def memory_bytes(self) -> int:
         """Bytes held in the DEM's arrays (state, lists, histories, buffers, meshes)."""
