@@ -93,6 +93,83 @@ def cmd_solve(args):
     return 0
 
 
+def _servo(scene):
+    """(mesh id, area [m^2]) of the first servo mesh, for the compaction summary."""
+    for m in scene.meshes:
+        if m.motion is not None and m.motion.get("kind") == "servo":
+            return m.id, m.motion.get("area")
+    return None, None
+
+
+def cmd_run(args):
+    from .plots import plot_all
+    from .progress import Progress
+    from .run import resume, run
+    from .simulation import Simulation
+
+    scene = load_run_scene(args.scene)
+    sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
+    if args.restart:
+        resume(sim, args.restart)
+    out = args.out or "granucond_out"
+    progress = Progress(sim.end_time, quiet=args.quiet, t0=sim.time)
+    summary = run(sim, out, progress=progress,
+                  log=lambda s: print(s, file=sys.stderr))
+    progress.close()
+    mesh, area = _servo(scene)
+    plots = {}
+    if summary.rows > 1 and not args.no_plot:
+        plots = plot_all(summary.files[0], out, mesh=mesh or "lid", area=area)
+    if args.quiet:
+        return 130 if summary.interrupted else 0
+    _print_run_summary(scene, sim, summary, mesh, area, plots)
+    return 130 if summary.interrupted else 0
+
+
+def _print_run_summary(scene, sim, summary, mesh, area, plots):
+    import math
+
+    w = sys.stdout.write
+    w(f"GranuCond run: {scene.file or '<scene>'}\n")
+    w(f"  simulated      {summary.time:.6g} s in {summary.seconds:.1f} s wall, "
+      f"{'static bed (no DEM steps)' if sim.dem is None else f'{sim.dem.steps} DEM steps'}, "
+      f"{summary.solves} electric solves, {getattr(sim, 'superpositions', 0)} superpositions\n")
+    rows = summary.rows_data
+    if mesh is not None and rows:
+        w(f"  {'time [s]':>10} {mesh + ' force [N]':>16} "
+          f"{'pressure [Pa]' if area else '':>14} {'R_bed [Ohm]':>14}\n")
+        step = max(1, len(rows) // 12)
+        for r in rows[::step] + ([rows[-1]] if (len(rows) - 1) % step else []):
+            f = abs(r.get(f"{mesh}.fz", math.nan))
+            p = f"{f / area:14.5g}" if area else " " * 14
+            w(f"  {r['time']:>10.4g} {f:>16.5g} {p} {r['electric_resistance']:>14.6g}\n")
+    T0, T1 = summary.first.get("temperature_max"), summary.last.get("temperature_max")
+    if T0 is not None and not math.isnan(T0):
+        w(f"  temperature    mean {summary.last['temperature_mean']:.6g} K, max {T1:.6g} K "
+          f"(rise {T1 - T0:.4g} K)\n")
+    w(f"  joule power    {summary.last['joule_power']:.6g} W at the end\n")
+    for f in summary.files:
+        w(f"  written        {f}\n")
+    for k in ("run", "compaction"):
+        if plots.get(k):
+            w(f"  plot           {plots[k]}\n")
+    if plots.get("exponent") is not None and not math.isnan(plots["exponent"]):
+        w(f"  compaction     R ~ F^{plots['exponent']:.3f} (Hertz: -1/3)\n")
+    if summary.interrupted:
+        w("  interrupted: the outputs hold what was computed; continue with --restart\n")
+
+
+def load_run_scene(path):
+    """The scene of `granucond run`: the file given, or the built-in default scene."""
+    from .scene import load_scene
+
+    if path is None:
+        from importlib.resources import files
+
+        return load_scene(files("granucond_fmu") / "data" / "default_scene.toml")
+    return load_scene(path)
+
+
 def cmd_bench(args):
     if args.what == "dem":
         from .dem import bench as dem_bench
@@ -132,6 +209,14 @@ def build_parser():
     s.add_argument("--out", metavar="DIR", help="write particle and contact-network CSV files")
     s.add_argument("--solver", choices=["auto", *SOLVERS], help="override the scene's solver")
     s.set_defaults(func=cmd_solve)
+    r = sub.add_parser("run", help="advance a scene in time (the main job); without a file, "
+                                   "the built-in compaction scene")
+    r.add_argument("scene", nargs="?", default=None, help="scene file (TOML)")
+    r.add_argument("--out", metavar="DIR", help="output folder (default granucond_out)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    r.add_argument("--restart", metavar="FILE", help="continue from a restart file of this scene")
+    r.add_argument("--no-plot", action="store_true", help="do not write the PNG plots")
+    r.set_defaults(func=cmd_run)
     b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
     bsub = b.add_subparsers(dest="what", required=True)
     be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")

@@ -20,7 +20,9 @@ def contact_heat(G, current, beta):
 def particle_heat(n_particles, pi, pj, pair_heat, wp, wall_heat):
     """Heat source per sphere [W]: half of each pair contact's heat to each side, all of a wall
     contact's heat to its sphere."""
-    q = np.bincount(pi, weights=0.5 * pair_heat, minlength=n_particles)
+    q = np.zeros(n_particles)
+    # bincount of an empty list is int64: add into a float array
+    q += np.bincount(pi, weights=0.5 * pair_heat, minlength=n_particles)
     q += np.bincount(pj, weights=0.5 * pair_heat, minlength=n_particles)
     q += np.bincount(wp, weights=wall_heat, minlength=n_particles)
     return q

@@ -256,8 +256,17 @@ class Scene:
                             f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
                             value=c.contact_area)
         if c.enable_electric_heating:
+            # only pairs that can carry current need beta: conducting particles with each other or
+            # with an electrode (a pair with an insulator, or of two meshes, makes no heat)
+            grains = self.conducting_materials()
+            electrode_mats = {m.material for m in electrodes}
+
+            def can_heat(a, b):
+                return ((a in grains and (b in grains or b in electrode_mats))
+                        or (b in grains and a in electrode_mats))
+
             for k, it in enumerate(self.interactions):
-                if it.electricHeatingPrefactor is None:
+                if it.electricHeatingPrefactor is None and can_heat(*it.materials):
                     raise self._err(
                         f"[[material_interaction]] #{k + 1} materials = {list(it.materials)} has no "
                         "electricHeatingPrefactor, which enable_electric_heating = yes needs",
