@@ -191,6 +191,21 @@ def load_scene_arg(path):
     return load_scene(path)
 
 
+def cmd_fmu(args):
+    import importlib.util
+    from pathlib import Path
+
+    # fmu_src/ sits beside the package in the source tree; it builds the FMU from there
+    src = Path(__file__).resolve().parent.parent / "fmu_src" / "build.py"
+    if not src.is_file():
+        raise GranuCondError(f"fmu_src/build.py not found beside the package ({src}): build the "
+                             "FMU from a source checkout")
+    spec = importlib.util.spec_from_file_location("granucond_fmu_build", src)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main(args)
+
+
 def cmd_netlist(args):
     from . import netlist
 
@@ -217,6 +232,12 @@ def build_parser():
     r.add_argument("--restart", metavar="FILE", help="continue from a restart file of this scene")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG plots")
     r.set_defaults(func=cmd_run)
+    f = sub.add_parser("fmu", help="the FMI 2.0 co-simulation unit")
+    fsub = f.add_subparsers(dest="fmu_command", required=True)
+    fb = fsub.add_parser("build", help="build GranuCond.fmu with pythonfmu")
+    fb.add_argument("-o", "--output", metavar="PATH", default=None,
+                    help="where to write the FMU (default ./GranuCond.fmu)")
+    fb.set_defaults(func=cmd_fmu)
     b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
     bsub = b.add_subparsers(dest="what", required=True)
     be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
