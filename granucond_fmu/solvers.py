@@ -109,7 +109,9 @@ class _CGSolver:
         from .amg import pcg
 
         t = time.perf_counter()
-        x, info = pcg(self.sc.A, b, x0, self.precond, atol_z=atol, maxiter=maxiter)
+        # max|z| underestimates the error of an AMG-CG iterate by 2.5-2.8x (measured at 2e5
+        # spheres): stop at a third of the tolerance
+        x, info = pcg(self.sc.A, b, x0, self.precond, atol_z=atol / 3.0, maxiter=maxiter)
         return x, SolveInfo(self.name, iterations=int(info["iterations"]),
                             converged=bool(info["converged"]), z_inf=float(info["z_inf"]),
                             setup_seconds=self.setup_seconds,
@@ -139,6 +141,9 @@ class AMGCG(_CGSolver):
 
         t = time.perf_counter()
         self.sc = _Scaled(A)
+        # the near-null space of the scaled system is 1/s (a constant potential, scaled): exact
+        # and free, where AMG's own search for weakly linked clusters costs a sparse LU
+        tuning.setdefault("near_null", 1.0 / self.sc.s)
         self.amg = AMGPreconditioner(self.sc.As, **tuning)
         s = self.sc.s
         amg = self.amg
