@@ -21,9 +21,11 @@ Quirks of PySpice 1.5 with Debian's ngspice 39, and how they are handled here:
 2. PySpice treats every stderr line that does not start with `Warning:` as fatal and raises
    NgSpiceCommandError. ngspice writes informational lines there too -- `Note: No compatibility mode
    selected!`, and the `Note: Starting dynamic gmin stepping` / `Note: ... completed` lines of its
-   convergence aids. `_Shared._send_char` replaces PySpice's callback: `Warning:` and `Note:` lines
-   are kept (in `SpiceResult.messages`) but not fatal; any other stderr line, or a stdout line
-   containing "error", makes the run fail with a `SpiceError` that quotes it.
+   convergence aids (the load-time note is harmless in stock PySpice, whose flag is cleared before
+   `run`; the notes printed during `run` abort it). `_Shared._send_char` replaces PySpice's
+   callback: `Warning:` and `Note:` lines are kept (in `SpiceResult.messages`) but not fatal; any
+   other stderr line, or a stdout line containing "error", makes the run fail with a `SpiceError`
+   that quotes it.
    The lines of ngspice's gmin/source stepping ("Trying gmin = ...", "Supplies reduced ...") are
    progress, not errors, either. But a run whose messages say "singular matrix", "... stepping
    failed" or "Transient op" is refused (strict=True, both runners): ngspice then returns an answer

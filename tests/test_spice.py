@@ -68,10 +68,22 @@ def test_shared_and_batch_agree_to_the_last_bits_on_a_bed():
 
 @needs_ngspice
 def test_note_lines_are_not_fatal_and_are_kept():
-    # ngspice 39 prints "Note: No compatibility mode selected!" on stderr on every run: stock
-    # PySpice 1.5 raises NgSpiceCommandError on it
+    """Stock PySpice 1.5 flags every stderr line not starting with 'Warning:' as an error (then
+    exec_command raises NgSpiceCommandError), e.g. the 'Note:' lines of gmin stepping; the
+    runner's callback keeps them as messages."""
+    from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi
+
+    ng = spice._shared()[0]
+    line = ffi.new("char[]", b"stderr Note: Starting dynamic gmin stepping")
+    ng.clear_output()
+    NgSpiceShared._send_char(line, 0, ng._self_c)  # PySpice's own filter
+    assert ng._error_in_stderr is True
+    ng.clear_output()
+    ng._notes.clear()
+    type(ng)._send_char(line, 0, ng._self_c)  # ours
+    assert not ng._error_in_stderr
+    assert ng._notes == ["Note: Starting dynamic gmin stepping"]
     out = spice.run_shared("t\nV1 a 0 DC 1\nR1 a 0 2\n.op\n.end\n")
-    assert any(m.startswith("Note:") for m in out.messages)
     assert out.currents["v1"] == -0.5
 
 

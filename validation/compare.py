@@ -25,7 +25,7 @@ A the reduced Kirchhoff matrix, x the reference potentials, b the right-hand sid
         |dx| <= eps (A^-1 F + |x|) + tol span, the last term being the accuracy GranuCond states
         (hypre_convergence_tolerance of the span; GC_TOL = 1e-12 here).
     Both bounds are multiplied by C_SAFE = 4 (the first-order bound has constant 1; stamps add up to
-    a row's degree roundings and LU adds its backward error -- measured/bound stayed <= 0.2 on every
+    a row's degree roundings and LU adds its backward error -- measured/bound stayed <= 0.25 on every
     case). Per node bounds d_k give the rest:
     dV <= max d / span;  contact currents G_e (phi_i - phi_j): dI <= max G_e (d_i + d_j) / I_max;
     mesh currents: dIm <= max_m sum_e G_e (d_n + d_m) / I_m,max;  power balance P <= 2 dIm +
@@ -107,7 +107,7 @@ def node_kappa(net, grounded_pairs=None) -> float:
     return float(np.max(s[ok] / mn[ok]))
 
 
-C_SAFE = 4.0  # safety factor on the first-order bounds (measured/bound <= 0.2 on every case here)
+C_SAFE = 4.0  # safety factor on the first-order bounds (ngspice measured/bound <= 0.25, full suite)
 
 
 def thresholds(net, ref, kappa, kinds, tol) -> tuple[dict, dict]:

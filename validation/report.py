@@ -35,6 +35,7 @@ from . import cases, compare, crosscheck, hard, reference, scaling
 
 SOLVERS = ("direct", "cg_jacobi", "cg_amg")
 TOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
+MAXITER = 3000  # CG on a 1e5 chain would need ~n iterations: beyond this it counts as not converged
 
 
 def _plt():
@@ -53,7 +54,7 @@ def gc_point(case, solver, tol, ref, repeats=3):
         t = time.perf_counter()
         try:
             st = ElectricSystem(case.net, case.kinds, solver=solver, tol=tol,
-                                maxiter=20000).solve(case.values)
+                                maxiter=MAXITER).solve(case.values)
         except SolverError as e:
             st, ok = e.result, False
         best = min(best, time.perf_counter() - t)
@@ -64,10 +65,11 @@ def gc_point(case, solver, tol, ref, repeats=3):
     return best, dv, st.iterations, ok
 
 
-def solver_sweep(case, log=print):
-    ref = reference.solve(case.net, case.kinds, case.values)
+def solver_sweep(case, log=print, solvers=SOLVERS):
+    exact = (case.analytic or {}).get("phi")
+    ref = reference.solve(case.net, case.kinds, case.values, phi_exact=exact)
     rows = []
-    for solver in SOLVERS:
+    for solver in solvers:
         for tol in (TOLS if solver != "direct" else (1e-7, 1e-12)):
             t, dv, it, ok = gc_point(case, solver, tol, ref)
             rows.append(dict(solver=solver, tol=tol, t=t, dv=dv, it=it, ok=ok))
@@ -79,7 +81,10 @@ def solver_sweep(case, log=print):
 def equal_accuracy(case, log=print):
     """ngspice's error and time on `case`, and the fastest GranuCond configuration at least as
     accurate."""
-    ref, rows = solver_sweep(case, log=lambda *_: None)
+    # CG on a 1D chain needs ~n iterations (measured: cg_jacobi on 1e5 nodes does not converge in
+    # 3000, and takes minutes); the chain family is swept with the direct solver only
+    solvers = ("direct",) if case.family == "chain" else SOLVERS
+    ref, rows = solver_sweep(case, log=lambda *_: None, solvers=solvers)
     nl = netlist.build_netlist(case.net, case.kinds, case.values)
     res = spice.run(nl.text, "shared")
     phi, mphi, *_ = compare.spice_state(case, nl, res)
