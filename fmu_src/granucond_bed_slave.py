@@ -1,0 +1,504 @@
+"""GranuCond's FMI 2.0 co-simulation slave (pythonfmu): a `Simulation` behind FMI variables.
+
+The slave holds one `granucond_fmu.simulation.Simulation(scene, want_ports=True)` and maps FMI
+variables onto it; it contains no physics. Its variables come from the table that build.py wrote
+for the build scene (granucond_bed_layout.json in the FMU resources): parameters, one input and
+one output per electrode mesh, the port conductances Y_a_b, probes.
+
+Life cycle: `__init__` only reads the table (pythonfmu instantiates the class at build time);
+exit_initialization_mode loads the scene, checks it against the table, applies the parameters and
+inputs and initializes the Simulation (the first network solve). do_step(t, h) advances it to
+t + h with the inputs held. A static bed without heat transfer answers changed electrode values
+with the port relation alone (O(k^2)); the full superposition (contact currents, heat sources) is
+made when something needs it: heat transfer, the DEM, the output folder, a saved state.
+
+Errors: pythonfmu 0.7 turns a Python exception into fmi2Fatal and releases the Python instance, so
+no exception leaves this class. Every FMI call catches, logs the traceback through the FMI logger
+(status error; shown when the host instantiated with loggingOn) and then: do_step returns False
+(fmi2Discard, the only non-OK status pythonfmu lets a slave return without dying), get calls
+return NaN for what failed, and a failed initialization makes every later do_step return False.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import pickle
+import shutil
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Integer, Real, String
+
+LAYOUT_NAME = "granucond_bed_layout.json"
+STATE_VERSION = 1
+_TYPES = {"Real": Real, "Integer": Integer, "String": String}
+
+
+def _import_package(resources: str | None) -> str:
+    """Import granucond_fmu, preferring a stable copy of the bundled package.
+
+    numba caches its compiled kernels beside the sources; the FMU's resources are extracted to a
+    new temporary folder by most hosts, so the bundled package would compile on every start. The
+    bundled sources are therefore copied once to a folder named by their content hash under
+    $GRANUCOND_FMU_CACHE (default ~/.cache/granucond/fmu) and imported from there. A package that
+    the host process has already imported is used as it is."""
+    note = ""
+    if "granucond_fmu" in sys.modules:
+        return f"granucond_fmu was imported by the host process ({sys.modules['granucond_fmu']!r})"
+    bundled = Path(resources) / "granucond_fmu" if resources else None
+    if bundled is not None and bundled.is_dir():
+        try:
+            files = sorted(p for p in bundled.rglob("*") if p.is_file()
+                           and "__pycache__" not in p.parts)
+            h = hashlib.sha256()
+            for p in files:
+                h.update(str(p.relative_to(bundled)).encode())
+                h.update(p.read_bytes())
+            base = Path(os.environ.get("GRANUCOND_FMU_CACHE")
+                        or Path.home() / ".cache" / "granucond" / "fmu")
+            home = base / h.hexdigest()[:16]
+            if not (home / "granucond_fmu" / "__init__.py").is_file():
+                tmp = base / f".{h.hexdigest()[:16]}.{os.getpid()}"
+                shutil.rmtree(tmp, ignore_errors=True)
+                shutil.copytree(bundled, tmp / "granucond_fmu")
+                try:
+                    tmp.rename(home)
+                except OSError:  # another process was first
+                    shutil.rmtree(tmp, ignore_errors=True)
+            sys.path.insert(0, str(home))
+        except OSError as e:  # not writable: import the bundled package (resources, sys.path[0])
+            note = f"numba cache: {e}; using the bundled package"
+    import granucond_fmu
+
+    return note
+
+
+class GranuCondBedFMU(Fmi2Slave):
+    author = "GranuCond"
+    description = ("DC current and Joule heating through the contact network of a granular bed "
+                   "(GranuCond); electrode voltages/currents in, the other of each pair, port "
+                   "conductances, resistance, power, temperatures and forces out")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = "GranuCond"
+        self.layout = json.loads((Path(self.resources) / LAYOUT_NAME).read_text())
+        self.electrodes = list(self.layout["electrodes"])
+        self.kinds = list(self.layout["kinds"])
+        self.spec = list(self.layout["variables"])
+        self.values = []  # by value reference
+        self.index = {}
+        for vr, v in enumerate(self.spec):
+            cls = _TYPES[v["type"]]
+            kw = dict(causality=Fmi2Causality[v["causality"]],
+                      variability=Fmi2Variability[v["variability"]],
+                      description=v.get("description"))
+            if v.get("initial"):
+                kw["initial"] = Fmi2Initial[v["initial"]]
+            if v["type"] == "String":
+                start = v.get("start", "")
+            elif "start" in v:
+                start = v["start"]
+            else:
+                start = math.nan if v["type"] == "Real" else 0
+            self.values.append(start)
+            self.index[v["name"]] = vr
+            self.register_variable(cls(v["name"], **kw, getter=(lambda vr=vr: self.values[vr]),
+                                       setter=(lambda x, vr=vr: self._set(vr, x))), nested=False)
+        self.input_vr = [self.index[f"{m}.{'voltage' if k == 'voltage' else 'current'}"]
+                         for m, k in zip(self.electrodes, self.kinds)]
+        self.output_vr = [self.index[f"{m}.{'current' if k == 'voltage' else 'voltage'}"]
+                          for m, k in zip(self.electrodes, self.kinds)]
+        self.is_set = set()  # value references the host has set
+        self.sim = None
+        self.start_time = 0.0
+        self.failed = None  # the error message of a failed initialization
+        self.dirty = False  # inputs changed since the outputs were computed
+        self.lazy = False  # electrode values applied by the port relation only (see _refresh)
+        self.out_dir = None
+        self._probe_file = None
+        self._ports_id = None
+
+    # --- errors ------------------------------------------------------------------------------
+    def _error(self, where: str, exc: BaseException | None = None) -> None:
+        text = "".join(traceback.format_exception(exc)) if exc is not None else ""
+        self.log(f"GranuCond {where}: {exc}\n{text}" if exc is not None else f"GranuCond {where}",
+                 Fmi2Status.error)
+
+    # --- values ------------------------------------------------------------------------------
+    def _set(self, vr: int, value) -> None:
+        v = self.spec[vr]
+        if v["causality"] == "output":
+            raise ValueError(f"{v['name']!r} is an output and cannot be set")
+        if v["causality"] == "parameter" and self.sim is not None:
+            raise ValueError(f"parameter {v['name']!r} is fixed after initialization")
+        if v["type"] == "Real":
+            value = float(value)
+        self.values[vr] = value
+        self.is_set.add(vr)
+        if v["causality"] == "input":
+            self.dirty = True
+
+    def _set_many(self, vrs, values, kind: str) -> None:
+        try:
+            for vr, x in zip(vrs, values):
+                if self.spec[vr]["type"] != kind:
+                    raise TypeError(f"value reference {vr} ({self.spec[vr]['name']!r}) is not "
+                                    f"a {kind}")
+                self._set(vr, x)
+        except Exception as e:  # noqa: BLE001 (no exception may reach pythonfmu)
+            self._error(f"set {kind}", e)
+
+    def _get_many(self, vrs, kind: str, conv):
+        try:
+            if self.dirty and self.sim is not None:
+                self._refresh()
+            return [conv(self.values[vr]) for vr in vrs]
+        except Exception as e:  # noqa: BLE001
+            self._error(f"get {kind}", e)
+            bad = {"Real": math.nan, "Integer": 0, "String": ""}[kind]
+            out = []
+            for vr in vrs:
+                try:
+                    out.append(conv(self.values[vr]))
+                except Exception:  # noqa: BLE001
+                    out.append(bad)
+            return out
+
+    def set_real(self, vrs, values):
+        self._set_many(vrs, values, "Real")
+
+    def set_integer(self, vrs, values):
+        self._set_many(vrs, values, "Integer")
+
+    def set_string(self, vrs, values):
+        self._set_many(vrs, values, "String")
+
+    def set_boolean(self, vrs, values):
+        self._error("set_boolean: this FMU has no Boolean variables")
+
+    def get_real(self, vrs):
+        return self._get_many(vrs, "Real", float)
+
+    def get_integer(self, vrs):
+        return self._get_many(vrs, "Integer", int)
+
+    def get_string(self, vrs):
+        return self._get_many(vrs, "String", str)
+
+    def get_boolean(self, vrs):
+        self._error("get_boolean: this FMU has no Boolean variables")
+        return [False for _ in vrs]
+
+    def _param(self, name):
+        return self.values[self.index[name]]
+
+    # --- initialization ----------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            self.start_time = float(start_time or 0.0)
+        except Exception as e:  # noqa: BLE001
+            self._error("setup_experiment", e)
+
+    def enter_initialization_mode(self):
+        pass
+
+    def exit_initialization_mode(self):
+        try:
+            self._initialize()
+        except Exception as e:  # noqa: BLE001
+            self.failed = f"initialization failed: {e}"
+            self.sim = None
+            self._error("initialization failed (every do_step will return fmi2Discard)", e)
+
+    def _import(self):
+        note = _import_package(self.resources)
+        if note:
+            self.log(f"GranuCond: {note}", Fmi2Status.ok)
+
+    def _load_scene(self):
+        """The scene of the parameters, checked against the FMU's electrodes; parameters set by
+        the host applied; inputs set by the host written to the electrode meshes."""
+        from granucond_fmu.errors import SceneError
+        from granucond_fmu.gallery import default_scene
+        from granucond_fmu.scene import load_scene
+        from granucond_fmu.simulation import Simulation
+
+        path = str(self._param("scene_file") or "").strip()
+        if path and not Path(path).is_file():
+            raise SceneError(f"parameter scene_file: {path!r} is not a file (give a scene TOML, "
+                             "or empty for the built-in default bed)", key="scene_file",
+                             value=path)
+        scene = load_scene(path) if path else default_scene()
+        probe = Simulation(scene)
+        ids = probe.electrode_ids
+        kinds = [probe.electrode_kind(m) for m in ids]
+        if ids != self.electrodes or kinds != self.kinds:
+            have = ", ".join(f"{m} ({k})" for m, k in zip(ids, kinds)) or "none"
+            want = ", ".join(f"{m} ({k})" for m, k in zip(self.electrodes, self.kinds))
+            raise SceneError(f"scene {path or '<built-in default bed>'!r} has the electrodes "
+                             f"{have}, but this FMU was built for {want}: build an FMU for this "
+                             "scene with `python fmu_src/build.py --scene FILE`",
+                             key="scene_file", value=path)
+        vr = self.index["main_material.specificElectricalResistance"]
+        if vr in self.is_set:
+            rho = float(self.values[vr])
+            if not (math.isfinite(rho) and rho > 0.0):
+                raise SceneError(f"main_material.specificElectricalResistance = {rho!r} Ohm m: "
+                                 "give a finite resistivity > 0", key="specificElectricalResistance",
+                                 value=rho)
+            from collections import Counter
+
+            counts = Counter(str(m) for m in scene.particles.material)
+            name = counts.most_common(1)[0][0] if counts else scene.materials[0].name
+            for m in scene.materials:
+                if m.name == name:
+                    m.specificElectricalResistance = rho
+        vr = self.index["hypre_convergence_tolerance"]
+        if vr in self.is_set:
+            tol = float(self.values[vr])
+            if not (math.isfinite(tol) and 0.0 < tol < 1.0):
+                raise SceneError(f"hypre_convergence_tolerance = {tol!r}: give 0 < tol < 1",
+                                 key="hypre_convergence_tolerance", value=tol)
+            scene.conductivity.hypre_convergence_tolerance = tol
+        for mid, kind, vr in zip(self.electrodes, self.kinds, self.input_vr):
+            x = float(self.values[vr])
+            if not math.isfinite(x):
+                raise SceneError(f"input {self.spec[vr]['name']!r} = {x!r} is not finite",
+                                 key=self.spec[vr]["name"], value=x)
+            mesh = scene.mesh_by_id(mid)
+            if vr in self.is_set:
+                if kind == "voltage":
+                    mesh.voltage = x
+                else:
+                    mesh.current = x
+            else:  # the scene's own value
+                self.values[vr] = float((mesh.voltage if kind == "voltage" else mesh.current)
+                                        or 0.0)
+        scene.validate()
+        return scene
+
+    def _initialize(self):
+        self._import()
+        from granucond_fmu.simulation import Simulation
+
+        t0 = time.perf_counter()
+        scene = self._load_scene()
+        out = str(self._param("output_folder") or "").strip()
+        self.sim = Simulation(scene, want_ports=True)
+        self.sim.initialize()
+        self._open_output(out)
+        self.dirty = True
+        self._refresh(full=True)
+        self._write_row()
+        import granucond_fmu
+
+        self.log(f"GranuCond: initialized in {time.perf_counter() - t0:.2f} s (package "
+                 f"{Path(granucond_fmu.__file__).parent}, {len(scene.particles.radius)} "
+                 f"particles, electrodes {', '.join(self.electrodes)})", Fmi2Status.ok)
+
+    # --- outputs -----------------------------------------------------------------------------
+    def _inputs(self):
+        import numpy as np
+
+        return np.array([float(self.values[vr]) for vr in self.input_vr])
+
+    def _fast(self) -> bool:
+        """Electrode changes may be answered by the port relation alone: a static bed without
+        heat transfer (nothing else depends on the contact currents between steps)."""
+        s = self.sim
+        return (s.ports is not None and s.solve_enabled and s.dem is None and s.heat is None
+                and self.out_dir is None)
+
+    def _sync(self):
+        """Bring the Simulation's full state (contact currents, heat sources) up to the inputs."""
+        import numpy as np
+
+        s = self.sim
+        u = self._inputs()
+        if self.lazy or not np.array_equal(u, s.values):
+            if s.system is not None and s.solve_enabled and s.ports is not None:
+                s.solve(u)
+            else:
+                for k, mid in enumerate(self.electrodes):
+                    s.set_electrode(mid, u[k])
+            self.lazy = False
+
+    def _refresh(self, full: bool = False):
+        """Outputs for the current inputs (and the time reached). Fast path: a changed electrode
+        value on an unchanged static network costs H u (O(k^2)) and the power sum V.I."""
+        import numpy as np
+
+        s = self.sim
+        vals = self.values
+        if self.dirty and not full and self._fast() and len(self.electrodes) > 0:
+            u = self._inputs()
+            v, i = s.ports.mesh_values(u)
+            for k, vr in enumerate(self.output_vr):
+                vals[vr] = float(i[k] if self.kinds[k] == "voltage" else v[k])
+            vals[self.index["joule_power"]] = float(np.dot(v, i))
+            if len(self.electrodes) == 2:
+                vals[self.index["electric_resistance"]] = (
+                    float((v[0] - v[1]) / i[0]) if i[0] != 0.0
+                    else (math.inf if v[0] != v[1] else math.nan))
+            self.lazy = not np.array_equal(u, s.values)
+            self.dirty = False
+            return
+        self._sync()
+        row = s.probe_values()
+        for k, mid in enumerate(self.electrodes):
+            vals[self.index[f"{mid}.voltage"]] = row[f"{mid}.voltage"]
+            vals[self.index[f"{mid}.current"]] = row[f"{mid}.current"]
+        for name in ("electric_resistance", "joule_power", "temperature_mean", "temperature_max",
+                     "residual"):
+            vals[self.index[name]] = row[name]
+        vals[self.index["solves"]] = int(row["solves"])
+        for mid in self.layout["meshes"]:
+            for c in ("fx", "fy", "fz", "z"):
+                vals[self.index[f"{mid}.{c}"]] = row[f"{mid}.{c}"]
+        if s.ports is not None and id(s.ports) != self._ports_id or full:
+            Y = s.port_conductances() if s.solve_enabled else np.full(
+                (len(self.electrodes),) * 2, math.nan)
+            for a, ma in enumerate(self.electrodes):
+                for b, mb in enumerate(self.electrodes):
+                    vals[self.index[f"Y_{ma}_{mb}"]] = float(Y[a, b])
+            self._ports_id = id(s.ports)
+        self.dirty = False
+
+    def _after_step(self):
+        """Outputs after an advance: only what can have changed."""
+        s = self.sim
+        if s.dem is not None or self.dirty:
+            self._refresh(full=s.dem is not None)
+            return
+        if s.heat is not None:
+            T = s.temperatures()
+            self.values[self.index["temperature_mean"]] = float(T.mean()) if len(T) else math.nan
+            self.values[self.index["temperature_max"]] = float(T.max()) if len(T) else math.nan
+
+    # --- output folder -----------------------------------------------------------------------
+    def _open_output(self, folder: str):
+        if not folder:
+            self.out_dir = None
+            return
+        self.out_dir = Path(folder)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._probe_file = open(self.out_dir / "probes.csv", "w", encoding="utf-8")
+        self._probe_cols = None
+
+    def _write_row(self):
+        if self.out_dir is None or self._probe_file is None:
+            return
+        self._sync()
+        row = self.sim.probe_values()
+        row["time"] = self.sim.time + self.start_time
+        if self._probe_cols is None:
+            self._probe_cols = list(row)
+            self._probe_file.write(",".join(self._probe_cols) + "\n")
+        self._probe_file.write(",".join(f"{row[c]:.17g}" for c in self._probe_cols) + "\n")
+        self._probe_file.flush()
+
+    def _close_output(self):
+        if self._probe_file is not None:
+            self._probe_file.close()
+            self._probe_file = None
+        if self.out_dir is not None and self.sim is not None and self.sim.result is not None:
+            from granucond_fmu.outputs import write_particles
+
+            self._sync()
+            write_particles(self.out_dir / "particles.csv", self.sim.scene, self.sim.result)
+
+    # --- stepping ----------------------------------------------------------------------------
+    def do_step(self, current_time, step_size):
+        try:
+            if self.sim is None:
+                self.log("GranuCond do_step: the FMU is not initialized"
+                         + (f" ({self.failed})" if self.failed else ""), Fmi2Status.error)
+                return False
+            h = float(step_size)
+            if not (math.isfinite(h) and h >= 0.0):
+                raise ValueError(f"communication step size {h!r} s: give a finite h >= 0")
+            s = self.sim
+            if self.dirty:
+                if self._fast():
+                    self._refresh()
+                else:
+                    self._sync()
+            if not self._fast():
+                self._sync()
+            t_end = float(current_time) + h - self.start_time
+            if t_end > s.time:
+                s.advance(t_end)
+            self._after_step()
+            self._write_row()
+            return True
+        except Exception as e:  # noqa: BLE001
+            self._error(f"do_step(t={current_time!r}, h={step_size!r})", e)
+            return False
+
+    def terminate(self):
+        try:
+            self._close_output()
+        except Exception as e:  # noqa: BLE001
+            self._error("terminate", e)
+
+    # --- FMU state ---------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        """The whole state as bytes: every variable value, which ones the host set, and the
+        Simulation's get_state() (particles, network, electric and thermal state)."""
+        try:
+            if self.sim is not None:
+                self._sync()
+            d = {"version": STATE_VERSION, "values": list(self.values),
+                 "is_set": sorted(self.is_set), "start_time": self.start_time,
+                 "failed": self.failed, "dirty": self.dirty,
+                 "names": [v["name"] for v in self.spec],
+                 "sim": self.sim.get_state() if self.sim is not None else None}
+            return pickle.dumps(d, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as e:  # noqa: BLE001
+            self._error("get FMU state", e)
+            return b""
+
+    def _set_fmu_state(self, state):
+        try:
+            if not state:
+                raise ValueError("empty FMU state (its get failed: see the log)")
+            d = pickle.loads(bytes(state))
+            if d.get("version") != STATE_VERSION or d.get("names") != [v["name"]
+                                                                        for v in self.spec]:
+                raise ValueError("the FMU state is of another GranuCond FMU (version or "
+                                 "variables differ)")
+            self.values = list(d["values"])
+            self.is_set = set(d["is_set"])
+            self.start_time = d["start_time"]
+            self.failed = d["failed"]
+            if d["sim"] is None:
+                self.sim = None
+            else:
+                if self.sim is None:  # a fresh instance: rebuild the scene, no solve
+                    self._import()
+                    from granucond_fmu.simulation import Simulation
+
+                    self.sim = Simulation(self._load_scene(), want_ports=True)
+                    self._open_output(str(self._param("output_folder") or "").strip())
+                self.sim.set_state(d["sim"])
+            self.lazy = False
+            self._ports_id = None
+            self.dirty = bool(d["dirty"])
+        except Exception as e:  # noqa: BLE001
+            self._error("set FMU state", e)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return state if isinstance(state, bytes) else bytes(state or b"")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        return bytes(state)

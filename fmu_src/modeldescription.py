@@ -1,0 +1,106 @@
+"""Complete pythonfmu's modelDescription.xml with what pythonfmu 0.7 cannot write.
+
+pythonfmu writes names, causality, variability, initial, start values and descriptions. This adds,
+from the variable table of build.py: the unit, min and max of every Real (and min/max of every
+Integer), the <UnitDefinitions> those units refer to (SI base-unit exponents), and the
+<InitialUnknowns> of <ModelStructure> (every output is calculated at initialization), so that
+`fmpy.validation.validate_fmu` reports no problem.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+# SI base-unit exponents of the units GranuCond uses
+UNITS = {
+    "V": dict(kg=1, m=2, s=-3, A=-1),
+    "A": dict(A=1),
+    "Ohm": dict(kg=1, m=2, s=-3, A=-2),
+    "Ohm.m": dict(kg=1, m=3, s=-3, A=-2),
+    "S": dict(kg=-1, m=-2, s=3, A=2),
+    "W": dict(kg=1, m=2, s=-3),
+    "K": dict(K=1),
+    "N": dict(kg=1, m=1, s=-2),
+    "m": dict(m=1),
+    "s": dict(s=1),
+    "1": dict(),
+}
+
+# order of the elements of fmiModelDescription in the FMI 2.0 schema
+ORDER = ["CoSimulation", "ModelExchange", "UnitDefinitions", "TypeDefinitions", "LogCategories",
+         "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
+
+
+def _fmt(x) -> str:
+    return f"{float(x):.16g}"
+
+
+def complete_xml(xml: bytes, table: dict) -> bytes:
+    """The completed modelDescription (bytes) for a build.py variable table."""
+    root = ET.fromstring(xml)
+    spec = {v["name"]: v for v in table["variables"]}
+    used = set()
+    mv = root.find("ModelVariables")
+    outputs = []
+    for index, sv in enumerate(mv.findall("ScalarVariable"), start=1):
+        v = spec.get(sv.get("name"))
+        if v is None:
+            raise ValueError(f"variable {sv.get('name')!r} of the slave is not in the table")
+        if v.get("description"):
+            sv.set("description", v["description"])
+        typ = sv[0]
+        if typ.tag == "Real" and v.get("unit"):
+            typ.set("unit", v["unit"])
+            used.add(v["unit"])
+        if typ.tag in ("Real", "Integer"):
+            for key in ("min", "max"):
+                if key in v:
+                    typ.set(key, _fmt(v[key]) if typ.tag == "Real" else str(int(v[key])))
+        if sv.get("causality") == "output":
+            outputs.append(index)
+    units = ET.Element("UnitDefinitions")
+    for u in sorted(used):
+        ue = ET.SubElement(units, "Unit", name=u)
+        ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    children = list(root)
+    pos = next((i for i, c in enumerate(children)
+                if ORDER.index(c.tag) > ORDER.index("UnitDefinitions")), len(children))
+    root.insert(pos, units)
+    ms = root.find("ModelStructure")
+    for tag in ("InitialUnknowns",):
+        old = ms.find(tag)
+        if old is not None:
+            ms.remove(old)
+    if outputs:
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(iu, "Unknown", index=str(i))
+    for el in root.iter():  # drop pythonfmu's pretty-printing before indenting anew
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def complete(fmu_path, table: dict) -> None:
+    """Rewrite modelDescription.xml inside the FMU archive (the other members unchanged)."""
+    fmu_path = Path(fmu_path)
+    with tempfile.TemporaryDirectory() as tmp:
+        new = Path(tmp) / fmu_path.name
+        with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(new, "w",
+                                                               zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = complete_xml(data, table)
+                zout.writestr(item, data)
+        shutil.move(str(new), fmu_path)
