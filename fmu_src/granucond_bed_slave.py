@@ -127,6 +127,11 @@ class GranuCondBedFMU(Fmi2Slave):
         self._ports_id = None
 
     # --- errors ------------------------------------------------------------------------------
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """The FMI logger: pythonfmu passes the message as the logger's printf format, so every
+        '%' is doubled (a traceback may hold one)."""
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def _error(self, where: str, exc: BaseException | None = None) -> None:
         text = "".join(traceback.format_exception(exc)) if exc is not None else ""
         self.log(f"GranuCond {where}: {exc}\n{text}" if exc is not None else f"GranuCond {where}",
@@ -286,6 +291,8 @@ class GranuCondBedFMU(Fmi2Slave):
         return scene
 
     def _initialize(self):
+        if self.sim is not None:  # a state was set during initialization mode
+            return
         self._import()
         from granucond_fmu.simulation import Simulation
 

@@ -1,0 +1,169 @@
+"""Helpers shared by the FMU tests, the co-simulation example and the benchmark (not bundled).
+
+    fmu = build_once(folder)                 # GranuCond.fmu, built once per process
+    scene = static_scene_toml(path)          # a small static bed (500 spheres) as a scene file
+    bed = Slave(fmu, "bed")                  # a hand-written fmpy FMU2Slave loop with a log
+    bed.init(scene_file=str(scene)); bed.step(0.0, 1e-3); bed["lid.current"]
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from ctypes import byref
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SEED = ROOT / "examples" / "seed_voltage"
+_BUILT: dict = {}
+
+
+def _build_module():
+    spec = importlib.util.spec_from_file_location("granucond_fmu_build", HERE / "build.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def build_once(folder, scene_path=None) -> Path:
+    """GranuCond.fmu for scene_path (None: the built-in bed) in folder, built once per process."""
+    key = str(scene_path)
+    if key not in _BUILT:
+        _BUILT[key] = _build_module().build(Path(folder) / "GranuCond.fmu", scene_path)
+    return _BUILT[key]
+
+
+def static_scene_toml(path, *, heat: bool = True, lid_voltage: float = 0.01,
+                      floor_temperature: float | None = 293.15) -> Path:
+    """A static scene file: the seed's 500-sphere copper FCC bed between floor (0 V) and lid,
+    with electric heating and (heat=True) heat transfer, the floor a heat bath."""
+    path = Path(path)
+    ft = f"temperature = {floor_temperature}\n" if (heat and floor_temperature) else ""
+    text = f"""# small static bed for the FMU tests (written by fmu_src/testing.py)
+[[material]]
+name = "copper"
+density = 8900.0
+youngsModulus = 1.1e11
+poissonsRatio = 0.34
+specificElectricalResistance = 1.7e-8
+thermalConductivity = 400.0
+thermalCapacity = 385.0
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+electricHeatingPrefactor = 1.0
+coefficientRestitution = 0.5
+coefficientFriction = 0.5
+
+[[mesh]]
+id = "floor"
+file = "{SEED / 'floor.stl'}"
+material = "copper"
+voltage = 0.0
+{ft}
+[[mesh]]
+id = "lid"
+file = "{SEED / 'lid.stl'}"
+material = "copper"
+voltage = {lid_voltage!r}
+
+[particles]
+file = "{SEED / 'particles.csv'}"
+material = "copper"
+
+[enable_electrical_conductivity]
+id = "conductivity"
+meshes = ["floor", "lid"]
+enable_electric_heating = "yes"
+"""
+    if heat:
+        text += "\n[enable_heat_transfer]\ninitial_temperature = 293.15\n"
+    path.write_text(text)
+    return path
+
+
+class Slave:
+    """One FMU instance driven by hand through fmpy's FMU2Slave, its log kept in .messages
+    [(status, message)]; values by name."""
+
+    def __init__(self, fmu_path, instance_name="bed", *, unzip_dir=None, logging=True):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi1 import calloc, free
+
+        self.md = read_model_description(str(fmu_path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.unzip_dir = unzip_dir or extract(str(fmu_path))
+        self.messages: list = []
+
+        def logger(env, name, status, category, message):
+            self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # noqa: BLE001 (then the message arrives unformatted: '%%')
+            pass
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+        self.time = 0.0
+
+    def vr(self, name) -> int:
+        return self.vars[name].valueReference
+
+    def set(self, **values):
+        self.set_values(values)
+
+    def set_values(self, values: dict):
+        for name, x in values.items():
+            v = self.vars[name]
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(x)])
+            elif v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(x)])
+            else:
+                self.fmu.setString([v.valueReference], [str(x)])
+
+    def __getitem__(self, name):
+        v = self.vars[name]
+        if v.type == "Real":
+            return self.fmu.getReal([v.valueReference])[0]
+        if v.type == "Integer":
+            return self.fmu.getInteger([v.valueReference])[0]
+        return self.fmu.getString([v.valueReference])[0].decode() if isinstance(
+            self.fmu.getString([v.valueReference])[0], bytes) else self.fmu.getString(
+            [v.valueReference])[0]
+
+    def reals(self, names=None) -> dict:
+        names = names or [n for n, v in self.vars.items() if v.type == "Real"]
+        return dict(zip(names, self.fmu.getReal([self.vr(n) for n in names])))
+
+    def init(self, start_time=0.0, **values):
+        self.fmu.setupExperiment(startTime=start_time)
+        self.set_values(values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
+    def step(self, h):
+        self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+
+    def errors(self):
+        return [m for s, m in self.messages if s >= 3]
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()

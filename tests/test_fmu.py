@@ -1,0 +1,287 @@
+"""GranuCond.fmu: build, modelDescription, stepping, superposition, state, errors (fmpy hosts).
+
+The FMU is built once per session (built-in bed: electrodes floor and lid) and run on a small
+static scene file (500 spheres) through its scene_file parameter."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythonfmu")
+fmpy = pytest.importorskip("fmpy")
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "fmu_src"))
+import testing  # noqa: E402  (fmu_src/testing.py)
+
+sys.path.remove(str(ROOT / "fmu_src"))
+
+
+@pytest.fixture(scope="session")
+def fmu_path(tmp_path_factory):
+    return testing.build_once(tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="session")
+def scenes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scenes")
+    return {"heat": testing.static_scene_toml(d / "heat.toml"),
+            "plain": testing.static_scene_toml(d / "plain.toml", heat=False)}
+
+
+def same(a: dict, b: dict):
+    """Equal dicts of floats, NaN equal to NaN."""
+    assert a.keys() == b.keys()
+    for k in a:
+        assert (a[k] == b[k]) or (math.isnan(a[k]) and math.isnan(b[k])), (k, a[k], b[k])
+
+
+# --- build and model description ----------------------------------------------------------------
+def test_validate_reports_no_problem(fmu_path):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu_path)) == []
+
+
+def test_model_description_complete(fmu_path):
+    md = fmpy.read_model_description(str(fmu_path))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    v = {x.name: x for x in md.modelVariables}
+    units = {u.name for u in md.unitDefinitions}
+    for x in md.modelVariables:
+        assert x.description, x.name
+        if x.type == "Real":
+            assert x.unit in units, x.name
+            assert x.min is not None and x.max is not None, x.name
+    assert v["floor.voltage"].causality == "input" and v["lid.voltage"].causality == "input"
+    assert v["lid.voltage"].unit == "V"
+    assert v["lid.current"].causality == "output" and v["lid.current"].unit == "A"
+    for name in ("Y_floor_floor", "Y_floor_lid", "Y_lid_floor", "Y_lid_lid"):
+        assert v[name].causality == "output" and v[name].unit == "S"
+    for name, unit in (("electric_resistance", "Ohm"), ("joule_power", "W"),
+                       ("temperature_mean", "K"), ("temperature_max", "K"), ("lid.fz", "N"),
+                       ("lid.z", "m"), ("residual", "1")):
+        assert v[name].unit == unit
+    assert v["scene_file"].causality == "parameter" and v["scene_file"].type == "String"
+    outputs = [x for x in md.modelVariables if x.causality == "output"]
+    assert len(md.initialUnknowns) == len(outputs)
+
+
+def test_module_name_is_unique(fmu_path):
+    import zipfile
+
+    with zipfile.ZipFile(fmu_path) as z:
+        assert z.read("resources/slavemodule.txt").decode().strip() == "granucond_bed_slave"
+        names = z.namelist()
+    assert "resources/granucond_fmu/simulation.py" in names
+    assert "resources/requirements.txt" in names
+
+
+def test_cli_build_routes_to_build_py(tmp_path, monkeypatch):
+    """`granucond fmu build -o PATH` (the CLI passes args.output only)."""
+    from granucond_fmu import cli
+
+    out = tmp_path / "x" / "GranuCond.fmu"
+    assert cli.main(["fmu", "build", "-o", str(out)]) in (0, None)
+    assert out.is_file()
+
+
+# --- stepping -----------------------------------------------------------------------------------
+def reference(scene_file, lid_voltage):
+    """The same bed through Simulation directly."""
+    from granucond_fmu.scene import load_scene
+    from granucond_fmu.simulation import Simulation
+
+    sim = Simulation(load_scene(scene_file), want_ports=True)
+    sim.initialize()
+    sim.set_electrode("lid", lid_voltage)
+    return sim.probe_values(), sim.port_conductances()
+
+
+def test_hand_loop_superposition_matches_simulation(fmu_path, scenes):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["plain"]))
+        solves0 = bed["solves"]
+        currents = []
+        for k, v in enumerate([0.01, 0.02, -0.005, 0.03]):
+            bed.set(**{"lid.voltage": v})
+            bed.step(1e-3 * (k + 1))  # any communication step size
+            currents.append(bed["lid.current"])
+        assert bed["solves"] == solves0  # unchanged network: no sparse solve
+        row, Y = reference(scenes["plain"], 0.03)
+        assert currents[-1] == pytest.approx(row["lid.current"], rel=1e-9)
+        assert bed["floor.current"] == pytest.approx(row["floor.current"], rel=1e-9)
+        assert bed["joule_power"] == pytest.approx(row["joule_power"], rel=1e-7)
+        assert bed["electric_resistance"] == pytest.approx(row["electric_resistance"], rel=1e-9)
+        assert bed["Y_lid_lid"] == pytest.approx(Y[1, 1], rel=1e-12)
+        assert bed["Y_floor_lid"] == pytest.approx(Y[0, 1], rel=1e-12)
+        # linear: I = Y V
+        assert currents[1] == pytest.approx(2 * currents[0], rel=1e-9)
+        assert currents[0] == pytest.approx(bed["Y_lid_lid"] * 0.01, rel=1e-9)
+        assert bed.errors() == []
+    finally:
+        bed.close()
+
+
+def test_simulate_fmu_with_inputs(fmu_path, scenes):
+    t = np.array([0.0, 0.005, 0.005, 0.01])
+    inp = np.array(list(zip(t, [0.0] * 4, [0.01, 0.01, 0.02, 0.02])),
+                   dtype=[("time", float), ("floor.voltage", float), ("lid.voltage", float)])
+    res = fmpy.simulate_fmu(str(fmu_path), start_time=0.0, stop_time=0.01, step_size=1e-3,
+                            start_values={"scene_file": str(scenes["heat"])}, input=inp,
+                            output=["lid.current", "electric_resistance", "temperature_mean",
+                                    "temperature_max", "Y_lid_lid", "joule_power"])
+    i = res["lid.current"]
+    assert np.all(np.isfinite(i))
+    assert i[-1] == pytest.approx(2 * i[0], rel=1e-6)  # input doubled
+    assert np.allclose(res["electric_resistance"], res["electric_resistance"][0], rtol=1e-9)
+    T = res["temperature_mean"]
+    assert T[0] == pytest.approx(293.15) and T[-1] > T[0]  # the bed heats
+    assert np.all(res["temperature_max"] >= T - 1e-12)
+
+
+def test_heat_and_output_folder(fmu_path, scenes, tmp_path):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["heat"]), output_folder=str(tmp_path / "out"))
+        T0 = bed["temperature_mean"]
+        for _ in range(4):
+            bed.step(2e-3)
+        assert bed["temperature_mean"] > T0
+        assert bed["joule_power"] > 0
+    finally:
+        bed.close()
+    lines = (tmp_path / "out" / "probes.csv").read_text().splitlines()
+    assert lines[0].startswith("time,") and len(lines) == 1 + 5
+    assert (tmp_path / "out" / "particles.csv").is_file()
+
+
+def test_parameters_applied(fmu_path, scenes):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["plain"]))
+        R1 = bed["electric_resistance"]
+    finally:
+        bed.close()
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(**{"scene_file": str(scenes["plain"]),
+                    "main_material.specificElectricalResistance": 3.4e-8,
+                    "hypre_convergence_tolerance": 1e-9})
+        assert bed["electric_resistance"] == pytest.approx(2 * R1, rel=1e-6)
+    finally:
+        bed.close()
+
+
+# --- state --------------------------------------------------------------------------------------
+def test_get_set_state_rolls_back_everything(fmu_path, scenes):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["heat"]))
+        bed.set(**{"lid.voltage": 0.02})
+        bed.step(1e-3)
+        s = bed.fmu.getFMUstate()
+        t_saved = bed.time
+        bed.set(**{"lid.voltage": 0.03})
+        bed.step(2e-3)
+        after = bed.reals()
+        bed.fmu.setFMUstate(s)
+        bed.time = t_saved
+        # the input is part of the state: set it again as a host would before redoing the step
+        bed.set(**{"lid.voltage": 0.03})
+        bed.step(2e-3)
+        same(after, bed.reals())
+        # serialized state in a fresh instance (same outputs after the same step)
+        blob = bed.fmu.serializeFMUstate(s)
+        bed.fmu.freeFMUstate(s)
+        fresh = testing.Slave(fmu_path, "fresh")
+        try:
+            fresh.init(scene_file=str(scenes["heat"]))
+            st = fresh.fmu.deSerializeFMUstate(blob)
+            fresh.fmu.setFMUstate(st)
+            fresh.fmu.freeFMUstate(st)
+            fresh.time = t_saved
+            fresh.set(**{"lid.voltage": 0.03})
+            fresh.step(2e-3)
+            same(after, fresh.reals())
+            assert fresh.errors() == []
+        finally:
+            fresh.close()
+    finally:
+        bed.close()
+
+
+def test_state_restores_without_initialization(fmu_path, scenes):
+    """A serialized state restores into an instance that was only instantiated."""
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["heat"]))
+        bed.step(1e-3)
+        blob = bed.fmu.serializeFMUstate(bed.fmu.getFMUstate())
+        bed.step(1e-3)
+        want = bed.reals()
+    finally:
+        bed.close()
+    fresh = testing.Slave(fmu_path, "fresh2")
+    try:
+        fresh.fmu.setupExperiment(startTime=0.0)
+        fresh.fmu.enterInitializationMode()
+        st = fresh.fmu.deSerializeFMUstate(blob)
+        fresh.fmu.setFMUstate(st)
+        fresh.fmu.exitInitializationMode()
+        fresh.time = 1e-3
+        fresh.step(1e-3)
+        same(want, fresh.reals())
+    finally:
+        fresh.close()
+
+
+# --- errors -------------------------------------------------------------------------------------
+def test_bad_scene_file_is_reported_at_initialization(fmu_path, tmp_path):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(tmp_path / "missing.toml"))  # returns: the host is not killed
+        errs = bed.errors()
+        assert errs and "missing.toml" in errs[0] and "Traceback" in errs[0]
+        with pytest.raises(Exception, match="discard"):
+            bed.step(1e-3)
+    finally:
+        bed.close()
+
+
+def test_electrodes_must_match_the_fmu(fmu_path):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(ROOT / "examples" / "seed_current" / "scene.toml"))
+        errs = bed.errors()
+        assert errs and "this FMU was built for floor (voltage), lid (voltage)" in errs[0]
+    finally:
+        bed.close()
+
+
+def test_bad_parameter_and_bad_calls_are_logged(fmu_path, scenes):
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(**{"scene_file": str(scenes["plain"]),
+                    "main_material.specificElectricalResistance": -1.0})
+        assert any("specificElectricalResistance" in e for e in bed.errors())
+    finally:
+        bed.close()
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["plain"]))
+        bed.fmu.setReal([bed.vr("lid.current")], [1.0])  # an output: logged, ignored
+        assert any("is an output" in e and "Traceback" in e for e in bed.errors())
+        with pytest.raises(Exception, match="discard"):
+            bed.fmu.doStep(0.0, -1.0)  # a negative step: logged, fmi2Discard
+        bed.set(**{"lid.voltage": 0.01})
+        bed.step(1e-3)  # the instance lives on
+        assert math.isfinite(bed["lid.current"])
+    finally:
+        bed.close()
