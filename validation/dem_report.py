@@ -2,7 +2,7 @@
 
 A loose perturbed FCC block (spacing 1.005 x diameter: no initial overlaps) of copper spheres,
 Young's modulus softened to E_soft (youngsModulusOriginal = the stiff 1.1e11 Pa), is compacted by
-the lid moving down at constant velocity under gravity; floor 0 V, lid 1 V.
+the lid moving down at constant velocity (gravity off, see GRAVITY); floor 0 V, lid 1 V.
 
 a) skin_distance: positions are recorded every `every` steps; the electric "truth" is a fresh
    network + solve at every record. For each skin distance s, a solve is redone only when a sphere
@@ -28,6 +28,9 @@ from granucond_fmu.electrics import ElectricSystem
 from granucond_fmu.network import build_network
 
 E_STIFF = 1.1e11
+# no gravity: under gravity the loose block falls ~0.5 mm in 10 ms and the lid never catches it
+# within the run (measured: lid current 0 A throughout); the lid compresses the block on the floor
+GRAVITY = (0.0, 0.0, 0.0)
 
 
 def loose_bed(n=300, seed=3, E=1e8, correction=True):
@@ -53,7 +56,7 @@ def solve_current(sc, dem):
 def compaction(sc, dt_fraction=0.1, velocity=0.01, steps=4000, every=10, record=True):
     from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
 
-    dem = DEM(sc, DEMSettings(dt_fraction=dt_fraction),
+    dem = DEM(sc, DEMSettings(dt_fraction=dt_fraction, gravity=GRAVITY),
               motions={"lid": MeshMotion("velocity", velocity=(0.0, 0.0, -velocity))})
     rec = []
     done = 0
@@ -95,8 +98,10 @@ def run(outdir, log=print) -> str:
 
     md = ["## 5. DEM-dependent parts", "",
           "Loose FCC block of 300 copper spheres (r = 0.5 mm, spacing 1.005 d), compacted by the lid "
-          "at 0.01 m/s under gravity; E softened to 1e8 Pa unless stated. granucond_fmu.dem is "
-          "another engineer's draft: these figures are as good as it is.", ""]
+          "at 0.01 m/s, gravity off; E softened to 1e8 Pa unless stated. granucond_fmu.dem is "
+          "another engineer's draft: these figures are as good as it is. There are no side walls: "
+          "under the lid the block spreads sideways, so the lid current rises, peaks and falls "
+          "during the run (a moving network is what the skin study needs).", ""]
     # a) skin distance
     t = time.perf_counter()
     sc = loose_bed()
@@ -139,7 +144,7 @@ def run(outdir, log=print) -> str:
         sc = loose_bed()
         from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
 
-        d = DEM(sc, DEMSettings(dt_fraction=frac),
+        d = DEM(sc, DEMSettings(dt_fraction=frac, gravity=GRAVITY),
                 motions={"lid": MeshMotion("velocity", velocity=(0.0, 0.0, -0.01))})
         d.step(int(round(sim_time / d.dt)))
         i, st = solve_current(sc, d)
@@ -161,7 +166,7 @@ def run(outdir, log=print) -> str:
     sim_t = 0.003  # s of servo pressing
     for E, corr in ((E_STIFF, True), (1e9, True), (1e9, False), (1e8, True), (1e8, False)):
         sc = loose_bed(E=E, correction=corr)
-        d = DEM(sc, DEMSettings(dt_fraction=0.1),
+        d = DEM(sc, DEMSettings(dt_fraction=0.1, gravity=GRAVITY),
                 motions={"lid": MeshMotion("servo", direction=(0, 0, -1), target_force=F,
                                            max_velocity=0.05)})
         nsteps = int(round(sim_t / d.dt))

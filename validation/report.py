@@ -93,7 +93,8 @@ def equal_accuracy(case, log=print):
     ok = [r for r in rows if r["dv"] <= max(dv_ng, 1e-15) and r["ok"]]
     best = min(ok, key=lambda r: r["t"]) if ok else min(rows, key=lambda r: r["dv"])
     out = dict(case=case.name, nodes=case.net.n_nodes, t_ng=res.seconds, dv_ng=dv_ng,
-               t_gc=best["t"], dv_gc=best["dv"], gc=f"{best['solver']} tol {best['tol']:.0e}")
+               t_gc=best["t"], dv_gc=best["dv"],
+               gc=f"{best['solver']} tol {best['tol']:.0e}" + ("" if ok else " (*)"))
     log(f"    {case.name:<36} ngspice {res.seconds:.3f} s dV {dv_ng:.1e} | GranuCond "
         f"{out['gc']} {best['t']:.4f} s dV {best['dv']:.1e}")
     return out
@@ -202,7 +203,8 @@ def main(argv=None) -> int:
                 eq.append(equal_accuracy(b()))
         md += ["## 4. GranuCond against ngspice at equal accuracy", "",
                "For each network: ngspice's error to the reference, and the fastest GranuCond "
-               "solver/tolerance whose error is at most that.", "",
+               "solver/tolerance whose error is at most that; (*): no configuration was, the most "
+               "accurate one is shown (both at rounding level).", "",
                "| network | nodes | ngspice [s] | ngspice dV/span | GranuCond config | "
                "GranuCond [s] | GranuCond dV/span | speed-up |", "|---|---|---|---|---|---|---|---|"]
         md += [f"| {q['case']} | {q['nodes']} | {q['t_ng']:.3f} | {q['dv_ng']:.1e} | {q['gc']} | "
