@@ -124,7 +124,9 @@ class GranuCondBedFMU(Fmi2Slave):
         self.lazy = False  # electrode values applied by the port relation only (see _refresh)
         self.out_dir = None
         self._probe_file = None
-        self._ports_id = None
+        self._ports_ref = None
+        self._H = None  # (ports, H as lists, is_voltage) of the fast path
+        self._sim_values = None  # the Simulation's electrode values as a list
 
     # --- errors ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
@@ -301,6 +303,8 @@ class GranuCondBedFMU(Fmi2Slave):
         out = str(self._param("output_folder") or "").strip()
         self.sim = Simulation(scene, want_ports=True)
         self.sim.initialize()
+        self._vr_power = self.index["joule_power"]
+        self._vr_resistance = self.index["electric_resistance"]
         self._open_output(out)
         self.dirty = True
         self._refresh(full=True)
@@ -337,6 +341,7 @@ class GranuCondBedFMU(Fmi2Slave):
                 for k, mid in enumerate(self.electrodes):
                     s.set_electrode(mid, u[k])
             self.lazy = False
+        self._sim_values = [float(x) for x in s.values]
 
     def _refresh(self, full: bool = False):
         """Outputs for the current inputs (and the time reached). Fast path: a changed electrode
@@ -346,17 +351,7 @@ class GranuCondBedFMU(Fmi2Slave):
         s = self.sim
         vals = self.values
         if self.dirty and not full and self._fast() and len(self.electrodes) > 0:
-            u = self._inputs()
-            v, i = s.ports.mesh_values(u)
-            for k, vr in enumerate(self.output_vr):
-                vals[vr] = float(i[k] if self.kinds[k] == "voltage" else v[k])
-            vals[self.index["joule_power"]] = float(np.dot(v, i))
-            if len(self.electrodes) == 2:
-                vals[self.index["electric_resistance"]] = (
-                    float((v[0] - v[1]) / i[0]) if i[0] != 0.0
-                    else (math.inf if v[0] != v[1] else math.nan))
-            self.lazy = not np.array_equal(u, s.values)
-            self.dirty = False
+            self._port_outputs()
             return
         self._sync()
         row = s.probe_values()
@@ -370,13 +365,44 @@ class GranuCondBedFMU(Fmi2Slave):
         for mid in self.layout["meshes"]:
             for c in ("fx", "fy", "fz", "z"):
                 vals[self.index[f"{mid}.{c}"]] = row[f"{mid}.{c}"]
-        if s.ports is not None and id(s.ports) != self._ports_id or full:
+        if (s.ports is not None and s.ports is not self._ports_ref) or full:
             Y = s.port_conductances() if s.solve_enabled else np.full(
                 (len(self.electrodes),) * 2, math.nan)
             for a, ma in enumerate(self.electrodes):
                 for b, mb in enumerate(self.electrodes):
                     vals[self.index[f"Y_{ma}_{mb}"]] = float(Y[a, b])
-            self._ports_id = id(s.ports)
+            self._ports_ref = s.ports
+        self.dirty = False
+
+    def _port_outputs(self):
+        """The fast path: y = H u of the port relation (ports.py) in plain Python (k is small),
+        the electrode outputs, the power sum V.I and the two-electrode resistance."""
+        s = self.sim
+        if self._H is None or self._H[0] is not s.ports:
+            self._H = (s.ports, s.ports.H.tolist(), [bool(x) for x in s.ports.is_voltage])
+        _, H, isv = self._H
+        vals = self.values
+        u = [float(vals[vr]) for vr in self.input_vr]
+        k = len(u)
+        power = 0.0
+        v = [0.0] * k
+        i = [0.0] * k
+        for m in range(k):
+            y = 0.0
+            row = H[m]
+            for n in range(k):
+                y += row[n] * u[n]
+            if isv[m]:
+                v[m], i[m] = u[m], y
+            else:
+                v[m], i[m] = y, u[m]
+            vals[self.output_vr[m]] = y
+            power += v[m] * i[m]
+        vals[self._vr_power] = power
+        if k == 2:
+            vals[self._vr_resistance] = ((v[0] - v[1]) / i[0] if i[0] != 0.0
+                                         else (math.inf if v[0] != v[1] else math.nan))
+        self.lazy = u != self._sim_values
         self.dirty = False
 
     def _after_step(self):
@@ -433,13 +459,11 @@ class GranuCondBedFMU(Fmi2Slave):
             if not (math.isfinite(h) and h >= 0.0):
                 raise ValueError(f"communication step size {h!r} s: give a finite h >= 0")
             s = self.sim
-            if self.dirty:
-                if self._fast():
-                    self._refresh()
-                else:
-                    self._sync()
-            if not self._fast():
-                self._sync()
+            if self._fast():
+                if self.dirty:
+                    self._port_outputs()
+            else:
+                self._sync()  # the heat sources / DEM need the full state of the inputs
             t_end = float(current_time) + h - self.start_time
             if t_end > s.time:
                 s.advance(t_end)
@@ -494,10 +518,15 @@ class GranuCondBedFMU(Fmi2Slave):
                     from granucond_fmu.simulation import Simulation
 
                     self.sim = Simulation(self._load_scene(), want_ports=True)
+                    self._vr_power = self.index["joule_power"]
+                    self._vr_resistance = self.index["electric_resistance"]
                     self._open_output(str(self._param("output_folder") or "").strip())
                 self.sim.set_state(d["sim"])
             self.lazy = False
-            self._ports_id = None
+            self._ports_ref = None
+            self._H = None
+            self._sim_values = ([float(x) for x in self.sim.values] if self.sim is not None
+                                else None)
             self.dirty = bool(d["dirty"])
         except Exception as e:  # noqa: BLE001
             self._error("set FMU state", e)

@@ -167,3 +167,21 @@ class Slave:
             self.fmu.terminate()
         finally:
             self.fmu.freeInstance()
+
+
+def dynamic_scene_toml(path, *, skin_distance: float = 1e-12, amplitude: float = 2e-7,
+                       frequency: float = 200.0, duration: float = 1.0) -> Path:
+    """The small bed with DEM (no gravity), the lid oscillating (amplitude [m], frequency [Hz])
+    on the packing it presses 1 um into; skin_distance [m] tiny so that every DEM chunk (50 steps)
+    re-solves the network."""
+    path = Path(path)
+    text = static_scene_toml(path, heat=False).read_text()
+    text = text.replace('voltage = 0.01\n', 'voltage = 0.01\n\n[mesh.motion]\nkind = "oscillation"\n'
+                        f'direction = [0.0, 0.0, -1.0]\namplitude = {amplitude!r}\n'
+                        f'frequency = {frequency!r}\n', 1)
+    text = text.replace('enable_electric_heating = "yes"\n',
+                        f'enable_electric_heating = "yes"\nskin_distance = {skin_distance!r}\n')
+    text += (f'\n[simulation]\nduration = {duration!r}\ntimestep = "auto"\n'
+             'gravity = [0.0, 0.0, 0.0]\n')
+    path.write_text(text)
+    return path

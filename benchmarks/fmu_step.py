@@ -1,0 +1,190 @@
+"""Benchmark of GranuCond.fmu's do_step against a trivial pythonfmu FMU (prints, never asserts).
+
+    python benchmarks/fmu_step.py [--steps 20000] [--dynamic-steps 20] [--json]
+
+1. Microseconds per do_step on an unchanged network, for
+   * a trivial pythonfmu FMU (y = x): the floor of pythonfmu + fmpy per call, in the same run;
+   * GranuCond.fmu on the built-in static bed (2048 spheres, no heat transfer): do_step alone,
+     and set lid.voltage (a new value every step) + do_step + get lid.current;
+   * GranuCond.fmu on the small static bed with heat transfer (500 spheres): the heat advance.
+2. Steps per second when every step moves the particles and re-solves: the small bed with DEM
+   (fmu_src/testing.dynamic_scene_toml: skin_distance 1e-12 m) and a communication step of 50 DEM
+   steps (one re-solve, k = 2 port solves, per step).
+3. First-step latency (instantiate, initialize, first step) of a fresh process, with a cold and
+   then a warm numba cache (GRANUCOND_FMU_CACHE in a temporary folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "fmu_src"))
+import testing  # noqa: E402
+
+TRIVIAL = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class GranuCondBenchTrivialFMU(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = "Trivial"
+        self.x = 0.0
+        self.y = 0.0
+        self.register_variable(Real("x", causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous))
+        self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        self.y = self.x
+        return True
+'''
+
+
+def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3)):
+    """Microseconds per step: do_step only, or set + do_step + get."""
+    fmu = slave.fmu
+    t = slave.time
+    if set_name is None:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fmu.doStep(t, h)
+            t += h
+        dt = time.perf_counter() - t0
+    else:
+        vs, vg = [slave.vr(set_name)], [slave.vr(get_name)]
+        m = len(values)
+        t0 = time.perf_counter()
+        for k in range(n):
+            fmu.setReal(vs, [values[k % m]])
+            fmu.doStep(t, h)
+            fmu.getReal(vg)
+            t += h
+        dt = time.perf_counter() - t0
+    slave.time = t
+    return 1e6 * dt / n
+
+
+def latency(fmu_path, cache_dir) -> dict:
+    """instantiate + initialize + first step in a fresh interpreter [s]."""
+    code = textwrap.dedent(f"""
+        import json, sys, time
+        sys.path.insert(0, {str(ROOT / 'fmu_src')!r})
+        t0 = time.perf_counter()
+        import testing
+        bed = testing.Slave({str(fmu_path)!r})
+        t1 = time.perf_counter()
+        bed.init()
+        t2 = time.perf_counter()
+        bed.step(1e-3)
+        t3 = time.perf_counter()
+        bed.close()
+        print(json.dumps(dict(instantiate=t1 - t0, initialize=t2 - t1, first_step=t3 - t2)))
+    """)
+    env = dict(os.environ, GRANUCOND_FMU_CACHE=str(cache_dir))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         cwd=tempfile.gettempdir(), check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=20000, help="steps per unchanged-network run")
+    p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
+    p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args(argv)
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        from pythonfmu import FmuBuilder
+
+        (tmp / "granucond_bench_trivial.py").write_text(TRIVIAL)
+        trivial = FmuBuilder.build_FMU(tmp / "granucond_bench_trivial.py", dest=tmp / "Trivial.fmu")
+        bed_fmu = testing.build_once(tmp)
+        heat_scene = testing.static_scene_toml(tmp / "heat.toml")
+        dyn_scene = testing.dynamic_scene_toml(tmp / "dyn.toml")
+
+        if not a.no_latency:  # first, before this process warms anything
+            cache = tmp / "numba_cache"
+            res["latency_cold_s"] = latency(bed_fmu, cache)
+            res["latency_warm_s"] = latency(bed_fmu, cache)
+
+        s = testing.Slave(trivial, "trivial", logging=False)
+        s.init()
+        res["trivial_step_us"] = per_step(s, a.steps, 1e-3)
+        res["trivial_set_step_get_us"] = per_step(s, a.steps, 1e-3, "x", "y")
+        s.close()
+
+        bed = testing.Slave(bed_fmu, "bed", logging=False)
+        bed.init()
+        solves = bed["solves"]
+        res["bed_particles"] = 2048
+        res["bed_step_us"] = per_step(bed, a.steps, 1e-3)
+        res["bed_set_step_get_us"] = per_step(bed, a.steps, 1e-3, "lid.voltage", "lid.current")
+        res["bed_sparse_solves_during_runs"] = bed["solves"] - solves
+        bed.close()
+
+        hb = testing.Slave(bed_fmu, "heat", logging=False)
+        hb.init(scene_file=str(heat_scene))
+        n = max(1, a.steps // 10)
+        res["heat_bed_step_us"] = per_step(hb, n, 1e-4)
+        res["heat_bed_set_step_get_us"] = per_step(hb, n, 1e-4, "lid.voltage", "lid.current",
+                                                   values=(0.01, 0.02))
+        hb.close()
+
+        from granucond_fmu.scene import load_scene
+        from granucond_fmu.simulation import Simulation
+
+        probe = Simulation(load_scene(dyn_scene))
+        probe.initialize()
+        h = 50 * probe.dem.dt
+        dyn = testing.Slave(bed_fmu, "dyn", logging=False)
+        t0 = time.perf_counter()
+        dyn.init(scene_file=str(dyn_scene))
+        res["dynamic_init_s"] = time.perf_counter() - t0
+        dyn.step(h)  # compile what the first step needs
+        s0 = dyn["solves"]
+        t0 = time.perf_counter()
+        for _ in range(a.dynamic_steps):
+            dyn.step(h)
+        dt = time.perf_counter() - t0
+        res["dynamic_particles"] = 500
+        res["dynamic_comm_step_s"] = h
+        res["dynamic_steps_per_s"] = a.dynamic_steps / dt
+        res["dynamic_solves_per_step"] = (dyn["solves"] - s0) / a.dynamic_steps
+        dyn.close()
+    if a.json:
+        print(json.dumps(res, indent=1))
+        return res
+    print("GranuCond.fmu do_step (fmpy FMU2Slave loop, this machine, now)")
+    print(f"  trivial pythonfmu FMU            {res['trivial_step_us']:8.1f} us/step   "
+          f"set+step+get {res['trivial_set_step_get_us']:8.1f} us")
+    print(f"  static bed, 2048 spheres         {res['bed_step_us']:8.1f} us/step   "
+          f"set+step+get {res['bed_set_step_get_us']:8.1f} us   "
+          f"(sparse solves during the runs: {res['bed_sparse_solves_during_runs']})")
+    print(f"  static bed + heat, 500 spheres   {res['heat_bed_step_us']:8.1f} us/step   "
+          f"set+step+get {res['heat_bed_set_step_get_us']:8.1f} us")
+    print(f"  DEM bed, 500 spheres, re-solve each step: {res['dynamic_steps_per_s']:.2f} steps/s "
+          f"(h = {res['dynamic_comm_step_s']:.3g} s = 50 DEM steps, "
+          f"{res['dynamic_solves_per_step']:.1f} sparse solves/step)")
+    if "latency_cold_s" in res:
+        for k in ("cold", "warm"):
+            L = res[f"latency_{k}_s"]
+            print(f"  first start, {k} numba cache: instantiate {L['instantiate']:.2f} s, "
+                  f"initialize {L['initialize']:.2f} s, first step {L['first_step']:.3f} s")
+    return res
+
+
+if __name__ == "__main__":
+    main()
