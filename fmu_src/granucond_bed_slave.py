@@ -148,6 +148,8 @@ class GranuCondBedFMU(Fmi2Slave):
             raise ValueError(f"parameter {v['name']!r} is fixed after initialization")
         if v["type"] == "Real":
             value = float(value)
+            if v["causality"] == "input" and not math.isfinite(value):
+                raise ValueError(f"input {v['name']!r} = {value!r} is not finite (ignored)")
         self.values[vr] = value
         self.is_set.add(vr)
         if v["causality"] == "input":

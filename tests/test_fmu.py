@@ -280,8 +280,63 @@ def test_bad_parameter_and_bad_calls_are_logged(fmu_path, scenes):
         assert any("is an output" in e and "Traceback" in e for e in bed.errors())
         with pytest.raises(Exception, match="discard"):
             bed.fmu.doStep(0.0, -1.0)  # a negative step: logged, fmi2Discard
+        bed.set(**{"lid.voltage": float("nan")})  # logged, ignored
+        assert any("is not finite" in e for e in bed.errors())
         bed.set(**{"lid.voltage": 0.01})
         bed.step(1e-3)  # the instance lives on
         assert math.isfinite(bed["lid.current"])
+    finally:
+        bed.close()
+
+
+# --- a small dynamic bed (DEM) ------------------------------------------------------------------
+def test_dynamic_bed_steps_resolves_and_rolls_back(fmu_path, tmp_path):
+    scene = testing.dynamic_scene_toml(tmp_path / "dyn.toml")
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scene))
+        assert bed.errors() == []
+        z0, solves0 = bed["lid.z"], bed["solves"]
+        assert math.isfinite(bed["lid.fz"])  # the DEM gives mesh forces
+        h = 2e-6
+        bed.step(h)
+        s = bed.fmu.getFMUstate()
+        t_saved = bed.time
+        bed.step(h)
+        after = bed.reals()
+        assert bed["solves"] > solves0  # the particles moved: re-solved
+        assert after["lid.z"] != z0  # the lid moves
+        bed.fmu.setFMUstate(s)
+        bed.time = t_saved
+        bed.step(h)
+        same(after, bed.reals())  # DEM, network and electric state rolled back
+        bed.fmu.freeFMUstate(s)
+    finally:
+        bed.close()
+
+
+def test_build_for_a_current_electrode_scene(tmp_path, monkeypatch):
+    """`GRANUCOND_FMU_SCENE=FILE granucond fmu build`: the variables follow the scene's
+    electrodes (a current electrode: its current in, its voltage out)."""
+    from granucond_fmu import cli
+    from fmpy.validation import validate_fmu
+
+    scene = ROOT / "examples" / "seed_current" / "scene.toml"
+    monkeypatch.setenv("GRANUCOND_FMU_SCENE", str(scene))
+    out = tmp_path / "Current.fmu"
+    cli.main(["fmu", "build", "-o", str(out)])
+    assert validate_fmu(str(out)) == []
+    v = {x.name: x for x in fmpy.read_model_description(str(out)).modelVariables}
+    assert v["lid.current"].causality == "input" and v["lid.voltage"].causality == "output"
+    assert v["floor.voltage"].causality == "input"
+    bed = testing.Slave(out, "current")
+    try:
+        bed.init()  # scene_file defaults to the build scene
+        assert bed.errors() == []
+        i = bed["lid.current"]
+        bed.set(**{"lid.current": 2 * i})
+        bed.step(1e-3)
+        Y = bed["Y_lid_lid"]
+        assert bed["lid.voltage"] * Y == pytest.approx(2 * i, rel=1e-6)  # floor at 0 V
     finally:
         bed.close()
