@@ -66,9 +66,13 @@ def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> C
                                  key=key, value=None, hint=f"add {key} to material {m.name!r}")
         E[k], nu[k] = m.youngsModulus, m.poissonsRatio
     tabs = {k: np.zeros((nm, nm)) for k in ("Estar", "Gstar", "alpha", "mu", "mu_roll", "e")}
+    # two meshes never touch: only pairs with a particle material need an interaction
+    grains = set(np.asarray(scene.particles.material, dtype=object).tolist())
     for a in range(nm):
         for b in range(nm):
             if names[a] not in used or names[b] not in used:
+                continue
+            if names[a] not in grains and names[b] not in grains:
                 continue
             it = scene.interaction(names[a], names[b])
             if it is None:
