@@ -202,3 +202,16 @@ def test_contacts_export_for_the_electrics():
     assert walls.particle.tolist() == [0, 1] and walls.mesh.tolist() == [0, 0]
     np.testing.assert_allclose(walls.h, R - 1e-6, rtol=1e-12)
     np.testing.assert_allclose(walls.point[:, 2], 0.0, atol=1e-15)
+
+
+def test_stl_mesh_wall(tmp_path):
+    from granucond_fmu.dem import stl_mesh
+    from granucond_fmu.stl import write_stl
+
+    path = tmp_path / "floor.stl"
+    write_stl(path, plate((0, 0, 0), 10.0, 10.0, n=3), binary=True)  # in mm
+    wall = stl_mesh("floor", path, "m", scale=1e-3)
+    d = DEM(scene([[1e-3, 0.5e-3, R + 1e-6]], e=0.5, meshes=[wall]),
+            DEMSettings(gravity=(0, 0, 0), dt=5e-8, velocities=np.array([[0, 0, -0.5]])))
+    d.step(4000)
+    assert d.velocities()[0, 2] / 0.5 == pytest.approx(0.5, rel=0.01)

@@ -10,7 +10,9 @@ engine.py (the DEM object), bench.py (`granucond bench dem`).
 
 from .engine import DEM, DEMSettings
 from .insertion import BoxRegion, CylinderRegion, Insertion, SizeDistribution, insert
-from .walls import MeshMotion
+from .walls import MeshMotion, stl_mesh
+from ..scene import read_particles_csv  # particles from a CSV file, the electrics' format
+from ..heat import HeatSettings
 
 __all__ = ["DEM", "DEMSettings", "MeshMotion", "Insertion", "BoxRegion", "CylinderRegion",
-           "SizeDistribution", "insert"]
+           "SizeDistribution", "insert", "stl_mesh", "read_particles_csv", "HeatSettings"]

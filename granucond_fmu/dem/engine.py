@@ -186,7 +186,8 @@ class DEM:
                                           (np.inf, np.inf))
         self.dt = choose_dt(s.dt, s.dt_fraction, r, rho[mat], E[mat], nu[mat],
                             s.characteristic_velocity) if n else (s.dt or 1e-6)
-        self.skin = float(s.skin) if s.skin is not None else 0.2 * float(r.mean() if n else 0.0)
+        self.skin = (float(s.skin) if s.skin is not None
+                     else 0.2 * float(r.mean()) if n else 1e-4)
         if not self.skin > 0:
             raise SceneError(f"skin must be > 0 [m], got {self.skin!r}", key="skin", value=self.skin)
         self.g = np.asarray(s.gravity, float).reshape(3)

@@ -106,6 +106,14 @@ class MeshMotion:
         return code, p
 
 
+def stl_mesh(mesh_id: str, path, material: str, scale: float = 1.0):
+    """A scene Mesh from an STL file (ASCII or binary; coordinates times scale -> [m])."""
+    from ..scene import Mesh
+    from ..stl import read_stl
+
+    return Mesh(mesh_id, read_stl(path, scale), material, file=str(path))
+
+
 def projected_area(mesh: TriMesh, d) -> float:
     """Area [m^2] of the mesh projected on the plane normal to d (each triangle counted once)."""
     t = mesh.triangles
