@@ -87,14 +87,15 @@ def test_full_case(k):
     assert r.passed, (c.name, r.failures)
 
 
-def test_refinement_misses_its_tolerance_on_a_12_decade_chain():
-    """A GranuCond finding, kept as a test (strict xfail): direct + refinement on 1e4 nodes in
-    series over 12 decades ends 1.8e-5 V off the exact series potentials while the node residual
-    says 1e-16; remove the mark when electrics._refine checks its own progress."""
+def test_refinement_on_a_12_decade_chain_against_exact_series():
+    """1e4 nodes in series over 12 decades: the assembled matrix keeps ~4 digits of the small
+    conductances, the plain fixed-point refinement contracted too slowly here (1.8e-5 of the span
+    before electrics commit 6d2774e); against the exact partial series sums it must now meet the
+    1e-12 it is asked for."""
     c = cases.random_chain(10_000, 12)
     r = compare.run_case(c, "shared", with_spice=False)
-    if r.gc["dV"] > r.thr_gc["dV"]:
-        pytest.xfail(f"GranuCond dV {r.gc['dV']:.1e} > {r.thr_gc['dV']:.1e}: {cases.KNOWN_REFINE}")
+    assert r.passed, r.failures
+    assert r.gc["dV"] <= 1e-12
 
 
 @pytest.mark.slow

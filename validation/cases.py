@@ -185,12 +185,11 @@ def fast_cases():
     ]
 
 
-KNOWN_REFINE = ("GranuCond's direct solve + edge-form refinement (electrics._refine, at most 6 "
-                "steps, reported converged regardless) misses its tolerance: on long chains over "
-                "12 decades the assembled-matrix correction contracts slowly (1e4 nodes) or "
-                "diverges (1e5 nodes: 57 V error on a 1 V span, node residual 4e-14)")
-KNOWN_REFINE_BED = ("GranuCond's refinement stops after 6 steps at 1e12 contrast: 9e-12 of the span "
-                    "against the 1e-12 asked (the default 1e-7 is met)")
+KNOWN_REFINE = ("1e5 nodes in series over 12 decades: GranuCond's direct solve + refinement does "
+                "not reach the 1e-12 asked and says so (SolverError, error estimate ~1e-8 of the "
+                "span); before electrics commit 6d2774e it diverged silently (57 V on a 1 V span)")
+KNOWN_REFINE_BED = ("GranuCond's refinement at 1e12 contrast (settled-like 2048) ended at 9e-12 of "
+                    "the span against the 1e-12 asked before electrics commit 6d2774e")
 
 
 def _known(case, why):
@@ -203,7 +202,7 @@ def full_builders():
     return [
         lambda: chain(200), lambda: chain(200, lid_current=1e-2),
         lambda: random_chain(10_000, 6),
-        lambda: _known(random_chain(10_000, 12), KNOWN_REFINE),
+        lambda: random_chain(10_000, 12),
         lambda: _known(random_chain(100_000, 12), KNOWN_REFINE),
         lambda: lattice(10, 10, 10), lambda: lattice(20, 20, 5),
         lambda: grid2d(100, 100), lambda: grid2d(100, 100, decades=12),
@@ -213,7 +212,7 @@ def full_builders():
         lambda: settled(2000), lambda: settled(2000, polydisperse=0.08),
         lambda: settled(2000, contrast=1e3), lambda: settled(2000, contrast=1e6),
         lambda: settled(2000, contrast=1e9),
-        lambda: _known(settled(2000, contrast=1e12), KNOWN_REFINE_BED),
+        lambda: settled(2000, contrast=1e12),
         lambda: settled(2000, lid_current=1e-3), lambda: bed_with_zero_current_probe(2000),
     ]
 

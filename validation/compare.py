@@ -43,6 +43,7 @@ import numpy as np
 
 from granucond_fmu import netlist, spice
 from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu.errors import SolverError
 
 from . import reference
 
@@ -179,7 +180,11 @@ def run_case(case: Case, runner: str = "auto", *, with_spice: bool = True,
     # GranuCond
     t = time.perf_counter()
     sysm = ElectricSystem(net, case.kinds, solver=case.solver, tol=GC_TOL)
-    st = sysm.solve(case.values)
+    refused = None
+    try:
+        st = sysm.solve(case.values)
+    except SolverError as e:  # GranuCond says it missed its tolerance: measured, and reported
+        st, refused = e.result, str(e)
     t_gc = time.perf_counter() - t
     # reference
     t = time.perf_counter()
@@ -240,6 +245,8 @@ def run_case(case: Case, runner: str = "auto", *, with_spice: bool = True,
                                 f"{geometry_error:.2e} > {tol:.2e}")
     if gvn.get("floating_V", 0.0) > 1e-12:
         out.failures.append(f"ngspice floating nodes not at 0 V with rshunt: {gvn['floating_V']:.2e}")
+    if refused:
+        out.failures.insert(0, f"GranuCond refused (SolverError): {refused}")
     if not ref["converged"]:
         out.failures.insert(0, f"no reference: the longdouble refinement stalled after "
                                f"{ref['steps']} steps (the errors above are against its last "

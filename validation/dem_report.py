@@ -185,6 +185,13 @@ def run(outdir, log=print) -> str:
            "rel. error to stiff |", "|---|---|---|---|---|---|"]
     md += [f"| {E:.1e} | {'yes' if c else 'no'} | {n} | {fz:.3g} | {R:.6g} | "
            f"{abs(R - Rs) / Rs:.2e} |" for E, c, n, fz, R in out]
+    unsettled = [E for E, c, n, fz, R in out if not fz >= 0.5 * F]
+    if unsettled:
+        md += ["", f"**Not meaningful yet:** the servo did not bring the lid force near {F} N "
+               f"within the run for E = {', '.join(f'{e:.0e}' for e in sorted(set(unsettled)))} Pa "
+               "(force at the end in the table), so these resistances are not at equal load and "
+               "the comparison with the stiff reference says nothing about the area correction. "
+               "Needs a settled servo (longer runs or a tuned gain) from the DEM."]
     md += ["", "Not done yet: the servo-overshoot hard case (a servo whose lid overshoots the "
            "target force: the network must be rebuilt and solved through the overshoot without "
            "a stale solve), and packings settled by the DEM in the cross-check table.", ""]
