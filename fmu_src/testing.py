@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import importlib.util
-from ctypes import byref
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -99,18 +98,16 @@ class Slave:
         self.messages: list = []
 
         def logger(env, name, status, category, message):
-            self.messages.append((int(status), message.decode("utf-8", "replace")))
+            # the message is a printf format without arguments: undo the slave's '%%'
+            text = message.decode("utf-8", "replace").replace("%%", "%")
+            self.messages.append((int(status), text))
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(cb))
-        except Exception:  # noqa: BLE001 (then the message arrives unformatted: '%%')
-            pass
+        # no fmpy.logging.addLoggerProxy: with it, fmpy 0.3.32 corrupted the heap at exit in about
+        # 1 run of 6 here (only with logging on; never without the proxy)
         self._cb = cb
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
