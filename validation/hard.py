@@ -37,6 +37,7 @@ class HardResult:
     outcome: str  # "solved" / "refused" / "skipped"
     detail: str
     seconds: float
+    issues: list = None  # named sub-checks that failed (e.g. "lid current")
 
 
 def _dv(st, ref):
@@ -71,11 +72,12 @@ def near_zero_areas(runner="auto", with_spice=True) -> HardResult:
 
     Stated accuracy: the potentials and contact currents to the cross-check thresholds, and the
     current through the small contact itself, G_small (phi_0 - phi_1), to 1e-14 relative in both
-    tools. The mesh current is a sum of G_wall (V_m - phi) over the electrode's contacts: when the
-    small contact takes almost all the voltage, that drop is below eps V and the mesh current has
-    no correct digit (its error bound 4 eps span G_wall ~ 1e-11 A is what the threshold allows)."""
+    tools. A mesh current summed as G_wall (V_m - phi) over the electrode's contacts has no correct
+    digit here (the drop is below eps V; the longdouble reference has the same limit), so the lid
+    current is reported against 1/R itself: GranuCond (I = P / dV for two voltage electrodes since
+    electrics commit de91bc4) and ngspice's MNA branch current i(V) are both exact."""
     t = time.perf_counter()
-    details, ok = [], True
+    details, ok, issues = [], True, []
     for g_small in (1e-6, 1e-30, 1e-300):
         net = ContactNetwork.from_edges(4, ["floor", "lid"], ni=[0, 1, 1], nj=[1, 2, 3],
                                         G=[g_small, 1e4, 0.0], wn=[0, 2, 3], wm=[0, 1, 1],
@@ -85,20 +87,25 @@ def near_zero_areas(runner="auto", with_spice=True) -> HardResult:
         r = compare.run_case(case, runner, with_spice=with_spice)
         st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
         e_gc = abs(-st.current[0] * R - 1.0)  # current n0 -> n1 is negative (lid at 1 V)
+        em_gc = abs(st.mesh_current[1] * R - 1.0)  # the lid current against 1/R itself
         ok &= r.passed and e_gc <= 1e-14 and st.floating_nodes == 1
-        d = (f"G={g_small:g} S: small-contact current |I R - 1| GranuCond {e_gc:.1e}; mesh "
-             f"current error GranuCond {r.gc['dIm']:.1e} (bound {r.thr_gc['dIm']:.1e})")
+        if not em_gc <= 1e-12:  # GranuCond states I = P / dV is exact here
+            issues.append("lid current")
+        d = (f"G={g_small:g} S: small-contact current |I R - 1| GranuCond {e_gc:.1e}; lid "
+             f"current |I R - 1| GranuCond {em_gc:.1e}" + ("" if em_gc <= 1e-12 else " FAIL"))
         if with_spice:
             nl = netlist.build_netlist(net, ["voltage", "voltage"], [0.0, 1.0])
             res = spice.run(nl.text, runner)
             I_ng = (res.voltages["n1"] - res.voltages["n0"]) / nl.R[0]
             e_ng = abs(I_ng * R - 1.0)
+            em_ng = abs(-res.currents[nl.vsources[1]] * R - 1.0)  # MNA branch current
             ok &= e_ng <= 1e-14 and "n3" not in res.voltages
-            d += f"; ngspice small-contact {e_ng:.1e}, mesh current {r.ng['dIm']:.1e}"
+            d += f"; ngspice small-contact {e_ng:.1e}, lid i(V) {em_ng:.1e}"
         ok &= not r.failures
         details.append(d + ("" if not r.failures else " FAIL " + "; ".join(r.failures)))
-    return HardResult("contacts with areas near zero (G 1e-6 .. 1e-300 S, G = 0)", ok, "solved",
-                      " / ".join(details), time.perf_counter() - t)
+    return HardResult("contacts with areas near zero (G 1e-6 .. 1e-300 S, G = 0)",
+                      ok and not issues, "solved", " / ".join(details), time.perf_counter() - t,
+                      issues=sorted(set(issues)))
 
 
 def floating_electrode() -> HardResult:
