@@ -147,6 +147,8 @@ def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:
     prof["neighbor_build"] = build_s / steps
     n = dem.n
     return dict(engine="granucond", particles=n, steps=steps, threads=nb.get_num_threads(),
+                threading_layer=nb.threading_layer(),
+                omp_wait_policy=os.environ.get("OMP_WAIT_POLICY", "default"),
                 seconds=wall, particle_steps_per_s=n * steps / wall, cpu_seconds=cpu,
                 particle_steps_per_cpu_s=n * steps / cpu, builds=builds,
                 pairs=int(len(dem.pi)), seconds_per_step=prof,
@@ -213,5 +215,7 @@ def main(args) -> int:
                   f"particle-steps/s ({lm['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU second); "
                   f"ratio granucond/LAMMPS = {out['ratio']:.2f} (per CPU second "
                   f"{out['ratio_cpu']:.2f})")
-    print(f"load average {out['load']:.2f}")
+    print(f"load average {out['load']:.2f}; numba threading layer {r['threading_layer']}, "
+          f"OMP_WAIT_POLICY {r['omp_wait_policy']} (on cores shared with other processes, "
+          "OMP_WAIT_POLICY=PASSIVE or NUMBA_THREADING_LAYER=workqueue resist the load better)")
     return 0
