@@ -361,6 +361,42 @@ class ElectricSystem:
             info.converged = False
         return x, info
 
+    def _two_electrode_current(self, phi, values) -> np.ndarray:
+        """Mesh currents [A] of a two-voltage-electrode bed by Tellegen's theorem,
+        I = sum_e G_e dV_e dpsi_e / (V_0 - V_1), for a test potential psi that equals V but is
+        constant across every contact whose drop is at rounding level.
+
+        A Kirchhoff sum over one mesh's contacts loses every digit when the bottleneck of the bed
+        lies elsewhere (its own drops fall below eps V), and so does the power P/dV (noise drops
+        of huge contacts, G (eps V)^2, swamp a tiny P). Contracting the rounding-level contacts
+        leaves only drops that carry digits; with psi = V where nothing is contracted this is P/dV,
+        equal to the Kirchhoff sums to rounding."""
+        net = self.net
+        N = net.n_nodes
+        a = np.concatenate([net.ni, net.wn])
+        b = np.concatenate([net.nj, N + net.wm])
+        g = np.concatenate([net.G, net.wG])
+        ok = np.isfinite(phi[a]) & np.isfinite(phi[b]) & (g > 0)
+        a, b, g = a[ok], b[ok], g[ok]
+        dv = phi[a] - phi[b]
+        scale = np.maximum(np.abs(phi[a]), np.abs(phi[b]))
+        noise = np.abs(dv) <= 16 * np.finfo(float).eps * scale
+        if noise.any():
+            root = _components(N + 2, a[noise], b[noise], np.ones(int(noise.sum())))
+            if root[N] == root[N + 1]:
+                return np.array([np.nan, np.nan])  # the electrodes are shorted at rounding level
+            psi = phi.copy()
+            # each contracted cluster takes the potential of its root node; the electrodes' own
+            # clusters take the electrode values, so psi keeps the boundary values exactly
+            psi = psi[root]
+            for m in (0, 1):
+                psi[root == root[N + m]] = values[m]
+        else:
+            psi = phi
+        dpsi = psi[a] - psi[b]
+        i0 = float(np.sum(g * dv * dpsi)) / (values[0] - values[1])
+        return np.array([i0, -i0])
+
     def _state(self, values, x, b, info, span) -> ElectricState:
         net = self.net
         N, M = net.n_nodes, net.n_meshes
@@ -375,14 +411,7 @@ class ElectricSystem:
         kirchhoff = np.bincount(net.wm, weights=wcur, minlength=M)
         mesh_current = np.where(self.is_voltage, kirchhoff, values)
         if M == 2 and self.is_voltage.all() and values[0] != values[1]:
-            # two voltage electrodes: I = P / dV. The power is a sum of positive terms, each from
-            # a large potential drop; a Kirchhoff sum over one mesh's contacts loses every digit
-            # when a far contact takes nearly all the voltage (its own drops fall below eps V)
-            with np.errstate(invalid="ignore"):
-                p_pos = float(np.nansum(net.G * (phi[net.ni] - phi[net.nj]) ** 2)
-                              + np.nansum(net.wG * (phi[N + net.wm] - phi[net.wn]) ** 2))
-            i0 = p_pos / (values[0] - values[1])
-            mesh_current = np.array([i0, -i0])
+            mesh_current = self._two_electrode_current(phi, values)
         mesh_voltage = phi[N:].copy()
         # residual per node, scaled by its conductance: the potential correction it implies [V]
         if self.n_unknowns:

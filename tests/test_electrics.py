@@ -251,12 +251,15 @@ def test_solve_system_no_builds_the_network_but_solves_nothing():
     assert sim.solves == 1 and sim.result.heating_power > 0
 
 
-def test_near_zero_contact_current_is_exact_at_both_electrodes():
-    """One contact of 1e-30 S takes the whole volt: the floor contact's drop (1e-33 V) is below
-    eps; the mesh currents come from the power, I = P / dV, and stay exact at both meshes."""
-    net = ContactNetwork.from_edges(1, ["floor", "lid"], ni=[], nj=[], G=[], wn=[0, 0],
-                                    wm=[0, 1], wG=[1e3, 1e-30])
+@pytest.mark.parametrize("g_small", [1e-6, 1e-30, 1e-300])
+def test_near_zero_contact_inside_the_bed_gives_exact_mesh_currents(g_small):
+    """floor - 1e4 S - n0 - g_small - n1 - 1e4 S - n2 - 1e4 S - lid: the tiny contact takes the
+    whole volt; every mesh contact's drop is below eps V, so Kirchhoff sums at the meshes and the
+    power P/dV have no correct digit. Tellegen's sum with rounding-level contacts contracted is
+    exact (the validation suite's hard case)."""
+    net = ContactNetwork.from_edges(3, ["floor", "lid"], ni=[0, 1], nj=[1, 2],
+                                    G=[g_small, 1e4], wn=[0, 2], wm=[0, 1], wG=[1e4, 1e4])
     st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
-    I = 1.0 / (1e-3 + 1e30)
-    assert st.mesh_current[1] == pytest.approx(I, rel=1e-12)
-    assert st.mesh_current[0] == pytest.approx(-I, rel=1e-12)
+    I = 1.0 / math.fsum([1e-4, 1.0 / g_small, 1e-4, 1e-4])
+    assert st.mesh_current[1] == pytest.approx(I, rel=1e-13)
+    assert st.mesh_current[0] == pytest.approx(-I, rel=1e-13)
