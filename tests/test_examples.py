@@ -1,0 +1,114 @@
+"""Smoke tests of examples/compaction and examples/percolation: their core functions on tiny
+configurations (the example modules are imported by path)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granucond_fmu.gallery import make_scene, plate_mesh
+from granucond_fmu.scene import load_scene
+from granucond_fmu.simulation import Simulation
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(name):
+    path = EXAMPLES / name / "run_example.py"
+    spec = importlib.util.spec_from_file_location(f"example_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def perc():
+    return _load("percolation")
+
+
+@pytest.fixture(scope="module")
+def comp():
+    return _load("compaction")
+
+
+# --- percolation ----------------------------------------------------------------------------------
+
+def test_percolation_phi_zero_is_all_insulating(perc):
+    x, radius, u, geom = perc.packing(256, seed=3, polydisperse=0.0)
+    G, n_cu, floating, carrying, z = perc.solve_bed(x, radius, np.zeros(len(x), bool), geom)
+    assert n_cu == 0 and floating == 0 and carrying == 0 and z == 0.0
+    assert G == 0.0
+
+
+def test_percolation_phi_one_equals_single_material_bed(perc):
+    x, radius, u, geom = perc.packing(256, seed=3, polydisperse=0.01)
+    G1, n_cu, floating, carrying, z = perc.solve_bed(x, radius, np.ones(len(x), bool), geom)
+    assert n_cu == len(x)
+    c = geom["center"][:2]
+    meshes = [plate_mesh("floor", geom["zlo"], geom["size"], center_xy=c, voltage=0.0),
+              plate_mesh("lid", geom["zhi"], geom["size"], center_xy=c, voltage=perc.VOLTAGE)]
+    ref = Simulation(make_scene(x, radius, meshes=meshes)).solve()  # copper only, group "all"
+    G_ref = abs(ref.state.mesh_current[ref.state.mesh_ids.index("lid")]) / perc.VOLTAGE
+    assert G_ref > 0
+    assert G1 == pytest.approx(G_ref, rel=1e-9)
+    assert floating == ref.state.floating_nodes
+    assert 4.0 < z < 8.0  # the +-1 % radius spread leaves about 6 contacts per sphere
+
+
+def test_percolation_sweep_monotone_and_spanning(perc):
+    phis = (0.0, 0.1, 0.5, 0.8, 1.0)
+    rows = perc.sweep(n=256, phis=phis, seeds=(1, 2), families={"FCC": 0.0})
+    assert len(rows) == 2 * len(phis)
+    for seed in (1, 2):
+        g = [r["G_norm"] for r in rows if r["seed"] == seed]
+        # nested copper sets: Rayleigh monotonicity, up to the solver tolerance
+        assert all(b >= a * (1 - 1e-6) for a, b in zip(g, g[1:]))
+        assert g[0] == 0.0 and g[-1] == pytest.approx(1.0, rel=1e-12)
+        by_phi = {r["phi"]: r for r in rows if r["seed"] == seed}
+        assert by_phi[0.0]["spans"] == 0 and by_phi[0.0]["carrying_fraction"] == 0.0
+        assert by_phi[0.1]["spans"] == 0 and by_phi[0.1]["carrying_fraction"] == 0.0
+        assert by_phi[0.8]["spans"] == 1 and 0.2 < by_phi[0.8]["G_norm"] < 1.0
+        assert by_phi[1.0]["carrying_fraction"] > 0.95
+    pc = perc.threshold(rows, "FCC")
+    assert 0.1 < pc < 0.5
+
+
+def test_percolation_threshold_interpolates(perc):
+    rows = [dict(family="f", phi=p, spans=s) for p, s in
+            [(0.1, 0), (0.1, 0), (0.2, 0), (0.2, 1), (0.3, 1), (0.3, 1)]]
+    # span fraction 0, 0.5, 1: the threshold is where it first reaches 1/2
+    assert perc.threshold(rows, "f") == pytest.approx(0.2)
+    rows = [dict(family="f", phi=p, spans=s) for p, s in [(0.1, 0), (0.3, 1)]]
+    assert perc.threshold(rows, "f") == pytest.approx(0.2)
+    assert math.isnan(perc.threshold([dict(family="f", phi=0.1, spans=0)], "f"))
+
+
+# --- compaction -----------------------------------------------------------------------------------
+
+def test_compaction_scene_holds(comp):
+    scene = load_scene(comp.SCENE)
+    h = comp.holds(scene)
+    assert [p for _, _, p, _ in h] == [5e3, 1e4, 2e4, 4e4, 8e4]
+    assert all(t1 - t0 == pytest.approx(0.02) for t0, t1, _, _ in h)
+    assert h[-1][1] == pytest.approx(scene.simulation["duration"])
+    assert len(scene.particles.radius) == 600
+    assert scene.conductivity.skin_distance == pytest.approx(1e-6)
+
+
+@pytest.mark.slow
+def test_compaction_resistance_falls_with_pressure(comp):
+    scene = comp.small_scene(n_particles=200, hold=0.01, pressures=(2e4, 8e4))
+    rec, settled = comp.run_compaction(scene, sample=5e-4)
+    assert len(settled) == 2
+    lo, hi = settled
+    for s in settled:  # the servo has settled on its target
+        assert s["force"] == pytest.approx(s["target_force"], rel=0.2)
+        assert math.isfinite(s["resistance"]) and s["resistance"] > 0
+    assert hi["resistance"] < 0.9 * lo["resistance"]
+    assert hi["lid_z"] < lo["lid_z"]
+    n = comp.fit_exponent(settled)
+    assert -1.5 < n < -0.1
