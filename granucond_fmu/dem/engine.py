@@ -472,7 +472,6 @@ class DEM:
         lo, hi = np.minimum(ti, tj), np.maximum(ti, tj)
         o = np.lexsort((hi, lo))
         pairs = PairContacts(lo[o], hi[o], d[k][o])
-        meshes = self.trimeshes()
         ids = self.meshes.ids
         if mesh_order == "electrodes":
             order = list(self.scene.conductivity.meshes) if self.scene.conductivity else []
@@ -481,8 +480,22 @@ class DEM:
         else:
             raise SceneError(f"mesh_order must be 'electrodes' or 'scene', got {mesh_order!r}",
                              key="mesh_order", value=mesh_order)
-        walls = wall_contacts(self.positions(), self._scene_order(self.r),
-                              [meshes[ids.index(mid)] for mid in order])
+        # the meshes only translate: search the unmoved TriMesh (its grid is cached) with the
+        # centres shifted back by the offset, instead of building a moved mesh at every call
+        x = self.positions()
+        r = self._scene_order(self.r)
+        parts = []
+        for c, mid in enumerate(order):
+            k = ids.index(mid)
+            off = self.meshes.offset[k]
+            w = wall_contacts(x - off, r, [self.meshes.meshes[k]])
+            w.mesh[:] = c
+            w.point += off
+            parts.append(w)
+        if not parts:
+            return pairs, WallContacts.empty()
+        walls = WallContacts(*(np.concatenate([getattr(p, f) for p in parts])
+                               for f in ("particle", "mesh", "point", "h")))
         return pairs, walls
 
     def update_scene(self) -> None:
