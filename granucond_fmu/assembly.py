@@ -27,7 +27,7 @@ def _count(n, eu, ev):
 @nb.njit(cache=True)
 def _fill(n, eu, ev, g, diag_extra, indptr):
     nnz = indptr[n]
-    indices = np.empty(nnz, np.int64)
+    indices = np.empty(nnz, np.int32)  # laplacian() keeps nnz < 2^31
     data = np.zeros(nnz)
     w = indptr[:-1].copy()
     for u in range(n):
@@ -102,13 +102,17 @@ def laplacian(n: int, eu, ev, g, diag_extra=None) -> sp.csr_matrix:
     deg = _count(n, eu, ev)
     indptr = np.zeros(n + 1, np.int64)
     np.cumsum(deg, out=indptr[1:])
+    if indptr[-1] >= 2**31 - 1:
+        raise ValueError(f"the network has {indptr[-1]} matrix entries: more than 32-bit CSR "
+                         "indices hold")
     indices, data = _fill(n, eu, ev, g, extra, indptr)
     counts = np.zeros(n, np.int64)
     _sort_merge(n, indptr, indices, data, counts)
-    newptr, ni, nd = _compact(n, indptr, indices, data, counts)
-    if newptr[-1] >= 2**31:
-        ni = ni.astype(np.int64)
+    if np.array_equal(counts, deg):
+        # no duplicate edges (the usual case): the rows are already compact
+        newptr, ni, nd = indptr.astype(np.int32), indices, data
     else:
+        newptr, ni, nd = _compact(n, indptr, indices, data, counts)
         newptr = newptr.astype(np.int32)
     A = sp.csr_matrix((nd, ni, newptr), shape=(n, n))
     A.has_sorted_indices = True

@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -35,6 +36,17 @@ except Exception:  # pragma: no cover - depends on the machine
 
 DIRECT_LIMIT_CHOLMOD = 30_000  # unknowns; CHOLMOD factors an FCC network of 2e4 in ~0.4 s
 DIRECT_LIMIT_SUPERLU = 3_000  # SuperLU needs ~7 s at 2e4 in 3D: keep it to small systems
+
+
+@nb.njit(cache=True, parallel=True)
+def _scale_entries(indptr, indices, data, s):
+    """Entries a_ij (s_i s_j) of D^-1/2 A D^-1/2 in CSR order."""
+    out = np.empty_like(data)
+    for i in nb.prange(indptr.shape[0] - 1):
+        si = s[i]
+        for k in range(indptr[i], indptr[i + 1]):
+            out[k] = data[k] * (si * s[indices[k]])
+    return out
 
 
 @dataclass
@@ -60,8 +72,12 @@ class _Scaled:
         if not (d > 0).all():
             raise ValueError("the system has a row without conductance (zero diagonal)")
         self.s = 1.0 / np.sqrt(d)
-        S = sp.diags(self.s)
-        self.As = (S @ self.A @ S).tocsr()
+        # a_ij (s_i s_j) in one pass over the entries; the product s_i s_j is the same number for
+        # (i, j) and (j, i), so the scaled matrix stays exactly symmetric (S A S by two sparse
+        # products costs 3x more and is 1 ulp off symmetric)
+        A = self.A
+        self.As = sp.csr_matrix((_scale_entries(A.indptr, A.indices, A.data, self.s), A.indices,
+                                 A.indptr), shape=A.shape)
 
 
 class DirectSolver:
