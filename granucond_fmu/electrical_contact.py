@@ -88,6 +88,24 @@ def pair_resistivity(rho_a, rho_b):
 import numba as _nb  # noqa: E402
 
 
+@_nb.njit(cache=True)
+def pair_contact_area(ri, rj, d, ratio, hertz):
+    """Contact area [m^2] of two spheres (radii ri, rj [m], centre distance d [m]) with the overlap
+    scaled by ratio (the area correction): pi R* delta (hertz) or the overlap circle; 0 when apart.
+    The one scalar law behind the electric and the thermal contact kernels."""
+    delta = (ri + rj - d) * ratio
+    if delta <= 0.0:
+        return 0.0
+    if hertz:
+        return np.pi * ri * rj / (ri + rj) * delta
+    dc = ri + rj - delta
+    if dc <= abs(ri - rj):
+        rm = min(ri, rj)
+        return np.pi * rm * rm
+    a2 = ((ri + rj) ** 2 - dc * dc) * (dc * dc - (ri - rj) ** 2) / (4.0 * dc * dc)
+    return np.pi * max(a2, 0.0)
+
+
 @_nb.njit(cache=True, parallel=True)
 def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     """G [S] of sphere pairs (i, j) at centre distance d [m]: per material pair (mat indices) the
@@ -98,22 +116,10 @@ def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     for e in _nb.prange(n):
         a = mat[i[e]]
         b = mat[j[e]]
-        ri = r[i[e]]
-        rj = r[j[e]]
-        delta = (ri + rj - d[e]) * ratio[a, b]
-        if delta <= 0.0:
+        area = pair_contact_area(r[i[e]], r[j[e]], d[e], ratio[a, b], hertz)
+        if area <= 0.0:
             G[e] = 0.0
             continue
-        if hertz:
-            area = np.pi * ri * rj / (ri + rj) * delta
-        else:
-            dc = ri + rj - delta
-            if dc <= abs(ri - rj):
-                rm = min(ri, rj)
-                a2 = rm * rm
-            else:
-                a2 = ((ri + rj) ** 2 - dc * dc) * (dc * dc - (ri - rj) ** 2) / (4.0 * dc * dc)
-            area = np.pi * max(a2, 0.0)
         if central:
             G[e] = area / (alpha[a, b] * d[e] * rho[a, b]) if d[e] > 0.0 else 0.0
         else:

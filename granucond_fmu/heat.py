@@ -27,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from .contacts import PairContacts, WallContacts
+from .electrical_contact import pair_contact_area
 from .errors import SceneError
 
 
@@ -56,22 +57,9 @@ def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
     for e in nb.prange(n):
         a = mat[i[e]]
         b = mat[j[e]]
-        ri = r[i[e]]
-        rj = r[j[e]]
-        delta = (ri + rj - d[e]) * ratio[a, b]
-        if delta <= 0.0:
-            H[e] = 0.0
-            continue
-        if hertz:
-            a2 = ri * rj / (ri + rj) * delta
-        else:
-            dc = ri + rj - delta
-            if dc <= abs(ri - rj):
-                rm = min(ri, rj)
-                a2 = rm * rm
-            else:
-                a2 = ((ri + rj) ** 2 - dc * dc) * (dc * dc - (ri - rj) ** 2) / (4.0 * dc * dc)
-        H[e] = 2.0 * k_pair[a, b] * math.sqrt(max(a2, 0.0))
+        # the same (corrected) contact area as the electrics: a = sqrt(A / pi)
+        area = pair_contact_area(r[i[e]], r[j[e]], d[e], ratio[a, b], hertz)
+        H[e] = 2.0 * k_pair[a, b] * math.sqrt(area / math.pi)
     return H
 
 
