@@ -426,7 +426,10 @@ class ElectricSystem:
         p_mesh = float(np.sum(vm * kirchhoff))
         power_balance = abs(p_edges - p_mesh) / p_edges if p_edges > 0 else 0.0
         imax = float(np.max(np.abs(kirchhoff))) if M else 0.0
-        current_balance = abs(float(kirchhoff.sum())) / imax if imax > 0 else 0.0
+        # currents at rounding level (no path from electrode to electrode) make the ratio of two
+        # noise values: there is no current to balance then
+        noise = 64 * np.finfo(float).eps * span * float(net.wG.sum())
+        current_balance = abs(float(kirchhoff.sum())) / imax if imax > noise else 0.0
         return ElectricState(
             potential=phi[:N], mesh_ids=list(net.mesh_ids), mesh_voltage=mesh_voltage,
             mesh_current=mesh_current, mesh_current_kirchhoff=kirchhoff, current=cur,

@@ -66,7 +66,7 @@ class SolveInfo:
 class _Scaled:
     """A with its symmetric diagonal scaling s = 1/sqrt(diag A)."""
 
-    def __init__(self, A: sp.csr_matrix):
+    def __init__(self, A: sp.csr_matrix, fast: bool = True):
         self.A = A.tocsr()
         d = self.A.diagonal()
         if not (d > 0).all():
@@ -76,8 +76,15 @@ class _Scaled:
         # (i, j) and (j, i), so the scaled matrix stays exactly symmetric (S A S by two sparse
         # products costs 3x more and is 1 ulp off symmetric)
         A = self.A
-        self.As = sp.csr_matrix((_scale_entries(A.indptr, A.indices, A.data, self.s), A.indices,
-                                 A.indptr), shape=A.shape)
+        if fast:
+            self.As = sp.csr_matrix((_scale_entries(A.indptr, A.indices, A.data, self.s),
+                                     A.indices, A.indptr), shape=A.shape)
+        else:
+            # the factorisation keeps scipy's product: on a 1e4-node chain over 12 decades its
+            # refinement then reaches 4e-15 of the span, with the one-pass scaling it stalled at
+            # 3e-11 (measured; the rounding of the factor differs)
+            S = sp.diags(self.s)
+            self.As = (S @ A @ S).tocsr()
 
 
 class DirectSolver:
@@ -88,7 +95,7 @@ class DirectSolver:
 
     def __init__(self, A, **_):
         t = time.perf_counter()
-        self.sc = _Scaled(A)
+        self.sc = _Scaled(A, fast=False)
         As = self.sc.As
         if _cholmod is not None:
             self._factor = _cholmod(As.tocsc())

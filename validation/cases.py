@@ -181,7 +181,7 @@ def fast_cases():
         grid2d(30, 30), grid2d(40, 40, decades=6), zero_current_bridge(), dumbbell(),
         floating(), floating(rshunt=1e6), fcc(300), settled(400), settled(400, polydisperse=0.08),
         settled(400, contrast=1e6), settled(400, contrast=1e12), settled(400, lid_current=1e-3),
-        bed_with_zero_current_probe(300),
+        bed_with_zero_current_probe(300), dem_packing(200),
     ]
 
 
@@ -214,9 +214,98 @@ def full_builders():
         lambda: settled(2000, contrast=1e9),
         lambda: settled(2000, contrast=1e12),
         lambda: settled(2000, lid_current=1e-3), lambda: bed_with_zero_current_probe(2000),
+        lambda: dem_packing(1000), lambda: dem_packing(2000),
     ]
 
 
 def full_cases():
     """The whole suite (minutes: dominated by ngspice on the 3D beds near 2e3 particles)."""
     return [b() for b in full_builders()]
+
+
+DEM_SCENE = """
+[simulation]
+duration = {duration}
+gravity = [0.0, 0.0, -9.81]
+seed = {seed}
+
+[[material]]
+name = "copper"
+density = 8960.0
+youngsModulus = 1.0e6
+youngsModulusOriginal = 1.1e11
+poissonsRatio = 0.34
+specificElectricalResistance = 1.7e-8
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+coefficientRestitution = 0.3
+coefficientFriction = 0.4
+coefficientRollingFriction = 0.1
+
+[[mesh]]
+id = "floor"
+type = "box"
+lo = [{lo}, {lo}, 0.0]
+hi = [{hi}, {hi}, 0.03]
+open_top = true
+material = "copper"
+voltage = 0.0
+
+[[mesh]]
+id = "lid"
+type = "plate"
+center = [0.0, 0.0, {lid_z}]
+size = [{size}, {size}]
+flip = true
+material = "copper"
+voltage = 1.0
+
+[mesh.motion]
+kind = "servo"
+target_force = {force}
+max_velocity = {vmax}
+gain = {gain}
+
+[[insertion]]
+region = "box"
+lo = [{ilo}, {ilo}, 0.0]
+hi = [{ihi}, {ihi}, {iz}]
+method = "lattice"
+count = {n}
+material = "copper"
+distribution = "uniform"
+radius_min = 0.40e-3
+radius_max = 0.50e-3
+gap = 0.02e-3
+
+[enable_electrical_conductivity]
+meshes = ["floor", "lid"]
+{extra}
+"""
+
+
+def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra=""):
+    """A bed made by the DEM: n polydisperse copper spheres (r 0.40-0.50 mm) on a lattice in a box
+    die, falling under gravity while a lid servo presses them to `force` [N]."""
+    from granucond_fmu.scene import parse_scene
+
+    side = 1.05e-3 * math.ceil(math.sqrt(n / 6.0)) + 0.2e-3
+    layers = math.ceil(n / max(1, int(side / 1.04e-3) ** 2))
+    iz = 1.05e-3 * layers + 0.5e-3
+    text = DEM_SCENE.format(duration=duration, seed=seed, lo=-side / 2 - 0.1e-3,
+                            hi=side / 2 + 0.1e-3, lid_z=iz + 0.3e-3, size=side + 0.2e-3,
+                            force=force, vmax=vmax, gain=gain, ilo=-side / 2, ihi=side / 2, iz=iz,
+                            n=n, extra=extra)
+    return parse_scene(text)
+
+
+def dem_packing(n=200, seed=5, duration=0.05) -> Case:
+    """The network of a DEM-made bed at the end of its compaction (packings made by the DEM)."""
+    sim = Simulation(dem_scene(n, seed, duration))
+    sim.advance(duration)
+    sim.build()
+    return Case(f"DEM-made bed {n}", sim.network, list(sim.system.kinds), sim.electrode_values(),
+                family="DEM packing", note=f"settled and compacted by the DEM for {duration} s",
+                size=n)

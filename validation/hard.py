@@ -187,14 +187,44 @@ def million(n_side=100) -> HardResult:
                       f"{st.setup_seconds:.1f} s", time.perf_counter() - t)
 
 
-def servo_overshoot() -> HardResult:
+def servo_overshoot(n=300) -> HardResult:
+    """A lid servo with 20x the gain at 0.3 m/s overshoots its 0.5 N target and rings: contacts
+    open and close, the network changes from solve to solve. Stated accuracy: every re-solve of
+    the run (cg_amg at the default tolerance 1e-7) within 1e-6 of the span of a direct solve of the
+    same network, with its current balance below 1e-9."""
     try:
         import granucond_fmu.dem  # noqa: F401
     except ImportError:
         return HardResult("bed where a servo overshoots", True, "skipped", "skipped: needs the DEM",
                           0.0)
-    return HardResult("bed where a servo overshoots", True, "skipped",
-                      "granucond_fmu.dem exists but this case is not written yet", 0.0)
+    from granucond_fmu.electrics import ElectricSystem
+    from granucond_fmu.simulation import Simulation
+
+    from .cases import dem_scene
+
+    t = time.perf_counter()
+    sim = Simulation(dem_scene(n, duration=0.03, force=0.5, vmax=0.3, gain=20.0,
+                               extra='solver = "cg_amg"'))
+    worst, worst_bal, fmax, checked = 0.0, 0.0, 0.0, 0
+    for k in range(1, 31):
+        sim.advance(0.001 * k)
+        fmax = max(fmax, abs(sim.dem.mesh_force("lid")[2]))
+        res = sim.result
+        if res is None or not np.isfinite(res.state.potential).any():
+            continue
+        ref = ElectricSystem(res.network, ["voltage", "voltage"], solver="direct").solve(
+            sim.values)
+        g = np.isfinite(ref.potential)
+        worst = max(worst, float(np.max(np.abs(res.state.potential[g] - ref.potential[g]))))
+        worst_bal = max(worst_bal, res.state.current_balance)
+        checked += 1
+    overshoot = fmax / 0.5 - 1.0
+    ok = checked > 10 and worst <= 1e-6 and worst_bal <= 1e-9 and overshoot > 0.1
+    return HardResult("bed where a servo overshoots", ok, "solved",
+                      f"{n} spheres, lid force peaks {overshoot:.0%} above its 0.5 N target; "
+                      f"{checked} re-solves checked ({sim.solves} in all): max dV {worst:.1e} of "
+                      f"the span against direct, current balance <= {worst_bal:.1e}",
+                      time.perf_counter() - t)
 
 
 def run(full=False, runner="auto", log=print):
