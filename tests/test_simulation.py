@@ -237,3 +237,35 @@ def test_end_to_end_run_writes_probes_vtk_restart_and_continues(tmp_path):
     rows2 = list(csv.DictReader(open(out / "probes.csv")))
     assert float(rows2[-1]["time"]) == pytest.approx(0.01)
     assert rows2[: len(rows)] == rows
+
+
+def test_ctrl_c_stops_cleanly_after_writing_what_was_computed(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    text = SCENE.format(duration=10.0, lid_z=0.0037, lid_motion=SERVO, conductivity="", extra="")
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "granucond_fmu.cli", "run", str(path), "--out",
+                          str(out), "--no-plot"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    # wait until the run has written its first rows, then interrupt it
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (out / "probes.csv").exists() and len((out / "probes.csv").read_text().splitlines()) > 3:
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted at t =" in stderr
+    rows = list(csv.DictReader(open(out / "probes.csv")))
+    assert len(rows) >= 4 and float(rows[-1]["time"]) < 10.0
+    # the restart file holds the state at the interruption: it continues from there
+    sim = Simulation(scene(duration=10.0, lid_motion=SERVO))
+    resume(sim, out / "restart.granucond")
+    assert sim.time == pytest.approx(float(rows[-1]["time"]), abs=sim.dem.dt)
+    assert "interrupted" in stdout
