@@ -64,15 +64,13 @@ def test_reference_agrees_with_exact_series_on_a_12_decade_chain():
 
 
 def test_hard_near_zero_areas():
-    """Potentials, contact currents and the current of the tiny contact itself are exact; the lid
-    current of GranuCond (I = P / dV since electrics de91bc4) is not: with a 1e-30 S contact in
-    series with 1e4 S ones, P = sum G dV^2 is dominated by the rounding of the big contacts' drops
-    (1e4 S x (1e-16 V)^2 = 1e-28 W against the true 1e-30 W), measured |I R - 1| = 990. Strict
-    xfail: remove once the mesh current is exact there."""
+    """Potentials, contact currents, the current of the tiny contact itself and the lid current
+    are exact with a 1e-6, 1e-30 and 1e-300 S contact in series with 1e4 S ones. The lid current
+    was 990x off with I = P / dV (electrics de91bc4): the rounding of the big contacts' drops,
+    1e4 S x (1e-16 V)^2 = 1e-28 W, swamped the true 1e-30 W; Tellegen's sum with rounding-level
+    contacts contracted (80b9dab) is exact."""
     h = hard.near_zero_areas()
-    assert set(h.issues) <= {"lid current"}, h.detail
-    if h.issues:
-        pytest.xfail("GranuCond lid current with a 1e-30 S contact: " + h.detail)
+    assert not h.issues, h.detail
     assert h.passed, h.detail
 
 
