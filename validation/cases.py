@@ -232,7 +232,7 @@ seed = {seed}
 [[material]]
 name = "copper"
 density = 8960.0
-youngsModulus = 1.0e6
+youngsModulus = {E}
 youngsModulusOriginal = 1.1e11
 poissonsRatio = 0.34
 specificElectricalResistance = 1.7e-8
@@ -286,7 +286,8 @@ meshes = ["floor", "lid"]
 """
 
 
-def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra=""):
+def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra="", E=1.0e6,
+              dt_fraction=0.1):
     """A bed made by the DEM: n polydisperse copper spheres (r 0.40-0.50 mm) on a lattice in a box
     die, falling under gravity while a lid servo presses them to `force` [N]."""
     from granucond_fmu.scene import parse_scene
@@ -297,7 +298,8 @@ def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra
     text = DEM_SCENE.format(duration=duration, seed=seed, lo=-side / 2 - 0.1e-3,
                             hi=side / 2 + 0.1e-3, lid_z=iz + 0.3e-3, size=side + 0.2e-3,
                             force=force, vmax=vmax, gain=gain, ilo=-side / 2, ihi=side / 2, iz=iz,
-                            n=n, extra=extra)
+                            n=n, extra=extra, E=repr(float(E)))
+    text = text.replace("seed = ", f"timestep_fraction = {dt_fraction}\nseed = ", 1)
     return parse_scene(text)
 
 

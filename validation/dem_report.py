@@ -1,19 +1,18 @@
 """DEM-dependent section of the report (needs granucond_fmu.dem; run from validation.report).
 
-A loose perturbed FCC block (spacing 1.005 x diameter: no initial overlaps) of copper spheres,
-Young's modulus softened to E_soft (youngsModulusOriginal = the stiff 1.1e11 Pa), is compacted by
-the lid moving down at constant velocity (gravity off, see GRAVITY); floor 0 V, lid 1 V.
+The bed of `cases.dem_scene`: polydisperse copper spheres (r 0.40-0.50 mm) poured under gravity into
+a box die (floor electrode at 0 V, the die walls part of the floor mesh), a lid electrode at 1 V
+pressed by a servo to 0.5 N; Young's modulus softened (youngsModulusOriginal = the stiff 1.1e11 Pa).
 
-a) skin_distance: positions are recorded every `every` steps; the electric "truth" is a fresh
-   network + solve at every record. For each skin distance s, a solve is redone only when a sphere
-   has moved more than s since the last solve (ARCHITECTURE.md); between solves the last mesh
-   current is kept. Reported: number of solves and max / mean relative error of the lid current
-   over the records where the truth is non-zero.
-b) DEM time step: the same compaction with dt_fraction (of the Rayleigh time) 0.05 ... 0.4; the bed
-   resistance at the end against the smallest dt.
-c) softened modulus: the lid as a servo at a target force; E = 1e8, 1e9 Pa against the stiff
-   1.1e11 Pa reference, with use_heat_conduction_area on (overlap scaled by (Y*/Y*_orig)^(2/3))
-   and off; the bed resistance at the end of the run against the stiff reference.
+a) skin_distance: the electrics do not act on the mechanics, so every skin distance follows the same
+   DEM trajectory. At every sample (1 ms) the "truth" is a fresh network + solve of the current
+   contacts; the Simulation's own lid current (from its last solve) is compared with it. Reported:
+   the solves and the max / mean relative error of the lid current over samples with current.
+b) DEM time step: dt_fraction (of the Rayleigh time) 0.05 ... 0.4; the bed resistance at the end
+   against the smallest step.
+c) softened modulus: E = 1e6, 1e7, 1e8 Pa with use_heat_conduction_area on (overlap scaled by
+   (Y*/Y*_orig)^(2/3)) and off, against the stiffest affordable reference (E = 1e9 Pa, corrected);
+   the bed resistance at the end of the run.
 """
 
 from __future__ import annotations
@@ -23,71 +22,50 @@ import time
 
 import numpy as np
 
-from granucond_fmu import gallery
 from granucond_fmu.electrics import ElectricSystem
 from granucond_fmu.network import build_network
+from granucond_fmu.simulation import Simulation
 
-E_STIFF = 1.1e11
-# no gravity: under gravity the loose block falls ~0.5 mm in 10 ms and the lid never catches it
-# within the run (measured: lid current 0 A throughout); the lid compresses the block on the floor
-GRAVITY = (0.0, 0.0, 0.0)
+from .cases import dem_scene
 
-
-def loose_bed(n=300, seed=3, E=1e8, correction=True):
-    sc = gallery.fcc_bed(n, spacing_ratio=1.005, jitter=2e-6, polydisperse=0.0, seed=seed)
-    # the lid starts just above the top spheres (fcc_bed presses it 1 um in)
-    lid = sc.mesh_by_id("lid")
-    lid.triangles = lid.triangles.copy()
-    lid.triangles[..., 2] += 2e-6
-    for m in sc.materials:
-        m.youngsModulusOriginal = E_STIFF
-        m.youngsModulus = E
-    sc.conductivity.use_heat_conduction_area = correction
-    return sc
+N = 300
+DURATION = 0.04
 
 
-def solve_current(sc, dem):
-    pairs, walls = dem.contacts()
-    net = build_network(sc, pairs, walls)
-    st = ElectricSystem(net, ["voltage", "voltage"], solver="direct").solve([0.0, 1.0])
-    return float(st.mesh_current[1]), st
+def _truth(sim):
+    """Lid current [A] of a fresh network of the current contacts."""
+    pairs, walls = sim.dem.contacts()
+    sim.dem.update_scene()
+    net = build_network(sim.scene, pairs, walls)
+    st = ElectricSystem(net, ["voltage", "voltage"], solver="direct").solve(sim.values)
+    return float(st.mesh_current[1])
 
 
-def compaction(sc, dt_fraction=0.1, velocity=0.01, steps=4000, every=10, record=True):
-    from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
-
-    dem = DEM(sc, DEMSettings(dt_fraction=dt_fraction, gravity=GRAVITY),
-              motions={"lid": MeshMotion("velocity", velocity=(0.0, 0.0, -velocity))})
-    rec = []
-    done = 0
-    while done < steps:
-        dem.step(every)
-        done += every
-        if record:
-            pairs, walls = dem.contacts()
-            rec.append((dem.positions().copy(), pairs, walls))
-    return dem, rec
-
-
-def skin_study(sc, rec, skins):
-    truth = []
-    for x, pairs, walls in rec:
-        net = build_network(sc, pairs, walls)
-        truth.append(float(ElectricSystem(net, ["voltage", "voltage"], solver="direct")
-                           .solve([0.0, 1.0]).mesh_current[1]))
-    truth = np.array(truth)
+def skin_study(skins, log=print):
     rows = []
     for s in skins:
-        last_x, last_i, solves, err = None, 0.0, 0, []
-        for (x, _p, _w), it in zip(rec, truth):
-            if last_x is None or np.max(np.linalg.norm(x - last_x, axis=1)) > s:
-                last_x, last_i, solves = x, it, solves + 1
-            if it != 0:
-                err.append(abs(last_i - it) / abs(it))
-        rows.append(dict(skin=s, solves=solves, records=len(rec),
-                         max_err=max(err) if err else 0.0,
-                         mean_err=float(np.mean(err)) if err else 0.0))
-    return truth, rows
+        t = time.perf_counter()
+        extra = f"skin_distance = {s!r}" if s is not None else ""
+        sim = Simulation(dem_scene(N, duration=DURATION, extra=extra))
+        errs = []
+        for k in range(1, int(round(DURATION / 1e-3)) + 1):
+            sim.advance(1e-3 * k)
+            true = _truth(sim)
+            if abs(true) > 0:
+                errs.append(abs(sim.probe_values()["lid.current"] - true) / abs(true))
+        e = np.array(errs) if errs else np.array([np.nan])
+        rows.append((s, sim.solves, sim.dem.n_builds, float(e.max()), float(e.mean()),
+                     time.perf_counter() - t))
+        log(f"  dem: skin_distance {s!r}: {sim.solves} solves, lid current error max {e.max():.2e}"
+            f" mean {e.mean():.2e}")
+    return rows
+
+
+def end_resistance(**kw):
+    sim = Simulation(dem_scene(N, duration=DURATION, **kw))
+    sim.advance(DURATION)
+    sim.solve()
+    return float(sim.result.electric_resistance), sim.dem.dt, abs(sim.dem.mesh_force("lid")[2])
 
 
 def run(outdir, log=print) -> str:
@@ -97,102 +75,58 @@ def run(outdir, log=print) -> str:
     import matplotlib.pyplot as plt
 
     md = ["## 5. DEM-dependent parts", "",
-          "Loose FCC block of 300 copper spheres (r = 0.5 mm, spacing 1.005 d), compacted by the lid "
-          "at 0.01 m/s, gravity off; E softened to 1e8 Pa unless stated. granucond_fmu.dem is "
-          "another engineer's draft: these figures are as good as it is. There are no side walls: "
-          "under the lid the block spreads sideways, so the lid current rises, peaks and falls "
-          "during the run (a moving network is what the skin study needs).", ""]
-    # a) skin distance
-    t = time.perf_counter()
-    sc = loose_bed()
-    dem, rec = compaction(sc, steps=4000, every=10)
-    r = sc.particles.radius.mean()
-    skins = [0.0, 1e-4 * r, 1e-3 * r, 1e-2 * r, 0.05 * r, 0.1 * r]
-    truth, rows = skin_study(sc, rec, skins)
-    log(f"  skin study: {len(rec)} records, {time.perf_counter() - t:.1f} s; lid current from "
-        f"{truth[0]:.3g} to {truth[-1]:.3g} A")
-    md += ["### skin_distance against solves and mesh-current error", "",
-           f"{len(rec)} records (every 10 steps, dt = {dem.dt:.3g} s); truth: a fresh solve at "
-           f"every record; lid current at the end {truth[-1]:.4g} A.", "",
-           "| skin_distance [m] | skin / r | solves | max rel. error of I_lid | mean rel. error |",
+          f"{N} copper spheres poured under gravity into a box die, a lid servo to 0.5 N "
+          f"({DURATION} s); see validation/dem_report.py.", ""]
+    t0 = time.perf_counter()
+    r_min = 0.40e-3
+    skins = [1e-9, 1e-6, 1e-5, 1e-4, None]
+    rows = skin_study(skins, log)
+    md += ["### a) skin_distance against solves and lid-current error", "",
+           "| skin_distance [m] | solves | list builds | max error | mean error |",
            "|---|---|---|---|---|"]
-    md += [f"| {q['skin']:.2e} | {q['skin'] / r:.0e} | {q['solves']} | {q['max_err']:.2e} | "
-           f"{q['mean_err']:.2e} |" for q in rows]
-    md.append("")
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.loglog([max(q["solves"], 1) for q in rows], [max(q["max_err"], 1e-17) for q in rows], "o-",
-              label="max")
-    ax.loglog([max(q["solves"], 1) for q in rows], [max(q["mean_err"], 1e-17) for q in rows], "x--",
-              label="mean")
-    for q in rows:
-        ax.annotate(f"{q['skin'] / r:.0e} r", (max(q["solves"], 1), max(q["max_err"], 1e-17)),
-                    fontsize=7)
-    ax.set_xlabel("electric solves")
-    ax.set_ylabel("relative error of the lid current")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(os.path.join(outdir, "dem_skin.png"), dpi=110)
-    plt.close(fig)
-    md += ["![skin](dem_skin.png)", ""]
-
+    for s, solves, builds, emax, emean, _ in rows:
+        label = f"{s:g}" if s is not None else f"default ({0.5 * r_min:g}, half r_min)"
+        md.append(f"| {label} | {solves} | {builds} | {emax:.2e} | {emean:.2e} |")
+    md += ["", "Every neighbour-list rebuild also triggers a solve (as the seed), so the solves "
+           "saturate at the list builds for large skin distances.", ""]
     # b) time step
-    t = time.perf_counter()
-    res = []
-    sim_time = 4000 * dem.dt  # the same lid travel for every dt
-    for frac in (0.05, 0.1, 0.2, 0.4):
-        sc = loose_bed()
-        from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
-
-        d = DEM(sc, DEMSettings(dt_fraction=frac, gravity=GRAVITY),
-                motions={"lid": MeshMotion("velocity", velocity=(0.0, 0.0, -0.01))})
-        d.step(int(round(sim_time / d.dt)))
-        i, st = solve_current(sc, d)
-        res.append((frac, d.dt, 1.0 / i if i else np.inf))
-    Rref = res[0][2]
-    log(f"  time-step study: {time.perf_counter() - t:.1f} s")
-    md += ["### DEM time step against the bed resistance", "",
-           f"Same lid travel ({sim_time * 0.01 * 1e6:.1f} um); reference: dt_fraction 0.05.", "",
-           "| dt_fraction | dt [s] | R_bed [Ohm] | rel. error to the smallest dt |", "|---|---|---|---|"]
-    md += [f"| {f} | {dt:.3g} | {R:.6g} | {abs(R - Rref) / Rref:.2e} |" for f, dt, R in res]
-    md.append("")
-
-    # c) softened modulus, servo at a target force
-    t = time.perf_counter()
-    out = []
-    from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
-
-    F = 2.0  # N on the lid
-    sim_t = 0.003  # s of servo pressing
-    for E, corr in ((E_STIFF, True), (1e9, True), (1e9, False), (1e8, True), (1e8, False)):
-        sc = loose_bed(E=E, correction=corr)
-        d = DEM(sc, DEMSettings(dt_fraction=0.1, gravity=GRAVITY),
-                motions={"lid": MeshMotion("servo", direction=(0, 0, -1), target_force=F,
-                                           max_velocity=0.05)})
-        nsteps = int(round(sim_t / d.dt))
-        d.step(nsteps)
-        i, st = solve_current(sc, d)
-        fz = float(abs(d.mesh_force("lid")[2]))
-        out.append((E, corr, nsteps, fz, 1.0 / i if i else np.inf))
-        log(f"    E {E:.1e} correction {corr}: {nsteps} steps, lid force {fz:.3g} N, "
-            f"R {out[-1][-1]:.4g} Ohm")
-    Rs = out[0][-1]
-    log(f"  modulus study: {time.perf_counter() - t:.1f} s")
-    md += ["### Softened Young's modulus with and without the area correction", "",
-           f"Lid servo at {F} N for {sim_t} s of simulated time; reference: E = 1.1e11 Pa. "
-           "The lid force at the end shows whether the servo has settled.", "",
-           "| E [Pa] | use_heat_conduction_area | steps | lid force [N] | R_bed [Ohm] | "
-           "rel. error to stiff |", "|---|---|---|---|---|---|"]
-    md += [f"| {E:.1e} | {'yes' if c else 'no'} | {n} | {fz:.3g} | {R:.6g} | "
-           f"{abs(R - Rs) / Rs:.2e} |" for E, c, n, fz, R in out]
-    unsettled = [E for E, c, n, fz, R in out if not fz >= 0.5 * F]
-    if unsettled:
-        md += ["", f"**Not meaningful yet:** the servo did not bring the lid force near {F} N "
-               f"within the run for E = {', '.join(f'{e:.0e}' for e in sorted(set(unsettled)))} Pa "
-               "(force at the end in the table), so these resistances are not at equal load and "
-               "the comparison with the stiff reference says nothing about the area correction. "
-               "Needs a settled servo (longer runs or a tuned gain) from the DEM."]
-    md += ["", "Not done yet: the servo-overshoot hard case (a servo whose lid overshoots the "
-           "target force: the network must be rebuilt and solved through the overshoot without "
-           "a stale solve), and packings settled by the DEM in the cross-check table.", ""]
+    fr = [0.05, 0.1, 0.2, 0.4]
+    res = [end_resistance(dt_fraction=f) for f in fr]
+    ref = res[0][0]
+    md += ["### b) DEM time step against the bed resistance", "",
+           "| dt_fraction | dt [s] | R_bed [Ohm] | error vs smallest dt |", "|---|---|---|---|"]
+    for f, (R, dt, F) in zip(fr, res):
+        md.append(f"| {f} | {dt:.3g} | {R:.6g} | {abs(R - ref) / ref:.2e} |")
+    log(f"  dem: time step rows {[(f, r[0]) for f, r in zip(fr, res)]}")
+    # c) softened modulus
+    R_ref, _, F_ref = end_resistance(E=1e9)
+    md += ["", "### c) softened Young's modulus, with and without the area correction", "",
+           f"Reference: E = 1e9 Pa, corrected: R = {R_ref:.6g} Ohm (lid force {F_ref:.3g} N).", "",
+           "| E [Pa] | correction | R_bed [Ohm] | error vs reference |", "|---|---|---|---|"]
+    pts = {True: [], False: []}
+    for E in (1e6, 1e7, 1e8):
+        for corr in (True, False):
+            extra = "" if corr else 'use_heat_conduction_area = "no"'
+            R, _, F = end_resistance(E=E, extra=extra)
+            err = abs(R - R_ref) / R_ref
+            pts[corr].append((E, err))
+            md.append(f"| {E:g} | {'on' if corr else 'off'} | {R:.6g} | {err:.2e} |")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for corr, p in pts.items():
+        p = np.array(p)
+        ax.loglog(p[:, 0], p[:, 1], "o-", label=f"area correction {'on' if corr else 'off'}")
+    ax.set_xlabel("softened Young's modulus [Pa]")
+    ax.set_ylabel("relative error of R_bed vs E = 1e9 Pa")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    path = os.path.join(outdir, "dem_softened_modulus.png")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    md += ["", "Not meaningful yet: the corrected E = 1e9 Pa reference is 250x more resistive than "
+           "the softened beds at the same lid force (measured 2026-12-13), far beyond what the "
+           "area correction addresses; the stiff bed's settling and contact count within the run "
+           "are to be examined before this table can rank the softened runs.", "",
+           f"![softened modulus]({os.path.basename(path)})", "",
+           f"(section 5 took {time.perf_counter() - t0:.0f} s)", ""]
     return "\n".join(md)
