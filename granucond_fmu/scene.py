@@ -162,7 +162,10 @@ class Scene:
 
     def conducting_materials(self) -> set[str]:
         g = self.conductivity.particle_group
-        return {m.name for m in self.materials} if g == "all" else set(g)
+        if g == "all":
+            # every material the particles are made of (a die or punch material is not a grain)
+            return set(np.asarray(self.particles.material, dtype=object).tolist())
+        return set(g)
 
     def interaction(self, a: str, b: str) -> MaterialInteraction | None:
         for it in self.interactions:

@@ -7,8 +7,9 @@ electrics, and advances them in time. It models only what the scene needs:
   transfer (if on) advanced with its own stable step;
 * no enable_electric_heating: no heating arrays; solve_system = no: no solve and no heat;
 * the network is solved again only when needed: a particle has moved more than `skin_distance` since
-  the last solve, the DEM has rebuilt its neighbour list (as the seed does), or `solve_system` has
-  switched on. A change of electrode values on an unchanged network is not a solve: the potentials
+  the last solve, the DEM has rebuilt its neighbour list (as the seed does), a contact has opened or
+  closed (a lid loading a bed forms its contacts within microns, long before anything moves by a
+  skin distance), or `solve_system` has switched on. A change of electrode values on an unchanged network is not a solve: the potentials
   are linear in the electrode values, so the port basis (k unit solves, ports.py) gives the new
   state by superposition.
 
@@ -192,6 +193,7 @@ class Simulation:
         self._x_solved = (self.dem.positions() if self.dem is not None
                           else np.asarray(self.scene.particles.x, float))
         self._builds_solved = self.dem.n_builds if self.dem is not None else 0
+        self._signature_solved = self._contact_signature() if self.dem is not None else None
         self._warm = self._warm_start(old)
         return self.network
 
@@ -339,9 +341,19 @@ class Simulation:
             return False
         if self.dem.n_builds != self._builds_solved:
             return True
+        if self._contact_signature() != self._signature_solved:
+            # a contact opened or closed: the network changed even if nothing moved by a skin
+            # distance (a lid loading a bed forms its contacts within microns)
+            return True
         moved = self.dem.positions() - self._x_solved
         return float(np.sqrt((moved * moved).sum(axis=1)).max(initial=0.0)) > \
             self.scene.skin_distance()
+
+    def _contact_signature(self):
+        """(touching sphere pairs, touching sphere-triangle contacts) of the DEM now."""
+        i, j, d = self.dem._pair_geometry()
+        r = self.dem.r
+        return int(np.count_nonzero(d < r[i] + r[j])), int(np.count_nonzero(self.dem.now))
 
     # --- time ----------------------------------------------------------------------------------
     def _apply_modifications(self, t: float) -> None:
