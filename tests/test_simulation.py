@@ -269,3 +269,18 @@ def test_ctrl_c_stops_cleanly_after_writing_what_was_computed(tmp_path):
     resume(sim, out / "restart.granucond")
     assert sim.time == pytest.approx(float(rows[-1]["time"]), abs=sim.dem.dt)
     assert "interrupted" in stdout
+
+
+def test_lid_contacts_formed_within_microns_trigger_a_solve():
+    """An FCC block in a die under a lid servo: the lid's contacts form while no sphere moves by
+    skin_distance and the neighbour list is not rebuilt; the contact count triggers the solve."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from validation.dem_report import fcc_die_resistance
+
+    # a slow lid: it moves ~10 um, less than skin/2, so the list is never rebuilt
+    R, F, contacts = fcc_die_resistance(1e8, True, n=500, duration=0.01, solve_at_end=False,
+                                        vmax=0.002)
+    assert F > 0.01 and math.isfinite(R) and R > 0

@@ -120,7 +120,7 @@ voltage = 1.0
 [mesh.motion]
 kind = "servo"
 target_force = {force}
-max_velocity = 0.02
+max_velocity = {vmax}
 gain = 1.0
 
 [particles]
@@ -133,8 +133,10 @@ use_heat_conduction_area = "{corr}"
 """
 
 
-def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500):
-    """(R_bed [Ohm], lid force [N], contacts) of an FCC block in a die pressed to `force`."""
+def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500, solve_at_end=True,
+                       vmax=0.02):
+    """(R_bed [Ohm], lid force [N], contacts) of an FCC block in a die pressed to `force`
+    (solve_at_end False: the network of the Simulation's own last triggered solve)."""
     import tempfile
 
     from granucond_fmu.packings import fcc_block
@@ -152,11 +154,12 @@ def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500):
                               wide=2 * (hi[0] - lo[0]), narrow=0.99 * (hi[0] - lo[0]),
                               x0=lo[0], y0=lo[1], x1=hi[0], y1=hi[1], zb=lo[2] - 1e-3,
                               zt=hi[2] + 2e-3, force=force, csv=csv,
-                              corr="yes" if correction else "no")
+                              corr="yes" if correction else "no", vmax=vmax)
         sim = Simulation(parse_scene(text))
     sim.advance(duration)
-    sim.build()
-    sim.solve()
+    if solve_at_end:
+        sim.build()
+        sim.solve()
     res = sim.result
     return (float(res.electric_resistance), abs(float(sim.dem.mesh_force("lid")[2])),
             int(len(res.network.G) + len(res.network.wG)))
