@@ -134,6 +134,7 @@ class ElectricSystem:
         ev = np.concatenate([net.nj, N + net.wm])
         g = np.concatenate([net.G, net.wG])
         label = _components(N + M, eu, ev, g)
+        self.mesh_component = label[N:].copy()
         grounded_roots = np.unique(label[N + np.flatnonzero(self.is_voltage)])
         grounded = np.isin(label, grounded_roots)
         self.mesh_grounded = grounded[N:]
@@ -373,6 +374,8 @@ class ElectricSystem:
         equal to the Kirchhoff sums to rounding."""
         net = self.net
         N = net.n_nodes
+        if self.mesh_component[0] != self.mesh_component[1]:
+            return np.zeros(2)  # no path joins the electrodes: no current, not a rounding residue
         a = np.concatenate([net.ni, net.wn])
         b = np.concatenate([net.nj, N + net.wm])
         g = np.concatenate([net.G, net.wG])

@@ -263,3 +263,17 @@ def test_near_zero_contact_inside_the_bed_gives_exact_mesh_currents(g_small):
     I = 1.0 / math.fsum([1e-4, 1.0 / g_small, 1e-4, 1e-4])
     assert st.mesh_current[1] == pytest.approx(I, rel=1e-13)
     assert st.mesh_current[0] == pytest.approx(-I, rel=1e-13)
+
+
+def test_no_path_between_two_electrodes_gives_exactly_zero_current_with_cg():
+    """A bed on the floor (1 V) whose lid (0 V) has been lifted off it: an iterative solve leaves
+    the bed's potentials ~1e-4 V off 1 V, which must not read as a current through a bed that has
+    no path from electrode to electrode."""
+    scene = gallery.fcc_bed(800, seed=9)
+    scene.meshes[0].voltage, scene.meshes[1].voltage = 1.0, 0.0
+    scene.meshes[1].triangles = scene.meshes[1].triangles + np.array([0.0, 0.0, 1e-3])
+    scene.conductivity.hypre_convergence_tolerance = 1e-3
+    res = solve(scene, "cg_jacobi")
+    assert np.nanmax(np.abs(res.particle_potential - 1.0)) > 1e-9  # not converged to rounding
+    assert np.all(res.state.mesh_current == 0.0)
+    assert math.isinf(res.electric_resistance)
