@@ -137,7 +137,6 @@ class Simulation:
 
     def _make_dem(self):
         from .dem.engine import DEM, DEMSettings
-        from .dem.walls import MeshMotion
 
         s = self.scene.simulation
         settings = DEMSettings(dt=s["timestep"], dt_fraction=s["timestep_fraction"],
@@ -159,7 +158,6 @@ class Simulation:
         if self.user_log is not None and settings.dt is not None and settings.dt > dem.dt_limit:
             self.user_log(f"warning: timestep {settings.dt:g} s exceeds the stable limit "
                           f"{dem.dt_limit:g} s")
-        self._MeshMotion = MeshMotion
         return dem
 
     # --- contacts and electrics ----------------------------------------------------------------

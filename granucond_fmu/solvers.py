@@ -16,7 +16,8 @@ The iterative solvers stop when max_i |z_i| <= tolerance * voltage span (the see
 hypre_convergence_tolerance, read as an error estimate relative to the applied span), or after
 hypre_max_iterations. `auto` picks direct for small systems and cg_amg otherwise.
 
-A distributed engine (PETSc + hypre BoomerAMG) fits behind the same two calls: setup(A), solve(b, x0).
+A distributed engine (PETSc + hypre BoomerAMG) fits behind the same narrow interface: a class in
+SOLVERS built from A, with solve(b, x0, atol, maxiter) and precondition(r).
 """
 
 from __future__ import annotations
@@ -187,11 +188,6 @@ def choose(n_unknowns: int, requested: str = "auto") -> str:
         return requested
     limit = DIRECT_LIMIT_CHOLMOD if _cholmod is not None else DIRECT_LIMIT_SUPERLU
     return "direct" if n_unknowns <= limit else "cg_amg"
-
-
-def setup(A: sp.csr_matrix, method: str = "auto"):
-    """Build the solver `method` (after `choose`) for the matrix A [S]."""
-    return SOLVERS[choose(A.shape[0], method)](A)
 
 
 def direct_backend() -> str:
