@@ -114,15 +114,21 @@ class Simulation:
         sc = self.scene
         if not sc.is_static:
             self.dem = self._make_dem()
-        elif sc.heat_transfer is not None:
-            from .heat import HeatTransfer
-
-            self.heat = HeatTransfer(sc, self._heat_settings())
+        else:
+            self.heat = self._make_static_heat()
         self._apply_modifications(0.0)
         if self.solve_enabled:
             self._rebuild_and_solve()
         elif self.heat is not None:
             self.heat.set_contacts(*self._contacts())
+
+    def _make_static_heat(self):
+        """Heat transfer of a bed that does not move, or None without [enable_heat_transfer]."""
+        if self.scene.heat_transfer is None:
+            return None
+        from .heat import HeatTransfer
+
+        return HeatTransfer(self.scene, self._heat_settings())
 
     def _heat_settings(self):
         from .heat import HeatSettings
@@ -212,18 +218,26 @@ class Simulation:
         self.build()
         self._solve_current(self._warm)
 
-    def _solve_current(self, x0=None):
-        t = time.perf_counter()
-        if self.want_ports:
+    def _ensure_ports(self):
+        """The port basis of the current network (k unit solves, counted and timed), kept until
+        the network is rebuilt."""
+        if self.ports is None:
             from .ports import port_relation
 
+            t = time.perf_counter()
             self.ports = port_relation(self.system)
-            state = self.ports.state(self.values)
             self.solves += len(self.values)
+            self.timings["solve"] += time.perf_counter() - t
+        return self.ports
+
+    def _solve_current(self, x0=None):
+        if self.want_ports:
+            state = self._ensure_ports().state(self.values)
         else:
+            t = time.perf_counter()
             state = self.system.solve(self.values, x0=x0)
             self.solves += 1
-        self.timings["solve"] += time.perf_counter() - t
+            self.timings["solve"] += time.perf_counter() - t
         self._finish(state)
 
     def _finish(self, state: ElectricState):
@@ -264,10 +278,8 @@ class Simulation:
             self.values = np.asarray(values, float).copy()
         if not self._initialized:
             self._initialized = True
-            if self.scene.heat_transfer is not None and self.scene.is_static:
-                from .heat import HeatTransfer
-
-                self.heat = HeatTransfer(self.scene, self._heat_settings())
+            if self.scene.is_static:
+                self.heat = self._make_static_heat()
         if self.system is None:
             self.build()
         if not self.solve_enabled:
@@ -296,14 +308,7 @@ class Simulation:
         self.values[k] = value
         if self.system is None or not self.solve_enabled:
             return
-        if self.ports is None:
-            from .ports import port_relation
-
-            t = time.perf_counter()
-            self.ports = port_relation(self.system)
-            self.solves += len(self.values)
-            self.timings["solve"] += time.perf_counter() - t
-        self._finish(self.ports.state(self.values))
+        self._finish(self._ensure_ports().state(self.values))
         self.superpositions += 1
 
     def set_solve_system(self, on: bool) -> None:
@@ -323,12 +328,7 @@ class Simulation:
             self.initialize()
             if self.system is None:
                 self.build()
-        if self.ports is None:
-            from .ports import port_relation
-
-            self.ports = port_relation(self.system)
-            self.solves += len(self.values)
-        return self.ports.conductance_matrix()
+        return self._ensure_ports().conductance_matrix()
 
     def _needs_solve(self) -> bool:
         if not self.solve_enabled:
