@@ -307,28 +307,31 @@ class ElectricSystem:
         tol = floor if getattr(self._solver, "exact", False) else max(atol, floor)
         M = self._solver.precondition
         t = time.perf_counter()
-        r = self.residual(x, values)
-        z = M(r)
+
+        def correction(x):
+            """Edge-form residual r [A], its preconditioned correction z [V] and max|z| [V]."""
+            r = self.residual(x, values)
+            z = M(r)
+            return r, z, float(np.max(np.abs(z))) if z.size else 0.0
+
+        r, z, zmax = correction(x)
         steps = 0
-        best = (float(np.max(np.abs(z))) if z.size else 0.0, x)
+        best = (zmax, x)
         since_best = 0
         # fixed-point steps first, while they contract well: each uses a fresh residual, so they
         # reach rounding where CG's recurrences would be disturbed by it
         while best[0] > tol and steps < max_steps:
             x_new = x + z
             steps += 1
-            r = self.residual(x_new, values)
-            z_new = M(r)
-            zmax = float(np.max(np.abs(z_new)))
-            if zmax < best[0]:
-                best = (zmax, x_new)
-            if not zmax < 0.25 * float(np.max(np.abs(z))):
+            _, z_new, zmax_new = correction(x_new)
+            if zmax_new < best[0]:
+                best = (zmax_new, x_new)
+            if not zmax_new < 0.25 * zmax:
                 break  # slow or diverging: CG from the best point
-            x, z = x_new, z_new
+            x, z, zmax = x_new, z_new, zmax_new
         x = best[1]
         if best[0] > tol:
-            r = self.residual(x, values)
-            z = M(r)
+            r, z, _ = correction(x)
             p = z.copy()
             rz = float(r @ z)
             # stop at the tolerance, or when rounding stalls it (no new best in 8 steps)
@@ -337,12 +340,9 @@ class ElectricSystem:
                 pq = float(p @ q)
                 if not pq > 0.0:
                     break
-                alpha = rz / pq
-                x = x + alpha * p
+                x = x + (rz / pq) * p
                 steps += 1
-                r = self.residual(x, values)
-                z = M(r)
-                zmax = float(np.max(np.abs(z)))
+                r, z, zmax = correction(x)
                 if zmax < best[0]:
                     best = (zmax, x)
                     since_best = 0
