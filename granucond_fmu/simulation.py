@@ -375,16 +375,7 @@ class Simulation:
         if self.dem is None:
             raise SceneError(f"mesh {mesh_id!r} gets a motion, but the bed is static (no "
                              "[simulation], or frozen particles)", key="motion", value=mesh_id)
-        mm = _motion(motion)
-        if hasattr(self.dem, "set_motion"):
-            self.dem.set_motion(mesh_id, mm)
-            return
-        # the DEM's mesh set holds one motion code and parameter row per mesh
-        k = self.dem._mesh_index(mesh_id)
-        ms = self.dem.meshes
-        code, par = mm.params(ms.meshes[k], key=f"{mesh_id}.motion")
-        ms.kind[k] = code
-        ms.par[k] = par
+        self.dem.set_motion(mesh_id, _motion(motion))
 
     def _next_event(self, t_end):
         times = [t_end]

@@ -412,6 +412,12 @@ class DEM:
                              hint=closest(mesh, ids))
         return ids.index(mesh)
 
+    def set_motion(self, mesh, motion) -> None:
+        """Give mesh (id or index) a new MeshMotion from now on (a timed change)."""
+        k = self._mesh_index(mesh)
+        ms = self.meshes
+        ms.kind[k], ms.par[k] = motion.params(ms.meshes[k], key=f"mesh[{ms.ids[k]}].motion")
+
     def mesh_force(self, mesh) -> np.ndarray:
         """Force of the bed on the mesh (id or index) in the last step (3,) [N]."""
         return self.meshes.force[self._mesh_index(mesh)].copy()
