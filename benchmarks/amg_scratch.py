@@ -1,8 +1,8 @@
-"""Scratch timing for granucond_fmu.amg (not part of the package)."""
+"""Scratch timing for granucond_fmu.solvers.amg (not part of the package)."""
 import sys, time, resource, os
 import numpy as np, scipy.sparse as sp
-from granucond_fmu.neighbors import sphere_pairs
-from granucond_fmu.packings import fcc_block
+from granucond_fmu.geometry.neighbors import sphere_pairs
+from granucond_fmu.geometry.packings import fcc_block
 
 
 def build(N, contrast=None, seed=1, frac=0.05, nblobs=6, blob=0.15, insulating=False):
@@ -37,7 +37,7 @@ def rss_gb():
 
 def main(N, tol_v=3.3e-7, pyamg_tol=1e-6, theta=0.05, exact_candidate=False, reps=3):
     """Stops at max|s z| <= tol_v [V] (the error measured 2.5-2.8x max|s z|: 3x margin for 1e-6 V)."""
-    from granucond_fmu.amg import AMGPreconditioner, pcg
+    from granucond_fmu.solvers.amg import AMGPreconditioner, pcg
     t = time.perf_counter(); A, b, s = build(N); tb = time.perf_counter() - t
     n = A.shape[0]
     print(f"N={N} n={n} nnz/row={A.nnz/n:.2f} build {tb:.2f}s rss {rss_gb():.2f} GB", flush=True)

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.mesh_primitives import plate
-from granucond_fmu.packings import fcc_block
-from granucond_fmu.stl import write_stl
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.geometry.packings import fcc_block
+from granucond_fmu.geometry.stl import write_stl
 
 RADIUS = 0.5e-3  # m
 PRESS = 1e-6  # m, plate overlap with the outer layers

@@ -445,7 +445,7 @@ class GranuCondBedFMU(Fmi2Slave):
             self._probe_file.close()
             self._probe_file = None
         if self.out_dir is not None and self.sim is not None and self.sim.result is not None:
-            from granucond_fmu.outputs import write_particles
+            from granucond_fmu.io.outputs import write_particles
 
             self._sync()
             write_particles(self.out_dir / "particles.csv", self.sim.scene, self.sim.result)

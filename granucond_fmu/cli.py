@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-from .errors import GranuCondError
+from granucond_fmu.errors import GranuCondError
 
 
 def _fmt(v, unit=""):
@@ -21,7 +21,7 @@ def _fmt(v, unit=""):
 
 
 def print_summary(scene, result, out=None):
-    from .outputs import floating_particles
+    from granucond_fmu.io.outputs import floating_particles
 
     out = sys.stdout if out is None else out  # looked up per call: redirect_stdout must work
 
@@ -57,8 +57,8 @@ def print_summary(scene, result, out=None):
 
 
 def cmd_solve(args):
-    from .outputs import summary, write_all
-    from .simulation import Simulation
+    from granucond_fmu.io.outputs import summary, write_all
+    from granucond_fmu.simulation import Simulation
 
     scene = load_scene_arg(args.scene)
     if args.solver:
@@ -102,10 +102,10 @@ def _servo(scene):
 
 
 def cmd_run(args):
-    from .plots import plot_all
-    from .progress import Progress
-    from .run import resume, run
-    from .simulation import Simulation
+    from granucond_fmu.io.plots import plot_all
+    from granucond_fmu.io.progress import Progress
+    from granucond_fmu.io.run import resume, run
+    from granucond_fmu.simulation import Simulation
 
     scene = load_run_scene(args.scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
@@ -161,7 +161,7 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
 
 def load_run_scene(path):
     """The scene of `granucond run`: the file given, or the built-in default scene."""
-    from .scene import load_scene
+    from granucond_fmu.scene import load_scene
 
     if path is None:
         from importlib.resources import files
@@ -172,10 +172,10 @@ def load_run_scene(path):
 
 def cmd_bench(args):
     if args.what == "dem":
-        from .dem import bench as dem_bench
+        from granucond_fmu.bench import dem as dem_bench
 
         return dem_bench.main(args)
-    from . import bench
+    from granucond_fmu.bench import electrics as bench
 
     return bench.main(args)
 
@@ -183,10 +183,10 @@ def cmd_bench(args):
 def load_scene_arg(path):
     """The scene of a command line: the file given, or the built-in default bed."""
     if path is None:
-        from .gallery import default_scene
+        from granucond_fmu.gallery import default_scene
 
         return default_scene()
-    from .scene import load_scene
+    from granucond_fmu.scene import load_scene
 
     return load_scene(path)
 
@@ -207,13 +207,25 @@ def cmd_fmu(args):
 
 
 def cmd_netlist(args):
-    from . import netlist
+    """`granucond netlist [SCENE] [-o FILE] [--rshunt OHM]`: build the scene's network and write it."""
+    from granucond_fmu.simulation import Simulation
+    from granucond_fmu.spice.netlist import write_netlist
 
-    return netlist.main(args)
+    sim = Simulation(load_scene_arg(args.scene))
+    sim.build()
+    if args.output:
+        nl = write_netlist(sim, args.output, rshunt=args.rshunt)
+        print(f"granucond netlist: {args.output}: {int(nl.pair_written.sum())} + "
+              f"{int(nl.wall_written.sum())} resistors, {len(nl.vsources)} voltage and "
+              f"{len(nl.isources)} current sources, {nl.floating_clusters} floating clusters "
+              + ("tied by rshunt" if args.rshunt is not None else "left out"), file=sys.stderr)
+    else:
+        write_netlist(sim, sys.stdout, rshunt=args.rshunt)
+    return 0
 
 
 def build_parser():
-    from .solvers import SOLVERS
+    from granucond_fmu.solvers.registry import SOLVERS
 
     p = argparse.ArgumentParser(prog="granucond", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)

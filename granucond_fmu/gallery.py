@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from .mesh_primitives import plate
-from .packings import fcc_block, simple_cubic
-from .scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.geometry.packings import fcc_block, simple_cubic
+from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 
 RHO_CU = 1.7e-8  # Ohm m, copper
 

@@ -32,11 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import heating, probes
-from .contacts import pair_contacts, wall_contacts
-from .electrics import ElectricState, ElectricSystem
-from .errors import SceneError
-from .network import ContactNetwork, build_network, electrode_trimeshes
+from granucond_fmu.electrics import heating, probes
+from granucond_fmu.geometry.contacts import pair_contacts, wall_contacts
+from granucond_fmu.electrics.system import ElectricState, ElectricSystem
+from granucond_fmu.errors import SceneError
+from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
 
 STATE_VERSION = 1
 
@@ -126,12 +126,12 @@ class Simulation:
         """Heat transfer of a bed that does not move, or None without [enable_heat_transfer]."""
         if self.scene.heat_transfer is None:
             return None
-        from .heat import HeatTransfer
+        from granucond_fmu.thermal.conduction import HeatTransfer
 
         return HeatTransfer(self.scene, self._heat_settings())
 
     def _heat_settings(self):
-        from .heat import HeatSettings
+        from granucond_fmu.thermal.conduction import HeatSettings
 
         ht = self.scene.heat_transfer
         c = self.scene.conductivity
@@ -142,7 +142,7 @@ class Simulation:
                             interval=ht["interval"])
 
     def _make_dem(self):
-        from .dem.engine import DEM, DEMSettings
+        from granucond_fmu.dem.engine import DEM, DEMSettings
 
         s = self.scene.simulation
         settings = DEMSettings(dt=s["timestep"], dt_fraction=s["timestep_fraction"],
@@ -222,7 +222,7 @@ class Simulation:
         """The port basis of the current network (k unit solves, counted and timed), kept until
         the network is rebuilt."""
         if self.ports is None:
-            from .ports import port_relation
+            from granucond_fmu.electrics.ports import port_relation
 
             t = time.perf_counter()
             self.ports = port_relation(self.system)
@@ -518,7 +518,7 @@ class Simulation:
 
 def _motion(m: dict):
     """dem.walls.MeshMotion of the checked keys of a [mesh.motion] table."""
-    from .dem.walls import MeshMotion
+    from granucond_fmu.dem.walls import MeshMotion
 
     return MeshMotion(kind=m["kind"], velocity=tuple(m["velocity"]),
                       direction=tuple(m["direction"]), amplitude=m["amplitude"],

@@ -1,13 +1,13 @@
-"""Tests of granucond_fmu.amg: smoothed-aggregation AMG preconditioner and PCG."""
+"""Tests of granucond_fmu.solvers.amg: smoothed-aggregation AMG preconditioner and PCG."""
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from granucond_fmu.amg import AMGPreconditioner, build_prolongation, galerkin, galerkin_reference, pcg
-from granucond_fmu.neighbors import sphere_pairs
-from granucond_fmu.packings import fcc_block
+from granucond_fmu.solvers.amg import (AMGPreconditioner, build_prolongation, galerkin, galerkin_reference, pcg)
+from granucond_fmu.geometry.neighbors import sphere_pairs
+from granucond_fmu.geometry.packings import fcc_block
 
 
 # --------------------------------------------------------------------------------------------------

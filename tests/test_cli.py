@@ -17,8 +17,8 @@ import pytest
 
 from granucond_fmu.cli import main
 from granucond_fmu.gallery import contact_conductance_pair, contact_conductance_wall
-from granucond_fmu.mesh_primitives import plate
-from granucond_fmu.stl import write_stl
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.geometry.stl import write_stl
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -7,14 +7,12 @@ import numpy as np
 import pytest
 
 from granucond_fmu.dem import DEM, DEMSettings
-from granucond_fmu.dem.normal import (hertz, hertz_reference, scaled_restitution,
-                                      tsuji_alpha_exact, tsuji_alpha_polynomial)
+from granucond_fmu.dem.normal import (hertz, hertz_reference, scaled_restitution, tsuji_alpha_exact, tsuji_alpha_polynomial)
 from granucond_fmu.dem.rolling import epsd2
 from granucond_fmu.dem.tangential import mindlin, mindlin_reference
 from granucond_fmu.errors import SceneError
-from granucond_fmu.mesh_primitives import plate
-from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh,
-                                 Particles, Scene)
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 
 E, NU, RHO, R = 1e8, 0.3, 8900.0, 0.5e-3
 

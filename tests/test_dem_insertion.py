@@ -4,9 +4,9 @@ the size distributions as asked."""
 import numpy as np
 import pytest
 
-from granucond_fmu.dem import BoxRegion, CylinderRegion, Insertion, SizeDistribution, insert
+from granucond_fmu.geometry.insertion import BoxRegion, CylinderRegion, Insertion, SizeDistribution, insert
 from granucond_fmu.errors import SceneError
-from granucond_fmu.neighbors import sphere_pairs
+from granucond_fmu.geometry.neighbors import sphere_pairs
 
 U = SizeDistribution("uniform", 0.4e-3, 0.5e-3)
 

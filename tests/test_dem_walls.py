@@ -11,7 +11,7 @@ from granucond_fmu.dem import DEM, DEMSettings, MeshMotion
 from granucond_fmu.dem.neighbor_list import build_pairs
 from granucond_fmu.dem.timestep import rayleigh_time
 from granucond_fmu.errors import SceneError
-from granucond_fmu.mesh_primitives import box, plate
+from granucond_fmu.geometry.primitives import box, plate
 from granucond_fmu.scene import Mesh
 
 from test_dem_contact import NU, RHO, E, R, floor, scene
@@ -36,7 +36,7 @@ def test_settled_column_floor_force_equals_weight():
 
 def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
     # a small random bed in a frictionless-walled box: the floor carries all the weight
-    from granucond_fmu.dem import BoxRegion, Insertion, SizeDistribution, insert
+    from granucond_fmu.geometry.insertion import BoxRegion, Insertion, SizeDistribution, insert
 
     p = insert(Insertion(BoxRegion((0, 0, 0), (4e-3, 4e-3, 8e-3)), count=60, material="m",
                          distribution=SizeDistribution("uniform", 0.4e-3, 0.5e-3), seed=2))
@@ -206,7 +206,7 @@ def test_contacts_export_for_the_electrics():
 
 def test_stl_mesh_wall(tmp_path):
     from granucond_fmu.dem import stl_mesh
-    from granucond_fmu.stl import write_stl
+    from granucond_fmu.geometry.stl import write_stl
 
     path = tmp_path / "floor.stl"
     write_stl(path, plate((0, 0, 0), 10.0, 10.0, n=3), binary=True)  # in mm

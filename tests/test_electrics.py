@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from granucond_fmu import gallery, probes
-from granucond_fmu.electrics import ElectricSystem, components_reference, _components
+from granucond_fmu import gallery
+from granucond_fmu.electrics import probes
+from granucond_fmu.electrics.system import ElectricSystem, components_reference, _components
 from granucond_fmu.errors import SetupError
-from granucond_fmu.network import ContactNetwork, build_network
+from granucond_fmu.network.build import ContactNetwork, build_network
 from granucond_fmu.simulation import Simulation
 
 

@@ -6,13 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from granucond_fmu.contacts import PairContacts, WallContacts
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.errors import SceneError
-from granucond_fmu.heat import (HeatSettings, HeatTransfer, heat_rates, heat_rates_reference,
-                                pair_conductance)
-from granucond_fmu.mesh_primitives import plate
-from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh,
-                                 Particles, Scene)
+from granucond_fmu.thermal.conduction import (HeatSettings, HeatTransfer, heat_rates, heat_rates_reference, pair_conductance)
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 
 R = 0.5e-3
 

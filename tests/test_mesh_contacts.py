@@ -4,10 +4,8 @@ analytic geometries, and the fast search against the brute-force reference."""
 import numpy as np
 import pytest
 
-from granucond_fmu.mesh_contacts import (EDGE, FACE, VERTEX, TriMesh, closest_point_triangle_ref,
-                                         closest_points_on_triangles, sphere_mesh_contacts,
-                                         sphere_mesh_contacts_ref)
-from granucond_fmu.mesh_primitives import box, cylinder, plate
+from granucond_fmu.geometry.mesh_contacts import (EDGE, FACE, VERTEX, TriMesh, closest_point_triangle_ref, closest_points_on_triangles, sphere_mesh_contacts, sphere_mesh_contacts_ref)
+from granucond_fmu.geometry.primitives import box, cylinder, plate
 
 REL = 1e-12
 

@@ -6,9 +6,10 @@ import re
 import numpy as np
 import pytest
 
-from granucond_fmu import cli, gallery, netlist
+from granucond_fmu import cli, gallery
+from granucond_fmu.spice import netlist
 from granucond_fmu.errors import GranuCondError, SetupError
-from granucond_fmu.network import ContactNetwork
+from granucond_fmu.network.build import ContactNetwork
 from granucond_fmu.simulation import Simulation
 
 ELEMENT = re.compile(r"^([RVI][A-Z]*\d+) (\S+) (\S+) (?:DC )?(\S+)$")

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from granucond_fmu import electrical_contact as law
+from granucond_fmu.network import electrical_contact as law
 from granucond_fmu import gallery
-from granucond_fmu.assembly import laplacian, laplacian_reference
+from granucond_fmu.network.assembly import laplacian, laplacian_reference
 from granucond_fmu.errors import SceneError
-from granucond_fmu.neighbors import sphere_pairs, sphere_pairs_reference
-from granucond_fmu.network import build_network
+from granucond_fmu.geometry.neighbors import sphere_pairs, sphere_pairs_reference
+from granucond_fmu.network.build import build_network
 
 
 def test_overlap_area_of_equal_and_unequal_spheres():

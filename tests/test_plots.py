@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from granucond_fmu import plots
+from granucond_fmu.io import plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from granucond_fmu import gallery
-from granucond_fmu.electrics import ElectricSystem
-from granucond_fmu.network import build_network
-from granucond_fmu.ports import port_relation
+from granucond_fmu.electrics.system import ElectricSystem
+from granucond_fmu.network.build import build_network
+from granucond_fmu.electrics.ports import port_relation
 
 
 def _system(scene):

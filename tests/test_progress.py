@@ -5,7 +5,7 @@ import io
 
 import pytest
 
-from granucond_fmu.progress import Progress, format_duration, format_field
+from granucond_fmu.io.progress import Progress, format_duration, format_field
 
 
 class Clock:

@@ -17,10 +17,10 @@ import pytest
 
 from granucond_fmu.errors import SceneError
 from granucond_fmu.gallery import RHO_CU, contact_conductance_pair, contact_conductance_wall
-from granucond_fmu.mesh_primitives import plate
+from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.scene import ConductivitySettings, load_scene, parse_scene
 from granucond_fmu.simulation import Simulation
-from granucond_fmu.stl import read_stl, write_stl
+from granucond_fmu.geometry.stl import read_stl, write_stl
 
 R = 0.5e-3  # sphere radius [m]
 N = 4  # spheres in the chain

@@ -10,10 +10,10 @@ import pytest
 from granucond_fmu import gallery
 from granucond_fmu.cli import main as cli_main
 from granucond_fmu.errors import SceneError
-from granucond_fmu.run import resume, run
+from granucond_fmu.io.run import resume, run
 from granucond_fmu.scene import parse_scene
 from granucond_fmu.simulation import Simulation
-from granucond_fmu.vtk import read_vtp
+from granucond_fmu.io.vtk import read_vtp
 
 SCENE = """
 [simulation]

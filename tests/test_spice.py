@@ -8,7 +8,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from granucond_fmu import gallery, netlist, spice
+from granucond_fmu import gallery
+from granucond_fmu.spice import netlist, ngspice as spice
 from granucond_fmu.simulation import Simulation
 
 needs_ngspice = pytest.mark.skipif(not spice.available(),

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from granucond_fmu.errors import SceneError
-from granucond_fmu.mesh_primitives import box, cylinder, plate
-from granucond_fmu.stl import degenerate_mask, facet_normals, read_stl, write_stl
+from granucond_fmu.geometry.primitives import box, cylinder, plate
+from granucond_fmu.geometry.stl import degenerate_mask, facet_normals, read_stl, write_stl
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the top-level validation/ package
 
-from granucond_fmu import spice  # noqa: E402
+from granucond_fmu.spice import ngspice as spice  # noqa: E402
 from validation import cases, compare, hard, reference  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not spice.available(),

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from granucond_fmu import vtk as gv
+from granucond_fmu.io import vtk as gv
 
 
 def _particles(n=7, seed=3):

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from granucond_fmu import gallery
-from granucond_fmu.network import ContactNetwork
+from granucond_fmu.network.build import ContactNetwork
 from granucond_fmu.simulation import Simulation
 
 from .compare import Case
@@ -163,7 +163,7 @@ def bed_with_zero_current_probe(n=500, seed=4) -> Case:
     scene = gallery.fcc_bed(n, seed=seed, jitter=8e-6, polydisperse=0.03, spacing_ratio=0.995)
     x, r = scene.particles.x, scene.particles.radius
     xs = float(np.max(x[:, 0] + r)) - 1e-6
-    from granucond_fmu.mesh_primitives import plate
+    from granucond_fmu.geometry.primitives import plate
     from granucond_fmu.scene import Mesh
 
     c = x.mean(axis=0)

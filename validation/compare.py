@@ -1,7 +1,7 @@
 """One cross-check: GranuCond's solve of a network against ngspice and a high-precision reference.
 
 A `Case` is a network (plus electrode kinds and values). `run_case` solves it with GranuCond (the
-direct solver unless the case asks otherwise), exports it with granucond_fmu.netlist, runs ngspice,
+direct solver unless the case asks otherwise), exports it with granucond_fmu.spice.netlist, runs ngspice,
 maps ngspice's operating point back onto the network, and measures, for each of GranuCond and
 ngspice against the reference (the high-precision solve of `reference.py`) and against each other:
 
@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from granucond_fmu import netlist, spice
-from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu.spice import netlist, ngspice as spice
+from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.errors import SolverError
 
 from . import reference

@@ -12,7 +12,7 @@ import json
 import sys
 import time
 
-from granucond_fmu import spice
+from granucond_fmu.spice import ngspice as spice
 from granucond_fmu.errors import GranuCondError
 
 from . import cases, compare, hard

@@ -23,8 +23,8 @@ import time
 
 import numpy as np
 
-from granucond_fmu.electrics import ElectricSystem
-from granucond_fmu.network import build_network
+from granucond_fmu.electrics.system import ElectricSystem
+from granucond_fmu.network.build import build_network
 from granucond_fmu.simulation import Simulation
 
 from .cases import dem_scene
@@ -139,7 +139,7 @@ def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500, solve_at_
     (solve_at_end False: the network of the Simulation's own last triggered solve)."""
     import tempfile
 
-    from granucond_fmu.packings import fcc_block
+    from granucond_fmu.geometry.packings import fcc_block
     from granucond_fmu.scene import parse_scene
 
     r = 0.5e-3

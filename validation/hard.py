@@ -21,10 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granucond_fmu import gallery, netlist, spice
-from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu import gallery
+from granucond_fmu.spice import netlist, ngspice as spice
+from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.errors import GranuCondError, SetupError
-from granucond_fmu.network import ContactNetwork
+from granucond_fmu.network.build import ContactNetwork
 from granucond_fmu.simulation import Simulation
 
 from . import cases, compare, reference
@@ -197,7 +198,7 @@ def servo_overshoot(n=300) -> HardResult:
     except ImportError:
         return HardResult("bed where a servo overshoots", True, "skipped", "skipped: needs the DEM",
                           0.0)
-    from granucond_fmu.electrics import ElectricSystem
+    from granucond_fmu.electrics.system import ElectricSystem
     from granucond_fmu.simulation import Simulation
 
     from .cases import dem_scene

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from granucond_fmu.electrics import components_reference
+from granucond_fmu.electrics.system import components_reference
 
 LD = np.longdouble
 

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from granucond_fmu import netlist, spice
-from granucond_fmu.electrics import ElectricSystem
+from granucond_fmu.spice import netlist, ngspice as spice
+from granucond_fmu.electrics.system import ElectricSystem
 
 from . import cases, compare
 

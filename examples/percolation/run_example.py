@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from granucond_fmu.gallery import copper, make_scene, plate_mesh
-from granucond_fmu.packings import fcc_block
+from granucond_fmu.geometry.packings import fcc_block
 from granucond_fmu.scene import Material
 from granucond_fmu.simulation import Simulation
 
@@ -129,7 +129,7 @@ def sweep(n=N_SPHERES, phis=PHIS, seeds=SEEDS, families=None, log=None):
 
 
 def pair_count(x, radius):
-    from granucond_fmu.contacts import pair_contacts
+    from granucond_fmu.geometry.contacts import pair_contacts
 
     return pair_contacts(x, radius).i
 

@@ -1,18 +1,17 @@
-"""The compact DEM core: spheres and moving meshes with Hertz-Mindlin-Tsuji contacts (issue 3).
+"""The DEM: spheres and moving meshes with Hertz-Mindlin-Tsuji contacts, velocity Verlet in time.
 
     DEM(scene, DEMSettings(...), motions={mesh_id: MeshMotion(...)}, heat=HeatSettings(...))
 
-One file per physics family: normal.py (Hertz, Tsuji), tangential.py (Mindlin, Coulomb), rolling.py
-(EPSD2), composed in contact_model.py; neighbor_list.py (Verlet list on neighbors.py's binning),
-walls.py (mesh contacts and motion), integrate.py (velocity Verlet), timestep.py, insertion.py,
-engine.py (the DEM object), bench.py (`granucond bench dem`).
+One file per physics family: `normal` (Hertz, Tsuji), `tangential` (Mindlin, Coulomb), `rolling`
+(EPSD2), composed in `contact_model`; `neighbor_list` (Verlet list on geometry's cell binning),
+`walls` (mesh contacts and motion), `integrate` (velocity Verlet), `timestep` (Rayleigh limit),
+`engine` (the DEM object). Insertion lives in `granucond_fmu.geometry.insertion`, heat transfer in
+`granucond_fmu.thermal`, the throughput benchmark in `granucond_fmu.bench.dem`. It may import
+`geometry`, `scene`, `materials`, `thermal` and `errors`; never the electrics, the I/O, the
+Simulation or the CLI.
 """
 
-from .engine import DEM, DEMSettings
-from .insertion import BoxRegion, CylinderRegion, Insertion, SizeDistribution, insert
-from .walls import MeshMotion, stl_mesh
-from ..scene import read_particles_csv  # particles from a CSV file, the electrics' format
-from ..heat import HeatSettings
+from granucond_fmu.dem.engine import DEM, DEMSettings
+from granucond_fmu.dem.walls import MeshMotion, stl_mesh
 
-__all__ = ["DEM", "DEMSettings", "MeshMotion", "Insertion", "BoxRegion", "CylinderRegion",
-           "SizeDistribution", "insert", "stl_mesh", "read_particles_csv", "HeatSettings"]
+__all__ = ["DEM", "DEMSettings", "MeshMotion", "stl_mesh"]

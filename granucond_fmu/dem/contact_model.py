@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from ..errors import SceneError
-from .normal import hertz, tsuji_alpha_exact, tsuji_alpha_polynomial, tsuji_eta
-from .rolling import epsd2
-from .tangential import mindlin
+from granucond_fmu.errors import SceneError
+from granucond_fmu.dem.normal import hertz, tsuji_alpha_exact, tsuji_alpha_polynomial, tsuji_eta
+from granucond_fmu.dem.rolling import epsd2
+from granucond_fmu.dem.tangential import mindlin
 
 
 @dataclass

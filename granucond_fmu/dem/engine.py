@@ -26,19 +26,18 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ..contacts import PairContacts, WallContacts, wall_contacts
-from ..errors import SceneError, closest
-from ..mesh_contacts import TriMesh
-from .contact_model import build_tables, pair_forces, pair_forces_serial
-from .integrate import (finish_and_start, finish_and_start_serial, kick_drift, kick_drift_serial,
-                        reduce_kick, reduce_kick_serial)
-from .neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
+from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.geometry.mesh_contacts import TriMesh
+from granucond_fmu.dem.contact_model import build_tables, pair_forces, pair_forces_serial
+from granucond_fmu.dem.integrate import (finish_and_start, finish_and_start_serial, kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial)
+from granucond_fmu.dem.neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
 
 # below this many spheres the thread launches of the parallel kernels cost more than they save
 # (and the serial loop is used; see _run_serial)
 PARALLEL_MIN = 4000
-from .timestep import choose_dt, step_limits
-from .walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
+from granucond_fmu.dem.timestep import choose_dt, step_limits
+from granucond_fmu.dem.walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
 
 
 @dataclass
@@ -248,7 +247,7 @@ class DEM:
         # --- heat ---
         self.heat = None
         if heat is not None:
-            from ..heat import HeatTransfer
+            from granucond_fmu.thermal.conduction import HeatTransfer
 
             self.heat = HeatTransfer(scene, heat, mass=self.m[np.argsort(self.tag)])
         # forces of the start configuration, so the first half kick uses them

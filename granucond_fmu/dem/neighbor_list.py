@@ -19,7 +19,7 @@ import itertools
 import numba as nb
 import numpy as np
 
-from ..neighbors import _cell_keys, sphere_pairs
+from granucond_fmu.geometry.neighbors import _cell_keys, sphere_pairs
 
 
 def spatial_order(x, cell):

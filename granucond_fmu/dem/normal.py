@@ -22,7 +22,7 @@ import math
 
 import numba as nb
 
-from ..errors import SceneError
+from granucond_fmu.errors import SceneError
 
 
 @nb.njit(cache=True)

@@ -49,7 +49,7 @@ def choose_dt(dt, dt_fraction, radius, density, E, nu, velocity=1.0) -> float:
     if dt is None:
         return min(dt_fraction * tR, limit)
     if not (math.isfinite(dt) and dt > 0):
-        from ..errors import SceneError
+        from granucond_fmu.errors import SceneError
 
         raise SceneError(f"dt must be a number > 0 [s], got {dt!r}", key="dt", value=dt)
     if dt > limit:

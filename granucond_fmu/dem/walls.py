@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ..errors import SceneError
-from ..mesh_contacts import TriMesh, _accept, _closest, _snap
-from .contact_model import contact
+from granucond_fmu.errors import SceneError
+from granucond_fmu.geometry.mesh_contacts import TriMesh, _accept, _closest, _snap
+from granucond_fmu.dem.contact_model import contact
 
 FIXED, VELOCITY, OSCILLATION, SERVO = 0, 1, 2, 3
 _KINDS = {"fixed": FIXED, "velocity": VELOCITY, "oscillation": OSCILLATION, "servo": SERVO}
@@ -64,7 +64,7 @@ class MeshMotion:
     def params(self, mesh: TriMesh, key: str = "motion") -> tuple[int, np.ndarray]:
         """(kind code, parameters (10,)) for the kernels; raises SceneError on a bad setting."""
         if self.kind not in _KINDS:
-            from ..errors import closest
+            from granucond_fmu.errors import closest
 
             raise SceneError(f"mesh motion kind must be one of {sorted(_KINDS)}, got {self.kind!r}",
                              key=f"{key}.kind", value=self.kind,
@@ -108,8 +108,8 @@ class MeshMotion:
 
 def stl_mesh(mesh_id: str, path, material: str, scale: float = 1.0):
     """A scene Mesh from an STL file (ASCII or binary; coordinates times scale -> [m])."""
-    from ..scene import Mesh
-    from ..stl import read_stl
+    from granucond_fmu.scene import Mesh
+    from granucond_fmu.geometry.stl import read_stl
 
     return Mesh(mesh_id, read_stl(path, scale), material, file=str(path))
 

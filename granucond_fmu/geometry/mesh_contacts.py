@@ -35,7 +35,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .stl import degenerate_mask
+from granucond_fmu.geometry.stl import degenerate_mask
 
 FACE, EDGE, VERTEX = 0, 1, 2
 

@@ -1,7 +1,7 @@
 """Insertion: fill a box or cylinder with spheres on a lattice or at random without overlaps.
 
-`insert(Insertion(...))` returns a scene `Particles` (x, radius, material), reproducible from the
-seed. The number of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are
+`insert(Insertion(...))` returns `Spheres` (x (N, 3) [m], radius (N,) [m], material (N,) names),
+reproducible from the seed; the scene reader wraps them into its `Particles`. The number of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are
 drawn until their volume reaches it). Random fill is random sequential addition: largest spheres
 first, uniform candidate positions, rejected on overlap (checked on a cell grid), up to
 `max_attempts` per sphere; RSA jams near a volume fraction of 0.38 for equal spheres, so a larger
@@ -17,8 +17,16 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ..errors import SceneError
-from ..scene import Particles
+from granucond_fmu.errors import SceneError
+
+
+@dataclass
+class Spheres:
+    """Inserted spheres: centres x (N, 3) [m], radius (N,) [m], material (N,) object array of names."""
+
+    x: np.ndarray
+    radius: np.ndarray
+    material: np.ndarray
 
 
 @dataclass
@@ -81,7 +89,7 @@ class SizeDistribution:
                                  key="values", value=self.values)
             return rng.choice(vals, n, p=w / w.sum())
         else:
-            from ..errors import closest
+            from granucond_fmu.errors import closest
 
             kinds = ["uniform", "normal", "lognormal", "discrete"]
             raise SceneError(f"size distribution kind must be one of {kinds}, got {k!r}",
@@ -137,7 +145,7 @@ def _inside(region, x, r):
     return ok
 
 
-def insert(ins: Insertion) -> Particles:
+def insert(ins: Insertion) -> Spheres:
     """Spheres filling ins.region (see the module docstring); SceneError when they do not fit."""
     rng = np.random.default_rng(ins.seed)
     if (ins.count is None) == (ins.volume_fraction is None):
@@ -171,7 +179,7 @@ def insert(ins: Insertion) -> Particles:
     else:
         raise SceneError(f"insertion method must be 'random' or 'lattice', got {ins.method!r}",
                          key="method", value=ins.method)
-    return Particles(x, r, np.full(len(r), ins.material, dtype=object))
+    return Spheres(x, r, np.full(len(r), ins.material, dtype=object))
 
 
 def _lattice(ins, r):

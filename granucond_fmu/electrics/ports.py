@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .electrics import ElectricState, ElectricSystem
+from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 
 
 @dataclass
@@ -81,7 +81,7 @@ class PortRelation:
         x = self.X @ u
         b = s.rhs(u)
         first = self.basis_states[0]
-        from .solvers import SolveInfo
+        from granucond_fmu.solvers.registry import SolveInfo
 
         info = SolveInfo("superposition", iterations=0, converged=all(
             st.converged for st in self.basis_states))

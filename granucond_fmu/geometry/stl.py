@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SceneError
+from granucond_fmu.errors import SceneError
 
 _BINARY_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 assert _BINARY_RECORD.itemsize == 50

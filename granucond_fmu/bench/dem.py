@@ -71,10 +71,10 @@ def bed(rx: int):
 
 
 def make_dem(rx: int):
-    from ..mesh_primitives import plate
-    from ..scene import ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene
-    from .engine import DEM, DEMSettings
-    from .timestep import rayleigh_time
+    from granucond_fmu.geometry.primitives import plate
+    from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
+    from granucond_fmu.dem.engine import DEM, DEMSettings
+    from granucond_fmu.dem.timestep import rayleigh_time
 
     x, r, v, w, lo, hi = bed(rx)
     mat = Material("bead", density=RHO, youngsModulus=E, poissonsRatio=NU)
@@ -97,9 +97,9 @@ def make_dem(rx: int):
 def parts(dem, steps: int) -> dict:
     """Seconds per step of each part, from the kernels called one by one (the fused loop cannot be
     timed inside)."""
-    from .contact_model import pair_forces, pair_forces_serial
-    from .integrate import kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial
-    from .walls import wall_forces
+    from granucond_fmu.dem.contact_model import pair_forces, pair_forces_serial
+    from granucond_fmu.dem.integrate import (kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial)
+    from granucond_fmu.dem.walls import wall_forces
 
     par = dem._par
     kd, pf, rk = ((kick_drift, pair_forces, reduce_kick) if par

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import schema
-from .errors import SceneError, closest
+from granucond_fmu.scene import schema
+from granucond_fmu.errors import SceneError, closest
 
 
 @dataclass
@@ -494,7 +494,7 @@ def read_particles_csv(path: Path, default_material: str | None) -> Particles:
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
-    from .stl import read_stl
+    from granucond_fmu.geometry.stl import read_stl
 
     if not path.is_file():
         raise SceneError(f"[[mesh]] #{index + 1} file: mesh file not found: {path}", key="file",
@@ -606,7 +606,7 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
 
 def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
     """Triangles (m, 3, 3) [m] of a generated [[mesh]] (type plate | box | cylinder)."""
-    from . import mesh_primitives as mp
+    from granucond_fmu.geometry import primitives as mp
 
     def need(key, n=None):
         v = t[key]
@@ -638,7 +638,7 @@ def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
 
 def _insert(t: dict, seed: int, src, k: int) -> Particles:
     """Spheres of one [[insertion]] table (dem.insertion does the packing)."""
-    from .dem import insertion as ins
+    from granucond_fmu.geometry import insertion as ins
 
     def need(key):
         if t[key] is None:
@@ -654,10 +654,11 @@ def _insert(t: dict, seed: int, src, k: int) -> Particles:
                                 t["std"], t["median"], t["sigma"], tuple(t["values"] or ()),
                                 tuple(t["weights"] or ()))
     try:
-        return ins.insert(ins.Insertion(region, count=t["count"],
-                                        volume_fraction=t["volume_fraction"], distribution=dist,
-                                        method=t["method"], material=t["material"], seed=seed,
-                                        gap=t["gap"]))
+        s = ins.insert(ins.Insertion(region, count=t["count"],
+                                     volume_fraction=t["volume_fraction"], distribution=dist,
+                                     method=t["method"], material=t["material"], seed=seed,
+                                     gap=t["gap"]))
+        return Particles(x=s.x, radius=s.radius, material=s.material)
     except SceneError as e:
         raise SceneError(f"[[insertion]] #{k + 1}: {e}", key=e.key, value=e.value, file=src.file,
                          line=src.line_of("insertion", k, e.key if e.key in t else None)) from None

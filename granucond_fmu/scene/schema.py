@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from .errors import SceneError, closest
+from granucond_fmu.errors import SceneError, closest
 
 _MISSING = object()
 

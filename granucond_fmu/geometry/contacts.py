@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .neighbors import sphere_pairs
+from granucond_fmu.geometry.neighbors import sphere_pairs
 
 
 @dataclass
@@ -46,7 +46,7 @@ def pair_contacts(x, radius) -> PairContacts:
 def wall_contacts(x, radius, meshes) -> WallContacts:
     """Every contact of a sphere with a mesh of `meshes` (a list of TriMesh), each counted once per
     mesh feature (face, or a shared edge or vertex), tagged with the position of the mesh in the list."""
-    from .mesh_contacts import sphere_mesh_contacts
+    from granucond_fmu.geometry.mesh_contacts import sphere_mesh_contacts
 
     parts = []
     for m, mesh in enumerate(meshes):

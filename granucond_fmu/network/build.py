@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import electrical_contact as law
-from .contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
-from .errors import SceneError
+from granucond_fmu.network import electrical_contact as law
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
+from granucond_fmu.errors import SceneError
 
 
 @dataclass
@@ -253,6 +253,6 @@ def material_indices(scene) -> np.ndarray:
 
 def electrode_trimeshes(scene):
     """TriMesh objects of the scene's electrode meshes, in the order of conductivity.meshes."""
-    from .mesh_contacts import TriMesh
+    from granucond_fmu.geometry.mesh_contacts import TriMesh
 
     return [TriMesh(np.asarray(m.triangles, float)) for m in scene.electrodes()]

@@ -42,12 +42,11 @@ Conventions (the same in every file written):
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GranuCondError, SetupError
+from granucond_fmu.errors import GranuCondError, SetupError
 
 R_MAX = 1e300  # Ohm: written for a positive conductance whose reciprocal overflows
 
@@ -79,10 +78,10 @@ class Netlist:
 
 def _resolve(source, kinds, values):
     """(network, kinds, values, title) of any supported source."""
-    from .electrics import ElectricSystem
-    from .network import ContactNetwork
-    from .scene import Scene
-    from .simulation import Result, Simulation
+    from granucond_fmu.electrics.system import ElectricSystem
+    from granucond_fmu.network.build import ContactNetwork
+    from granucond_fmu.scene import Scene
+    from granucond_fmu.simulation import Result, Simulation
 
     title = None
     if isinstance(source, Scene):
@@ -142,7 +141,7 @@ def _resistance(g: np.ndarray) -> np.ndarray:
 
 def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist:
     """The netlist of `source` (see the module docstring for its conventions) and its node map."""
-    from .electrics import _components
+    from granucond_fmu.electrics.system import _components
 
     net, kinds, values, auto_title = _resolve(source, kinds, values)
     if rshunt is not None and not (np.isfinite(rshunt) and rshunt > 0):
@@ -177,7 +176,7 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     t = title or auto_title or "contact network"
     lines = [f"GranuCond contact network: {t}".replace("\n", " ")[:200]]
     lines += [
-        "* exported by granucond_fmu.netlist: DC operating point of the contact network",
+        "* exported by granucond_fmu.spice.netlist: DC operating point of the contact network",
         f"* {N} particle nodes n<k>, {M} electrode nodes e<m>, ground 0",
         f"* {int(pw.sum())} particle-particle resistors R<k>, {int(ww.sum())} particle-mesh "
         "resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)",
@@ -241,23 +240,3 @@ def write_netlist(source, file, kinds=None, values=None, *, rshunt=None, title=N
         except OSError as e:
             raise GranuCondError(f"cannot write the netlist to {file}: {e.strerror or e}") from None
     return nl
-
-
-def main(args) -> int:
-    """`granucond netlist [SCENE] [-o FILE] [--rshunt OHM]`: build the scene's network and write it."""
-    from .cli import load_scene_arg
-    from .simulation import Simulation
-
-    scene = load_scene_arg(args.scene)
-    sim = Simulation(scene)
-    sim.build()
-    out = getattr(args, "output", None)
-    if out:
-        nl = write_netlist(sim, out, rshunt=args.rshunt)
-        print(f"granucond netlist: {out}: {int(nl.pair_written.sum())} + "
-              f"{int(nl.wall_written.sum())} resistors, {len(nl.vsources)} voltage and "
-              f"{len(nl.isources)} current sources, {nl.floating_clusters} floating clusters "
-              + ("tied by rshunt" if args.rshunt is not None else "left out"), file=sys.stderr)
-    else:
-        write_netlist(sim, sys.stdout, rshunt=args.rshunt)
-    return 0

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import vtk
-from .errors import GranuCondError
+from granucond_fmu.io import vtk
+from granucond_fmu.errors import GranuCondError
 
 RESTART_NAME = "restart.granucond"
 

@@ -22,10 +22,10 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from . import solvers
-from .assembly import laplacian
-from .errors import SetupError, SolverError
-from .network import ContactNetwork
+from granucond_fmu.solvers import registry as solvers
+from granucond_fmu.network.assembly import laplacian
+from granucond_fmu.errors import SetupError, SolverError
+from granucond_fmu.network.build import ContactNetwork
 
 
 @nb.njit(cache=True)

@@ -10,7 +10,7 @@ residual z = M^-1 r is in volts:
                symmetric mode; exact to rounding; cost grows fast in 3D (fill-in)
     cg_jacobi  CG with Jacobi; z = r_i / A_ii is the per-node scaled residual; cheap per iteration,
                but the iteration count grows with the bed height and z misleads at high contrast
-    cg_amg     CG with an aggregation AMG V-cycle (granucond_fmu.amg); z estimates the error itself
+    cg_amg     CG with an aggregation AMG V-cycle (granucond_fmu.solvers.amg); z estimates the error itself
 
 The iterative solvers stop when max_i |z_i| <= tolerance * voltage span (the seed's
 hypre_convergence_tolerance, read as an error estimate relative to the applied span), or after
@@ -130,7 +130,7 @@ class _CGSolver:
         return self.precond(r)
 
     def solve(self, b, x0=None, *, atol, maxiter):
-        from .amg import pcg
+        from granucond_fmu.solvers.amg import pcg
 
         t = time.perf_counter()
         # max|z| underestimates the error of an AMG-CG iterate by 2.5-2.8x (measured at 2e5
@@ -161,7 +161,7 @@ class AMGCG(_CGSolver):
     name = "cg_amg"
 
     def __init__(self, A, **tuning):
-        from .amg import AMGPreconditioner
+        from granucond_fmu.solvers.amg import AMGPreconditioner
 
         t = time.perf_counter()
         self.sc = _Scaled(A)

@@ -41,10 +41,10 @@ def _pyamg_baseline(system, b, tol, maxiter, span):
 
 def run(n: int, solver: str = "all", tol: float = 1e-7, contrast: float = 1.0, log=print) -> dict:
     """Benchmark figures (dict) for a bed of about n spheres."""
-    from . import solvers
-    from .electrics import ElectricSystem
-    from .gallery import fcc_bed
-    from .network import build_network
+    from granucond_fmu.solvers import registry as solvers
+    from granucond_fmu.electrics.system import ElectricSystem
+    from granucond_fmu.gallery import fcc_bed
+    from granucond_fmu.network.build import build_network
 
     t = time.perf_counter()
     scene = fcc_bed(n, contrast=contrast, fraction_b=0.3)

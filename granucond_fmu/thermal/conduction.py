@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .contacts import PairContacts, WallContacts
-from .electrical_contact import pair_contact_area
-from .errors import SceneError
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts
+from granucond_fmu.network.electrical_contact import pair_contact_area
+from granucond_fmu.errors import SceneError
 
 
 @dataclass
@@ -106,7 +106,7 @@ class HeatTransfer:
     materials (and thermalConductivity of the bath meshes). mass (N,) [kg] may be given (the DEM's)."""
 
     def __init__(self, scene, settings: HeatSettings | None = None, mass=None):
-        from .network import material_indices, pair_tables
+        from granucond_fmu.network.build import material_indices, pair_tables
 
         s = settings or HeatSettings()
         if s.contact_area not in ("overlap", "hertz"):
@@ -151,7 +151,7 @@ class HeatTransfer:
         self.bath = {}
         for mid, T in s.mesh_temperature.items():
             if mid not in ids:
-                from .errors import closest
+                from granucond_fmu.errors import closest
 
                 raise SceneError(f"mesh_temperature: unknown mesh id {mid!r}",
                                  key="mesh_temperature", value=mid, hint=closest(mid, ids))

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GranuCondError
+from granucond_fmu.errors import GranuCondError
 
 INSTALL_HINT = "install it with: apt-get install -y ngspice libngspice0"
 

@@ -1,0 +1,9 @@
+"""Geometry: where spheres and triangles are and which of them touch, in plain numpy arrays [m].
+
+STL reading and writing (`stl`), generated meshes (`primitives`: plate, box, cylinder), the
+sphere-triangle closest-point search with face/edge/vertex regions counted once (`mesh_contacts`),
+cell-binned sphere pairs (`neighbors`), the pair and wall contacts of a packing (`contacts`),
+lattice packings (`packings`) and random or lattice insertion in a region (`insertion`).
+It knows nothing of materials, scenes or electrics: it may import numpy, scipy, numba and
+`granucond_fmu.errors` only.
+"""

@@ -1,0 +1,12 @@
+"""The contact network: contacts with materials become conductances G = A_c / (alpha l_c rho) [S].
+
+`electrical_contact` holds the contact laws (area models, wire lengths, the conductance) as pure
+functions beside one fused numba kernel; `build` turns the contacts of a scene (from the DEM, a
+packing file or another engine) into a `ContactNetwork` of particle-particle and particle-mesh
+edges; `assembly` writes its weighted Laplacian as CSR. It may import `geometry`, `scene`,
+`materials` and `errors`; never the electrics, the solvers, the DEM or anything above them.
+"""
+
+from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
+
+__all__ = ["ContactNetwork", "build_network", "electrode_trimeshes"]
