@@ -1,0 +1,394 @@
+"""The scene's model: materials, their interactions, meshes, particles, probes and the conductivity
+settings as dataclasses in SI units, and `Scene.validate()`, which checks cross references and
+values and raises a `SceneError` naming the key, the value and, for a file, the line.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.scene import schema
+
+
+@dataclass
+class Material:
+    """Material properties in SI units (key names as in Aspherix's material_properties)."""
+
+    name: str
+    specificElectricalResistance: float | None = None  # rho [Ohm m]
+    density: float | None = None  # [kg m^-3]
+    youngsModulus: float | None = None  # [Pa]
+    youngsModulusOriginal: float | None = None  # [Pa]
+    poissonsRatio: float | None = None  # [-]
+    thermalConductivity: float | None = None  # [W m^-1 K^-1]
+    thermalCapacity: float | None = None  # [J kg^-1 K^-1]
+
+
+@dataclass
+class MaterialInteraction:
+    """Properties of a pair of materials (Aspherix's material_interaction_properties)."""
+
+    materials: tuple[str, str]
+    contactResistancePrefactor: float | None = None  # alpha [-]
+    electricHeatingPrefactor: float | None = None  # beta [-]
+    coefficientRestitution: float | None = None
+    coefficientFriction: float | None = None
+    coefficientRollingFriction: float | None = None
+
+
+@dataclass
+class Mesh:
+    """An electrode (or plain) mesh: triangles (m, 3, 3) [m] and its boundary condition.
+
+    voltage [V] set: a voltage electrode; current [A] set: a current electrode with that current
+    flowing from the mesh into the bed; neither: a zero-current electrode (a floating conductor)."""
+
+    id: str
+    triangles: np.ndarray
+    material: str
+    voltage: float | None = None
+    current: float | None = None
+    file: str | None = None
+    temperature: float | None = None  # [K] heat bath (enable_heat_transfer); None = adiabatic
+    motion: dict | None = None  # the checked keys of [mesh.motion] (schema.MOTION); None = fixed
+
+    @property
+    def kind(self) -> str:
+        if self.voltage is not None:
+            return "voltage"
+        return "current" if self.current is not None else "zero_current"
+
+
+@dataclass
+class Particles:
+    """Spheres: centres x (N, 3) [m], radius (N,) [m], material names per sphere and the rigid body
+    (multisphere) id of each sphere (spheres of one body are one electric node)."""
+
+    x: np.ndarray
+    radius: np.ndarray
+    material: np.ndarray  # (N,) object array of material names
+    body: np.ndarray | None = None  # (N,) int64, None = every sphere its own body
+    file: str | None = None
+    line: np.ndarray | None = None  # (N,) line of each sphere in `file` (for error messages)
+
+    def line_of(self, k: int) -> int | None:
+        """The line of sphere k in the particle file, None when not read from a file."""
+        if self.file is None:
+            return None
+        if self.line is not None and len(self.line) > k:
+            return int(self.line[k])
+        return k + 2
+
+
+@dataclass
+class Probe:
+    """A `calculate` probe of the seed: voltage (probes vs ground), electric_current, resistance."""
+
+    id: str
+    type: str
+    probes: list[str] | None = None
+    ground: str | None = None
+    mesh: str | None = None
+    meshes: list[str] | None = None
+
+
+@dataclass
+class ConductivitySettings:
+    """The keywords of `enable_electrical_conductivity`, under their seed names and defaults."""
+
+    meshes: list[str]
+    id: str = "conductivity"
+    particle_group: str | list[str] = "all"
+    enable_electric_heating: bool = False
+    use_heat_conduction_area: bool = True
+    use_central_distance: bool = False
+    solve_system: bool = True
+    skin_distance: float | None = None  # [m]; None = half of the smallest radius
+    verbose: bool = False
+    hypre_max_iterations: int = 10000
+    hypre_convergence_tolerance: float = 1e-7
+    hypre_full_output: bool = False
+    contact_area: str = "overlap"  # overlap | hertz
+    solver: str = "auto"  # auto | direct | cg_jacobi | cg_amg
+
+
+@dataclass
+class Scene:
+    """Everything a solve needs; `validate()` before use (load_scene does it)."""
+
+    materials: list[Material]
+    interactions: list[MaterialInteraction]
+    meshes: list[Mesh]
+    particles: Particles
+    conductivity: ConductivitySettings
+    calculate: list[Probe] = field(default_factory=list)
+    file: str | None = None
+    _src: schema.SourceText = field(default_factory=lambda: schema.SourceText(None, None),
+                                    repr=False)
+    # --- the dynamic part (all optional: a scene without [simulation] is a static bed) ---------
+    simulation: dict | None = None  # checked keys of [simulation] (schema.SIMULATION)
+    heat_transfer: dict | None = None  # [enable_heat_transfer]; None = no heat transfer
+    modifications: list = field(default_factory=list)  # [[modify]], sorted by time
+    frozen: bool = False  # [particles] frozen: no DEM steps even with [simulation]
+
+    @property
+    def is_static(self) -> bool:
+        """True when nothing moves: no [simulation], or frozen particles (model only what the scene
+        needs: no DEM steps then)."""
+        return self.simulation is None or self.frozen
+
+    # --- lookups --------------------------------------------------------------------------------
+    def material_index(self) -> dict[str, int]:
+        return {m.name: k for k, m in enumerate(self.materials)}
+
+    def mesh_by_id(self, mesh_id: str) -> Mesh:
+        for m in self.meshes:
+            if m.id == mesh_id:
+                return m
+        raise SceneError(f"unknown mesh id {mesh_id!r}", key="mesh", value=mesh_id, file=self.file,
+                         hint=closest(mesh_id, [m.id for m in self.meshes]))
+
+    def electrodes(self) -> list[Mesh]:
+        """The meshes of enable_electrical_conductivity.meshes, in that order."""
+        return [self.mesh_by_id(i) for i in self.conductivity.meshes]
+
+    def conducting_materials(self) -> set[str]:
+        g = self.conductivity.particle_group
+        if g == "all":
+            # every material the particles are made of (a die or punch material is not a grain)
+            return set(np.asarray(self.particles.material, dtype=object).tolist())
+        return set(g)
+
+    def interaction(self, a: str, b: str) -> MaterialInteraction | None:
+        for it in self.interactions:
+            if set(it.materials) == {a, b} and (a != b or it.materials[0] == it.materials[1]):
+                return it
+        return None
+
+    def skin_distance(self) -> float:
+        """skin_distance [m]: the set value, or half of the smallest radius (the seed's default)."""
+        s = self.conductivity.skin_distance
+        if s is not None:
+            return s
+        r = self.particles.radius
+        return 0.5 * float(r.min()) if len(r) else 0.0
+
+    # --- checks ---------------------------------------------------------------------------------
+    def _err(self, msg, *, table, index, key, value, hint=None):
+        return SceneError(msg, key=key, value=value, file=self.file,
+                          line=self._src.line_of(table, index, key), hint=hint)
+
+    def validate(self) -> "Scene":
+        """Check cross references and values; raise SceneError naming the key and value."""
+        names = [m.name for m in self.materials]
+        if not names:
+            raise SceneError("the scene has no [[material]]", key="material", value=None,
+                             file=self.file)
+        for k, name in enumerate(names):
+            if names.index(name) != k:
+                raise self._err(f"material {name!r} is defined twice", table="material", index=k,
+                                key="name", value=name)
+        known = set(names)
+
+        def need_material(name, table, index, key):
+            if name not in known:
+                label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+                raise self._err(f"{label} {key}: unknown material {name!r}", table=table,
+                                index=index, key=key, value=name,
+                                hint=closest(name, names) or "materials: " + ", ".join(names))
+
+        for k, it in enumerate(self.interactions):
+            for name in it.materials:
+                need_material(name, "material_interaction", k, "materials")
+        ids = [m.id for m in self.meshes]
+        for k, m in enumerate(self.meshes):
+            if ids.index(m.id) != k:
+                raise self._err(f"mesh id {m.id!r} is defined twice", table="mesh", index=k,
+                                key="id", value=m.id)
+            need_material(m.material, "mesh", k, "material")
+            if m.voltage is not None and m.current is not None:
+                raise self._err(f"mesh {m.id!r} sets both voltage ({m.voltage} V) and current "
+                                f"({m.current} A); an electrode takes one of them: remove the other",
+                                table="mesh", index=k, key="current", value=m.current)
+            tri = np.asarray(m.triangles, float)
+            if tri.ndim != 3 or tri.shape[1:] != (3, 3) or len(tri) == 0:
+                raise self._err(f"mesh {m.id!r} has no triangles", table="mesh", index=k,
+                                key="file", value=m.file)
+            if not np.isfinite(tri).all():
+                raise self._err(f"mesh {m.id!r} has non-finite coordinates", table="mesh",
+                                index=k, key="file", value=m.file)
+        c = self.conductivity
+        tab = "enable_electrical_conductivity"
+        for mid in c.meshes:
+            if mid not in ids:
+                raise self._err(f"[{tab}] meshes: unknown mesh id {mid!r}", table=tab, index=None,
+                                key="meshes", value=mid,
+                                hint=closest(mid, ids) or "meshes: " + ", ".join(ids))
+        if len(set(c.meshes)) != len(c.meshes):
+            raise self._err(f"[{tab}] meshes lists a mesh twice: {c.meshes}", table=tab,
+                            index=None, key="meshes", value=c.meshes)
+        if len(c.meshes) < 2:
+            raise self._err(f"[{tab}] meshes: at least two electrode meshes are needed, got "
+                            f"{c.meshes}", table=tab, index=None, key="meshes", value=c.meshes)
+        electrodes = self.electrodes()
+        if not any(m.kind == "voltage" for m in electrodes):
+            raise self._err(
+                f"[{tab}] meshes {c.meshes}: no electrode has a voltage; the potentials have no "
+                "reference. Give at least one mesh `voltage = ...` (e.g. the floor at 0 V)",
+                table=tab, index=None, key="meshes", value=c.meshes)
+        if c.particle_group != "all":
+            if isinstance(c.particle_group, str):
+                c.particle_group = [c.particle_group]
+            if not (isinstance(c.particle_group, list)
+                    and all(isinstance(s, str) for s in c.particle_group)):
+                raise self._err(f"[{tab}] particle_group must be 'all' or a list of material "
+                                f"names, got {c.particle_group!r}", table=tab, index=None,
+                                key="particle_group", value=c.particle_group)
+            for name in c.particle_group:
+                need_material(name, tab, None, "particle_group")
+        if c.contact_area not in ("overlap", "hertz"):
+            raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
+                            f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
+                            value=c.contact_area)
+        if c.enable_electric_heating:
+            # only pairs that can carry current need beta: conducting particles with each other or
+            # with an electrode (a pair with an insulator, or of two meshes, makes no heat)
+            grains = self.conducting_materials()
+            electrode_mats = {m.material for m in electrodes}
+
+            def can_heat(a, b):
+                return ((a in grains and (b in grains or b in electrode_mats))
+                        or (b in grains and a in electrode_mats))
+
+            for k, it in enumerate(self.interactions):
+                if it.electricHeatingPrefactor is None and can_heat(*it.materials):
+                    raise self._err(
+                        f"[[material_interaction]] #{k + 1} materials = {list(it.materials)} has no "
+                        "electricHeatingPrefactor, which enable_electric_heating = yes needs",
+                        table="material_interaction", index=k, key="electricHeatingPrefactor",
+                        value=None, hint="add electricHeatingPrefactor = 1.0 (beta) to the table, "
+                        "or set enable_electric_heating = no")
+        self._validate_particles(known, names)
+        conducting = self.conducting_materials() | {m.material for m in electrodes}
+        for k, m in enumerate(self.materials):
+            if m.name in conducting and m.specificElectricalResistance is None:
+                raise self._err(f"material {m.name!r} conducts but has no "
+                                "specificElectricalResistance [Ohm m]", table="material", index=k,
+                                key="specificElectricalResistance", value=None)
+            for key in ("specificElectricalResistance", "youngsModulus", "youngsModulusOriginal",
+                        "density", "thermalConductivity", "thermalCapacity"):
+                v = getattr(m, key)
+                if v is not None and not (math.isfinite(v) and v > 0):
+                    raise self._err(f"material {m.name!r} {key} must be a finite number > 0, got "
+                                    f"{v!r}", table="material", index=k, key=key, value=v)
+            if m.youngsModulusOriginal is not None and (m.youngsModulus is None
+                                                        or m.poissonsRatio is None):
+                raise self._err(f"material {m.name!r} sets youngsModulusOriginal but not "
+                                "youngsModulus and poissonsRatio, which the area correction "
+                                "needs", table="material", index=k, key="youngsModulus",
+                                value=m.youngsModulus)
+            if m.poissonsRatio is not None and not (-1.0 < m.poissonsRatio < 0.5):
+                raise self._err(f"material {m.name!r} poissonsRatio must lie in (-1, 0.5), got "
+                                f"{m.poissonsRatio!r}", table="material", index=k,
+                                key="poissonsRatio", value=m.poissonsRatio)
+        for k, p in enumerate(self.calculate):
+            self._validate_probe(k, p, ids)
+        for k, m in enumerate(self.modifications):
+            self._validate_modify(k, m, ids)
+        return self
+
+    def _validate_modify(self, k, m, ids):
+        """A [[modify]] (the seed's modify_command): its mesh exists and keeps its electrode kind."""
+        def err(msg, key):
+            return self._err(f"[[modify]] #{k + 1} at t = {m['time']} s: {msg}", table="modify",
+                             index=k, key=key, value=m.get(key))
+
+        changes = [key for key in ("voltage", "current", "motion") if m.get(key) is not None]
+        if changes and m.get("mesh") is None:
+            raise err(f"{changes[0]} needs mesh = ...", "mesh")
+        if m.get("mesh") is not None:
+            if m["mesh"] not in ids:
+                raise self._err(f"[[modify]] #{k + 1}: unknown mesh id {m['mesh']!r}",
+                                table="modify", index=k, key="mesh", value=m["mesh"],
+                                hint=closest(m["mesh"], ids))
+            mesh = self.mesh_by_id(m["mesh"])
+            if m.get("voltage") is not None and m.get("current") is not None:
+                raise err("sets both voltage and current", "current")
+            if m.get("voltage") is not None and mesh.kind != "voltage":
+                raise err(f"mesh {mesh.id!r} is a {mesh.kind.replace('_', '-')} electrode; a "
+                          "voltage cannot be set on it (the electrode kind is fixed)", "voltage")
+            if m.get("current") is not None and mesh.kind == "voltage":
+                raise err(f"mesh {mesh.id!r} is a voltage electrode; a current cannot be set on "
+                          "it (the electrode kind is fixed)", "current")
+            if m.get("motion") is not None:
+                m["motion"] = schema.check_table(m["motion"], schema.MOTION, table="modify.motion",
+                                                 index=None, src=self._src)
+        if not changes and m.get("solve_system") is None:
+            raise err("changes nothing: give solve_system, or mesh with voltage, current or "
+                      "motion", "time")
+
+    def _validate_particles(self, known, names):
+        p = self.particles
+        x = np.asarray(p.x, float)
+        r = np.asarray(p.radius, float)
+        where = p.file or self.file
+        if x.ndim != 2 or x.shape[1] != 3 or r.shape != (len(x),):
+            raise SceneError(f"particles: x must be (N, 3) and radius (N,), got {x.shape} and "
+                             f"{r.shape}", key="particles", value=None, file=where)
+        for name, arr in (("x", x[:, 0]), ("y", x[:, 1]), ("z", x[:, 2]), ("radius", r)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if len(bad):
+                raise SceneError(f"particle {bad[0]}: {name} is {float(arr[bad[0]])!r}; every "
+                                 "value must be a finite number", key=name,
+                                 value=float(arr[bad[0]]), file=where,
+                                 line=p.line_of(int(bad[0])))
+        bad = np.flatnonzero(~(r > 0))
+        if len(bad):
+            raise SceneError(f"particle {bad[0]}: radius must be > 0 [m], got "
+                             f"{float(r[bad[0]])!r}", key="radius", value=float(r[bad[0]]),
+                             file=where, line=p.line_of(int(bad[0])))
+        mats = np.asarray(p.material, dtype=object)
+        if mats.shape != (len(x),):
+            raise SceneError("particles: one material per particle is needed", key="material",
+                             value=None, file=where)
+        for name in set(mats.tolist()):
+            if name not in known:
+                row = int(np.flatnonzero(mats == name)[0])
+                raise SceneError(f"particle {row}: unknown material {name!r}", key="material",
+                                 value=name, file=where, line=p.line_of(row),
+                                 hint=closest(str(name), names) or "materials: " + ", ".join(names))
+        if p.body is not None and np.asarray(p.body).shape != (len(x),):
+            raise SceneError("particles: one body id per particle is needed", key="body",
+                             value=None, file=where)
+
+    def _validate_probe(self, k, p: Probe, ids):
+        def need(mid, key):
+            if mid not in ids:
+                raise self._err(f"[[calculate]] {p.id!r} {key}: unknown mesh id {mid!r}",
+                                table="calculate", index=k, key=key, value=mid,
+                                hint=closest(mid, ids))
+
+        if p.type == "voltage":
+            if not p.probes or p.ground is None:
+                raise self._err(f"[[calculate]] {p.id!r} of type voltage needs probes = [...] and "
+                                "ground = mesh", table="calculate", index=k, key="probes",
+                                value=p.probes)
+            for mid in p.probes:
+                need(mid, "probes")
+            need(p.ground, "ground")
+        elif p.type == "electric_current":
+            if p.mesh is None:
+                raise self._err(f"[[calculate]] {p.id!r} of type electric_current needs mesh = ...",
+                                table="calculate", index=k, key="mesh", value=None)
+            need(p.mesh, "mesh")
+        elif p.type == "electric_resistance":
+            if not p.meshes or len(p.meshes) != 2:
+                raise self._err(f"[[calculate]] {p.id!r} of type electric_resistance needs "
+                                "meshes = [a, b]", table="calculate", index=k, key="meshes",
+                                value=p.meshes)
+            for mid in p.meshes:
+                need(mid, "meshes")

@@ -1,0 +1,102 @@
+"""Particles from a CSV file: header x,y,z,radius[,material][,body][,id], one sphere per row [m]."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.scene.model import Particles
+
+
+_PARTICLE_COLUMNS = ("x", "y", "z", "radius", "material", "body", "id")
+
+
+def _csv_number(text: str, column: str, path: Path, line: int, integer: bool = False):
+    t = text.strip()
+    try:
+        return int(t) if integer else float(t)
+    except ValueError:
+        want = "an integer" if integer else "a number"
+        raise SceneError(f"column {column!r}: {t!r} is not {want}", key=column, value=t,
+                         file=str(path), line=line,
+                         hint="every row needs " + ("an integer body id" if integer else
+                                                    "numbers in x, y, z, radius [m]")) from None
+
+
+def read_particles_csv(path: Path, default_material: str | None) -> Particles:
+    """Read spheres from a CSV with header x,y,z,radius and optional material, body, id columns.
+    Lengths in metres. Blank lines are skipped; every error names the file, line, column and value."""
+    if not path.is_file():
+        raise SceneError(f"particle file not found: {path}", key="particles.file", value=str(path),
+                         hint="the path is relative to the scene file")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"particle file is not UTF-8 text: {e}", key="particles.file",
+                         value=str(path), file=str(path)) from None
+    rows = csv.reader(text.splitlines())
+    header, header_no = None, None
+    for header in rows:
+        header_no = rows.line_num
+        if any(c.strip() for c in header):
+            break
+    else:
+        header = None
+    if header is None:
+        raise SceneError("the particle file is empty: it needs the header x,y,z,radius and one "
+                         "row per sphere", key="particles.file", value=str(path), file=str(path))
+    cols = [c.strip() for c in header]
+    for c in cols:
+        if c not in _PARTICLE_COLUMNS:
+            raise SceneError(f"unknown column {c!r} in the header", key=c or "particles.file",
+                             value=c, file=str(path), line=header_no,
+                             hint=closest(c, _PARTICLE_COLUMNS)
+                             or "columns: x,y,z,radius[,material][,body][,id]")
+        if cols.count(c) > 1:
+            raise SceneError(f"column {c!r} appears twice in the header", key=c, value=c,
+                             file=str(path), line=header_no)
+    for c in ("x", "y", "z", "radius"):
+        if c not in cols:
+            raise SceneError(f"the header misses the column {c!r} (header: {','.join(cols)!r})",
+                             key=c, value=",".join(cols), file=str(path), line=header_no,
+                             hint="the header must name x,y,z,radius[,material][,body][,id]")
+    num = [cols.index(c) for c in ("x", "y", "z", "radius")]
+    imat = cols.index("material") if "material" in cols else None
+    ibody = cols.index("body") if "body" in cols else None
+    data, mats, body, lines = [], [], [], []
+    for row in rows:
+        if not any(f.strip() for f in row):
+            continue
+        n = rows.line_num
+        if len(row) != len(cols):
+            raise SceneError(f"the row has {len(row)} fields, the header {len(cols)} "
+                             f"({','.join(cols)})", key="particles.file", value=",".join(row),
+                             file=str(path), line=n)
+        data.append([_csv_number(row[k], cols[k], path, n) for k in num])
+        if imat is not None:
+            m = row[imat].strip()
+            if not m:
+                raise SceneError("column 'material': empty material name", key="material",
+                                 value=m, file=str(path), line=n)
+            mats.append(m)
+        if ibody is not None:
+            body.append(_csv_number(row[ibody], "body", path, n, integer=True))
+        lines.append(n)
+    if not data:
+        raise SceneError("the particle file has no rows (only the header)", key="particles.file",
+                         value=str(path), file=str(path))
+    data = np.asarray(data, dtype=float)
+    if imat is None:
+        if default_material is None:
+            raise SceneError("the particle file has no material column and [particles] sets no "
+                             "material", key="particles.material", value=None, file=str(path),
+                             hint="add material = \"<name>\" to [particles]")
+        mats = np.full(len(data), default_material, dtype=object)
+    else:
+        mats = np.asarray(mats, dtype=object)
+    return Particles(x=np.ascontiguousarray(data[:, :3]), radius=np.ascontiguousarray(data[:, 3]),
+                     material=mats, body=np.asarray(body, np.int64) if ibody is not None else None,
+                     file=str(path), line=np.asarray(lines, np.int64))

@@ -1,0 +1,215 @@
+"""Reading a scene file (TOML): tables checked against the schema, paths relative to the file, meshes
+read or generated, particles read or inserted; the result validated."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.geometry import insertion as ins
+from granucond_fmu.geometry import primitives as mp
+from granucond_fmu.geometry.stl import read_stl
+from granucond_fmu.scene import schema
+from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialInteraction, Mesh,
+                                       Particles, Probe, Scene)
+from granucond_fmu.scene.particles_csv import read_particles_csv
+
+
+def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
+    if not path.is_file():
+        raise SceneError(f"[[mesh]] #{index + 1} file: mesh file not found: {path}", key="file",
+                         value=str(path), file=src.file, line=src.line_of("mesh", index, "file"),
+                         hint="the path is relative to the scene file")
+    return read_stl(path, scale=scale)
+
+
+def parse_scene(text: str, *, file: str | None = None, base: Path | None = None) -> Scene:
+    """Build and validate a Scene from TOML text; relative paths are taken from `base`."""
+    src = schema.SourceText(text, file)
+    base = base or Path(".")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"at line (\d+)", str(e))
+        line = int(m.group(1)) if m else getattr(e, "lineno", None)
+        bad = src.lines[line - 1].strip() if line and 0 < line <= len(src.lines) else None
+        raise SceneError(f"not valid TOML: {e}" + (f": {bad!r}" if bad else ""), key=None,
+                         value=bad, file=file, line=line,
+                         hint="keys are written key = value, strings in quotes, tables as "
+                              "[table] or [[table]]") from None
+    for name, value in doc.items():
+        if name not in schema.TABLES:
+            raise SceneError(f"unknown table [{name}]", key=name, value=None, file=file,
+                             line=src.line_of(name, None, None),
+                             hint=closest(name, schema.TABLES)
+                             or "tables: " + ", ".join(schema.TABLES))
+        shape = schema.TABLES[name][0]
+        if shape == "array" and not isinstance(value, list):
+            raise SceneError(f"[{name}] must be an array of tables: write [[{name}]]", key=name,
+                             value=None, file=file, line=src.line_of(name, None, None))
+        if shape == "table" and not isinstance(value, dict):
+            raise SceneError(f"[[{name}]] must be a single table: write [{name}]", key=name,
+                             value=None, file=file, line=src.line_of(name, 0, None))
+
+    def array(name):
+        return [schema.check_table(t, schema.TABLES[name][1], table=name, index=k, src=src)
+                for k, t in enumerate(doc.get(name, []))]
+
+    def table(name):
+        if name not in doc:
+            raise SceneError(f"the scene has no [{name}] table", key=name, value=None, file=file)
+        return schema.check_table(doc[name], schema.TABLES[name][1], table=name, index=None,
+                                  src=src)
+
+    materials = [Material(**t) for t in array("material")]
+    interactions = []
+    for t in array("material_interaction"):
+        t["materials"] = tuple(t["materials"])
+        interactions.append(MaterialInteraction(**t))
+    meshes = []
+    for k, t in enumerate(array("mesh")):
+        motion = None
+        if t["motion"] is not None:
+            motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
+                                        src=src)
+        if (t["file"] is None) == (t["type"] is None):
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
+                             "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",
+                             key="file",
+                             value=t["file"], file=file, line=src.line_of("mesh", k, "file"))
+        if t["file"] is not None:
+            path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(
+                t["file"])
+            tri = _read_mesh_triangles(path, t["scale"], src, k)
+            where = str(path)
+        else:
+            tri = _primitive_triangles(t, src, k)
+            where = None
+        meshes.append(Mesh(id=t["id"], triangles=tri, material=t["material"], voltage=t["voltage"],
+                           current=t["current"], file=where, temperature=t["temperature"],
+                           motion=motion))
+    sim = table("simulation") if "simulation" in doc else None
+    insertions = array("insertion")
+    pt = table("particles") if "particles" in doc else None
+    if pt is None and not insertions:
+        raise SceneError("the scene has no particles: give [particles] file = \"bed.csv\" or "
+                         "[[insertion]] tables", key="particles", value=None, file=file)
+    parts = []
+    if pt is not None and pt["file"] is not None:
+        ppath = Path(pt["file"])
+        ppath = ppath if ppath.is_absolute() else (base / ppath)
+        if not ppath.is_file():
+            raise SceneError(f"[particles] file: particle file not found: {ppath}", key="file",
+                             value=pt["file"], file=file,
+                             line=src.line_of("particles", None, "file"),
+                             hint="the path is relative to the scene file")
+        parts.append(read_particles_csv(ppath, pt["material"]))
+    if not parts and not insertions:
+        raise SceneError("[particles] needs file = \"bed.csv\" (or add [[insertion]] tables)",
+                         key="file", value=None, file=file,
+                         line=src.line_of("particles", None, None))
+    seed = sim["seed"] if sim is not None else 0
+    for k, t in enumerate(insertions):
+        parts.append(_insert(t, seed + k if t["seed"] is None else t["seed"], src, k))
+    particles = _join_particles(parts)
+    cond = ConductivitySettings(**table("enable_electrical_conductivity"))
+    probes = [Probe(**t) for t in array("calculate")]
+    heat = table("enable_heat_transfer") if "enable_heat_transfer" in doc else None
+    mods = sorted(array("modify"), key=lambda m: m["time"])
+    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
+                  simulation=sim, heat_transfer=heat, modifications=mods,
+                  frozen=bool(pt["frozen"]) if pt is not None else False)
+    return scene.validate()
+
+
+def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
+    """Triangles (m, 3, 3) [m] of a generated [[mesh]] (type plate | box | cylinder)."""
+    def need(key, n=None):
+        v = t[key]
+        if v is None or (n is not None and len(v) != n):
+            what = f"{n} numbers" if n else "a value"
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r} of type {t['type']} needs {key} "
+                             f"({what})", key=key, value=v, file=src.file,
+                             line=src.line_of("mesh", k, key))
+        return v
+
+    if t["type"] == "plate":
+        size = need("size")
+        return mp.plate(need("center", 3), size[0], size[1], t["normal"], n=t["n"], flip=t["flip"])
+    if t["type"] == "box":
+        lo, hi = need("lo"), need("hi")
+        if not all(a < b for a, b in zip(lo, hi)):
+            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: box needs lo < hi on every axis, got "
+                             f"lo = {lo}, hi = {hi}", key="hi", value=hi, file=src.file,
+                             line=src.line_of("mesh", k, "hi"))
+        return mp.box(lo, hi, open_top=t["open_top"], n=t["n"])
+    c = need("center")
+    z0, z1 = need("z0"), need("z1")
+    if not z0 < z1:
+        raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: cylinder needs z0 < z1, got {z0}, {z1}",
+                         key="z1", value=z1, file=src.file, line=src.line_of("mesh", k, "z1"))
+    return mp.cylinder(c[:2], need("radius"), z0, z1, segments=t["segments"], caps=t["caps"],
+                       n_z=t["n"])
+
+
+def _insert(t: dict, seed: int, src, k: int) -> Particles:
+    """Spheres of one [[insertion]] table (dem.insertion does the packing)."""
+    def need(key):
+        if t[key] is None:
+            raise SceneError(f"[[insertion]] #{k + 1} region {t['region']} needs {key}", key=key,
+                             value=None, file=src.file, line=src.line_of("insertion", k, None))
+        return t[key]
+
+    if t["region"] == "box":
+        region = ins.BoxRegion(tuple(need("lo")), tuple(need("hi")))
+    else:
+        region = ins.CylinderRegion(tuple(need("center")), need("radius"), need("z0"), need("z1"))
+    dist = ins.SizeDistribution(t["distribution"], t["radius_min"], t["radius_max"], t["mean"],
+                                t["std"], t["median"], t["sigma"], tuple(t["values"] or ()),
+                                tuple(t["weights"] or ()))
+    try:
+        s = ins.insert(ins.Insertion(region, count=t["count"],
+                                     volume_fraction=t["volume_fraction"], distribution=dist,
+                                     method=t["method"], material=t["material"], seed=seed,
+                                     gap=t["gap"]))
+        return Particles(x=s.x, radius=s.radius, material=s.material)
+    except SceneError as e:
+        raise SceneError(f"[[insertion]] #{k + 1}: {e}", key=e.key, value=e.value, file=src.file,
+                         line=src.line_of("insertion", k, e.key if e.key in t else None)) from None
+
+
+def _join_particles(parts: list) -> Particles:
+    """One Particles of several sources (a CSV and insertions), bodies kept apart."""
+    if len(parts) == 1:
+        return parts[0]
+    x = np.concatenate([p.x for p in parts])
+    r = np.concatenate([p.radius for p in parts])
+    mats = np.concatenate([np.asarray(p.material, dtype=object) for p in parts])
+    body = None
+    if any(p.body is not None for p in parts):
+        bodies, off = [], 0
+        for p in parts:
+            b = np.arange(len(p.radius)) if p.body is None else np.asarray(p.body, np.int64)
+            b = b - (b.min() if len(b) else 0) + off
+            bodies.append(b)
+            off = int(b.max()) + 1 if len(b) else off
+        body = np.concatenate(bodies)
+    return Particles(x=x, radius=r, material=mats, body=body,
+                     file=next((p.file for p in parts if p.file), None))
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file (TOML); paths inside are relative to the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file not found: {path}", key="scene", value=str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"scene file is not UTF-8 text: {e}", key="scene", value=str(path),
+                         file=str(path)) from None
+    return parse_scene(text, file=str(path), base=path.parent)
