@@ -349,9 +349,7 @@ class Simulation:
 
     def _contact_signature(self):
         """(touching sphere pairs, touching sphere-triangle contacts) of the DEM now."""
-        i, j, d = self.dem._pair_geometry()
-        r = self.dem.r
-        return int(np.count_nonzero(d < r[i] + r[j])), int(np.count_nonzero(self.dem.now))
+        return self.dem.contact_counts()
 
     # --- time ----------------------------------------------------------------------------------
     def _apply_modifications(self, t: float) -> None:

@@ -449,7 +449,7 @@ class DEM:
 
     def elastic_energy(self) -> float:
         """Hertz elastic energy of the pair contacts, sum 8/15 E* sqrt(R*) delta^(5/2) [J]."""
-        i, j, d = self._pair_geometry()
+        i, j, d = self.pair_geometry()
         dl = self.r[i] + self.r[j] - d
         k = dl > 0
         i, j, dl = i[k], j[k], dl[k]
@@ -457,7 +457,9 @@ class DEM:
         Rs = self.r[i] * self.r[j] / (self.r[i] + self.r[j])
         return float((8.0 / 15.0 * Es * np.sqrt(Rs) * dl ** 2.5).sum())
 
-    def _pair_geometry(self):
+    def pair_geometry(self):
+        """Neighbour-list pairs (i, j) (scene indices, int64) and their centre distances d [m]
+        (periodic: the image distance); touching where d < r_i + r_j."""
         if len(self.pi) == 0:
             return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
         i = self.pi.astype(np.int64)
@@ -465,13 +467,18 @@ class DEM:
         dx = self.x[j] + self.shifts[self.pimg] - self.x[i]
         return i, j, np.sqrt((dx * dx).sum(axis=1))
 
+    def contact_counts(self) -> tuple[int, int]:
+        """(touching sphere pairs, touching sphere-triangle contacts) now."""
+        i, j, d = self.pair_geometry()
+        return int(np.count_nonzero(d < self.r[i] + self.r[j])), int(np.count_nonzero(self.now))
+
     def contacts(self, mesh_order: str = "electrodes"):
         """The current contacts in the electrics' form (contacts.PairContacts, WallContacts), scene
         particle indices: pairs i < j with centre distance d [m] (periodic: the image distance);
         wall contacts with particle, mesh index, closest point [m] and distance h [m]. mesh_order
         "electrodes" indexes scene.conductivity.meshes (what build_network expects), "scene" the
         scene's mesh list."""
-        i, j, d = self._pair_geometry()
+        i, j, d = self.pair_geometry()
         k = d < self.r[i] + self.r[j]
         ti, tj = self.tag[i[k]], self.tag[j[k]]
         lo, hi = np.minimum(ti, tj), np.maximum(ti, tj)
