@@ -14,7 +14,8 @@ import numpy as np
 
 from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.geometry.packings import fcc_block, simple_cubic
-from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
+from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene,
+                                 load_scene)
 
 RHO_CU = 1.7e-8  # Ohm m, copper
 
@@ -157,8 +158,18 @@ def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltag
 
 
 def default_scene() -> Scene:
-    """The built-in static bed: about 2000 copper spheres of 0.5 mm radius in a perturbed FCC
-    packing between a floor at 0 V and a lid at 1 mV, with electric heating (beta = 1)."""
+    """The built-in default scene, granucond_fmu/data/default_scene.toml (what `granucond run`
+    and the README use): 2000 copper spheres of 0.32-0.38 mm radius poured into a ceramic die of
+    5 mm radius onto a floor electrode at 0 V and compacted to 40 kPa by a servo lid electrode at
+    50 mV, with electric heating and heat transfer (baths at 293.15 K), for 0.12 s."""
+    from importlib.resources import files
+
+    return load_scene(files("granucond_fmu") / "data" / "default_scene.toml")
+
+
+def static_bed() -> Scene:
+    """A static bed: about 2000 copper spheres of 0.5 mm radius in a perturbed FCC packing
+    between a floor at 0 V and a lid at 1 mV, with electric heating (beta = 1); no DEM."""
     scene = fcc_bed(2000, jitter=1e-6, seed=11, voltage=1e-3, enable_electric_heating=True)
     scene.file = "<built-in default bed>"
     return scene

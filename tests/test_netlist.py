@@ -123,7 +123,7 @@ def test_cli_netlist_writes_the_default_bed(tmp_path, capsys):
     out = tmp_path / "bed.cir"
     assert cli.main(["netlist", "-o", str(out)]) == 0
     text = out.read_text()
-    scene = gallery.default_scene()
+    scene = gallery.static_bed()
     sim = Simulation(scene)
     sim.build()
     n_res = sum(1 for ln in text.splitlines() if ln.startswith("R"))
