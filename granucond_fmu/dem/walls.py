@@ -162,7 +162,7 @@ class MeshSet:
         efs_o = vfs_o = 0
         for k, m in enumerate(meshes):
             nt = len(m)
-            tri.append(m._tri)
+            tri.append(m.triangle_view)
             mesh_of.append(np.full(nt, k, np.int64))
             faces.append(m.faces + vo)
             fedges.append(m.face_edges + eo)
@@ -211,12 +211,12 @@ class MeshSet:
             base = int(np.flatnonzero(self.mesh_of == k)[0]) if len(m) else 0
             xs = np.ascontiguousarray(x - self.offset[k])
             cnt = np.zeros(len(x), np.int64)
-            _cand_pass(xs, r, skin, m._tri, tbox, glo, h, nc, cell_lo, start, entries, cnt, cnt,
+            _cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, cnt,
                        np.empty(0, np.int64), False)
             off = np.zeros(len(x), np.int64)
             np.cumsum(cnt[:-1], out=off[1:])
             out = np.empty(int(cnt.sum()), np.int64)
-            _cand_pass(xs, r, skin, m._tri, tbox, glo, h, nc, cell_lo, start, entries, cnt, off,
+            _cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, off,
                        out, True)
             ps.append(np.repeat(np.arange(len(x)), cnt))
             ts.append(out + base)

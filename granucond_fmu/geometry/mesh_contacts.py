@@ -124,6 +124,12 @@ class TriMesh:
         return self._tri.copy()
 
     @property
+    def triangle_view(self) -> np.ndarray:
+        """The contiguous triangles (m, 3, 3) [m] themselves, not a copy: what the numba kernels
+        take on every DEM step. Do not write to it (`triangles` gives a copy to change)."""
+        return self._tri
+
+    @property
     def n_degenerate(self) -> int:
         return int(self.degenerate.sum())
 
@@ -612,7 +618,7 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
     # the count pass remembers up to 3 triangles per sphere (a box corner), so that the fill pass
     # does not search again: halves the time when most spheres touch the mesh
     slots = np.empty((n, 3), np.int64)
-    args = (x, radius, float(cutoff), mesh._tri, tbox, glo, h, nc, cell_lo, start, entries,
+    args = (x, radius, float(cutoff), mesh.triangle_view, tbox, glo, h, nc, cell_lo, start, entries,
             mesh.faces, mesh.face_edges, mesh.edge_face_start, mesh.edge_face,
             mesh.vertex_face_start, mesh.vertex_face, float(mesh.snap_tol))
     e_i, e_f, e_f2, e_i8 = (np.empty(0, np.int64), np.empty(0), np.empty((0, 3)),
