@@ -19,14 +19,14 @@ import itertools
 import numba as nb
 import numpy as np
 
-from granucond_fmu.geometry.neighbors import _cell_keys, sphere_pairs
+from granucond_fmu.geometry.neighbors import cell_keys, sphere_pairs
 
 
 def spatial_order(x, cell):
     """Permutation sorting spheres by cell (size `cell` [m], z-major) for cache locality."""
     lo = x.min(axis=0)
     nc = np.floor((x.max(axis=0) - lo) / cell).astype(np.int64) + 1
-    return np.argsort(_cell_keys(x, lo, float(cell), nc), kind="stable")
+    return np.argsort(cell_keys(x, lo, float(cell), nc), kind="stable")
 
 
 def make_shifts(period):

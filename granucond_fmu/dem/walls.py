@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 
 from granucond_fmu.errors import SceneError
-from granucond_fmu.geometry.mesh_contacts import TriMesh, _accept, _closest, _snap
+from granucond_fmu.geometry.mesh_contacts import TriMesh, accept_contact, closest_on_triangle, snap_region
 from granucond_fmu.dem.contact_model import contact
 
 FIXED, VELOCITY, OSCILLATION, SERVO = 0, 1, 2, 3
@@ -264,7 +264,7 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
                                     or py - q > tbox[t, 4] or pz + q < tbox[t, 2]
                                     or pz - q > tbox[t, 5]):
                                 continue
-                            qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
+                            qx, qy, qz, reg, k, u, v, w = closest_on_triangle(tri, t, px, py, pz)
                             dx, dy, dz = px - qx, py - qy, pz - qz
                             if dx * dx + dy * dy + dz * dz < q2:
                                 if fill:
@@ -301,13 +301,13 @@ def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces
             qx = px - off[mk, 0]
             qy = py - off[mk, 1]
             qz = pz - off[mk, 2]
-            cx, cy, cz, reg, kk, u, vv, ww = _closest(tri, t, qx, qy, qz)
+            cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
             dx, dy, dz = cx - qx, cy - qy, cz - qz
             d2 = dx * dx + dy * dy + dz * dz
             now[e] = 0
             if d2 < rp * rp and d2 > 0.0:
-                reg, kk = _snap(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
-                if _accept(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
+                reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
+                if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
                            vf_start, vf_list, tol[mk]) >= 0:
                     now[e] = 1
                     dist[e] = math.sqrt(d2)

@@ -171,7 +171,7 @@ def _incidence(feature_of_face, face_ids, n_features):
 
 
 @nb.njit(cache=True)
-def _closest(tri, t, px, py, pz):
+def closest_on_triangle(tri, t, px, py, pz):
     """Closest point of (px, py, pz) on triangle t of tri (m, 3, 3), Ericson 5.1.5.
 
     Returns qx, qy, qz, region (0 face, 1 edge, 2 vertex), local index k (edge k joins vertices k and
@@ -218,7 +218,7 @@ def _closest(tri, t, px, py, pz):
 
 
 @nb.njit(cache=True)
-def _snap(tri, t, qx, qy, qz, region, k, u, v, w, tol):
+def snap_region(tri, t, qx, qy, qz, region, k, u, v, w, tol):
     """Region and local index of the closest point q on triangle t, snapped within tol [m]:
     q within tol of a vertex -> that vertex; a face point within tol of an edge -> that edge."""
     best = -1
@@ -272,10 +272,10 @@ def _closest_points_kernel(p, tri, tol):
     sreg = np.empty(n, np.int8)
     skk = np.empty(n, np.int64)
     for i in range(n):
-        qx, qy, qz, r, k, u, v, w = _closest(tri, i, p[i, 0], p[i, 1], p[i, 2])
+        qx, qy, qz, r, k, u, v, w = closest_on_triangle(tri, i, p[i, 0], p[i, 1], p[i, 2])
         q[i, 0], q[i, 1], q[i, 2] = qx, qy, qz
         reg[i], kk[i] = r, k
-        r2, k2 = _snap(tri, i, qx, qy, qz, r, k, u, v, w, tol)
+        r2, k2 = snap_region(tri, i, qx, qy, qz, r, k, u, v, w, tol)
         sreg[i], skk[i] = r2, k2
     return q, reg, kk, sreg, skk
 
@@ -431,8 +431,8 @@ def _build_grid(tri, degenerate):
 
 
 @nb.njit(cache=True)
-def _accept(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list, vf_start, vf_list,
-            tol):
+def accept_contact(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list, vf_start,
+                   vf_list, tol):
     """Feature id of the contact of centre p from triangle t with snapped (reg, k), or -1 if the
     rule rejects it (another triangle containing the feature has its closest point elsewhere, or a
     lower-index triangle containing it reports the contact)."""
@@ -450,8 +450,8 @@ def _accept(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list, vf
         return -1  # faces are ascending per feature: only the lowest may report it
     for s in range(s0 + 1, s1):
         t2 = lst[s]
-        qx, qy, qz, r2, k2, u, v, w = _closest(tri, t2, px, py, pz)
-        r2, k2 = _snap(tri, t2, qx, qy, qz, r2, k2, u, v, w, tol)
+        qx, qy, qz, r2, k2, u, v, w = closest_on_triangle(tri, t2, px, py, pz)
+        r2, k2 = snap_region(tri, t2, qx, qy, qz, r2, k2, u, v, w, tol)
         if r2 != reg:
             return -1
         f2 = face_edges[t2, k2] if reg == 1 else faces[t2, k2]
@@ -531,12 +531,12 @@ def _search(p, x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
                     if (px + q < tbox[t, 0] or px - q > tbox[t, 3] or py + q < tbox[t, 1]
                             or py - q > tbox[t, 4] or pz + q < tbox[t, 2] or pz - q > tbox[t, 5]):
                         continue
-                    qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
+                    qx, qy, qz, reg, k, u, v, w = closest_on_triangle(tri, t, px, py, pz)
                     dx, dy, dz = px - qx, py - qy, pz - qz
                     if dx * dx + dy * dy + dz * dz >= q2:
                         continue
-                    reg, k = _snap(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
-                    f = _accept(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list,
+                    reg, k = snap_region(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
+                    f = accept_contact(tri, t, px, py, pz, reg, k, faces, face_edges, ef_start, ef_list,
                                 vf_start, vf_list, tol)
                     if f < 0:
                         continue
@@ -569,8 +569,8 @@ def _contact_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entr
             for j in range(counts[p]):
                 t = slots[p, j]
                 # the accepted triangle's closest point and feature again (deterministic)
-                qx, qy, qz, reg, k, u, v, w = _closest(tri, t, px, py, pz)
-                reg, k = _snap(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
+                qx, qy, qz, reg, k, u, v, w = closest_on_triangle(tri, t, px, py, pz)
+                reg, k = snap_region(tri, t, qx, qy, qz, reg, k, u, v, w, tol)
                 f = t if reg == 0 else (face_edges[t, k] if reg == 1 else faces[t, k])
                 _write(tri, t, px, py, pz, qx, qy, qz, reg, f, p, offsets[p] + j, out_p, out_t,
                        out_q, out_h, out_n, out_r, out_f)

@@ -11,7 +11,9 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def _cell_keys(x, lo, cs, nc):
+def cell_keys(x, lo, cs, nc):
+    """Linear cell index (int64) of each centre x (N, 3) [m] on a grid of cubic cells of edge cs [m]
+    from corner lo, nc (3,) cells per axis; centres beyond the last cell count in it."""
     n = x.shape[0]
     keys = np.empty(n, np.int64)
     for p in range(n):
@@ -95,7 +97,7 @@ def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
     while np.prod(np.floor(extent / cs) + 1.0) > 4.0 * n + 64:
         cs *= 1.26
     nc = (np.floor(extent / cs).astype(np.int64) + 1)
-    keys = _cell_keys(x, lo, cs, nc)
+    keys = cell_keys(x, lo, cs, nc)
     order = np.argsort(keys, kind="stable").astype(np.int64)
     start = _cell_starts(keys[order], int(np.prod(nc)))
     counts = np.zeros(n, np.int64)
