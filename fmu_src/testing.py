@@ -34,51 +34,15 @@ def build_once(folder, scene_path=None) -> Path:
 
 def static_scene_toml(path, *, heat: bool = True, lid_voltage: float = 0.01,
                       floor_temperature: float | None = 293.15) -> Path:
-    """A static scene file: the seed's 500-sphere copper FCC bed between floor (0 V) and lid,
-    with electric heating and (heat=True) heat transfer, the floor a heat bath."""
+    """Write the small static copper bed (gallery.small_copper_bed_toml: the seed's 500-sphere
+    FCC bed of examples/seed_voltage between floor at 0 V and lid at lid_voltage [V], electric
+    heating; heat=True: heat transfer, the floor a bath at floor_temperature [K]) to path."""
+    # imported here: the benchmark's latency clock starts before `import testing`
+    from granucond_fmu.gallery import small_copper_bed_toml
+
     path = Path(path)
-    ft = f"temperature = {floor_temperature}\n" if (heat and floor_temperature) else ""
-    text = f"""# small static bed for the FMU tests (written by fmu_src/testing.py)
-[[material]]
-name = "copper"
-density = 8900.0
-youngsModulus = 1.1e11
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
-thermalConductivity = 400.0
-thermalCapacity = 385.0
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-electricHeatingPrefactor = 1.0
-coefficientRestitution = 0.5
-coefficientFriction = 0.5
-
-[[mesh]]
-id = "floor"
-file = "{SEED / 'floor.stl'}"
-material = "copper"
-voltage = 0.0
-{ft}
-[[mesh]]
-id = "lid"
-file = "{SEED / 'lid.stl'}"
-material = "copper"
-voltage = {lid_voltage!r}
-
-[particles]
-file = "{SEED / 'particles.csv'}"
-material = "copper"
-
-[enable_electrical_conductivity]
-id = "conductivity"
-meshes = ["floor", "lid"]
-enable_electric_heating = "yes"
-"""
-    if heat:
-        text += "\n[enable_heat_transfer]\ninitial_temperature = 293.15\n"
-    path.write_text(text)
+    path.write_text(small_copper_bed_toml(SEED, heat=heat, lid_voltage=lid_voltage,
+                                          floor_temperature=floor_temperature))
     return path
 
 

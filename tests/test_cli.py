@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from granucond_fmu.cli import main
-from granucond_fmu.gallery import contact_conductance_pair, contact_conductance_wall
+from granucond_fmu.gallery import (contact_conductance_pair, contact_conductance_wall,
+                                   plates_scene_toml)
 from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.geometry.stl import write_stl
 
@@ -29,36 +30,8 @@ DELTA = 2e-6  # sphere-sphere overlap [m]
 DW = 1e-6  # floor overlap [m]
 V_LID = 100.0
 
-SCENE = """\
-[[material]]
-name = "copper"
-specificElectricalResistance = 1.7e-8
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-electricHeatingPrefactor = 1.0
-
-[[mesh]]
-id = "floor"
-file = "floor.stl"
-material = "copper"
-voltage = 0.0
-
-[[mesh]]
-id = "lid"
-file = "lid.stl"
-material = "copper"
-voltage = 100.0
-
-[particles]
-file = "particles.csv"
-material = "copper"
-
-[enable_electrical_conductivity]
-id = "conductivity"
-meshes = ["floor", "lid"]
-"""
+# copper (resistivity only) spheres of particles.csv between floor.stl (0 V) and lid.stl (100 V)
+SCENE = plates_scene_toml(lid_voltage=V_LID, electrical_only=True)
 
 
 def chain(d: Path, text: str = SCENE):

@@ -2,8 +2,9 @@
 round-trips into the dataclasses with the seed's defaults and solves to the analytic resistance.
 
 The scene is a chain of 4 copper spheres between a floor (0 V) and a lid, plus one isolated smaller
-sphere (floating); STL via write_stl, CSV via numpy, TOML written as text so that each test can
-change exactly one line and compute that line's number independently of the loader.
+sphere (floating); STL via write_stl, CSV via numpy, the TOML text from the gallery
+(plates_scene_toml) so that each test can change exactly one line and compute that line's number
+independently of the loader.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import numpy as np
 import pytest
 
 from granucond_fmu.errors import SceneError
-from granucond_fmu.gallery import RHO_CU, contact_conductance_pair, contact_conductance_wall
+from granucond_fmu.gallery import (RHO_CU, contact_conductance_pair, contact_conductance_wall,
+                                   plates_scene_toml)
 from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.scene import ConductivitySettings, load_scene, parse_scene
 from granucond_fmu.simulation import Simulation
@@ -28,44 +30,10 @@ DELTA = 2e-6  # sphere-sphere overlap [m]
 DW = 1e-6  # floor overlap [m]
 R_FLOAT = 0.3e-3  # radius of the isolated sphere [m]
 
-SCENE = """\
-# chain of copper spheres between two plates
-[[material]]
-name = "copper"
-density = 8900.0
-youngsModulus = 1.1e11
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
-thermalConductivity = 400.0
-thermalCapacity = 385.0
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-electricHeatingPrefactor = 0.5
-coefficientRestitution = 0.5
-coefficientFriction = 0.3
-
-[[mesh]]
-id = "floor"
-file = "floor.stl"
-material = "copper"
-voltage = 0.0
-
-[[mesh]]
-id = "lid"
-file = "lid.stl"
-material = "copper"
-voltage = 100.0
-
-[particles]
-file = "particles.csv"
-material = "copper"
-
-[enable_electrical_conductivity]
-id = "conductivity"
-meshes = ["floor", "lid"]
-"""
+# the chain's scene file: copper spheres of particles.csv between floor.stl (0 V) and lid.stl
+# (100 V), beta = 0.5, friction 0.3; the tests edit it line by line
+SCENE = plates_scene_toml(beta=0.5, friction=0.3,
+                          header="# chain of copper spheres between two plates\n")
 
 
 def chain_geometry():

@@ -8,94 +8,31 @@ import numpy as np
 import pytest
 
 from granucond_fmu import gallery
+from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
 from granucond_fmu.cli import main as cli_main
 from granucond_fmu.errors import SceneError
-from granucond_fmu.io.run import resume, run
+from granucond_fmu.io.run import resume
 from granucond_fmu.scene import parse_scene
 from granucond_fmu.simulation import Simulation
 from granucond_fmu.io.vtk import read_vtp
 
-SCENE = """
-[simulation]
-duration = {duration}
-gravity = [0.0, 0.0, -9.81]
-seed = 3
-output_interval = 0.002
-vtk_interval = 0.004
-
-[[material]]
-name = "cu"
-density = 8960.0
-youngsModulus = 1.0e6
-youngsModulusOriginal = 1.1e11
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
-thermalConductivity = 400.0
-thermalCapacity = 385.0
-
-[[material_interaction]]
-materials = ["cu", "cu"]
-contactResistancePrefactor = 1.0
-electricHeatingPrefactor = 1.0
-coefficientRestitution = 0.3
-coefficientFriction = 0.4
-coefficientRollingFriction = 0.1
-
-[[mesh]]
-id = "floor"
-type = "box"
-lo = [-0.0021, -0.0021, 0.0]
-hi = [0.0021, 0.0021, 0.01]
-open_top = true
-material = "cu"
-voltage = 0.0
-temperature = 293.15
-
-[[mesh]]
-id = "lid"
-type = "plate"
-center = [0.0, 0.0, {lid_z}]
-size = [0.0042, 0.0042]
-flip = true
-material = "cu"
-voltage = 0.01
-{lid_motion}
-
-[[insertion]]
-region = "box"
-lo = [-0.002, -0.002, 0.0]
-hi = [0.002, 0.002, 0.004]
-method = "lattice"
-count = 64
-material = "cu"
-distribution = "uniform"
-radius_min = 0.45e-3
-radius_max = 0.45e-3
-gap = 0.02e-3
-
-[enable_electrical_conductivity]
-meshes = ["floor", "lid"]
-enable_electric_heating = "yes"
-{conductivity}
-
-[enable_heat_transfer]
-initial_temperature = 293.15
-interval = 10
-{extra}
-"""
+def scene_text(duration=0.01, lid_z=0.0037, lid_motion="", conductivity="", extra=""):
+    """The DEM bed of these tests (gallery.poured_box_toml): 64 copper ("cu", E softened to 1 MPa)
+    spheres of 0.45 mm poured into a 4.2 mm box die (the floor, 0 V, a 293.15 K bath) under a lid
+    at lid_z [m] and 10 mV, with electric heating and heat transfer every 10 DEM steps."""
+    return poured_box_toml(
+        n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002, insert_height=0.004,
+        die_half_width=0.0021, die_height=0.01, lid_z=lid_z, lid_size=0.0042, lid_voltage=0.01,
+        lid_motion=lid_motion, duration=duration, seed=3, output_interval=0.002,
+        vtk_interval=0.004, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
+        heating=True, conductivity=conductivity, heat_interval=10, extra=extra)
 
 
 def scene(duration=0.01, lid_z=0.0037, lid_motion="", conductivity="", extra=""):
-    text = SCENE.format(duration=duration, lid_z=lid_z, lid_motion=lid_motion,
-                        conductivity=conductivity, extra=extra)
-    return parse_scene(text)
+    return parse_scene(scene_text(duration, lid_z, lid_motion, conductivity, extra))
 
 
-SERVO = """[mesh.motion]
-kind = "servo"
-target_force = 0.5
-max_velocity = 0.05
-"""
+SERVO = servo_motion_toml(target_force=0.5, max_velocity=0.05)  # the lid presses to 0.5 N
 
 
 def test_resolves_follow_the_neighbour_list_and_the_skin_distance():
@@ -201,8 +138,7 @@ def test_restart_continues_exactly_like_an_uninterrupted_run(tmp_path):
 
 
 def test_end_to_end_run_writes_probes_vtk_restart_and_continues(tmp_path):
-    text = SCENE.format(duration=0.006, lid_z=0.0037, lid_motion=SERVO, conductivity="",
-                        extra="")
+    text = scene_text(duration=0.006, lid_motion=SERVO)
     path = tmp_path / "scene.toml"
     path.write_text(text)
     out = tmp_path / "out"
@@ -245,7 +181,7 @@ def test_ctrl_c_stops_cleanly_after_writing_what_was_computed(tmp_path):
     import sys
     import time
 
-    text = SCENE.format(duration=10.0, lid_z=0.0037, lid_motion=SERVO, conductivity="", extra="")
+    text = scene_text(duration=10.0, lid_motion=SERVO)
     path = tmp_path / "scene.toml"
     path.write_text(text)
     out = tmp_path / "out"

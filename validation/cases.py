@@ -223,83 +223,25 @@ def full_cases():
     return [b() for b in full_builders()]
 
 
-DEM_SCENE = """
-[simulation]
-duration = {duration}
-gravity = [0.0, 0.0, -9.81]
-seed = {seed}
-
-[[material]]
-name = "copper"
-density = 8960.0
-youngsModulus = {E}
-youngsModulusOriginal = 1.1e11
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-coefficientRestitution = 0.3
-coefficientFriction = 0.4
-coefficientRollingFriction = 0.1
-
-[[mesh]]
-id = "floor"
-type = "box"
-lo = [{lo}, {lo}, 0.0]
-hi = [{hi}, {hi}, 0.03]
-open_top = true
-material = "copper"
-voltage = 0.0
-
-[[mesh]]
-id = "lid"
-type = "plate"
-center = [0.0, 0.0, {lid_z}]
-size = [{size}, {size}]
-flip = true
-material = "copper"
-voltage = 1.0
-
-[mesh.motion]
-kind = "servo"
-target_force = {force}
-max_velocity = {vmax}
-gain = {gain}
-
-[[insertion]]
-region = "box"
-lo = [{ilo}, {ilo}, 0.0]
-hi = [{ihi}, {ihi}, {iz}]
-method = "lattice"
-count = {n}
-material = "copper"
-distribution = "uniform"
-radius_min = 0.40e-3
-radius_max = 0.50e-3
-gap = 0.02e-3
-
-[enable_electrical_conductivity]
-meshes = ["floor", "lid"]
-{extra}
-"""
-
-
 def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra="", E=1.0e6,
               dt_fraction=0.1):
-    """A bed made by the DEM: n polydisperse copper spheres (r 0.40-0.50 mm) on a lattice in a box
-    die, falling under gravity while a lid servo presses them to `force` [N]."""
+    """A bed made by the DEM (gallery.poured_box_toml): n polydisperse copper spheres (r 0.40-0.50
+    mm, Young's modulus E [Pa] softened from 1.1e11) on a lattice in a box die, falling under
+    gravity while a lid servo at 1 V presses them to `force` [N] (at most vmax [m/s], its gain);
+    `extra` goes into [enable_electrical_conductivity]; the DEM step is dt_fraction of the
+    Rayleigh time."""
     from granucond_fmu.scene import parse_scene
 
     side = 1.05e-3 * math.ceil(math.sqrt(n / 6.0)) + 0.2e-3
     layers = math.ceil(n / max(1, int(side / 1.04e-3) ** 2))
     iz = 1.05e-3 * layers + 0.5e-3
-    text = DEM_SCENE.format(duration=duration, seed=seed, lo=-side / 2 - 0.1e-3,
-                            hi=side / 2 + 0.1e-3, lid_z=iz + 0.3e-3, size=side + 0.2e-3,
-                            force=force, vmax=vmax, gain=gain, ilo=-side / 2, ihi=side / 2, iz=iz,
-                            n=n, extra=extra, E=repr(float(E)))
-    text = text.replace("seed = ", f"timestep_fraction = {dt_fraction}\nseed = ", 1)
+    text = gallery.poured_box_toml(
+        n=n, radius_min=0.40e-3, radius_max=0.50e-3, insert_half_width=side / 2,
+        insert_height=iz, die_half_width=side / 2 + 0.1e-3, die_height=0.03, lid_z=iz + 0.3e-3,
+        lid_size=side + 0.2e-3, lid_voltage=1.0,
+        lid_motion=gallery.servo_motion_toml(target_force=force, max_velocity=vmax, gain=gain),
+        duration=duration, seed=seed, timestep_fraction=dt_fraction, youngs_modulus=E,
+        conductivity=extra)
     return parse_scene(text)
 
 

@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from granucond_fmu import gallery
 from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.network.build import build_network
 from granucond_fmu.simulation import Simulation
@@ -62,77 +63,6 @@ def skin_study(skins, log=print):
     return rows
 
 
-FCC_DIE = """
-[simulation]
-duration = {duration}
-gravity = [0.0, 0.0, 0.0]
-
-[[material]]
-name = "copper"
-density = 8960.0
-youngsModulus = {E}
-youngsModulusOriginal = 1.1e11
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
-
-[[material]]
-name = "ceramic"
-density = 3900.0
-youngsModulus = {E}
-poissonsRatio = 0.22
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-coefficientRestitution = 0.3
-coefficientFriction = 0.0
-
-[[material_interaction]]
-materials = ["copper", "ceramic"]
-coefficientRestitution = 0.3
-coefficientFriction = 0.0
-
-[[mesh]]
-id = "floor"
-type = "plate"
-center = [{cx}, {cy}, {z0}]
-size = [{wide}, {wide}]
-material = "copper"
-voltage = 0.0
-
-[[mesh]]
-id = "die"
-type = "box"
-lo = [{x0}, {y0}, {zb}]
-hi = [{x1}, {y1}, {zt}]
-open_top = true
-material = "ceramic"
-
-[[mesh]]
-id = "lid"
-type = "plate"
-center = [{cx}, {cy}, {z1}]
-size = [{narrow}, {narrow}]
-flip = true
-material = "copper"
-voltage = 1.0
-
-[mesh.motion]
-kind = "servo"
-target_force = {force}
-max_velocity = {vmax}
-gain = 1.0
-
-[particles]
-file = "{csv}"
-material = "copper"
-
-[enable_electrical_conductivity]
-meshes = ["floor", "lid"]
-use_heat_conduction_area = "{corr}"
-"""
-
-
 def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500, solve_at_end=True,
                        vmax=0.02):
     """(R_bed [Ohm], lid force [N], contacts) of an FCC block in a die pressed to `force`
@@ -149,12 +79,8 @@ def fcc_die_resistance(E, correction, force=1.0, duration=0.03, n=500, solve_at_
         csv = os.path.join(tmp, "bed.csv")
         np.savetxt(csv, np.c_[x, np.full(len(x), r)], delimiter=",", header="x,y,z,radius",
                    comments="")
-        text = FCC_DIE.format(duration=duration, E=repr(float(E)), cx=(lo[0] + hi[0]) / 2,
-                              cy=(lo[1] + hi[1]) / 2, z0=lo[2], z1=hi[2],
-                              wide=2 * (hi[0] - lo[0]), narrow=0.99 * (hi[0] - lo[0]),
-                              x0=lo[0], y0=lo[1], x1=hi[0], y1=hi[1], zb=lo[2] - 1e-3,
-                              zt=hi[2] + 2e-3, force=force, csv=csv,
-                              corr="yes" if correction else "no", vmax=vmax)
+        text = gallery.fcc_die_toml(csv, lo, hi, youngs_modulus=E, area_correction=correction,
+                                    force=force, max_velocity=vmax, duration=duration)
         sim = Simulation(parse_scene(text))
     sim.advance(duration)
     if solve_at_end:
