@@ -17,9 +17,14 @@ Public API (what the CLI, the FMU and the validation suite use):
     sim = Simulation(scene); sim.initialize()
     sim.advance(t_end)                 # to time t_end [s]
     sim.set_electrode(mesh_id, value)  # V of a voltage electrode, A of a current electrode
+    sim.set_electrodes(values)         # all of them at once (electrode order)
     sim.probe_values()                 # dict of the probes.csv columns
+    sim.temperature_stats()            # (mean, max) particle temperature [K]
     sim.port_conductances()            # (k, k) dI/dV [S] of the electrodes
+    sim.port_outputs(values)           # electrode V, I, power, resistance for other values, O(k^2)
+    sim.ports_suffice()                # True: electrode changes need nothing but port_outputs
     sim.get_state() / sim.set_state(blob)   # everything, the electrical state included
+    sim.resumed                        # True once a state has been restored
     sim.solve()                        # static: solve now and return a Result
 """
 
@@ -29,6 +34,7 @@ import math
 import pickle
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,7 +44,17 @@ from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 from granucond_fmu.errors import SceneError
 from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
 
-STATE_VERSION = 1
+STATE_VERSION = 1  # of get_state(); the FMU's saved state carries it too
+
+
+class PortOutputs(NamedTuple):
+    """The electrodes for given electrode values u on an unchanged network (electrode order)."""
+
+    outputs: list  # y = H u: current [A] of each voltage electrode, voltage [V] of each current one
+    voltages: list  # mesh voltages [V]
+    currents: list  # mesh currents [A], from the mesh into the bed
+    power: float  # sum_m V_m I_m [W]: the power fed into the bed (= sum R I^2, Tellegen)
+    resistance: float  # (V_a - V_b) / I_a [Ohm] of a two-electrode bed, NaN otherwise
 
 
 @dataclass
@@ -79,8 +95,13 @@ class Simulation:
         self.dem = None
         self.heat = None
         self.ports = None
+        self.resumed = False  # True once a state of get_state() has been restored
         self._x_solved = None  # particle centres at the last network build [m]
         self._builds_solved = -1
+        self._signature_solved = None  # DEM contact counts at the last network build
+        self._warm = None  # node potentials of the last solve on the new network (warm start)
+        self._static_contacts = None  # (pairs, walls) of a static bed, found once
+        self._port_lists = None  # (ports, H, is_voltage) as Python lists, for port_outputs
         self._mod_next = 0
         self._pending_motions: list = []  # (start time, mesh id, motion dict)
         self._initialized = False
@@ -172,7 +193,7 @@ class Simulation:
         if self.dem is not None:
             return self.dem.contacts()
         p = self.scene.particles
-        if getattr(self, "_static_contacts", None) is None:
+        if self._static_contacts is None:
             self._static_contacts = (pair_contacts(p.x, p.radius),
                                      wall_contacts(p.x, p.radius, electrode_trimeshes(self.scene)))
         return self._static_contacts
@@ -299,13 +320,25 @@ class Simulation:
         if k is None:
             raise SceneError(f"{mesh_id!r} is not an electrode of enable_electrical_conductivity",
                              key="mesh", value=mesh_id)
-        value = float(value)
-        if not math.isfinite(value):
-            raise SceneError(f"electrode {mesh_id!r}: value {value!r} is not finite", key="value",
-                             value=value)
-        if value == self.values[k]:
+        values = self.values.copy()
+        values[k] = float(value)
+        self.set_electrodes(values)
+
+    def set_electrodes(self, values) -> None:
+        """Set every electrode value at once, in electrode order (V of voltage electrodes, A of
+        current ones); one superposition on an unchanged network, no solve."""
+        u = np.asarray(values, float)
+        if u.shape != self.values.shape:
+            raise SceneError(f"{u.size} electrode values for the {len(self.values)} electrodes "
+                             f"{', '.join(self.electrode_ids)}: give one value each",
+                             key="values", value=u.tolist())
+        for mid, x in zip(self.electrode_ids, u.tolist()):
+            if not math.isfinite(x):
+                raise SceneError(f"electrode {mid!r}: value {x!r} is not finite", key="value",
+                                 value=x)
+        if np.array_equal(u, self.values):
             return
-        self.values[k] = value
+        self.values = u.copy()
         if self.system is None or not self.solve_enabled:
             return
         self._finish(self._ensure_ports().state(self.values))
@@ -322,13 +355,70 @@ class Simulation:
         elif not on:
             self._set_heat_sources(None)
 
-    def port_conductances(self) -> np.ndarray:
-        """(k, k) [S]: I = Y V of the electrodes on the current network (dI/dV for a host)."""
+    def _ensure_system(self):
+        """The Kirchhoff system of the current network (initialized and built if need be)."""
         if self.system is None:
             self.initialize()
             if self.system is None:
                 self.build()
+        return self.system
+
+    def port_conductances(self) -> np.ndarray:
+        """(k, k) [S]: I = Y V of the electrodes on the current network (dI/dV for a host)."""
+        self._ensure_system()
         return self._ensure_ports().conductance_matrix()
+
+    def port_outputs(self, values) -> PortOutputs:
+        """The electrodes for electrode values `values` (electrode order: V of voltage, A of
+        current electrodes) on the current network, from its port relation, leaving the state as
+        it is: y = H u, the mesh voltages [V] and currents [A], the power sum V I [W] and the
+        two-electrode resistance (V_a - V_b)/I_a [Ohm] (inf when no current flows, NaN for
+        another number of electrodes), as `probes.electric_resistance` gives it.
+
+        What `PortRelation.mesh_values` computes with numpy, in plain Python on lists: a few
+        microseconds for the handful of electrodes of an FMU step, where numpy's per-call cost
+        would be most of the step (tests/test_simulation_api.py checks the two agree)."""
+        ports = self.ports
+        if ports is None:
+            self._ensure_system()
+            ports = self._ensure_ports()
+        cache = self._port_lists
+        if cache is None or cache[0] is not ports:
+            cache = self._port_lists = (ports, ports.H.tolist(),
+                                        [bool(x) for x in ports.is_voltage])
+        _, H, isv = cache
+        u = [float(x) for x in values]
+        k = len(u)
+        y = [0.0] * k
+        v = [0.0] * k
+        i = [0.0] * k
+        power = 0.0
+        for m in range(k):
+            ym = 0.0
+            row = H[m]
+            for n in range(k):
+                ym += row[n] * u[n]
+            y[m] = ym
+            if isv[m]:
+                v[m], i[m] = u[m], ym
+            else:
+                v[m], i[m] = ym, u[m]
+            power += v[m] * i[m]
+        if k != 2:
+            r = math.nan
+        elif i[0] != 0.0:
+            r = (v[0] - v[1]) / i[0]
+        else:
+            r = math.inf if v[0] != v[1] else math.nan
+        return PortOutputs(y, v, i, power, r)
+
+    def ports_suffice(self) -> bool:
+        """True when a change of electrode values changes nothing but what `port_outputs` gives:
+        a solved static bed without heat transfer whose port basis is built (no heat source and
+        no DEM follows the contact currents, so their superposition may wait for
+        set_electrodes)."""
+        return (self.ports is not None and self.solve_enabled and self.dem is None
+                and self.heat is None)
 
     def _needs_solve(self) -> bool:
         if not self.solve_enabled:
@@ -435,6 +525,13 @@ class Simulation:
             return self.dem.temperatures()
         return self.heat.T.copy() if self.heat is not None else None
 
+    def temperature_stats(self) -> tuple[float, float]:
+        """(mean, max) particle temperature [K]; NaN without heat transfer or particles."""
+        T = self.temperatures()
+        if T is None or not len(T):
+            return math.nan, math.nan
+        return float(T.mean()), float(T.max())
+
     def thermal_energy(self) -> float | None:
         h = self.dem.heat if self.dem is not None else self.heat
         return h.thermal_energy() if h is not None else None
@@ -474,9 +571,7 @@ class Simulation:
                                       if res is not None and res.electric_resistance is not None
                                       else math.nan)
         row["joule_power"] = float(res.joule_power) if res is not None else 0.0
-        T = self.temperatures()
-        row["temperature_mean"] = float(T.mean()) if T is not None and len(T) else math.nan
-        row["temperature_max"] = float(T.max()) if T is not None and len(T) else math.nan
+        row["temperature_mean"], row["temperature_max"] = self.temperature_stats()
         row["solves"] = self.solves
         row["residual"] = float(res.state.residual) if res is not None else math.nan
         return row
@@ -496,7 +591,7 @@ class Simulation:
         return pickle.dumps(d, protocol=pickle.HIGHEST_PROTOCOL)
 
     def set_state(self, blob: bytes) -> None:
-        """Restore a state of get_state (of this scene)."""
+        """Restore a state of get_state (of this scene); `resumed` is True from then on."""
         d = pickle.loads(blob)
         if d.get("version") != STATE_VERSION:
             raise SceneError(f"state version {d.get('version')} is not {STATE_VERSION}",
@@ -512,6 +607,8 @@ class Simulation:
             self.system.log = self.log
         self._warm = None
         self._static_contacts = None
+        self._port_lists = None
+        self.resumed = True
 
 
 def _motion(m: dict):

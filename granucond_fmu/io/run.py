@@ -61,7 +61,7 @@ class Writer:
 
     def row(self, values: dict) -> None:
         if self._fh is None:
-            append = self.probes_path.exists() and self.sim.time > 0 and self._resuming()
+            append = self.probes_path.exists() and self.sim.time > 0 and self.sim.resumed
             self._fh = open(self.probes_path, "a" if append else "w", newline="",
                             encoding="utf-8")
             self._columns = list(values)
@@ -72,9 +72,6 @@ class Writer:
         self._fh.flush()
         self.rows += 1
         self.rows_data.append(values)
-
-    def _resuming(self) -> bool:
-        return getattr(self.sim, "_resumed", False)
 
     def frame(self) -> None:
         """One VTK frame of the current state."""
@@ -202,5 +199,4 @@ def resume(sim, path) -> None:
     p = Path(path)
     if not p.is_file():
         raise GranuCondError(f"restart file not found: {p}")
-    sim.set_state(p.read_bytes())
-    sim._resumed = True
+    sim.set_state(p.read_bytes())  # sets sim.resumed: the run appends to its probes.csv

@@ -6,6 +6,7 @@ values and raises a `SceneError` naming the key, the value and, for a file, the 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -168,6 +169,37 @@ class Scene:
             if set(it.materials) == {a, b} and (a != b or it.materials[0] == it.materials[1]):
                 return it
         return None
+
+    def main_material(self) -> str:
+        """The material most particles are made of (a tie: the one met first in particle order;
+        no particles: the first [[material]])."""
+        counts = Counter(str(m) for m in self.particles.material)
+        return counts.most_common(1)[0][0] if counts else self.materials[0].name
+
+    def override_material(self, name: str, **props) -> Material:
+        """Set properties of material `name` (keys of [[material]], SI units), each checked as in
+        a scene file (an unknown key names the closest one); returns the material."""
+        k = next((k for k, m in enumerate(self.materials) if m.name == name), None)
+        if k is None:
+            raise SceneError(f"unknown material {name!r}", key="material", value=name,
+                             file=self.file, hint=closest(name, [m.name for m in self.materials]))
+        checked = schema.check_table({"name": name, **props}, schema.MATERIAL, table="material",
+                                     index=k, src=schema.SourceText(None, None))
+        for key in props:
+            setattr(self.materials[k], key, checked[key])
+        return self.materials[k]
+
+    def override_conductivity(self, **settings) -> ConductivitySettings:
+        """Set keys of [enable_electrical_conductivity] (as the scene file names them), each
+        checked as in a scene file; returns the settings."""
+        c = self.conductivity
+        checked = schema.check_table({"meshes": list(c.meshes), **settings},
+                                     schema.ELECTRICAL_CONDUCTIVITY,
+                                     table="enable_electrical_conductivity", index=None,
+                                     src=schema.SourceText(None, None))
+        for key in settings:
+            setattr(c, key, checked[key])
+        return c
 
     def skin_distance(self) -> float:
         """skin_distance [m]: the set value, or half of the smallest radius (the seed's default)."""
