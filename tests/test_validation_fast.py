@@ -76,7 +76,9 @@ def test_hard_near_zero_areas():
 
 @pytest.mark.parametrize("name", ["floating_electrode", "current_only", "servo_overshoot"])
 def test_hard_case(name):
-    h = getattr(hard, name)()
+    """Each hard case meets its stated accuracy (or refuses with its message); one that cannot
+    run fails with the reason (hard.attempt)."""
+    h = hard.attempt(getattr(hard, name))
     assert h.passed, h.detail
 
 
@@ -114,12 +116,17 @@ def test_million_particle_network():
     assert h.passed, h.detail
 
 
-def test_report_dem_section_is_skipped_without_the_dem(monkeypatch, tmp_path, capsys):
+def test_what_cannot_import_the_dem_is_failed_not_skipped(monkeypatch, tmp_path, capsys):
+    """Without an importable DEM the servo hard case and the report's DEM section are FAILED
+    (they used to be skipped, and a skipped hard case counted as passed)."""
     from validation import report
 
-    monkeypatch.setitem(sys.modules, "granucond_fmu.dem", None)  # import now raises ImportError
+    # the module the Simulation imports for a moving bed; its import now raises ImportError
+    monkeypatch.setitem(sys.modules, "granucond_fmu.dem.engine", None)
+    h = hard.attempt(hard.servo_overshoot)
+    assert not h.passed and h.outcome == "could not run"
+    assert h.detail.startswith("could not run: ModuleNotFoundError") and "dem" in h.detail
+    assert "| could not run | NO |" in hard.table([h])
     text = report.dem_section(str(tmp_path))
-    assert "skipped: needs the DEM" in text
-    assert "skipped: needs the DEM" in capsys.readouterr().out
-    h = hard.servo_overshoot()
-    assert h.outcome == "skipped" and h.detail == "skipped: needs the DEM"
+    assert "FAILED" in text and "ModuleNotFoundError" in text
+    assert "DEM section FAILED" in capsys.readouterr().out

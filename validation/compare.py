@@ -150,7 +150,6 @@ def _errors(phi, mesh_phi, cur, wcur, im, ref) -> dict:
 
 
 def _power_balance(net, phi_all, mesh_phi, im):
-    N = net.n_nodes
     with np.errstate(invalid="ignore"):
         p = float(np.nansum(net.G * (phi_all[net.ni] - phi_all[net.nj]) ** 2)
                   + np.nansum(net.wG * (mesh_phi[net.wm] - phi_all[net.wn]) ** 2))

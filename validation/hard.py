@@ -10,7 +10,11 @@ message (issue 6, item 5).
     current only         no voltage electrode: refused by the solve and by the netlist export
     million particles    100^3 cubic lattice (full suite only): CG-AMG against the analytic
                          layer potentials
-    servo overshoot      needs the DEM (granucond_fmu.dem): skipped until it exists
+    servo overshoot      a DEM bed whose lid servo overshoots: every re-solve against a direct
+                         solve of the same network
+
+A hard case that cannot run (a module that does not import, ngspice missing) is a failure
+(`attempt`), never a pass.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from . import cases, compare, reference
 class HardResult:
     name: str
     passed: bool
-    outcome: str  # "solved" / "refused" / "skipped"
+    outcome: str  # "solved" / "refused" / "could not run"
     detail: str
     seconds: float
     issues: list = None  # named sub-checks that failed (e.g. "lid current")
@@ -193,18 +197,8 @@ def servo_overshoot(n=300) -> HardResult:
     open and close, the network changes from solve to solve. Stated accuracy: every re-solve of
     the run (cg_amg at the default tolerance 1e-7) within 1e-6 of the span of a direct solve of the
     same network, with its current balance below 1e-9."""
-    try:
-        import granucond_fmu.dem  # noqa: F401
-    except ImportError:
-        return HardResult("bed where a servo overshoots", True, "skipped", "skipped: needs the DEM",
-                          0.0)
-    from granucond_fmu.electrics.system import ElectricSystem
-    from granucond_fmu.simulation import Simulation
-
-    from .cases import dem_scene
-
     t = time.perf_counter()
-    sim = Simulation(dem_scene(n, duration=0.03, force=0.5, vmax=0.3, gain=20.0,
+    sim = Simulation(cases.dem_scene(n, duration=0.03, force=0.5, vmax=0.3, gain=20.0,
                                extra='solver = "cg_amg"'))
     worst, worst_bal, fmax, checked = 0.0, 0.0, 0.0, 0
     for k in range(1, 31):
@@ -228,12 +222,28 @@ def servo_overshoot(n=300) -> HardResult:
                       time.perf_counter() - t)
 
 
+# what a hard case raises when something it needs is not there: a module that does not import, a
+# tool that is not installed (ngspice, its shared library, an executable)
+CANNOT_RUN = (ImportError, OSError, spice.SpiceNotInstalled)
+
+
+def attempt(case, *args) -> HardResult:
+    """case(*args), or, when it cannot run (CANNOT_RUN), a failed HardResult named after the case
+    that says why: a case that did not run has not passed."""
+    t = time.perf_counter()
+    try:
+        return case(*args)
+    except CANNOT_RUN as e:
+        return HardResult(case.__name__, False, "could not run",
+                          f"could not run: {type(e).__name__}: {e}", time.perf_counter() - t)
+
+
 def run(full=False, runner="auto", log=print):
-    out = [contrast_1e12(2000 if full else 400), near_zero_areas(runner), floating_electrode(),
-           current_only()]
+    out = [attempt(contrast_1e12, 2000 if full else 400), attempt(near_zero_areas, runner),
+           attempt(floating_electrode), attempt(current_only)]
     if full:
-        out.append(million())
-    out.append(servo_overshoot())
+        out.append(attempt(million))
+    out.append(attempt(servo_overshoot))
     for h in out:
         log(f"  hard: {h.name:<44} {h.outcome:<16} {'ok' if h.passed else 'FAIL'}  {h.detail}")
     return out

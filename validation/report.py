@@ -11,8 +11,8 @@ Writes DIR/report.md (markdown tables) and PNG plots:
    GranuCond solver/tolerance whose error to the reference is at most ngspice's (equal_accuracy.png)
 5. DEM-dependent parts (a separate section): skin_distance against the number of solves and the
    mesh-current error over a compaction run, DEM time step and softened Young's modulus with and
-   without the area correction against the stiff reference. Runs when granucond_fmu.dem is
-   importable, otherwise prints "skipped: needs the DEM".
+   without the area correction against the stiff reference. If it cannot run or raises, the
+   section says FAILED and why.
 
 Times are wall-clock seconds on this machine (GranuCond: the best of 3 runs of assembly + solver
 setup + solve; ngspice: one shared-library run incl. loading the netlist).
@@ -102,21 +102,16 @@ def equal_accuracy(case, log=print):
 
 # --------------------------------------------------------------------------------------------------
 def dem_section(outdir, log=print) -> str:
-    """The DEM-dependent experiments (see validation/dem_report.py), or the skip notice."""
+    """The DEM-dependent experiments (see validation/dem_report.py); when they cannot run or
+    raise, the section says FAILED and why (the sections before it stay in the report)."""
     try:
-        import granucond_fmu.dem  # noqa: F401
-    except ImportError:
-        log("skipped: needs the DEM")
-        return "## DEM-dependent parts\n\nskipped: needs the DEM (granucond_fmu.dem)\n"
-    from . import dem_report
+        from . import dem_report
 
-    try:
         return dem_report.run(outdir, log=log)
-    except Exception as e:  # the DEM is another engineer's work in progress: report, not crash
+    except Exception as e:  # written into the report as a failure instead of losing the report
         msg = f"{type(e).__name__}: {e}"
-        log(f"DEM section failed: {msg}")
-        return ("## DEM-dependent parts\n\nnot measured: granucond_fmu.dem is importable but the "
-                f"experiment raised `{msg}`\n")
+        log(f"DEM section FAILED: {msg}")
+        return f"## DEM-dependent parts\n\nFAILED: the experiments raised `{msg}`\n"
 
 
 def main(argv=None) -> int:

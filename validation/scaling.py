@@ -9,7 +9,6 @@ potential difference between the two, so that the time is known at the accuracy 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 
