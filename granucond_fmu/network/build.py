@@ -13,6 +13,7 @@ import numpy as np
 from granucond_fmu.network import electrical_contact as law
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
 from granucond_fmu.errors import SceneError
+from granucond_fmu.materials import PairTable, material_indices, pair_table
 
 
 @dataclass
@@ -81,55 +82,7 @@ class ContactNetwork:
             wpos=np.zeros((len(wG), 3)))
 
 
-@dataclass
-class PairTables:
-    """Per material pair (indices a, b): alpha, beta, mean resistivity and the overlap correction."""
-
-    alpha: np.ndarray
-    beta: np.ndarray
-    rho: np.ndarray
-    ratio: np.ndarray
-    defined: np.ndarray
-
-
-def pair_tables(scene) -> PairTables:
-    """Material-pair tables (nm x nm) of alpha, beta, rho = (rho_a + rho_b)/2 and (Y*/Y*_orig)^(2/3)."""
-    mats = scene.materials
-    nm = len(mats)
-    alpha = np.full((nm, nm), np.nan)
-    beta = np.zeros((nm, nm))
-    defined = np.zeros((nm, nm), bool)
-    idx = scene.material_index()
-    heating = scene.conductivity.enable_electric_heating
-    for it in scene.interactions:
-        a, b = idx[it.materials[0]], idx[it.materials[1]]
-        defined[a, b] = defined[b, a] = True
-        if it.contactResistancePrefactor is not None:
-            alpha[a, b] = alpha[b, a] = it.contactResistancePrefactor
-        if it.electricHeatingPrefactor is not None:
-            beta[a, b] = beta[b, a] = it.electricHeatingPrefactor
-        elif heating:
-            beta[a, b] = beta[b, a] = np.nan  # missing, reported if such a contact exists
-    rho1 = np.array([m.specificElectricalResistance or np.nan for m in mats])
-    rho = law.pair_resistivity(rho1[:, None], rho1[None, :])
-    ratio = np.ones((nm, nm))
-    c = scene.conductivity
-    if c.use_heat_conduction_area and any(m.youngsModulusOriginal is not None for m in mats):
-        for a, ma in enumerate(mats):
-            for b, mb in enumerate(mats):
-                if None in (ma.youngsModulus, mb.youngsModulus, ma.poissonsRatio, mb.poissonsRatio):
-                    continue
-                y = law.effective_modulus(ma.youngsModulus, ma.poissonsRatio, mb.youngsModulus,
-                                          mb.poissonsRatio)
-                y0 = law.effective_modulus(ma.youngsModulusOriginal or ma.youngsModulus,
-                                           ma.poissonsRatio,
-                                           mb.youngsModulusOriginal or mb.youngsModulus,
-                                           mb.poissonsRatio)
-                ratio[a, b] = law.overlap_correction_ratio(y, y0)
-    return PairTables(alpha, beta, rho, ratio, defined)
-
-
-def _check_pairs(scene, tab: PairTables, mat, i, j, what, mat_j=None):
+def _check_pairs(scene, tab: PairTable, mat, i, j, what, mat_j=None):
     """A contact between materials without [[material_interaction]] (or without the prefactor the
     solve needs) is an error naming the pair. Contacts are sphere i with sphere j, or with mesh j
     (mat_j: the mesh materials)."""
@@ -196,7 +149,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     conducting_mat = np.array([m.name in conducting_names for m in scene.materials])
     conducting = conducting_mat[mat]
     node, node_pos = _body_nodes(scene, conducting)
-    tab = pair_tables(scene)
+    tab = pair_table(scene)
     electrodes = scene.electrodes()
 
     # --- particle-particle ---------------------------------------------------------------------
@@ -239,16 +192,6 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
         pd=d, x=x, r=r)
-
-
-def material_indices(scene) -> np.ndarray:
-    """Material index (into scene.materials) of each sphere, int64 (N,)."""
-    names = np.asarray(scene.particles.material, dtype=object)
-    out = np.zeros(len(names), np.int64)
-    if len(scene.materials) > 1:
-        for k, m in enumerate(scene.materials):
-            out[names == m.name] = k
-    return out
 
 
 def electrode_trimeshes(scene):

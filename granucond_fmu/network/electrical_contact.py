@@ -12,22 +12,14 @@ arrays (or scalars) in SI units.
                   delta -> delta (Y*/Y*_orig)^(2/3) before the area is taken
     length        l_c = sqrt(A/pi) (contact radius) or, with use_central_distance,
                   |x_i - x_c| + |x_j - x_c| = d (sphere-sphere), h (sphere-wall)
+
+The per-material-pair values (alpha, rho = (rho_a + rho_b)/2, the ratio (Y*/Y*_orig)^(2/3)) come
+from `granucond_fmu.materials.pair_table`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-
-def effective_modulus(E1, nu1, E2, nu2):
-    """Y* [Pa] of two elastic bodies: 1/Y* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2."""
-    return 1.0 / ((1.0 - nu1 * nu1) / E1 + (1.0 - nu2 * nu2) / E2)
-
-
-def overlap_correction_ratio(Y_eff, Y_eff_original):
-    """Factor (Y*/Y*_orig)^(2/3) [-] that maps the overlap of softened particles onto the overlap the
-    real (original-stiffness) particles would have under the same force (Hertz: delta ~ Y*^(-2/3))."""
-    return (Y_eff / Y_eff_original) ** (2.0 / 3.0)
 
 
 def overlap_area_pair(ri, rj, d):
@@ -73,12 +65,6 @@ def conductance_contact_radius(area, alpha, rho):
     """G [S] with the wire length equal to the contact radius: A/(alpha sqrt(A/pi) rho) =
     sqrt(pi A)/(alpha rho); written so that A -> 0 gives G -> 0 without 0/0."""
     return np.sqrt(np.pi * np.asarray(area, float)) / (alpha * rho)
-
-
-def pair_resistivity(rho_a, rho_b):
-    """Resistivity [Ohm m] of a contact between materials a and b: the mean (rho_a + rho_b)/2, as two
-    half-contacts in series (Holm: R = (rho_1 + rho_2)/(4 a))."""
-    return 0.5 * (np.asarray(rho_a, float) + np.asarray(rho_b, float))
 
 
 # --- the same laws as one fused kernel over all particle pairs ----------------------------------

@@ -29,6 +29,7 @@ import numpy as np
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area
 from granucond_fmu.errors import SceneError
+from granucond_fmu.materials import material_indices, pair_table
 
 
 @dataclass
@@ -106,8 +107,6 @@ class HeatTransfer:
     materials (and thermalConductivity of the bath meshes). mass (N,) [kg] may be given (the DEM's)."""
 
     def __init__(self, scene, settings: HeatSettings | None = None, mass=None):
-        from granucond_fmu.network.build import material_indices, pair_tables
-
         s = settings or HeatSettings()
         if s.contact_area not in ("overlap", "hertz"):
             raise SceneError(f"contact_area must be 'overlap' or 'hertz', got {s.contact_area!r}",
@@ -131,16 +130,14 @@ class HeatTransfer:
                 if getattr(m, key) is None:
                     raise SceneError(f"material {m.name!r} has no {key}, which heat transfer "
                                      "needs", key=key, value=None)
-        kk = np.array([m.thermalConductivity or np.nan for m in mats], float)
-        self.k_pair = np.ascontiguousarray(2 * kk[:, None] * kk[None, :] / (kk[:, None] + kk[None, :]))
+        table = pair_table(scene)
+        self.k_pair = table.k
         if mass is None:
             rho = np.array([m.density or np.nan for m in mats])[self.mat]
             mass = rho * 4.0 / 3.0 * np.pi * self.r ** 3
         cap = np.array([m.thermalCapacity or np.nan for m in mats])[self.mat]
         self.C = np.asarray(mass, float) * cap  # [J/K]
-        self.ratio = (pair_tables(scene).ratio if s.area_correction
-                      else np.ones((len(mats), len(mats))))
-        self.ratio = np.ascontiguousarray(self.ratio)
+        self.ratio = table.ratio if s.area_correction else np.ones((len(mats), len(mats)))
         self.T = np.broadcast_to(np.asarray(s.initial_temperature, float), (n,)).copy()
         if not np.isfinite(self.T).all():
             raise SceneError("initial_temperature must be finite [K]", key="initial_temperature",

@@ -1,0 +1,158 @@
+"""The material pair table of a scene: every per-(material a, material b) quantity, derived once.
+
+    pair_table(scene) -> PairTable        arrays (n_mat, n_mat), index = the scene's material order
+
+The network (conductances, heating prefactors), the heat transfer (conductances, area correction)
+and the DEM (contact stiffness, damping, friction) all read their pair values from here:
+
+    1/Y* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b                        effective Young's modulus [Pa]
+    1/G* = 2 (2 - nu_a)(1 + nu_a)/E_a + 2 (2 - nu_b)(1 + nu_b)/E_b    effective shear modulus [Pa]
+    rho  = (rho_a + rho_b)/2        contact resistivity [Ohm m] (two half-contacts in series, Holm)
+    k    = 2 k_a k_b / (k_a + k_b)  thermal conductivity of the contact [W/m/K] (harmonic mean)
+    ratio = (Y*/Y*_orig)^(2/3)      contact-area correction [-] (use_heat_conduction_area): Hertz
+                                    gives delta ~ Y*^(-2/3), so this maps the overlap of softened
+                                    particles onto that of the original stiffness (E_orig = E when
+                                    youngsModulusOriginal is not given); 1 when the correction is off
+                                    or no material has youngsModulusOriginal
+    alpha = contactResistancePrefactor [-], beta = electricHeatingPrefactor [-],
+    restitution = coefficientRestitution [-], friction = coefficientFriction [-],
+    rolling_friction = coefficientRollingFriction [-] (None: 0, no rolling resistance)
+    of the pair's [[material_interaction]] (scene.interaction(a, b): the first entry that names it)
+
+A value the scene does not give is NaN (a material without E or nu: no Y*, G*, ratio 1; a pair
+without an interaction: no alpha, restitution, ...), except beta, which is 0 unless electric heating
+is on and the pair's interaction lacks it (then NaN). The table does not judge: each user checks the
+keys it needs and raises the SceneError that names them (the network only for touching pairs).
+The arrays are read-only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def effective_modulus(E1, nu1, E2, nu2):
+    """Y* [Pa] of two elastic bodies (Young's moduli E [Pa], Poisson ratios nu [-]):
+    1/Y* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2."""
+    return 1.0 / ((1.0 - nu1 ** 2) / E1 + (1.0 - nu2 ** 2) / E2)
+
+
+def effective_shear_modulus(E1, nu1, E2, nu2):
+    """G* [Pa] of Mindlin's tangential stiffness: 1/G* = 2 (2 - nu1)(1 + nu1)/E1 + 2 (2 - nu2)(1 + nu2)/E2."""
+    return 1.0 / (2 * (2 - nu1) * (1 + nu1) / E1 + 2 * (2 - nu2) * (1 + nu2) / E2)
+
+
+def overlap_correction_ratio(Y_eff, Y_eff_original):
+    """Factor (Y*/Y*_orig)^(2/3) [-] that maps the overlap of softened particles onto the overlap the
+    real (original-stiffness) particles would have under the same force (Hertz: delta ~ Y*^(-2/3))."""
+    return (Y_eff / Y_eff_original) ** (2.0 / 3.0)
+
+
+def pair_resistivity(rho_a, rho_b):
+    """Resistivity [Ohm m] of a contact between materials a and b: the mean (rho_a + rho_b)/2, as two
+    half-contacts in series (Holm: R = (rho_1 + rho_2)/(4 a))."""
+    return 0.5 * (np.asarray(rho_a, float) + np.asarray(rho_b, float))
+
+
+def pair_conductivity(k_a, k_b):
+    """Thermal conductivity [W/m/K] of a contact of materials a and b: 2 k_a k_b / (k_a + k_b)."""
+    k_a = np.asarray(k_a, float)
+    k_b = np.asarray(k_b, float)
+    return 2 * k_a * k_b / (k_a + k_b)
+
+
+@dataclass(frozen=True)
+class PairTable:
+    """Per material pair (n_mat, n_mat) arrays of a scene (see the module docstring for the math):
+    Ystar, Gstar [Pa], rho [Ohm m], k [W/m/K], ratio, alpha, beta, restitution, friction,
+    rolling_friction [-]; interaction (object array): the pair's MaterialInteraction or None,
+    defined (bool): it is not None. names: the material names (the index order)."""
+
+    names: tuple
+    interaction: np.ndarray
+    defined: np.ndarray
+    Ystar: np.ndarray
+    Gstar: np.ndarray
+    rho: np.ndarray
+    k: np.ndarray
+    ratio: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    restitution: np.ndarray
+    friction: np.ndarray
+    rolling_friction: np.ndarray
+
+
+def _value(v):
+    return np.nan if v is None else v
+
+
+def pair_table(scene) -> PairTable:
+    """The pair table of the scene's materials and interactions (module docstring)."""
+    mats = scene.materials
+    names = tuple(m.name for m in mats)
+    nm = len(mats)
+    inter = np.empty((nm, nm), dtype=object)
+    defined = np.zeros((nm, nm), bool)
+    Ystar = np.full((nm, nm), np.nan)
+    Gstar = np.full((nm, nm), np.nan)
+    alpha = np.full((nm, nm), np.nan)
+    beta = np.zeros((nm, nm))
+    e = np.full((nm, nm), np.nan)
+    mu = np.full((nm, nm), np.nan)
+    mur = np.full((nm, nm), np.nan)
+    heating = scene.conductivity.enable_electric_heating
+    # float64 scalars: an unchecked scene's zero modulus gives inf, not a ZeroDivisionError
+    E = [None if m.youngsModulus is None else np.float64(m.youngsModulus) for m in mats]
+    nu = [None if m.poissonsRatio is None else np.float64(m.poissonsRatio) for m in mats]
+    for a, ma in enumerate(mats):
+        for b, mb in enumerate(mats):
+            it = scene.interaction(ma.name, mb.name)
+            inter[a, b] = it
+            if None not in (E[a], E[b], nu[a], nu[b]):
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    Ystar[a, b] = effective_modulus(E[a], nu[a], E[b], nu[b])
+                    Gstar[a, b] = effective_shear_modulus(E[a], nu[a], E[b], nu[b])
+            if it is None:
+                continue
+            defined[a, b] = True
+            alpha[a, b] = _value(it.contactResistancePrefactor)
+            if it.electricHeatingPrefactor is not None:
+                beta[a, b] = it.electricHeatingPrefactor
+            elif heating:
+                beta[a, b] = np.nan  # missing; the network reports it if such a contact exists
+            e[a, b] = _value(it.coefficientRestitution)
+            mu[a, b] = _value(it.coefficientFriction)
+            mur[a, b] = it.coefficientRollingFriction or 0.0
+    rho1 = np.array([m.specificElectricalResistance or np.nan for m in mats])
+    k1 = np.array([m.thermalConductivity or np.nan for m in mats], float)
+    ratio = np.ones((nm, nm))
+    if (scene.conductivity.use_heat_conduction_area
+            and any(m.youngsModulusOriginal is not None for m in mats)):
+        for a, ma in enumerate(mats):
+            for b, mb in enumerate(mats):
+                if None in (E[a], E[b], nu[a], nu[b]):
+                    continue
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    y0 = effective_modulus(np.float64(ma.youngsModulusOriginal or E[a]), nu[a],
+                                           np.float64(mb.youngsModulusOriginal or E[b]), nu[b])
+                    ratio[a, b] = overlap_correction_ratio(Ystar[a, b], y0)
+    arrays = dict(Ystar=Ystar, Gstar=Gstar, rho=pair_resistivity(rho1[:, None], rho1[None, :]),
+                  k=np.ascontiguousarray(pair_conductivity(k1[:, None], k1[None, :])),
+                  ratio=ratio, alpha=alpha, beta=beta, restitution=e, friction=mu,
+                  rolling_friction=mur, interaction=inter, defined=defined)
+    for v in arrays.values():
+        v.flags.writeable = False
+    return PairTable(names=names, **arrays)
+
+
+def material_indices(scene) -> np.ndarray:
+    """Material index (into scene.materials) of each sphere, int64 (N,)."""
+    names = np.asarray(scene.particles.material, dtype=object)
+    out = np.zeros(len(names), np.int64)
+    if len(scene.materials) > 1:
+        for k, m in enumerate(scene.materials):
+            out[names == m.name] = k
+    return out
