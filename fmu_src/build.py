@@ -1,13 +1,15 @@
 """Build GranuCond.fmu: the granular bed as an FMI 2.0 co-simulation unit (pythonfmu).
 
-    granucond fmu build [-o PATH]                         # the built-in static bed (floor, lid)
-    python fmu_src/build.py [-o PATH] [--scene FILE]      # the FMU of another scene's electrodes
-    GRANUCOND_FMU_SCENE=FILE granucond fmu build          # the same through the CLI
+    granucond fmu build --scene FILE [-o PATH]            # the FMU of that scene's electrodes
+    granucond fmu build [-o PATH]                         # of the built-in default scene
+    python fmu_src/build.py [--scene FILE] [-o PATH]      # the same without the CLI
 
 An FMU's variables are fixed at build time, and GranuCond's depend on the scene (one input and one
 output per electrode mesh, a k-by-k port conductance matrix): the FMU is built for one scene's
-electrodes. At initialization the slave checks that the scene it is given (parameter `scene_file`)
-has the same electrodes, of the same kinds.
+electrodes. Without --scene that is the built-in default scene (`gallery.default_scene()`, the
+compaction die of `granucond run`). At initialization the slave checks that the scene it is given
+(parameter `scene_file`, whose start value is the build scene's file) has the same electrodes, of
+the same kinds.
 
 Steps: (1) the variable table of the scene (`variable_table`) is written as JSON beside the slave;
 (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
@@ -19,11 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import sys
 import tempfile
-from collections import Counter
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -38,12 +38,6 @@ sys.path.insert(0, str(HERE))
 import modeldescription  # noqa: E402  (fmu_src/modeldescription.py)
 
 sys.path.remove(str(HERE))
-
-
-def main_material(scene) -> str:
-    """The material of most particles (the first material if there are none)."""
-    counts = Counter(str(m) for m in scene.particles.material)
-    return counts.most_common(1)[0][0] if counts else scene.materials[0].name
 
 
 def _var(name, vtype, causality, variability, description, *, unit=None, start=None, min=None,
@@ -63,13 +57,13 @@ def variable_table(scene, scene_file: str = "") -> dict:
     ids = sim.electrode_ids
     kinds = [sim.electrode_kind(m) for m in ids]
     values = sim.electrode_values()
-    mat = main_material(scene)
+    mat = scene.main_material()
     rho = next(m.specificElectricalResistance for m in scene.materials if m.name == mat)
     c = scene.conductivity
     v = [
         _var("scene_file", "String", "parameter", "fixed",
-             "Scene TOML file (as granucond solve/run read it); empty = the built-in default bed. "
-             "Its electrode meshes must be those this FMU was built for", start=scene_file),
+             "Scene TOML file (as granucond solve/run read it); empty = the built-in default "
+             "scene. Its electrode meshes must be those this FMU was built for", start=scene_file),
         _var("output_folder", "String", "parameter", "fixed",
              "Folder for probes.csv (a row per communication point) and particles.csv (at "
              "terminate); empty = no files", start=""),
@@ -143,12 +137,14 @@ def variable_table(scene, scene_file: str = "") -> dict:
 
 
 def build(output=None, scene_path=None) -> Path:
-    """Build the FMU for the scene at scene_path (None: the built-in static bed); returns its path."""
+    """Build the FMU for the scene at scene_path (None: the built-in default scene); returns its
+    path."""
     from pythonfmu import FmuBuilder
 
-    from granucond_fmu.cli import load_scene_arg
+    from granucond_fmu.gallery import default_scene
+    from granucond_fmu.scene import load_scene
 
-    scene = load_scene_arg(scene_path)
+    scene = load_scene(scene_path) if scene_path else default_scene()
     scene_file = str(Path(scene_path).resolve()) if scene_path else ""
     table = variable_table(scene, scene_file)
     output = Path(output) if output else Path.cwd() / f"{MODEL_NAME}.fmu"
@@ -178,20 +174,26 @@ def build(output=None, scene_path=None) -> Path:
 
 
 def main(args=None):
-    """Entry of `granucond fmu build` (args.output; args.scene optional, else the environment
-    variable GRANUCOND_FMU_SCENE) and of `python fmu_src/build.py`."""
+    """Entry of `granucond fmu build` (args.scene, args.output: the CLI reports the errors) and
+    of `python fmu_src/build.py` (parses its own arguments)."""
     if args is None:
         p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+        p.add_argument("--scene", default=None, metavar="SCENE.toml",
+                       help="scene whose electrodes the FMU serves (default: the built-in "
+                            "default scene)")
         p.add_argument("-o", "--output", default=None, help="FMU path (default ./GranuCond.fmu)")
-        p.add_argument("--scene", default=None,
-                       help="scene TOML whose electrodes the FMU serves (default: built-in bed)")
         args = p.parse_args()
-    scene = getattr(args, "scene", None) or os.environ.get("GRANUCOND_FMU_SCENE") or None
-    path = build(getattr(args, "output", None), scene)
+    path = build(args.output, args.scene)
     print(f"wrote {path}")
     return 0
 
 
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
-    sys.exit(main())
+    from granucond_fmu.errors import GranuCondError
+
+    try:
+        sys.exit(main())
+    except GranuCondError as e:  # the CLI's one-line error, without a traceback
+        print(f"build.py: error: {e}", file=sys.stderr)
+        sys.exit(2)

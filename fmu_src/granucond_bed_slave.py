@@ -1,16 +1,20 @@
 """GranuCond's FMI 2.0 co-simulation slave (pythonfmu): a `Simulation` behind FMI variables.
 
 The slave holds one `granucond_fmu.simulation.Simulation(scene, want_ports=True)` and maps FMI
-variables onto it; it contains no physics. Its variables come from the table that build.py wrote
-for the build scene (granucond_bed_layout.json in the FMU resources): parameters, one input and
-one output per electrode mesh, the port conductances Y_a_b, probes.
+variables onto its public methods; it contains no physics (outputs, superposition, parameter
+checks and temperature statistics are the Simulation's and the scene's). Its variables come from
+the table that build.py wrote for the build scene (granucond_bed_layout.json in the FMU
+resources): parameters, one input and one output per electrode mesh, the port conductances
+Y_a_b, probes.
 
 Life cycle: `__init__` only reads the table (pythonfmu instantiates the class at build time);
-exit_initialization_mode loads the scene, checks it against the table, applies the parameters and
-inputs and initializes the Simulation (the first network solve). do_step(t, h) advances it to
-t + h with the inputs held. A static bed without heat transfer answers changed electrode values
-with the port relation alone (O(k^2)); the full superposition (contact currents, heat sources) is
-made when something needs it: heat transfer, the DEM, the output folder, a saved state.
+exit_initialization_mode loads the scene (parameter scene_file; empty: the built-in default
+scene, `gallery.default_scene()`), checks it against the table, applies the parameters and inputs
+and initializes the Simulation (the first network solve). do_step(t, h) advances it to t + h with
+the inputs held. Where `Simulation.ports_suffice()` (a static bed without heat transfer), changed
+electrode values are answered by `Simulation.port_outputs` alone (O(k^2)); the full superposition
+(`set_electrodes`: contact currents, heat sources) is made when something needs it: heat
+transfer, the DEM, the output folder, a saved state.
 
 Errors: pythonfmu 0.7 turns a Python exception into fmi2Fatal and releases the Python instance, so
 no exception leaves this class. Every FMI call catches, logs the traceback through the FMI logger
@@ -37,7 +41,6 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Integer, Real, String
 
 LAYOUT_NAME = "granucond_bed_layout.json"
-STATE_VERSION = 1
 _TYPES = {"Real": Real, "Integer": Integer, "String": String}
 
 
@@ -116,17 +119,19 @@ class GranuCondBedFMU(Fmi2Slave):
                          for m, k in zip(self.electrodes, self.kinds)]
         self.output_vr = [self.index[f"{m}.{'current' if k == 'voltage' else 'voltage'}"]
                           for m, k in zip(self.electrodes, self.kinds)]
+        self.vr_power = self.index["joule_power"]
+        self.vr_resistance = self.index["electric_resistance"]
+        self.vr_temperature = (self.index["temperature_mean"], self.index["temperature_max"])
         self.is_set = set()  # value references the host has set
         self.sim = None
+        self.imported = False  # granucond_fmu imported (see _import_package)
         self.start_time = 0.0
         self.failed = None  # the error message of a failed initialization
         self.dirty = False  # inputs changed since the outputs were computed
-        self.lazy = False  # electrode values applied by the port relation only (see _refresh)
         self.out_dir = None
         self._probe_file = None
-        self._ports_ref = None
-        self._H = None  # (ports, H as lists, is_voltage) of the fast path
-        self._sim_values = None  # the Simulation's electrode values as a list
+        self._probe_cols = None  # the columns of probes.csv, fixed by its first row
+        self._ports_ref = None  # the port basis whose Y_a_b the outputs hold
 
     # --- errors ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
@@ -228,13 +233,18 @@ class GranuCondBedFMU(Fmi2Slave):
             self._error("initialization failed (every do_step will return fmi2Discard)", e)
 
     def _import(self):
+        """Import granucond_fmu once per instance (see _import_package)."""
+        if self.imported:
+            return
         note = _import_package(self.resources)
+        self.imported = True
         if note:
             self.log(f"GranuCond: {note}", Fmi2Status.ok)
 
-    def _load_scene(self):
-        """The scene of the parameters, checked against the FMU's electrodes; parameters set by
-        the host applied; inputs set by the host written to the electrode meshes."""
+    def _new_simulation(self):
+        """The Simulation of the parameters (not initialized): the scene of scene_file, checked
+        against the FMU's electrodes; parameters and inputs set by the host applied, the inputs
+        the host left alone showing the scene's own values."""
         from granucond_fmu.errors import SceneError
         from granucond_fmu.gallery import default_scene
         from granucond_fmu.scene import load_scene
@@ -243,70 +253,43 @@ class GranuCondBedFMU(Fmi2Slave):
         path = str(self._param("scene_file") or "").strip()
         if path and not Path(path).is_file():
             raise SceneError(f"parameter scene_file: {path!r} is not a file (give a scene TOML, "
-                             "or empty for the built-in default bed)", key="scene_file",
+                             "or empty for the built-in default scene)", key="scene_file",
                              value=path)
         scene = load_scene(path) if path else default_scene()
-        probe = Simulation(scene)
-        ids = probe.electrode_ids
-        kinds = [probe.electrode_kind(m) for m in ids]
+        sim = Simulation(scene, want_ports=True)
+        ids = sim.electrode_ids
+        kinds = [sim.electrode_kind(m) for m in ids]
         if ids != self.electrodes or kinds != self.kinds:
             have = ", ".join(f"{m} ({k})" for m, k in zip(ids, kinds)) or "none"
             want = ", ".join(f"{m} ({k})" for m, k in zip(self.electrodes, self.kinds))
-            raise SceneError(f"scene {path or '<built-in default bed>'!r} has the electrodes "
+            raise SceneError(f"scene {path or '<built-in default scene>'!r} has the electrodes "
                              f"{have}, but this FMU was built for {want}: build an FMU for this "
-                             "scene with `python fmu_src/build.py --scene FILE`",
+                             "scene with `granucond fmu build --scene FILE`",
                              key="scene_file", value=path)
+        # the parameters change the scene before the Simulation's first network build
         vr = self.index["main_material.specificElectricalResistance"]
         if vr in self.is_set:
-            rho = float(self.values[vr])
-            if not (math.isfinite(rho) and rho > 0.0):
-                raise SceneError(f"main_material.specificElectricalResistance = {rho!r} Ohm m: "
-                                 "give a finite resistivity > 0", key="specificElectricalResistance",
-                                 value=rho)
-            from collections import Counter
-
-            counts = Counter(str(m) for m in scene.particles.material)
-            name = counts.most_common(1)[0][0] if counts else scene.materials[0].name
-            for m in scene.materials:
-                if m.name == name:
-                    m.specificElectricalResistance = rho
+            scene.override_material(scene.main_material(),
+                                    specificElectricalResistance=float(self.values[vr]))
         vr = self.index["hypre_convergence_tolerance"]
         if vr in self.is_set:
-            tol = float(self.values[vr])
-            if not (math.isfinite(tol) and 0.0 < tol < 1.0):
-                raise SceneError(f"hypre_convergence_tolerance = {tol!r}: give 0 < tol < 1",
-                                 key="hypre_convergence_tolerance", value=tol)
-            scene.conductivity.hypre_convergence_tolerance = tol
-        for mid, kind, vr in zip(self.electrodes, self.kinds, self.input_vr):
-            x = float(self.values[vr])
-            if not math.isfinite(x):
-                raise SceneError(f"input {self.spec[vr]['name']!r} = {x!r} is not finite",
-                                 key=self.spec[vr]["name"], value=x)
-            mesh = scene.mesh_by_id(mid)
-            if vr in self.is_set:
-                if kind == "voltage":
-                    mesh.voltage = x
-                else:
-                    mesh.current = x
-            else:  # the scene's own value
-                self.values[vr] = float((mesh.voltage if kind == "voltage" else mesh.current)
-                                        or 0.0)
-        scene.validate()
-        return scene
+            scene.override_conductivity(hypre_convergence_tolerance=float(self.values[vr]))
+        sim.set_electrodes([float(self.values[vr]) if vr in self.is_set else float(own)
+                            for vr, own in zip(self.input_vr, sim.values)])
+        for vr, x in zip(self.input_vr, sim.values):
+            self.values[vr] = float(x)
+        return sim
 
     def _initialize(self):
         if self.sim is not None:  # a state was set during initialization mode
             return
         self._import()
-        from granucond_fmu.simulation import Simulation
-
         t0 = time.perf_counter()
-        scene = self._load_scene()
+        sim = self._new_simulation()
         out = str(self._param("output_folder") or "").strip()
-        self.sim = Simulation(scene, want_ports=True)
-        self.sim.initialize()
-        self._vr_power = self.index["joule_power"]
-        self._vr_resistance = self.index["electric_resistance"]
+        sim.initialize()
+        self.sim = sim
+        scene = sim.scene
         self._open_output(out)
         self.dirty = True
         self._refresh(full=True)
@@ -318,36 +301,23 @@ class GranuCondBedFMU(Fmi2Slave):
                  f"particles, electrodes {', '.join(self.electrodes)})", Fmi2Status.ok)
 
     # --- outputs -----------------------------------------------------------------------------
-    def _inputs(self):
-        import numpy as np
-
-        return np.array([float(self.values[vr]) for vr in self.input_vr])
+    def _inputs(self) -> list:
+        return [float(self.values[vr]) for vr in self.input_vr]
 
     def _fast(self) -> bool:
-        """Electrode changes may be answered by the port relation alone: a static bed without
-        heat transfer (nothing else depends on the contact currents between steps)."""
-        s = self.sim
-        return (s.ports is not None and s.solve_enabled and s.dem is None and s.heat is None
-                and self.out_dir is None)
+        """Electrode changes may be answered by the port outputs alone: nothing but them depends
+        on the electrode values between steps (Simulation.ports_suffice) and no probes.csv
+        row wants the full state."""
+        return self.out_dir is None and self.sim.ports_suffice()
 
     def _sync(self):
-        """Bring the Simulation's full state (contact currents, heat sources) up to the inputs."""
-        import numpy as np
-
-        s = self.sim
-        u = self._inputs()
-        if self.lazy or not np.array_equal(u, s.values):
-            if s.system is not None and s.solve_enabled and s.ports is not None:
-                s.solve(u)
-            else:
-                for k, mid in enumerate(self.electrodes):
-                    s.set_electrode(mid, u[k])
-            self.lazy = False
-        self._sim_values = [float(x) for x in s.values]
+        """Bring the Simulation's full state (contact currents, heat sources) up to the inputs
+        (a no-op when it holds them already)."""
+        self.sim.set_electrodes(self._inputs())
 
     def _refresh(self, full: bool = False):
         """Outputs for the current inputs (and the time reached). Fast path: a changed electrode
-        value on an unchanged static network costs H u (O(k^2)) and the power sum V.I."""
+        value on an unchanged static network costs the port outputs, O(k^2)."""
         import numpy as np
 
         s = self.sim
@@ -364,9 +334,9 @@ class GranuCondBedFMU(Fmi2Slave):
                      "residual"):
             vals[self.index[name]] = row[name]
         vals[self.index["solves"]] = int(row["solves"])
-        for mid in self.layout["meshes"]:
+        for mid in self.layout["meshes"]:  # a mesh of the build scene absent here: NaN
             for c in ("fx", "fy", "fz", "z"):
-                vals[self.index[f"{mid}.{c}"]] = row[f"{mid}.{c}"]
+                vals[self.index[f"{mid}.{c}"]] = row.get(f"{mid}.{c}", math.nan)
         if (s.ports is not None and s.ports is not self._ports_ref) or full:
             Y = s.port_conductances() if s.solve_enabled else np.full(
                 (len(self.electrodes),) * 2, math.nan)
@@ -377,34 +347,14 @@ class GranuCondBedFMU(Fmi2Slave):
         self.dirty = False
 
     def _port_outputs(self):
-        """The fast path: y = H u of the port relation (ports.py) in plain Python (k is small),
-        the electrode outputs, the power sum V.I and the two-electrode resistance."""
-        s = self.sim
-        if self._H is None or self._H[0] is not s.ports:
-            self._H = (s.ports, s.ports.H.tolist(), [bool(x) for x in s.ports.is_voltage])
-        _, H, isv = self._H
+        """The fast path: the electrode outputs, the power and the resistance for the inputs, by
+        Simulation.port_outputs (the Simulation's own state follows at the next _sync)."""
         vals = self.values
-        u = [float(vals[vr]) for vr in self.input_vr]
-        k = len(u)
-        power = 0.0
-        v = [0.0] * k
-        i = [0.0] * k
-        for m in range(k):
-            y = 0.0
-            row = H[m]
-            for n in range(k):
-                y += row[n] * u[n]
-            if isv[m]:
-                v[m], i[m] = u[m], y
-            else:
-                v[m], i[m] = y, u[m]
-            vals[self.output_vr[m]] = y
-            power += v[m] * i[m]
-        vals[self._vr_power] = power
-        if k == 2:
-            vals[self._vr_resistance] = ((v[0] - v[1]) / i[0] if i[0] != 0.0
-                                         else (math.inf if v[0] != v[1] else math.nan))
-        self.lazy = u != self._sim_values
+        po = self.sim.port_outputs([vals[vr] for vr in self.input_vr])
+        for vr, y in zip(self.output_vr, po.outputs):
+            vals[vr] = y
+        vals[self.vr_power] = po.power
+        vals[self.vr_resistance] = po.resistance  # NaN unless two electrodes, as in probes.csv
         self.dirty = False
 
     def _after_step(self):
@@ -414,9 +364,9 @@ class GranuCondBedFMU(Fmi2Slave):
             self._refresh(full=s.dem is not None)
             return
         if s.heat is not None:
-            T = s.temperatures()
-            self.values[self.index["temperature_mean"]] = float(T.mean()) if len(T) else math.nan
-            self.values[self.index["temperature_max"]] = float(T.max()) if len(T) else math.nan
+            mean, hi = s.temperature_stats()
+            self.values[self.vr_temperature[0]] = mean
+            self.values[self.vr_temperature[1]] = hi
 
     # --- output folder -----------------------------------------------------------------------
     def _open_output(self, folder: str):
@@ -487,6 +437,9 @@ class GranuCondBedFMU(Fmi2Slave):
         """The whole state as bytes: every variable value, which ones the host set, and the
         Simulation's get_state() (particles, network, electric and thermal state)."""
         try:
+            self._import()
+            from granucond_fmu.simulation import STATE_VERSION
+
             if self.sim is not None:
                 self._sync()
             d = {"version": STATE_VERSION, "values": list(self.values),
@@ -504,6 +457,9 @@ class GranuCondBedFMU(Fmi2Slave):
             if not state:
                 raise ValueError("empty FMU state (its get failed: see the log)")
             d = pickle.loads(bytes(state))
+            self._import()
+            from granucond_fmu.simulation import STATE_VERSION
+
             if d.get("version") != STATE_VERSION or d.get("names") != [v["name"]
                                                                         for v in self.spec]:
                 raise ValueError("the FMU state is of another GranuCond FMU (version or "
@@ -516,19 +472,10 @@ class GranuCondBedFMU(Fmi2Slave):
                 self.sim = None
             else:
                 if self.sim is None:  # a fresh instance: rebuild the scene, no solve
-                    self._import()
-                    from granucond_fmu.simulation import Simulation
-
-                    self.sim = Simulation(self._load_scene(), want_ports=True)
-                    self._vr_power = self.index["joule_power"]
-                    self._vr_resistance = self.index["electric_resistance"]
+                    self.sim = self._new_simulation()
                     self._open_output(str(self._param("output_folder") or "").strip())
                 self.sim.set_state(d["sim"])
-            self.lazy = False
             self._ports_ref = None
-            self._H = None
-            self._sim_values = ([float(x) for x in self.sim.values] if self.sim is not None
-                                else None)
             self.dirty = bool(d["dirty"])
         except Exception as e:  # noqa: BLE001
             self._error("set FMU state", e)

@@ -60,7 +60,7 @@ def cmd_solve(args):
     from granucond_fmu.io.outputs import summary, write_all
     from granucond_fmu.simulation import Simulation
 
-    scene = load_scene_arg(args.scene)
+    scene = scene_of(args.scene)
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
@@ -107,7 +107,7 @@ def cmd_run(args):
     from granucond_fmu.io.run import resume, run
     from granucond_fmu.simulation import Simulation
 
-    scene = load_run_scene(args.scene)
+    scene = scene_of(args.scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     if args.restart:
         resume(sim, args.restart)
@@ -133,7 +133,7 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
     w(f"GranuCond run: {scene.file or '<scene>'}\n")
     w(f"  simulated      {summary.time:.6g} s in {summary.seconds:.1f} s wall, "
       f"{'static bed (no DEM steps)' if sim.dem is None else f'{sim.dem.steps} DEM steps'}, "
-      f"{summary.solves} electric solves, {getattr(sim, 'superpositions', 0)} superpositions\n")
+      f"{summary.solves} electric solves, {sim.superpositions} superpositions\n")
     rows = summary.rows_data
     if mesh is not None and rows:
         w(f"  {'time [s]':>10} {mesh + ' force [N]':>16} "
@@ -159,17 +159,6 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
         w("  interrupted: the outputs hold what was computed; continue with --restart\n")
 
 
-def load_run_scene(path):
-    """The scene of `granucond run`: the file given, or the built-in default scene."""
-    from granucond_fmu.scene import load_scene
-
-    if path is None:
-        from importlib.resources import files
-
-        return load_scene(files("granucond_fmu") / "data" / "default_scene.toml")
-    return load_scene(path)
-
-
 def cmd_bench(args):
     if args.what == "dem":
         from granucond_fmu.bench import dem as dem_bench
@@ -180,8 +169,9 @@ def cmd_bench(args):
     return bench.main(args)
 
 
-def load_scene_arg(path):
-    """The scene of a command line: the file given, or the built-in default bed."""
+def scene_of(path):
+    """The scene of every command: the file given, or (None) the built-in default scene,
+    granucond_fmu/data/default_scene.toml (the compaction die of the README)."""
     if path is None:
         from granucond_fmu.gallery import default_scene
 
@@ -192,6 +182,8 @@ def load_scene_arg(path):
 
 
 def cmd_fmu(args):
+    """`granucond fmu build [--scene SCENE.toml] [-o PATH]`, by fmu_src/build.py (which loads
+    the scene as scene_of does: it may not import the CLI)."""
     import importlib.util
     from pathlib import Path
 
@@ -211,7 +203,7 @@ def cmd_netlist(args):
     from granucond_fmu.simulation import Simulation
     from granucond_fmu.spice.netlist import write_netlist
 
-    sim = Simulation(load_scene_arg(args.scene))
+    sim = Simulation(scene_of(args.scene))
     sim.build()
     if args.output:
         nl = write_netlist(sim, args.output, rshunt=args.rshunt)
@@ -231,13 +223,13 @@ def build_parser():
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve the contact network of a static packing")
     s.add_argument("scene", nargs="?", default=None,
-                   help="scene file (TOML); without it, the built-in default bed")
+                   help="scene file (TOML); without it, the built-in default scene")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", metavar="DIR", help="write particle and contact-network CSV files")
     s.add_argument("--solver", choices=["auto", *SOLVERS], help="override the scene's solver")
     s.set_defaults(func=cmd_solve)
     r = sub.add_parser("run", help="advance a scene in time (the main job); without a file, "
-                                   "the built-in compaction scene")
+                                   "the built-in default scene (a compaction die)")
     r.add_argument("scene", nargs="?", default=None, help="scene file (TOML)")
     r.add_argument("--out", metavar="DIR", help="output folder (default granucond_out)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -246,7 +238,11 @@ def build_parser():
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("fmu", help="the FMI 2.0 co-simulation unit")
     fsub = f.add_subparsers(dest="fmu_command", required=True)
-    fb = fsub.add_parser("build", help="build GranuCond.fmu with pythonfmu")
+    fb = fsub.add_parser("build",
+                         help="build GranuCond.fmu with pythonfmu for a scene's electrodes")
+    fb.add_argument("--scene", metavar="SCENE.toml", default=None,
+                    help="the scene whose electrodes the FMU serves and which it runs by default "
+                         "(default: the built-in default scene)")
     fb.add_argument("-o", "--output", metavar="PATH", default=None,
                     help="where to write the FMU (default ./GranuCond.fmu)")
     fb.set_defaults(func=cmd_fmu)
@@ -268,7 +264,8 @@ def build_parser():
     bd.add_argument("--json", action="store_true")
     bd.set_defaults(func=cmd_bench)
     n = sub.add_parser("netlist", help="export the solved contact network as a SPICE netlist")
-    n.add_argument("scene", nargs="?", default=None, help="scene file (TOML); default: built-in bed")
+    n.add_argument("scene", nargs="?", default=None,
+                   help="scene file (TOML); default: the built-in default scene")
     n.add_argument("-o", "--output", metavar="FILE", help="netlist file (default: stdout)")
     n.add_argument("--rshunt", type=float, default=None,
                    help="tie floating clusters to ground through this resistance [Ohm] instead of "

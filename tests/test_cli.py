@@ -242,3 +242,73 @@ def test_seed_examples_current_and_voltage_driving_are_linear(capsys):
     for s in (sv, sc):
         assert s["solver"]["residual"] < 1e-9 and abs(s["solver"]["power_balance"]) < 1e-9
         assert not any(math.isnan(v) for v in (s["electric_resistance"], s["joule_power"]))
+
+
+# --- the default scene, `fmu build` and `netlist` ---------------------------------------------
+def test_every_command_without_a_scene_loads_the_one_default_scene(monkeypatch, capsys):
+    """solve, run, netlist and fmu build all take their scene from one place: cli.scene_of(None)
+    is gallery.default_scene() (data/default_scene.toml, the compaction die of the README)."""
+    from granucond_fmu import cli, gallery
+    from granucond_fmu.errors import GranuCondError
+
+    default = cli.scene_of(None)
+    ref = gallery.default_scene()
+    assert default.file == ref.file and Path(default.file).name == "default_scene.toml"
+    assert [m.id for m in default.meshes] == [m.id for m in ref.meshes] == ["floor", "die", "lid"]
+    np.testing.assert_array_equal(default.particles.x, ref.particles.x)  # seeded insertion
+    asked = []
+
+    def scene_of(path):
+        asked.append(path)
+        raise GranuCondError("stop here")
+
+    monkeypatch.setattr(cli, "scene_of", scene_of)
+    for argv in (["solve"], ["run", "--quiet"], ["netlist"]):
+        assert main(argv) == 2
+    assert asked == [None, None, None]
+    assert capsys.readouterr().err.count("granucond: error: stop here") == 3
+
+
+def test_fmu_build_with_scene_names_its_electrodes(tmp_path, capsys):
+    """`granucond fmu build --scene SCENE.toml -o PATH`: the FMU of that scene's electrodes."""
+    pytest.importorskip("pythonfmu")
+    fmpy = pytest.importorskip("fmpy")
+    text = SCENE.replace('"floor"', '"anode"').replace('"lid"', '"cathode"')
+    path, _ = chain(tmp_path, text)
+    out = tmp_path / "fmu" / "Anode.fmu"
+    assert main(["fmu", "build", "--scene", str(path), "-o", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    v = {x.name: x for x in fmpy.read_model_description(str(out)).modelVariables}
+    for name, causality in (("anode.voltage", "input"), ("cathode.voltage", "input"),
+                            ("anode.current", "output"), ("cathode.current", "output"),
+                            ("Y_anode_cathode", "output")):
+        assert v[name].causality == causality, name
+    assert not any(n.startswith(("floor.", "lid.")) for n in v)
+    assert v["scene_file"].start == str(path.resolve())
+
+
+def test_fmu_build_of_a_missing_scene_is_one_error_line_and_exit_code_2(tmp_path, capsys):
+    pytest.importorskip("pythonfmu")
+    out = tmp_path / "GranuCond.fmu"
+    missing = tmp_path / "missing.toml"
+    assert main(["fmu", "build", "--scene", str(missing), "-o", str(out)]) == 2
+    cap = capsys.readouterr()
+    (line,) = cap.err.splitlines()
+    assert line == f"granucond: error: scene file not found: {missing}"
+    assert not out.exists()
+    # the script form says the same in one line
+    env = {k: v for k, v in os.environ.items() if k != "GRANUCOND_DEBUG"}
+    p = subprocess.run([sys.executable, str(ROOT / "fmu_src" / "build.py"), "--scene",
+                        str(missing), "-o", str(out)], capture_output=True, text=True, env=env,
+                       cwd=tmp_path, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.splitlines() == [f"build.py: error: scene file not found: {missing}"]
+
+
+def test_netlist_of_a_scene_file(tmp_path, capsys):
+    """`granucond netlist SCENE -o FILE`: the chain's N + 1 resistors (N - 1 pairs, floor, lid)."""
+    path, _ = chain(tmp_path)
+    out = tmp_path / "chain.cir"
+    assert main(["netlist", str(path), "-o", str(out)]) == 0
+    assert sum(1 for ln in out.read_text().splitlines() if ln.startswith("R")) == N + 1
+    assert "resistors" in capsys.readouterr().err

@@ -1,7 +1,8 @@
 """GranuCond.fmu: build, modelDescription, stepping, superposition, state, errors (fmpy hosts).
 
-The FMU is built once per session (built-in bed: electrodes floor and lid) and run on a small
-static scene file (500 spheres) through its scene_file parameter."""
+The FMU is built once per session with `--scene` for a small static scene file (500 spheres
+between the electrodes floor and lid) and run on that bed and its variants through its
+scene_file parameter."""
 
 from __future__ import annotations
 
@@ -23,15 +24,15 @@ sys.path.remove(str(ROOT / "fmu_src"))
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    return testing.build_once(tmp_path_factory.mktemp("fmu"))
-
-
-@pytest.fixture(scope="session")
 def scenes(tmp_path_factory):
     d = tmp_path_factory.mktemp("scenes")
     return {"heat": testing.static_scene_toml(d / "heat.toml"),
             "plain": testing.static_scene_toml(d / "plain.toml", heat=False)}
+
+
+@pytest.fixture(scope="session")
+def fmu_path(tmp_path_factory, scenes):
+    return testing.build_once(tmp_path_factory.mktemp("fmu"), str(scenes["heat"]))
 
 
 def same(a: dict, b: dict):
@@ -82,13 +83,26 @@ def test_module_name_is_unique(fmu_path):
     assert "resources/requirements.txt" in names
 
 
-def test_cli_build_routes_to_build_py(tmp_path, monkeypatch):
-    """`granucond fmu build -o PATH` (the CLI passes args.output only)."""
+def test_build_scene_is_the_default_scene_file(fmu_path, scenes):
+    """Built with --scene: scene_file starts at that file, the inputs at its electrode values."""
+    v = {x.name: x for x in fmpy.read_model_description(str(fmu_path)).modelVariables}
+    assert v["scene_file"].start == str(Path(scenes["heat"]).resolve())
+    assert float(v["lid.voltage"].start) == 0.01 and float(v["floor.voltage"].start) == 0.0
+    assert "die.fz" not in v  # the meshes of that scene, not those of the default scene
+
+
+def test_cli_build_without_a_scene_serves_the_default_scene(tmp_path):
+    """`granucond fmu build -o PATH`: the FMU of gallery.default_scene() (the compaction die:
+    floor and lid electrodes, the die wall a mesh of its own), scene_file empty."""
     from granucond_fmu import cli
 
     out = tmp_path / "x" / "GranuCond.fmu"
-    assert cli.main(["fmu", "build", "-o", str(out)]) in (0, None)
-    assert out.is_file()
+    assert cli.main(["fmu", "build", "-o", str(out)]) == 0
+    v = {x.name: x for x in fmpy.read_model_description(str(out)).modelVariables}
+    assert v["floor.voltage"].causality == "input" and v["lid.voltage"].causality == "input"
+    assert float(v["lid.voltage"].start) == 0.05  # data/default_scene.toml
+    assert v["die.fz"].causality == "output"
+    assert (v["scene_file"].start or "") == ""
 
 
 # --- stepping -----------------------------------------------------------------------------------
@@ -315,16 +329,15 @@ def test_dynamic_bed_steps_resolves_and_rolls_back(fmu_path, tmp_path):
         bed.close()
 
 
-def test_build_for_a_current_electrode_scene(tmp_path, monkeypatch):
-    """`GRANUCOND_FMU_SCENE=FILE granucond fmu build`: the variables follow the scene's
-    electrodes (a current electrode: its current in, its voltage out)."""
+def test_build_for_a_current_electrode_scene(tmp_path):
+    """`granucond fmu build --scene FILE`: the variables follow the scene's electrodes (a current
+    electrode: its current in, its voltage out)."""
     from granucond_fmu import cli
     from fmpy.validation import validate_fmu
 
     scene = ROOT / "examples" / "seed_current" / "scene.toml"
-    monkeypatch.setenv("GRANUCOND_FMU_SCENE", str(scene))
     out = tmp_path / "Current.fmu"
-    cli.main(["fmu", "build", "-o", str(out)])
+    assert cli.main(["fmu", "build", "--scene", str(scene), "-o", str(out)]) == 0
     assert validate_fmu(str(out)) == []
     v = {x.name: x for x in fmpy.read_model_description(str(out)).modelVariables}
     assert v["lid.current"].causality == "input" and v["lid.voltage"].causality == "output"

@@ -21,8 +21,9 @@ NS = 1_000_000_000  # libcosim counts time in nanoseconds
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    return testing.build_once(tmp_path_factory.mktemp("fmu_hosts"))
+def fmu_path(tmp_path_factory, scene):
+    """GranuCond.fmu built for the 500-sphere bed (floor and lid, the scene of every test here)."""
+    return testing.build_once(tmp_path_factory.mktemp("fmu_hosts"), str(scene))
 
 
 @pytest.fixture(scope="session")
