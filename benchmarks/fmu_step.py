@@ -4,7 +4,8 @@
 
 1. Microseconds per do_step on an unchanged network, for
    * a trivial pythonfmu FMU (y = x): the floor of pythonfmu + fmpy per call, in the same run;
-   * GranuCond.fmu on the built-in static bed (2048 spheres, no heat transfer): do_step alone,
+   * GranuCond.fmu on the static bed (gallery.static_bed as a scene file, gallery.write_static_bed:
+     2048 spheres, no heat transfer): do_step alone,
      and set lid.voltage (a new value every step) + do_step + get lid.current;
    * GranuCond.fmu on the small static bed with heat transfer (500 spheres): the heat advance.
 2. Steps per second when every step moves the particles and re-solves: the small bed with DEM
@@ -75,8 +76,8 @@ def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3
     return 1e6 * dt / n
 
 
-def latency(fmu_path, cache_dir) -> dict:
-    """instantiate + initialize + first step in a fresh interpreter [s]."""
+def latency(fmu_path, cache_dir, scene_file) -> dict:
+    """instantiate + initialize (scene_file) + first step in a fresh interpreter [s]."""
     code = textwrap.dedent(f"""
         import json, sys, time
         sys.path.insert(0, {str(ROOT / 'fmu_src')!r})
@@ -84,7 +85,7 @@ def latency(fmu_path, cache_dir) -> dict:
         import testing
         bed = testing.Slave({str(fmu_path)!r})
         t1 = time.perf_counter()
-        bed.init()
+        bed.init(scene_file={str(scene_file)!r})
         t2 = time.perf_counter()
         bed.step(1e-3)
         t3 = time.perf_counter()
@@ -114,11 +115,14 @@ def main(argv=None):
         bed_fmu = testing.build_once(tmp)
         heat_scene = testing.static_scene_toml(tmp / "heat.toml")
         dyn_scene = testing.dynamic_scene_toml(tmp / "dyn.toml")
+        from granucond_fmu.gallery import write_static_bed
+
+        static_scene = write_static_bed(tmp / "static_bed")  # the 2048-sphere bed, no DEM
 
         if not a.no_latency:  # first, before this process warms anything
             cache = tmp / "numba_cache"
-            res["latency_cold_s"] = latency(bed_fmu, cache)
-            res["latency_warm_s"] = latency(bed_fmu, cache)
+            res["latency_cold_s"] = latency(bed_fmu, cache, static_scene)
+            res["latency_warm_s"] = latency(bed_fmu, cache, static_scene)
 
         s = testing.Slave(trivial, "trivial", logging=False)
         s.init()
@@ -127,7 +131,7 @@ def main(argv=None):
         s.close()
 
         bed = testing.Slave(bed_fmu, "bed", logging=False)
-        bed.init()
+        bed.init(scene_file=str(static_scene))
         solves = bed["solves"]
         res["bed_particles"] = 2048
         res["bed_step_us"] = per_step(bed, a.steps, 1e-3)

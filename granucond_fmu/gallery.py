@@ -135,6 +135,17 @@ def multisphere_dumbbell(r=0.5e-3, delta=1e-6, gap=0.2e-3, voltage=1.0):
         r, delta)
 
 
+def _bed_plates(x, radius, r):
+    """The plates of a bed: centre (x, y) [m], edge [m] (twice the bed's extent + 4 r), floor and
+    lid heights [m] pressing 1 um into the lowest and highest spheres."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    size = 2.0 * float(np.max(hi - lo)) + 4 * r
+    c = 0.5 * (lo + hi)
+    zlo = float(np.min(x[:, 2] - radius)) + 1e-6
+    zhi = float(np.max(x[:, 2] + radius)) - 1e-6
+    return c[:2], size, zlo, zhi
+
+
 def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltage=1.0,
             contrast=1.0, fraction_b=0.3, polydisperse=0.0, **kw):
     """A perturbed FCC packing between floor (0 V) and lid, optionally with a second material B of
@@ -145,18 +156,14 @@ def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltag
     radius = np.full(len(x), r)
     if polydisperse:
         radius *= 1.0 + rng.uniform(-polydisperse, polydisperse, len(x))
-    lo, hi = x.min(axis=0), x.max(axis=0)
-    size = 2.0 * float(np.max(hi - lo)) + 4 * r
-    c = 0.5 * (lo + hi)
-    zlo = float(np.min(x[:, 2] - radius)) + 1e-6
-    zhi = float(np.max(x[:, 2] + radius)) - 1e-6
+    c, size, zlo, zhi = _bed_plates(x, radius, r)
     materials = [copper()]
     mats = None
     if contrast != 1.0:
         materials.append(copper("b", rho=RHO_CU / contrast))
         mats = np.where(rng.random(len(x)) < fraction_b, "b", "copper").astype(object)
-    meshes = [plate_mesh("floor", zlo, size, center_xy=c[:2], voltage=0.0),
-              plate_mesh("lid", zhi, size, center_xy=c[:2], voltage=voltage)]
+    meshes = [plate_mesh("floor", zlo, size, center_xy=c, voltage=0.0),
+              plate_mesh("lid", zhi, size, center_xy=c, voltage=voltage)]
     return make_scene(x, radius, meshes=meshes, materials=materials, material=mats, **kw)
 
 
@@ -526,3 +533,39 @@ material = "copper"
 meshes = ["floor", "lid"]
 use_heat_conduction_area = "{'yes' if area_correction else 'no'}"
 """)
+
+
+def write_static_bed(folder) -> Path:
+    """Write static_bed() as a scene file: folder/particles.csv (its 2048 centres and radii [m],
+    to the last bit) and folder/scene.toml (the same copper and contacts, the floor at 0 V and the
+    lid at 1 mV as generated plates, electric heating). Returns the scene path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    scene = static_bed()
+    x, radius = scene.particles.x, scene.particles.radius
+    np.savetxt(folder / "particles.csv", np.column_stack([x, radius]), delimiter=",",
+               header="x,y,z,radius", comments="", fmt="%.17g")
+    c, size, zlo, zhi = _bed_plates(x, radius, float(radius.max()))
+    plates = "".join(f"""
+[[mesh]]
+id = "{name}"
+type = "plate"
+center = [{toml_number(c[0])}, {toml_number(c[1])}, {toml_number(z)}]
+size = [{toml_number(size)}, {toml_number(size)}]
+material = "copper"
+voltage = {toml_number(v)}
+""" for name, z, v in (("floor", zlo, 0.0), ("lid", zhi, 1e-3)))
+    text = ("# gallery.static_bed() as a scene file (gallery.write_static_bed)\n"
+            + _copper_material() + "\n"
+            + _interaction(beta=1.0, restitution=0.5, friction=0.5) + plates + """
+[particles]
+file = "particles.csv"
+material = "copper"
+
+[enable_electrical_conductivity]
+id = "conductivity"
+meshes = ["floor", "lid"]
+enable_electric_heating = "yes"
+""")
+    (folder / "scene.toml").write_text(text)
+    return folder / "scene.toml"
