@@ -66,23 +66,21 @@ def run(n: int, solver: str = "all", tol: float = 1e-7, contrast: float = 1.0, l
     log(f"bed: {out['particles']} spheres, {out['contacts']} contacts, {system.n_unknowns} "
         f"unknowns; network {t_net:.3f} s + assembly {system.assembly_seconds:.3f} s")
     names = list(solvers.SOLVERS) if solver == "all" else [solver]
-    direct_ok = system.n_unknowns <= (solvers.DIRECT_LIMIT_CHOLMOD
-                                      if solvers.direct_backend() == "cholmod"
-                                      else solvers.DIRECT_LIMIT_SUPERLU)
+    direct_ok = system.n_unknowns <= solvers.direct_limit()
     if not direct_ok and "direct" in names and solver == "all":
         names.remove("direct")
     # reference potentials
     if direct_ok:
-        ref_solver = solvers.DirectSolver(system.A)
+        ref_solver = solvers.make("direct", system.A)
         ref, _ = ref_solver.solve(b, atol=0.0, maxiter=1)
         out["reference"] = f"direct ({solvers.direct_backend()})"
     else:
-        ref_s = solvers.AMGCG(system.A)
+        ref_s = solvers.make("cg_amg", system.A)
         ref, info = ref_s.solve(b, None, atol=1e-13 * span, maxiter=2000)
         out["reference"] = f"cg_amg to 1e-13 ({info.iterations} iterations)"
     for name in names:
         t = time.perf_counter()
-        s = solvers.SOLVERS[name](system.A)
+        s = solvers.make(name, system.A)
         setup = time.perf_counter() - t
         t = time.perf_counter()
         x, info = s.solve(b, None, atol=tol * span, maxiter=20000)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.solvers import registry as solver_registry
 
 _MISSING = object()
 
@@ -307,7 +308,7 @@ MODIFY = {
     "motion": Key("table", None, "new motion of the mesh (keys of [mesh.motion])"),
 }
 
-SOLVERS = ("auto", "direct", "cg_jacobi", "cg_amg")
+SOLVERS = solver_registry.NAMES  # "auto" and every registered solver, from the one registry
 
 ELECTRICAL_CONDUCTIVITY = {
     "id": Key("str", "conductivity", "command id"),

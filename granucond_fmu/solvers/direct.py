@@ -1,0 +1,53 @@
+"""Direct solve of the scaled network system: Cholesky (CHOLMOD, from scikit-sparse, when
+installed) or scipy's SuperLU in symmetric mode; exact to rounding, cost grows fast in 3D (fill-in).
+"""
+
+from __future__ import annotations
+
+import time
+
+import scipy.sparse.linalg as spla
+
+from granucond_fmu.solvers.interface import SolveInfo
+from granucond_fmu.solvers.scaling import Scaled
+
+try:  # CHOLMOD: two orders of magnitude faster than SuperLU on 3D contact networks
+    from sksparse.cholmod import cholesky as _cholmod
+except Exception:  # pragma: no cover - depends on the machine
+    _cholmod = None
+
+BACKEND = "cholmod" if _cholmod is not None else "superlu"  # the factorisation DirectSolver uses
+
+
+class DirectSolver:
+    """Cholesky / LU factorisation of the scaled system; solve() costs two triangular sweeps."""
+
+    name = "direct"
+    exact = True  # refined to rounding, not to the tolerance
+
+    def __init__(self, A):
+        t = time.perf_counter()
+        self.sc = Scaled(A, fast=False)
+        As = self.sc.As
+        if _cholmod is not None:
+            self._factor = _cholmod(As.tocsc())
+        else:
+            lu = spla.splu(As.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
+            self._factor = lu.solve
+        self.backend = BACKEND
+        self.setup_seconds = time.perf_counter() - t
+
+    def precondition(self, r):
+        """The exact solve of the assembled (rounded) A: the refinement's preconditioner."""
+        s = self.sc.s
+        return s * self._factor(s * r)
+
+    def solve(self, b, x0=None, *, atol, maxiter):
+        """x = A^-1 b [V] by the factorisation; x0, atol and maxiter are not needed."""
+        t = time.perf_counter()
+        s = self.sc.s
+        x = s * self._factor(s * b)
+        return x, SolveInfo(self.name, iterations=1, converged=True, z_inf=0.0,
+                            setup_seconds=self.setup_seconds,
+                            solve_seconds=time.perf_counter() - t)

@@ -1,0 +1,73 @@
+"""The solver package: one registry of names, the scaling kernel against its reference, and every
+registered solver behind the same two calls (solve, precondition)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granucond_fmu.network.assembly import laplacian
+from granucond_fmu.scene import schema
+from granucond_fmu.solvers import registry
+from granucond_fmu.solvers.scaling import Scaled, _scale_entries, scale_reference
+
+
+def _grounded_grid(n=12, seed=0, contrast=1e6):
+    """The reduced Laplacian [S] of an n x n grid whose first row is tied to a 0 V plate."""
+    rng = np.random.default_rng(seed)
+    idx = np.arange(n * n).reshape(n, n)
+    a = np.r_[idx[:, :-1].ravel(), idx[:-1, :].ravel()]
+    b = np.r_[idx[:, 1:].ravel(), idx[1:, :].ravel()]
+    g = 10.0 ** rng.uniform(0, np.log10(contrast), len(a))
+    # the plate: Dirichlet ends are -1 in the laplacian's edge list
+    a = np.r_[a, idx[0]]
+    b = np.r_[b, np.full(n, -1)]
+    g = np.r_[g, np.ones(n)]
+    return laplacian(n * n, a, b, g).tocsr()
+
+
+def test_scene_and_registry_share_one_list_of_names():
+    assert schema.SOLVERS == registry.NAMES == ("auto", *registry.SOLVERS)
+    assert schema.ELECTRICAL_CONDUCTIVITY["solver"].choices == registry.NAMES
+    for name, cls in registry.SOLVERS.items():
+        assert cls.name == name
+
+
+def test_unknown_solver_names_the_value_and_the_closest_name():
+    with pytest.raises(ValueError, match=r"unknown solver 'cg_amq'.*auto, direct.*'cg_amg'"):
+        registry.choose(10, "cg_amq")
+
+
+def test_auto_factors_small_systems_and_iterates_on_large_ones():
+    assert registry.choose(10) == "direct"
+    assert registry.choose(registry.direct_limit() + 1) == "cg_amg"
+    assert registry.choose(10**7, "cg_jacobi") == "cg_jacobi"
+    assert registry.direct_backend() in ("cholmod", "superlu")
+
+
+def test_scaling_kernel_matches_the_two_products():
+    A = _grounded_grid(seed=1)
+    s = 1.0 / np.sqrt(A.diagonal())
+    fast = Scaled(A).As
+    ref = scale_reference(A, s)
+    assert np.allclose(fast.toarray(), ref.toarray(), rtol=1e-15, atol=0)
+    assert np.allclose(fast.diagonal(), 1.0, rtol=1e-15)
+    assert (fast != fast.T).nnz == 0  # exactly symmetric
+    assert np.array_equal(_scale_entries(A.indptr, A.indices, A.data, s), fast.data)
+    with pytest.raises(ValueError, match="zero diagonal"):
+        Scaled(sp.csr_matrix(np.diag([1.0, 0.0])))
+
+
+@pytest.mark.parametrize("name", list(registry.SOLVERS))
+def test_every_registered_solver_solves_and_preconditions(name):
+    A = _grounded_grid(seed=2, contrast=1e3)
+    x_true = np.random.default_rng(5).random(A.shape[0])
+    b = A @ x_true
+    solver = registry.make(name, A)
+    x, info = solver.solve(b, None, atol=1e-10, maxiter=5000)
+    assert info.method == name and info.converged
+    assert np.max(np.abs(x - x_true)) < 1e-7
+    z = solver.precondition(b - A @ np.zeros_like(b))
+    assert z.shape == b.shape and np.all(np.isfinite(z))
+    assert solver.exact == (name == "direct")
+    if solver.exact:
+        assert np.allclose(z, x, rtol=0, atol=1e-12)
