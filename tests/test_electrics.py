@@ -7,10 +7,12 @@ import pytest
 
 from granucond_fmu import gallery
 from granucond_fmu.electrics import probes
-from granucond_fmu.electrics.system import ElectricSystem, components_reference, _components
+from granucond_fmu.electrics.system import (ElectricSystem, components, components_reference,
+                                            grounded_components)
 from granucond_fmu.errors import SetupError
 from granucond_fmu.network.build import ContactNetwork, build_network
 from granucond_fmu.simulation import Simulation
+from granucond_fmu.solvers.interface import SolveInfo
 
 
 def solve(scene, solver="direct"):
@@ -201,11 +203,67 @@ def test_components_kernel_matches_scipy():
     n = 300
     eu, ev = rng.integers(0, n, 250), rng.integers(0, n, 250)
     g = rng.random(250) * (rng.random(250) > 0.2)
-    a = _components(n, eu, ev, g)
+    a = components(n, eu, ev, g)
     b = components_reference(n, eu, ev, g)
     # same partition: the map label_a -> label_b is one-to-one
     pairs = set(zip(a.tolist(), b.tolist()))
     assert len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
+
+
+def test_grounded_components_matches_the_reference_partition():
+    """Floating clusters and grounded nodes from the kernel equal those of scipy's components on
+    a random network with open (G = 0) contacts, a zero-current electrode and an electrode that
+    touches nothing (alone in its component: no cluster)."""
+    rng = np.random.default_rng(3)
+    n, k, kw = 400, 330, 40
+    ni, nj = rng.integers(0, n, k), rng.integers(0, n, k)
+    G = rng.random(k) * (rng.random(k) > 0.2)
+    wn, wm = rng.integers(0, n, kw), rng.integers(0, 2, kw)
+    net = ContactNetwork.from_edges(n, ["floor", "lid", "probe", "loose"], ni=ni, nj=nj, G=G,
+                                    wn=np.r_[wn, 5], wm=np.r_[wm, 2], wG=np.r_[rng.random(kw), 1.0])
+    is_v = np.array([True, True, False, False])
+    labels, grounded, n_floating = grounded_components(net, is_v)
+    N = n
+    ref = components_reference(N + 4, np.r_[net.ni, net.wn], np.r_[net.nj, N + net.wm],
+                               np.r_[net.G, net.wG])
+    assert len(set(zip(labels.tolist(), ref.tolist()))) == len(set(ref.tolist()))
+    grounded_ref = np.isin(ref, ref[N + np.flatnonzero(is_v)])
+    assert np.array_equal(grounded, grounded_ref)
+    assert n_floating == len(np.unique(ref[:N][~grounded_ref[:N]])) > 0
+    assert not grounded[N + 3]  # the loose electrode: floating, but not counted as a cluster
+    system = ElectricSystem(net, ["voltage", "voltage", "current", "current"])
+    assert system.floating_clusters == n_floating
+    assert system.floating_nodes == int((~grounded[:N]).sum())
+
+
+def test_solve_warm_starts_from_the_public_solution_and_keeps_its_solver():
+    scene, R = gallery.chain(n=5)
+    system = ElectricSystem(build_network(scene), ["voltage", "voltage"], solver="direct")
+    assert system.solver is None and system.solution is None
+    st = system.solve([0.0, 1.0])
+    assert system.solver.name == "direct" and system.solution.shape == (system.n_unknowns,)
+    # state_from on the solution reproduces the solve's own state and checks
+    again = system.state_from(system.solution, system.check_values([0.0, 1.0]),
+                              SolveInfo("direct", iterations=1), st.span)
+    assert np.array_equal(again.potential, st.potential) and again.residual == st.residual
+    assert again.power_balance == st.power_balance and again.current_balance == st.current_balance
+    with pytest.raises(SetupError, match="not finite"):
+        system.check_values([0.0, np.inf])
+    assert system.span([0.0, 1.0]) == 1.0
+
+
+def test_current_driven_span_is_the_drop_of_the_currents():
+    """Equal voltages (one voltage electrode): the span is the drop the current causes across
+    its own contacts, and after the solve at least the spread of the potentials."""
+    I = 2e-3
+    scene, R = gallery.chain(n=4, lid_current=I)
+    net = build_network(scene)
+    system = ElectricSystem(net, ["voltage", "current"])
+    g_lid = net.wG[net.wm == 1].sum()
+    assert system.span([0.0, I]) == pytest.approx(I / g_lid, rel=1e-15)
+    st = system.solve([0.0, I])
+    assert st.span == pytest.approx(I * R, rel=1e-12)
+    assert system.span([0.0, 0.0]) == 1.0  # nothing driven: 1 V, the scale of an absolute error
 
 
 def test_electrode_values_change_without_reassembly_linearly():
@@ -247,7 +305,7 @@ def test_solve_system_no_builds_the_network_but_solves_nothing():
     scene, _ = gallery.chain(n=3, solve_system=False, enable_electric_heating=True)
     sim = Simulation(scene)
     assert sim.solve() is None
-    assert sim.network is not None and len(sim.network.G) == 2 and sim.system._solver is None
+    assert sim.network is not None and len(sim.network.G) == 2 and sim.system.solver is None
     sim.set_solve_system(True)  # switched on (the seed's modify_command): solved
     assert sim.solves == 1 and sim.result.heating_power > 0
 

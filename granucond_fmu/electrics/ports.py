@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granucond_fmu.electrics.system import ElectricState, ElectricSystem
+from granucond_fmu.solvers.interface import SolveInfo
 
 
 @dataclass
@@ -75,17 +76,13 @@ class PortRelation:
     def state(self, u) -> ElectricState:
         """The full ElectricState for electrode values u by superposition of the basis (no
         solve); its checks are evaluated anew for the combination."""
-        u = np.asarray(u, float)
         s = self.system
-        s._check_values(u)
+        u = s.check_values(u)
         x = self.X @ u
-        b = s.rhs(u)
         first = self.basis_states[0]
-        from granucond_fmu.solvers.registry import SolveInfo
-
         info = SolveInfo("superposition", iterations=0, converged=all(
             st.converged for st in self.basis_states))
-        return s._state(u, x, b, info, s._span(u) if np.any(u) else first.span)
+        return s.state_from(x, u, info, s.span(u) if np.any(u) else first.span)
 
 
 def port_relation(system: ElectricSystem) -> PortRelation:
@@ -104,7 +101,7 @@ def port_relation(system: ElectricSystem) -> PortRelation:
         u = np.zeros(k)
         u[m] = 1.0
         st = system.solve(u, x0=np.zeros(system.n_unknowns))
-        X[:, m] = system._x
+        X[:, m] = system.solution
         states.append(st)
         for n in range(k):
             if system.is_voltage[n]:

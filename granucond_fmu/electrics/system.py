@@ -22,10 +22,11 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from granucond_fmu.solvers import registry as solvers
-from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.errors import SetupError, SolverError
+from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.network.build import ContactNetwork
+from granucond_fmu.solvers import registry as solvers
+from granucond_fmu.solvers.interface import SolveInfo
 
 
 @nb.njit(cache=True)
@@ -37,8 +38,9 @@ def _find(parent, a):
 
 
 @nb.njit(cache=True)
-def _components(n, eu, ev, g):
-    """Component label (0..n-1 root ids) of each node over edges of positive conductance."""
+def components(n, eu, ev, g):
+    """Component label of each node 0..n-1 over the edges (eu, ev) of positive conductance g [S]:
+    the smallest node id of its component (union-find)."""
     parent = np.arange(n)
     for e in range(eu.shape[0]):
         if g[e] > 0.0:
@@ -65,12 +67,36 @@ def _edge_flux(a, b, g, phi, out):
 
 
 def components_reference(n, eu, ev, g):
-    """Reference of `_components` with scipy.sparse.csgraph (labels differ, partition equal)."""
+    """Reference of `components` with scipy.sparse.csgraph (labels differ, partition equal)."""
     from scipy.sparse.csgraph import connected_components
 
     m = g > 0
     adj = sp.coo_matrix((np.ones(m.sum()), (eu[m], ev[m])), shape=(n, n))
     return connected_components(adj, directed=False)[1]
+
+
+def grounded_components(net: ContactNetwork, is_voltage) -> tuple[np.ndarray, np.ndarray, int]:
+    """Which nodes of `net` a path of positive conductance joins to a voltage electrode.
+
+    The graph has the particle nodes 0..N-1 and one node per electrode mesh, N..N+M-1; its edges
+    are the particle-particle and particle-mesh contacts with G > 0 (a G = 0 contact is open).
+    is_voltage: (M,) bool, True for a voltage electrode. Returns
+
+        labels (N+M,)        component label of each node (`components`)
+        grounded (N+M,)      True where the component holds a voltage electrode
+        n_floating_clusters  the number of components of particle nodes that hold none (an
+                             electrode alone in its component is no cluster)
+
+    The unknowns of the Kirchhoff system and the nodes a SPICE netlist keeps are the grounded
+    ones; the floating ones have no potential (NaN) and carry no current."""
+    N, M = net.n_nodes, net.n_meshes
+    eu = np.concatenate([net.ni, net.wn])
+    ev = np.concatenate([net.nj, N + net.wm])
+    g = np.concatenate([net.G, net.wG])
+    labels = components(N + M, eu, ev, g)
+    grounded = np.isin(labels, np.unique(labels[N + np.flatnonzero(is_voltage)]))
+    n_floating_clusters = int(len(np.unique(labels[:N][~grounded[:N]])))
+    return labels, grounded, n_floating_clusters
 
 
 @dataclass
@@ -129,14 +155,8 @@ class ElectricSystem:
         if not self.is_voltage.any():
             raise SetupError("no voltage electrode: the potentials have no reference; give at "
                              "least one mesh a voltage (e.g. the floor at 0 V)")
-        # full graph: particle nodes then mesh nodes
-        eu = np.concatenate([net.ni, net.wn])
-        ev = np.concatenate([net.nj, N + net.wm])
-        g = np.concatenate([net.G, net.wG])
-        label = _components(N + M, eu, ev, g)
+        label, grounded, self.floating_clusters = grounded_components(net, self.is_voltage)
         self.mesh_component = label[N:].copy()
-        grounded_roots = np.unique(label[N + np.flatnonzero(self.is_voltage)])
-        grounded = np.isin(label, grounded_roots)
         self.mesh_grounded = grounded[N:]
         unknown = grounded.copy()
         unknown[N + np.flatnonzero(self.is_voltage)] = False
@@ -144,9 +164,7 @@ class ElectricSystem:
         self.unknown_nodes = np.flatnonzero(unknown)
         self.uidx[self.unknown_nodes] = np.arange(len(self.unknown_nodes))
         self.n_unknowns = len(self.unknown_nodes)
-        floating = ~grounded[:N]
-        self.floating_nodes = int(floating.sum())
-        self.floating_clusters = int(len(np.unique(label[:N][floating])))
+        self.floating_nodes = int((~grounded[:N]).sum())
         # reduced system: particle-particle and wall edges in unknown indices (-1 = Dirichlet)
         # a zero-conductance edge may join a grounded node to a floating one: both ends must be in
         pe = grounded[net.ni] & grounded[net.nj]
@@ -181,16 +199,30 @@ class ElectricSystem:
         d["log"] = None
         return d
 
+    @property
+    def solver(self):
+        """The solver set up at the first solve (a `solvers.interface.Solver`), None before."""
+        return self._solver
+
+    @property
+    def solution(self) -> np.ndarray | None:
+        """The unknown vector x [V] of the last solve (the warm start of the next), None before."""
+        return self._x
+
     # ------------------------------------------------------------------------------------------
-    def rhs(self, values) -> np.ndarray:
-        """b [A] for electrode values (V for voltage meshes, A for current meshes)."""
-        values = np.asarray(values, float)
+    def _add_injected(self, b, values):
+        """b[u] += I_m at the unknown node of each current electrode m (values: V or A per mesh)."""
         N = self.net.n_nodes
-        b = self.C @ np.where(self.is_voltage, values, 0.0)
         for m in np.flatnonzero(~self.is_voltage):
             u = self.uidx[N + m]
             if u >= 0:
                 b[u] += values[m]
+
+    def rhs(self, values) -> np.ndarray:
+        """b [A] for electrode values (V for voltage meshes, A for current meshes)."""
+        values = np.asarray(values, float)
+        b = self.C @ np.where(self.is_voltage, values, 0.0)
+        self._add_injected(b, values)
         return b
 
     def residual(self, x, values) -> np.ndarray:
@@ -201,14 +233,13 @@ class ElectricSystem:
         r = np.zeros(nU + len(self.vmeshes))
         _edge_flux(self.e_a, self.e_b, self.e_g, phi, r)
         r = r[:nU]
-        N = self.net.n_nodes
-        for m in np.flatnonzero(~self.is_voltage):
-            u = self.uidx[N + m]
-            if u >= 0:
-                r[u] += values[m]
+        self._add_injected(r, values)
         return r
 
-    def _check_values(self, values):
+    def check_values(self, values) -> np.ndarray:
+        """`values` (V for voltage meshes, A for current meshes) as a float array, or SetupError
+        for a non-finite value or a nonzero current at an electrode cut off from every voltage
+        electrode (ValueError for the wrong count)."""
         values = np.asarray(values, float)
         if values.shape != (self.net.n_meshes,):
             raise ValueError(f"expected {self.net.n_meshes} electrode values, got {values.shape}")
@@ -221,7 +252,11 @@ class ElectricSystem:
                     "to a voltage electrode: the current cannot flow (the bed does not join them)")
         return values
 
-    def _span(self, values):
+    def span(self, values) -> float:
+        """The voltage span [V] that the tolerances and checks of a solve at `values` refer to:
+        the spread of the electrode voltages, or for equal voltages a lower bound of the drop the
+        currents cause, or else max(|V|, 1 V)."""
+        values = np.asarray(values, float)
         v = values[self.is_voltage]
         span = float(v.max() - v.min())
         if span > 0:
@@ -240,10 +275,10 @@ class ElectricSystem:
     def solve(self, values, x0=None) -> ElectricState:
         """Potentials and currents for electrode `values`; x0: node potentials (N + M,) or unknown
         vector to warm-start from (default: the previous solution of this system)."""
-        values = self._check_values(values)
+        values = self.check_values(values)
         N, M = self.net.n_nodes, self.net.n_meshes
         b = self.rhs(values)
-        span = self._span(values)
+        span = self.span(values)
         if x0 is not None:
             x0 = np.asarray(x0, float)
             if x0.shape == (N + M,) or x0.shape == (N,):
@@ -255,21 +290,20 @@ class ElectricSystem:
         elif self._x is not None:
             x0 = self._x
         if self._solver is None:
-            name = solvers.choose(self.n_unknowns, self.solver_name)
-            self._solver = solvers.SOLVERS[name](self.A) if self.n_unknowns else None
+            name = solvers.choose(self.n_unknowns, self.solver_name)  # checks the name
+            self._solver = solvers.make(name, self.A) if self.n_unknowns else None
         if self.n_unknowns == 0:
             x = np.zeros(0)
-            info = solvers.SolveInfo("none")
+            info = SolveInfo("none")
         else:
             atol = self.tol * span
             x, info = self._solver.solve(b, x0, atol=atol, maxiter=self.maxiter)
             x, info = self._refine(x, values, info, atol, span)
         self._x = x
-        if not self.is_voltage.any() or np.ptp(values[self.is_voltage]) == 0.0:
+        if np.ptp(values[self.is_voltage]) == 0.0 and x.size:
             # current-driven: the span is known only now; tolerances are reported against it
-            if x.size:
-                span = max(span, float(np.ptp(np.r_[x, values[self.is_voltage]])))
-        state = self._state(values, x, b, info, span)
+            span = max(span, float(np.ptp(np.r_[x, values[self.is_voltage]])))
+        state = self.state_from(x, values, info, span)
         if self.log is not None:
             self.log(f"electrics: {state.method} {state.iterations} it, residual "
                      f"{state.residual:.2e}, error estimate {state.error_estimate:.2e}, current "
@@ -385,7 +419,7 @@ class ElectricSystem:
         scale = np.maximum(np.abs(phi[a]), np.abs(phi[b]))
         noise = np.abs(dv) <= 16 * np.finfo(float).eps * scale
         if noise.any():
-            root = _components(N + 2, a[noise], b[noise], np.ones(int(noise.sum())))
+            root = components(N + 2, a[noise], b[noise], np.ones(int(noise.sum())))
             if root[N] == root[N + 1]:
                 return np.array([np.nan, np.nan])  # the electrodes are shorted at rounding level
             psi = phi.copy()
@@ -400,7 +434,12 @@ class ElectricSystem:
         i0 = float(np.sum(g * dv * dpsi)) / (values[0] - values[1])
         return np.array([i0, -i0])
 
-    def _state(self, values, x, b, info, span) -> ElectricState:
+    def state_from(self, x, values, info: SolveInfo, span: float) -> ElectricState:
+        """The certified ElectricState of the unknown vector x [V] at electrode `values` (checked
+        values, see `check_values`): potentials, contact and mesh currents, and the checks (edge
+        residual, power balance, current balance) evaluated for x; `info` is what produced x and
+        `span` [V] what the checks are relative to."""
+        values = np.asarray(values, float)
         net = self.net
         N, M = net.n_nodes, net.n_meshes
         phi = np.full(N + M, np.nan)
@@ -428,7 +467,7 @@ class ElectricSystem:
         vm = np.nan_to_num(mesh_voltage)
         p_mesh = float(np.sum(vm * kirchhoff))
         power_balance = abs(p_edges - p_mesh) / p_edges if p_edges > 0 else 0.0
-        imax = float(np.max(np.abs(kirchhoff))) if M else 0.0
+        imax = float(np.max(np.abs(kirchhoff)))  # M >= 1: __init__ requires a voltage electrode
         # currents at rounding level (no path from electrode to electrode) make the ratio of two
         # noise values: there is no current to balance then
         noise = 64 * np.finfo(float).eps * span * float(net.wG.sum())

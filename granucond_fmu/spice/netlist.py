@@ -46,7 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granucond_fmu.electrics.system import ElectricSystem, grounded_components
 from granucond_fmu.errors import GranuCondError, SetupError
+from granucond_fmu.network.build import ContactNetwork
+from granucond_fmu.scene import Scene
 
 R_MAX = 1e300  # Ohm: written for a positive conductance whose reciprocal overflows
 
@@ -78,10 +81,7 @@ class Netlist:
 
 def _resolve(source, kinds, values):
     """(network, kinds, values, title) of any supported source."""
-    from granucond_fmu.electrics.system import ElectricSystem
-    from granucond_fmu.network.build import ContactNetwork
-    from granucond_fmu.scene import Scene
-    from granucond_fmu.simulation import Result, Simulation
+    from granucond_fmu.simulation import Result, Simulation  # above spice in the layering
 
     title = None
     if isinstance(source, Scene):
@@ -141,8 +141,6 @@ def _resistance(g: np.ndarray) -> np.ndarray:
 
 def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist:
     """The netlist of `source` (see the module docstring for its conventions) and its node map."""
-    from granucond_fmu.electrics.system import _components
-
     net, kinds, values, auto_title = _resolve(source, kinds, values)
     if rshunt is not None and not (np.isfinite(rshunt) and rshunt > 0):
         raise GranuCondError(f"rshunt must be a positive finite resistance in Ohm, got {rshunt!r}")
@@ -151,17 +149,12 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     if not is_v.any():
         raise SetupError("no voltage electrode: the potentials have no reference (SPICE needs a DC "
                          "path to ground); give at least one mesh a voltage (e.g. the floor at 0 V)")
-    eu = np.concatenate([net.ni, net.wn]).astype(np.int64)
-    ev = np.concatenate([net.nj, N + net.wm]).astype(np.int64)
-    g = np.concatenate([net.G, net.wG]).astype(float)
-    label = _components(N + M, eu, ev, g)
-    grounded = np.isin(label, np.unique(label[N + np.flatnonzero(is_v)]))
+    label, grounded, n_floating_clusters = grounded_components(net, is_v)
     for m in np.flatnonzero(~is_v):
         if values[m] != 0.0 and not grounded[N + m]:
             raise SetupError(f"current electrode {net.mesh_ids[m]!r} ({values[m]:g} A) has no "
                              "conducting path to a voltage electrode: the current cannot flow")
     floating = ~grounded
-    fl_labels = np.unique(label[:N][floating[:N]])
     keep = grounded | (rshunt is not None)
     node_names = [f"n{k}" if keep[k] else "" for k in range(N)]
     mesh_names = [f"e{m}" if keep[N + m] else "" for m in range(M)]
@@ -181,7 +174,7 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
         f"* {int(pw.sum())} particle-particle resistors R<k>, {int(ww.sum())} particle-mesh "
         "resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)",
         f"* left out: {int((net.G == 0).sum() + (net.wG == 0).sum())} contacts with G = 0 (open); "
-        f"{int(floating[:N].sum())} floating nodes in {len(fl_labels)} clusters "
+        f"{int(floating[:N].sum())} floating nodes in {n_floating_clusters} clusters "
         + ("tied to ground by rshunt" if rshunt is not None else "(no path to a voltage electrode)"),
         "* current into the bed from a voltage electrode = -i(V<m>); I<m> 0 e<m> pushes I into the bed",
     ]
@@ -206,7 +199,7 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     wn, wm, Rs = net.wn[idx], net.wm[idx], RW[idx]
     lines.extend(f"RW{k} e{m} n{a} {r!r}" for k, m, a, r in
                  zip(idx.tolist(), wm.tolist(), wn.tolist(), Rs.tolist()))
-    if rshunt is not None and len(fl_labels):
+    if rshunt is not None and n_floating_clusters:
         # one tie per floating cluster, at its lowest-numbered node (a particle or a mesh node)
         lab = label.copy()
         lab[grounded] = -1
@@ -219,7 +212,7 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     lines += [".op", ".end", ""]
     return Netlist(text="\n".join(lines), node_names=node_names, mesh_names=mesh_names,
                    vsources=vsrc, isources=isrc, pair_written=pw, wall_written=ww, R=R, RW=RW,
-                   floating_clusters=len(fl_labels), floating_nodes=int(floating[:N].sum()),
+                   floating_clusters=n_floating_clusters, floating_nodes=int(floating[:N].sum()),
                    kinds=kinds, values=values)
 
 
