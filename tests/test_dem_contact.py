@@ -8,7 +8,8 @@ import pytest
 
 from granucond_fmu.dem import DEM, DEMSettings
 from granucond_fmu.dem.normal import (hertz, hertz_reference, scaled_restitution, tsuji_alpha_exact, tsuji_alpha_polynomial)
-from granucond_fmu.dem.rolling import epsd2
+from granucond_fmu.dem.contact_model import contact, contact_reference
+from granucond_fmu.dem.rolling import epsd2, epsd2_reference
 from granucond_fmu.dem.tangential import mindlin, mindlin_reference
 from granucond_fmu.errors import SceneError
 from granucond_fmu.geometry.primitives import plate
@@ -171,6 +172,45 @@ def test_rolling_torque_is_limited_and_opposes_rotation():
     assert m[0] == pytest.approx(-2.0 * 10.0 * 1e-3) and m[1] == 0.0
     m = epsd2(0.0, 0.0, 0.0, *n, 1e6, 0.0, 0.0, 2.0, 1e-3, 1e-3)
     assert m[0] == pytest.approx(-1e-3, rel=1e-12)
+
+
+def test_rolling_kernel_matches_reference():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        M = rng.normal(size=3) * 1e-6
+        if rng.random() < 0.5:
+            M -= (M @ n) * n  # already in the tangent plane: no turn
+        w = rng.normal(size=3) * 10.0
+        kr, mlim, dt = rng.uniform(0, 1e-3), rng.uniform(0, 2e-6), 1e-6
+        out = np.array(epsd2(*M, *n, *w, kr, mlim, dt))
+        ref = epsd2_reference(M, n, w, kr, mlim, dt)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-24)
+        assert np.linalg.norm(out) <= mlim * (1 + 1e-12)
+
+
+def test_composed_contact_matches_reference():
+    """contact() = Hertz + Tsuji + Mindlin + EPSD2 of the textbook forms, history updated in place."""
+    rng = np.random.default_rng(5)
+    Es, Gs, Rs, ms = 5e8, 2e8, 2.5e-4, 2e-6
+    for _ in range(200):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        v = rng.normal(size=3) * 0.1
+        w = rng.normal(size=3) * 50.0
+        h = rng.normal(size=(1, 3)) * 1e-7
+        hr = rng.normal(size=(1, 3)) * 1e-9
+        delta, alpha, mu, mur = rng.uniform(1e-8, 1e-6), rng.uniform(0, 1), 0.5, rng.uniform(0, 0.1)
+        rolling = bool(rng.random() < 0.8)
+        f, ft, m, h1, hr1 = contact_reference(delta, n, v, w, Es, Gs, alpha, mu, mur, Rs, ms, h[0],
+                                              hr[0], rolling, 1e-7)
+        out = contact(delta, *n, *v, *w, Es, Gs, alpha, mu, mur, Rs, ms, h, hr, 0, rolling, 1e-7)
+        np.testing.assert_allclose(out[0:3], f, rtol=1e-11, atol=1e-18)
+        np.testing.assert_allclose(out[3:6], ft, rtol=1e-11, atol=1e-18)
+        np.testing.assert_allclose(out[6:9], m, rtol=1e-11, atol=1e-24)
+        np.testing.assert_allclose(h[0], h1, rtol=1e-11, atol=1e-22)
+        np.testing.assert_allclose(hr[0], hr1, rtol=1e-11, atol=1e-24)
 
 
 def test_missing_youngs_modulus_is_a_scene_error():

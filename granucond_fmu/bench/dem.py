@@ -15,7 +15,6 @@ import re
 import resource
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -98,34 +97,28 @@ def parts(dem, steps: int) -> dict:
     """Seconds per step of each part, from the kernels called one by one (the fused loop cannot be
     timed inside)."""
     from granucond_fmu.dem.contact_model import pair_forces, pair_forces_serial
-    from granucond_fmu.dem.integrate import (kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial)
+    from granucond_fmu.dem.integrate import (kick_drift, kick_drift_serial, reduce_kick,
+                                             reduce_kick_serial)
     from granucond_fmu.dem.walls import wall_forces
 
-    par = dem._par
-    kd, pf, rk = ((kick_drift, pair_forces, reduce_kick) if par
+    kd, pf, rk = ((kick_drift, pair_forces, reduce_kick) if dem.parallel
                   else (kick_drift_serial, pair_forces_serial, reduce_kick_serial))
-    a = dem._args()
-    (dt, hs, x, v, w, f, tq, r, m, minv, iinv, mat, xref, pi, pj, pimg, shifts, h, hr, Es, Gs, al,
-     mu, mur, roll, g, fbuf, tbuf, cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, fe, efs,
-     efl, vfs, vfl, tol, mmat, mk, mp, off, offr, mvel, fmesh) = a
+    dt, hs, s, p, law, wc, ms = dem.kernel_arguments()
     t = dict(integrate=0.0, pair_forces=0.0, wall_forces=0.0)
     for _ in range(steps):
         t0 = time.perf_counter()
-        kd(x, v, w, f, tq, minv, iinv, dt, xref, hs)
+        kd(s, dt, hs)
         t1 = time.perf_counter()
-        pf(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Es, Gs, al, mu, mur, roll, dt, fbuf,
-           tbuf)
+        pf(s, p, law, dt)
         t2 = time.perf_counter()
-        wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces, fe, efs,
-                    efl, vfs, vfl, tol, mmat, off, mvel, Es, Gs, al, mu, mur, roll, dt, fbuf[0],
-                    tbuf[0], fmesh, dist, cq)
+        wall_forces(s, wc, ms, law, dt)
         t3 = time.perf_counter()
-        rk(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
+        rk(s, dt)
         t4 = time.perf_counter()
         t["integrate"] += (t1 - t0) + (t4 - t3)
         t["pair_forces"] += t2 - t1
         t["wall_forces"] += t3 - t2
-    return {k: s / steps for k, s in t.items()}
+    return {k: sec / steps for k, sec in t.items()}
 
 
 def run_ours(n_particles: int, steps: int, warm: int = 1000) -> dict:

@@ -2,14 +2,15 @@
 
 One kernel (`contact`) evaluates a contact from its geometry and relative motion using the family
 kernels of normal.py, tangential.py and rolling.py; the per-material-pair parameters come from
-`ContactTables`, built from the scene's Material and MaterialInteraction entries:
+`ContactTables`, taken from the scene's pair table (granucond_fmu.materials.pair_table):
 
-    1/E* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b                      [Pa]
-    1/G* = 2 (2 - nu_a)(1 + nu_a)/E_a + 2 (2 - nu_b)(1 + nu_b)/E_b  [Pa]
+    E* = Y*, G* of the pair table                                    [Pa]
     alpha = tsuji alpha of coefficientRestitution,  mu = coefficientFriction,
     mu_r = coefficientRollingFriction (0 = no rolling resistance)
 
 Meshes take part with their own material (a wall has R* = r and m* = m of the sphere).
+`pair_forces` (all pairs of the Verlet list) has a parallel and a serial build of one source
+(builds.py).
 """
 
 from __future__ import annotations
@@ -20,16 +21,21 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from granucond_fmu.dem.builds import two_builds
+from granucond_fmu.dem.normal import (hertz, hertz_reference, tsuji_alpha_exact,
+                                      tsuji_alpha_polynomial, tsuji_eta)
+from granucond_fmu.dem.rolling import epsd2, epsd2_reference
+from granucond_fmu.dem.state import ContactLaw
+from granucond_fmu.dem.tangential import mindlin, mindlin_reference
 from granucond_fmu.errors import SceneError
-from granucond_fmu.dem.normal import hertz, tsuji_alpha_exact, tsuji_alpha_polynomial, tsuji_eta
-from granucond_fmu.dem.rolling import epsd2
-from granucond_fmu.dem.tangential import mindlin
+from granucond_fmu.materials import pair_table
 
 
 @dataclass
 class ContactTables:
     """Per material pair (nm, nm) tables: Estar [Pa], Gstar [Pa], alpha [-] (Tsuji), mu [-],
-    mu_roll [-]; restitution [-] as given. Index = the scene's material order."""
+    mu_roll [-]; restitution [-] as given. Index = the scene's material order; pairs the DEM does
+    not need (a material not in the DEM, two meshes) hold 0."""
 
     names: list
     Estar: np.ndarray
@@ -43,11 +49,16 @@ class ContactTables:
     def rolling(self) -> bool:
         return bool((self.mu_roll > 0).any())
 
+    def law(self) -> ContactLaw:
+        """The tables as the kernels take them."""
+        return ContactLaw(self.Estar, self.Gstar, self.alpha, self.mu, self.mu_roll, self.rolling)
+
 
 def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> ContactTables:
-    """Tables for the materials of `scene`; `used` (material names) are checked for the keys the DEM
-    needs (youngsModulus, poissonsRatio, density for particles; the interactions' coefficientRestitution
-    and coefficientFriction). tsuji: "exact" (restitution matches e) or "polynomial" (LAMMPS's fit)."""
+    """The DEM's tables for the materials of `scene`, from its pair table (materials.pair_table);
+    `used` (material names) are checked for the keys the DEM needs (youngsModulus, poissonsRatio;
+    the interactions' coefficientRestitution and coefficientFriction). tsuji: "exact" (restitution
+    matches e) or "polynomial" (LAMMPS's fit) for the damping alpha of the restitution."""
     if tsuji not in ("exact", "polynomial"):
         raise SceneError(f"tsuji must be 'exact' or 'polynomial', got {tsuji!r}", key="tsuji",
                          value=tsuji)
@@ -55,16 +66,14 @@ def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> C
     names = [m.name for m in mats]
     used = set(names) if used is None else set(used)
     nm = len(mats)
-    E = np.zeros(nm)
-    nu = np.zeros(nm)
-    for k, m in enumerate(mats):
+    for m in mats:
         if m.name not in used:
             continue
         for key in ("youngsModulus", "poissonsRatio"):
             if getattr(m, key) is None:
                 raise SceneError(f"material {m.name!r} has no {key}, which the DEM needs",
                                  key=key, value=None, hint=f"add {key} to material {m.name!r}")
-        E[k], nu[k] = m.youngsModulus, m.poissonsRatio
+    table = pair_table(scene)
     tabs = {k: np.zeros((nm, nm)) for k in ("Estar", "Gstar", "alpha", "mu", "mu_roll", "e")}
     # two meshes never touch: only pairs with a particle material need an interaction
     grains = set(np.asarray(scene.particles.material, dtype=object).tolist())
@@ -74,7 +83,7 @@ def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> C
                 continue
             if names[a] not in grains and names[b] not in grains:
                 continue
-            it = scene.interaction(names[a], names[b])
+            it = table.interaction[a, b]
             if it is None:
                 raise SceneError(f"no [[material_interaction]] for materials {names[a]!r} and "
                                  f"{names[b]!r}, which the DEM needs", key="material_interaction",
@@ -84,14 +93,13 @@ def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> C
                 if v is None or not math.isfinite(v) or v < 0:
                     raise SceneError(f"material_interaction {list(it.materials)} {key} must be a "
                                      f"number >= 0 for the DEM, got {v!r}", key=key, value=v)
-            e = float(it.coefficientRestitution)
-            mur = it.coefficientRollingFriction or 0.0
+            e = float(table.restitution[a, b])
+            mur = float(table.rolling_friction[a, b])
             if mur < 0:
                 raise SceneError(f"coefficientRollingFriction must be >= 0, got {mur!r}",
                                  key="coefficientRollingFriction", value=mur)
-            tabs["Estar"][a, b] = 1.0 / ((1 - nu[a] ** 2) / E[a] + (1 - nu[b] ** 2) / E[b])
-            tabs["Gstar"][a, b] = 1.0 / (2 * (2 - nu[a]) * (1 + nu[a]) / E[a]
-                                         + 2 * (2 - nu[b]) * (1 + nu[b]) / E[b])
+            tabs["Estar"][a, b] = table.Ystar[a, b]
+            tabs["Gstar"][a, b] = table.Gstar[a, b]
             if tsuji == "exact":
                 tabs["alpha"][a, b] = tsuji_alpha_exact(e)
             else:
@@ -99,7 +107,7 @@ def build_tables(scene, used: set[str] | None = None, tsuji: str = "exact") -> C
                     raise SceneError(f"coefficientRestitution must lie in (0, 1], got {e!r}",
                                      key="coefficientRestitution", value=e)
                 tabs["alpha"][a, b] = tsuji_alpha_polynomial(e) if e < 1 else 0.0
-            tabs["mu"][a, b] = it.coefficientFriction
+            tabs["mu"][a, b] = table.friction[a, b]
             tabs["mu_roll"][a, b] = mur
             tabs["e"][a, b] = e
     return ContactTables(names, tabs["Estar"], tabs["Gstar"], tabs["alpha"], tabs["mu"],
@@ -138,24 +146,42 @@ def contact(delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, Estar, Gstar, alpha, mu, 
     return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, ftx, fty, ftz, mx, my, mz)
 
 
-@nb.njit(cache=True, parallel=True)
-def pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur,
-                rolling, dt, fbuf, tbuf):
-    """Forces [N] and torques [N m] of all pairs of the half list (pi < pj by index, j displaced by
-    shifts[pimg] for periodic images), scattered into per-chunk buffers fbuf, tbuf (nc, N, 3): chunk c
-    owns a contiguous range of pairs and its own buffer, so the parallel loop has no write races.
-    Histories of separated pairs are zeroed."""
+def contact_reference(delta, n, v, w, Estar, Gstar, alpha, mu, mur, Rstar, meff, h, hr, rolling,
+                      dt):
+    """numpy version of `contact` (for tests), composed of the textbook forms: Hertz F = 4/3 E*
+    sqrt(R*) delta^1.5, Tsuji eta = alpha sqrt(m* k_n) with k_n = 4/3 E* a, a = sqrt(R* delta),
+    Mindlin k_t = 8 G* a (mindlin_reference), EPSD2 k_r = 2.25 (2 E* a) mu_r^2 R*^2
+    (epsd2_reference). n, v, w, h, hr (3,); returns (force on body 1, its tangential part, rolling
+    torque, new h, new hr), each (3,)."""
+    n = np.asarray(n, float)
+    v = np.asarray(v, float)
+    a = math.sqrt(Rstar * delta)
+    kn = 4.0 / 3.0 * Estar * a
+    eta = alpha * math.sqrt(meff * kn)
+    vn = v @ n
+    fn = hertz_reference(Estar, Rstar, delta) + eta * vn
+    vt = v - vn * n
+    ft, h = mindlin_reference(h, n, vt, 8.0 * Gstar * a, eta, mu * abs(fn), dt)
+    m = np.zeros(3)
+    hr = np.array(hr, float)
+    if rolling and mur > 0.0:
+        m = epsd2_reference(hr, n, w, 2.25 * (2.0 * Estar * a) * mur * mur * Rstar * Rstar,
+                            mur * Rstar * abs(fn), dt)
+        hr = m
+    return -fn * n + ft, ft, m, h, hr
+
+
+def pair_forces(s, p, law, dt):
+    """Forces [N] and torques [N m] of all pairs of the half list p (PairList: pi < pj by index, j
+    displaced by shifts[pimg] for periodic images) on the spheres s (Spheres), scattered into the
+    per-chunk buffers s.fbuf, s.tbuf (nc, N, 3): chunk c owns a contiguous range of pairs and its
+    own buffer, so the parallel loop has no write races. Histories of separated pairs are zeroed.
+    law: ContactLaw; dt [s]. Two builds (see builds.py): pair_forces, pair_forces_serial."""
+    x, v, w, r, m, mat, fbuf, tbuf = s.x, s.v, s.w, s.r, s.m, s.mat, s.fbuf, s.tbuf
+    pi, pj, pimg, shifts, h, hr = p.pi, p.pj, p.pimg, p.shifts, p.h, p.hr
+    Estar, Gstar, alpha, mu, mur, rolling = (law.Estar, law.Gstar, law.alpha, law.mu, law.mur,
+                                             law.rolling)
     for c in nb.prange(fbuf.shape[0]):
-        _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
-                    mur, rolling, dt, fbuf, tbuf)
-
-
-@nb.njit(cache=True)
-def pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
-                       mur, rolling, dt, fbuf, tbuf):
-    """Serial `pair_forces` (small systems: no thread launches); a separate function, since numba's
-    cache would mix two jitted variants of one function."""
-    for c in range(fbuf.shape[0]):
         _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu,
                     mur, rolling, dt, fbuf, tbuf)
 
@@ -167,72 +193,73 @@ def _pair_chunk(c, x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar
     nc = fbuf.shape[0]
     n = x.shape[0]
     npair = pi.shape[0]
-    if True:
-        fb = fbuf[c]
-        tb = tbuf[c]
-        for p in range(n):
-            for k in range(3):
-                fb[p, k] = 0.0
-                tb[p, k] = 0.0
-        e0 = npair * c // nc
-        e1 = npair * (c + 1) // nc
-        for e in range(e0, e1):
-            i = pi[e]
-            j = pj[e]
-            s = pimg[e]
-            dx = x[j, 0] + shifts[s, 0] - x[i, 0]
-            dy = x[j, 1] + shifts[s, 1] - x[i, 1]
-            dz = x[j, 2] + shifts[s, 2] - x[i, 2]
-            ri = r[i]
-            rj = r[j]
-            d2 = dx * dx + dy * dy + dz * dz
-            rs = ri + rj
-            if d2 >= rs * rs:
-                h[e, 0] = 0.0
-                h[e, 1] = 0.0
-                h[e, 2] = 0.0
-                if rolling:
-                    hr[e, 0] = 0.0
-                    hr[e, 1] = 0.0
-                    hr[e, 2] = 0.0
-                continue
-            d = math.sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            delta = rs - d
-            # contact-point velocity of i against j: v_i - v_j + (r_i w_i + r_j w_j) x n
-            ox = ri * w[i, 0] + rj * w[j, 0]
-            oy = ri * w[i, 1] + rj * w[j, 1]
-            oz = ri * w[i, 2] + rj * w[j, 2]
-            vx = v[i, 0] - v[j, 0] + (oy * nz - oz * ny)
-            vy = v[i, 1] - v[j, 1] + (oz * nx - ox * nz)
-            vz = v[i, 2] - v[j, 2] + (ox * ny - oy * nx)
-            a = mat[i]
-            b = mat[j]
-            mi = m[i]
-            mj = m[j]
-            fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
-                delta, nx, ny, nz, vx, vy, vz, w[i, 0] - w[j, 0], w[i, 1] - w[j, 1],
-                w[i, 2] - w[j, 2], Estar[a, b], Gstar[a, b], alpha[a, b], mu[a, b], mur[a, b],
-                ri * rj / rs, mi * mj / (mi + mj), h, hr, e, rolling, dt)
-            fb[i, 0] += fx
-            fb[i, 1] += fy
-            fb[i, 2] += fz
-            fb[j, 0] -= fx
-            fb[j, 1] -= fy
-            fb[j, 2] -= fz
-            # lever arms to the contact point (r - delta/2, as LAMMPS): torque = arm n x F_t on both
-            cx = ny * tz - nz * ty
-            cy = nz * tx - nx * tz
-            cz = nx * ty - ny * tx
-            ai = ri - 0.5 * delta
-            aj = rj - 0.5 * delta
-            tb[i, 0] += ai * cx + mx
-            tb[i, 1] += ai * cy + my
-            tb[i, 2] += ai * cz + mz
-            tb[j, 0] += aj * cx - mx
-            tb[j, 1] += aj * cy - my
-            tb[j, 2] += aj * cz - mz
+    fb = fbuf[c]
+    tb = tbuf[c]
+    for p in range(n):
+        for k in range(3):
+            fb[p, k] = 0.0
+            tb[p, k] = 0.0
+    e0 = npair * c // nc
+    e1 = npair * (c + 1) // nc
+    for e in range(e0, e1):
+        i = pi[e]
+        j = pj[e]
+        s = pimg[e]
+        dx = x[j, 0] + shifts[s, 0] - x[i, 0]
+        dy = x[j, 1] + shifts[s, 1] - x[i, 1]
+        dz = x[j, 2] + shifts[s, 2] - x[i, 2]
+        ri = r[i]
+        rj = r[j]
+        d2 = dx * dx + dy * dy + dz * dz
+        rs = ri + rj
+        if d2 >= rs * rs:
+            h[e, 0] = 0.0
+            h[e, 1] = 0.0
+            h[e, 2] = 0.0
+            if rolling:
+                hr[e, 0] = 0.0
+                hr[e, 1] = 0.0
+                hr[e, 2] = 0.0
+            continue
+        d = math.sqrt(d2)
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        delta = rs - d
+        # contact-point velocity of i against j: v_i - v_j + (r_i w_i + r_j w_j) x n
+        ox = ri * w[i, 0] + rj * w[j, 0]
+        oy = ri * w[i, 1] + rj * w[j, 1]
+        oz = ri * w[i, 2] + rj * w[j, 2]
+        vx = v[i, 0] - v[j, 0] + (oy * nz - oz * ny)
+        vy = v[i, 1] - v[j, 1] + (oz * nx - ox * nz)
+        vz = v[i, 2] - v[j, 2] + (ox * ny - oy * nx)
+        a = mat[i]
+        b = mat[j]
+        mi = m[i]
+        mj = m[j]
+        fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
+            delta, nx, ny, nz, vx, vy, vz, w[i, 0] - w[j, 0], w[i, 1] - w[j, 1],
+            w[i, 2] - w[j, 2], Estar[a, b], Gstar[a, b], alpha[a, b], mu[a, b], mur[a, b],
+            ri * rj / rs, mi * mj / (mi + mj), h, hr, e, rolling, dt)
+        fb[i, 0] += fx
+        fb[i, 1] += fy
+        fb[i, 2] += fz
+        fb[j, 0] -= fx
+        fb[j, 1] -= fy
+        fb[j, 2] -= fz
+        # lever arms to the contact point (r - delta/2, as LAMMPS): torque = arm n x F_t on both
+        cx = ny * tz - nz * ty
+        cy = nz * tx - nx * tz
+        cz = nx * ty - ny * tx
+        ai = ri - 0.5 * delta
+        aj = rj - 0.5 * delta
+        tb[i, 0] += ai * cx + mx
+        tb[i, 1] += ai * cy + my
+        tb[i, 2] += ai * cz + mz
+        tb[j, 0] += aj * cx - mx
+        tb[j, 1] += aj * cy - my
+        tb[j, 2] += aj * cz - mz
 
+
+pair_forces, pair_forces_serial = two_builds(pair_forces)

@@ -20,24 +20,26 @@ Particles are stored in the sorted order internally; everything readable is in t
 from __future__ import annotations
 
 import time
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
-from granucond_fmu.errors import SceneError, closest
-from granucond_fmu.geometry.mesh_contacts import TriMesh
+from granucond_fmu.dem.builds import two_builds
 from granucond_fmu.dem.contact_model import build_tables, pair_forces, pair_forces_serial
-from granucond_fmu.dem.integrate import (finish_and_start, finish_and_start_serial, kick_drift, kick_drift_serial, reduce_kick, reduce_kick_serial)
+from granucond_fmu.dem.integrate import (finish_and_start, finish_and_start_serial, kick_drift,
+                                         kick_drift_serial, reduce_kick, reduce_kick_serial)
 from granucond_fmu.dem.neighbor_list import build_pairs, carry_history, pair_keys, spatial_order
-
-# below this many spheres the thread launches of the parallel kernels cost more than they save
-# (and the serial loop is used; see _run_serial)
-PARALLEL_MIN = 4000
+from granucond_fmu.dem.state import PairList, Spheres, WallList
 from granucond_fmu.dem.timestep import choose_dt, step_limits
 from granucond_fmu.dem.walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
+from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
+from granucond_fmu.geometry.mesh_contacts import TriMesh
+
+# below this many spheres the thread launches of the parallel kernels cost more than they save
+# (and the serial build of the step loop is used; see _run)
+PARALLEL_MIN = 4000
 
 
 @dataclass
@@ -76,72 +78,41 @@ def _mesh_far(off, offref, half_skin):
     return False
 
 
-@nb.njit(cache=True)
-def _run_parallel(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
-         pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
-         cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, face_edges, ef_start, ef_list,
-         vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
-    """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
-    the next step is then done and its forces pending)."""
+def _run(nsteps, pending, t0, dt, half_skin, s, p, law, wc, ms):
+    """Up to nsteps steps of dt [s] from time t0 [s] on the spheres s (state.Spheres), pairs p
+    (PairList), wall candidates wc (WallList) and meshes ms (MeshArrays) under law (ContactLaw);
+    half_skin [m] the list's displacement limit. Returns (steps completed, True if it stopped for a
+    rebuild: the drift of the next step is then done and its forces pending)."""
     if nsteps <= 0:
         return 0, pending
     if not pending:
-        far = kick_drift(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
-        mesh_kinematics(mkind, mpar, t0, fmesh, off, mvel, dt)
-        if far or _mesh_far(off, offref, half_skin):
+        far = kick_drift(s, dt, half_skin) > 0
+        mesh_kinematics(ms.kind, ms.par, t0, ms.force, ms.offset, ms.velocity, dt)
+        if far or _mesh_far(ms.offset, ms.offset_ref, half_skin):
             return 0, True
-    s = 0
+    k = 0
     while True:
-        pair_forces(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling,
-           dt, fbuf, tbuf)
-        wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
-                    face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
-                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist, cq)
-        s += 1
-        if s == nsteps:
-            reduce_kick(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
-            return s, False
-        far = finish_and_start(x, v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt, xref, half_skin) > 0
-        mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
-        if far or _mesh_far(off, offref, half_skin):
-            return s, True
+        pair_forces(s, p, law, dt)
+        wall_forces(s, wc, ms, law, dt)
+        k += 1
+        if k == nsteps:
+            reduce_kick(s, dt)
+            return k, False
+        far = finish_and_start(s, dt, half_skin) > 0
+        mesh_kinematics(ms.kind, ms.par, t0 + k * dt, ms.force, ms.offset, ms.velocity, dt)
+        if far or _mesh_far(ms.offset, ms.offset_ref, half_skin):
+            return k, True
 
 
-# The same loop with the serial kernels, for small systems (below PARALLEL_MIN spheres), where the
-# thread launches of the parallel kernels dominate (2 spheres: 2.6 us per step here, 30-100 us with
-# the parallel kernels). Not one loop with an `if par` branch: a jitted function that merely contains
-# calls of parallel kernels runs its serial path as slowly. Large systems take the parallel loop even
-# on one thread: there the serial kernels, inlined into one big loop, ran at 3.0 M particle-steps
-# per CPU second against 5.2 M for the parallel loop on one thread (settled 1e4 bed).
-@nb.njit(cache=True)
-def _run_serial(nsteps, pending, t0, dt, half_skin, x, v, w, f, tq, r, m, minv, iinv, mat, xref,
-         pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling, g, fbuf, tbuf,
-         cp, ct, wh, whr, was, now, dist, cq, tri, mesh_of, faces, face_edges, ef_start, ef_list,
-         vf_start, vf_list, tol, mmat, mkind, mpar, off, offref, mvel, fmesh):
-    """Up to nsteps steps. Returns (steps completed, True if it stopped for a rebuild: the drift of
-    the next step is then done and its forces pending)."""
-    if nsteps <= 0:
-        return 0, pending
-    if not pending:
-        far = kick_drift_serial(x, v, w, f, tq, minv, iinv, dt, xref, half_skin) > 0
-        mesh_kinematics(mkind, mpar, t0, fmesh, off, mvel, dt)
-        if far or _mesh_far(off, offref, half_skin):
-            return 0, True
-    s = 0
-    while True:
-        pair_forces_serial(x, v, w, r, m, mat, pi, pj, pimg, shifts, h, hr, Estar, Gstar, alpha, mu, mur, rolling,
-           dt, fbuf, tbuf)
-        wall_forces(x, v, w, r, m, mat, cp, ct, wh, whr, was, now, tri, mesh_of, faces,
-                    face_edges, ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar,
-                    Gstar, alpha, mu, mur, rolling, dt, fbuf[0], tbuf[0], fmesh, dist, cq)
-        s += 1
-        if s == nsteps:
-            reduce_kick_serial(v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt)
-            return s, False
-        far = finish_and_start_serial(x, v, w, f, tq, fbuf, tbuf, m, minv, iinv, g, dt, xref, half_skin) > 0
-        mesh_kinematics(mkind, mpar, t0 + s * dt, fmesh, off, mvel, dt)
-        if far or _mesh_far(off, offref, half_skin):
-            return s, True
+# One loop source, two builds (builds.py): _run calls the parallel kernels, _run_serial the serial
+# ones (small systems, below PARALLEL_MIN spheres, where thread launches dominate). Not one build
+# with an `if par` branch: a jitted loop that merely contains calls of parallel kernels runs its
+# serial path as slowly. Large systems take the parallel build even on one thread: there the serial
+# kernels, inlined into one big loop, ran at 3.0 M particle-steps per CPU second against 5.2 M for
+# the parallel build on one thread (settled 1e4 bed).
+_run, _run_serial = two_builds(_run, parallel=False, serial_callees={
+    "pair_forces": pair_forces_serial, "kick_drift": kick_drift_serial,
+    "reduce_kick": reduce_kick_serial, "finish_and_start": finish_and_start_serial})
 
 
 class DEM:
@@ -169,6 +140,7 @@ class DEM:
         mat = np.array([midx[a] for a in np.asarray(p.material, dtype=object)], np.int64)
         used = set(pmat_names) | {mm.material for mm in scene.meshes}
         self.tables = build_tables(scene, used, s.tsuji)
+        self._law = self.tables.law()
         rho = np.zeros(len(names))
         E = np.zeros(len(names))
         nu = np.zeros(len(names))
@@ -257,7 +229,6 @@ class DEM:
     def _build(self):
         t0 = time.perf_counter()
         n = self.n
-        old_tag = self.tag.copy()
         if self.periodic.any():
             L = self.box_hi - self.box_lo
             ax = self.periodic
@@ -309,20 +280,23 @@ class DEM:
         return keys[o], self.wh[o], (self.was[o].astype(float)[:, None], self.whr[o])
 
     # --- stepping -------------------------------------------------------------------------------
-    def _args(self):
-        ms, t = self.meshes, self.tables
-        return (self.dt, 0.5 * self.skin, self.x, self.v, self.w, self.f, self.tq, self.r, self.m,
-                self.minv, self.iinv, self.mat, self.xref, self.pi, self.pj, self.pimg,
-                self.shifts, self.h, self.hr if t.rolling else np.zeros((len(self.pi), 3)),
-                t.Estar, t.Gstar, t.alpha, t.mu, t.mu_roll, t.rolling, self.g, self.fbuf,
-                self.tbuf, self.cp, self.ct, self.wh,
-                self.whr if t.rolling else np.zeros((len(self.cp), 3)), self.was, self.now,
-                self.dist, self.cq, ms.tri, ms.mesh_of, ms.faces, ms.face_edges, ms.ef_start, ms.ef_list,
-                ms.vf_start, ms.vf_list, ms.tol, ms.mat, ms.kind, ms.par, ms.offset,
-                ms.offset_ref, ms.velocity, ms.force)
+    def kernel_arguments(self):
+        """(dt [s], half skin [m], Spheres, PairList, ContactLaw, WallList, MeshArrays): what the step
+        loop and its kernels take (state.py), views of the DEM's arrays (also for profiling the
+        kernels one by one, bench.dem)."""
+        t = self.tables
+        spheres = Spheres(self.x, self.v, self.w, self.f, self.tq, self.r, self.m, self.minv,
+                          self.iinv, self.mat, self.xref, self.g, self.fbuf, self.tbuf)
+        pairs = PairList(self.pi, self.pj, self.pimg, self.shifts, self.h,
+                         self.hr if t.rolling else np.zeros((len(self.pi), 3)))
+        walls = WallList(self.cp, self.ct, self.wh,
+                         self.whr if t.rolling else np.zeros((len(self.cp), 3)), self.was,
+                         self.now, self.dist, self.cq)
+        return (self.dt, 0.5 * self.skin, spheres, pairs, self._law, walls, self.meshes.arrays())
 
     @property
-    def _par(self) -> bool:
+    def parallel(self) -> bool:
+        """Does the DEM step with the parallel builds of its kernels (n >= PARALLEL_MIN spheres)?"""
         return self.n >= PARALLEL_MIN
 
     def memory_bytes(self) -> int:
@@ -332,7 +306,7 @@ class DEM:
         return int(tot)
 
     def _check_threads(self):
-        nc = nb.get_num_threads() if self._par else 1
+        nc = nb.get_num_threads() if self.parallel else 1
         if nc != self._nc:
             self._nc = nc
             self.fbuf = np.zeros((nc, self.n, 3))
@@ -340,13 +314,11 @@ class DEM:
 
     def _forces_only(self):
         """Forces of the current configuration into f, tq, without moving (dt = 0 kick)."""
-        a = list(self._args())
-        dt = a[0]
+        a = list(self.kernel_arguments())
         a[0] = 0.0
         # pending=True: skip the drift, compute forces; a zero step leaves v and history alone
         # (the history increment v_t dt is 0)
-        (_run_parallel if self._par else _run_serial)(1, True, self.time, *a)
-        a[0] = dt
+        (_run if self.parallel else _run_serial)(1, True, self.time, *a)
 
     def step(self, n: int = 1) -> None:
         """Advance n steps of dt [s] (heat transfer, if on, every settings.interval steps)."""
@@ -370,8 +342,8 @@ class DEM:
         left = n
         while left > 0:
             t0 = time.perf_counter()
-            run = _run_parallel if self._par else _run_serial
-            done, stop = run(left, self._pending, self.time, *self._args())
+            run = _run if self.parallel else _run_serial
+            done, stop = run(left, self._pending, self.time, *self.kernel_arguments())
             self.timings["run"] += time.perf_counter() - t0
             self.time += done * self.dt
             self.steps += done

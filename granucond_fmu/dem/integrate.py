@@ -4,14 +4,16 @@
     F = sum of the chunk buffers + m g;  v += dt/2 F/m,  w += dt/2 T/I      (reduce_kick)
 
 Velocity-dependent forces (damping, friction) see the half-step velocity, as in LAMMPS. Each update
-is a per-particle kernel with a parallel and a serial driver (small systems: no thread launches).
-The drivers are separate functions, not one function jitted twice: numba's cache keys by function,
-so two variants of one function would overwrite each other's cached code.
+is a per-particle kernel under a loop over the spheres (s: state.Spheres), written once and built
+twice (builds.py): parallel (`kick_drift`, ...) and serial (`kick_drift_serial`, ...: small systems,
+no thread launches).
 """
 
 from __future__ import annotations
 
 import numba as nb
+
+from granucond_fmu.dem.builds import two_builds
 
 
 @nb.njit(cache=True)
@@ -27,22 +29,13 @@ def _kick_drift_one(p, x, v, w, f, t, minv, iinv, dt, xref, lim2):
     return 1 if d2 > lim2 else 0
 
 
-@nb.njit(cache=True, parallel=True)
-def kick_drift(x, v, w, f, t, minv, iinv, dt, xref, limit):
-    """Half kick with the last forces f [N], torques t [N m], then a full drift of x [m]. Returns the
-    number of spheres now farther than limit [m] from xref (the Verlet-list check, fused here to
-    save a pass over the particles)."""
+def kick_drift(s, dt, limit):
+    """Half kick with the last forces s.f [N], torques s.tq [N m], then a full drift of s.x [m].
+    Returns the number of spheres now farther than limit [m] from s.xref (the Verlet-list check,
+    fused here to save a pass over the particles)."""
+    x, v, w, f, t, minv, iinv, xref = s.x, s.v, s.w, s.f, s.tq, s.minv, s.iinv, s.xref
     c = 0
     for p in nb.prange(x.shape[0]):
-        c += _kick_drift_one(p, x, v, w, f, t, minv, iinv, dt, xref, limit * limit)
-    return c
-
-
-@nb.njit(cache=True)
-def kick_drift_serial(x, v, w, f, t, minv, iinv, dt, xref, limit):
-    """Serial `kick_drift`."""
-    c = 0
-    for p in range(x.shape[0]):
         c += _kick_drift_one(p, x, v, w, f, t, minv, iinv, dt, xref, limit * limit)
     return c
 
@@ -64,18 +57,12 @@ def _reduce_kick_one(p, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt):
         w[p, k] += h * ts * iinv[p]
 
 
-@nb.njit(cache=True, parallel=True)
-def reduce_kick(v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt):
-    """Sum the per-chunk force and torque buffers (nc, N, 3) into f, t, add gravity g (3,) [m/s^2],
-    then the second half kick."""
+def reduce_kick(s, dt):
+    """Sum the per-chunk force and torque buffers s.fbuf, s.tbuf (nc, N, 3) into s.f, s.tq, add
+    gravity s.g (3,) [m/s^2], then the second half kick over dt [s]."""
+    v, w, f, t, fbuf, tbuf, m, minv, iinv, g = (s.v, s.w, s.f, s.tq, s.fbuf, s.tbuf, s.m, s.minv,
+                                                s.iinv, s.g)
     for p in nb.prange(v.shape[0]):
-        _reduce_kick_one(p, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt)
-
-
-@nb.njit(cache=True)
-def reduce_kick_serial(v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt):
-    """Serial `reduce_kick`."""
-    for p in range(v.shape[0]):
         _reduce_kick_one(p, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt)
 
 
@@ -85,11 +72,12 @@ def _finish_start_one(p, x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref, 
     return _kick_drift_one(p, x, v, w, f, t, minv, iinv, dt, xref, lim2)
 
 
-@nb.njit(cache=True, parallel=True)
-def finish_and_start(x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref, limit):
+def finish_and_start(s, dt, limit):
     """`reduce_kick` of one step and `kick_drift` of the next in one pass: one parallel region (one
     barrier) less per step, which counts most when other processes share the cores. Returns the
-    count of spheres beyond limit [m] from xref."""
+    count of spheres beyond limit [m] from s.xref."""
+    x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, xref = (s.x, s.v, s.w, s.f, s.tq, s.fbuf, s.tbuf,
+                                                         s.m, s.minv, s.iinv, s.g, s.xref)
     c = 0
     for p in nb.prange(x.shape[0]):
         c += _finish_start_one(p, x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref,
@@ -97,11 +85,6 @@ def finish_and_start(x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref, limi
     return c
 
 
-@nb.njit(cache=True)
-def finish_and_start_serial(x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref, limit):
-    """Serial `finish_and_start`."""
-    c = 0
-    for p in range(x.shape[0]):
-        c += _finish_start_one(p, x, v, w, f, t, fbuf, tbuf, m, minv, iinv, g, dt, xref,
-                               limit * limit)
-    return c
+kick_drift, kick_drift_serial = two_builds(kick_drift)
+reduce_kick, reduce_kick_serial = two_builds(reduce_kick)
+finish_and_start, finish_and_start_serial = two_builds(finish_and_start)

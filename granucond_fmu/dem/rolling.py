@@ -43,3 +43,23 @@ def epsd2(mx, my, mz, nx, ny, nz, wx, wy, wz, kr, mlim, dt):
         my *= s
         mz *= s
     return mx, my, mz
+
+
+def epsd2_reference(M, n, w, kr, mlim, dt):
+    """numpy version of `epsd2` (for tests): the torque M (3,) [N m] turned into the tangent plane of
+    the unit normal n with its length kept, the spring increment -k_r w_r dt of the rolling part
+    w_r = w - (w.n) n [rad/s] added, then limited to |M| <= mlim. Returns the new M (3,)."""
+    import numpy as np
+
+    M = np.array(M, float)
+    n = np.asarray(n, float)
+    w = np.asarray(w, float)
+    if M @ n != 0.0:
+        old = np.linalg.norm(M)
+        M = M - (M @ n) * n
+        new = np.linalg.norm(M)
+        M = M * (old / new) if new > 0 else np.zeros(3)
+    M = M - kr * (w - (w @ n) * n) * dt
+    if np.linalg.norm(M) > mlim:
+        M = M * mlim / np.linalg.norm(M)
+    return M

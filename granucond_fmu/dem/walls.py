@@ -21,14 +21,16 @@ the same sphere and mesh stops touching and another starts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from granucond_fmu.errors import SceneError
-from granucond_fmu.geometry.mesh_contacts import TriMesh, accept_contact, closest_on_triangle, snap_region
 from granucond_fmu.dem.contact_model import contact
+from granucond_fmu.dem.state import MeshArrays
+from granucond_fmu.errors import SceneError
+from granucond_fmu.geometry.mesh_contacts import (TriMesh, accept_contact, closest_on_triangle,
+                                                  snap_region)
 
 FIXED, VELOCITY, OSCILLATION, SERVO = 0, 1, 2, 3
 _KINDS = {"fixed": FIXED, "velocity": VELOCITY, "oscillation": OSCILLATION, "servo": SERVO}
@@ -108,8 +110,8 @@ class MeshMotion:
 
 def stl_mesh(mesh_id: str, path, material: str, scale: float = 1.0):
     """A scene Mesh from an STL file (ASCII or binary; coordinates times scale -> [m])."""
-    from granucond_fmu.scene import Mesh
     from granucond_fmu.geometry.stl import read_stl
+    from granucond_fmu.scene import Mesh
 
     return Mesh(mesh_id, read_stl(path, scale), material, file=str(path))
 
@@ -202,6 +204,12 @@ class MeshSet:
     def __len__(self):
         return len(self.meshes)
 
+    def arrays(self) -> MeshArrays:
+        """The set's arrays as the step kernels take them (views, not copies)."""
+        return MeshArrays(self.tri, self.mesh_of, self.faces, self.face_edges, self.ef_start,
+                          self.ef_list, self.vf_start, self.vf_list, self.tol, self.mat, self.kind,
+                          self.par, self.offset, self.offset_ref, self.velocity, self.force)
+
     def candidates(self, x, r, skin):
         """(particle, triangle) int32 pairs (sorted by particle) with the triangle closer than
         r + skin [m] to the sphere centre, for the current offsets."""
@@ -264,7 +272,7 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
                                     or py - q > tbox[t, 4] or pz + q < tbox[t, 2]
                                     or pz - q > tbox[t, 5]):
                                 continue
-                            qx, qy, qz, reg, k, u, v, w = closest_on_triangle(tri, t, px, py, pz)
+                            qx, qy, qz, _, _, _, _, _ = closest_on_triangle(tri, t, px, py, pz)
                             dx, dy, dz = px - qx, py - qy, pz - qz
                             if dx * dx + dy * dy + dz * dz < q2:
                                 if fill:
@@ -275,13 +283,22 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
 
 
 @nb.njit(cache=True)
-def wall_forces(x, v, w, r, m, mat, cp, ct, h, hr, was, now, tri, mesh_of, faces, face_edges,
-                ef_start, ef_list, vf_start, vf_list, tol, mmat, off, mvel, Estar, Gstar, alpha,
-                mu, mur, rolling, dt, fp, tp, fmesh, dist, cq):
-    """Forces of the wall contacts among the candidates (cp particle, ct global triangle), added to
-    fp, tp (N, 3) [N], [N m]; the reaction on each mesh into fmesh (M, 3) [N] (zeroed here).
-    was/now (k,) int8: the candidate touched in the last / this step; dist (k,), cq (k, 3) scratch
-    [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. Serial: the candidates are few against the pairs."""
+def wall_forces(s, wc, ms, law, dt):
+    """Forces of the wall contacts among the candidates wc (WallList: cp particle, ct global
+    triangle) on the spheres s (Spheres), added to chunk buffer 0 of s.fbuf, s.tbuf [N], [N m]; the
+    reaction on each mesh of ms (MeshArrays) into ms.force (M, 3) [N] (zeroed here). wc.was/now
+    (k,) int8: the candidate touched in the last / this step; wc.dist (k,), wc.cq (k, 3) scratch
+    [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. law:
+    ContactLaw, dt [s]. Serial: the candidates are few against the pairs."""
+    x, v, w, r, m, mat = s.x, s.v, s.w, s.r, s.m, s.mat
+    fp = s.fbuf[0]
+    tp = s.tbuf[0]
+    cp, ct, h, hr, was, now, dist, cq = wc.cp, wc.ct, wc.h, wc.hr, wc.was, wc.now, wc.dist, wc.cq
+    tri, mesh_of, faces, face_edges = ms.tri, ms.mesh_of, ms.faces, ms.face_edges
+    ef_start, ef_list, vf_start, vf_list = ms.ef_start, ms.ef_list, ms.vf_start, ms.vf_list
+    tol, mmat, off, mvel, fmesh = ms.tol, ms.mat, ms.offset, ms.velocity, ms.force
+    Estar, Gstar, alpha, mu, mur, rolling = (law.Estar, law.Gstar, law.alpha, law.mu, law.mur,
+                                             law.rolling)
     for k in range(fmesh.shape[0]):
         fmesh[k, 0] = 0.0
         fmesh[k, 1] = 0.0
