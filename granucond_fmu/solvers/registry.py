@@ -17,7 +17,7 @@ from granucond_fmu.errors import closest
 from granucond_fmu.solvers import direct
 from granucond_fmu.solvers.cg import AMGCG, JacobiCG
 from granucond_fmu.solvers.direct import DirectSolver
-from granucond_fmu.solvers.interface import Solver, SolveInfo  # noqa: F401 (moved)
+from granucond_fmu.solvers.interface import Solver
 
 SOLVERS = {"direct": DirectSolver, "cg_jacobi": JacobiCG, "cg_amg": AMGCG}
 NAMES = ("auto", *SOLVERS)
