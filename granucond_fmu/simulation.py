@@ -369,48 +369,44 @@ class Simulation:
         return self._ensure_ports().conductance_matrix()
 
     def port_outputs(self, values) -> PortOutputs:
-        """The electrodes for electrode values `values` (electrode order: V of voltage, A of
-        current electrodes) on the current network, from its port relation, leaving the state as
-        it is: y = H u, the mesh voltages [V] and currents [A], the power sum V I [W] and the
-        two-electrode resistance (V_a - V_b)/I_a [Ohm] (inf when no current flows, NaN for
-        another number of electrodes), as `probes.electric_resistance` gives it.
+        """The electrodes for electrode values `values` (a sequence of floats in electrode order:
+        V of voltage, A of current electrodes) on the current network, from its port relation,
+        leaving the state as it is: y = H u, the mesh voltages [V] and currents [A], the power
+        sum V I [W] and the two-electrode resistance (V_a - V_b)/I_a [Ohm] (inf when no current
+        flows, NaN for another number of electrodes), as `probes.electric_resistance` gives it.
 
         What `PortRelation.mesh_values` computes with numpy, in plain Python on lists: a few
         microseconds for the handful of electrodes of an FMU step, where numpy's per-call cost
         would be most of the step (tests/test_simulation_api.py checks the two agree)."""
         ports = self.ports
-        if ports is None:
-            self._ensure_system()
-            ports = self._ensure_ports()
         cache = self._port_lists
-        if cache is None or cache[0] is not ports:
+        if ports is None or cache is None or cache[0] is not ports:
+            if ports is None:
+                self._ensure_system()
+                ports = self._ensure_ports()
             cache = self._port_lists = (ports, ports.H.tolist(),
                                         [bool(x) for x in ports.is_voltage])
-        _, H, isv = cache
-        u = [float(x) for x in values]
-        k = len(u)
-        y = [0.0] * k
-        v = [0.0] * k
-        i = [0.0] * k
+        y = []
+        v = []
+        i = []
         power = 0.0
-        for m in range(k):
+        for row, is_v, um in zip(cache[1], cache[2], values):
             ym = 0.0
-            row = H[m]
-            for n in range(k):
-                ym += row[n] * u[n]
-            y[m] = ym
-            if isv[m]:
-                v[m], i[m] = u[m], ym
-            else:
-                v[m], i[m] = ym, u[m]
-            power += v[m] * i[m]
-        if k != 2:
+            for h, un in zip(row, values):
+                ym += h * un
+            y.append(ym)
+            vm, im = (um, ym) if is_v else (ym, um)
+            v.append(vm)
+            i.append(im)
+            power += vm * im
+        if len(y) != 2:
             r = math.nan
         elif i[0] != 0.0:
             r = (v[0] - v[1]) / i[0]
         else:
             r = math.inf if v[0] != v[1] else math.nan
-        return PortOutputs(y, v, i, power, r)
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (this runs every FMU step)
+        return tuple.__new__(PortOutputs, (y, v, i, power, r))
 
     def ports_suffice(self) -> bool:
         """True when a change of electrode values changes nothing but what `port_outputs` gives:
