@@ -121,7 +121,8 @@ def test_result_export_and_errors():
 
 def test_cli_netlist_writes_the_default_bed(tmp_path, capsys):
     out = tmp_path / "bed.cir"
-    assert cli.main(["netlist", "-o", str(out)]) == 0
+    bed = gallery.write_static_bed(tmp_path / "bed")  # the CLI's default is the die now
+    assert cli.main(["netlist", str(bed), "-o", str(out)]) == 0
     text = out.read_text()
     scene = gallery.static_bed()
     sim = Simulation(scene)
@@ -131,7 +132,7 @@ def test_cli_netlist_writes_the_default_bed(tmp_path, capsys):
     assert "V1 e1 0 DC 0.001" in text
     assert "resistors" in capsys.readouterr().err
     # stdout form
-    assert cli.main(["netlist"]) == 0
+    assert cli.main(["netlist", str(bed)]) == 0
     assert capsys.readouterr().out == text
 
 
