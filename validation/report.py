@@ -30,10 +30,11 @@ import numpy as np
 from granucond_fmu.spice import netlist, ngspice as spice
 from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.errors import GranuCondError, SolverError
+from granucond_fmu.solvers import registry
 
 from . import cases, compare, crosscheck, hard, reference, scaling
 
-SOLVERS = ("direct", "cg_jacobi", "cg_amg")
+SOLVERS = tuple(registry.SOLVERS)  # every registered solver is swept (a new backend too)
 TOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
 MAXITER = 3000  # CG on a 1e5 chain would need ~n iterations: beyond this it counts as not converged
 
