@@ -25,7 +25,8 @@ def _build_module():
 
 
 def build_once(folder, scene_path=None) -> Path:
-    """GranuCond.fmu for scene_path (None: the built-in bed) in folder, built once per process."""
+    """GranuCond.fmu for scene_path (None: the default scene, the compaction die) in folder,
+    built once per process."""
     key = str(scene_path)
     if key not in _BUILT:
         _BUILT[key] = _build_module().build(Path(folder) / "GranuCond.fmu", scene_path)

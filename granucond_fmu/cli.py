@@ -61,6 +61,7 @@ def cmd_solve(args):
     from granucond_fmu.simulation import Simulation
 
     scene = scene_of(args.scene)
+    note_packing_at_start(scene, "solve")
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
@@ -181,6 +182,15 @@ def scene_of(path):
     return load_scene(path)
 
 
+def note_packing_at_start(scene, command: str) -> None:
+    """Say on stderr that `solve` and `netlist` take a moving scene's packing as it starts (t = 0,
+    before any DEM step): the default scene's spheres are poured, so nothing touches yet."""
+    if not scene.is_static:
+        print(f"granucond {command}: {scene.file or '<scene>'} moves ([simulation]): {command} "
+              f"takes its {len(scene.particles.radius)} spheres as they start, at t = 0 s; "
+              "`granucond run` advances it", file=sys.stderr)
+
+
 def cmd_fmu(args):
     """`granucond fmu build [--scene SCENE.toml] [-o PATH]`, by fmu_src/build.py (which loads
     the scene as scene_of does: it may not import the CLI)."""
@@ -203,7 +213,9 @@ def cmd_netlist(args):
     from granucond_fmu.simulation import Simulation
     from granucond_fmu.spice.netlist import write_netlist
 
-    sim = Simulation(scene_of(args.scene))
+    scene = scene_of(args.scene)
+    note_packing_at_start(scene, "netlist")
+    sim = Simulation(scene)
     sim.build()
     if args.output:
         nl = write_netlist(sim, args.output, rshunt=args.rshunt)

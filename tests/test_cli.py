@@ -269,6 +269,22 @@ def test_every_command_without_a_scene_loads_the_one_default_scene(monkeypatch, 
     assert capsys.readouterr().err.count("granucond: error: stop here") == 3
 
 
+def test_solve_and_netlist_of_a_moving_scene_say_they_take_it_at_t0(tmp_path, capsys):
+    """The default scene pours its spheres: `solve` and `netlist` without a scene solve them as
+    inserted (no contact yet: all 2000 floating, R = inf, null in JSON) and say so on stderr."""
+    assert main(["solve", "--json"]) == 0
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["floating_particles"] == 2000 and out["electric_resistance"] is None  # inf in JSON
+    assert "moves ([simulation]): solve takes its 2000 spheres as they start, at t = 0 s" in cap.err
+    assert main(["netlist", "-o", str(tmp_path / "die.cir")]) == 0
+    assert "netlist takes its 2000 spheres as they start" in capsys.readouterr().err
+    # a static scene gets no such note
+    path, _ = chain(tmp_path, SCENE)
+    assert main(["solve", str(path)]) == 0
+    assert "t = 0 s" not in capsys.readouterr().err
+
+
 def test_fmu_build_with_scene_names_its_electrodes(tmp_path, capsys):
     """`granucond fmu build --scene SCENE.toml -o PATH`: the FMU of that scene's electrodes."""
     pytest.importorskip("pythonfmu")

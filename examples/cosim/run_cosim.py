@@ -104,7 +104,7 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        bed_fmu = testing.build_once(tmp)
+        bed_fmu = testing.build_once(tmp, HERE / "bed.toml")
         src_fmu = build_source(tmp)
         cap = cosimulate(bed_fmu, src_fmu, 0, 0.1, a.h, C=500.0, V0=0.2, R_series=2e-5)
         plot(cap, "500 F bank at 0.2 V discharging through the bed (20 uOhm series)",
