@@ -137,6 +137,9 @@ def test_cli_netlist_writes_the_default_bed(tmp_path, capsys):
 
 
 def test_cli_netlist_error_is_one_line(tmp_path, capsys):
-    assert cli.main(["netlist", "-o", str(tmp_path / "no" / "such" / "dir" / "x.cir")]) == 2
+    """A netlist that cannot be written is one error line (the static bed: no note on stderr)."""
+    bed = str(gallery.write_static_bed(tmp_path / "bed"))
+    assert cli.main(["netlist", bed, "-o", str(tmp_path / "no" / "such" / "dir" / "x.cir")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("granucond: error: cannot write the netlist") and "Traceback" not in err
+    assert len(err.splitlines()) == 1
