@@ -78,7 +78,7 @@ def _import_package(resources: str | None) -> str:
             sys.path.insert(0, str(home))
         except OSError as e:  # not writable: import the bundled package (resources, sys.path[0])
             note = f"numba cache: {e}; using the bundled package"
-    import granucond_fmu
+    import granucond_fmu  # noqa: F401  (the import is the point: it binds the package found above)
 
     return note
 

@@ -8,7 +8,8 @@ import pytest
 
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.errors import SceneError
-from granucond_fmu.thermal.conduction import (HeatSettings, HeatTransfer, heat_rates, heat_rates_reference, pair_conductance)
+from granucond_fmu.thermal.conduction import (HeatSettings, HeatTransfer, heat_rates,
+                                              heat_rates_reference)
 from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 

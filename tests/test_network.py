@@ -164,3 +164,24 @@ def test_fused_pair_kernel_equals_the_numpy_laws(hertz, central):
     ref = (law.conductance(A, d, alpha[a, b], rho[a, b]) if central
            else law.conductance_contact_radius(A, alpha[a, b], rho[a, b]))
     assert np.allclose(G, ref, rtol=1e-12, atol=0) and (G == 0).sum() > 5 and (G > 0).sum() > 100
+
+
+@pytest.mark.parametrize("hertz", [False, True])
+def test_wall_contact_area_is_the_one_wall_law_of_electrics_and_heat(hertz):
+    """A sphere of radius r at h from a plane, overlap scaled by the correction ratio: the area is
+    pi r delta (Hertz) or pi (r^2 - (r - delta)^2) (the cut circle), 0 when apart; the heat's
+    wall conductance is 2 k sqrt(A / pi) of that same area."""
+    from granucond_fmu.thermal.conduction import wall_conductance
+
+    r = np.array([0.5e-3, 0.5e-3, 0.4e-3])
+    h = np.array([0.499e-3, 0.501e-3, 0.3999e-3])  # touching, apart, touching
+    ratio = 0.3
+    delta = (r - h) * ratio
+    want = np.where(delta > 0, math.pi * r * delta if hertz else
+                    math.pi * (r ** 2 - (r - delta) ** 2), 0.0)
+    A = law.wall_contact_area(r, h, ratio, hertz)
+    np.testing.assert_allclose(A, want, rtol=1e-12, atol=0.0)
+    assert A[1] == 0.0
+    k = 400.0
+    np.testing.assert_allclose(wall_conductance(r, h, k, ratio, hertz),
+                               2 * k * np.sqrt(want / math.pi), rtol=1e-12, atol=0.0)

@@ -175,12 +175,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     mesh_mat = np.array([midx[m.material] for m in electrodes], np.int64)
     mwa, mwb = mat[wp], mesh_mat[wm] if len(wm) else np.zeros(0, np.int64)
     _check_pairs(scene, tab, mat, wp, wm, "particles and meshes", mat_j=mesh_mat)
-    rw = r[wp]
-    deltaw = (rw - h) * tab.ratio[mwa, mwb]
-    if c.contact_area == "overlap":
-        warea = law.overlap_area_wall(rw, rw - deltaw)
-    else:
-        warea = law.hertz_area(rw, deltaw)
+    warea = law.wall_contact_area(r[wp], h, tab.ratio[mwa, mwb], c.contact_area == "hertz")
     walpha, wrho = tab.alpha[mwa, mwb], tab.rho[mwa, mwb]
     if c.use_central_distance:
         wG = law.conductance(warea, h, walpha, wrho)

@@ -46,6 +46,16 @@ def hertz_area(R_eff, delta):
     return np.pi * np.asarray(R_eff, float) * np.clip(np.asarray(delta, float), 0.0, None)
 
 
+def wall_contact_area(r, h, ratio, hertz: bool):
+    """Contact area [m^2] of spheres of radius r [m] at distance h [m] from a mesh, the overlap
+    r - h scaled by ratio (the area correction): pi r delta (hertz, R* = r at a wall) or the circle
+    cut by the plane at r - delta; 0 when apart. The one wall law of the electric and thermal
+    networks (the pair law is `pair_contact_area`)."""
+    r = np.asarray(r, float)
+    delta = (r - np.asarray(h, float)) * ratio
+    return hertz_area(r, delta) if hertz else overlap_area_wall(r, r - delta)
+
+
 def contact_radius(area):
     """Radius sqrt(A/pi) [m] of a circular contact of area A [m^2]."""
     return np.sqrt(np.asarray(area, float) / np.pi)

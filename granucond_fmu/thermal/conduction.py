@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts
-from granucond_fmu.network.electrical_contact import pair_contact_area
+from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import material_indices, pair_table
 
@@ -65,11 +65,10 @@ def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
 
 
 def wall_conductance(r, h, k, ratio, hertz):
-    """H = 2 k a [W/K] of sphere-wall contacts: radius r [m], centre distance h [m], k [W/m/K]."""
-    r = np.asarray(r, float)
-    delta = np.clip(r - np.asarray(h, float), 0.0, None) * ratio
-    a2 = r * delta if hertz else r * r - (r - delta) ** 2
-    return 2.0 * np.asarray(k, float) * np.sqrt(np.clip(a2, 0.0, None))
+    """H = 2 k a [W/K] of sphere-wall contacts: radius r [m], centre distance h [m], k [W/m/K];
+    a = sqrt(A / pi) with A the electrics' (corrected) wall contact area."""
+    area = wall_contact_area(r, h, ratio, hertz)
+    return 2.0 * np.asarray(k, float) * np.sqrt(area / np.pi)
 
 
 @nb.njit(cache=True)
