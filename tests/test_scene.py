@@ -391,6 +391,18 @@ def test_duplicate_material_name(tmp_path):
     raises_at(write_files(tmp_path, text), "material 'copper' is defined twice", line=second)
 
 
+def test_duplicate_material_interaction(tmp_path):
+    """One pair, two tables (also in the other order): refused at the second, which names the
+    first, since the network, the heat and the DEM must read the same alpha, beta and friction."""
+    second = ('[[material_interaction]]\nmaterials = ["copper", "copper"]\n'
+              "contactResistancePrefactor = 2.0\n\n")
+    text = SCENE.rstrip("\n") + "\n\n" + second
+    line = [n for n, l in enumerate(text.splitlines(), 1) if l.startswith("materials =")][1]
+    e = raises_at(write_files(tmp_path, text), "[[material_interaction]] #2",
+                  "already has table #1", line=line)
+    assert e.key == "materials" and e.value == ["copper", "copper"]
+
+
 def test_duplicate_mesh_id(tmp_path):
     text = edit('id = "lid"', 'id = "floor"')
     second = [n for n, l in enumerate(text.splitlines(), 1) if l == 'id = "floor"'][1]

@@ -233,9 +233,19 @@ class Scene:
                                 index=index, key=key, value=name,
                                 hint=closest(name, names) or "materials: " + ", ".join(names))
 
+        pairs = []
         for k, it in enumerate(self.interactions):
             for name in it.materials:
                 need_material(name, "material_interaction", k, "materials")
+            pair = tuple(sorted(it.materials))
+            if pair in pairs:
+                # two tables for one pair: which one a law reads would depend on its loop order
+                raise self._err(f"[[material_interaction]] #{k + 1} materials = "
+                                f"{list(it.materials)}: this pair already has table "
+                                f"#{pairs.index(pair) + 1}; give each pair of materials one table",
+                                table="material_interaction", index=k, key="materials",
+                                value=list(it.materials))
+            pairs.append(pair)
         ids = [m.id for m in self.meshes]
         for k, m in enumerate(self.meshes):
             if ids.index(m.id) != k:
