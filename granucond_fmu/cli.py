@@ -94,14 +94,6 @@ def cmd_solve(args):
     return 0
 
 
-def _servo(scene):
-    """(mesh id, area [m^2]) of the first servo mesh, for the compaction summary."""
-    for m in scene.meshes:
-        if m.motion is not None and m.motion.get("kind") == "servo":
-            return m.id, m.motion.get("area")
-    return None, None
-
-
 def cmd_run(args):
     from granucond_fmu.io.plots import plot_all
     from granucond_fmu.io.progress import Progress
@@ -117,7 +109,7 @@ def cmd_run(args):
     summary = run(sim, out, progress=progress,
                   log=lambda s: print(s, file=sys.stderr))
     progress.close()
-    mesh, area = _servo(scene)
+    mesh, area = scene.servo_mesh()
     plots = {}
     if summary.rows > 1 and not args.no_plot:
         plots = plot_all(summary.files[0], out, mesh=mesh or "lid", area=area)

@@ -151,6 +151,14 @@ def test_main_material_is_the_material_of_most_particles():
     assert gallery.default_scene().main_material() == "copper"  # not the die's "ceramic"
 
 
+def test_servo_mesh_is_the_press_of_the_default_scene():
+    """The compaction summary reports the load on the first servo mesh: the die's lid, on its
+    stated area (pi 5 mm^2 = 7.854e-5 m^2); a scene without a servo has none."""
+    mesh, area = gallery.default_scene().servo_mesh()
+    assert mesh == "lid" and area == pytest.approx(7.854e-5)
+    assert gallery.cubic_lattice()[0].servo_mesh() == (None, None)
+
+
 def test_material_override_is_checked_like_a_scene_file():
     scene = gallery.cubic_lattice()[0]
     scene.override_material("copper", specificElectricalResistance=3.4e-8)

@@ -170,6 +170,14 @@ class Scene:
                 return it
         return None
 
+    def servo_mesh(self) -> tuple[str | None, float | None]:
+        """(mesh id, area [m^2] or None for the projected mesh area) of the first mesh whose
+        [mesh.motion] is a servo: the press whose load a compaction summary reports."""
+        for m in self.meshes:
+            if m.motion is not None and m.motion.get("kind") == "servo":
+                return m.id, m.motion.get("area")
+        return None, None
+
     def main_material(self) -> str:
         """The material most particles are made of (a tie: the one met first in particle order;
         no particles: the first [[material]])."""
