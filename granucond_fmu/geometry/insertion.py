@@ -1,7 +1,7 @@
 """Insertion: fill a box or cylinder with spheres on a lattice or at random without overlaps.
 
-`insert(Insertion(...))` returns `Spheres` (x (N, 3) [m], radius (N,) [m], material (N,) names),
-reproducible from the seed; the scene reader wraps them into its `Particles`. The number of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are
+`insert(Insertion(...))` returns `InsertedSpheres` (x (N, 3) [m], radius (N,) [m], material (N,)
+names), reproducible from the seed; the scene reader wraps them into its `Particles`. The number of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are
 drawn until their volume reaches it). Random fill is random sequential addition: largest spheres
 first, uniform candidate positions, rejected on overlap (checked on a cell grid), up to
 `max_attempts` per sphere; RSA jams near a volume fraction of 0.38 for equal spheres, so a larger
@@ -21,7 +21,7 @@ from granucond_fmu.errors import SceneError
 
 
 @dataclass
-class Spheres:
+class InsertedSpheres:
     """Inserted spheres: centres x (N, 3) [m], radius (N,) [m], material (N,) object array of names."""
 
     x: np.ndarray
@@ -145,7 +145,7 @@ def _inside(region, x, r):
     return ok
 
 
-def insert(ins: Insertion) -> Spheres:
+def insert(ins: Insertion) -> InsertedSpheres:
     """Spheres filling ins.region (see the module docstring); SceneError when they do not fit."""
     rng = np.random.default_rng(ins.seed)
     if (ins.count is None) == (ins.volume_fraction is None):
@@ -179,7 +179,7 @@ def insert(ins: Insertion) -> Spheres:
     else:
         raise SceneError(f"insertion method must be 'random' or 'lattice', got {ins.method!r}",
                          key="method", value=ins.method)
-    return Spheres(x, r, np.full(len(r), ins.material, dtype=object))
+    return InsertedSpheres(x, r, np.full(len(r), ins.material, dtype=object))
 
 
 def _lattice(ins, r):

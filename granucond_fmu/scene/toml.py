@@ -157,7 +157,7 @@ def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
 
 
 def _insert(t: dict, seed: int, src, k: int) -> Particles:
-    """Spheres of one [[insertion]] table (dem.insertion does the packing)."""
+    """Spheres of one [[insertion]] table (geometry.insertion does the packing)."""
     def need(key):
         if t[key] is None:
             raise SceneError(f"[[insertion]] #{k + 1} region {t['region']} needs {key}", key=key,
