@@ -1,8 +1,9 @@
 """Insertion: fill a box or cylinder with spheres on a lattice or at random without overlaps.
 
 `insert(Insertion(...))` returns `InsertedSpheres` (x (N, 3) [m], radius (N,) [m], material (N,)
-names), reproducible from the seed; the scene reader wraps them into its `Particles`. The number of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are
-drawn until their volume reaches it). Random fill is random sequential addition: largest spheres
+names), reproducible from the seed; the scene reader wraps them into its `Particles`. The number
+of spheres is `count`, or as many as fill `volume_fraction` of the region (radii are drawn until
+their volume reaches it). Random fill is random sequential addition: largest spheres
 first, uniform candidate positions, rejected on overlap (checked on a cell grid), up to
 `max_attempts` per sphere; RSA jams near a volume fraction of 0.38 for equal spheres, so a larger
 fraction needs the lattice (simple cubic at spacing 2 r_max + gap, jammed at 0.52) or a compaction.
