@@ -38,6 +38,11 @@ def test_bridge_port_conductances_follow_the_circuit():
 
 
 def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrode():
+    """x = X u against a fresh solve at u: equal to 1e-12 of the potential span plus the rounding
+    of the sum itself. The floor sits at 0.3 V while the bed spans 1.5e-4 V, so each potential
+    carries the rounding of the 0.3 V term: a direct solve refined to rounding leaves a few eps in
+    each basis response (SuperLU: 2.2e-15 V = 33 eps x 0.3 V; CHOLMOD: 0), which 1e-12 of the span
+    alone (1.5e-16 V, 3 ulp of 0.3 V) cannot hold."""
     scene = gallery.fcc_bed(1200, seed=8, polydisperse=0.02)
     scene.meshes[1].voltage, scene.meshes[1].current = None, 2.0
     system = _system(scene)
@@ -46,8 +51,15 @@ def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrod
     st = pr.state(u)
     ref = system.solve(u)
     span = np.nanmax(ref.potential) - np.nanmin(ref.potential)
-    assert np.nanmax(np.abs(st.potential - ref.potential)) < 1e-12 * span
-    assert np.allclose(st.current, ref.current, rtol=1e-9, atol=1e-12 * np.abs(ref.current).max())
+    rounding = 64 * np.finfo(float).eps * float(np.abs(pr.X).max(axis=0) @ np.abs(u))
+    assert rounding < 0.1 * span  # the bound is still sharp against the physics
+    dv = 1e-12 * span + rounding
+    assert np.nanmax(np.abs(st.potential - ref.potential)) < dv
+    # a contact current G (V_i - V_j) inherits G times the potentials' error: 1e-4 A through a
+    # 1.5e4 S contact is a 7e-9 V drop on 0.3 V potentials, known to ~1e-8 of itself, not 1e-9
+    G = system.net.G
+    assert (np.abs(st.current - ref.current)
+            <= 1e-9 * np.abs(ref.current) + 1e-12 * np.abs(ref.current).max() + 2 * G * dv).all()
     v, i = pr.mesh_values(u)
     assert v[1] == pytest.approx(ref.mesh_voltage[1], rel=1e-12)
     assert i[0] == pytest.approx(-5.0, rel=1e-10)
