@@ -71,3 +71,41 @@ def test_every_registered_solver_solves_and_preconditions(name):
     assert solver.exact == (name == "direct")
     if solver.exact:
         assert np.allclose(z, x, rtol=0, atol=1e-12)
+
+
+@pytest.fixture
+def superlu(monkeypatch):
+    """The direct solver as on a machine without scikit-sparse: SuperLU instead of CHOLMOD."""
+    from granucond_fmu.solvers import direct
+    monkeypatch.setattr(direct, "_cholmod", None)
+    monkeypatch.setattr(direct, "BACKEND", "superlu")
+    assert registry.direct_backend() == "superlu"
+    return direct
+
+
+def test_superlu_preconditioner_is_symmetric_to_rounding(superlu):
+    A = _grounded_grid(contrast=1e12)
+    s = superlu.DirectSolver(A)
+    assert s.backend == "superlu"
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        r1, r2 = rng.standard_normal((2, A.shape[0]))
+        a, b = float(s.precondition(r1) @ r2), float(r1 @ s.precondition(r2))
+        assert abs(a - b) <= 1e-14 * abs(a)
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_superlu_refines_a_12_decade_chain_to_rounding(superlu, seed):
+    """1e4 nodes in series over 12 decades: eps kappa of the assembled A is ~0.3, so even its
+    exact inverse contracts the fixed-point refinement only by 0.27 per step (SuperLU's factor
+    0.53, CHOLMOD's 0.23 by luck of rounding) and the refinement goes on by CG, which stalled at
+    5e-11 of the span without restarts (seed 0 with SuperLU, seed 2 with CHOLMOD too)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the top-level validation/
+    from validation import cases, compare
+
+    c = cases.random_chain(10_000, 12, seed=seed)
+    r = compare.run_case(c, "shared", with_spice=False)
+    assert r.passed, r.failures
+    assert r.gc["dV"] <= 1e-14

@@ -363,13 +363,21 @@ class ElectricSystem:
             if not zmax_new < 0.25 * zmax:
                 break  # slow or diverging: CG from the best point
             x, z, zmax = x_new, z_new, zmax_new
-        x = best[1]
-        if best[0] > tol:
+        # CG from the best point, restarted there (p = z afresh) after 4 steps without a new best;
+        # it stops at the tolerance, or when a whole restart brings no new best (rounding). The
+        # residual is recomputed edge by edge each step while M inverts the assembled, rounded A,
+        # so the recurrences lose conjugacy: without restarts CG stalled at 1e-10..5e-11 of the
+        # span on 1e4-node chains over 12 decades, with SuperLU, with CHOLMOD (seed 2) and with an
+        # exactly symmetric LDL^T; restarted it reaches 1e-15 there in ~20 steps (measured)
+        improved = True
+        while best[0] > tol and steps < max_steps and improved:
+            improved = False
+            x = best[1]
             r, z, _ = correction(x)
             p = z.copy()
             rz = float(r @ z)
-            # stop at the tolerance, or when rounding stalls it (no new best in 8 steps)
-            while steps < max_steps and since_best < 8:
+            since_best = 0
+            while steps < max_steps and since_best < 4:
                 q = self.apply_edges(p)
                 pq = float(p @ q)
                 if not pq > 0.0:
@@ -380,6 +388,7 @@ class ElectricSystem:
                 if zmax < best[0]:
                     best = (zmax, x)
                     since_best = 0
+                    improved = True
                 else:
                     since_best += 1
                 if zmax <= tol:
@@ -387,7 +396,7 @@ class ElectricSystem:
                 rz_new = float(r @ z)
                 p = z + (rz_new / rz) * p
                 rz = rz_new
-            x = best[1]
+        x = best[1]
         info.refinements = steps
         info.iterations += steps
         info.solve_seconds += time.perf_counter() - t

@@ -32,6 +32,8 @@ class DirectSolver:
         if _cholmod is not None:
             self._factor = _cholmod(As.tocsc())
         else:
+            # symmetric mode, diagonal pivots only: the factor of an SPD matrix is L D L^T in LU
+            # form (U = D L^T to rounding), which keeps precondition() symmetric (see there)
             lu = spla.splu(As.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options=dict(SymmetricMode=True))
             self._factor = lu.solve
@@ -39,7 +41,18 @@ class DirectSolver:
         self.setup_seconds = time.perf_counter() - t
 
     def precondition(self, r):
-        """The exact solve of the assembled (rounded) A: the refinement's preconditioner."""
+        """The exact solve of the assembled (rounded) A: the refinement's preconditioner,
+        z = S (P^T L^-T D^-1 L^-1 P) S r with S = diag(s).
+
+        It is symmetric to rounding with either backend: CHOLMOD applies L^-T L^-1; SuperLU runs
+        in symmetric mode with diagonal pivots only (diag_pivot_thresh=0: perm_r == perm_c), so
+        P A P^T = L U with U = D L^T to 1 ulp and U^-1 L^-1 is the same map as L^-T D^-1 L^-1 to
+        rounding. Measured on a 1e4-node chain over 12 decades: |z1.r2 - r1.z2| / |z1.r2| is
+        2e-15 with SuperLU, 4e-15 with CHOLMOD. An explicit L^-T D^-1 L^-1 from SuperLU's lu.L and
+        diag(lu.U) (spsolve_triangular) changed nothing there (fixed-point contraction 0.534 both,
+        the same failure) at the cost of slower sweeps, so lu.solve is kept: the refinement's
+        trouble on that chain was its CG (electrics.system._refine), not this operator's symmetry.
+        """
         s = self.sc.s
         return s * self._factor(s * r)
 
