@@ -194,3 +194,35 @@ def test_no_module_uses_another_modules_private_names(where):
                     continue
                 bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_every_granucond_import_in_the_repository_resolves():
+    """Each `from granucond_fmu.x import name` anywhere in the repository (lazy imports inside
+    functions, validation, examples, benchmarks and the FMU sources included) names a module and an
+    attribute that exist: a moved module breaks here, not in a rarely run code path."""
+    import importlib
+    import importlib.util
+
+    bad = []
+    for where in (PKG, "fmu_src", "validation", "tests", "examples", "benchmarks"):
+        for path in sorted((ROOT / where).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and (
+                        node.module == PKG or node.module.startswith(PKG + ".")):
+                    mods = [(node.module, [a.name for a in node.names])]
+                elif isinstance(node, ast.Import):
+                    mods = [(a.name, []) for a in node.names if a.name.startswith(PKG)]
+                else:
+                    continue
+                for mod, names in mods:
+                    where_ = f"{path.relative_to(ROOT)}:{node.lineno}"
+                    try:
+                        m = importlib.import_module(mod)
+                    except ImportError as e:
+                        bad.append(f"{where_}: {mod}: {e}")
+                        continue
+                    for n in names:
+                        if n != "*" and not hasattr(m, n) and \
+                                importlib.util.find_spec(f"{mod}.{n}") is None:
+                            bad.append(f"{where_}: {mod} has no {n}")
+    assert not bad, "imports that do not resolve:\n" + "\n".join(bad)
