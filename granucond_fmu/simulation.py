@@ -101,7 +101,6 @@ class Simulation:
         self._signature_solved = None  # DEM contact counts at the last network build
         self._warm = None  # node potentials of the last solve on the new network (warm start)
         self._static_contacts = None  # (pairs, walls) of a static bed, found once
-        self._port_lists = None  # (ports, H, is_voltage) as Python lists, for port_outputs
         self._mod_next = 0
         self._pending_motions: list = []  # (start time, mesh id, motion dict)
         self._initialized = False
@@ -372,39 +371,14 @@ class Simulation:
         """The electrodes for electrode values `values` (a sequence of floats in electrode order:
         V of voltage, A of current electrodes) on the current network, from its port relation,
         leaving the state as it is: y = H u, the mesh voltages [V] and currents [A], the power
-        sum V I [W] and the two-electrode resistance (V_a - V_b)/I_a [Ohm] (inf when no current
-        flows, NaN for another number of electrodes), as `probes.electric_resistance` gives it.
-
-        What `PortRelation.mesh_values` computes with numpy, in plain Python on lists: a few
-        microseconds for the handful of electrodes of an FMU step, where numpy's per-call cost
-        would be most of the step (tests/test_simulation_api.py checks the two agree)."""
+        sum V I [W] (`PortRelation.port_values`) and the two-electrode resistance [Ohm]
+        (`probes.resistance`: inf when no current flows, NaN for another number of electrodes)."""
         ports = self.ports
-        cache = self._port_lists
-        if ports is None or cache is None or cache[0] is not ports:
-            if ports is None:
-                self._ensure_system()
-                ports = self._ensure_ports()
-            cache = self._port_lists = (ports, ports.H.tolist(),
-                                        [bool(x) for x in ports.is_voltage])
-        y = []
-        v = []
-        i = []
-        power = 0.0
-        for row, is_v, um in zip(cache[1], cache[2], values):
-            ym = 0.0
-            for h, un in zip(row, values):
-                ym += h * un
-            y.append(ym)
-            vm, im = (um, ym) if is_v else (ym, um)
-            v.append(vm)
-            i.append(im)
-            power += vm * im
-        if len(y) != 2:
-            r = math.nan
-        elif i[0] != 0.0:
-            r = (v[0] - v[1]) / i[0]
-        else:
-            r = math.inf if v[0] != v[1] else math.nan
+        if ports is None:
+            self._ensure_system()
+            ports = self._ensure_ports()
+        y, v, i, power = ports.port_values(values)
+        r = probes.resistance(v[0], v[1], i[0]) if len(v) == 2 else math.nan
         # tuple.__new__: the NamedTuple without its Python-level __new__ (this runs every FMU step)
         return tuple.__new__(PortOutputs, (y, v, i, power, r))
 
@@ -603,7 +577,6 @@ class Simulation:
             self.system.log = self.log
         self._warm = None
         self._static_contacts = None
-        self._port_lists = None
         self.resumed = True
 
 

@@ -1,5 +1,6 @@
-"""The public methods of `Simulation` that the FMU and the CLI map onto: port_outputs (the plain
-Python port relation, checked against PortRelation.mesh_values and the probes), set_electrodes,
+"""The public methods of `Simulation` that the FMU and the CLI map onto: port_outputs (the port
+relation's plain-Python y = H u, checked against numpy's H @ u, a full superposition and the
+probes), set_electrodes,
 ports_suffice, temperature_stats, resumed; every attribute set in __init__; the scene's
 main_material and its checked overrides."""
 
@@ -48,10 +49,15 @@ def test_port_outputs_match_the_numpy_port_relation_and_the_probes(make):
     for _ in range(4):
         u = rng.normal(size=len(sim.values))
         po = sim.port_outputs(u.tolist())
-        v, i = sim.ports.mesh_values(u)
+        # the plain-Python y = H u against numpy's matrix product on the same H
+        y = sim.ports.H @ u
+        kind = sim.ports.is_voltage
+        v, i = np.where(kind, u, y), np.where(kind, y, u)
+        np.testing.assert_allclose(po.outputs, y, rtol=1e-13, atol=1e-300)
         np.testing.assert_allclose(po.voltages, v, rtol=1e-13, atol=1e-300)
         np.testing.assert_allclose(po.currents, i, rtol=1e-13, atol=1e-300)
-        np.testing.assert_allclose(po.outputs, sim.ports.outputs(u), rtol=1e-13, atol=1e-300)
+        mv, mi = sim.ports.mesh_values(u)
+        assert np.array_equal(mv, po.voltages) and np.array_equal(mi, po.currents)
         assert po.power == pytest.approx(float(np.dot(v, i)), rel=1e-12)
         # the full superposition of the same values: probes and Joule power agree
         ref = Simulation(_direct(make()), want_ports=True)

@@ -13,7 +13,7 @@ host needs to couple the bed implicitly (dI/dV).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,22 +29,45 @@ class PortRelation:
     X: np.ndarray  # (n_unknowns, k) [V per unit value]
     H: np.ndarray  # (k, k) hybrid matrix: y = H u
     basis_states: list  # ElectricState per unit electrode value
+    # H and the electrode kinds as Python lists: an FMU step evaluates y = H u for a handful of
+    # electrodes, where numpy's per-call cost (~1 us a call) would be most of the step
+    _rows: list = field(init=False, repr=False)
+    _kinds: list = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self._rows = self.H.tolist()
+        self._kinds = [bool(x) for x in self.system.is_voltage]
 
     @property
     def is_voltage(self) -> np.ndarray:
         return self.system.is_voltage
 
+    def port_values(self, u):
+        """(y, mesh voltages [V], mesh currents [A], power sum V_m I_m [W]) for electrode values u
+        (a sequence of floats: V of voltage, A of current electrodes), as Python lists, in
+        O(k^2): y = H u holds the current of each voltage electrode and the voltage of each
+        current one. The power is what the electrodes feed into the bed (= sum R I^2, Tellegen)."""
+        y, v, i = [], [], []
+        power = 0.0
+        for row, is_v, um in zip(self._rows, self._kinds, u):
+            ym = 0.0
+            for h, un in zip(row, u):
+                ym += h * un
+            y.append(ym)
+            vm, im = (um, ym) if is_v else (ym, um)
+            v.append(vm)
+            i.append(im)
+            power += vm * im
+        return y, v, i, power
+
     def outputs(self, u) -> np.ndarray:
         """y = H u: currents [A] of voltage electrodes, voltages [V] of current electrodes."""
-        return self.H @ np.asarray(u, float)
+        return np.array(self.port_values(u)[0])
 
     def mesh_values(self, u):
-        """(mesh voltages [V], mesh currents [A]) for electrode values u, in O(k^2)."""
-        u = np.asarray(u, float)
-        y = self.outputs(u)
-        v = np.where(self.is_voltage, u, y)
-        i = np.where(self.is_voltage, y, u)
-        return v, i
+        """(mesh voltages [V], mesh currents [A]) arrays for electrode values u, in O(k^2)."""
+        _, v, i, _ = self.port_values(np.asarray(u, float).tolist())
+        return np.array(v), np.array(i)
 
     def conductance_matrix(self) -> np.ndarray:
         """Y (k, k) [S] with I = Y V for all electrodes (partial inversion of H); NaN rows and

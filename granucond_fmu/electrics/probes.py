@@ -20,14 +20,20 @@ def electric_current(state, mesh: str) -> float:
     return state.mesh(mesh)[1]
 
 
-def electric_resistance(state, a: str, b: str) -> float:
-    """Resistance [Ohm] of the bed between meshes a and b: (V_a - V_b)/I_a; inf when no current
-    flows (no path), NaN when a mesh is floating."""
-    va, ia = state.mesh(a)
-    vb, _ = state.mesh(b)
+def resistance(va: float, vb: float, ia: float) -> float:
+    """(V_a - V_b)/I_a [Ohm] for mesh voltages va, vb [V] and the current ia [A] from mesh a into
+    the bed; inf when no current flows across a voltage (no path), NaN when neither (or a NaN
+    voltage: a floating mesh)."""
     if ia == 0.0:
         return math.inf if va != vb else math.nan
     return (va - vb) / ia
+
+
+def electric_resistance(state, a: str, b: str) -> float:
+    """Resistance [Ohm] of the bed between meshes a and b (`resistance` of their values)."""
+    va, ia = state.mesh(a)
+    vb, _ = state.mesh(b)
+    return resistance(va, vb, ia)
 
 
 def bed_resistance(state) -> float | None:
