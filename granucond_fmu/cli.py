@@ -1,4 +1,6 @@
-"""The `granucond` command line: solve a packing, run benchmarks.
+"""The `granucond` command line: run a scene in time, solve a packing, export its netlist, build
+the FMU, run the benchmarks. A thin shell: it parses, loads the scene (`scene_of`), calls the
+Simulation's public methods and prints.
 
 Every error a user can cause is reported as one line naming the key, the value and the file; no
 traceback reaches the user (set GRANUCOND_DEBUG=1 to see one).
