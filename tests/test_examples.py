@@ -112,3 +112,26 @@ def test_compaction_resistance_falls_with_pressure(comp):
     assert hi["lid_z"] < lo["lid_z"]
     n = comp.fit_exponent(settled)
     assert -1.5 < n < -0.1
+
+
+def test_cosim_bed_is_the_gallery_small_copper_bed():
+    """examples/cosim/bed.toml, the file a user copies, is the gallery's small copper bed (the
+    seed's 500 spheres, heat bath at the floor, 10 mV lid): the same tables and values once its
+    relative paths are resolved, so the example cannot drift from what the FMU tests run."""
+    import tomllib
+
+    from granucond_fmu.gallery import small_copper_bed_toml
+
+    def tables(text, base):
+        doc = tomllib.loads(text)
+        for t in doc.get("mesh", []) + [doc.get("particles", {})]:
+            if "file" in t:
+                t["file"] = str((base / t["file"]).resolve())
+        return doc
+
+    example = EXAMPLES / "cosim" / "bed.toml"
+    ours = tables(example.read_text(encoding="utf-8"), example.parent)
+    gallery_text = small_copper_bed_toml(EXAMPLES / "seed_voltage")
+    assert ours == tables(gallery_text, EXAMPLES)
+    scene = load_scene(example)  # and it loads as a scene
+    assert len(scene.particles.radius) == 500 and [m.id for m in scene.meshes] == ["floor", "lid"]
