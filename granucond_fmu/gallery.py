@@ -1,9 +1,18 @@
-"""A gallery of analytic cases: scenes whose bed resistance is known in closed form.
+"""The gallery of scenes shared by the tests, the validation suite, the examples, the benchmarks
+and the FMU build; one definition each.
 
-Shared by the tests, the validation suite and the documentation. Each builder returns a validated
-`Scene` (electrodes are plates from `mesh_primitives`) and, where one exists, the analytic answer.
-Contact laws as in electrical_contact: overlap area, wire length = contact radius, so a contact of
-radius a has G = pi a / (alpha rho).
+* The default scene (`default_scene`): the copper compaction die of data/default_scene.toml, what
+  every command runs without a scene file.
+* Analytic cases (`chain`, `cubic_lattice`, `zero_current_bridge`, `multisphere_dumbbell`): Python
+  `Scene`s with plate electrodes (`geometry.primitives`) and, where one exists, the bed
+  resistance in closed form; contact laws as in `network.electrical_contact` (overlap area, wire
+  length = contact radius: a contact of radius a has G = pi a / (alpha rho)). `fcc_bed` and
+  `static_bed` are perturbed FCC packings without a closed form.
+* Scene files (TOML text, or written to a folder with their meshes and particles): the seed's two
+  examples (`seed_example_toml`, `write_seed_example`), the small copper bed of the FMU tests
+  (`small_copper_bed_toml`), copper plates over a particle CSV (`plates_scene_toml`), the DEM's
+  poured box die (`poured_box_toml`, `servo_motion_toml`), the FCC block in a die of the softened-
+  modulus study (`fcc_die_toml`) and the static bed as a file (`write_static_bed`).
 """
 
 from __future__ import annotations
