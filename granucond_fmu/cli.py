@@ -67,6 +67,7 @@ def cmd_solve(args):
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
+    refuse_untouched_voltage_electrodes(scene, sim, "solve")
     result = sim.solve()
     if result is None:  # solve_system = no: the network is built, nothing is solved
         net = sim.network
@@ -97,6 +98,10 @@ def cmd_solve(args):
 
 
 def cmd_run(args):
+    """`granucond run`: exit 0 at the end, 130 after SIGINT (Ctrl-C), 143 after SIGTERM (128 +
+    the signal number, as shells report it); the restart file is written in every case."""
+    from pathlib import Path
+
     from granucond_fmu.io.plots import plot_all
     from granucond_fmu.io.progress import Progress
     from granucond_fmu.io.run import resume, run
@@ -104,21 +109,25 @@ def cmd_run(args):
 
     scene = scene_of(args.scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
-    if args.restart:
-        resume(sim, args.restart)
-    out = args.out or "granucond_out"
-    progress = Progress(sim.end_time, quiet=args.quiet, t0=sim.time)
-    summary = run(sim, out, progress=progress,
-                  log=lambda s: print(s, file=sys.stderr))
-    progress.close()
+    extra = resume(sim, args.restart) if args.restart else None
+    # a continued run writes where its restart file is, unless told otherwise
+    out = args.out or (str(Path(args.restart).parent) if args.restart else "granucond_out")
+    # a static bed (no [simulation]) has no time to show progress over
+    progress = (Progress(sim.end_time, quiet=args.quiet, t0=sim.time) if sim.end_time > 0
+                else None)
+    summary = run(sim, out, progress=progress, log=lambda s: print(s, file=sys.stderr),
+                  resume=extra)
+    if progress is not None:
+        progress.close()
+    code = 128 + summary.signal if summary.interrupted else 0
     mesh, area = scene.servo_mesh()
     plots = {}
     if summary.rows > 1 and not args.no_plot:
         plots = plot_all(summary.files[0], out, mesh=mesh or "lid", area=area)
     if args.quiet:
-        return 130 if summary.interrupted else 0
+        return code
     _print_run_summary(scene, sim, summary, mesh, area, plots)
-    return 130 if summary.interrupted else 0
+    return code
 
 
 def _print_run_summary(scene, sim, summary, mesh, area, plots):
@@ -149,7 +158,12 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
         if plots.get(k):
             w(f"  plot           {plots[k]}\n")
     if plots.get("exponent") is not None and not math.isnan(plots["exponent"]):
-        w(f"  compaction     R ~ F^{plots['exponent']:.3f} (Hertz: -1/3)\n")
+        from granucond_fmu.io.plots import exponent_text
+
+        # the same text as compaction.png's least-squares legend
+        w(f"  compaction     {exponent_text(plots['exponent'])} (Hertz: -1/3)\n")
+    if plots.get("compaction_note"):
+        w(f"  plot           {plots['compaction_note']}\n")
     if summary.interrupted:
         w("  interrupted: the outputs hold what was computed; continue with --restart\n")
 
@@ -185,6 +199,30 @@ def note_packing_at_start(scene, command: str) -> None:
               "`granucond run` advances it", file=sys.stderr)
 
 
+def refuse_untouched_voltage_electrodes(scene, sim, command: str) -> None:
+    """A static bed whose voltage electrode touches no sphere carries no current through it
+    (R = inf): refused, as a current electrode cut off from the bed is. A moving scene at t = 0 is
+    left alone (a poured bed touches its lid only later)."""
+    from granucond_fmu.electrics.system import untouched_electrodes
+    from granucond_fmu.errors import SceneError
+
+    if not scene.is_static:
+        return
+    sim.build()
+    for mid in untouched_electrodes(sim.network):
+        mesh = scene.mesh_by_id(mid)
+        if mesh.kind != "voltage":
+            continue
+        k = [m.id for m in scene.meshes].index(mid)
+        raise SceneError(f"[[mesh]] {mid!r} voltage = {mesh.voltage!r} V: this voltage "
+                         "electrode touches no particle of the static bed, so no current flows "
+                         f"through it (the {command} would report R = inf); move the mesh onto "
+                         "the bed or take it out of [enable_electrical_conductivity] meshes",
+                         key="voltage",
+                         value=mesh.voltage, file=scene.file,
+                         line=scene.line_of("mesh", k, "voltage"))
+
+
 def cmd_fmu(args):
     """`granucond fmu build [--scene SCENE.toml] [-o PATH]`, by fmu_src/build.py (which loads
     the scene as scene_of does: it may not import the CLI)."""
@@ -211,6 +249,7 @@ def cmd_netlist(args):
     note_packing_at_start(scene, "netlist")
     sim = Simulation(scene)
     sim.build()
+    refuse_untouched_voltage_electrodes(scene, sim, "netlist")
     if args.output:
         nl = write_netlist(sim, args.output, rshunt=args.rshunt)
         print(f"granucond netlist: {args.output}: {int(nl.pair_written.sum())} + "
@@ -239,7 +278,9 @@ def build_parser():
     r.add_argument("scene", nargs="?", default=None, help="scene file (TOML)")
     r.add_argument("--out", metavar="DIR", help="output folder (default granucond_out)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    r.add_argument("--restart", metavar="FILE", help="continue from a restart file of this scene")
+    r.add_argument("--restart", metavar="FILE",
+                   help="continue from a restart file of this scene (into its folder unless "
+                        "--out is given)")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG plots")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("fmu", help="the FMI 2.0 co-simulation unit")
@@ -292,6 +333,20 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("granucond: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        # a file that cannot be written or read (a full disk, a read-only folder, --out naming a
+        # file): one line naming it; what was written before stays
+        if os.environ.get("GRANUCOND_DEBUG"):
+            raise
+        where = e.filename if e.filename is not None else "a file"
+        print(f"granucond: error: {where}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        if os.environ.get("GRANUCOND_DEBUG"):
+            raise
+        print("granucond: error: out of memory (the scene is larger than this machine holds)",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

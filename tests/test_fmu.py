@@ -353,3 +353,61 @@ def test_build_for_a_current_electrode_scene(tmp_path):
         assert bed["lid.voltage"] * Y == pytest.approx(2 * i, rel=1e-6)  # floor at 0 V
     finally:
         bed.close()
+
+
+# --- the README's fmpy snippet and the C host of examples/c_host --------------------------------
+def _readme_block(path, lang, must_contain):
+    """The fenced `lang` code block of the Markdown file `path` that contains must_contain."""
+    import re
+
+    blocks = re.findall(rf"```{lang}\n(.*?)```", path.read_text(encoding="utf-8"), flags=re.S)
+    hits = [b for b in blocks if must_contain in b]
+    assert len(hits) == 1, f"{path.name}: {len(hits)} {lang} blocks with {must_contain!r}"
+    return hits[0]
+
+
+def test_readme_fmpy_snippet_runs_as_written(fmu_path, tmp_path, monkeypatch, capsys):
+    """The README's five-line fmpy snippet, its text taken from README.md, runs on the session's
+    FMU (copied to ./GranuCond.fmu, as `granucond fmu build` writes it) and prints a row per
+    communication point with the bed's resistance."""
+    import shutil
+
+    code = _readme_block(ROOT / "README.md", "python", 'simulate_fmu("GranuCond.fmu"')
+    assert len(code.strip().splitlines()) == 5
+    shutil.copy(fmu_path, tmp_path / "GranuCond.fmu")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {})
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 13 and all(ln.startswith("t = ") for ln in lines)
+    assert lines[-1].startswith("t = 0.12 s")
+    R = [float(ln.split("R_bed ")[1].split(" Ohm")[0]) for ln in lines]
+    assert all(math.isfinite(r) and r > 0 for r in R)  # the static bed conducts at once
+
+
+def test_c_host_example_builds_and_runs(fmu_path, tmp_path):
+    """examples/c_host: built and run with the commands of its README on the session's FMU; it
+    prints the same lid current as fmpy's host."""
+    import shutil
+    import subprocess
+
+    if shutil.which("cc") is None or shutil.which("python3-config") is None:
+        pytest.skip("no C compiler or python3-config (python3-dev) on this machine")
+    here = ROOT / "examples" / "c_host"
+    script = _readme_block(here / "README.md", "bash", "c_host.c")
+    lines = [ln.split("#")[0].rstrip() for ln in script.splitlines()
+             if not ln.startswith("granucond fmu build")]  # the session's FMU stands for it
+    shutil.copy(fmu_path, tmp_path / "GranuCond.fmu")
+    script = "\n".join(lines).replace("examples/c_host/c_host.c", str(here / "c_host.c"))
+    r = subprocess.run(["bash", "-e", "-c", script], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = r.stdout.splitlines()
+    assert rows[0].startswith("time [s],lid.voltage [V],lid.current [A]")
+    table = np.array([[float(x) for x in row.split(",")] for row in rows[1:]])
+    assert table.shape == (13, 4) and table[-1, 0] == pytest.approx(0.12)
+    bed = testing.Slave(fmu_path, "c_host_reference")
+    try:
+        bed.init()  # the build scene, as the C host runs it
+        assert table[0, 2] == pytest.approx(bed["lid.current"], rel=1e-12)
+    finally:
+        bed.close()

@@ -104,9 +104,70 @@ def test_resistance_axis_scale(tmp_path, monkeypatch):
 
     monkeypatch.setattr(plt.Figure, "savefig", spy)
     cols = _compaction_probes(n=30)
-    for name, r in [("a", np.linspace(1.0, 9.0, 30)),     # less than a decade: linear
+    for name, r in [("a", np.linspace(1.0, 9.0, 30)),     # less than a decade: log too
                     ("b", np.geomspace(1e-3, 1.0, 30)),   # three decades: log
                     ("c", np.r_[np.inf, np.linspace(1.0, 9.0, 29)])]:  # inf is no data
         cols["electric_resistance"] = r
         plots.plot_run(_write_probes(tmp_path / f"{name}.csv", cols), tmp_path / f"{name}.png")
-    assert scales == ["linear", "log", "linear"]
+    # the resistance is always on a log axis (it was linear below a decade of span: the default
+    # scene's 0.51 mOhm -> 84 uOhm compaction then ends in a flat line)
+    assert scales == ["log", "log", "log"]
+
+
+def _saved_figures(monkeypatch):
+    """A list that receives every figure as it is saved (its artists, before plt.close)."""
+    import matplotlib.pyplot as plt
+
+    figs = []
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, *a, **k):
+        figs.append(fig)
+        return real_savefig(fig, *a, **k)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    return figs
+
+
+def test_hertz_line_only_over_its_fit_range_and_exponent_as_summary(tmp_path, monkeypatch):
+    """compaction.png draws the Hertz line only where it was fitted (the upper half of the loaded
+    range, x >= x_split), says so in its label, and prints the exponent with exponent_text, the
+    text of the run summary (the CLI prints plot_all's exponent through it)."""
+    figs = _saved_figures(monkeypatch)
+    cols = _compaction_probes()
+    cols["electric_resistance"] = 3e-3 * np.abs(cols["lid.fz"]) ** -0.6  # not Hertzian
+    cols["lid.fz"][:5] = 0.0  # not yet loaded: no data
+    f = _write_probes(tmp_path / "probes.csv", cols)
+    out = plots.plot_all(f, tmp_path / "figs")
+    e = out["exponent"]
+    assert e == pytest.approx(-0.6, abs=1e-9) and out["compaction_note"] is None
+    ax = figs[-1].axes[0]
+    _, _, xsplit = plots.hertz_fit(np.abs(cols["lid.fz"]), cols["electric_resistance"])
+    hertz = [ln for ln in ax.get_lines() if ln.get_label().startswith("Hertz")]
+    assert len(hertz) == 1
+    assert min(hertz[0].get_xdata()) == pytest.approx(xsplit, rel=1e-12)
+    assert "fitted and drawn on" in hertz[0].get_label()
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    text = plots.exponent_text(e)
+    assert text == "R ~ F^-0.600"
+    assert any(text.replace("^", "$^{") + "}$" in lab for lab in labels), labels
+
+
+def test_frozen_bed_compaction_is_skipped_with_the_reason(tmp_path, monkeypatch):
+    """A frozen (or static) bed never loads its lid: plot_all draws no compaction.png and says
+    why; plot_compaction called on it draws the reason, not an empty frame."""
+    figs = _saved_figures(monkeypatch)
+    cols = _compaction_probes(n=20)
+    cols["lid.fz"] = np.full(20, np.nan)  # no DEM: the mesh forces are not computed
+    f = _write_probes(tmp_path / "frozen.csv", cols)
+    out = plots.plot_all(f, tmp_path / "figs")
+    assert out["compaction"] is None and out["exponent"] is None
+    assert "never rose above 0 N" in out["compaction_note"]
+    assert not (tmp_path / "figs" / "compaction.png").exists()
+    assert math.isnan(plots.plot_compaction(f, tmp_path / "c.png"))
+    assert _is_png(tmp_path / "c.png")
+    texts = " ".join(t.get_text() for t in figs[-1].axes[0].texts)
+    assert "never rose above 0 N" in texts
+    cols["lid.fz"] = np.zeros(20)  # a lid that never pressed: the same
+    out = plots.plot_all(_write_probes(tmp_path / "zero.csv", cols), tmp_path / "figs2")
+    assert out["compaction"] is None and "never rose" in out["compaction_note"]

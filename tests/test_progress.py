@@ -5,7 +5,7 @@ import io
 
 import pytest
 
-from granucond_fmu.io.progress import Progress, format_duration, format_field
+from granucond_fmu.io.progress import CompileNote, Progress, format_duration, format_field
 
 
 class Clock:
@@ -132,3 +132,57 @@ def test_quiet_and_formatting():
     assert format_field("solves", 12) == "solves=12"
     with pytest.raises(ValueError):
         Progress(0.0)
+
+
+def _fresh_kernel(k):
+    """A numba kernel that no cache holds (built here, cache=False): its first call compiles,
+    with a callee compiled inside it (a nested compilation)."""
+    import numba as nb
+
+    inner = nb.njit(lambda x: x * k)
+
+    def outer(x):
+        return inner(x) + 1.0
+
+    outer.__qualname__ = f"outer_{k}"
+    return nb.njit(outer)
+
+
+def test_compile_note_says_at_once_what_numba_does():
+    """An empty cache: the first compilation is announced at once (what, first run only, about
+    how long, where cached), each top-level kernel gets a line, the total at the end; calls that
+    compile nothing print nothing. Before CompileNote, a cold first run was minutes of nothing."""
+    f = _fresh_kernel(2.0)
+    s = io.StringIO()
+    t = iter(range(0, 1000, 3))
+    with CompileNote(stream=s, expected=60, clock=lambda: float(next(t))) as note:
+        assert s.getvalue() == ""
+        assert f(1.0) == 3.0
+        first = s.getvalue()
+        f(2.0)  # already compiled for float64: no event, no line
+        assert s.getvalue() == first
+    lines = s.getvalue().splitlines()
+    assert lines[0].startswith("granucond: compiling the numba kernels (first run with an empty "
+                               "cache only, about 60 s")
+    assert "cached in " in lines[0]
+    assert lines[1].startswith("  compiled ") and "outer_2.0 in 3.0 s" in lines[1]
+    assert len(note.kernels) == 1  # the callee compiled inside it is part of its line
+    assert lines[2] == "granucond: compiled 1 numba kernel in 0:03 (cached: the next run starts " \
+                       "at once)"
+    assert len(lines) == 3
+
+
+def test_compile_note_quiet_says_one_line_and_nothing_when_cached():
+    f = _fresh_kernel(3.0)
+    s = io.StringIO()
+    with CompileNote(stream=s, quiet=True):
+        f(1.0)
+    assert len(s.getvalue().splitlines()) == 1 and "compiling the numba kernels" in s.getvalue()
+    s = io.StringIO()
+    with CompileNote(stream=s):
+        f(1.0)  # compiled: nothing to say
+    assert s.getvalue() == ""
+    note = CompileNote(stream=s).start()  # the CLI's form: start() and stop()
+    note.stop()
+    note.stop()  # idempotent
+    assert s.getvalue() == ""

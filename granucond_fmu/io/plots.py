@@ -1,11 +1,14 @@
 """Plots of a run's probes.csv (matplotlib, Agg backend: no display needed).
 
-    plot_run(probes_csv, png)           bed resistance [Ohm], electrode currents [A] and
-                                        mean/max temperature [K] over time [s]
+    plot_run(probes_csv, png)           bed resistance [Ohm] (log axis), electrode currents [A]
+                                        and mean/max temperature [K] over time [s]
     plot_compaction(probes_csv, png)    resistance against lid force [N] (or pressure [Pa])
                                         on log-log axes with the Hertz scaling R ~ F^(-1/3);
                                         returns the least-squares exponent
-    plot_all(probes_csv, outdir)        both, the second only when the lid force exists
+    plot_all(probes_csv, outdir)        both, the second only when the lid was loaded (else a
+                                        note saying why it was not drawn)
+    exponent_text(e, sym)               "R ~ F^-0.607": the exponent as the plot and the run
+                                        summary both print it
 
 probes.csv columns: time, <mesh>.voltage, <mesh>.current, <mesh>.fx/.fy/.fz, <mesh>.z,
 electric_resistance, joule_power, temperature_mean, temperature_max, solves. A panel whose
@@ -28,7 +31,8 @@ matplotlib.use("Agg")  # headless: runs on CI and over ssh without a display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["read_probes", "plot_run", "plot_compaction", "plot_all", "hertz_fit"]
+__all__ = ["read_probes", "plot_run", "plot_compaction", "plot_all", "hertz_fit", "exponent_text",
+           "compaction_skip_reason"]
 
 HERTZ_EXPONENT = -1.0 / 3.0
 
@@ -66,9 +70,10 @@ def _note(fig, missing):
 
 
 def plot_run(probes_csv_path, png_path, title=None) -> list:
-    """Stacked panels over time [s]: bed resistance [Ohm] (log axis if its finite positive
-    values span more than a decade), electrode currents [A] (every <mesh>.current column),
-    mean and max temperature [K]. Returns the names of the panels drawn."""
+    """Stacked panels over time [s]: bed resistance [Ohm] on a log axis (a compaction moves it
+    by factors: on a linear axis the end of a run is a flat line), electrode currents [A]
+    (every <mesh>.current column), mean and max temperature [K]. Returns the names of the
+    panels drawn."""
     p = read_probes(probes_csv_path)
     if "time" not in p:
         raise ValueError(f"{probes_csv_path}: no 'time' column")
@@ -97,9 +102,9 @@ def plot_run(probes_csv_path, png_path, title=None) -> list:
             ok = _finite_positive(r)
             r[~ok] = np.nan  # inf (no path yet) and NaN (floating mesh) leave gaps
             ax.plot(t, r, color="C0", label="bed")
-            if ok.any() and r[ok].max() > 10.0 * r[ok].min():
+            if ok.any():
                 ax.set_yscale("log")
-            if not ok.any():
+            else:
                 ax.text(0.5, 0.5, "no finite resistance (no conducting path)",
                         transform=ax.transAxes, ha="center", va="center")
             ax.set_ylabel("resistance [Ohm]")
@@ -154,12 +159,37 @@ def hertz_fit(x, r):
     return exponent, c, float(np.exp(lsplit))
 
 
+def exponent_text(exponent, sym="F") -> str:
+    """The least-squares exponent as the compaction plot and the run summary print it (three
+    decimals, so both show the same number): "R ~ F^-0.607"."""
+    return f"R ~ {sym}^{exponent:.3f}"
+
+
+def compaction_skip_reason(probes, mesh="lid"):
+    """Why no compaction curve can be drawn from probes ({column: array}), or None when it can:
+    at least two distinct loads |<mesh>.fz| > 0 with a finite positive resistance."""
+    fcol = f"{mesh}.fz"
+    x = np.abs(probes[fcol])
+    r = probes["electric_resistance"]
+    loaded = np.isfinite(x) & (x > 0)
+    if not loaded.any():
+        return (f"the load on {mesh} never rose above 0 N ({fcol} is 0 or empty in every row: "
+                f"nothing pressed on {mesh}, e.g. a frozen or static bed)")
+    ok = loaded & np.isfinite(r) & (r > 0)
+    if len(np.unique(x[ok])) < 2:
+        return (f"fewer than two distinct loads on {mesh} with a finite bed resistance "
+                f"({int(ok.sum())} loaded rows conduct): no curve to fit")
+    return None
+
+
 def plot_compaction(probes_csv_path, png_path, mesh="lid", area=None) -> float:
-    """Resistance [Ohm] against the load on `mesh` on log-log axes, with the Hertz line
-    R = c F^(-1/3) (c fitted on the upper half of the log force range) and the least-squares
-    exponent in the legend. The load is |<mesh>.fz| [N] (the lid presses along z); with
-    area [m^2] it is shown as the pressure |fz|/area [Pa]. Returns the fitted exponent
-    (NaN if fewer than two distinct loads have a finite resistance)."""
+    """Resistance [Ohm] against the load on `mesh` on log-log axes, over the rows where the mesh
+    is loaded (|fz| > 0) and the bed conducts (R finite), with the least-squares exponent of
+    those rows (the number the run summary prints) and the Hertz line R = c F^(-1/3) fitted on
+    the upper half of their log-load range and drawn only there, as its label says. The load is
+    |<mesh>.fz| [N] (the lid presses along z); with area [m^2] it is shown as the pressure
+    |fz|/area [Pa]. Returns the fitted exponent (NaN if fewer than two distinct loads have a
+    finite resistance: the figure then says why in place of a curve)."""
     p = read_probes(probes_csv_path)
     fcol = f"{mesh}.fz"
     for col in (fcol, "electric_resistance"):
@@ -175,39 +205,60 @@ def plot_compaction(probes_csv_path, png_path, mesh="lid", area=None) -> float:
         xlabel, sym, unit = f"force on {mesh} [N]", "F", "N"
     r = p["electric_resistance"]
     ok = _finite_positive(x, r)
-    exponent, c, xsplit = hertz_fit(x, r)
+    skip = compaction_skip_reason(p, mesh)
+    exponent, c, xsplit = hertz_fit(x, r) if skip is None else (math.nan, math.nan, math.nan)
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    ax.loglog(x[ok], r[ok], ".-", color="C0", ms=4, lw=0.8, label="simulation")
-    if ok.any():
-        xs = np.geomspace(x[ok].min(), x[ok].max(), 50)
-        ax.loglog(xs, c * xs ** HERTZ_EXPONENT, "--", color="C3",
-                  label=f"Hertz: R = {c:.3g} {sym}$^{{-1/3}}$ "
-                        f"(fit on {sym} $\\geq$ {xsplit:.3g} {unit})")
-        ax.plot([], [], " ", label=f"least squares: R ~ {sym}$^{{{exponent:.4f}}}$")
+    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    if skip is None:
+        ax.loglog(x[ok], r[ok], ".-", color="C0", ms=4, lw=0.8,
+                  label=f"simulation ({int(ok.sum())} rows with {sym} > 0 and R finite)")
+        xs = np.geomspace(xsplit, x[ok].max(), 50)
+        ax.loglog(xs, c * xs ** HERTZ_EXPONENT, "--", color="C3", lw=1.6,
+                  label=f"Hertz R = {c:.3g} {sym}$^{{-1/3}}$, fitted and drawn on "
+                        f"{sym} $\\geq$ {xsplit:.3g} {unit} (upper half of the loaded range)")
+        k = np.polyfit(np.log(x[ok]), np.log(r[ok]), 1)[1]
+        xl = np.geomspace(x[ok].min(), x[ok].max(), 50)
+        ax.loglog(xl, np.exp(k) * xl ** exponent, ":", color="0.3", lw=1.0,
+                  label="least squares over all rows shown: "
+                        + exponent_text(exponent, sym).replace("^", "$^{") + "}$")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("bed resistance [Ohm]")
+        ax.grid(True, which="both", alpha=0.3)
+        # below the axes: inside, it hid the loaded end of the curve
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize=7.5, frameon=False)
     else:
-        ax.text(0.5, 0.5, "no finite resistance at a nonzero load", transform=ax.transAxes,
-                ha="center", va="center")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("bed resistance [Ohm]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, "No compaction curve:\n" + _wrap(skip, 60), transform=ax.transAxes,
+                ha="center", va="center", fontsize=11)
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
     return exponent
 
 
+def _wrap(text, width):
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
 def plot_all(probes_csv_path, outdir, mesh="lid", area=None) -> dict:
-    """run.png, and compaction.png when <mesh>.fz and electric_resistance exist, in outdir.
-    Returns {"run": path, "compaction": path or None, "exponent": float or None}."""
+    """run.png, and compaction.png when <mesh>.fz and electric_resistance exist and the mesh was
+    loaded while the bed conducted (compaction_skip_reason), in outdir. Returns {"run": path,
+    "compaction": path or None, "exponent": float or None, "compaction_note": None or why
+    compaction.png was not drawn}."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    out = {"run": outdir / "run.png", "compaction": None, "exponent": None}
+    out = {"run": outdir / "run.png", "compaction": None, "exponent": None,
+           "compaction_note": None}
     plot_run(probes_csv_path, out["run"])
     with open(probes_csv_path, newline="", encoding="utf-8") as fh:
         header = [h.strip() for h in next(csv.reader(fh), [])]
     if f"{mesh}.fz" in header and "electric_resistance" in header:
-        out["compaction"] = outdir / "compaction.png"
-        out["exponent"] = plot_compaction(probes_csv_path, out["compaction"], mesh, area)
+        skip = compaction_skip_reason(read_probes(probes_csv_path), mesh)
+        if skip is not None:
+            out["compaction_note"] = f"compaction.png not drawn: {skip}"
+        else:
+            out["compaction"] = outdir / "compaction.png"
+            out["exponent"] = plot_compaction(probes_csv_path, out["compaction"], mesh, area)
     return out

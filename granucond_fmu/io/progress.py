@@ -12,6 +12,15 @@ printed at the first update and then whenever another 10 % of the simulated time
 
 The ETA extrapolates the average rate so far, (t - t0) / elapsed simulated seconds per wall
 second; it is unknown ("--:--") until some simulated time has passed.
+
+    with CompileNote():                           # numba compiling (a cold cache) is said at once
+        ...run...
+
+numba compiles a kernel on its first call and keeps the machine code in its on-disk cache; on a
+fresh machine (an empty cache) the first run spends most of its first minutes compiling, and
+`CompileNote` says so on stderr the moment numba starts: what is happening, about how long it
+takes, where the result is cached, then one line per kernel compiled (redrawn in place on a
+terminal). With the cache filled nothing is printed.
 """
 
 from __future__ import annotations
@@ -21,7 +30,7 @@ import shutil
 import sys
 import time as _time
 
-__all__ = ["Progress", "format_duration", "format_field"]
+__all__ = ["Progress", "CompileNote", "format_duration", "format_field"]
 
 # Units of the fields a Simulation is expected to report, by name or by the last part of a
 # dotted/underscored name ("lid.current", "electric_resistance"). SI only.
@@ -187,3 +196,126 @@ class Progress:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+# The default scene's kernels compile in about this many seconds of wall time on 2 quiet cores
+# (cold cache, README "Fresh machine"); the note says "about" it: a loaded machine takes longer.
+COLD_COMPILE_SECONDS = 60
+
+
+class CompileNote:
+    """Context manager that reports numba compilations (cache misses) on `stream` (stderr).
+
+    At the first compilation: one line saying that the kernels are being compiled, that this
+    happens on the first run only (the machine code is cached), about how long it takes
+    (`expected` seconds) and the cache folder. Then, unless quiet, one line per top-level kernel
+    with its compile time and the total so far (on a terminal one line redrawn in place). On exit,
+    if anything was compiled and not quiet: the total. quiet: only the first line (it goes to
+    stderr, and a silent pause of minutes is worse than one line). Nothing is printed when every
+    kernel loads from the cache.
+
+    Listens to numba's "numba:compile" events (numba.core.event), which fire only when a
+    kernel is compiled, never when it is loaded from the cache."""
+
+    def __init__(self, stream=None, quiet=False, expected=COLD_COMPILE_SECONDS, *,
+                 clock=_time.monotonic):
+        self.stream = sys.stderr if stream is None else stream
+        self.quiet = bool(quiet)
+        self.expected = expected
+        self.clock = clock
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.kernels = []         # (name, seconds) of the top-level kernels compiled
+        self.started = None       # wall time of the first compilation
+        self._depth = 0
+        self._t0 = None
+        self._name = None
+        self._listener = None
+
+    # numba calls these (numba.core.event.Listener); nested events are the callees of a kernel
+    def on_start(self, event):
+        self._depth += 1
+        if self._depth > 1:
+            return
+        disp = event.data["dispatcher"]
+        f = disp.py_func
+        self._name = f"{f.__module__.removeprefix('granucond_fmu.')}.{f.__qualname__}"
+        self._t0 = self.clock()
+        if self.started is None:
+            self.started = self._t0
+            self._header(disp)
+        elif self.tty and not self.quiet:
+            self._write(f"\r\x1b[K  compiling {self._name} ... "
+                        f"({len(self.kernels)} done, {format_duration(self._t0 - self.started)})")
+
+    def on_end(self, event):
+        self._depth -= 1
+        if self._depth > 0:
+            return
+        now = self.clock()
+        self.kernels.append((self._name, now - self._t0))
+        if self.quiet:
+            return
+        line = (f"  compiled {self._name} in {now - self._t0:.1f} s "
+                f"({len(self.kernels)} kernels, {format_duration(now - self.started)} so far)")
+        self._write(f"\r\x1b[K{line}" if self.tty else line + "\n")
+
+    def _header(self, disp):
+        import numba
+
+        where = numba.config.CACHE_DIR or None
+        if not where:
+            try:
+                where = str(disp.stats.cache_path)
+            except AttributeError:  # an uncached kernel
+                where = "numba's cache folder"
+            where = where.split("/granucond_fmu/")[0] + "/granucond_fmu/*/__pycache__" \
+                if "/granucond_fmu/" in where else where
+        pre = "\r\x1b[K" if self.tty else ""
+        self._write(f"{pre}granucond: compiling the numba kernels (first run with an empty cache "
+                    f"only, about {self.expected:.0f} s on 2 cores, longer on a loaded machine; "
+                    f"cached in {where})\n")
+
+    def _write(self, text):
+        self.stream.write(text)
+        self.stream.flush()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+    def start(self):
+        """Listen to numba's compilations from now on (as entering the context); returns self."""
+        from numba.core import event
+
+        note = self
+
+        class _Listener(event.Listener):
+            def on_start(self, ev):
+                note.on_start(ev)
+
+            def on_end(self, ev):
+                note.on_end(ev)
+
+        self._listener = _Listener()
+        event.register("numba:compile", self._listener)
+        return self
+
+    def stop(self):
+        """Stop listening (as leaving the context) and, if kernels were compiled and not quiet,
+        say how many and how long they took in all."""
+        from numba.core import event
+
+        if self._listener is None:
+            return
+        event.unregister("numba:compile", self._listener)
+        self._listener = None
+        if self.kernels and not self.quiet:
+            total = sum(sec for _, sec in self.kernels)
+            self._write(("\r\x1b[K" if self.tty else "") +
+                        f"granucond: compiled {len(self.kernels)} numba kernel"
+                        f"{'s' if len(self.kernels) != 1 else ''} in "
+                        f"{format_duration(total)} (cached: the next run starts at once)\n")
