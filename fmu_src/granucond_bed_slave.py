@@ -29,7 +29,6 @@ import hashlib
 import json
 import math
 import os
-import pickle
 import shutil
 import sys
 import time
@@ -42,6 +41,17 @@ from pythonfmu.variables import Integer, Real, String
 
 LAYOUT_NAME = "granucond_bed_layout.json"
 _TYPES = {"Real": Real, "Integer": Integer, "String": String}
+
+if locals() is not globals():
+    # Executed a second time by the *stock* pythonfmu 0.7 binary (an FMU built without a C++
+    # compiler; build.py puts the patched one in the FMU otherwise): its findClass runs this
+    # script again with this module's dict as globals and then releases that dict, a borrowed
+    # reference, so every instantiation leaves the dict one reference short and it is freed
+    # while the module and its functions still use it (heap corruption at exit). Take the
+    # reference it will drop (fmu_src/wrapper/README.md).
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))
 
 
 def _import_package(resources: str | None) -> str:
@@ -132,6 +142,7 @@ class GranuCondBedFMU(Fmi2Slave):
         self._probe_file = None
         self._probe_cols = None  # the columns of probes.csv, fixed by its first row
         self._ports_ref = None  # the port basis whose Y_a_b the outputs hold
+        self.terminated = False  # fmi2Terminate was called: no step, no set (FMI 2.0)
 
     # --- errors ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
@@ -162,6 +173,11 @@ class GranuCondBedFMU(Fmi2Slave):
 
     def _set_many(self, vrs, values, kind: str) -> None:
         try:
+            if self.terminated:
+                names = ", ".join(repr(self.spec[vr]["name"]) if 0 <= vr < len(self.spec)
+                                  else str(vr) for vr in vrs)
+                raise RuntimeError(f"set {names} = {list(values)!r} refused: the FMU is "
+                                   "terminated (FMI 2.0 allows only get* after fmi2Terminate)")
             for vr, x in zip(vrs, values):
                 if self.spec[vr]["type"] != kind:
                     raise TypeError(f"value reference {vr} ({self.spec[vr]['name']!r}) is not "
@@ -215,16 +231,28 @@ class GranuCondBedFMU(Fmi2Slave):
         return self.values[self.index[name]]
 
     # --- initialization ----------------------------------------------------------------------
+    def _refuse_after_terminate(self, call: str) -> None:
+        if self.terminated:
+            raise RuntimeError(f"{call} refused: the FMU is terminated (fmi2Reset or a new "
+                               "instance starts again)")
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         try:
+            self._refuse_after_terminate("setup_experiment")
             self.start_time = float(start_time or 0.0)
         except Exception as e:  # noqa: BLE001
             self._error("setup_experiment", e)
 
     def enter_initialization_mode(self):
-        pass
+        try:
+            self._refuse_after_terminate("enter_initialization_mode")
+        except Exception as e:  # noqa: BLE001
+            self._error("enter_initialization_mode", e)
 
     def exit_initialization_mode(self):
+        if self.terminated:
+            self._error("exit_initialization_mode refused: the FMU is terminated")
+            return
         try:
             self._initialize()
         except Exception as e:  # noqa: BLE001
@@ -401,24 +429,42 @@ class GranuCondBedFMU(Fmi2Slave):
             write_particles(self.out_dir / "particles.csv", self.sim.scene, self.sim.result)
 
     # --- stepping ----------------------------------------------------------------------------
+    def _refuse_step(self, t: float, h: float) -> str | None:
+        """Why do_step(t, h) cannot be made (None: it can). FMI 2.0 co-simulation: h > 0, and t
+        is the end of the last step (the start time before the first, the saved time after a
+        set FMU state), within the Simulation's time resolution 1e-12 max(1 s, |t|)."""
+        if self.terminated:
+            return "the FMU is terminated (after fmi2Terminate only get*, FMU states, reset " \
+                   "and freeInstance are allowed)"
+        if self.sim is None:
+            return "the FMU is not initialized" + (f" ({self.failed})" if self.failed else "")
+        if not math.isfinite(t):
+            return f"currentCommunicationPoint = {t!r} s is not a finite time"
+        if not (math.isfinite(h) and h > 0.0):
+            return f"communicationStepSize = {h!r} s: give a finite step size > 0"
+        expected = self.start_time + self.sim.time
+        if abs(t - expected) > 2e-12 * max(1.0, abs(expected)):
+            way = "goes back" if t < expected else "skips ahead"
+            return (f"currentCommunicationPoint = {t!r} s {way}: the last step ended at "
+                    f"{expected!r} s (FMI 2.0: a step starts where the last one ended; roll "
+                    "back with an FMU state)")
+        return None
+
     def do_step(self, current_time, step_size):
         try:
-            if self.sim is None:
-                self.log("GranuCond do_step: the FMU is not initialized"
-                         + (f" ({self.failed})" if self.failed else ""), Fmi2Status.error)
+            t, h = float(current_time), float(step_size)
+            why = self._refuse_step(t, h)
+            if why is not None:
+                self.log(f"GranuCond do_step(t={current_time!r}, h={step_size!r}) refused: {why}",
+                         Fmi2Status.error)
                 return False
-            h = float(step_size)
-            if not (math.isfinite(h) and h >= 0.0):
-                raise ValueError(f"communication step size {h!r} s: give a finite h >= 0")
             s = self.sim
             if self._fast():
                 if self.dirty:
                     self._port_outputs()
             else:
                 self._sync()  # the heat sources / DEM need the full state of the inputs
-            t_end = float(current_time) + h - self.start_time
-            if t_end > s.time:
-                s.advance(t_end)
+            s.advance(t + h - self.start_time)
             self._after_step()
             self._write_row()
             return True
@@ -428,55 +474,80 @@ class GranuCondBedFMU(Fmi2Slave):
 
     def terminate(self):
         try:
+            if self.terminated:
+                raise RuntimeError("the FMU is terminated already")
+            self.terminated = True
             self._close_output()
         except Exception as e:  # noqa: BLE001
             self._error("terminate", e)
 
     # --- FMU state ---------------------------------------------------------------------------
     def _get_fmu_state(self):
-        """The whole state as bytes: every variable value, which ones the host set, and the
-        Simulation's get_state() (particles, network, electric and thermal state)."""
+        """The whole state as bytes of GranuCond's data-only state format (io/state_file.py: an
+        .npz of arrays with a JSON header, no pickle): the Simulation's get_state() (particles,
+        network, electric and thermal state) with the slave's variables (every value, which ones
+        the host set, the start time) in the header's "fmu" entry."""
         try:
             self._import()
-            from granucond_fmu.simulation import STATE_VERSION
+            from granucond_fmu.io import state_file
 
             if self.sim is not None:
                 self._sync()
-            d = {"version": STATE_VERSION, "values": list(self.values),
-                 "is_set": sorted(self.is_set), "start_time": self.start_time,
-                 "failed": self.failed, "dirty": self.dirty,
-                 "names": [v["name"] for v in self.spec],
-                 "sim": self.sim.get_state() if self.sim is not None else None}
-            return pickle.dumps(d, protocol=pickle.HIGHEST_PROTOCOL)
+            fmu = {"values": list(self.values), "is_set": sorted(self.is_set),
+                   "start_time": float(self.start_time), "failed": self.failed,
+                   "dirty": bool(self.dirty), "names": [v["name"] for v in self.spec]}
+            if self.sim is not None:
+                return self.sim.get_state(extra={"fmu": fmu})
+            return state_file.dumps({"scene": None, "sim": None,
+                                     "extra": state_file.plain({"fmu": fmu})}, {})
         except Exception as e:  # noqa: BLE001
             self._error("get FMU state", e)
             return b""
 
     def _set_fmu_state(self, state):
+        """Restore bytes of _get_fmu_state. Bytes that are not such a state (another scene or
+        FMU, another version, truncated, corrupt, a pickle) are refused with a logged error
+        (status error) and the instance is left as it was; nothing in them is executed."""
         try:
-            if not state:
-                raise ValueError("empty FMU state (its get failed: see the log)")
-            d = pickle.loads(bytes(state))
             self._import()
-            from granucond_fmu.simulation import STATE_VERSION
+            from granucond_fmu.io import state_file
 
-            if d.get("version") != STATE_VERSION or d.get("names") != [v["name"]
-                                                                        for v in self.spec]:
-                raise ValueError("the FMU state is of another GranuCond FMU (version or "
-                                 "variables differ)")
-            self.values = list(d["values"])
-            self.is_set = set(d["is_set"])
-            self.start_time = d["start_time"]
-            self.failed = d["failed"]
-            if d["sim"] is None:
-                self.sim = None
+            blob = bytes(state or b"")
+            if not blob:
+                raise ValueError("empty FMU state (its get failed: see the log)")
+            header, _ = state_file.loads(blob, "FMU state")
+            extra = state_file.from_plain(header.get("extra"))
+            fmu = extra.get("fmu") if isinstance(extra, dict) else None
+            names = [v["name"] for v in self.spec]
+            if not isinstance(fmu, dict) or fmu.get("names") != names:
+                raise ValueError("the FMU state is of another GranuCond FMU (its variables "
+                                 "differ) or not of an FMU")
+            values = fmu.get("values")
+            is_set = fmu.get("is_set")
+            if (not isinstance(values, list) or len(values) != len(names)
+                    or not isinstance(is_set, list)
+                    or not all(isinstance(k, int) and 0 <= k < len(names) for k in is_set)
+                    or not isinstance(fmu.get("start_time"), (int, float))):
+                raise ValueError("the FMU state's variables are malformed")
+            sim = self.sim
+            if header.get("sim") is not None:
+                if sim is None:  # a fresh instance: rebuild the scene, no solve
+                    sim = self._new_simulation()
+                sim.set_state(blob, source="FMU state")
             else:
-                if self.sim is None:  # a fresh instance: rebuild the scene, no solve
-                    self.sim = self._new_simulation()
-                    self._open_output(str(self._param("output_folder") or "").strip())
-                self.sim.set_state(d["sim"])
+                sim = None
+            opened = self.sim is None and sim is not None
+            self.values = list(values)
+            self.is_set = set(is_set)
+            self.start_time = float(fmu["start_time"])
+            self.failed = fmu.get("failed") if isinstance(fmu.get("failed"), str) else None
+            self.sim = sim
+            if opened:
+                self._open_output(str(self._param("output_folder") or "").strip())
             self._ports_ref = None
-            self.dirty = bool(d["dirty"])
+            self.dirty = bool(fmu.get("dirty"))
+        except ValueError as e:  # bytes that are not a state of this FMU: refused, one line
+            self.log(f"GranuCond set FMU state: refused: {e}", Fmi2Status.error)
         except Exception as e:  # noqa: BLE001
             self._error("set FMU state", e)
 

@@ -23,7 +23,7 @@ Public API (what the CLI, the FMU and the validation suite use):
     sim.port_conductances()            # (k, k) dI/dV [S] of the electrodes
     sim.port_outputs(values)           # electrode V, I, power, resistance for other values, O(k^2)
     sim.ports_suffice()                # True: electrode changes need nothing but port_outputs
-    sim.get_state() / sim.set_state(blob)   # everything, the electrical state included
+    sim.get_state() / sim.set_state(blob)   # everything, as a data-only .npz (io/state_file.py)
     sim.resumed                        # True once a state has been restored
     sim.solve()                        # static: solve now and return a Result
 """
@@ -31,7 +31,6 @@ Public API (what the CLI, the FMU and the validation suite use):
 from __future__ import annotations
 
 import math
-import pickle
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -42,9 +41,11 @@ from granucond_fmu.electrics import heating, probes
 from granucond_fmu.geometry.contacts import pair_contacts, wall_contacts
 from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 from granucond_fmu.errors import SceneError
+from granucond_fmu.io.state_file import scene_hash
 from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
 
-STATE_VERSION = 1  # of get_state(); the FMU's saved state carries it too
+
+CHUNK = 50  # DEM steps between the re-solve checks (on multiples of it: see _advance_dem)
 
 
 class PortOutputs(NamedTuple):
@@ -67,11 +68,24 @@ class Result:
     wall_heat: np.ndarray | None
     particle_heat: np.ndarray | None
     particle_potential: np.ndarray
-    joule_power: float  # electric power dissipated in the contacts, sum R I^2 [W]
+    joule_power: float  # power fed in by the electrodes, sum V I [W] (= sum R I^2, electrode_power)
     heating_power: float | None  # Joule heat written to the particles, sum beta R I^2 [W]
     electric_resistance: float | None
     probes: dict
     timings: dict
+
+
+def electrode_power(state: ElectricState) -> float:
+    """The power [W] the electrodes feed into the bed, sum_m V_m I_m over the electrodes with a
+    voltage (a floating electrode carries no current), with the state's electrode currents: the
+    definition `PortRelation.port_values` uses too, so the FMU's fast path and probes.csv report
+    one number. Equal to the contacts' sum G dV^2 (Tellegen) where that has its digits; at extreme
+    contrast the rounding-level drops of huge contacts swamp the contact sum, not this one."""
+    power = 0.0
+    for v, i in zip(state.mesh_voltage.tolist(), state.mesh_current.tolist()):
+        if v == v:
+            power += v * i
+    return power
 
 
 class Simulation:
@@ -79,6 +93,8 @@ class Simulation:
 
     def __init__(self, scene, *, log=None, want_ports: bool = False):
         self.scene = scene
+        # the hash a saved state of this scene carries: taken now, before anything moves
+        self.scene_hash = scene_hash(scene)
         self.log = log if (log is not None and scene.conductivity.verbose) else None
         self.user_log = log
         self.want_ports = want_ports  # keep the port basis up to date (an FMU needs dI/dV)
@@ -98,7 +114,7 @@ class Simulation:
         self.resumed = False  # True once a state of get_state() has been restored
         self._x_solved = None  # particle centres at the last network build [m]
         self._builds_solved = -1
-        self._signature_solved = None  # DEM contact counts at the last network build
+        self._signature_solved = None  # DEM contact signature at the last network build
         self._warm = None  # node potentials of the last solve on the new network (warm start)
         self._static_contacts = None  # (pairs, walls) of a static bed, found once
         self._mod_next = 0
@@ -127,20 +143,47 @@ class Simulation:
 
     def initialize(self) -> None:
         """Build what the scene needs (DEM, heat transfer), apply the changes due at t = 0 and solve
-        the network once (if solve_system). Idempotent."""
+        the network once (if solve_system). Idempotent. After a `solve()` of a moving scene it
+        builds the DEM that solve left out, on the solved packing (`_start_dem`)."""
         if self._initialized:
+            if self.dem is None and not self.scene.is_static:
+                self._start_dem()
             return
         self._initialized = True
         sc = self.scene
         if not sc.is_static:
             self.dem = self._make_dem()
         else:
-            self.heat = self._make_static_heat()
+            self._start_static_heat()
         self._apply_modifications(0.0)
         if self.solve_enabled:
             self._rebuild_and_solve()
-        elif self.heat is not None:
-            self.heat.set_contacts(*self._contacts())
+
+    def _start_dem(self):
+        """The DEM of a moving scene whose t = 0 packing `solve()` has solved without one: built
+        on that packing (nothing has moved), the changes due at t = 0 applied, the re-solve
+        triggers referred to the solved network (a DEM contact change from then on re-solves)."""
+        self.dem = self._make_dem()
+        if self.system is not None:
+            self._x_solved = self.dem.positions()
+            self._builds_solved = self.dem.n_builds
+            self._signature_solved = self._contact_signature()
+        self._apply_modifications(self.time)
+
+    def _start_static_heat(self):
+        """Heat transfer of a static bed (None without [enable_heat_transfer]) with its contacts,
+        found once: the pairs, and the wall contacts of every heat-bath mesh, an electrode or not
+        (a heated die wall exchanges heat as the electrodes do)."""
+        self.heat = self._make_static_heat()
+        if self.heat is None:
+            return
+        from granucond_fmu.geometry.mesh_contacts import TriMesh
+
+        p = self.scene.particles
+        baths = self.heat.bath_ids
+        walls = wall_contacts(p.x, p.radius, [TriMesh(np.asarray(
+            self.scene.mesh_by_id(m).triangles, float)) for m in baths])
+        self.heat.set_contacts(self._contacts()[0], walls, mesh_ids=baths)
 
     def _make_static_heat(self):
         """Heat transfer of a bed that does not move, or None without [enable_heat_transfer]."""
@@ -161,8 +204,12 @@ class Simulation:
                             contact_area=c.contact_area, area_correction=c.use_heat_conduction_area,
                             interval=ht["interval"])
 
-    def _make_dem(self):
+    def _make_dem(self, pending: list | None = None):
+        """A DEM of the scene as it starts; the motions that start later go to `pending`
+        (default: the Simulation's list of pending motions)."""
         from granucond_fmu.dem.engine import DEM, DEMSettings
+
+        pending = self._pending_motions if pending is None else pending
 
         s = self.scene.simulation
         settings = DEMSettings(dt=s["timestep"], dt_fraction=s["timestep_fraction"],
@@ -176,7 +223,7 @@ class Simulation:
             if m.motion is None:
                 continue
             if m.motion["start"] > 0.0:
-                self._pending_motions.append((m.motion["start"], m.id, m.motion))
+                pending.append((m.motion["start"], m.id, m.motion))
             else:
                 motions[m.id] = _motion(m.motion)
         heat = self._heat_settings() if self.scene.heat_transfer is not None else None
@@ -276,7 +323,7 @@ class Simulation:
         self.timings["solver_setup"] = state.setup_seconds
         self.result = Result(network=net, state=state, pair_heat=pair_heat, wall_heat=wall_heat,
                              particle_heat=qp, particle_potential=pot,
-                             joule_power=state.joule_power_unit, heating_power=heat,
+                             joule_power=electrode_power(state), heating_power=heat,
                              electric_resistance=probes.bed_resistance(state),
                              probes=probes.evaluate(self.scene.calculate, state),
                              timings=dict(self.timings))
@@ -293,13 +340,16 @@ class Simulation:
 
     def solve(self, values=None) -> Result | None:
         """Solve the bed now for electrode values (default: the current ones) and return the
-        Result; with solve_system = no the network is built and None returned."""
+        Result; with solve_system = no the network is built and None returned. Before
+        `initialize`, the packing as it is (t = 0) is solved: a static bed gets its heat transfer,
+        a moving scene no DEM yet (a one-off solve needs none); a later `advance` builds the DEM
+        on this packing and moves it (`initialize`)."""
         if values is not None:
             self.values = np.asarray(values, float).copy()
         if not self._initialized:
             self._initialized = True
             if self.scene.is_static:
-                self.heat = self._make_static_heat()
+                self._start_static_heat()
         if self.system is None:
             self.build()
         if not self.solve_enabled:
@@ -372,7 +422,9 @@ class Simulation:
         V of voltage, A of current electrodes) on the current network, from its port relation,
         leaving the state as it is: y = H u, the mesh voltages [V] and currents [A], the power
         sum V I [W] (`PortRelation.port_values`) and the two-electrode resistance [Ohm]
-        (`probes.resistance`: inf when no current flows, NaN for another number of electrodes)."""
+        (`probes.resistance`: inf when no current flows, NaN for another number of electrodes).
+        The same electrode currents, power and resistance as `probe_values()` of the full state
+        at these values to 1e-13 relative (ports.py; tested at 1e12 conductance contrast)."""
         ports = self.ports
         if ports is None:
             self._ensure_system()
@@ -408,8 +460,11 @@ class Simulation:
             self.scene.skin_distance()
 
     def _contact_signature(self):
-        """(touching sphere pairs, touching sphere-triangle contacts) of the DEM now."""
-        return self.dem.contact_counts()
+        """The DEM's contact set that the network is built from, now, as a tuple of three plain
+        ints (touching pairs, touching sphere-triangle contacts of the electrodes, a hash of the
+        set: DEM.contact_signature): it changes when one contact opens while another closes,
+        which counts miss, and not for a contact with a mesh that is no electrode (a die wall)."""
+        return self.dem.contact_signature(self.electrode_ids)
 
     # --- time ----------------------------------------------------------------------------------
     def _apply_modifications(self, t: float) -> None:
@@ -444,22 +499,33 @@ class Simulation:
             times.append(self._pending_motions[0][0])
         return min(times)
 
-    def advance(self, t_end: float, *, on_step=None) -> None:
+    def advance(self, t_end: float, *, on_step=None, stop=None) -> bool:
         """Advance to time t_end [s]: DEM steps (if anything moves), re-solves when triggered,
-        heat transfer, timed changes. on_step(sim) is called after each chunk (progress)."""
+        heat transfer, timed changes; returns True when t_end is reached.
+
+        The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
+        steps up to t_end and carries the remainder (self.time = t_end, the DEM at the last grid
+        point <= t_end), so the clock and the steps agree for any step size, and the steps taken
+        do not depend on how the time is cut into advances. on_step(sim) is called after each
+        chunk of steps (progress); stop(), when given, is asked after each chunk: True ends the
+        advance there, at a consistent point (whole steps, re-solve checks made; self.time =
+        dem.time), and advance returns False."""
         self.initialize()
         eps = 1e-12 * max(1.0, abs(t_end))
         while self.time < t_end - eps:
             t_next = max(min(self._next_event(t_end), t_end), self.time)
             if self.dem is not None:
-                self._advance_dem(t_next, on_step)
+                if not self._advance_dem(t_next, on_step, stop):
+                    return False
             else:
                 self._advance_static(t_next)
-            self.time = t_next if self.dem is None else self.dem.time
-            if self.time >= t_next - eps:
-                self._apply_modifications(self.time)
+            self.time = t_next
+            self._apply_modifications(self.time)
             if on_step is not None:
                 on_step(self)
+            if stop is not None and self.time < t_end - eps and stop():
+                return False
+        return True
 
     def _advance_static(self, t_next):
         if self.heat is not None and t_next > self.time:
@@ -467,27 +533,30 @@ class Simulation:
             self.heat.advance(t_next - self.time)
             self.timings["heat"] += time.perf_counter() - t
 
-    def _advance_dem(self, t_next, on_step):
+    def _advance_dem(self, t_next, on_step, stop) -> bool:
+        """DEM steps up to the last grid point <= t_next [s] (a micro-step of tolerance for the
+        rounding of t_next), in chunks ending on absolute multiples of CHUNK steps or at t_next,
+        each followed by the re-solve checks; False when stop() ended it after a chunk."""
         dem = self.dem
-        n_total = int(round((t_next - dem.time) / dem.dt))
-        if n_total <= 0:
-            dem.time = max(dem.time, t_next)
-            return
-        # check the re-solve triggers often enough that no particle overshoots the skin distance
-        # by much: the DEM's own list check runs every step, the displacement check every chunk
-        chunk = max(1, min(n_total, 50))
-        done = 0
-        while done < n_total:
-            n = min(chunk, n_total - done)
+        n_target = int(math.floor(t_next / dem.dt + 1e-6))
+        while dem.steps < n_target:
+            # the displacement check runs every chunk (the DEM's list check every step): often
+            # enough that no particle overshoots the skin distance by much; on absolute step
+            # multiples, so that the checks (and the solves) fall on the same steps however the
+            # run is cut into advances (an interrupted and continued run, an FMU's small steps)
+            n = min(n_target, (dem.steps // CHUNK + 1) * CHUNK) - dem.steps
             t = time.perf_counter()
             dem.step(n)
             self.timings["dem"] += time.perf_counter() - t
-            done += n
             if self._needs_solve():
                 self._rebuild_and_solve()
-            if on_step is not None and done < n_total:
+            if dem.steps < n_target:
                 self.time = dem.time
-                on_step(self)
+                if on_step is not None:
+                    on_step(self)
+                if stop is not None and stop():
+                    return False
+        return True
 
     # --- probes --------------------------------------------------------------------------------
     def temperatures(self) -> np.ndarray | None:
@@ -547,37 +616,188 @@ class Simulation:
         return row
 
     # --- state ---------------------------------------------------------------------------------
-    def get_state(self) -> bytes:
-        """Everything needed to continue exactly: time, DEM, heat, electrode values, the network
-        and the electric state, counters and pending timed changes (pickled)."""
-        d = {k: getattr(self, k) for k in (
-            "time", "values", "solve_enabled", "solves", "superpositions", "dem", "heat",
-            "network", "result", "_x_solved", "_builds_solved", "_mod_next", "_pending_motions",
-            "_initialized", "timings")}
-        d["system"] = self.system
-        d["ports"] = self.ports
-        d["scene_x"] = np.asarray(self.scene.particles.x).copy()
-        d["version"] = STATE_VERSION
-        return pickle.dumps(d, protocol=pickle.HIGHEST_PROTOCOL)
+    def get_state(self, extra: dict | None = None) -> bytes:
+        """Everything needed to continue bit for bit, as a data-only state file (io/state_file.py:
+        an .npz of arrays plus a JSON header carrying the scene's hash): time, the DEM's arrays,
+        temperatures, electrode values, counters, pending timed changes, the re-solve bookkeeping,
+        the network with its electric state, the port basis and the warm start. extra: plain
+        JSON values stored with it (a run's schedule, an FMU's variables)."""
+        from granucond_fmu.io import state_file
 
-    def set_state(self, blob: bytes) -> None:
-        """Restore a state of get_state (of this scene); `resumed` is True from then on."""
-        d = pickle.loads(blob)
-        if d.get("version") != STATE_VERSION:
-            raise SceneError(f"state version {d.get('version')} is not {STATE_VERSION}",
-                             key="state", value=d.get("version"))
-        for k, v in d.items():
-            if k in ("version", "scene_x"):
-                continue
-            setattr(self, k, v)
-        self.scene.particles.x = d["scene_x"]
+        arrays: dict = {}
+        plain = {"time": float(self.time), "values": [float(v) for v in self.values],
+                 "solve_enabled": bool(self.solve_enabled), "solves": int(self.solves),
+                 "superpositions": int(self.superpositions), "mod_next": int(self._mod_next),
+                 "pending_motions": state_file.plain([list(m) for m in self._pending_motions]),
+                 "initialized": bool(self._initialized), "timings": state_file.plain(self.timings),
+                 "builds_solved": int(self._builds_solved),
+                 "signature_solved": state_file.plain(self._signature_solved),
+                 "n_particles": int(len(self.scene.particles.radius))}
+        arrays["scene_x"] = np.asarray(self.scene.particles.x, float)
+        for name, a in (("x_solved", self._x_solved), ("warm", self._warm)):
+            if a is not None:
+                arrays[name] = np.asarray(a)
         if self.dem is not None:
-            self.dem.scene = self.scene
+            plain["dem"], dem_arrays = self.dem.export_state()
+            arrays.update({f"dem/{k}": a for k, a in dem_arrays.items()})
+        heat = self.dem.heat if self.dem is not None else self.heat
+        if heat is not None:
+            plain["heat"], heat_arrays = heat.export_state()
+            arrays.update({f"heat/{k}": a for k, a in heat_arrays.items()})
+        if self.network is not None:
+            plain["network"] = _put_dataclass("net/", self.network, arrays)
         if self.system is not None:
-            self.system.log = self.log
-        self._warm = None
+            plain["system"] = {"has_solution": self.system.solution is not None}
+            if self.system.solution is not None:
+                arrays["system/x"] = self.system.solution
+        res = self.result
+        if res is not None:
+            d = {k: state_file.plain(getattr(res, k)) for k in _RESULT_PLAIN}
+            if res.network is not self.network:  # built anew (build()) but not solved yet
+                d["network"] = _put_dataclass("rnet/", res.network, arrays)
+            d["state"] = _put_dataclass("state/", res.state, arrays)
+            for k in _RESULT_ARRAYS:
+                if getattr(res, k) is not None:
+                    arrays[f"result/{k}"] = getattr(res, k)
+            plain["result"] = d
+        if self.ports is not None:
+            p = self.ports
+            arrays["ports/X"], arrays["ports/H"] = p.X, p.H
+            plain["ports"] = [_put_dataclass(f"ports/{k}/", st, arrays)
+                              for k, st in enumerate(p.basis_states)]
+        header = {"scene": self.scene_hash, "sim": plain, "extra": state_file.plain(extra or {})}
+        return state_file.dumps(header, arrays)
+
+    def set_state(self, blob: bytes, *, source: str = "state") -> dict:
+        """Restore a state of get_state of this scene (its hash must match) and return the extra
+        values stored with it; `resumed` is True from then on. Nothing is solved: the network,
+        its system, the electric state and the port basis are rebuilt from the arrays. A state
+        that cannot be restored (another scene, another version, corrupt, truncated, missing
+        entries, wrong shapes or dtypes) raises StateError naming `source` (the file) and leaves
+        this Simulation as it was."""
+        from granucond_fmu.io import state_file
+
+        header, arrays = state_file.loads(blob, source)
+        if header.get("scene") != self.scene_hash:
+            raise state_file.StateError(
+                f"{source}: saved from another scene (scene hash {str(header.get('scene'))[:12]}"
+                f"..., this scene's is {self.scene_hash[:12]}...): continue it with the scene it "
+                "was written by (only duration and the output intervals may change)")
+        rd = state_file.Reader(arrays, source)
+        sim = header.get("sim")
+        if not isinstance(sim, dict):
+            rd.fail("header has no 'sim' table")
+        try:
+            new = self._state_from(sim, rd)
+        except state_file.StateError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            # an inconsistent state that passed the entry checks: refused, never half applied
+            rd.fail(f"inconsistent content ({type(e).__name__}: {e})")
+        self.scene.particles.x = new.pop("_scene_x")
+        for k, v in new.items():
+            setattr(self, k, v)
         self._static_contacts = None
         self.resumed = True
+        extra = header.get("extra", {})
+        return state_file.from_plain(extra) if isinstance(extra, dict) else {}
+
+    def _state_from(self, d: dict, rd) -> dict:
+        """The attributes a state restores, built from its header `d` and arrays (checked by the
+        Reader `rd`), without touching this Simulation's own (they are set when all is read)."""
+        from granucond_fmu.io import state_file
+
+        v = rd.value
+        n = len(self.scene.particles.radius)
+        if v(d, "n_particles", int, "sim") != n:
+            rd.fail(f"{d['n_particles']} particles, the scene has {n}")
+        values = np.array(v(d, "values", list, "sim"), float)
+        if values.shape != self.values.shape:
+            rd.fail(f"{values.size} electrode values, the scene has {self.values.size} electrodes")
+        out = {"time": v(d, "time", float, "sim"), "values": values,
+               "solve_enabled": v(d, "solve_enabled", bool, "sim"),
+               "solves": v(d, "solves", int, "sim"),
+               "superpositions": v(d, "superpositions", int, "sim"),
+               "_mod_next": v(d, "mod_next", int, "sim"),
+               "_pending_motions": [(float(t), str(m), dict(mo)) for t, m, mo in
+                                    state_file.from_plain(v(d, "pending_motions", list, "sim"))],
+               "_initialized": v(d, "initialized", bool, "sim"),
+               "timings": {str(a): float(b) for a, b in v(d, "timings", dict, "sim").items()},
+               "_builds_solved": v(d, "builds_solved", int, "sim"),
+               "_signature_solved": state_file.from_plain(d.get("signature_solved")),
+               "_scene_x": rd.array("scene_x", "f", shape=(n, 3), dtype=float)}
+        if not 0 <= out["_mod_next"] <= len(self.scene.modifications):
+            rd.fail(f"modification index {out['_mod_next']} out of range")
+        out["_x_solved"] = (rd.array("x_solved", "f", shape=(n, 3), dtype=float)
+                            if rd.has("x_solved") else None)
+        out["_warm"] = rd.array("warm", "f", ndim=1, dtype=float) if rd.has("warm") else None
+        # the DEM and the heat transfer: fresh objects built from the scene, their arrays then
+        # replaced (a failed restore leaves this Simulation's own untouched)
+        dem = heat = None
+        if "dem" in d:
+            if self.scene.is_static:
+                rd.fail("holds a DEM, but the scene is static")
+            dem = self._make_dem(pending=[])
+            dem.import_state(v(d, "dem", dict, "sim"), rd.sub("dem/"))
+            heat = dem.heat
+        elif not self.scene.is_static and out["_initialized"]:
+            rd.fail("holds no DEM, but the scene moves")
+        else:
+            heat = self._make_static_heat()
+        if ("heat" in d) != (heat is not None and out["_initialized"]):
+            rd.fail("heat transfer state and scene disagree ([enable_heat_transfer])")
+        if "heat" in d:
+            heat.import_state(v(d, "heat", dict, "sim"), rd.sub("heat/"))
+        out["dem"] = dem
+        out["heat"] = heat if dem is None and out["_initialized"] else None
+        # the network, its Kirchhoff system, the electric result and the port basis
+        net = system = result = ports = None
+        if "network" in d:
+            net = _get_network(v(d, "network", dict, "sim"), rd, n, len(self.electrode_ids))
+            net.x = out["_scene_x"] if net.x is None else net.x
+            c = self.scene.conductivity
+            kinds = [self.electrode_kind(m) for m in self.electrode_ids]
+            system = ElectricSystem(net, kinds, solver=c.solver, tol=c.hypre_convergence_tolerance,
+                                    maxiter=c.hypre_max_iterations, log=self.log,
+                                    full_output=c.hypre_full_output)
+            sd = v(d, "system", dict, "sim")
+            if v(sd, "has_solution", bool, "system"):
+                system.set_solution(rd.array("system/x", "f", shape=(system.n_unknowns,),
+                                             dtype=float))
+        if "result" in d:
+            if net is None:
+                rd.fail("holds an electric result without its network")
+            rdict = v(d, "result", dict, "sim")
+            rnet = net
+            if "network" in rdict:  # the result's network is not the current one
+                rnet = _get_network(v(rdict, "network", dict, "result"), rd.sub("r"), n,
+                                    len(self.electrode_ids))
+                rnet.x = out["_scene_x"] if rnet.x is None else rnet.x
+            net_of_result, net = net, rnet
+            state = _get_state(v(rdict, "state", dict, "result"), rd, "state/", net)
+            kw = {k: (rd.array(f"result/{k}", "f", shape=(n,) if k in ("particle_heat",
+                                                                     "particle_potential")
+                               else (len(net.G) if k == "pair_heat" else len(net.wG),),
+                               dtype=float) if rd.has(f"result/{k}") else None)
+                  for k in _RESULT_ARRAYS}
+            if kw["particle_potential"] is None:
+                rd.fail("missing entry 'result/particle_potential'")
+            kw.update({k: state_file.from_plain(rdict.get(k)) for k in _RESULT_PLAIN})
+            result = Result(network=net, state=state, **kw)
+            net = net_of_result
+        if "ports" in d:
+            if system is None:
+                rd.fail("holds a port basis without its network")
+            k = net.n_meshes
+            X = rd.array("ports/X", "f", shape=(system.n_unknowns, k), dtype=float)
+            H = rd.array("ports/H", "f", shape=(k, k), dtype=float)
+            states = [_get_state(s, rd, f"ports/{j}/", net)
+                      for j, s in enumerate(v(d, "ports", list, "sim"))]
+            from granucond_fmu.electrics.ports import PortRelation
+
+            ports = PortRelation(system, X, H, states)
+        out.update(network=net, system=system, result=result, ports=ports)
+        return out
 
 
 def _motion(m: dict):
@@ -589,3 +809,77 @@ def _motion(m: dict):
                       frequency=m["frequency"], phase=m["phase"], target_force=m["target_force"],
                       target_pressure=m["target_pressure"], area=m["area"],
                       max_velocity=m["max_velocity"], gain=m["gain"])
+
+
+# --- the saved state's pieces (get_state / set_state) -------------------------------------------
+_RESULT_PLAIN = ("joule_power", "heating_power", "electric_resistance", "probes", "timings")
+_RESULT_ARRAYS = ("pair_heat", "wall_heat", "particle_heat", "particle_potential")
+
+
+def _put_dataclass(prefix: str, obj, arrays: dict) -> dict:
+    """The fields of a dataclass: arrays into `arrays` under prefix + name, the rest as plain
+    values (returned, with the list of array fields)."""
+    import dataclasses
+
+    from granucond_fmu.io.state_file import plain
+
+    meta, names = {}, []
+    for f in dataclasses.fields(obj):
+        a = getattr(obj, f.name)
+        if isinstance(a, np.ndarray):
+            arrays[prefix + f.name] = a
+            names.append(f.name)
+        else:
+            meta[f.name] = plain(a)
+    meta["arrays"] = names
+    return meta
+
+
+def _get_network(meta: dict, rd, n: int, k: int) -> ContactNetwork:
+    """The ContactNetwork of a saved state (n particles, k electrodes), its index arrays checked
+    to lie in range (they reach compiled kernels)."""
+    sub = rd.sub("net/")
+    N = rd.value(meta, "n_nodes", int, "network")
+    mesh_ids = rd.value(meta, "mesh_ids", list, "network")
+    if len(mesh_ids) != k:
+        rd.fail(f"the network has {len(mesh_ids)} electrodes, the scene {k}")
+    have = set(rd.value(meta, "arrays", list, "network"))
+    pi = sub.index("pi", n)
+    kp = len(pi)
+    wp = sub.index("wp", n)
+    kw = len(wp)
+
+    def opt(name, shape):
+        return sub.array(name, "f", shape=shape) if name in have else None
+
+    return ContactNetwork(
+        n_nodes=N, node_of_particle=sub.index("node_of_particle", N, lo=-1, length=n),
+        node_pos=sub.array("node_pos", "f", shape=(N, 3)), mesh_ids=[str(m) for m in mesh_ids],
+        pi=pi, pj=sub.index("pj", n, length=kp), ni=sub.index("ni", N, length=kp),
+        nj=sub.index("nj", N, length=kp), G=sub.array("G", "f", shape=(kp,)),
+        beta=opt("beta", (kp,)), _pos=opt("_pos", (kp, 3)), wp=wp,
+        wn=sub.index("wn", N, length=kw), wm=sub.index("wm", k, length=kw),
+        wG=sub.array("wG", "f", shape=(kw,)), wbeta=opt("wbeta", (kw,)),
+        wpos=sub.array("wpos", "f", shape=(kw, 3)), pd=opt("pd", (kp,)), x=opt("x", (n, 3)),
+        r=opt("r", (n,)))
+
+
+def _get_state(meta: dict, rd, prefix: str, net: ContactNetwork) -> ElectricState:
+    """The ElectricState of a saved state on network `net` (shapes checked against it)."""
+    from granucond_fmu.io.state_file import from_plain
+
+    sub = rd.sub(prefix)
+    M = net.n_meshes
+    shapes = {"potential": (net.n_nodes,), "mesh_voltage": (M,), "mesh_current": (M,),
+              "mesh_current_kirchhoff": (M,), "current": (len(net.G),),
+              "wall_current": (len(net.wG),)}
+    kw = {name: sub.array(name, "fi", shape=shape) for name, shape in shapes.items()}
+    where = prefix.rstrip("/")
+    for name, types in (("mesh_ids", list), ("method", str), ("iterations", int),
+                        ("converged", bool), ("residual", float), ("error_estimate", float),
+                        ("power_balance", float), ("current_balance", float),
+                        ("joule_power_unit", float), ("span", float), ("n_unknowns", int),
+                        ("floating_nodes", int), ("floating_clusters", int),
+                        ("setup_seconds", float), ("solve_seconds", float), ("history", list)):
+        kw[name] = from_plain(rd.value(meta, name, types, where))
+    return ElectricState(**kw)

@@ -19,13 +19,13 @@ Particles are stored in the sorted order internally; everything readable is in t
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from granucond_fmu.dem.builds import two_builds
 from granucond_fmu.dem.contact_model import build_tables, pair_forces, pair_forces_serial
 from granucond_fmu.dem.integrate import (finish_and_start, finish_and_start_serial, kick_drift,
                                          kick_drift_serial, reduce_kick, reduce_kick_serial)
@@ -33,13 +33,18 @@ from granucond_fmu.dem.neighbor_list import build_pairs, carry_history, pair_key
 from granucond_fmu.dem.state import PairList, Spheres, WallList
 from granucond_fmu.dem.timestep import choose_dt, step_limits
 from granucond_fmu.dem.walls import MeshMotion, MeshSet, mesh_kinematics, wall_forces
-from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.errors import GranuCondError, SceneError, closest
+from granucond_fmu.geometry.builds import PARALLEL_MIN, two_builds
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
 from granucond_fmu.geometry.mesh_contacts import TriMesh
 
-# below this many spheres the thread launches of the parallel kernels cost more than they save
-# (and the serial build of the step loop is used; see _run)
-PARALLEL_MIN = 4000
+# A step that moves a sphere (or a mesh) by more than this fraction of the smallest radius is a
+# blow-up (`DEM._check_blowup`): a resolved contact takes tens of steps to build its overlap, a few
+# per mille of the radius, so such a step has already lost the contact physics.
+BLOWUP_STEP_FRACTION = 0.5
+
+# PARALLEL_MIN (geometry/builds.py): below this many spheres the thread launches of the parallel
+# kernels cost more than they save, and the serial build of the step loop is used (see _run)
 
 
 @dataclass
@@ -76,6 +81,51 @@ def _mesh_far(off, offref, half_skin):
         if d0 * d0 + d1 * d1 + d2 * d2 > half_skin * half_skin:
             return True
     return False
+
+
+@nb.njit(cache=True)
+def _mix64(z):
+    """splitmix64's finaliser: a well-spread 64-bit image of the uint64 z."""
+    z = z + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@nb.njit(cache=True)
+def _contact_hash(x, r, pi, pj, pimg, shifts, tag, cp, ct, now, ntri, counted):
+    """(touching pairs, touching sphere-triangle candidates, hash) of the contact set now: the
+    pairs of the list (pi, pj, image pimg of shifts) with centre distance < r_i + r_j and the wall
+    candidates (cp, ct) with now = 1 on a triangle with counted[ct] true, each keyed by particle
+    tags (tag_lo n + tag_hi; tag ntri + triangle), so the hash does not depend on the internal
+    order. The hash is the wrapping sum
+    of splitmix64 images of the keys (pair and wall keys in separate domains): a set hash, one
+    pass, no sort."""
+    n = np.uint64(max(tag.shape[0], 1))
+    h = np.uint64(0)
+    npairs = 0
+    for e in range(pi.shape[0]):
+        i = pi[e]
+        j = pj[e]
+        dx = x[j, 0] + shifts[pimg[e], 0] - x[i, 0]
+        dy = x[j, 1] + shifts[pimg[e], 1] - x[i, 1]
+        dz = x[j, 2] + shifts[pimg[e], 2] - x[i, 2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) < r[i] + r[j]:
+            npairs += 1
+            a = tag[i]
+            b = tag[j]
+            if a > b:
+                a, b = b, a
+            key = np.uint64(a) * n + np.uint64(b)
+            h += _mix64(key * np.uint64(2))
+    nwalls = 0
+    nt = np.uint64(max(ntri, 1))
+    for e in range(cp.shape[0]):
+        if now[e] != 0 and counted[ct[e]]:
+            nwalls += 1
+            key = np.uint64(tag[cp[e]]) * nt + np.uint64(ct[e])
+            h += _mix64(key * np.uint64(2) + np.uint64(1))
+    return npairs, nwalls, h
 
 
 def _run(nsteps, pending, t0, dt, half_skin, s, p, law, wc, ms):
@@ -333,7 +383,9 @@ class DEM:
             done += m
             if self.steps % k == 0:
                 t0 = time.perf_counter()
-                self.heat.set_contacts(*self.contacts())
+                # every heat bath exchanges heat, an electrode or not (a heated die wall)
+                baths = self.heat.bath_ids
+                self.heat.set_contacts(*self.contacts(mesh_order=baths), mesh_ids=baths)
                 self.heat.step(k * self.dt)
                 self.timings["heat"] += time.perf_counter() - t0
 
@@ -345,12 +397,53 @@ class DEM:
             run = _run if self.parallel else _run_serial
             done, stop = run(left, self._pending, self.time, *self.kernel_arguments())
             self.timings["run"] += time.perf_counter() - t0
-            self.time += done * self.dt
             self.steps += done
+            # the DEM's clock is its step count: time = steps dt on one grid, however the steps
+            # were chunked (a continued run and an FMU's small communication steps agree)
+            self.time = self.steps * self.dt
             left -= done
             self._pending = stop
+            # before a rebuild: NaN or far-flung centres would wreck its cell binning
+            self._check_blowup()
             if stop:
                 self._build()
+
+    def _check_blowup(self):
+        """GranuCondError when a centre or velocity is not finite, or when a sphere or a mesh
+        moves more than BLOWUP_STEP_FRACTION of the smallest radius in one step (|v| dt) now.
+        O(N) numpy over the velocities, once per run of the step loop."""
+        if self.n == 0:
+            return
+        rmin = float(self.r.min())
+        vmax = BLOWUP_STEP_FRACTION * rmin / self.dt
+        v2 = np.einsum("ij,ij->i", self.v, self.v)
+        k = int(np.argmax(v2))
+        # `not <=`: a NaN fails it as well
+        if not (v2[k] <= vmax * vmax and np.isfinite(self.x).all()):
+            if not (np.isfinite(self.x).all() and np.isfinite(v2).all()):
+                what = "a sphere's position or velocity is not finite (NaN or inf)"
+            else:
+                speed = math.sqrt(v2[k])
+                what = (f"sphere {int(self.tag[k])} moves at {speed:.3g} m/s, "
+                        f"{speed * self.dt / rmin:.3g} smallest radii per step (limit "
+                        f"{BLOWUP_STEP_FRACTION:g})")
+            raise GranuCondError(
+                f"the DEM blew up at t = {self.time:.6g} s: {what}, with timestep "
+                f"{self.dt:.4g} s = {self.dt / self.dt_limit:.3g} x its stable limit "
+                f"(dt_limit) {self.dt_limit:.4g} s: use timestep = \"auto\" or a step of at "
+                f"most {self.dt_limit:.3g} s")
+        ms = self.meshes
+        if len(ms):
+            mv2 = np.einsum("ij,ij->i", ms.velocity, ms.velocity)
+            m = int(np.argmax(mv2))
+            if not (mv2[m] <= vmax * vmax and np.isfinite(ms.offset).all()):
+                speed = math.sqrt(mv2[m]) if np.isfinite(mv2[m]) else mv2[m]
+                raise GranuCondError(
+                    f"the DEM blew up at t = {self.time:.6g} s: mesh {ms.ids[m]!r} moves at "
+                    f"{speed:.3g} m/s, {speed * self.dt / rmin:.3g} smallest radii per step of "
+                    f"{self.dt:.4g} s (limit {BLOWUP_STEP_FRACTION:g}; stable step dt_limit "
+                    f"{self.dt_limit:.4g} s): lower its motion's velocity, max_velocity or "
+                    "amplitude x frequency (or the timestep)")
 
     # --- readable quantities (scene order) ------------------------------------------------------
     def _scene_order(self, a):
@@ -384,10 +477,14 @@ class DEM:
         return ids.index(mesh)
 
     def set_motion(self, mesh, motion) -> None:
-        """Give mesh (id or index) a new MeshMotion from now on (a timed change)."""
+        """Give mesh (id or index) a new MeshMotion from now on (a timed change), starting from
+        where the mesh is: its offset is continuous (walls.py: an oscillation runs from the
+        offset and the time it has now)."""
         k = self._mesh_index(mesh)
         ms = self.meshes
         ms.kind[k], ms.par[k] = motion.params(ms.meshes[k], key=f"mesh[{ms.ids[k]}].motion")
+        ms.par[k, 6] = self.time
+        ms.par[k, 7:10] = ms.offset[k]
 
     def mesh_force(self, mesh) -> np.ndarray:
         """Force of the bed on the mesh (id or index) in the last step (3,) [N]."""
@@ -444,12 +541,29 @@ class DEM:
         i, j, d = self.pair_geometry()
         return int(np.count_nonzero(d < self.r[i] + self.r[j])), int(np.count_nonzero(self.now))
 
-    def contacts(self, mesh_order: str = "electrodes"):
+    def contact_signature(self, meshes=None) -> tuple[int, int, int]:
+        """(touching sphere pairs, touching sphere-triangle contacts of `meshes`, a 63-bit hash of
+        the set of both) now, as plain ints; meshes: a list of mesh ids (default: every mesh).
+        Equal signatures mean the same contacts (up to a hash collision, ~2^-63), whatever the
+        internal order. One numba pass over the pair and wall lists, no sort: 1.2 ms on a bed of
+        1e4 spheres (6.1e4 touching list pairs) on a loaded 2-core machine, where contact_counts
+        took 18 ms."""
+        ms = self.meshes
+        if meshes is None:
+            counted = np.ones(len(ms.tri), np.bool_)
+        else:
+            counted = np.isin(ms.mesh_of, [self._mesh_index(m) for m in meshes])
+        npairs, nwalls, h = _contact_hash(self.x, self.r, self.pi, self.pj, self.pimg,
+                                          self.shifts, self.tag, self.cp, self.ct, self.now,
+                                          len(ms.tri), counted)
+        return int(npairs), int(nwalls), int(h) & ((1 << 63) - 1)
+
+    def contacts(self, mesh_order="electrodes"):
         """The current contacts in the electrics' form (contacts.PairContacts, WallContacts), scene
         particle indices: pairs i < j with centre distance d [m] (periodic: the image distance);
         wall contacts with particle, mesh index, closest point [m] and distance h [m]. mesh_order
         "electrodes" indexes scene.conductivity.meshes (what build_network expects), "scene" the
-        scene's mesh list."""
+        scene's mesh list, a list of mesh ids that list (the heat baths)."""
         i, j, d = self.pair_geometry()
         k = d < self.r[i] + self.r[j]
         ti, tj = self.tag[i[k]], self.tag[j[k]]
@@ -461,8 +575,11 @@ class DEM:
             order = list(self.scene.conductivity.meshes) if self.scene.conductivity else []
         elif mesh_order == "scene":
             order = ids
+        elif isinstance(mesh_order, (list, tuple)) and all(m in ids for m in mesh_order):
+            order = list(mesh_order)
         else:
-            raise SceneError(f"mesh_order must be 'electrodes' or 'scene', got {mesh_order!r}",
+            raise SceneError(f"mesh_order must be 'electrodes', 'scene' or a list of mesh ids, "
+                             f"got {mesh_order!r}",
                              key="mesh_order", value=mesh_order)
         # the meshes only translate: search the unmoved TriMesh (its grid is cached) with the
         # centres shifted back by the offset, instead of building a moved mesh at every call
@@ -500,3 +617,81 @@ class DEM:
     def temperatures(self) -> np.ndarray:
         """Particle temperatures (N,) [K] (heat transfer on)."""
         return self.heat.T.copy()
+
+    # --- saved state (restart files, FMU states) ------------------------------------------------
+    # what a continued run needs to step on bit for bit: the arrays of the internal (sorted) order,
+    # the neighbour and candidate lists with their contact history and reference positions, the
+    # meshes' motion state, and the counters; masses, radii and materials follow from the tags
+    _PARTICLE_STATE = ("x", "v", "w", "f", "tq", "xref")
+    _PAIR_STATE = ("h", "hr")
+    _WALL_STATE = ("wh", "whr", "cq")
+    _MESH_STATE = ("offset", "velocity", "force", "offset_ref", "par")
+
+    def export_state(self) -> tuple[dict, dict]:
+        """(plain values, arrays {name: ndarray}) of the DEM's state now, for `import_state`."""
+        arrays = {k: getattr(self, k) for k in self._PARTICLE_STATE + self._PAIR_STATE
+                  + self._WALL_STATE + ("tag", "pi", "pj", "pimg", "shifts", "cp", "ct", "was",
+                                        "now", "dist")}
+        ms = self.meshes
+        arrays.update({f"mesh_{k}": getattr(ms, k) for k in self._MESH_STATE})
+        arrays["mesh_kind"] = ms.kind
+        plain = {"time": float(self.time), "steps": int(self.steps),
+                 "n_builds": int(self.n_builds), "pending": bool(self._pending),
+                 "dt": float(self.dt), "n": int(self.n), "timings": dict(self.timings)}
+        return plain, arrays
+
+    def import_state(self, plain: dict, reader) -> None:
+        """Restore a state of `export_state` into this DEM, built from the same scene. reader: a
+        state_file.Reader over the arrays (checked: dtypes, shapes, indices within range)."""
+        value = reader.value
+        n = self.n
+        if value(plain, "n", int, "dem") != n:
+            reader.fail(f"the DEM has {plain['n']} spheres, the scene {n}")
+        dt = value(plain, "dt", float, "dem")
+        if dt != self.dt:
+            reader.fail(f"DEM time step {dt!r} s, the scene's is {self.dt!r} s")
+        tag = reader.index("tag", n, length=n)
+        if len(np.unique(tag)) != n:
+            reader.fail("entry 'tag' is not a permutation of the spheres")
+        per = {k: reader.array(k, "f", shape=(n, 3), dtype=np.float64)
+               for k in self._PARTICLE_STATE}
+        pi = reader.index("pi", max(n, 1), dtype=np.int32)
+        k = len(pi)
+        shifts = reader.array("shifts", "f", shape=(None, 3), dtype=np.float64)
+        pair = {"pi": pi, "pj": reader.index("pj", max(n, 1), dtype=np.int32, length=k),
+                "pimg": reader.index("pimg", max(len(shifts), 1), dtype=np.int32, length=k),
+                "h": reader.array("h", "f", shape=(k, 3), dtype=np.float64),
+                "hr": reader.array("hr", "f", shape=(k if self.tables.rolling else 0, 3),
+                                   dtype=np.float64)}
+        ms = self.meshes
+        cp = reader.index("cp", max(n, 1), dtype=np.int32)
+        kc = len(cp)
+        wall = {"cp": cp, "ct": reader.index("ct", max(len(ms.tri), 1), dtype=np.int32,
+                                             length=kc),
+                "was": reader.array("was", "iu", shape=(kc,), dtype=np.int8),
+                "now": reader.array("now", "iu", shape=(kc,), dtype=np.int8),
+                "dist": reader.array("dist", "f", shape=(kc,), dtype=np.float64),
+                "wh": reader.array("wh", "f", shape=(kc, 3), dtype=np.float64),
+                "whr": reader.array("whr", "f", shape=(kc, 3), dtype=np.float64),
+                "cq": reader.array("cq", "f", shape=(kc, 3), dtype=np.float64)}
+        M = len(ms)
+        mesh = {k: reader.array(f"mesh_{k}", "f", shape=ms.par.shape if k == "par" else (M, 3),
+                                dtype=np.float64) for k in self._MESH_STATE}
+        kind = reader.index("mesh_kind", 4, length=M)
+        # derived per-sphere arrays, in the saved internal order
+        order = np.argsort(self.tag)  # scene index -> internal slot of this (fresh) DEM
+        for name in ("r", "m", "minv", "I", "iinv", "mat"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order][tag]))
+        self.tag = tag
+        for name, a in {**per, **pair, **wall}.items():
+            setattr(self, name, a)
+        self.shifts = shifts
+        for name, a in mesh.items():
+            getattr(ms, name)[:] = a
+        ms.kind[:] = kind
+        self.time = value(plain, "time", float, "dem")
+        self.steps = value(plain, "steps", int, "dem")
+        self.n_builds = value(plain, "n_builds", int, "dem")
+        self._pending = value(plain, "pending", bool, "dem")
+        self.timings = {str(a): float(b) for a, b in value(plain, "timings", dict,
+                                                           "dem").items()}

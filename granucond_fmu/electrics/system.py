@@ -99,6 +99,15 @@ def grounded_components(net: ContactNetwork, is_voltage) -> tuple[np.ndarray, np
     return labels, grounded, n_floating_clusters
 
 
+def untouched_electrodes(net: ContactNetwork) -> list[str]:
+    """The electrode meshes of `net` (in mesh_ids order) that no contact of G > 0 touches: they
+    carry no current whatever their value (in a static bed a voltage electrode there gives
+    R = inf; `granucond solve` refuses it, as it refuses a current electrode cut off)."""
+    touched = np.zeros(net.n_meshes, bool)
+    touched[np.asarray(net.wm)[np.asarray(net.wG) > 0]] = True
+    return [m for m, t in zip(net.mesh_ids, touched) if not t]
+
+
 @dataclass
 class ElectricState:
     """Result of one solve; potentials [V], currents [A], conductance-weighted checks [-]."""
@@ -192,13 +201,6 @@ class ElectricSystem:
         self._solver = None
         self._x = None
 
-    def __getstate__(self):
-        # a factorisation (CHOLMOD) cannot be pickled and a logger need not be: both are rebuilt
-        d = dict(self.__dict__)
-        d["_solver"] = None
-        d["log"] = None
-        return d
-
     @property
     def solver(self):
         """The solver set up at the first solve (a `solvers.interface.Solver`), None before."""
@@ -208,6 +210,13 @@ class ElectricSystem:
     def solution(self) -> np.ndarray | None:
         """The unknown vector x [V] of the last solve (the warm start of the next), None before."""
         return self._x
+
+    def set_solution(self, x) -> None:
+        """Set the unknown vector [V] that the next solve warm-starts from (a restored state)."""
+        x = np.asarray(x, float)
+        if x.shape != (self.n_unknowns,):
+            raise ValueError(f"solution of shape {x.shape}, expected ({self.n_unknowns},)")
+        self._x = x.copy()
 
     # ------------------------------------------------------------------------------------------
     def _add_injected(self, b, values):

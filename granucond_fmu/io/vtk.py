@@ -7,7 +7,8 @@ conductance in S, current in A, temperature in K):
     write_contact_network  one line cell per contact (centre i -> centre j, or the contact
                            point for a wall contact), cell data per contact
     write_mesh             STL triangles at their current position, optional cell data
-    PVDSeries              a time series (.pvd) of any of the above, rewritten on every addition
+    PVDSeries              a time series (.pvd) of any of the above, rewritten on every addition;
+                           read back to continue it
 
 Formats
 -------
@@ -297,12 +298,30 @@ class PVDSeries:
     a relative `file` argument is taken relative to the current directory, like any path.
     The .pvd is rewritten (atomically) after every add, so an interrupted run leaves a valid
     series of the files written so far. Adding a time that is already in the series (same
-    part) replaces that entry, e.g. when a step is written again after a restart.
+    part) replaces that entry, e.g. when a step is written again after a restart. A continued
+    run `read()`s the series it continues and adds to it (nothing written before is lost).
     """
 
     def __init__(self, path):
         self.path = Path(path)
         self.entries: list[tuple[float, int, str]] = []  # (time [s], part, relative file)
+
+    def read(self) -> list:
+        """Load the entries of the .pvd at self.path (none when it does not exist or is not a
+        collection written here) and return them."""
+        self.entries = []
+        try:
+            root = ET.fromstring(self.path.read_bytes())
+        except (OSError, ET.ParseError):
+            return self.entries
+        for el in root.iter("DataSet"):
+            try:
+                self.entries.append((float(el.get("timestep")), int(el.get("part", "0")),
+                                     str(el.get("file"))))
+            except (TypeError, ValueError):
+                continue
+        self.entries.sort(key=lambda e: (e[0], e[1]))
+        return self.entries
 
     def add(self, time: float, file, part: int = 0):
         rel = os.path.relpath(os.path.abspath(file),

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from granucond_fmu.geometry.builds import by_size, two_builds
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
@@ -48,11 +49,15 @@ class HeatSettings:
     interval: int = 1
 
 
-@nb.njit(cache=True, parallel=True)
 def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
     """H = 2 k a [W/K] of sphere pairs (i, j) at centre distance d [m]; k_pair (nm, nm) [W/m/K] the
     harmonic mean of the conductivities, ratio (nm, nm) the overlap correction; hertz: area pi R*
-    delta (else the overlap circle)."""
+    delta (else the overlap circle). Parallel over the pairs from PARALLEL_MIN of them on."""
+    return by_size(len(i), _pair_conductance, _pair_conductance_serial)(i, j, d, r, mat, k_pair,
+                                                                         ratio, hertz)
+
+
+def _pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
     n = i.shape[0]
     H = np.empty(n)
     for e in nb.prange(n):
@@ -62,6 +67,10 @@ def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
         area = pair_contact_area(r[i[e]], r[j[e]], d[e], ratio[a, b], hertz)
         H[e] = 2.0 * k_pair[a, b] * math.sqrt(area / math.pi)
     return H
+
+
+# parallel and serial builds (geometry/builds.py): a small bed compiles only the serial one
+_pair_conductance, _pair_conductance_serial = two_builds(_pair_conductance)
 
 
 def wall_conductance(r, h, k, ratio, hertz):
@@ -162,9 +171,17 @@ class HeatTransfer:
                           WallContacts.empty())
 
     # --- contacts and sources ------------------------------------------------------------------
+    @property
+    def bath_ids(self) -> list:
+        """The ids of the meshes that are heat baths (scene order): every mesh with a
+        temperature, an electrode or not; the others are adiabatic."""
+        return [m.id for m in self.scene.meshes if m.id in self.bath]
+
     def set_contacts(self, pairs: PairContacts, walls: WallContacts, mesh_ids=None):
         """The contacts to conduct through; walls.mesh indexes mesh_ids (default: the scene's
-        electrode order, as the electrics use)."""
+        electrode order, as the electrics use). Only wall contacts of bath meshes conduct: give
+        mesh_ids = bath_ids and the wall contacts of those meshes for a bath that is no
+        electrode (a heated die wall)."""
         hertz = self.settings.contact_area == "hertz"
         self.pi = np.ascontiguousarray(pairs.i, np.int64)
         self.pj = np.ascontiguousarray(pairs.j, np.int64)
@@ -235,3 +252,30 @@ class HeatTransfer:
     def thermal_energy(self) -> float:
         """Total thermal energy sum C_i T_i [J] (relative to 0 K)."""
         return float(self.C @ self.T)
+
+    # --- saved state (restart files, FMU states) ------------------------------------------------
+    _CONTACT_STATE = ("pi", "pj", "H", "wp", "wH", "wT")
+
+    def export_state(self) -> tuple[dict, dict]:
+        """(plain values, arrays) of the heat transfer now: temperatures [K], sources [W], the
+        contacts conducted through and the integrated heat into the baths [J]."""
+        arrays = {"T": self.T, "source": self.source}
+        arrays.update({k: getattr(self, k) for k in self._CONTACT_STATE})
+        return {"heat_to_baths": float(self.heat_to_baths), "time": float(self.time)}, arrays
+
+    def import_state(self, plain: dict, reader) -> None:
+        """Restore a state of `export_state` (same scene); reader: a state_file.Reader over the
+        arrays (checked: dtypes, shapes, indices within range)."""
+        n = len(self.r)
+        T = reader.array("T", "f", shape=(n,), dtype=np.float64)
+        source = reader.array("source", "f", shape=(n,), dtype=np.float64)
+        pi = reader.index("pi", max(n, 1))
+        pj = reader.index("pj", max(n, 1), length=len(pi))
+        H = reader.array("H", "f", shape=(len(pi),), dtype=np.float64)
+        wp = reader.index("wp", max(n, 1))
+        wH = reader.array("wH", "f", shape=(len(wp),), dtype=np.float64)
+        wT = reader.array("wT", "f", shape=(len(wp),), dtype=np.float64)
+        self.heat_to_baths = reader.value(plain, "heat_to_baths", float, "heat")
+        self.time = reader.value(plain, "time", float, "heat")
+        self.T, self.source = T, source
+        self.pi, self.pj, self.H, self.wp, self.wH, self.wT = pi, pj, H, wp, wH, wT

@@ -1,0 +1,238 @@
+"""The saved state of a Simulation (restart files, the FMU's serialized state): data only.
+
+Format "granucond-state", version 2 (README, "Restart / state file format"): a NumPy .npz archive
+(a zip of .npy files, `np.savez`, uncompressed) holding
+
+    __header__      uint8 array: UTF-8 JSON object (NaN and +-Infinity written as Python's json does)
+    <name>          numeric arrays (bool, int, uint, float), e.g. "dem/x", "heat/T", "net/G"
+
+The header holds {"format": "granucond-state", "version": 2, "scene": <sha256 of the scene>,
+"sim": {plain values of the Simulation}, "extra": {what the caller adds: the run schedule, the
+FMU's variables}}. Reading never unpickles (`allow_pickle=False`: an object array is refused) and
+never executes anything; every entry is checked (zip CRC, the header's format, version and keys,
+the arrays' dtypes and shapes) and a file that fails is refused with one line naming the file and
+what is wrong (`StateError`).
+
+`scene_hash` is the sha256 of a canonical JSON of the checked scene as it starts (particles,
+meshes, materials, settings; arrays by dtype, shape and the sha256 of their bytes), leaving out
+what a continued run may change: [simulation] duration and the output settings (output_interval,
+vtk, vtk_interval, restart_interval), and file names and lines.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import zipfile
+
+import numpy as np
+
+from granucond_fmu.errors import GranuCondError
+
+FORMAT = "granucond-state"
+VERSION = 2
+HEADER = "__header__"
+# [simulation] keys a continued run may change (a longer run, other output intervals)
+FREE_SIMULATION_KEYS = ("duration", "output_interval", "vtk", "vtk_interval", "restart_interval")
+_NUMERIC = "biuf"  # dtype kinds an entry may have
+
+
+class StateError(GranuCondError, ValueError):
+    """A saved state that cannot be restored: names the file and what is wrong."""
+
+
+def dumps(header: dict, arrays: dict) -> bytes:
+    """The .npz bytes of header (JSON-able plain values; format and version are added) and
+    arrays {name: numeric ndarray}."""
+    head = {"format": FORMAT, "version": VERSION, **header}
+    text = json.dumps(head, sort_keys=True, separators=(",", ":"))
+    buf = io.BytesIO()
+    for k, a in arrays.items():
+        if k == HEADER or np.asarray(a).dtype.kind not in _NUMERIC:
+            raise ValueError(f"state array {k!r}: dtype {np.asarray(a).dtype} is not numeric")
+    np.savez(buf, **{HEADER: np.frombuffer(text.encode("utf-8"), np.uint8)}, **arrays)
+    return buf.getvalue()
+
+
+def loads(blob: bytes, source: str = "state") -> tuple[dict, dict]:
+    """(header, arrays) of bytes written by `dumps`; StateError naming `source` (the file) when
+    the bytes are empty, not a GranuCond state, corrupt or truncated, of another version, or
+    hold a non-numeric array (a pickle is never loaded)."""
+    blob = bytes(blob or b"")
+    if not blob:
+        raise StateError(f"{source}: empty (0 bytes): not a GranuCond state file")
+    if blob[:2] == b"\x80\x04" or blob[:1] == b"\x80":
+        raise StateError(f"{source}: a Python pickle, which GranuCond never loads (state files "
+                         f"are {FORMAT} .npz archives since version {VERSION}: write it again)")
+    if not zipfile.is_zipfile(io.BytesIO(blob)):
+        raise StateError(f"{source}: not a {FORMAT} file (no .npz/zip archive: truncated or "
+                         "another file)")
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+            names = list(z.files)
+            if HEADER not in names:
+                raise StateError(f"{source}: no {HEADER} entry: not a {FORMAT} file")
+            arrays = {k: z[k] for k in names}  # reading an entry checks its CRC
+    except StateError:
+        raise
+    except Exception as e:  # noqa: BLE001  (zip CRC, npy header, truncation: all one answer)
+        if isinstance(e, ValueError) and "pickle" in str(e).lower():
+            raise StateError(f"{source}: holds an object (pickled) array, which GranuCond never "
+                             "loads") from None
+        raise StateError(f"{source}: corrupt or truncated ({type(e).__name__}: {e})") from None
+    raw = arrays.pop(HEADER)
+    try:
+        if raw.dtype != np.uint8 or raw.ndim != 1:
+            raise ValueError("not a byte array")
+        header = json.loads(raw.tobytes().decode("utf-8"))
+        if not isinstance(header, dict):
+            raise ValueError("not a JSON object")
+    except (ValueError, UnicodeDecodeError) as e:
+        raise StateError(f"{source}: unreadable header ({e})") from None
+    if header.get("format") != FORMAT:
+        raise StateError(f"{source}: format {header.get('format')!r}, not {FORMAT!r}")
+    if header.get("version") != VERSION:
+        raise StateError(f"{source}: {FORMAT} version {header.get('version')!r}; this GranuCond "
+                         f"reads version {VERSION} only")
+    for k, a in arrays.items():
+        if a.dtype.kind not in _NUMERIC:
+            raise StateError(f"{source}: entry {k!r} has dtype {a.dtype}, not a numeric array")
+    return header, arrays
+
+
+class Reader:
+    """Checked access to the arrays and plain values of a loaded state (one source file): every
+    failure is a StateError naming the file, the entry and what is wrong. prefix: the part of
+    the archive read ("dem/": its entries are named without it)."""
+
+    def __init__(self, arrays: dict, source: str, prefix: str = ""):
+        self.arrays = arrays
+        self.source = source
+        self.prefix = prefix
+
+    def sub(self, prefix: str) -> "Reader":
+        """The Reader of the entries under prefix (e.g. "dem/")."""
+        return Reader(self.arrays, self.source, self.prefix + prefix)
+
+    def fail(self, what: str):
+        raise StateError(f"{self.source}: {what}")
+
+    def has(self, name: str) -> bool:
+        return self.prefix + name in self.arrays
+
+    def array(self, name: str, kind: str, shape: tuple | None = None, ndim: int | None = None,
+              dtype=None):
+        """A copy of the entry `name`, of dtype kind `kind` ("f", "i", "u", "b" or several),
+        with the given shape (None entries: any length) or ndim; cast to dtype when given."""
+        full = self.prefix + name
+        if full not in self.arrays:
+            self.fail(f"missing entry {full!r}")
+        a = self.arrays[full]
+        if a.dtype.kind not in kind:
+            self.fail(f"entry {full!r} has dtype {a.dtype}, expected kind {kind!r}")
+        if shape is not None:
+            if a.ndim != len(shape) or any(s is not None and s != m for s, m in zip(shape, a.shape)):
+                want = tuple("n" if s is None else s for s in shape)
+                self.fail(f"entry {full!r} has shape {a.shape}, expected {want}")
+        elif ndim is not None and a.ndim != ndim:
+            self.fail(f"entry {full!r} has {a.ndim} dimensions, expected {ndim}")
+        a = a.astype(a.dtype.newbyteorder("=") if dtype is None else dtype, copy=False)
+        return np.ascontiguousarray(a).copy()
+
+    def index(self, name: str, hi: int, *, lo: int = 0, dtype=None, length=None):
+        """An integer index array (1-d, `length` entries when given) with every entry in
+        [lo, hi): indices reach compiled kernels, which do not check bounds."""
+        a = self.array(name, "iu", shape=(length,), dtype=dtype)
+        if a.size and (int(a.min()) < lo or int(a.max()) >= hi):
+            self.fail(f"entry {self.prefix + name!r} holds indices outside [{lo}, {hi})")
+        return a
+
+    def value(self, d: dict, key: str, types, where: str = "header"):
+        """d[key] checked to be an instance of types (StateError naming the file otherwise)."""
+        return value(d, key, types, self.source, where)
+
+
+def value(d: dict, key: str, types, source: str, where: str = "header"):
+    """d[key] checked to be an instance of types (StateError naming the file otherwise)."""
+    if not isinstance(d, dict) or key not in d:
+        raise StateError(f"{source}: {where} has no {key!r}")
+    v = d[key]
+    if types is float and isinstance(v, int) and not isinstance(v, bool):
+        v = float(v)
+    if not isinstance(v, types) or (types is int and isinstance(v, bool)):
+        raise StateError(f"{source}: {where} {key!r} = {v!r} is not of the expected type")
+    return v
+
+
+def plain(v):
+    """v as JSON-able plain values (numpy scalars and arrays of the header to Python types;
+    a tuple becomes {"tuple": [...]}, bytes {"bytes": hex}, so that `from_plain` restores them)."""
+    if isinstance(v, (bool, str)) or v is None:
+        return v
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    if isinstance(v, tuple):
+        return {"tuple": [plain(x) for x in v]}
+    if isinstance(v, (bytes, bytearray)):
+        return {"bytes": bytes(v).hex()}
+    if isinstance(v, list):
+        return [plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return [plain(x) for x in v.tolist()]
+    if isinstance(v, dict):
+        return {str(k): plain(x) for k, x in v.items()}
+    raise TypeError(f"{type(v).__name__} is not a plain value of a state file")
+
+
+def from_plain(v):
+    """The inverse of `plain` (lists stay lists, tuples and bytes come back)."""
+    if isinstance(v, list):
+        return [from_plain(x) for x in v]
+    if isinstance(v, dict):
+        if set(v) == {"tuple"} and isinstance(v["tuple"], list):
+            return tuple(from_plain(x) for x in v["tuple"])
+        if set(v) == {"bytes"} and isinstance(v["bytes"], str):
+            return bytes.fromhex(v["bytes"])
+        return {k: from_plain(x) for k, x in v.items()}
+    return v
+
+
+# --- the scene's hash --------------------------------------------------------------------------
+_SKIP_FIELDS = {"file", "line", "_src"}
+
+
+def _canonical(v):
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: _canonical(getattr(v, f.name)) for f in dataclasses.fields(v)
+                if f.name not in _SKIP_FIELDS}
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind == "O":
+            return [_canonical(x) for x in v.tolist()]
+        a = np.ascontiguousarray(v)
+        return {"dtype": a.dtype.str, "shape": list(a.shape),
+                "sha256": hashlib.sha256(a.tobytes()).hexdigest()}
+    if isinstance(v, dict):
+        return {str(k): _canonical(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_canonical(x) for x in v]
+    if isinstance(v, (np.integer, np.floating, np.bool_)):
+        return v.item()
+    if isinstance(v, float):
+        return repr(v)  # NaN/inf and -0.0 alike
+    return v
+
+
+def scene_hash(scene) -> str:
+    """sha256 (hex) of the canonical JSON of `scene` as it is now (call it before anything moves):
+    everything a continued run depends on, without the keys of FREE_SIMULATION_KEYS and file
+    names (see the module docstring)."""
+    d = _canonical(scene)
+    if isinstance(d.get("simulation"), dict):
+        for k in FREE_SIMULATION_KEYS:
+            d["simulation"].pop(k, None)
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
