@@ -10,8 +10,12 @@ rebuilds otherwise).
 Meshes move by translation only: each mesh keeps its triangles and an offset [m] (the displacement
 since the start); contact geometry is computed for the sphere centre minus the offset, so no vertex
 is rewritten in a step. Motions (`MeshMotion`): a prescribed velocity, a prescribed oscillation
-x(t) = A sin(2 pi f t + phase) along a direction, or a servo that moves the mesh along a direction
-until the bed pushes back with a target force (or pressure times area).
+along a direction, or a servo that moves the mesh along a direction until the bed pushes back
+with a target force (or pressure times area). Every motion starts from where the mesh is when it
+starts (at t = 0, at its `start` or at a timed change): the position is continuous, and an
+oscillation started at t_s from offset x_s follows
+x(t) = x_s + A d [sin(2 pi f (t - t_s) + phase) - sin(phase)] (its velocity jumps to
+A 2 pi f cos(phase) d at t_s); a mesh made "fixed" stops (velocity 0).
 
 The tangential history of a contact that moves from one triangle to a neighbouring one (a sphere
 sliding over a shared edge of a flat plate) is handed over when, in the same step, one candidate of
@@ -43,7 +47,8 @@ class MeshMotion:
     kind = "fixed" | "velocity" | "oscillation" | "servo".
     velocity (3,) [m/s] for "velocity".
     direction (3,) (normalised here), amplitude [m], frequency [Hz], phase [rad] for "oscillation":
-    displacement A sin(2 pi f t + phase) along direction.
+    displacement A [sin(2 pi f (t - t_s) + phase) - sin(phase)] along direction from the offset it
+    had at its start t_s (params slots 6..9 hold t_s and that offset, set by DEM.set_motion).
     For "servo": direction = the way the mesh moves to press on the bed (e.g. (0, 0, -1) for a lid);
     target_force [N] or target_pressure [Pa] (then area [m^2], by default the mesh area projected on
     the direction); max_velocity [m/s], the speed far from the target; the mesh velocity is
@@ -64,7 +69,9 @@ class MeshMotion:
     gain: float = 1.0
 
     def params(self, mesh: TriMesh, key: str = "motion") -> tuple[int, np.ndarray]:
-        """(kind code, parameters (10,)) for the kernels; raises SceneError on a bad setting."""
+        """(kind code, parameters (10,)) for the kernels; raises SceneError on a bad setting.
+        Slots 6..9 (start time [s], offset at the start (3,) [m]) are 0: a motion from t = 0 at the
+        mesh's start position; DEM.set_motion writes them for a motion that starts later."""
         if self.kind not in _KINDS:
             from granucond_fmu.errors import closest
 
@@ -129,16 +136,22 @@ def mesh_kinematics(kind, par, t, force, off, vel, dt):
     given the bed's force on each mesh force (M, 3) [N] of the last step (for the servos)."""
     for k in range(kind.shape[0]):
         c = kind[k]
-        if c == VELOCITY:
+        if c == FIXED:
+            for a in range(3):
+                vel[k, a] = 0.0  # a mesh stopped by a timed change must not drag its contacts
+        elif c == VELOCITY:
             for a in range(3):
                 vel[k, a] = par[k, a]
                 off[k, a] += par[k, a] * dt
         elif c == OSCILLATION:
+            # relative to its start (par[k, 6] [s], offset par[k, 7:10] [m]): no jump when it
+            # starts late or is switched on by a timed change
             w = 2.0 * math.pi * par[k, 4]
-            s1 = math.sin(w * (t + dt) + par[k, 5]) - math.sin(par[k, 5])
-            c1 = math.cos(w * (t + dt) + par[k, 5])
+            tau = t + dt - par[k, 6]
+            s1 = math.sin(w * tau + par[k, 5]) - math.sin(par[k, 5])
+            c1 = math.cos(w * tau + par[k, 5])
             for a in range(3):
-                off[k, a] = par[k, 3] * s1 * par[k, a]
+                off[k, a] = par[k, 7 + a] + par[k, 3] * s1 * par[k, a]
                 vel[k, a] = par[k, 3] * w * c1 * par[k, a]
         elif c == SERVO:
             push = -(force[k, 0] * par[k, 0] + force[k, 1] * par[k, 1] + force[k, 2] * par[k, 2])

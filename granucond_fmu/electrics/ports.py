@@ -9,6 +9,12 @@ solve; potentials, contact currents and heat follow by superposition when they a
 The port conductance matrix Y (k, k) [S] gives I = Y V for all electrodes as if each were
 voltage-driven: symmetric (reciprocity), rows summing to zero on a connected bed; it is what an FMI
 host needs to couple the bed implicitly (dI/dV).
+
+One definition of the electrode currents: H takes each basis state's own `mesh_current`
+(Tellegen's sum for two voltage electrodes, a Kirchhoff sum otherwise), the one a full state
+reports, so y = H u, Y and `Simulation.probe_values()` of the superposed or directly solved state
+agree to rounding of the superposition: 1e-13 relative, tested at 1e12 conductance contrast
+(tests/test_dynamics_trust.py), where a Kirchhoff sum at the mesh was 2.2e-5 off.
 """
 
 from __future__ import annotations
@@ -128,7 +134,10 @@ def port_relation(system: ElectricSystem) -> PortRelation:
         states.append(st)
         for n in range(k):
             if system.is_voltage[n]:
-                H[n, m] = st.mesh_current_kirchhoff[n]
+                # the state's own electrode current (Tellegen's sum for two voltage electrodes,
+                # exact where a Kirchhoff sum at the mesh has lost its digits: 2e-5 off at 1e12
+                # contrast), so that y = H u is what the full state reports (one definition)
+                H[n, m] = st.mesh_current[n]
             else:
                 uidx = system.uidx[N + n]
                 H[n, m] = st.mesh_voltage[n] if uidx >= 0 else np.nan
