@@ -5,8 +5,8 @@
 One file per physics family: `normal` (Hertz, Tsuji), `tangential` (Mindlin, Coulomb), `rolling`
 (EPSD2), composed in `contact_model`; `neighbor_list` (Verlet list on geometry's cell binning),
 `walls` (mesh contacts and motion), `integrate` (velocity Verlet), `timestep` (Rayleigh limit),
-`engine` (the DEM object and its step loop); `state` (the array groups the kernels take), `builds`
-(one kernel source, a parallel and a serial numba build). Per-material-pair values come from
+`engine` (the DEM object and its step loop); `state` (the array groups the kernels take); the
+parallel and serial numba builds of one kernel source come from `granucond_fmu.geometry.builds`. Per-material-pair values come from
 `granucond_fmu.materials`. Insertion lives in `granucond_fmu.geometry.insertion`, heat transfer in
 `granucond_fmu.thermal`, the throughput benchmark in `granucond_fmu.bench.dem`. It may import
 `geometry`, `scene`, `materials`, `thermal` and `errors`; never the electrics, the I/O, the

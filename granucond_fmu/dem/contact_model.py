@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from granucond_fmu.dem.builds import two_builds
+from granucond_fmu.geometry.builds import two_builds
 from granucond_fmu.dem.normal import (hertz, hertz_reference, tsuji_alpha_exact,
                                       tsuji_alpha_polynomial, tsuji_eta)
 from granucond_fmu.dem.rolling import epsd2, epsd2_reference

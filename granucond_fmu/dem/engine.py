@@ -40,7 +40,9 @@ from granucond_fmu.geometry.mesh_contacts import TriMesh
 
 # A step that moves a sphere (or a mesh) by more than this fraction of the smallest radius is a
 # blow-up (`DEM._check_blowup`): a resolved contact takes tens of steps to build its overlap, a few
-# per mille of the radius, so such a step has already lost the contact physics.
+# per mille of the radius, so such a step has already lost the contact physics. Measured at chunk
+# ends: at most 0.01 on the default scene, 0.08 on the test and validation scenes; the default scene
+# at timestep = 1e-4 s (7 x its stable limit) passes 0.5 at t = 0.008 s.
 BLOWUP_STEP_FRACTION = 0.5
 
 # PARALLEL_MIN (geometry/builds.py): below this many spheres the thread launches of the parallel

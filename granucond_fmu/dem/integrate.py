@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numba as nb
 
-from granucond_fmu.dem.builds import two_builds
+from granucond_fmu.geometry.builds import two_builds
 
 
 @nb.njit(cache=True)

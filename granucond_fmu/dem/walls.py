@@ -33,6 +33,7 @@ import numpy as np
 from granucond_fmu.dem.contact_model import contact
 from granucond_fmu.dem.state import MeshArrays
 from granucond_fmu.errors import SceneError
+from granucond_fmu.geometry.builds import by_size, two_builds
 from granucond_fmu.geometry.mesh_contacts import (TriMesh, accept_contact, closest_on_triangle,
                                                   snap_region)
 
@@ -232,13 +233,14 @@ class MeshSet:
             base = int(np.flatnonzero(self.mesh_of == k)[0]) if len(m) else 0
             xs = np.ascontiguousarray(x - self.offset[k])
             cnt = np.zeros(len(x), np.int64)
-            _cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, cnt,
-                       np.empty(0, np.int64), False)
+            cand_pass = by_size(len(x), _cand_pass, _cand_pass_serial)
+            cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, cnt,
+                      np.empty(0, np.int64), False)
             off = np.zeros(len(x), np.int64)
             np.cumsum(cnt[:-1], out=off[1:])
             out = np.empty(int(cnt.sum()), np.int64)
-            _cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, off,
-                       out, True)
+            cand_pass(xs, r, skin, m.triangle_view, tbox, glo, h, nc, cell_lo, start, entries, cnt, off,
+                      out, True)
             ps.append(np.repeat(np.arange(len(x)), cnt))
             ts.append(out + base)
         if not ps:
@@ -249,7 +251,6 @@ class MeshSet:
         return np.ascontiguousarray(p[o], np.int32), np.ascontiguousarray(t[o], np.int32)
 
 
-@nb.njit(cache=True, parallel=True)
 def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, counts, offsets,
                out, fill):
     """Count (fill=False) or list (fill=True) the triangles closer than r + cutoff to each sphere."""
@@ -293,6 +294,10 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
                                 c += 1
         if not fill:
             counts[p] = c
+
+
+# parallel and serial builds (builds.py): a small bed compiles and runs only the serial one
+_cand_pass, _cand_pass_serial = two_builds(_cand_pass)
 
 
 @nb.njit(cache=True)

@@ -35,6 +35,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from granucond_fmu.geometry.builds import by_size, two_builds
 from granucond_fmu.geometry.stl import degenerate_mask
 
 FACE, EDGE, VERTEX = 0, 1, 2
@@ -549,7 +550,6 @@ def _search(p, x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
     return c
 
 
-@nb.njit(cache=True, parallel=True)
 def _contact_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries, faces,
                   face_edges, ef_start, ef_list, vf_start, vf_list, tol, fill, counts, offsets,
                   slots, out_p, out_t, out_q, out_h, out_n, out_r, out_f):
@@ -580,6 +580,10 @@ def _contact_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entr
                     out_p, out_t, out_q, out_h, out_n, out_r, out_f)
 
 
+# parallel and serial builds (builds.py): a small bed compiles and runs only the serial one
+_contact_pass, _contact_pass_serial = two_builds(_contact_pass)
+
+
 @dataclass
 class MeshContacts:
     """Sphere-mesh contacts, one row per contact, sorted by particle.
@@ -608,7 +612,7 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
 
     Every local minimum of the centre-to-mesh distance h < radius + cutoff [m] is reported once (the
     rule of the module docstring). Uses the mesh's triangle grid and runs in parallel over spheres
-    (two passes: count, then fill).
+    from builds.PARALLEL_MIN of them on (two passes: count, then fill).
     """
     x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
     n = x.shape[0]
@@ -623,7 +627,8 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
             mesh.vertex_face_start, mesh.vertex_face, float(mesh.snap_tol))
     e_i, e_f, e_f2, e_i8 = (np.empty(0, np.int64), np.empty(0), np.empty((0, 3)),
                             np.empty(0, np.int8))
-    _contact_pass(*args, False, counts, counts, slots, e_i, e_i, e_f2, e_f, e_f2, e_i8, e_i)
+    contact_pass = by_size(n, _contact_pass, _contact_pass_serial)
+    contact_pass(*args, False, counts, counts, slots, e_i, e_i, e_f2, e_f, e_f2, e_i8, e_i)
     offsets = np.zeros(n, np.int64)
     if n:
         np.cumsum(counts[:-1], out=offsets[1:])
@@ -631,8 +636,8 @@ def sphere_mesh_contacts(x, radius, mesh: TriMesh, cutoff: float = 0.0) -> MeshC
     out = MeshContacts(np.empty(total, np.int64), np.empty(total, np.int64), np.empty((total, 3)),
                        np.empty(total), np.empty((total, 3)), np.empty(total, np.int8),
                        np.empty(total, np.int64))
-    _contact_pass(*args, True, counts, offsets, slots, out.particle, out.triangle, out.point,
-                  out.distance, out.normal, out.region, out.feature)
+    contact_pass(*args, True, counts, offsets, slots, out.particle, out.triangle, out.point,
+                 out.distance, out.normal, out.region, out.feature)
     return out
 
 

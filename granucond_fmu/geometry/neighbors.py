@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from granucond_fmu.geometry.builds import by_size, two_builds
+
 
 @nb.njit(cache=True)
 def cell_keys(x, lo, cs, nc):
@@ -34,7 +36,6 @@ def _cell_starts(sorted_keys, ncells):
     return start
 
 
-@nb.njit(cache=True, parallel=True)
 def _pair_pass(x, r, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, fill):
     """Count (fill=False) or write (fill=True) the pairs i<j with |xi-xj| < ri+rj+cutoff."""
     n = x.shape[0]
@@ -79,6 +80,10 @@ def _pair_pass(x, r, cutoff, order, keys, start, nc, counts, offsets, out_i, out
             counts[p] = c
 
 
+# parallel and serial builds (builds.py): a small packing compiles and runs only the serial one
+_pair_pass, _pair_pass_serial = two_builds(_pair_pass)
+
+
 def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
     """Pairs (i, j, d) of spheres with centre distance d < r_i + r_j + cutoff, i < j.
 
@@ -103,15 +108,16 @@ def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
     counts = np.zeros(n, np.int64)
     empty_i = np.empty(0, np.int64)
     empty_d = np.empty(0)
-    _pair_pass(x, radius, cutoff, order, keys, start, nc, counts, counts, empty_i, empty_i, empty_d,
-               False)
+    pair_pass = by_size(n, _pair_pass, _pair_pass_serial)
+    pair_pass(x, radius, cutoff, order, keys, start, nc, counts, counts, empty_i, empty_i, empty_d,
+              False)
     offsets = np.zeros(n, np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     total = int(counts.sum())
     out_i = np.empty(total, np.int64)
     out_j = np.empty(total, np.int64)
     out_d = np.empty(total)
-    _pair_pass(x, radius, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, True)
+    pair_pass(x, radius, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, True)
     return out_i, out_j, out_d
 
 

@@ -12,6 +12,8 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from granucond_fmu.geometry.builds import by_size, two_builds
+
 
 @nb.njit(cache=True)
 def _count(n, eu, ev):
@@ -50,7 +52,6 @@ def _fill(n, eu, ev, g, diag_extra, indptr):
     return indices, data
 
 
-@nb.njit(cache=True, parallel=True)
 def _sort_merge(n, indptr, indices, data, counts):
     for u in nb.prange(n):
         a, b = indptr[u], indptr[u + 1]
@@ -73,6 +74,10 @@ def _sort_merge(n, indptr, indices, data, counts):
                 indices[w] = indices[k]
                 data[w] = data[k]
         counts[u] = w - a + 1 if b > a else 0
+
+
+# parallel and serial builds (geometry/builds.py): a small network compiles only the serial one
+_sort_merge, _sort_merge_serial = two_builds(_sort_merge)
 
 
 @nb.njit(cache=True)
@@ -107,7 +112,7 @@ def laplacian(n: int, eu, ev, g, diag_extra=None) -> sp.csr_matrix:
                          "indices hold")
     indices, data = _fill(n, eu, ev, g, extra, indptr)
     counts = np.zeros(n, np.int64)
-    _sort_merge(n, indptr, indices, data, counts)
+    by_size(n, _sort_merge, _sort_merge_serial)(n, indptr, indices, data, counts)
     if np.array_equal(counts, deg):
         # no duplicate edges (the usual case): the rows are already compact
         newptr, ni, nd = indptr.astype(np.int32), indices, data

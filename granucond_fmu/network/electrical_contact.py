@@ -83,6 +83,8 @@ def conductance_contact_radius(area, alpha, rho):
 
 import numba as _nb  # noqa: E402
 
+from granucond_fmu.geometry.builds import by_size, two_builds  # noqa: E402
+
 
 @_nb.njit(cache=True)
 def pair_contact_area(ri, rj, d, ratio, hertz):
@@ -102,11 +104,16 @@ def pair_contact_area(ri, rj, d, ratio, hertz):
     return np.pi * max(a2, 0.0)
 
 
-@_nb.njit(cache=True, parallel=True)
 def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     """G [S] of sphere pairs (i, j) at centre distance d [m]: per material pair (mat indices) the
     tables alpha [-], rho [Ohm m] and the overlap correction ratio [-]; hertz: area model pi R* delta
-    (else the overlap circle); central: wire length d (else the contact radius)."""
+    (else the overlap circle); central: wire length d (else the contact radius). Parallel over the
+    pairs from PARALLEL_MIN of them on (geometry/builds.py)."""
+    return by_size(len(i), _pair_conductances, _pair_conductances_serial)(
+        i, j, d, r, mat, alpha, rho, ratio, hertz, central)
+
+
+def _pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     n = i.shape[0]
     G = np.empty(n)
     for e in _nb.prange(n):
@@ -123,9 +130,16 @@ def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     return G
 
 
-@_nb.njit(cache=True, parallel=True)
+_pair_conductances, _pair_conductances_serial = two_builds(_pair_conductances)
+
+
 def pair_contact_points(i, j, d, x, r):
-    """Contact points (k, 3) [m] on the centre lines at r_i - delta/2 from sphere i."""
+    """Contact points (k, 3) [m] on the centre lines at r_i - delta/2 from sphere i (parallel over
+    the pairs from PARALLEL_MIN of them on)."""
+    return by_size(len(i), _pair_contact_points, _pair_contact_points_serial)(i, j, d, x, r)
+
+
+def _pair_contact_points(i, j, d, x, r):
     n = i.shape[0]
     out = np.empty((n, 3))
     for e in _nb.prange(n):
@@ -135,3 +149,6 @@ def pair_contact_points(i, j, d, x, r):
         for k in range(3):
             out[e, k] = x[i[e], k] + (x[j[e], k] - x[i[e], k]) * t
     return out
+
+
+_pair_contact_points, _pair_contact_points_serial = two_builds(_pair_contact_points)

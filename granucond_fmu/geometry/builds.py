@@ -2,6 +2,13 @@
 
     kernel, kernel_serial = two_builds(kernel)
     loop, loop_serial = two_builds(loop, parallel=False, serial_callees={"kernel": kernel_serial})
+    by_size(n, kernel, kernel_serial)(...)      # the parallel build from PARALLEL_MIN items on
+
+Used by every stage with parallel loops over spheres, pairs or rows (geometry, network, thermal,
+dem; solvers/amg.py has its own pair of builds). numba compiles a build on its first call, so a
+small scene compiles only the serial builds: on a cold cache (a fresh machine) a parallel build
+costs about 1.6x the compile time of its serial twin (mesh contacts: 15.5 s against 9.9 s on a
+loaded 2-core machine), and on a small bed the thread launches cost more than they save.
 
 The parallel build is the source itself jitted with parallel=True (its `prange` loops run on the
 threads); the serial build is a copy of the function jitted without it (`prange` is then `range`,
@@ -23,6 +30,16 @@ from __future__ import annotations
 import types
 
 import numba as nb
+
+# below this many items (spheres, pairs, rows) a kernel runs its serial build: the thread
+# launches of the parallel one cost more than they save (2 spheres: a DEM step in 2.6 us serial
+# against 30-100 us parallel), and a small scene compiles no parallel build at all
+PARALLEL_MIN = 4000
+
+
+def by_size(n: int, parallel_build, serial_build):
+    """The build of a kernel for n items: parallel from PARALLEL_MIN on, else serial."""
+    return parallel_build if n >= PARALLEL_MIN else serial_build
 
 
 def two_builds(src, parallel: bool = True, serial_callees: dict | None = None):
