@@ -135,3 +135,67 @@ def test_cosim_bed_is_the_gallery_small_copper_bed():
     assert ours == tables(gallery_text, EXAMPLES)
     scene = load_scene(example)  # and it loads as a scene
     assert len(scene.particles.radius) == 500 and [m.id for m in scene.meshes] == ["floor", "lid"]
+
+
+# --- outputs: never over tracked files; legends ---------------------------------------------------
+
+def _git(*args):
+    import subprocess
+
+    return subprocess.run(["git", *args], cwd=EXAMPLES.parent, capture_output=True, text=True)
+
+
+def _cosim():
+    import sys
+
+    sys.path.insert(0, str(EXAMPLES / "cosim"))
+    try:
+        import run_cosim
+    finally:
+        sys.path.remove(str(EXAMPLES / "cosim"))
+    return run_cosim
+
+
+@pytest.mark.parametrize("name", ["compaction", "percolation", "cosim"])
+def test_examples_write_to_an_ignored_folder_by_default(name, comp, perc):
+    """Each example's default output folder is examples/<name>/out/, which git ignores: running an
+    example never overwrites the tracked results beside it (they wrote there before)."""
+    if _git("rev-parse", "--is-inside-work-tree").returncode != 0:
+        pytest.skip("not a git checkout")
+    mod = {"compaction": comp, "percolation": perc, "cosim": None}[name] or _cosim()
+    assert mod.OUT == EXAMPLES / name / "out"
+    probe = mod.OUT / "compaction.png"
+    assert _git("check-ignore", "-q", str(probe)).returncode == 0, f"{probe} is not ignored"
+
+
+def test_cosim_run_leaves_the_tree_clean_and_plots_have_legends(tmp_path, monkeypatch):
+    """run_cosim.main with its default --out (shortened to 2 ms): the PNGs land in
+    examples/cosim/out/, `git status --porcelain` of examples/ is what it was, and every panel
+    of the figures has a legend naming all of its lines (the current/power panel: both axes)."""
+    pytest.importorskip("pythonfmu")
+    pytest.importorskip("fmpy")
+    import matplotlib.pyplot as plt
+
+    if _git("rev-parse", "--is-inside-work-tree").returncode != 0:
+        pytest.skip("not a git checkout")
+    run_cosim = _cosim()
+    before = _git("status", "--porcelain", "--", "examples").stdout
+    figs = []
+    real = plt.Figure.savefig
+
+    def spy(fig, *a, **k):
+        figs.append(fig)
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    run_cosim.main(["--t-end", "2e-3", "--h", "5e-4"])
+    assert (run_cosim.OUT / "capacitor_discharge.png").is_file()
+    assert (run_cosim.OUT / "pwm_source.png").is_file()
+    assert _git("status", "--porcelain", "--", "examples").stdout == before
+    assert len(figs) == 2
+    for fig in figs:
+        main_axes = [a for a in fig.axes if a.get_legend() is not None]
+        assert len(main_axes) == 3  # voltage, current + power, temperature
+        shown = {t.get_text() for a in main_axes for t in a.get_legend().get_texts()}
+        drawn = {ln.get_label() for a in fig.axes for ln in a.get_lines()}
+        assert drawn <= shown, drawn - shown

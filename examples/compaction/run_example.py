@@ -1,6 +1,6 @@
 """Compaction curve of a copper powder: bed resistance against lid force (issue 4).
 
-    python examples/compaction/run_example.py [OUTDIR]     (default: this script's directory)
+    python examples/compaction/run_example.py [OUTDIR]     (default: examples/compaction/out/)
 
 Runs scene.toml (600 copper spheres poured into a die, a lid servo stepping through 5, 10, 20, 40
 and 80 kPa by [[modify]] entries) through granucond_fmu.simulation.Simulation, takes the settled
@@ -29,6 +29,10 @@ from granucond_fmu.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
 SCENE = HERE / "scene.toml"
+# where a run writes by default: ignored by git, so a run never overwrites the tracked results
+# (compaction.csv and compaction.png beside this script are the ones examples/compaction/README.md
+# shows)
+OUT = HERE / "out"
 LID = "lid"
 SAMPLE = 5e-4  # s between samples of the lid force and the resistance
 SETTLE_FRACTION = 0.25  # the settled value: the mean over the last quarter of a hold
@@ -172,7 +176,7 @@ def plot(rec, settled, png, runtime=None):
 
 
 def main(outdir=None):
-    out = Path(outdir) if outdir else HERE
+    out = Path(outdir) if outdir else OUT
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rec, settled = run_compaction(load_scene(SCENE), log=print)

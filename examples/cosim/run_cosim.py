@@ -1,6 +1,6 @@
 """Co-simulate the granular bed (GranuCond.fmu) with a power-electronics FMU and plot the result.
 
-    python examples/cosim/run_cosim.py [--h STEP] [--out DIR]
+    python examples/cosim/run_cosim.py [--h STEP] [--t-end T] [--out DIR]   (default examples/cosim/out/)
 
 Two FMUs in one process, coupled by a hand-written fmpy master, Gauss-Seidel: the source gets
 the bed's port conductance Y_lid_lid and gives the terminal voltage; the bed gets that voltage and
@@ -23,6 +23,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
+# where a run writes by default: ignored by git, so a run never overwrites the tracked PNGs beside
+# this script (the figures fmu_src/README.md describes)
+OUT = HERE / "out"
 sys.path.insert(0, str(ROOT / "fmu_src"))
 import testing  # noqa: E402  (fmu_src/testing.py: build_once, Slave)
 
@@ -79,18 +82,23 @@ def plot(rows, title, path):
     if any(rows["V_c"]):
         ax[0].plot(t, [1e3 * v for v in rows["V_c"]], "--", label="bank V_c")
     ax[0].set_ylabel("voltage [mV]")
-    ax[0].legend()
+    ax[0].legend(loc="best", fontsize=8)
     ax[0].set_title(title)
-    ax[1].plot(t, rows["I"], color="C3", label="bed current")
+    ax[1].plot(t, rows["I"], color="C3", label="bed current [A] (left axis)")
     ax[1].set_ylabel("bed current [A]")
     ax1b = ax[1].twinx()
-    ax1b.plot(t, rows["P"], color="C2", lw=0.8)
+    ax1b.plot(t, rows["P"], color="C2", lw=0.8, label="Joule power in the bed [W] (right axis)")
     ax1b.set_ylabel("Joule power [W]", color="C2")
+    # one legend for both axes of the panel (a twin axis has its own lines)
+    lines = ax[1].get_lines() + ax1b.get_lines()
+    ax[1].legend(lines, [ln.get_label() for ln in lines], loc="best", fontsize=8)
     ax[2].plot(t, rows["T_mean"], label="mean")
     ax[2].plot(t, rows["T_max"], label="max")
     ax[2].set_ylabel("particle temperature [K]")
     ax[2].set_xlabel("time [ms]")
-    ax[2].legend()
+    ax[2].legend(loc="best", fontsize=8)
+    for a in ax:
+        a.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -98,18 +106,21 @@ def plot(rows, title, path):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default=str(HERE), help="folder of the PNGs (default: beside this)")
+    p.add_argument("--out", default=str(OUT),
+                   help="folder of the PNGs (default: examples/cosim/out/, ignored by git)")
     p.add_argument("--h", type=float, default=2.5e-4, help="communication step [s]")
+    p.add_argument("--t-end", type=float, default=0.1,
+                   help="end of the capacitor discharge [s]; the PWM run lasts half of it")
     a = p.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         bed_fmu = testing.build_once(tmp, HERE / "bed.toml")
         src_fmu = build_source(tmp)
-        cap = cosimulate(bed_fmu, src_fmu, 0, 0.1, a.h, C=500.0, V0=0.2, R_series=2e-5)
+        cap = cosimulate(bed_fmu, src_fmu, 0, a.t_end, a.h, C=500.0, V0=0.2, R_series=2e-5)
         plot(cap, "500 F bank at 0.2 V discharging through the bed (20 uOhm series)",
              out / "capacitor_discharge.png")
-        pwm = cosimulate(bed_fmu, src_fmu, 1, 0.05, a.h / 2, V_pwm=0.05, f_pwm=200.0, duty=0.3,
+        pwm = cosimulate(bed_fmu, src_fmu, 1, a.t_end / 2, a.h / 2, V_pwm=0.05, f_pwm=200.0, duty=0.3,
                          R_series=2e-5)
         plot(pwm, "200 Hz PWM source, 50 mV, duty 0.3", out / "pwm_source.png")
     E_bank = 0.5 * 500.0 * (0.2 ** 2 - cap["V_c"][-1] ** 2)

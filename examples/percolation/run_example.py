@@ -1,6 +1,6 @@
 """Percolation of current through a conductive/insulating sphere mixture (issue 4).
 
-    python examples/percolation/run_example.py [OUTDIR]     (default: this script's directory)
+    python examples/percolation/run_example.py [OUTDIR]     (default: examples/percolation/out/)
 
 Static beds of ~2000 spheres (radius 0.5 mm) between a floor at 0 V and a lid at 1 V. A fraction
 phi of the spheres is copper (conducting), the rest glass (insulating: particle_group = ["copper"]).
@@ -34,6 +34,9 @@ from granucond_fmu.geometry.packings import fcc_block
 from granucond_fmu.scene import Material
 from granucond_fmu.simulation import Simulation
 
+# where a run writes by default: ignored by git, so a run never overwrites the tracked results
+# (percolation.csv and percolation.png beside this script, shown by its README)
+OUT = Path(__file__).resolve().parent / "out"
 RADIUS = 0.5e-3  # m
 VOLTAGE = 1.0  # V on the lid, floor at 0 V
 PHIS = (0.0, 0.1, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0)
@@ -213,7 +216,7 @@ def plot(rows, png, coordination):
 
 
 def main(outdir=None):
-    out = Path(outdir) if outdir else Path(__file__).resolve().parent
+    out = Path(outdir) if outdir else OUT
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rows = sweep(log=print)
