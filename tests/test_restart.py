@@ -194,6 +194,13 @@ def test_continued_into_another_folder_starts_fresh_files(reference, tmp_path):
     # the header and the rows after the restart, as the uninterrupted run wrote them
     assert rows[0] == ref_rows[0] and rows[1:] == ref_rows[len(ref_rows) - len(rows) + 1:]
     assert np.array_equal(sim.dem.positions(), ref.dem.positions())
+    # a folder moved after the interruption is still the run's own folder: continued in place
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.move(out, moved)
+    run_folder(path, moved, restart=moved / "restart.granucond")
+    assert (moved / "probes.csv").read_bytes() == (ref_out / "probes.csv").read_bytes()
 
 
 def test_sigterm_from_outside_stops_cleanly_and_continues(tmp_path):

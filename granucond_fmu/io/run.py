@@ -359,7 +359,10 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
         sched = Schedule.from_plain((resume or {}).get("run"), str(resume.get("source",
                                                                           "restart file")))
         sched.regrid(fresh.dt_out, fresh.dt_vtk, fresh.dt_restart, sim.time, eps)
-        same_folder = sched.out is not None and Path(sched.out) == out.resolve()
+        # the folder the restart file was written for, or the one it lies in (a moved folder)
+        here = out.resolve()
+        same_folder = ((sched.out is not None and Path(sched.out) == here)
+                       or ("source" in resume and Path(resume["source"]).resolve().parent == here))
     s = sim.scene.simulation or {}
     writer = Writer(out, sim, vtk_on=s.get("vtk", True), resume=sched if same_folder else None)
     sched.out = str(out.resolve())
