@@ -547,9 +547,10 @@ class DEM:
         """(touching sphere pairs, touching sphere-triangle contacts of `meshes`, a 63-bit hash of
         the set of both) now, as plain ints; meshes: a list of mesh ids (default: every mesh).
         Equal signatures mean the same contacts (up to a hash collision, ~2^-63), whatever the
-        internal order. One numba pass over the pair and wall lists, no sort: 1.2 ms on a bed of
-        1e4 spheres (6.1e4 touching list pairs) on a loaded 2-core machine, where contact_counts
-        took 18 ms."""
+        internal order. One numba pass over the pair and wall lists, no sort: 0.6-1.2 ms on an FCC
+        bed of 1e4 spheres (6.1e4 touching list pairs) on a 2-core machine under load 8-10, where
+        contact_counts' numpy took 10-18 ms (to reproduce: time both on a DEM of
+        gallery.fcc_bed(10000) after one step)."""
         ms = self.meshes
         if meshes is None:
             counted = np.ones(len(ms.tri), np.bool_)
