@@ -93,8 +93,7 @@ class Simulation:
 
     def __init__(self, scene, *, log=None, want_ports: bool = False):
         self.scene = scene
-        # the hash a saved state of this scene carries: taken now, before anything moves
-        self.scene_hash = scene_hash(scene)
+        self._scene_hash = None  # of the scene as it starts: see scene_hash
         self.log = log if (log is not None and scene.conductivity.verbose) else None
         self.user_log = log
         self.want_ports = want_ports  # keep the port basis up to date (an FMU needs dI/dV)
@@ -122,6 +121,15 @@ class Simulation:
         self._initialized = False
 
     # --- set-up --------------------------------------------------------------------------------
+    @property
+    def scene_hash(self) -> str:
+        """sha256 of the scene (state_file.scene_hash) that a saved state of it carries, taken
+        when first asked for and at the latest at the first network build, before anything
+        moves (changes made to the scene before, such as an FMU's parameters, are in it)."""
+        if self._scene_hash is None:
+            self._scene_hash = scene_hash(self.scene)
+        return self._scene_hash
+
     def electrode_values(self) -> np.ndarray:
         """Electrode values in mesh order: V for voltage meshes, A for current ones (0: zero-current)."""
         return np.array([m.voltage if m.kind == "voltage" else (m.current or 0.0)
@@ -246,6 +254,7 @@ class Simulation:
 
     def build(self) -> ContactNetwork:
         """Detect contacts, build the network and assemble its Kirchhoff system (no solve)."""
+        self.scene_hash  # noqa: B018  (taken before update_scene moves the scene's particles)
         t = time.perf_counter()
         pairs, walls = self._contacts()
         if self.dem is not None:
