@@ -103,10 +103,12 @@ def cmd_run(args):
     from pathlib import Path
 
     from granucond_fmu.io.plots import plot_all
-    from granucond_fmu.io.progress import Progress
+    from granucond_fmu.io.progress import CompileNote, Progress
     from granucond_fmu.io.run import resume, run
     from granucond_fmu.simulation import Simulation
 
+    # numba compiles on first calls (an empty cache: a minute or more): said on stderr at once
+    compile_note = CompileNote(quiet=args.quiet).start()
     scene = scene_of(args.scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     extra = resume(sim, args.restart) if args.restart else None
@@ -119,6 +121,7 @@ def cmd_run(args):
                   resume=extra)
     if progress is not None:
         progress.close()
+    compile_note.stop()
     code = 128 + summary.signal if summary.interrupted else 0
     mesh, area = scene.servo_mesh()
     plots = {}

@@ -186,3 +186,29 @@ def test_compile_note_quiet_says_one_line_and_nothing_when_cached():
     note.stop()
     note.stop()  # idempotent
     assert s.getvalue() == ""
+
+
+def test_granucond_run_listens_for_compilations(tmp_path, monkeypatch):
+    """`granucond run` starts a CompileNote before it builds anything (so a cold cache is said at
+    once) and stops it after the run, --quiet passed on."""
+    from granucond_fmu import cli
+    from granucond_fmu.gallery import write_seed_example
+    from granucond_fmu.io import progress
+
+    calls = []
+
+    class Recorder(progress.CompileNote):
+        def start(self):
+            calls.append(("start", self.quiet))
+            return super().start()
+
+        def stop(self):
+            calls.append(("stop", self.quiet))
+            return super().stop()
+
+    monkeypatch.setattr(progress, "CompileNote", Recorder)
+    write_seed_example(tmp_path / "bed", "seed_voltage")
+    code = cli.main(["run", str(tmp_path / "bed" / "scene.toml"), "--quiet", "--no-plot",
+                     "--out", str(tmp_path / "out")])
+    assert code == 0
+    assert calls == [("start", True), ("stop", True)]
