@@ -749,16 +749,18 @@ class Simulation:
             dem = self._make_dem(pending=[])
             dem.import_state(v(d, "dem", dict, "sim"), rd.sub("dem/"))
             heat = dem.heat
-        elif not self.scene.is_static and out["_initialized"]:
-            rd.fail("holds no DEM, but the scene moves")
-        else:
+        elif not self.scene.is_static:
+            if out["time"] > 0.0:
+                # (at t = 0 a moving scene may have been solved without its DEM: solve())
+                rd.fail(f"holds no DEM at t = {out['time']!r} s, but the scene moves")
+        elif out["_initialized"]:
             heat = self._make_static_heat()
-        if ("heat" in d) != (heat is not None and out["_initialized"]):
+        if ("heat" in d) != (heat is not None):
             rd.fail("heat transfer state and scene disagree ([enable_heat_transfer])")
         if "heat" in d:
             heat.import_state(v(d, "heat", dict, "sim"), rd.sub("heat/"))
         out["dem"] = dem
-        out["heat"] = heat if dem is None and out["_initialized"] else None
+        out["heat"] = heat if dem is None else None
         # the network, its Kirchhoff system, the electric result and the port basis
         net = system = result = ports = None
         if "network" in d:

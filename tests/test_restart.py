@@ -347,7 +347,7 @@ def test_bad_restart_files_are_refused_in_one_line(saved, tmp_path, capsys):
         {"dem/pi": a["dem/pi"] + 10 ** 6})), capsys, "outside")
     _refused(tmp_path, path, _redump(blob, edit_arrays=lambda a: a.update(
         {"net/ni": a["net/ni"] - 10 ** 6})), capsys, "outside")
-    _refused(tmp_path, path, _redump(blob, lambda h: h["sim"].pop("dem")), capsys, "no DEM")
+    _refused(tmp_path, path, _redump(blob, lambda h: h["sim"].pop("dem")), capsys, "holds no DEM at t =")
     _refused(tmp_path, path, _redump(blob, lambda h: h["extra"].pop("run")), capsys,
              "run schedule")
     _refused(tmp_path, path, _redump(blob, lambda h: h["sim"].update(solves="many")), capsys,
@@ -468,3 +468,17 @@ def test_fmu_refuses_bad_states_without_dying(tmp_path):
         bed.step(1e-3)  # still alive and stepping
     finally:
         bed.close()
+
+
+def test_state_of_a_moving_scene_solved_before_its_dem(saved):
+    """`solve()` of a moving scene at t = 0 leaves the DEM to `advance`: its state restores and
+    continues as the original does (a state without a DEM is refused only at t > 0)."""
+    path, _ = saved
+    a = Simulation(parse_scene(path.read_text()))
+    a.solve()
+    b = Simulation(parse_scene(path.read_text()))
+    b.set_state(a.get_state())
+    a.advance(0.001)
+    b.advance(0.001)
+    assert np.array_equal(a.dem.positions(), b.dem.positions()) and a.solves == b.solves
+    assert np.array_equal(a.temperatures(), b.temperatures())
