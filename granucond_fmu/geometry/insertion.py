@@ -20,6 +20,9 @@ import numpy as np
 
 from granucond_fmu.errors import SceneError
 
+MAX_SPHERES = 2_000_000  # spheres of one insertion (its arrays and candidates: ~1 GB)
+PACKING_MAX = 0.7405  # densest packing of equal spheres (FCC): no region holds more solid
+
 
 @dataclass
 class InsertedSpheres:
@@ -153,6 +156,7 @@ def insert(ins: Insertion) -> InsertedSpheres:
         raise SceneError("insertion needs exactly one of count and volume_fraction",
                          key="count", value=ins.count)
     vol = ins.region.volume() if hasattr(ins.region, "volume") else _bounds(ins.region) and 0
+    _check_fits(ins, vol)
     if ins.count is not None:
         if not (isinstance(ins.count, (int, np.integer)) and ins.count >= 0):
             raise SceneError(f"count must be an integer >= 0, got {ins.count!r}", key="count",
@@ -181,6 +185,42 @@ def insert(ins: Insertion) -> InsertedSpheres:
         raise SceneError(f"insertion method must be 'random' or 'lattice', got {ins.method!r}",
                          key="method", value=ins.method)
     return InsertedSpheres(x, r, np.full(len(r), ins.material, dtype=object))
+
+
+def _check_fits(ins: Insertion, vol: float) -> None:
+    """Refuse, before any sphere is drawn, an insertion that cannot fit or finish: a region of no
+    volume, more than MAX_SPHERES spheres, or an expected solid volume (count x the mean sphere
+    volume) above PACKING_MAX of the region. The mean is taken from a sample of a separate
+    generator, so the seeded packing is unchanged."""
+    if not (math.isfinite(vol) and vol > 0):
+        raise SceneError(f"the region {ins.region} has no volume ({vol:.3g} m^3): it needs lo < hi "
+                         "(z0 < z1)", key="hi", value=str(ins.region))
+    if ins.count is not None and isinstance(ins.count, (int, np.integer)) and (
+            ins.count > MAX_SPHERES):
+        raise SceneError(f"count = {ins.count} is beyond the limit of {MAX_SPHERES} spheres of one "
+                         "insertion", key="count", value=ins.count)
+    if not ins.count and ins.volume_fraction is None:
+        return
+    probe = ins.distribution.sample(np.random.default_rng(12345), 1024)
+    v_mean = float(np.mean(4.0 / 3.0 * np.pi * probe ** 3))
+    if ins.count is not None:
+        if not isinstance(ins.count, (int, np.integer)):
+            return  # insert() names the bad count
+        need = ins.count * v_mean
+        if need > PACKING_MAX * vol:
+            raise SceneError(f"count = {ins.count} spheres (mean volume {v_mean:.3g} m^3) need "
+                             f"{need:.3g} m^3 of solid; the region of {vol:.3g} m^3 holds at most "
+                             f"{PACKING_MAX * vol:.3g} m^3 ({PACKING_MAX} x its volume, the "
+                             f"densest packing): at most {int(PACKING_MAX * vol / v_mean)} fit",
+                             key="count", value=ins.count)
+        return
+    phi = ins.volume_fraction
+    n = phi * vol / v_mean if 0 < phi < 1 else 0.0
+    if n > MAX_SPHERES:
+        raise SceneError(f"volume_fraction = {phi!r} of a region of {vol:.3g} m^3 needs about "
+                         f"{n:.3g} spheres of mean volume {v_mean:.3g} m^3, beyond the limit of "
+                         f"{MAX_SPHERES} spheres of one insertion", key="volume_fraction",
+                         value=phi)
 
 
 def _lattice(ins, r):

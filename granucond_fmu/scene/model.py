@@ -12,7 +12,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.geometry.stl import degenerate_mask
 from granucond_fmu.scene import schema
+
+# What a scene may hold (the README's error section lists them). Lengths: float64 products of
+# coordinates, radii and overlaps stay finite and a contact area of a 1e-300 m sphere does not
+# underflow to 0 (R = inf silently). Budgets: what a run can finish and a disk can hold.
+LENGTH_MAX = 1e6  # |coordinate| and radius of spheres and mesh vertices [m]
+RADIUS_MIN = 1e-9  # smallest sphere radius [m]
+STEP_BUDGET = 1e9  # DEM steps of one run (duration / timestep)
+ROW_BUDGET = 1e6  # probes.csv rows of one run (duration / output_interval)
+FRAME_BUDGET = 1e4  # VTK frames and restart files of one run (duration / interval)
 
 
 @dataclass
@@ -217,6 +227,11 @@ class Scene:
         r = self.particles.radius
         return 0.5 * float(r.min()) if len(r) else 0.0
 
+    def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
+        """The line of `key` in occurrence `index` of [table] / [[table]] of the scene file (the
+        table's header when the key is absent), None for a scene not read from a file."""
+        return self._src.line_of(table, index, key)
+
     # --- checks ---------------------------------------------------------------------------------
     def _err(self, msg, *, table, index, key, value, hint=None):
         return SceneError(msg, key=key, value=value, file=self.file,
@@ -271,6 +286,27 @@ class Scene:
             if not np.isfinite(tri).all():
                 raise self._err(f"mesh {m.id!r} has non-finite coordinates", table="mesh",
                                 index=k, key="file", value=m.file)
+            big = np.flatnonzero(np.abs(tri).max(axis=(1, 2)) > LENGTH_MAX)
+            if len(big):
+                raise self._err(f"mesh {m.id!r} triangle {int(big[0])}: a vertex coordinate "
+                                f"{float(np.abs(tri[big[0]]).max()):.6g} m is beyond the limit "
+                                f"|x| <= {LENGTH_MAX:g} m (check scale / the file's unit)",
+                                table="mesh", index=k, key="file" if m.file else "center",
+                                value=m.file)
+            degenerate = degenerate_mask(tri)
+            if degenerate.all():
+                # a mesh of zero area touches nothing: its electrode would give R = inf silently
+                raise self._err(f"mesh {m.id!r}{' (' + m.file + ')' if m.file else ''}: all "
+                                f"{len(tri)} triangles have zero area (triangle 0: "
+                                f"{tri[0].tolist()}); a mesh needs triangles of nonzero area",
+                                table="mesh", index=k, key="file" if m.file else "size",
+                                value=m.file)
+            for key in ("voltage", "current"):
+                v = getattr(m, key)
+                if v is not None and not (math.isfinite(v) and abs(v) <= schema.MAGNITUDE_MAX):
+                    raise self._err(f"mesh {m.id!r} {key} = {v!r} is beyond the limit |x| <= "
+                                    f"{schema.MAGNITUDE_MAX:g} of a number in a scene",
+                                    table="mesh", index=k, key=key, value=v)
         c = self.conductivity
         tab = "enable_electrical_conductivity"
         for mid in c.meshes:
@@ -300,6 +336,12 @@ class Scene:
                                 key="particle_group", value=c.particle_group)
             for name in c.particle_group:
                 need_material(name, tab, None, "particle_group")
+        if not 0.0 < c.hypre_convergence_tolerance < 1.0:
+            raise self._err(f"[{tab}] hypre_convergence_tolerance must lie in (0, 1) (an error "
+                            f"estimate relative to the voltage span), got "
+                            f"{c.hypre_convergence_tolerance!r}", table=tab, index=None,
+                            key="hypre_convergence_tolerance",
+                            value=c.hypre_convergence_tolerance)
         if c.contact_area not in ("overlap", "hertz"):
             raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
                             f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
@@ -335,6 +377,11 @@ class Scene:
                 if v is not None and not (math.isfinite(v) and v > 0):
                     raise self._err(f"material {m.name!r} {key} must be a finite number > 0, got "
                                     f"{v!r}", table="material", index=k, key=key, value=v)
+                if v is not None and not schema.POSITIVE_MIN <= v <= schema.MAGNITUDE_MAX:
+                    raise self._err(f"material {m.name!r} {key} = {v!r} lies outside "
+                                    f"{schema.POSITIVE_MIN:g} .. {schema.MAGNITUDE_MAX:g}, the "
+                                    "range of a positive quantity in a scene (SI units)",
+                                    table="material", index=k, key=key, value=v)
             if m.youngsModulusOriginal is not None and (m.youngsModulus is None
                                                         or m.poissonsRatio is None):
                 raise self._err(f"material {m.name!r} sets youngsModulusOriginal but not "
@@ -345,11 +392,74 @@ class Scene:
                 raise self._err(f"material {m.name!r} poissonsRatio must lie in (-1, 0.5), got "
                                 f"{m.poissonsRatio!r}", table="material", index=k,
                                 key="poissonsRatio", value=m.poissonsRatio)
+        for k, it in enumerate(self.interactions):
+            e = it.coefficientRestitution
+            if e is not None and not 0.0 < e <= 1.0:
+                raise self._err(f"[[material_interaction]] #{k + 1} coefficientRestitution must "
+                                f"lie in (0, 1], got {e!r}", table="material_interaction",
+                                index=k, key="coefficientRestitution", value=e)
         for k, p in enumerate(self.calculate):
             self._validate_probe(k, p, ids)
         for k, m in enumerate(self.modifications):
             self._validate_modify(k, m, ids)
+        if self.simulation is not None:
+            self._validate_budget()
         return self
+
+    def _validate_budget(self):
+        """Refuse a run that cannot finish or whose outputs no disk holds: more DEM steps than
+        STEP_BUDGET, more probes rows than ROW_BUDGET, more VTK frames or restart files than
+        FRAME_BUDGET."""
+        s = self.simulation
+        end = s["duration"]
+
+        def refuse(key, value, n, what, budget):
+            return self._err(f"[simulation] {key} = {value!r} s: duration = {end!r} s needs "
+                             f"{n:.3g} {what}, beyond the budget of {budget:.3g}; raise {key} "
+                             "or shorten duration", table="simulation", index=None, key=key,
+                             value=value)
+
+        for key, what, budget, on in (
+                ("output_interval", "probes rows", ROW_BUDGET, True),
+                ("vtk_interval", "VTK frames", FRAME_BUDGET, s.get("vtk", True)),
+                ("restart_interval", "restart files", FRAME_BUDGET, True)):
+            v = s.get(key)
+            if on and v is not None and end / v > budget:
+                raise refuse(key, v, end / v, what, budget)
+        if self.frozen or not len(self.particles.radius):
+            return
+        dt = s.get("timestep")
+        if dt is not None:
+            if end / dt > STEP_BUDGET:
+                raise refuse("timestep", dt, end / dt, "DEM steps", STEP_BUDGET)
+            return
+        # "auto": dt <= timestep_fraction x the smallest Rayleigh time (dem.timestep), so this
+        # count is a lower bound of the steps the run takes
+        tr = self._rayleigh_time_min()
+        if tr is not None and end / (s["timestep_fraction"] * tr) > STEP_BUDGET:
+            n = end / (s["timestep_fraction"] * tr)
+            raise self._err(f"[simulation] duration = {end!r} s needs at least {n:.3g} DEM steps "
+                            f"(timestep = \"auto\": {s['timestep_fraction']:g} x the Rayleigh "
+                            f"time {tr:.3g} s), beyond the budget of {STEP_BUDGET:.3g}; shorten "
+                            "duration", table="simulation", index=None, key="duration", value=end)
+
+    def _rayleigh_time_min(self) -> float | None:
+        """Smallest Rayleigh time [s] of the spheres (the formula of dem.timestep), None when a
+        material lacks density, youngsModulus or poissonsRatio (the DEM reports that)."""
+        r = np.asarray(self.particles.radius, float)
+        mats = np.asarray(self.particles.material, dtype=object)
+        best = None
+        for m in self.materials:
+            if m.density is None or m.youngsModulus is None or m.poissonsRatio is None:
+                continue
+            sel = mats == m.name
+            if not sel.any():
+                continue
+            G = m.youngsModulus / (2.0 * (1.0 + m.poissonsRatio))
+            t = math.pi * float(r[sel].min()) * math.sqrt(m.density / G) / (
+                0.1631 * m.poissonsRatio + 0.8766)
+            best = t if best is None else min(best, t)
+        return best
 
     def _validate_modify(self, k, m, ids):
         """A [[modify]] (the seed's modify_command): its mesh exists and keeps its electrode kind."""
@@ -357,6 +467,10 @@ class Scene:
             return self._err(f"[[modify]] #{k + 1} at t = {m['time']} s: {msg}", table="modify",
                              index=k, key=key, value=m.get(key))
 
+        end = self.simulation["duration"] if self.simulation is not None else None
+        if end is not None and m["time"] > end:
+            raise err(f"time is after the end of the run (duration = {end!r} s): it would never "
+                      "apply", "time")
         changes = [key for key in ("voltage", "current", "motion") if m.get(key) is not None]
         if changes and m.get("mesh") is None:
             raise err(f"{changes[0]} needs mesh = ...", "mesh")
@@ -401,6 +515,18 @@ class Scene:
             raise SceneError(f"particle {bad[0]}: radius must be > 0 [m], got "
                              f"{float(r[bad[0]])!r}", key="radius", value=float(r[bad[0]]),
                              file=where, line=p.line_of(int(bad[0])))
+        bad = np.flatnonzero((r < RADIUS_MIN) | (r > LENGTH_MAX))
+        if len(bad):
+            raise SceneError(f"particle {bad[0]}: radius {float(r[bad[0]])!r} m lies outside "
+                             f"{RADIUS_MIN:g} .. {LENGTH_MAX:g} m, the range of a sphere radius",
+                             key="radius", value=float(r[bad[0]]), file=where,
+                             line=p.line_of(int(bad[0])))
+        bad = np.flatnonzero(np.abs(x).max(axis=1) > LENGTH_MAX) if len(x) else []
+        if len(bad):
+            k = int(bad[0])
+            raise SceneError(f"particle {k}: position {x[k].tolist()} m is beyond the limit "
+                             f"|x| <= {LENGTH_MAX:g} m of a coordinate", key="x",
+                             value=x[k].tolist(), file=where, line=p.line_of(k))
         mats = np.asarray(p.material, dtype=object)
         if mats.shape != (len(x),):
             raise SceneError("particles: one material per particle is needed", key="material",
@@ -414,6 +540,44 @@ class Scene:
         if p.body is not None and np.asarray(p.body).shape != (len(x),):
             raise SceneError("particles: one body id per particle is needed", key="body",
                              value=None, file=where)
+        self._validate_nested(x, r, where)
+
+    def _validate_nested(self, x, r, where):
+        """Refuse two spheres of different bodies of which one lies inside the other (or that
+        coincide): d <= |r_i - r_j|, or d <= 1e-6 (r_i + r_j). The contact laws have no normal
+        (d = 0 divides by zero in the DEM) and no contact area for them; it is a fault of the
+        packing (a row given twice, a sphere placed inside another), not a contact."""
+        if len(r) < 2:
+            return
+        from scipy.spatial import cKDTree
+
+        reach = max(float(r.max() - r.min()), 2e-6 * float(r.max()))
+        pairs = cKDTree(x).query_pairs(reach, output_type="ndarray")
+        if not len(pairs):
+            return
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = np.linalg.norm(x[i] - x[j], axis=1)
+        bad = (d <= np.abs(r[i] - r[j])) | (d <= 1e-6 * (r[i] + r[j]))
+        if self.particles.body is not None:
+            b = np.asarray(self.particles.body)
+            bad &= b[i] != b[j]  # spheres of one rigid body may overlap at will
+        if not bad.any():
+            return
+        k = np.flatnonzero(bad)
+        k = k[np.lexsort((j[k], i[k]))][0]
+        a, c = int(i[k]), int(j[k])
+        if r[c] > r[a]:
+            a, c = c, a
+        line = self.particles.line_of(c)
+        lines = (f" (lines {self.particles.line_of(a)} and {line})" if line is not None
+                 else "")
+        what = ("coincides with" if d[k] <= 1e-6 * (r[a] + r[c]) and r[a] == r[c]
+                else "lies inside")
+        raise SceneError(f"particle {c} at {x[c].tolist()} m, r = {float(r[c])!r} m {what} "
+                         f"particle {a} at {x[a].tolist()} m, r = {float(r[a])!r} m{lines} (centre "
+                         f"distance "
+                         f"{d[k]:.3g} m): a packing cannot hold one sphere inside another; "
+                         "remove one of them", key="x", value=x[c].tolist(), file=where, line=line)
 
     def _validate_probe(self, k, p: Probe, ids):
         def need(mid, key):

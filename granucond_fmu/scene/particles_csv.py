@@ -17,13 +17,17 @@ _PARTICLE_COLUMNS = ("x", "y", "z", "radius", "material", "body", "id")
 def _csv_number(text: str, column: str, path: Path, line: int, integer: bool = False):
     t = text.strip()
     try:
-        return int(t) if integer else float(t)
+        v = int(t) if integer else float(t)
     except ValueError:
         want = "an integer" if integer else "a number"
         raise SceneError(f"column {column!r}: {t!r} is not {want}", key=column, value=t,
                          file=str(path), line=line,
-                         hint="every row needs " + ("an integer body id" if integer else
+                         hint="every row needs " + ("an integer " + column if integer else
                                                     "numbers in x, y, z, radius [m]")) from None
+    if integer and not -2 ** 63 <= v < 2 ** 63:
+        raise SceneError(f"column {column!r}: {t} does not fit a 64-bit integer "
+                         f"(|{column}| < 2^63)", key=column, value=t, file=str(path), line=line)
+    return v
 
 
 def read_particles_csv(path: Path, default_material: str | None) -> Particles:
@@ -66,7 +70,9 @@ def read_particles_csv(path: Path, default_material: str | None) -> Particles:
     num = [cols.index(c) for c in ("x", "y", "z", "radius")]
     imat = cols.index("material") if "material" in cols else None
     ibody = cols.index("body") if "body" in cols else None
+    iid = cols.index("id") if "id" in cols else None
     data, mats, body, lines = [], [], [], []
+    seen_id: dict[int, int] = {}  # id -> line: an id names one sphere
     for row in rows:
         if not any(f.strip() for f in row):
             continue
@@ -84,6 +90,13 @@ def read_particles_csv(path: Path, default_material: str | None) -> Particles:
             mats.append(m)
         if ibody is not None:
             body.append(_csv_number(row[ibody], "body", path, n, integer=True))
+        if iid is not None:
+            pid = _csv_number(row[iid], "id", path, n, integer=True)
+            if pid in seen_id:
+                raise SceneError(f"column 'id': id {pid} is given twice (lines {seen_id[pid]} and "
+                                 f"{n}); each sphere needs its own id", key="id", value=pid,
+                                 file=str(path), line=n)
+            seen_id[pid] = n
         lines.append(n)
     if not data:
         raise SceneError("the particle file has no rows (only the header)", key="particles.file",

@@ -17,6 +17,13 @@ from granucond_fmu.solvers import registry as solver_registry
 
 _MISSING = object()
 
+# Limits of every number in a scene: float64 products of a few values inside them stay finite
+# (a voltage of 1e300 times a conductance overflows to inf and reads as a 0 Ohm bed; a resistivity
+# of 1e-300 gives conductances that overflow the solver).
+MAGNITUDE_MAX = 1e20  # |number| <= 1e20 in SI units
+POSITIVE_MIN = 1e-20  # a quantity that must be > 0 is >= 1e-20 in SI units
+INT_MAX = 2 ** 63 - 1  # integers fit int64
+
 
 @dataclass(frozen=True)
 class Key:
@@ -26,6 +33,7 @@ class Key:
     default: Any = _MISSING
     doc: str = ""
     choices: tuple = ()
+    limit: float | None = None  # largest value allowed (what a run can hold or finish), None: any
 
     @property
     def required(self) -> bool:
@@ -73,11 +81,25 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
+def _in_range(v: float, say, kind: str) -> float:
+    """v unless it lies beyond the scene's number limits (MAGNITUDE_MAX, POSITIVE_MIN)."""
+    if abs(v) > MAGNITUDE_MAX:
+        raise say(f"{v!r} is beyond the limit |x| <= {MAGNITUDE_MAX:g} of a number in a scene "
+                  "(SI units; larger values overflow float64 products)")
+    if kind == "positive" and v < POSITIVE_MIN:
+        raise say(f"{v!r} is below the limit {POSITIVE_MIN:g} of a positive quantity in a scene "
+                  "(SI units; smaller values overflow float64 quotients)")
+    return v
+
+
+def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple,
+            limit: float | None = None):
     if kind in ("float", "positive", "nonnegative"):
         if not _is_number(v):
             fix = "; write the number without quotes" if isinstance(v, str) else ""
             raise say(f"must be a number, got {type(v).__name__} {v!r}{fix}")
+        if isinstance(v, int) and abs(v) > INT_MAX:
+            raise say(f"{v!r} is beyond the limit |x| <= {MAGNITUDE_MAX:g} of a number in a scene")
         v = float(v)
         if not math.isfinite(v):
             raise say(f"must be a finite number, got {v!r}")
@@ -85,12 +107,18 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
             raise say(f"must be > 0, got {v!r}")
         if kind == "nonnegative" and v < 0.0:
             raise say(f"must be >= 0, got {v!r}")
-        return v
+        if limit is not None and v > limit:
+            raise say(f"must be <= {limit:g}, got {v!r}")
+        return _in_range(v, say, kind)
     if kind in ("int", "posint"):
         if isinstance(v, bool) or not isinstance(v, int):
             raise say(f"must be an integer, got {v!r}")
         if kind == "posint" and v <= 0:
             raise say(f"must be a positive integer, got {v!r}")
+        if abs(v) > INT_MAX:
+            raise say(f"{v!r} does not fit a 64-bit integer (|n| <= {INT_MAX})")
+        if limit is not None and v > limit:
+            raise say(f"must be <= {limit:g}, got {v!r} (the limit of what a run can hold)")
         return v
     if kind == "bool":
         # the seed writes yes/no; TOML writes true/false: both are accepted
@@ -121,6 +149,8 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
             raise say(f"must be {what}, got {v!r}")
         if not all(math.isfinite(float(a)) for a in v):
             raise say(f"must hold finite numbers, got {v!r}")
+        for a in v:
+            _in_range(float(a), say, "float")
         return [float(a) for a in v]
     if kind == "bool3":
         if not (isinstance(v, list) and len(v) == 3 and all(isinstance(a, bool) for a in v)):
@@ -131,7 +161,7 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple):
             return None
         if not _is_number(v) or not math.isfinite(float(v)) or not float(v) > 0:
             raise say(f"must be \"auto\" or a number > 0, got {v!r}")
-        return float(v)
+        return _in_range(float(v), say, "positive")
     if kind == "table":
         if not isinstance(v, dict):
             raise say(f"must be a table, got {v!r}")
@@ -176,7 +206,7 @@ def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | Non
         if spec.kind == "value":
             out[k] = raw[k]
             continue
-        out[k] = _coerce(spec.kind, raw[k], say, spec.choices)
+        out[k] = _coerce(spec.kind, raw[k], say, spec.choices, spec.limit)
     return out
 
 
@@ -198,7 +228,7 @@ MATERIAL_INTERACTION = {
     "materials": required("strpair", "the two material names"),
     "contactResistancePrefactor": Key("positive", None, "alpha [-]"),
     "electricHeatingPrefactor": Key("nonnegative", None, "beta [-]"),
-    "coefficientRestitution": Key("positive", None, "e [-]"),
+    "coefficientRestitution": Key("positive", None, "e [-], in (0, 1]", limit=1.0),
     "coefficientFriction": Key("nonnegative", None, "mu [-]"),
     "coefficientRollingFriction": Key("nonnegative", None, "rolling resistance mu_r [-]"),
 }
@@ -211,7 +241,7 @@ MESH = {
     "center": Key("numlist", None, "plate: centre (3) [m]; cylinder: axis (x, y) [m]"),
     "size": Key("vec2", None, "plate: edge lengths [m]"),
     "normal": Key("str", "z", "plate: normal axis", ("x", "y", "z")),
-    "n": Key("posint", 1, "subdivisions per side"),
+    "n": Key("posint", 1, "subdivisions per side", limit=1000),
     "flip": Key("bool", False, "plate: normal towards -normal"),
     "lo": Key("vec3", None, "box: lower corner [m]"),
     "hi": Key("vec3", None, "box: upper corner [m]"),
@@ -219,7 +249,7 @@ MESH = {
     "radius": Key("positive", None, "cylinder radius [m]"),
     "z0": Key("float", None, "cylinder bottom [m]"),
     "z1": Key("float", None, "cylinder top [m]"),
-    "segments": Key("posint", 48, "cylinder facets around"),
+    "segments": Key("posint", 48, "cylinder facets around", limit=4096),
     "caps": Key("bool", False, "cylinder with end caps"),
     "temperature": Key("positive", None, "heat bath temperature [K] (enable_heat_transfer)"),
     "motion": Key("table", None, "[mesh.motion]: how the mesh moves"),
