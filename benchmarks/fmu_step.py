@@ -13,6 +13,13 @@
    steps (one re-solve, k = 2 port solves, per step).
 3. First-step latency (instantiate, initialize, first step) of a fresh process, with a cold and
    then a warm numba cache (GRANUCOND_FMU_CACHE in a temporary folder).
+
+    python benchmarks/fmu_step.py --exit-runs 60 [--stock-wrapper]
+
+4. Exit: N fresh processes, two at a time, each a user's fmpy script (simulate_fmu on the small
+   bed with heat, 10 steps, nothing done at exit); counts the exit codes. --stock-wrapper builds
+   the FMU with pythonfmu's stock binary instead of GranuCond's patched one
+   (fmu_src/wrapper/README.md), to measure what the patch changes.
 """
 
 from __future__ import annotations
@@ -98,13 +105,38 @@ def latency(fmu_path, cache_dir, scene_file) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def exit_runs(n: int, patched: bool) -> dict:
+    """Exit codes of n fresh fmpy processes (two at a time) on the small bed with heat."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        scene = testing.static_scene_toml(tmp / "heat.toml")
+        fmu = testing.build_once(tmp, str(scene), patched_wrapper=patched)
+        script = testing.fmpy_script(fmu, scene)
+        out = testing.run_pairs([[sys.executable, "-c", script]] * n, tmp)
+    codes = {}
+    for rc, o, e in out:
+        codes[rc] = codes.get(rc, 0) + 1
+    outputs = {o.split()[-2] if o.split() else "" for rc, o, e in out}
+    res = {"wrapper": "patched" if patched else "stock", "runs": n, "exit_codes": codes,
+           "died": n - codes.get(0, 0), "distinct_lid_currents": len(outputs),
+           "messages": sorted({e.strip().splitlines()[-1] for rc, o, e in out if rc and e})}
+    print(json.dumps(res, indent=1))
+    return res
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=20000, help="steps per unchanged-network run")
     p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
     p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--exit-runs", type=int, default=0, metavar="N",
+                   help="only count the exit codes of N fresh fmpy processes")
+    p.add_argument("--stock-wrapper", action="store_true",
+                   help="with --exit-runs: the FMU with pythonfmu's stock binary")
     a = p.parse_args(argv)
+    if a.exit_runs:
+        return exit_runs(a.exit_runs, not a.stock_wrapper)
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -14,16 +14,24 @@ the same kinds.
 Steps: (1) the variable table of the scene (`variable_table`) is written as JSON beside the slave;
 (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
 table and `requirements.txt` as project files; (3) `modeldescription.complete` adds what pythonfmu
-cannot write (units and their definitions, min/max, InitialUnknowns) to modelDescription.xml.
+cannot write (units and their definitions, min/max, InitialUnknowns) to modelDescription.xml;
+(4) `export_library` puts GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap
+corruption at exit, logged errors returned as fmi2Error) in binaries/linux64, compiled once per
+machine with its C++ compiler (where there is none, the stock binary stays, with a warning).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import zipfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -33,6 +41,8 @@ SLAVE = HERE / "granucond_bed_slave.py"
 LAYOUT_NAME = "granucond_bed_layout.json"
 REQUIREMENTS = ["numpy>=1.26", "scipy>=1.11", "numba>=0.59", "pyamg>=5.0", "psutil>=5.9"]
 MODEL_NAME = "GranuCond"
+WRAPPER = HERE / "wrapper"  # pythonfmu 0.7.0's C++ export library, patched (wrapper/README.md)
+WRAPPER_NOTE = "granucond_wrapper.txt"  # in the FMU resources: which binary linux64 holds
 
 sys.path.insert(0, str(HERE))
 import modeldescription  # noqa: E402  (fmu_src/modeldescription.py)
@@ -136,9 +146,71 @@ def variable_table(scene, scene_file: str = "") -> dict:
             "build_scene": str(scene.file) if scene.file else "", "variables": v}
 
 
-def build(output=None, scene_path=None) -> Path:
+def export_library() -> tuple[Path | None, str]:
+    """The patched pythonfmu export library (fmu_src/wrapper/) compiled for this machine
+    (Linux x86-64, the Python C headers of this interpreter, limited API 3.10, so it serves any
+    CPython >= 3.10), cached under $GRANUCOND_FMU_CACHE/wrapper/<hash of sources and flags>
+    (default ~/.cache/granucond/fmu); (path, "") or (None, why not)."""
+    if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
+        return None, f"no patched wrapper for platform {sys.platform!r} (Linux x86-64 only)"
+    include = sysconfig.get_paths().get("include") or ""
+    if not (Path(include) / "Python.h").is_file():
+        return None, f"Python.h not found in {include!r} (install the Python headers)"
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
+    if not cxx:
+        return None, "no C++ compiler (c++, g++ or $CXX)"
+    sources = sorted(p for p in WRAPPER.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
+    flags = ["-std=c++17", "-O2", "-fPIC", "-shared", "-DPy_LIMITED_API=0x030A0000",
+             f"-I{WRAPPER}", f"-I{include}"]
+    h = hashlib.sha256(" ".join([cxx, *flags]).encode())
+    for p in sources:
+        h.update(str(p.relative_to(WRAPPER)).encode())
+        h.update(p.read_bytes())
+    base = Path(os.environ.get("GRANUCOND_FMU_CACHE")
+                or Path.home() / ".cache" / "granucond" / "fmu") / "wrapper"
+    lib = base / h.hexdigest()[:16] / "libpythonfmu-export.so"
+    if lib.is_file():
+        return lib, ""
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        tmp = lib.with_name(f".{lib.name}.{os.getpid()}")
+        cmd = [cxx, *flags, *[str(p) for p in sources if p.suffix == ".cpp"], "-o", str(tmp)]
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        if out.returncode != 0:
+            return None, f"compiling the wrapper failed ({' '.join(cmd)}): {out.stderr[-2000:]}"
+        os.replace(tmp, lib)  # atomic: a concurrent build sees the whole file or none
+    except OSError as e:
+        return None, f"cannot compile the wrapper into {lib.parent}: {e}"
+    return lib, ""
+
+
+def _install_export_library(fmu: Path, patched: bool = True) -> str:
+    """Put the patched export library into the FMU as binaries/linux64/<model>.so (patched=False:
+    keep the stock one, for the before/after measurement); returns what
+    resources/granucond_wrapper.txt says (a warning is printed when the stock binary stays)."""
+    lib, why = export_library() if patched else (None, "asked for (patched=False)")
+    note = (f"patched pythonfmu 0.7.0 export library (fmu_src/wrapper, {lib.parent.name})\n"
+            if lib else f"stock pythonfmu export library: {why}\n")
+    if lib is None and patched:
+        print(f"build: warning: {why}; the FMU keeps pythonfmu's stock linux64 binary (FMI "
+              "errors then come back as fmi2Discard or fmi2OK, logged; see "
+              "fmu_src/wrapper/README.md)", file=sys.stderr)
+    member = f"binaries/linux64/{MODEL_NAME}.so"
+    new = fmu.with_name(fmu.name + ".tmp")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == member and lib is not None:
+                data = lib.read_bytes()
+            zout.writestr(item, data)
+        zout.writestr(f"resources/{WRAPPER_NOTE}", note)
+    os.replace(new, fmu)
+    return note
+
+
+def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path:
     """Build the FMU for the scene at scene_path (None: the built-in default scene); returns its
-    path."""
+    path. patched_wrapper=False keeps pythonfmu's stock binary (to measure what it does)."""
     from pythonfmu import FmuBuilder
 
     from granucond_fmu.gallery import default_scene
@@ -169,6 +241,7 @@ def build(output=None, scene_path=None) -> Path:
         # pythonfmu imported the slave module to write the description: forget it, or a later
         # build in this process would reuse the old module
         sys.modules.pop(SLAVE.stem, None)
+    _install_export_library(Path(built), patched_wrapper)
     modeldescription.complete(built, table)
     return Path(built)
 

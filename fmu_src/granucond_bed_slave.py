@@ -17,14 +17,21 @@ electrode values are answered by `Simulation.port_outputs` alone (O(k^2)); the f
 transfer, the DEM, the output folder, a saved state.
 
 Errors: pythonfmu 0.7 turns a Python exception into fmi2Fatal and releases the Python instance, so
-no exception leaves this class. Every FMI call catches, logs the traceback through the FMI logger
-(status error; shown when the host instantiated with loggingOn) and then: do_step returns False
-(fmi2Discard, the only non-OK status pythonfmu lets a slave return without dying), get calls
-return NaN for what failed, and a failed initialization makes every later do_step return False.
+no exception leaves this class. Every FMI call catches, logs the reason (with the traceback where
+there is one) through the FMI logger with status error, and the FMU's binary (GranuCond's patched
+pythonfmu wrapper, fmu_src/wrapper) returns the worst status logged during the call: fmi2Error.
+do_step also returns False; get calls return NaN for what failed; a failed initialization makes
+every later do_step an error. do_step refuses (fmi2Error, the value named in the log) a time that
+is not finite, a step size that is not finite and > 0, a time that is not the end of the last
+step (FMI 2.0: steps follow each other; roll back with an FMU state), and any step or set after
+terminate (get stays allowed, as FMI 2.0 permits). With pythonfmu's stock binary (an FMU built
+without a C++ compiler) the same messages are logged, but the statuses are fmi2Discard (do_step)
+and fmi2OK.
 """
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import math
@@ -33,6 +40,7 @@ import shutil
 import sys
 import time
 import traceback
+import weakref
 from pathlib import Path
 
 from pythonfmu import Fmi2Slave
@@ -108,6 +116,11 @@ class GranuCondBedFMU(Fmi2Slave):
         self.spec = list(self.layout["variables"])
         self.values = []  # by value reference
         self.index = {}
+        # the variables' getters and setters reach the instance through a weak reference: with
+        # `self` in them the instance was a reference cycle, which fmi2FreeInstance does not free,
+        # so the Simulation outlived it until a garbage collection, at worst the interpreter's
+        # finalization (see _release)
+        me = weakref.ref(self)
         for vr, v in enumerate(self.spec):
             cls = _TYPES[v["type"]]
             kw = dict(causality=Fmi2Causality[v["causality"]],
@@ -123,8 +136,8 @@ class GranuCondBedFMU(Fmi2Slave):
                 start = math.nan if v["type"] == "Real" else 0
             self.values.append(start)
             self.index[v["name"]] = vr
-            self.register_variable(cls(v["name"], **kw, getter=(lambda vr=vr: self.values[vr]),
-                                       setter=(lambda x, vr=vr: self._set(vr, x))), nested=False)
+            self.register_variable(cls(v["name"], **kw, getter=(lambda vr=vr: me().values[vr]),
+                                       setter=(lambda x, vr=vr: me()._set(vr, x))), nested=False)
         self.input_vr = [self.index[f"{m}.{'voltage' if k == 'voltage' else 'current'}"]
                          for m, k in zip(self.electrodes, self.kinds)]
         self.output_vr = [self.index[f"{m}.{'current' if k == 'voltage' else 'voltage'}"]
@@ -477,9 +490,27 @@ class GranuCondBedFMU(Fmi2Slave):
             if self.terminated:
                 raise RuntimeError("the FMU is terminated already")
             self.terminated = True
+            if self.dirty and self.sim is not None:
+                self._refresh()  # the outputs a host may still get (FMI 2.0)
             self._close_output()
         except Exception as e:  # noqa: BLE001
             self._error("terminate", e)
+        finally:
+            self._release()
+
+    def _release(self):
+        """Free the Simulation now (numba arrays, factorisations, scipy and CHOLMOD objects) and
+        collect its garbage while the interpreter is whole: left to the interpreter's
+        finalization, freeing it there corrupted the heap (README of fmu_src/wrapper)."""
+        self.sim = None
+        self._ports_ref = None
+        gc.collect()
+
+    def __del__(self):
+        # fmi2FreeInstance without fmi2Terminate: release here (the instance is freed at once:
+        # no reference cycle, see __init__)
+        if getattr(self, "sim", None) is not None:
+            self._release()
 
     # --- FMU state ---------------------------------------------------------------------------
     def _get_fmu_state(self):

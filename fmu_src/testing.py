@@ -4,11 +4,18 @@
     scene = static_scene_toml(path)          # a small static bed (500 spheres) as a scene file
     bed = Slave(fmu, "bed")                  # a hand-written fmpy FMU2Slave loop with a log
     bed.init(scene_file=str(scene)); bed.step(0.0, 1e-3); bed["lid.current"]
+    host = c_host(folder)                    # fmu_src/c_host/host.c compiled (None: no compiler)
+    out = run_c_host(host, unzip_dir, scene, n=10, h=1e-3, lid_voltage=0.01)
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -24,13 +31,38 @@ def _build_module():
     return mod
 
 
-def build_once(folder, scene_path=None) -> Path:
+def build_once(folder, scene_path=None, *, patched_wrapper: bool = True) -> Path:
     """GranuCond.fmu for scene_path (None: the default scene, the compaction die) in folder,
-    built once per process."""
-    key = str(scene_path)
+    built once per process (patched_wrapper=False: with pythonfmu's stock binary)."""
+    key = (str(scene_path), patched_wrapper)
     if key not in _BUILT:
-        _BUILT[key] = _build_module().build(Path(folder) / "GranuCond.fmu", scene_path)
+        name = "GranuCond.fmu" if patched_wrapper else "stock/GranuCond.fmu"
+        _BUILT[key] = _build_module().build(Path(folder) / name, scene_path,
+                                            patched_wrapper=patched_wrapper)
     return _BUILT[key]
+
+
+def fmpy_script(fmu, scene, *, steps: int = 10, h: float = 1e-3, lid_voltage: float = 0.01) -> str:
+    """A user's fmpy script: simulate_fmu on the FMU (scene_file, lid.voltage [V]), steps of h
+    [s], print the last lid.current [A] and temperature_mean [K]; nothing done at exit."""
+    return (f"import fmpy\n"
+            f"r = fmpy.simulate_fmu({str(fmu)!r}, start_time=0.0, stop_time={steps * h!r}, "
+            f"step_size={h!r}, start_values={{'scene_file': {str(scene)!r}, "
+            f"'lid.voltage': {lid_voltage!r}}}, output=['lid.current', 'temperature_mean'])\n"
+            f"print(repr(r['lid.current'][-1]), repr(r['temperature_mean'][-1]))\n")
+
+
+def run_pairs(commands, cwd, env=None, timeout: float = 600.0) -> list:
+    """Run the commands (argv lists) two at a time, each in a fresh process; returns
+    (returncode, stdout, stderr) of each, in order."""
+    out = []
+    for k in range(0, len(commands), 2):
+        procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                  env=env, cwd=cwd) for c in commands[k:k + 2]]
+        for p in procs:
+            o, e = p.communicate(timeout=timeout)
+            out.append((p.returncode, o, e))
+    return out
 
 
 def static_scene_toml(path, *, heat: bool = True, lid_voltage: float = 0.01,
@@ -147,3 +179,45 @@ def dynamic_scene_toml(path, *, skin_distance: float = 1e-12, amplitude: float =
              'gravity = [0.0, 0.0, 0.0]\n')
     path.write_text(text)
     return path
+
+
+def c_host(folder) -> Path | None:
+    """fmu_src/c_host/host.c (a plain C FMI 2.0 co-simulation master) compiled into folder;
+    None without a C compiler."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        return None
+    exe = Path(folder) / "granucond_c_host"
+    subprocess.run([cc, "-O1", "-Wall", f"-I{HERE / 'wrapper' / 'fmi'}",
+                    str(HERE / "c_host" / "host.c"), "-o", str(exe), "-ldl"], check=True,
+                   capture_output=True)
+    return exe
+
+
+def libpython() -> Path:
+    """The shared libpython of this interpreter (the C host loads it, as a tool embedding a
+    pythonfmu FMU must)."""
+    return Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+
+
+def c_host_command(host, unzip_dir, scene_file, *, n: int = 10, h: float = 1e-3,
+                   lid_voltage: float = 0.01) -> tuple[list, dict]:
+    """(argv, environment) of one C host process on the extracted FMU in unzip_dir:
+    instantiate, scene_file and lid.voltage [V] set, initialize, n steps of h [s], terminate,
+    free, unload, exit; it prints `lid.current temperature_mean` of the last step ([A] [K])."""
+    from fmpy import read_model_description
+
+    vr = {v.name: v.valueReference for v in read_model_description(str(unzip_dir)).modelVariables}
+    # the embedded interpreter finds this one's standard library and site-packages
+    env = dict(os.environ, PYTHONHOME=sys.base_prefix, PYTHONPATH=os.pathsep.join(
+        p for p in sys.path if p.endswith("site-packages")))
+    return [str(host), str(libpython()), str(unzip_dir), str(scene_file), str(vr["scene_file"]),
+            str(vr["lid.voltage"]), str(vr["lid.current"]), str(vr["temperature_mean"]), str(n),
+            repr(h), repr(lid_voltage)], env
+
+
+def run_c_host(host, unzip_dir, scene_file, *, timeout: float = 300.0,
+               **kw) -> subprocess.CompletedProcess:
+    """Run one C host process (c_host_command) and wait for it."""
+    cmd, env = c_host_command(host, unzip_dir, scene_file, **kw)
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)

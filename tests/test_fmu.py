@@ -21,6 +21,9 @@ sys.path.insert(0, str(ROOT / "fmu_src"))
 import testing  # noqa: E402  (fmu_src/testing.py)
 
 sys.path.remove(str(ROOT / "fmu_src"))
+from fmpy.fmi1 import FMICallException  # noqa: E402
+
+ERROR = r"failed with status 3 \(error\)"  # fmpy's message for fmi2Error
 
 
 @pytest.fixture(scope="session")
@@ -260,11 +263,13 @@ def test_state_restores_without_initialization(fmu_path, scenes):
 def test_bad_scene_file_is_reported_at_initialization(fmu_path, tmp_path):
     bed = testing.Slave(fmu_path)
     try:
-        bed.init(scene_file=str(tmp_path / "missing.toml"))  # returns: the host is not killed
+        with pytest.raises(FMICallException, match=ERROR):  # an error, the host lives on
+            bed.init(scene_file=str(tmp_path / "missing.toml"))
         errs = bed.errors()
         assert errs and "missing.toml" in errs[0] and "Traceback" in errs[0]
-        with pytest.raises(Exception, match="discard"):
+        with pytest.raises(FMICallException, match=ERROR):
             bed.step(1e-3)
+        assert "not initialized" in bed.errors()[-1] and "missing.toml" in bed.errors()[-1]
     finally:
         bed.close()
 
@@ -272,7 +277,8 @@ def test_bad_scene_file_is_reported_at_initialization(fmu_path, tmp_path):
 def test_electrodes_must_match_the_fmu(fmu_path):
     bed = testing.Slave(fmu_path)
     try:
-        bed.init(scene_file=str(ROOT / "examples" / "seed_current" / "scene.toml"))
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.init(scene_file=str(ROOT / "examples" / "seed_current" / "scene.toml"))
         errs = bed.errors()
         assert errs and "this FMU was built for floor (voltage), lid (voltage)" in errs[0]
     finally:
@@ -282,25 +288,87 @@ def test_electrodes_must_match_the_fmu(fmu_path):
 def test_bad_parameter_and_bad_calls_are_logged(fmu_path, scenes):
     bed = testing.Slave(fmu_path)
     try:
-        bed.init(**{"scene_file": str(scenes["plain"]),
-                    "main_material.specificElectricalResistance": -1.0})
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.init(**{"scene_file": str(scenes["plain"]),
+                        "main_material.specificElectricalResistance": -1.0})
         assert any("specificElectricalResistance" in e for e in bed.errors())
     finally:
         bed.close()
     bed = testing.Slave(fmu_path)
     try:
         bed.init(scene_file=str(scenes["plain"]))
-        bed.fmu.setReal([bed.vr("lid.current")], [1.0])  # an output: logged, ignored
+        with pytest.raises(FMICallException, match=ERROR):  # an output: fmi2Error, ignored
+            bed.fmu.setReal([bed.vr("lid.current")], [1.0])
         assert any("is an output" in e and "Traceback" in e for e in bed.errors())
-        with pytest.raises(Exception, match="discard"):
-            bed.fmu.doStep(0.0, -1.0)  # a negative step: logged, fmi2Discard
-        bed.set(**{"lid.voltage": float("nan")})  # logged, ignored
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.fmu.doStep(0.0, -1.0)  # a negative step: fmi2Error, logged
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.set(**{"lid.voltage": float("nan")})  # fmi2Error, logged, ignored
         assert any("is not finite" in e for e in bed.errors())
         bed.set(**{"lid.voltage": 0.01})
         bed.step(1e-3)  # the instance lives on
         assert math.isfinite(bed["lid.current"])
     finally:
         bed.close()
+
+
+def test_wrapper_is_the_patched_one(fmu_path):
+    """The FMU carries GranuCond's pythonfmu binary (fmu_src/wrapper), not the stock one."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu_path) as z:
+        assert z.read("resources/granucond_wrapper.txt").decode().startswith("patched")
+
+
+@pytest.mark.parametrize("t, h, says", [
+    (math.nan, 1e-3, "currentCommunicationPoint = nan s is not a finite time"),
+    (1e-3, math.nan, "communicationStepSize = nan s"),
+    (1e-3, -1e-3, "communicationStepSize = -0.001 s"),
+    (1e-3, 0.0, "communicationStepSize = 0.0 s"),
+    (1e-3, math.inf, "communicationStepSize = inf s"),
+    (0.0, 1e-3, "currentCommunicationPoint = 0.0 s goes back: the last step ended at 0.001 s"),
+    (5e-4, 1e-3, "currentCommunicationPoint = 0.0005 s goes back"),
+    (3e-3, 1e-3, "currentCommunicationPoint = 0.003 s skips ahead: the last step ended at 0.001"),
+])
+def test_do_step_refuses_a_step_it_cannot_make(fmu_path, scenes, t, h, says):
+    """FMI 2.0 co-simulation: h finite and > 0, and each step starts where the last one ended
+    (enforced, to 1e-12 max(1 s, |t|)); otherwise fmi2Error with the value in the log, and the
+    FMU unchanged: the right step then proceeds as if the wrong one had not been asked."""
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["heat"]))
+        bed.step(1e-3)
+        before = bed.reals()
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.fmu.doStep(t, h)
+        assert says in bed.errors()[-1], bed.errors()
+        same(before, bed.reals())  # nothing moved
+        bed.step(1e-3)  # from 1e-3: accepted
+        assert bed["temperature_mean"] > before["temperature_mean"]
+    finally:
+        bed.close()
+
+
+def test_after_terminate_only_get_is_allowed(fmu_path, scenes):
+    """FMI 2.0: after fmi2Terminate the outputs can be read (the final values); a step or a set
+    is fmi2Error, logged."""
+    bed = testing.Slave(fmu_path)
+    try:
+        bed.init(scene_file=str(scenes["plain"]))
+        bed.step(1e-3)
+        i = bed["lid.current"]
+        bed.fmu.terminate()
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.fmu.doStep(1e-3, 1e-3)
+        assert "the FMU is terminated" in bed.errors()[-1]
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.set(**{"lid.voltage": 0.02})
+        assert "'lid.voltage' = [0.02] refused: the FMU is terminated" in bed.errors()[-1]
+        assert bed["lid.current"] == i  # get: allowed, the final value
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.fmu.terminate()
+    finally:
+        bed.fmu.freeInstance()
 
 
 # --- a small dynamic bed (DEM) ------------------------------------------------------------------

@@ -1,0 +1,96 @@
+"""GranuCond.fmu's process lives to a clean exit: fresh processes run instantiate, initialize,
+steps, terminate, free and exit, in fmpy and in a plain C host (fmu_src/c_host/host.c), two at a
+time; each must exit 0 with the right outputs.
+
+About 1 fmpy process in 8 aborted after its results, at exit ("corrupted double-linked list", exit
+134); with the patched wrapper and the slave freeing its Simulation in terminate, 2 of 73 still do
+(fmu_src/wrapper/README.md: the corrupting write is not found). Until it is, the fmpy tests are
+expected failures that may pass (xfail, not strict): they run and report. The default suite runs
+5 + 5 processes; `-m slow` runs 30 + 30."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pythonfmu")
+fmpy = pytest.importorskip("fmpy")
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "fmu_src"))
+import testing  # noqa: E402  (fmu_src/testing.py)
+
+sys.path.remove(str(ROOT / "fmu_src"))
+
+STEPS, H, V = 10, 1e-3, 0.01
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu_exit")
+    scene = testing.static_scene_toml(d / "bed.toml")
+    fmu = testing.build_once(d, str(scene))
+    return {"dir": d, "scene": scene, "fmu": fmu, "unzip": Path(fmpy.extract(str(fmu)))}
+
+
+@pytest.fixture(scope="module")
+def want(built):
+    """lid.current [A] and temperature_mean [K] after STEPS steps, from Simulation directly."""
+    from granucond_fmu.scene import load_scene
+    from granucond_fmu.simulation import Simulation
+
+    sim = Simulation(load_scene(built["scene"]), want_ports=True)
+    sim.initialize()
+    sim.set_electrode("lid", V)
+    for k in range(STEPS):  # cut as the FMU's steps cut it
+        sim.advance((k + 1) * H)
+    row = sim.probe_values()
+    return row["lid.current"], row["temperature_mean"]
+
+
+def check(results, want, what):
+    bad = [(k, rc, e[-600:]) for k, (rc, o, e) in enumerate(results) if rc != 0]
+    assert not bad, f"{len(bad)} of {len(results)} {what} processes died: {bad[:3]}"
+    for rc, o, e in results:
+        i, T = (float(x) for x in o.split()[-2:])
+        assert i == pytest.approx(want[0], rel=1e-9) and T == pytest.approx(want[1], rel=1e-9)
+
+
+def fmpy_processes(built, want, n):
+    script = testing.fmpy_script(built["fmu"], built["scene"], steps=STEPS, h=H, lid_voltage=V)
+    check(testing.run_pairs([[sys.executable, "-c", script]] * n, built["dir"]), want, "fmpy")
+
+
+def c_host_processes(built, want, n):
+    host = testing.c_host(built["dir"])
+    if host is None:
+        pytest.skip("no C compiler for fmu_src/c_host/host.c")
+    cmd, env = testing.c_host_command(host, built["unzip"], built["scene"], n=STEPS, h=H,
+                                      lid_voltage=V)
+    check(testing.run_pairs([cmd] * n, built["dir"], env=env), want, "C host")
+
+
+KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found yet: 2 of 73 fmpy processes "
+                          "aborted (fmu_src/wrapper/README.md)", strict=False)
+
+
+@KNOWN
+def test_fmpy_processes_exit_cleanly(built, want):
+    fmpy_processes(built, want, 5)
+
+
+def test_c_host_processes_exit_cleanly(built, want):
+    c_host_processes(built, want, 5)
+
+
+@pytest.mark.slow
+@KNOWN
+def test_30_fmpy_processes_exit_cleanly(built, want):
+    fmpy_processes(built, want, 30)
+
+
+@pytest.mark.slow
+def test_30_c_host_processes_exit_cleanly(built, want):
+    c_host_processes(built, want, 30)
