@@ -98,17 +98,28 @@ def cmd_solve(args):
 
 
 def cmd_run(args):
+    """`granucond run` (see _run_scene), with numba's compilations said on stderr as they start
+    (an empty cache: a minute or more of compiling, CompileNote); the note stops listening
+    whatever the run's outcome."""
+    from granucond_fmu.io.progress import CompileNote
+
+    compile_note = CompileNote(quiet=args.quiet).start()
+    try:
+        return _run_scene(args)
+    finally:
+        compile_note.stop()
+
+
+def _run_scene(args):
     """`granucond run`: exit 0 at the end, 130 after SIGINT (Ctrl-C), 143 after SIGTERM (128 +
     the signal number, as shells report it); the restart file is written in every case."""
     from pathlib import Path
 
     from granucond_fmu.io.plots import plot_all
-    from granucond_fmu.io.progress import CompileNote, Progress
+    from granucond_fmu.io.progress import Progress
     from granucond_fmu.io.run import resume, run
     from granucond_fmu.simulation import Simulation
 
-    # numba compiles on first calls (an empty cache: a minute or more): said on stderr at once
-    compile_note = CompileNote(quiet=args.quiet).start()
     scene = scene_of(args.scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     extra = resume(sim, args.restart) if args.restart else None
@@ -121,7 +132,6 @@ def cmd_run(args):
                   resume=extra)
     if progress is not None:
         progress.close()
-    compile_note.stop()
     code = 128 + summary.signal if summary.interrupted else 0
     mesh, area = scene.servo_mesh()
     plots = {}
@@ -204,19 +214,30 @@ def note_packing_at_start(scene, command: str) -> None:
 
 def refuse_untouched_voltage_electrodes(scene, sim, command: str) -> None:
     """A static bed whose voltage electrode touches no sphere carries no current through it
-    (R = inf): refused, as a current electrode cut off from the bed is. A moving scene at t = 0 is
-    left alone (a poured bed touches its lid only later)."""
+    (R = inf): refused, as a current electrode cut off from every voltage electrode is (both
+    named with the file:line of their value). A moving scene at t = 0 is left alone (a poured bed
+    touches its lid only later)."""
     from granucond_fmu.electrics.system import untouched_electrodes
     from granucond_fmu.errors import SceneError
 
     if not scene.is_static:
         return
     sim.build()
+    ids = [m.id for m in scene.meshes]
+    system = sim.system
+    for j, mid in enumerate(system.net.mesh_ids if system is not None else []):
+        mesh = scene.mesh_by_id(mid)
+        if mesh.kind == "current" and mesh.current != 0.0 and not system.mesh_grounded[j]:
+            raise SceneError(f"[[mesh]] {mid!r} current = {mesh.current!r} A: this current "
+                             "electrode has no conducting path to a voltage electrode (the bed "
+                             "does not join them), so the current cannot flow", key="current",
+                             value=mesh.current, file=scene.file,
+                             line=scene.line_of("mesh", ids.index(mid), "current"))
     for mid in untouched_electrodes(sim.network):
         mesh = scene.mesh_by_id(mid)
         if mesh.kind != "voltage":
             continue
-        k = [m.id for m in scene.meshes].index(mid)
+        k = ids.index(mid)
         raise SceneError(f"[[mesh]] {mid!r} voltage = {mesh.voltage!r} V: this voltage "
                          "electrode touches no particle of the static bed, so no current flows "
                          f"through it (the {command} would report R = inf); move the mesh onto "

@@ -266,7 +266,7 @@ CASES = [
      {}, ["'lid'", "touches no particle"], ("scene.toml", "voltage = 1.0")),
     ("current_electrode_touches_nothing", "solve",
      sub(sub(BASE, "0.002996", "0.01"), "voltage = 1.0", "current = 1.0"), CSV, {},
-     ["current electrode 'lid'", "1 A", "no conducting path"], None),
+     ["'lid'", "current = 1.0 A", "no conducting path"], ("scene.toml", "current = 1.0")),
     ("no_electrodes", "solve", sub(BASE, COND, "meshes = []"), CSV, {},
      ["meshes", "at least two", "[]"], ("scene.toml", "meshes")),
     ("no_conductivity_table", "solve", BASE.split("[enable_electrical_conductivity]")[0], CSV, {},
@@ -376,6 +376,17 @@ def _line(path: Path, marker: str) -> int:
     text = path.read_text()
     k = text.rindex(marker)
     return text.count("\n", 0, k) + 1
+
+
+@pytest.fixture(autouse=True)
+def no_compile_listener(monkeypatch):
+    """cmd_run registers a numba compile listener (io.progress.CompileNote) before it loads the
+    scene and does not unregister it when the scene is refused; in-process, the listener would
+    outlive this test and write to its closed stderr at a later test's compilation. Not what is
+    tested here: the listener is not registered."""
+    from granucond_fmu.io.progress import CompileNote
+
+    monkeypatch.setattr(CompileNote, "start", lambda self: self)
 
 
 @pytest.fixture
@@ -491,6 +502,20 @@ def test_out_that_is_an_existing_file(tmp_path, capsys, command):
     line = error_line(capsys)
     assert "taken" in line and "--out" in line
     assert (tmp_path / "taken").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("target", ["a_folder", "a_file/below"])
+def test_netlist_output_that_cannot_be_a_file(tmp_path, capsys, target):
+    """-o naming a folder, or a path below a file: one line naming the path and the reason,
+    nothing else touched."""
+    path = write_case(tmp_path, BASE, CSV, {})
+    (tmp_path / "a_folder").mkdir()
+    (tmp_path / "a_file").write_text("keep me")
+    assert main(["netlist", str(path), "-o", str(tmp_path / target)]) == 2
+    line = error_line(capsys)
+    assert f"{tmp_path / target}: " in line
+    assert ("Is a directory" if target == "a_folder" else "Not a directory") in line
+    assert (tmp_path / "a_file").read_text() == "keep me"
 
 
 def _deny_writes_under(monkeypatch, folder: Path):
