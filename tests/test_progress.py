@@ -212,3 +212,15 @@ def test_granucond_run_listens_for_compilations(tmp_path, monkeypatch):
                      "--out", str(tmp_path / "out")])
     assert code == 0
     assert calls == [("start", True), ("stop", True)]
+
+
+def test_a_refused_run_leaves_no_compile_listener(tmp_path, capsys):
+    """A run whose scene is refused (exit 2) stops its CompileNote too: a later compilation in the
+    same process prints nothing (the listener leaked before, and wrote into a later test's closed
+    stderr)."""
+    from granucond_fmu import cli
+
+    assert cli.main(["run", str(tmp_path / "missing.toml"), "--quiet"]) == 2
+    capsys.readouterr()
+    _fresh_kernel(5.0)(1.0)  # compiles
+    assert "compiling" not in capsys.readouterr().err
