@@ -414,16 +414,24 @@ class Scene:
         end = s["duration"]
 
         def refuse(key, value, n, what, budget):
-            return self._err(f"[simulation] {key} = {value!r} s: duration = {end!r} s needs "
-                             f"{n:.3g} {what}, beyond the budget of {budget:.3g}; raise {key} "
+            default = {"output_interval": " (the default: duration / 100)",
+                       "vtk_interval": " (the default: 10 output intervals)"}.get(key, "")
+            if s.get(key) is not None:
+                default = ""
+            return self._err(f"[simulation] {key} = {value!r} s{default}: duration = {end!r} s "
+                             f"needs {n:.3g} {what}, beyond the budget of {budget:.3g}; raise {key} "
                              "or shorten duration", table="simulation", index=None, key=key,
                              value=value)
 
-        for key, what, budget, on in (
-                ("output_interval", "probes rows", ROW_BUDGET, True),
-                ("vtk_interval", "VTK frames", FRAME_BUDGET, s.get("vtk", True)),
-                ("restart_interval", "restart files", FRAME_BUDGET, True)):
-            v = s.get(key)
+        # the intervals as io.run schedules them: output_interval default duration / 100,
+        # vtk_interval default 10 output intervals
+        dt_out = s.get("output_interval") or end / 100.0
+        vtk = s.get("vtk_interval") or 10.0 * dt_out
+        for key, v, what, budget, on in (
+                ("output_interval", dt_out, "probes rows", ROW_BUDGET, True),
+                ("vtk_interval", vtk, "VTK frames", FRAME_BUDGET, s.get("vtk", True)),
+                ("restart_interval", s.get("restart_interval"), "restart files", FRAME_BUDGET,
+                 True)):
             if on and v is not None and end / v > budget:
                 raise refuse(key, v, end / v, what, budget)
         if self.frozen or not len(self.particles.radius):
@@ -436,10 +444,11 @@ class Scene:
         # "auto": dt <= timestep_fraction x the smallest Rayleigh time (dem.timestep), so this
         # count is a lower bound of the steps the run takes
         tr = self._rayleigh_time_min()
-        if tr is not None and end / (s["timestep_fraction"] * tr) > STEP_BUDGET:
-            n = end / (s["timestep_fraction"] * tr)
+        frac = s.get("timestep_fraction") or 0.1
+        if tr is not None and end / (frac * tr) > STEP_BUDGET:
+            n = end / (frac * tr)
             raise self._err(f"[simulation] duration = {end!r} s needs at least {n:.3g} DEM steps "
-                            f"(timestep = \"auto\": {s['timestep_fraction']:g} x the Rayleigh "
+                            f"(timestep = \"auto\": {frac:g} x the Rayleigh "
                             f"time {tr:.3g} s), beyond the budget of {STEP_BUDGET:.3g}; shorten "
                             "duration", table="simulation", index=None, key="duration", value=end)
 
