@@ -95,6 +95,22 @@ def test_superlu_preconditioner_is_symmetric_to_rounding(superlu):
 
 
 @pytest.mark.parametrize("seed", [0, 2])
+def test_default_backend_refines_a_12_decade_chain_to_rounding(seed):
+    """The same chain with the machine's direct backend (CHOLMOD where scikit-sparse is installed,
+    else SuperLU), against the exact partial series sums; the plain fixed-point refinement stopped
+    at 1.8e-5 of the span (before electrics commit 6d2774e), unrestarted CG at 7.4e-11 with CHOLMOD
+    on seed 2. Needs no ngspice: it sat in test_validation_fast.py, skipped without ngspice."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the top-level validation/
+    from validation import cases, compare
+
+    r = compare.run_case(cases.random_chain(10_000, 12, seed=seed), "shared", with_spice=False)
+    assert r.passed, r.failures
+    assert r.gc["dV"] <= 1e-14
+
+
+@pytest.mark.parametrize("seed", [0, 2])
 def test_superlu_refines_a_12_decade_chain_to_rounding(superlu, seed):
     """1e4 nodes in series over 12 decades: eps kappa of the assembled A is ~0.3, so even its
     exact inverse contracts the fixed-point refinement only by 0.27 per step (SuperLU's factor

@@ -99,15 +99,8 @@ def test_full_case(k):
     assert r.passed, (c.name, r.failures)
 
 
-def test_refinement_on_a_12_decade_chain_against_exact_series():
-    """1e4 nodes in series over 12 decades: the assembled matrix keeps ~4 digits of the small
-    conductances, the plain fixed-point refinement contracted too slowly here (1.8e-5 of the span
-    before electrics commit 6d2774e); against the exact partial series sums it must now meet the
-    1e-12 it is asked for."""
-    c = cases.random_chain(10_000, 12)
-    r = compare.run_case(c, "shared", with_spice=False)
-    assert r.passed, r.failures
-    assert r.gc["dV"] <= 1e-12
+# the 12-decade 1e4 chain against the exact series sums uses no ngspice: it is in
+# tests/test_solvers.py (default backend and SuperLU), not skipped here without ngspice
 
 
 @pytest.mark.slow
