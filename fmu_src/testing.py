@@ -49,7 +49,8 @@ def fmpy_script(fmu, scene, *, steps: int = 10, h: float = 1e-3, lid_voltage: fl
             f"r = fmpy.simulate_fmu({str(fmu)!r}, start_time=0.0, stop_time={steps * h!r}, "
             f"step_size={h!r}, start_values={{'scene_file': {str(scene)!r}, "
             f"'lid.voltage': {lid_voltage!r}}}, output=['lid.current', 'temperature_mean'])\n"
-            f"print(repr(r['lid.current'][-1]), repr(r['temperature_mean'][-1]))\n")
+            f"print(repr(float(r['lid.current'][-1])), "
+            f"repr(float(r['temperature_mean'][-1])))\n")
 
 
 def run_pairs(commands, cwd, env=None, timeout: float = 600.0) -> list:
