@@ -482,3 +482,22 @@ def test_state_of_a_moving_scene_solved_before_its_dem(saved):
     b.advance(0.001)
     assert np.array_equal(a.dem.positions(), b.dem.positions()) and a.solves == b.solves
     assert np.array_equal(a.temperatures(), b.temperatures())
+
+
+def test_probe_times_are_the_grid_without_rounding_noise(tmp_path):
+    """probes.csv's `time` column holds the output grid k * output_interval as a user reads it
+    (0.0015, not the product's 0.0014999999999999998): at most 15 significant digits, within one
+    unit in the 15th digit of k * dt, and a row at the end time."""
+    import csv
+
+    dt_out = 0.0003
+    scene = write_scene(tmp_path, duration=0.006, output_interval=dt_out, vtk_interval=0.003)
+    run_folder(scene, tmp_path / "out")
+    with open(tmp_path / "out" / "probes.csv", newline="") as fh:
+        times = [row["time"] for row in csv.DictReader(fh)]
+    assert len(times) == 21
+    for k, text in enumerate(times):
+        t = float(text)
+        assert text == repr(float(f"{k * dt_out:.15g}")), (k, text)
+        assert abs(t - k * dt_out) <= 1e-15 * max(t, dt_out)
+    assert float(times[-1]) == 0.006

@@ -118,6 +118,14 @@ class Schedule:
             self.next_restart = after(dt_restart) if dt_restart else 1
 
 
+def grid_time(k: int, dt: float) -> float:
+    """The k-th point of a grid of interval dt [s]: k dt rounded to 15 significant digits, so
+    that probes.csv reads 0.018, not the product's 0.018000000000000002 (the rounding moves a
+    point by at most one unit in the last place of a 15-digit time; every run, continued or
+    not, uses this one function, so they stop at the same times to the last bit)."""
+    return float(f"{k * dt:.15g}")
+
+
 def schedule_of(sim) -> Schedule:
     """The writing schedule of a fresh run of sim's scene (intervals [s] from its [simulation]:
     output_interval, default duration/100; vtk_interval, default 10 output intervals;
@@ -376,11 +384,12 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
     grids = [d for d in (sched.dt_out, sched.dt_vtk, sched.dt_restart) if d]
     # the run ends on a grid point within eps of the end time when there is one: a longer run
     # passes the same point, at the same time to the last bit
-    near = [k * d for d in grids for k in (int(round(end / d)),) if abs(k * d - end) <= eps]
+    near = [grid_time(k, d) for d in grids for k in (int(round(end / d)),)
+            if abs(grid_time(k, d) - end) <= eps]
     end_at = min(near) if near else end
 
     def due(k, dt):
-        t = k * dt
+        t = grid_time(k, dt)
         return t <= end_at + eps and sim.time >= t - eps
 
     def on_step(_sim):
@@ -394,9 +403,11 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
         files += [writer.out / f"{n}.pvd" for n in writer.series]
     row_at = frame_at = None  # the time of the last row and frame written
     if same_folder:  # a continued run that stands on its last grid row or frame already
-        if sched.next_out and abs((sched.next_out - 1) * sched.dt_out - sim.time) <= eps:
+        if sched.next_out and \
+                abs(grid_time(sched.next_out - 1, sched.dt_out) - sim.time) <= eps:
             row_at = sim.time
-        if sched.next_vtk and abs((sched.next_vtk - 1) * sched.dt_vtk - sim.time) <= eps:
+        if sched.next_vtk and \
+                abs(grid_time(sched.next_vtk - 1, sched.dt_vtk) - sim.time) <= eps:
             frame_at = sim.time
     stopped = False
     caught = _Signals()
@@ -418,8 +429,9 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
                     writer.restart(sched)
                 if sim.time >= end_at - eps or caught():
                     break
-                target = min(sched.next_out * sched.dt_out, sched.next_vtk * sched.dt_vtk,
-                             sched.next_restart * sched.dt_restart if sched.dt_restart
+                target = min(grid_time(sched.next_out, sched.dt_out),
+                             grid_time(sched.next_vtk, sched.dt_vtk),
+                             grid_time(sched.next_restart, sched.dt_restart) if sched.dt_restart
                              else math.inf, end_at)
                 if not sim.advance(target, on_step=on_step, stop=caught):
                     break
