@@ -3,7 +3,7 @@ steps, terminate, free and exit, in fmpy and in a plain C host (fmu_src/c_host/h
 time; each must exit 0 with the right outputs.
 
 About 1 fmpy process in 8 aborted after its results, at exit ("corrupted double-linked list", exit
-134); with the patched wrapper and the slave freeing its Simulation in terminate, 2 of 73 still do
+134); with the patched wrapper and the slave freeing its Simulation in terminate, 2 of 74 still do
 (fmu_src/wrapper/README.md: the corrupting write is not found). Until it is, the fmpy tests are
 expected failures that may pass (xfail, not strict): they run and report. The default suite runs
 5 + 5 processes; `-m slow` runs 30 + 30."""
@@ -73,7 +73,7 @@ def c_host_processes(built, want, n):
     check(testing.run_pairs([cmd] * n, built["dir"], env=env), want, "C host")
 
 
-KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found yet: 2 of 73 fmpy processes "
+KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found yet: 2 of 74 fmpy processes "
                           "aborted (fmu_src/wrapper/README.md)", strict=False)
 
 
