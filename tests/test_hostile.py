@@ -385,17 +385,6 @@ def _line(path: Path, marker: str) -> int:
     return text.count("\n", 0, k) + 1
 
 
-@pytest.fixture(autouse=True)
-def no_compile_listener(monkeypatch):
-    """cmd_run registers a numba compile listener (io.progress.CompileNote) before it loads the
-    scene and does not unregister it when the scene is refused; in-process, the listener would
-    outlive this test and write to its closed stderr at a later test's compilation. Not what is
-    tested here: the listener is not registered."""
-    from granucond_fmu.io.progress import CompileNote
-
-    monkeypatch.setattr(CompileNote, "start", lambda self: self)
-
-
 @pytest.fixture
 def no_hang():
     """Fail a case that runs past 120 s instead of hanging the suite."""
