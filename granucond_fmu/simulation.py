@@ -235,10 +235,17 @@ class Simulation:
             else:
                 motions[m.id] = _motion(m.motion)
         heat = self._heat_settings() if self.scene.heat_transfer is not None else None
-        dem = DEM(self.scene, settings, motions=motions, heat=heat)
-        if self.user_log is not None and settings.dt is not None and settings.dt > dem.dt_limit:
-            self.user_log(f"warning: timestep {settings.dt:g} s exceeds the stable limit "
-                          f"{dem.dt_limit:g} s")
+        if self.user_log is None:
+            return DEM(self.scene, settings, motions=motions, heat=heat)
+        # a user's log gets the DEM's warnings (a time step above the stable limit) as one line
+        # each, not as Python warnings with a source line
+        import warnings
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            dem = DEM(self.scene, settings, motions=motions, heat=heat)
+        for w in caught:
+            self.user_log(f"granucond: warning: {w.message}")
         return dem
 
     # --- contacts and electrics ----------------------------------------------------------------

@@ -67,6 +67,26 @@ def test_a_step_7x_the_stable_limit_stops_with_the_step_and_the_limit():
     assert sim.dem.time < 0.02
 
 
+def test_an_unstable_step_is_said_once_in_the_users_log_then_stops():
+    """Three stacked spheres at 500 x the stable step, with a user's log (as `granucond run`
+    gives): one warning line in the log at the start and no Python UserWarning beside it (its
+    source line printed next to the log's own line), then the blow-up as a GranuCondError."""
+    import warnings
+
+    sc, _ = gallery.chain(n=3)
+    dynamic(sc, timestep=1e-3, duration=0.05)
+    lines = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = Simulation(sc, log=lines.append)
+        sim.initialize()
+    assert [str(w.message) for w in caught] == []
+    assert len(lines) == 1 and lines[0].startswith("granucond: warning: DEM time step dt = 0.001")
+    assert "stable limit" in lines[0]
+    with pytest.raises(GranuCondError, match="blew up at t = "):
+        sim.advance(0.05)
+
+
 def test_a_servo_at_1e3_m_per_s_is_stopped_naming_the_mesh():
     """The lid driven through the bed by a servo's max_velocity of 1e300 m/s (refused by the
     scene's number limit now) or 1e3 m/s ran to exit 0."""
