@@ -2,10 +2,10 @@
 steps, terminate, free and exit, in fmpy and in a plain C host (fmu_src/c_host/host.c), two at a
 time; each must exit 0 with the right outputs.
 
-About 1 fmpy process in 8 aborted after its results, at exit ("corrupted double-linked list", exit
-134); with the patched wrapper and the slave freeing its Simulation in terminate, 2 of 74 still do
-(fmu_src/wrapper/README.md: the corrupting write is not found). Until it is, the fmpy tests are
-expected failures that may pass (xfail, not strict): they run and report. The default suite runs
+About 1 fmpy process in 10 aborts after its results, at exit ("corrupted double-linked list", exit
+134), before and after the fixes made (fmu_src/wrapper/README.md: the corrupting write is not
+found). Until it is, the fmpy tests are expected failures that may pass (xfail, not strict): they
+run and report. The default suite runs
 5 + 5 processes; `-m slow` runs 30 + 30."""
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def c_host_processes(built, want, n):
     check(testing.run_pairs([cmd] * n, built["dir"], env=env), want, "C host")
 
 
-KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found yet: 2 of 74 fmpy processes "
+KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found: 7 of 60 fmpy processes "
                           "aborted (fmu_src/wrapper/README.md)", strict=False)
 
 
@@ -95,3 +95,35 @@ def test_30_fmpy_processes_exit_cleanly(built, want):
 @pytest.mark.slow
 def test_30_c_host_processes_exit_cleanly(built, want):
     c_host_processes(built, want, 30)
+
+
+def test_cholmod_factor_is_never_freed_through_none():
+    """A DirectSolver caught in a reference cycle (as the FMU's Simulation was) is freed by the
+    garbage collector; scikit-sparse's Factor must then be freed by reference count from
+    DirectSolver.__del__, not through its tp_clear, which sets its Common to None first: its
+    dealloc then wrote CHOLMOD_INVALID (-4) into libpython's static data at id(None) + 24 + 1972
+    (the Factor's vtable pointer and `status` in SuiteSparse 5's cholmod_common) and leaked it."""
+    import ctypes
+    import gc
+
+    import numpy as np
+    import scipy.sparse as sp
+
+    from granucond_fmu.solvers import direct
+
+    if direct.BACKEND != "cholmod":
+        pytest.skip("scikit-sparse is not installed")
+    word = ctypes.c_int.from_address(id(None) + 24 + 1972)
+    before = word.value
+    n = 50
+    A = sp.diags([np.full(n - 1, -1.0), np.full(n, 2.5), np.full(n - 1, -1.0)], [-1, 0, 1])
+
+    class Holder:
+        pass
+
+    for _ in range(200):
+        h = Holder()
+        h.solver, h.me = direct.DirectSolver(A.tocsr()), h
+        del h
+    gc.collect()
+    assert word.value == before != -4

@@ -40,6 +40,15 @@ class DirectSolver:
         self.backend = BACKEND
         self.setup_seconds = time.perf_counter() - t
 
+    def __del__(self):
+        # scikit-sparse's Factor (a Cython class without no_gc_clear) must not be freed by the
+        # cyclic garbage collector: its tp_clear sets its Common to None and its dealloc then
+        # frees through None (CHOLMOD_INVALID written into libpython's static data, the factor
+        # leaked). Finalizers run before any tp_clear, so dropping it here frees it by
+        # reference count, with its Common (fmu_src/wrapper/README.md; not shown to be the cause of
+        # the FMU's crash at exit).
+        self._factor = None
+
     def precondition(self, r):
         """The exact solve of the assembled (rounded) A: the refinement's preconditioner,
         z = S (P^T L^-T D^-1 L^-1 P) S r with S = diag(s).
