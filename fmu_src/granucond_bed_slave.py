@@ -445,7 +445,7 @@ class GranuCondBedFMU(Fmi2Slave):
     def _refuse_step(self, t: float, h: float) -> str | None:
         """Why do_step(t, h) cannot be made (None: it can). FMI 2.0 co-simulation: h > 0, and t
         is the end of the last step (the start time before the first, the saved time after a
-        set FMU state), within the Simulation's time resolution 1e-12 max(1 s, |t|)."""
+        set FMU state), within twice the Simulation's time resolution, 2e-12 max(1 s, |t|)."""
         if self.terminated:
             return "the FMU is terminated (after fmi2Terminate only get*, FMU states, reset " \
                    "and freeInstance are allowed)"

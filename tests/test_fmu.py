@@ -332,7 +332,7 @@ def test_wrapper_is_the_patched_one(fmu_path):
 ])
 def test_do_step_refuses_a_step_it_cannot_make(fmu_path, scenes, t, h, says):
     """FMI 2.0 co-simulation: h finite and > 0, and each step starts where the last one ended
-    (enforced, to 1e-12 max(1 s, |t|)); otherwise fmi2Error with the value in the log, and the
+    (enforced, to 2e-12 max(1 s, |t|)); otherwise fmi2Error with the value in the log, and the
     FMU unchanged: the right step then proceeds as if the wrong one had not been asked."""
     bed = testing.Slave(fmu_path)
     try:
