@@ -2,11 +2,11 @@
 steps, terminate, free and exit, in fmpy and in a plain C host (fmu_src/c_host/host.c), two at a
 time; each must exit 0 with the right outputs.
 
-About 1 fmpy process in 10 aborts after its results, at exit ("corrupted double-linked list", exit
-134), before and after the fixes made (fmu_src/wrapper/README.md: the corrupting write is not
-found). Until it is, the fmpy tests are expected failures that may pass (xfail, not strict): they
-run and report. The default suite runs
-5 + 5 processes; `-m slow` runs 30 + 30."""
+About 1 fmpy process in 10 used to abort after its results, at exit ("corrupted double-linked
+list", exit 134): pythonfmu's binary released its global PyState twice at exit (its static
+destructor, then finalizePythonInterpreter() from _dl_fini), writing into the freed control block
+(fmu_src/wrapper/README.md), in about 1 process in 10. The default suite
+runs 5 + 5 processes; `-m slow` runs 30 + 30."""
 
 from __future__ import annotations
 
@@ -73,11 +73,6 @@ def c_host_processes(built, want, n):
     check(testing.run_pairs([cmd] * n, built["dir"], env=env), want, "C host")
 
 
-KNOWN = pytest.mark.xfail(reason="heap corruption at exit not found: 7 of 60 fmpy processes "
-                          "aborted (fmu_src/wrapper/README.md)", strict=False)
-
-
-@KNOWN
 def test_fmpy_processes_exit_cleanly(built, want):
     fmpy_processes(built, want, 5)
 
@@ -87,7 +82,6 @@ def test_c_host_processes_exit_cleanly(built, want):
 
 
 @pytest.mark.slow
-@KNOWN
 def test_30_fmpy_processes_exit_cleanly(built, want):
     fmpy_processes(built, want, 30)
 

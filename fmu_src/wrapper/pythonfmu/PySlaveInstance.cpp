@@ -632,7 +632,14 @@ namespace
 {
 
 std::mutex pyStateMutex{};
-std::shared_ptr<PyState> pyState{};
+// GranuCond patch: the one PyState, on the heap and never destroyed by a static destructor. As a
+// global shared_ptr it was destroyed twice at exit: first by its static destructor (run by exit()'s
+// __cxa_atexit handlers, which freed the control block), then assigned nullptr by
+// finalizePythonInterpreter() (the __attribute__((destructor)) run later by _dl_fini), whose
+// release decremented the use count inside the freed block. That write into freed memory damaged
+// the bin links of the chunk, and glibc aborted with "corrupted double-linked list" when the next
+// free merged it (fmu_src/wrapper/README.md, found with a hardware watchpoint on the damaged word).
+std::shared_ptr<PyState>& pyState = *new std::shared_ptr<PyState>();
 
 } // namespace
 
