@@ -7,6 +7,7 @@ any advance size; atomic restart writes; `granucond run` of a static bed."""
 from __future__ import annotations
 
 import errno
+import math
 import io
 import os
 import pickle
@@ -205,7 +206,7 @@ def test_continued_into_another_folder_starts_fresh_files(reference, tmp_path):
 
 def test_sigterm_from_outside_stops_cleanly_and_continues(tmp_path):
     """`granucond run` sent SIGTERM (SLURM, docker stop): exit 143, a message, the restart file;
-    continued to 0.01 s it is the uninterrupted run to 0.01 s. Before: exit 143, no message, no
+    continued a little further it is the uninterrupted run to that time. Before: exit 143, no message, no
     restart file."""
     long = write_scene(tmp_path, duration=0.2)
     out = tmp_path / "out"
@@ -223,13 +224,15 @@ def test_sigterm_from_outside_stops_cleanly_and_continues(tmp_path):
     assert "Traceback" not in stderr and "interrupted at t =" in stderr and "(SIGTERM)" in stderr
     sim = Simulation(parse_scene(long.read_text()))
     extra = run_mod.resume(sim, out / "restart.granucond")
-    assert 0.002 <= sim.time < 0.01 and extra["run"]["rows"] >= 2
-    # continued to 0.01 s into the same folder: the uninterrupted run to 0.01 s
+    assert 0.002 <= sim.time < 0.2 and extra["run"]["rows"] >= 2
+    # continued into the same folder to two output intervals past the interruption (where the
+    # signal lands depends on the machine's speed): the uninterrupted run to that time
+    end = round((math.floor(sim.time / 0.002 + 1e-9) + 2) * 0.002, 12)
     short = tmp_path / "short"
     short.mkdir()
-    ref_path = write_scene(short, duration=0.01)
+    ref_path = write_scene(short, duration=end)
     ref, _ = run_folder(ref_path, short / "out")
-    sim2, _ = run_folder(long, out, restart=out / "restart.granucond", duration=0.01)
+    sim2, _ = run_folder(long, out, restart=out / "restart.granucond", duration=end)
     assert (out / "probes.csv").read_bytes() == (short / "out" / "probes.csv").read_bytes()
     assert np.array_equal(sim2.dem.positions(), ref.dem.positions())
     assert np.array_equal(sim2.temperatures(), ref.temperatures())
