@@ -4,6 +4,23 @@
     write_netlist(source, file, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist
     build_netlist(...) -> Netlist        the text plus the map from network nodes to SPICE names
 
+The bed as a subcircuit for the user's own circuit (`.include` it, then `X1 <nodes> NAME`):
+
+    build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt
+    subckt_text(source, name, *, reduced=False, rshunt=None) -> str
+    write_subckt(source, file, name, *, reduced=False, rshunt=None) -> Subckt
+
+`.subckt NAME <one pin per electrode mesh, in network.mesh_ids order: the scene's
+[enable_electrical_conductivity] meshes, the order of the FMU's Y_a_b>` ... `.ends NAME`, no
+sources inside. Pins are named after the mesh ids (`pin_names`: other characters than letters,
+digits and `_` become `_`; `e_` in front of a name that would not start with a letter or would be
+an internal node n<k> or ground, 0 or gnd); the original ids are listed in the header comments.
+Full form: the contact resistors below, the pins as electrode nodes. "Floating" in a subcircuit
+means no path of positive conductance to any pin (no voltage electrode is inside): those clusters
+are left out, or with rshunt kept and tied to the first pin. Reduced form (reduced=True): the
+k(k-1)/2 resistors R<a>_<b> = -1/Y_ab of the pins' conductance matrix (`port_resistors`), exact
+for the DC network (the same terminal currents for any pin voltages), whatever the bed's size.
+
 `source` is a `Simulation` (built or solved; electrode kinds and values from its scene), a `Scene`,
 a solved `Result` (give `kinds`; values are read from its state), an `ElectricSystem` (give
 `values`), or a bare `ContactNetwork` (give `kinds` and `values`). kinds: per mesh of
@@ -42,7 +59,9 @@ Conventions (the same in every file written):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import re
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -79,23 +98,34 @@ class Netlist:
     values: np.ndarray
 
 
-def _resolve(source, kinds, values):
-    """(network, kinds, values, title) of any supported source."""
+def _source_network(source):
+    """(source, network, title) of any supported source; a Scene becomes a built Simulation."""
     from granucond_fmu.simulation import Result, Simulation  # above spice in the layering
 
-    title = None
     if isinstance(source, Scene):
         source = Simulation(source)
     if isinstance(source, Simulation):
         if source.network is None:
             source.build()
-        title = source.scene.file
-        net = source.network
+        return source, source.network, source.scene.file
+    if isinstance(source, (Result, ContactNetwork)):
+        return source, getattr(source, "network", source), None
+    if isinstance(source, ElectricSystem):
+        return source, source.net, None
+    raise TypeError(f"cannot export {type(source).__name__}: give a Simulation, Scene, Result, "
+                    "ElectricSystem or ContactNetwork")
+
+
+def _resolve(source, kinds, values):
+    """(network, kinds, values, title) of any supported source."""
+    from granucond_fmu.simulation import Result, Simulation  # above spice in the layering
+
+    source, net, title = _source_network(source)
+    if isinstance(source, Simulation):
         kinds = kinds or list(source.system.kinds)
         if values is None:
             values = source.electrode_values()
     elif isinstance(source, Result):
-        net = source.network
         if kinds is None:
             raise GranuCondError("netlist of a Result: pass kinds=[...] ('voltage' or 'current' per "
                                  "mesh of network.mesh_ids), or export the Simulation instead")
@@ -103,17 +133,11 @@ def _resolve(source, kinds, values):
             st = source.state
             values = np.where(np.array(kinds) == "voltage", st.mesh_voltage, st.mesh_current)
     elif isinstance(source, ElectricSystem):
-        net = source.net
         kinds = kinds or list(source.kinds)
         if values is None:
             raise GranuCondError("netlist of an ElectricSystem: pass values=[...] (V or A per mesh)")
-    elif isinstance(source, ContactNetwork):
-        net = source
-        if kinds is None or values is None:
-            raise GranuCondError("netlist of a ContactNetwork: pass kinds=[...] and values=[...]")
-    else:
-        raise TypeError(f"cannot export {type(source).__name__}: give a Simulation, Scene, Result, "
-                        "ElectricSystem or ContactNetwork")
+    elif kinds is None or values is None:
+        raise GranuCondError("netlist of a ContactNetwork: pass kinds=[...] and values=[...]")
     kinds = list(kinds)
     values = np.asarray(values, float)
     if len(kinds) != net.n_meshes or values.shape != (net.n_meshes,):
@@ -139,25 +163,35 @@ def _resistance(g: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(r), r, R_MAX)
 
 
-def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist:
-    """The netlist of `source` (see the module docstring for its conventions) and its node map."""
-    net, kinds, values, auto_title = _resolve(source, kinds, values)
+@dataclass
+class _Contacts:
+    """The contact resistors of a network as element lines, and which nodes they keep."""
+
+    lines: list
+    node_names: list
+    mesh_names: list
+    pair_written: np.ndarray
+    wall_written: np.ndarray
+    R: np.ndarray
+    RW: np.ndarray
+    floating_clusters: int
+    floating_nodes: int
+
+
+def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> _Contacts:
+    """The resistor lines R<k> n<a> n<b> / RW<k> <mesh node> n<a> of `net` (module docstring).
+
+    anchors: (M,) bool, the meshes a node must reach by a path of positive conductance to be
+    kept (the voltage electrodes of a netlist; every pin of a subcircuit); mesh_nodes: SPICE
+    name per mesh; nodes that reach no anchor are left out, or with `rshunt` [Ohm] kept and tied
+    from the lowest-numbered node of each such cluster to the node `tie_to` by RS<c>."""
     if rshunt is not None and not (np.isfinite(rshunt) and rshunt > 0):
         raise GranuCondError(f"rshunt must be a positive finite resistance in Ohm, got {rshunt!r}")
     N, M = net.n_nodes, net.n_meshes
-    is_v = np.array([k == "voltage" for k in kinds], bool)
-    if not is_v.any():
-        raise SetupError("no voltage electrode: the potentials have no reference (SPICE needs a DC "
-                         "path to ground); give at least one mesh a voltage (e.g. the floor at 0 V)")
-    label, grounded, n_floating_clusters = grounded_components(net, is_v)
-    for m in np.flatnonzero(~is_v):
-        if values[m] != 0.0 and not grounded[N + m]:
-            raise SetupError(f"current electrode {net.mesh_ids[m]!r} ({values[m]:g} A) has no "
-                             "conducting path to a voltage electrode: the current cannot flow")
-    floating = ~grounded
+    label, grounded, n_floating_clusters = grounded_components(net, anchors)
     keep = grounded | (rshunt is not None)
     node_names = [f"n{k}" if keep[k] else "" for k in range(N)]
-    mesh_names = [f"e{m}" if keep[N + m] else "" for m in range(M)]
+    mesh_names = [mesh_nodes[m] if keep[N + m] else "" for m in range(M)]
 
     pw = (net.G > 0) & (net.ni != net.nj) & keep[net.ni] & keep[net.nj]
     ww = (net.wG > 0) & keep[net.wn] & keep[N + net.wm]
@@ -165,39 +199,13 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     RW = np.full(len(net.wG), np.nan)
     R[pw] = _resistance(net.G[pw])
     RW[ww] = _resistance(net.wG[ww])
-
-    t = title or auto_title or "contact network"
-    lines = [f"GranuCond contact network: {t}".replace("\n", " ")[:200]]
-    lines += [
-        "* exported by granucond_fmu.spice.netlist: DC operating point of the contact network",
-        f"* {N} particle nodes n<k>, {M} electrode nodes e<m>, ground 0",
-        f"* {int(pw.sum())} particle-particle resistors R<k>, {int(ww.sum())} particle-mesh "
-        "resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)",
-        f"* left out: {int((net.G == 0).sum() + (net.wG == 0).sum())} contacts with G = 0 (open); "
-        f"{int(floating[:N].sum())} floating nodes in {n_floating_clusters} clusters "
-        + ("tied to ground by rshunt" if rshunt is not None else "(no path to a voltage electrode)"),
-        "* current into the bed from a voltage electrode = -i(V<m>); I<m> 0 e<m> pushes I into the bed",
-    ]
-    for m in range(M):
-        what = (f"voltage {_num(values[m])} V" if is_v[m] else
-                f"current {_num(values[m])} A" if values[m] != 0 else "zero current")
-        state = "" if mesh_names[m] else " (floating: left out)"
-        lines.append(f"* electrode e{m} = mesh {net.mesh_ids[m]!r}: {what}{state}")
-    vsrc, isrc = {}, {}
-    for m in range(M):
-        if is_v[m]:
-            vsrc[m] = f"v{m}"
-            lines.append(f"V{m} e{m} 0 DC {_num(values[m])}")
-        elif values[m] != 0.0:
-            isrc[m] = f"i{m}"
-            lines.append(f"I{m} 0 e{m} DC {_num(values[m])}")
     idx = np.flatnonzero(pw)
     ni, nj, Rs = net.ni[idx], net.nj[idx], R[idx]
-    lines.extend(f"R{k} n{a} n{b} {r!r}" for k, a, b, r in
-                 zip(idx.tolist(), ni.tolist(), nj.tolist(), Rs.tolist()))
+    lines = [f"R{k} n{a} n{b} {r!r}" for k, a, b, r in
+             zip(idx.tolist(), ni.tolist(), nj.tolist(), Rs.tolist())]
     idx = np.flatnonzero(ww)
     wn, wm, Rs = net.wn[idx], net.wm[idx], RW[idx]
-    lines.extend(f"RW{k} e{m} n{a} {r!r}" for k, m, a, r in
+    lines.extend(f"RW{k} {mesh_nodes[m]} n{a} {r!r}" for k, m, a, r in
                  zip(idx.tolist(), wm.tolist(), wn.tolist(), Rs.tolist()))
     if rshunt is not None and n_floating_clusters:
         # one tie per floating cluster, at its lowest-numbered node (a particle or a mesh node)
@@ -207,12 +215,63 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
         first = order[np.r_[True, lab[order][1:] != lab[order][:-1]]]
         first = first[lab[first] >= 0]
         for c, k in enumerate(first.tolist()):
-            name = f"n{k}" if k < N else f"e{k - N}"
-            lines.append(f"RS{c} {name} 0 {_num(rshunt)}")
+            name = f"n{k}" if k < N else mesh_nodes[k - N]
+            lines.append(f"RS{c} {name} {tie_to} {_num(rshunt)}")
+    return _Contacts(lines, node_names, mesh_names, pw, ww, R, RW, n_floating_clusters,
+                     int((~grounded[:N]).sum()))
+
+
+def _left_out_line(net, c: _Contacts, rshunt, *, tied: str, floating: str) -> str:
+    return (f"* left out: {int((net.G == 0).sum() + (net.wG == 0).sum())} contacts with G = 0 "
+            f"(open); {c.floating_nodes} floating nodes in {c.floating_clusters} clusters "
+            + (tied if rshunt is not None else floating))
+
+
+def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist:
+    """The netlist of `source` (see the module docstring for its conventions) and its node map."""
+    net, kinds, values, auto_title = _resolve(source, kinds, values)
+    N, M = net.n_nodes, net.n_meshes
+    is_v = np.array([k == "voltage" for k in kinds], bool)
+    if not is_v.any():
+        raise SetupError("no voltage electrode: the potentials have no reference (SPICE needs a DC "
+                         "path to ground); give at least one mesh a voltage (e.g. the floor at 0 V)")
+    _, grounded, _ = grounded_components(net, is_v)
+    for m in np.flatnonzero(~is_v):
+        if values[m] != 0.0 and not grounded[N + m]:
+            raise SetupError(f"current electrode {net.mesh_ids[m]!r} ({values[m]:g} A) has no "
+                             "conducting path to a voltage electrode: the current cannot flow")
+    c = _contact_lines(net, is_v, [f"e{m}" for m in range(M)], rshunt=rshunt, tie_to="0")
+
+    t = title or auto_title or "contact network"
+    lines = [f"GranuCond contact network: {t}".replace("\n", " ")[:200]]
+    lines += [
+        "* exported by granucond_fmu.spice.netlist: DC operating point of the contact network",
+        f"* {N} particle nodes n<k>, {M} electrode nodes e<m>, ground 0",
+        f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
+        f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)",
+        _left_out_line(net, c, rshunt, tied="tied to ground by rshunt",
+                       floating="(no path to a voltage electrode)"),
+        "* current into the bed from a voltage electrode = -i(V<m>); I<m> 0 e<m> pushes I into the bed",
+    ]
+    for m in range(M):
+        what = (f"voltage {_num(values[m])} V" if is_v[m] else
+                f"current {_num(values[m])} A" if values[m] != 0 else "zero current")
+        state = "" if c.mesh_names[m] else " (floating: left out)"
+        lines.append(f"* electrode e{m} = mesh {net.mesh_ids[m]!r}: {what}{state}")
+    vsrc, isrc = {}, {}
+    for m in range(M):
+        if is_v[m]:
+            vsrc[m] = f"v{m}"
+            lines.append(f"V{m} e{m} 0 DC {_num(values[m])}")
+        elif values[m] != 0.0:
+            isrc[m] = f"i{m}"
+            lines.append(f"I{m} 0 e{m} DC {_num(values[m])}")
+    lines += c.lines
     lines += [".op", ".end", ""]
-    return Netlist(text="\n".join(lines), node_names=node_names, mesh_names=mesh_names,
-                   vsources=vsrc, isources=isrc, pair_written=pw, wall_written=ww, R=R, RW=RW,
-                   floating_clusters=n_floating_clusters, floating_nodes=int(floating[:N].sum()),
+    return Netlist(text="\n".join(lines), node_names=c.node_names, mesh_names=c.mesh_names,
+                   vsources=vsrc, isources=isrc, pair_written=c.pair_written,
+                   wall_written=c.wall_written, R=c.R, RW=c.RW,
+                   floating_clusters=c.floating_clusters, floating_nodes=c.floating_nodes,
                    kinds=kinds, values=values)
 
 
@@ -221,15 +280,242 @@ def netlist_text(source, kinds=None, values=None, *, rshunt=None, title=None) ->
     return build_netlist(source, kinds, values, rshunt=rshunt, title=title).text
 
 
+def _write(text: str, file, what: str) -> None:
+    """`text` to `file`, a path or an open text file."""
+    if hasattr(file, "write"):
+        file.write(text)
+        return
+    try:
+        with open(file, "w") as fh:
+            fh.write(text)
+    except OSError as e:
+        raise GranuCondError(f"cannot write the {what} to {file}: {e.strerror or e}") from None
+
+
 def write_netlist(source, file, kinds=None, values=None, *, rshunt=None, title=None) -> Netlist:
     """Write the netlist of `source` to `file` (a path or an open text file); returns the Netlist."""
     nl = build_netlist(source, kinds, values, rshunt=rshunt, title=title)
-    if hasattr(file, "write"):
-        file.write(nl.text)
-    else:
-        try:
-            with open(file, "w") as fh:
-                fh.write(nl.text)
-        except OSError as e:
-            raise GranuCondError(f"cannot write the netlist to {file}: {e.strerror or e}") from None
+    _write(nl.text, file, "netlist")
     return nl
+
+
+# --------------------------------------------------------------------------------------------------
+# the bed as a subcircuit
+# --------------------------------------------------------------------------------------------------
+SPICE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+# pin names that would not be a pin of their own: the subcircuit's internal nodes n<k>, and
+# ngspice's aliases of the global ground (`gnd` is node 0 even as a subcircuit pin: measured)
+_RESERVED_PIN = re.compile(r"(n\d+|gnd|0)\Z", re.IGNORECASE)
+
+
+@dataclass
+class Subckt:
+    """A subcircuit of the bed and how to connect it.
+
+    pins: mesh ids (network.mesh_ids: the scene's electrode meshes in scene order), one pin each;
+    pin_nodes: the SPICE pin name of each, in the `.subckt` line's order; open_pins: the mesh ids
+    with no conducting path to another pin (no current through them, whatever the circuit).
+    Full form: node_names (n<k>, '' where left out), pair_written / wall_written / R / RW as in
+    `Netlist`. Reduced form: Y (k, k) [S] the port conductance matrix the resistors realise
+    (symmetrised; I = Y V, as the FMU's Y_a_b), pin_R {(a, b): R [Ohm]} of the resistors written
+    (a < b, pin indices), clipped: off-diagonals of Y positive by rounding, written as no resistor."""
+
+    text: str
+    name: str
+    pins: list
+    pin_nodes: list
+    reduced: bool
+    open_pins: list
+    floating_clusters: int
+    floating_nodes: int
+    node_names: list
+    pair_written: np.ndarray
+    wall_written: np.ndarray
+    R: np.ndarray
+    RW: np.ndarray
+    Y: np.ndarray | None = None
+    pin_R: dict = field(default_factory=dict)
+    clipped: int = 0
+
+
+def check_spice_name(value: str, what: str = "subcircuit name") -> str:
+    """`value` if it is a SPICE identifier every dialect reads alike (a letter, then letters,
+    digits and underscores), else a GranuCondError naming it."""
+    if not isinstance(value, str) or not SPICE_NAME.match(value):
+        raise GranuCondError(f"{what} {value!r} is not a SPICE identifier: use a letter followed "
+                             "by letters, digits and underscores (e.g. BED)")
+    return value
+
+
+def pin_names(mesh_ids) -> list:
+    """A SPICE pin name per mesh id: the id with every character other than a letter, digit or
+    underscore replaced by `_`, prefixed `e_` when it does not start with a letter or would be
+    an internal node (n<k>) or ground (0, gnd); made unique case-insensitively (SPICE folds case)
+    by a suffix _<index>."""
+    out, used = [], set()
+    for m, mid in enumerate(mesh_ids):
+        p = re.sub(r"[^A-Za-z0-9_]", "_", str(mid))
+        if not p[:1].isalpha() or not p.isascii() or _RESERVED_PIN.match(p):
+            p = "e_" + p
+        if p.lower() in used:
+            p = f"{p}_{m}"
+        used.add(p.lower())
+        out.append(p)
+    return out
+
+
+def port_resistors(Y, *, rtol: float = 1e-9):
+    """The resistors {(a, b): R [Ohm]} (a < b) of the k-by-k conductance matrix Y [S] of a
+    passive resistive network, R_ab = -1/Y_ab, and how many off-diagonals were clipped.
+
+    Y must be a Laplacian to `rtol` (relative to the larger diagonal of the rows involved):
+    finite, symmetric, Y_ab <= 0 off the diagonal and zero row sums; the resistors realise its
+    symmetric part, whose diagonal is then -sum of the off-diagonals (the row sums' rounding).
+    Y_ab = 0 (no path of the pair that avoids the other pins) gives no resistor; a positive
+    off-diagonal within rtol is rounding and is clipped to no resistor; beyond rtol, or any other
+    violation, a SetupError naming the entry. A resistance that overflows is written as R_MAX."""
+    Y = np.asarray(Y, float)
+    k = len(Y)
+    if Y.shape != (k, k) or not np.isfinite(Y).all():
+        raise SetupError(f"port conductance matrix must be a finite square matrix, got {Y.tolist()}")
+    d = np.diag(Y)
+    scale = np.maximum.outer(np.abs(d), np.abs(d))
+    what = "is not the conductance matrix of a passive resistive network"
+    for a in range(k):
+        rs = abs(math.fsum(Y[a].tolist()))
+        if d[a] < 0 or rs > rtol * abs(d[a]):
+            raise SetupError(f"Y[{a}] = {Y[a].tolist()} {what}: diagonal {d[a]!r} S, row sum "
+                             f"{rs!r} S (tolerance {rtol:g} of the diagonal)")
+    Ys = 0.5 * (Y + Y.T)
+    res, clipped = {}, 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            if abs(Y[a, b] - Y[b, a]) > rtol * scale[a, b]:
+                raise SetupError(f"Y[{a},{b}] = {Y[a, b]!r} S, Y[{b},{a}] = {Y[b, a]!r} S: Y {what} "
+                                 f"(not symmetric to {rtol:g})")
+            y = Ys[a, b]
+            if y > 0:
+                if y > rtol * scale[a, b]:
+                    raise SetupError(f"Y[{a},{b}] = {y!r} S > 0: Y {what} (a positive "
+                                     f"off-diagonal beyond rounding, {rtol:g} of the diagonal)")
+                clipped += 1
+            elif y < 0:
+                res[(a, b)] = float(_resistance(np.array([-y]))[0])
+    return res, clipped
+
+
+def _all_pin_conductances(source, net):
+    """(Y (k, k) [S] of the pins: every electrode a voltage port, rtol of its solver). From
+    Simulation.port_conductances() (the FMU's Y_a_b) when every electrode of the scene is a
+    voltage electrode; else from the k unit solves of the network with every mesh a voltage
+    electrode (the same solver settings)."""
+    from granucond_fmu.electrics.ports import port_relation
+    from granucond_fmu.simulation import Simulation
+    from granucond_fmu.solvers.registry import choose
+
+    kw = {}
+    if isinstance(source, Simulation):
+        c = source.scene.conductivity
+        kw = dict(solver=c.solver, tol=c.hypre_convergence_tolerance,
+                  maxiter=c.hypre_max_iterations)
+    elif isinstance(source, ElectricSystem):
+        kw = dict(solver=source.solver_name, tol=source.tol, maxiter=source.maxiter)
+    if (isinstance(source, Simulation) and source.system is not None
+            and all(k == "voltage" for k in source.system.kinds)):
+        system, Y = source.system, source.port_conductances()
+    else:
+        system = ElectricSystem(net, ["voltage"] * net.n_meshes, **kw)
+        Y = port_relation(system).conductance_matrix()
+    # a direct solve's Y is good to rounding; an iterative one's to about its tolerance
+    direct = choose(system.n_unknowns, system.solver_name) == "direct"
+    return Y, (1e-9 if direct else max(1e-9, 1e4 * system.tol))
+
+
+def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
+    """The bed of `source` as `.subckt NAME <pins> ... .ends`: one pin per electrode mesh in the
+    scene's mesh order, no sources (module docstring for the element conventions).
+
+    Full form: every contact a resistor between local nodes n<k> and the pins; nodes with no
+    path of positive conductance to any pin (floating clusters) are left out, or with `rshunt`
+    [Ohm] kept and tied to the first pin (no current flows through the tie: the cluster holds no
+    source; the subcircuit then references no node outside its pins). Reduced form: the k(k-1)/2
+    resistors R_ab = -1/Y_ab of the pins' conductance matrix Y (`port_resistors`), exact for the
+    DC network, O(k^2) lines whatever the bed. A pin with no path to another pin (open_pins)
+    carries no current in either form: nothing inside joins it, so the circuit outside must give
+    its node a DC path (a source, or leave the pin on ground)."""
+    check_spice_name(name)
+    source, net, title = _source_network(source)
+    N, M = net.n_nodes, net.n_meshes
+    if M == 0:
+        raise SetupError("the network has no electrode mesh: a subcircuit needs one pin per "
+                         "electrode (list the meshes in [enable_electrical_conductivity] meshes)")
+    pins = list(net.mesh_ids)
+    pnodes = pin_names(pins)
+    c = _contact_lines(net, np.ones(M, bool), pnodes, rshunt=rshunt, tie_to=pnodes[0])
+    # pins that share their component with no other pin: an open terminal in either form
+    label, _, _ = grounded_components(net, np.ones(M, bool))
+    ml = label[N:]
+    open_pins = [pins[m] for m in range(M) if (ml == ml[m]).sum() == 1]
+    Y, pin_R, clipped = None, {}, 0
+    if reduced:
+        Y, rtol = _all_pin_conductances(source, net)
+        pin_R, clipped = port_resistors(Y, rtol=rtol)
+        Y = 0.5 * (Y + Y.T)
+    t = (title or "contact network").replace("\n", " ")[:200]
+    hint = " ".join(f"<{p}>" for p in pnodes)
+    lines = [
+        f"* GranuCond bed subcircuit {name}: {t}",
+        "* exported by granucond_fmu.spice.netlist: the contact network between its electrodes, "
+        "no sources inside",
+        "* use it:  .include <this file>",
+        f"*          X1 {hint} {name}",
+        f"* e.g. {M} pins, the first on ground and 1 V on the others:  .include bed.lib / X1 0 "
+        + " ".join(["top"] * (M - 1)) + f" {name} / V1 top 0 1 / .op  ->  bed current -i(V1) [A]",
+        "* pins, in the scene's mesh order:",
+    ]
+    for m, (mid, p) in enumerate(zip(pins, pnodes)):
+        note = " (open: no conducting path to another pin)" if mid in open_pins else ""
+        lines.append(f"*   {m}: {p} = mesh {mid!r}{note}")
+    if reduced:
+        lines += [
+            f"* reduced form: the {M}x{M} port conductance matrix Y [S] (I = Y V, the FMU's "
+            f"Y_a_b) as {len(pin_R)} resistors R<a>_<b> = -1/Y_ab [Ohm] between the pins, exact "
+            "for the DC network",
+            f"* of the full network of {N} particle nodes and "
+            f"{int(c.pair_written.sum() + c.wall_written.sum())} contact resistors; "
+            f"{clipped} off-diagonals positive by rounding written as no resistor",
+            f".subckt {name} {' '.join(pnodes)}",
+        ]
+        lines += [f"R{a}_{b} {pnodes[a]} {pnodes[b]} {r!r}" for (a, b), r in pin_R.items()]
+        node_names = [""] * N
+        pw, ww = np.zeros(len(net.G), bool), np.zeros(len(net.wG), bool)
+        R, RW = np.full(len(net.G), np.nan), np.full(len(net.wG), np.nan)
+    else:
+        lines += [
+            f"* {N} particle nodes n<k> (local to the subcircuit), the pins as the electrode nodes",
+            f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
+            f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] "
+            "(repr, 17 digits)",
+            _left_out_line(net, c, rshunt, tied=f"tied to pin {pnodes[0]} by rshunt",
+                           floating="(no path to any pin)"),
+            f".subckt {name} {' '.join(pnodes)}",
+        ]
+        lines += c.lines
+        node_names, pw, ww, R, RW = c.node_names, c.pair_written, c.wall_written, c.R, c.RW
+    lines += [f".ends {name}", ""]
+    return Subckt(text="\n".join(lines), name=name, pins=pins, pin_nodes=pnodes, reduced=reduced,
+                  open_pins=open_pins, floating_clusters=c.floating_clusters,
+                  floating_nodes=c.floating_nodes, node_names=node_names, pair_written=pw,
+                  wall_written=ww, R=R, RW=RW, Y=Y, pin_R=pin_R, clipped=clipped)
+
+
+def subckt_text(source, name, *, reduced=False, rshunt=None) -> str:
+    """The subcircuit of `source` (build_subckt) as a string."""
+    return build_subckt(source, name, reduced=reduced, rshunt=rshunt).text
+
+
+def write_subckt(source, file, name, *, reduced=False, rshunt=None) -> Subckt:
+    """Write the subcircuit of `source` (build_subckt) to `file` (a path or an open text file)."""
+    sc = build_subckt(source, name, reduced=reduced, rshunt=rshunt)
+    _write(sc.text, file, "subcircuit")
+    return sc
