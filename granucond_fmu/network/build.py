@@ -45,6 +45,9 @@ class ContactNetwork:
     pd: np.ndarray | None = None  # centre distances [m] of the pairs, for the contact points
     x: np.ndarray | None = None  # sphere centres [m] (a reference, not a copy)
     r: np.ndarray | None = None
+    # image shifts (k, 3) [m] of the pairs in a periodic box: sphere pj's image touching pi sits
+    # at x[pj] + pshift (the branch vector is node_pos[nj] + pshift - node_pos[ni]); None: no box
+    pshift: np.ndarray | None = None
 
     @property
     def pos(self) -> np.ndarray:
@@ -154,11 +157,12 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
 
     # --- particle-particle ---------------------------------------------------------------------
     if pairs is None:
-        pairs = pair_contacts(x, r)
-    i, j, d = pairs.i, pairs.j, pairs.d
+        pairs = pair_contacts(x, r, scene.periodic_cell())
+    i, j, d, shift = pairs.i, pairs.j, pairs.d, pairs.shift
     if not (conducting.all() and p.body is None):
         keep = conducting[i] & conducting[j] & (node[i] != node[j])
         i, j, d = i[keep], j[keep], d[keep]
+        shift = shift[keep] if shift is not None else None
     _check_pairs(scene, tab, mat, i, j, "particles")
     G = law.pair_conductances(i, j, d, r, mat, tab.alpha, tab.rho, tab.ratio,
                               c.contact_area == "hertz", c.use_central_distance)
@@ -186,7 +190,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=node[i], nj=node[j], G=G,
         beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
-        pd=d, x=x, r=r)
+        pd=d, x=x, r=r, pshift=shift)
 
 
 def electrode_trimeshes(scene):
