@@ -11,15 +11,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from granucond_fmu.geometry.neighbors import sphere_pairs
+from granucond_fmu.geometry.periodic import periodic_pairs
 
 
 @dataclass
 class PairContacts:
-    """Sphere-sphere contacts: i < j sphere indices, centre distance d [m] (< ri + rj)."""
+    """Sphere-sphere contacts: i < j sphere indices, centre distance d [m] (< ri + rj); in a
+    periodic box the distance to j's nearest image, which sits at x_j + shift (shift (k, 3) [m], a
+    lattice vector of the box; None: no periodic box, every shift zero)."""
 
     i: np.ndarray
     j: np.ndarray
     d: np.ndarray
+    shift: np.ndarray | None = None
 
 
 @dataclass
@@ -37,8 +41,12 @@ class WallContacts:
                             np.empty(0))
 
 
-def pair_contacts(x, radius) -> PairContacts:
-    """Every overlapping pair of spheres (centres x [m], radii [m])."""
+def pair_contacts(x, radius, box=None) -> PairContacts:
+    """Every overlapping pair of spheres (centres x [m], radii [m]); box: None, or (lo (3,) [m],
+    hi (3,) [m], periodic (3,) bool) of a periodic box, whose pairs across a periodic face get the
+    image distance and their image shift (periodic.periodic_pairs, the DEM's ghost images)."""
+    if box is not None and np.any(box[2]):
+        return PairContacts(*periodic_pairs(x, radius, *box))
     i, j, d = sphere_pairs(x, radius, 0.0)
     return PairContacts(i, j, d)
 
