@@ -28,6 +28,7 @@ The arrays are read-only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -155,4 +156,118 @@ def material_indices(scene) -> np.ndarray:
     if len(scene.materials) > 1:
         for k, m in enumerate(scene.materials):
             out[names == m.name] = k
+    return out
+
+
+# --- resistivity as a function of temperature ---------------------------------------------------
+# Each material's rho(T) [Ohm m]:
+#     constant    rho(T) = specificElectricalResistance
+#     linear      rho(T) = rho0 (1 + a (T - T0)),  rho0 = specificElectricalResistance,
+#                 a = temperatureCoefficientOfResistivity [1/K], T0 = referenceTemperature [K]
+#                 (default REFERENCE_TEMPERATURE); valid while rho(T) > 0, i.e. for a > 0 above
+#                 T0 - 1/a and for a < 0 below T0 - 1/a (beyond that the law gives no resistivity)
+#     table       resistivityTable = [[T1, rho1], [T2, rho2], ...], T strictly increasing, rho > 0,
+#                 interpolated linearly; valid on [T1, Tn] only (no extrapolation: a temperature
+#                 outside the table is an error that names it, not a guess)
+# Outside its range a law returns NaN; the Simulation turns that into an error naming the sphere.
+
+REFERENCE_TEMPERATURE = 293.15  # [K], referenceTemperature when not given
+
+
+@dataclass(frozen=True)
+class ResistivityLaw:
+    """rho(T) [Ohm m] of one material (see above): rho0 [Ohm m] at T0 [K] with the linear
+    coefficient a [1/K] (0: constant), or a table T [K] -> rho [Ohm m] (then rho0 = a = NaN/0)."""
+
+    name: str
+    rho0: float
+    coefficient: float = 0.0
+    T0: float = REFERENCE_TEMPERATURE
+    table_T: tuple | None = None
+    table_rho: tuple | None = None
+
+    @property
+    def depends_on_temperature(self) -> bool:
+        return self.table_T is not None or self.coefficient != 0.0
+
+    def range(self) -> tuple[float, float]:
+        """(T_min, T_max) [K] on which the law gives a resistivity > 0 (open at a linear law's
+        zero)."""
+        if self.table_T is not None:
+            return self.table_T[0], self.table_T[-1]
+        a = self.coefficient
+        if a > 0.0:
+            return self.T0 - 1.0 / a, math.inf
+        if a < 0.0:
+            return -math.inf, self.T0 - 1.0 / a
+        return -math.inf, math.inf
+
+    def at(self, T):
+        """rho(T) [Ohm m] elementwise (NaN outside `range`)."""
+        T = np.asarray(T, float)
+        if self.table_T is not None:
+            tT = np.asarray(self.table_T)
+            rho = np.interp(T, tT, np.asarray(self.table_rho))
+            return np.where((T >= tT[0]) & (T <= tT[-1]), rho, np.nan)
+        if self.coefficient == 0.0:
+            return np.full(T.shape, self.rho0)
+        rho = self.rho0 * (1.0 + self.coefficient * (T - self.T0))
+        return np.where(rho > 0.0, rho, np.nan)
+
+    def slope(self, T):
+        """d rho / dT [Ohm m / K] elementwise (a table: the slope of the segment T lies in)."""
+        T = np.asarray(T, float)
+        if self.table_T is not None:
+            tT, tr = np.asarray(self.table_T), np.asarray(self.table_rho)
+            k = np.clip(np.searchsorted(tT, T, side="right") - 1, 0, len(tT) - 2)
+            return (tr[k + 1] - tr[k]) / (tT[k + 1] - tT[k])
+        return np.full(T.shape, self.rho0 * self.coefficient)
+
+
+def resistivity_law(m) -> ResistivityLaw:
+    """The ResistivityLaw of a Material (its keys checked by Scene.validate)."""
+    T0 = m.referenceTemperature if m.referenceTemperature is not None else REFERENCE_TEMPERATURE
+    if m.resistivityTable is not None:
+        t = np.asarray(m.resistivityTable, float)
+        return ResistivityLaw(m.name, math.nan, 0.0, T0, tuple(t[:, 0].tolist()),
+                              tuple(t[:, 1].tolist()))
+    rho0 = m.specificElectricalResistance
+    return ResistivityLaw(m.name, math.nan if rho0 is None else float(rho0),
+                          float(m.temperatureCoefficientOfResistivity or 0.0), float(T0))
+
+
+def resistivity_laws(scene) -> list:
+    """The ResistivityLaw of each of the scene's materials (scene order)."""
+    return [resistivity_law(m) for m in scene.materials]
+
+
+def temperature_dependent(scene) -> bool:
+    """True when a material's resistivity depends on temperature (a coefficient or a table)."""
+    return any(law.depends_on_temperature for law in resistivity_laws(scene))
+
+
+def sphere_resistivity(laws, mat, T=None) -> np.ndarray:
+    """rho [Ohm m] of each sphere (material indices mat (N,)) at temperatures T (N,) [K]; T None:
+    each law at its reference temperature. NaN where T lies outside a law's range."""
+    mat = np.asarray(mat, np.int64)
+    out = np.empty(len(mat))
+    present = np.unique(mat) if len(laws) > 1 else np.array([0])
+    for k in present.tolist():
+        sel = slice(None) if len(present) == 1 else (mat == k)
+        law = laws[k]
+        if T is None:
+            t = np.full(len(mat) if len(present) == 1 else int(sel.sum()), law.T0)
+        else:
+            t = np.asarray(T, float)[sel]
+        out[sel] = law.at(t)
+    return out
+
+
+def sphere_resistivity_slope(laws, mat, T) -> np.ndarray:
+    """d rho / dT [Ohm m / K] of each sphere at temperatures T (N,) [K]."""
+    mat = np.asarray(mat, np.int64)
+    out = np.zeros(len(mat))
+    for k in np.unique(mat).tolist():
+        sel = mat == k
+        out[sel] = laws[k].slope(np.asarray(T, float)[sel])
     return out

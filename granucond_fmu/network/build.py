@@ -6,6 +6,7 @@ from a Scene and its geometric contacts; `ContactNetwork(...)` takes arrays expo
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +14,8 @@ import numpy as np
 from granucond_fmu.network import electrical_contact as law
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
 from granucond_fmu.errors import SceneError
-from granucond_fmu.materials import PairTable, material_indices, pair_table
+from granucond_fmu.materials import (PairTable, material_indices, pair_table, resistivity_laws,
+                                     sphere_resistivity)
 
 
 @dataclass
@@ -23,7 +25,10 @@ class ContactNetwork:
     Particle-particle edges join nodes ni-nj (spheres pi-pj) with conductance G [S], heating prefactor
     beta [-] and contact point pos [m]; wall edges join node wn (sphere wp) to electrode mesh wm
     (index into mesh_ids) with wG, wbeta, wpos. node_of_particle maps each sphere to its node
-    (-1: not conducting); spheres of one rigid body share a node."""
+    (-1: not conducting); spheres of one rigid body share a node. s, f (pairs) and ws, wf (walls)
+    factor each contact's resistance as R = rho_c s + f (s [1/m], f [Ohm]; electrical_contact.py),
+    so that `update_resistivity` gives the conductances at new resistivities without a contact
+    search; None for a network given as bare edges."""
 
     n_nodes: int
     node_of_particle: np.ndarray
@@ -48,6 +53,10 @@ class ContactNetwork:
     # image shifts (k, 3) [m] of the pairs in a periodic box: sphere pj's image touching pi sits
     # at x[pj] + pshift (the branch vector is node_pos[nj] + pshift - node_pos[ni]); None: no box
     pshift: np.ndarray | None = None
+    s: np.ndarray | None = None  # shape factors [1/m] of the pairs: R = rho_c s + f
+    f: np.ndarray | None = None  # film resistances [Ohm] of the pairs
+    ws: np.ndarray | None = None  # the same for the wall contacts
+    wf: np.ndarray | None = None
 
     @property
     def pos(self) -> np.ndarray:
@@ -85,7 +94,7 @@ class ContactNetwork:
             wpos=np.zeros((len(wG), 3)))
 
 
-def _check_pairs(scene, tab: PairTable, mat, i, j, what, mat_j=None):
+def _check_pairs(scene, tab: PairTable, mat, i, j, what, mat_j=None, need_alpha=True):
     """A contact between materials without [[material_interaction]] (or without the prefactor the
     solve needs) is an error naming the pair. Contacts are sphere i with sphere j, or with mesh j
     (mat_j: the mesh materials)."""
@@ -105,7 +114,7 @@ def _check_pairs(scene, tab: PairTable, mat, i, j, what, mat_j=None):
             raise SceneError(f"{what} of {names[a]!r} and {names[b]!r} touch, but no "
                              f"[[material_interaction]] has {pair}", key="material_interaction",
                              value=[names[a], names[b]], file=scene.file)
-        if np.isnan(tab.alpha[a, b]):
+        if need_alpha and np.isnan(tab.alpha[a, b]):
             raise SceneError(f"[[material_interaction]] {pair} needs contactResistancePrefactor",
                              key="contactResistancePrefactor", value=None, file=scene.file)
         if np.isnan(tab.beta[a, b]):
@@ -137,15 +146,20 @@ def _body_nodes(scene, conducting_sphere):
 
 
 def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts | None = None,
-                  meshes=None) -> ContactNetwork:
+                  meshes=None, rho_sphere=None, rho_mesh=None) -> ContactNetwork:
     """The electric contact network of a scene: conductances from the contact area model
-    (`contact_area`, corrected by `use_heat_conduction_area`) and the wire length model
-    (`use_central_distance`). Contacts are detected unless given; `meshes` are the TriMesh objects of
-    the electrodes (built from the scene when None)."""
+    (`contact_area`, corrected by `use_heat_conduction_area`), the contact law
+    (`contact_resistance_model`: the wire with the length model `use_central_distance`, or Holm)
+    and the resistivities rho_sphere (N,) [Ohm m] of the spheres and rho_mesh (M,) of the
+    electrodes (default: each material's rho at its referenceTemperature; the Simulation passes
+    rho(T) at the temperatures now). A contact's resistivity is the mean of its two sides.
+    Contacts are detected unless given; `meshes` are the TriMesh objects of the electrodes (built
+    from the scene when None)."""
     p = scene.particles
     x = np.asarray(p.x, float)
     r = np.asarray(p.radius, float)
     c = scene.conductivity
+    holm = c.contact_resistance_model == "holm"
     midx = scene.material_index()
     mat = material_indices(scene)
     conducting_names = scene.conducting_materials()
@@ -154,6 +168,15 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     node, node_pos = _body_nodes(scene, conducting)
     tab = pair_table(scene)
     electrodes = scene.electrodes()
+    mesh_mat = np.array([midx[m.material] for m in electrodes], np.int64)
+    laws = resistivity_laws(scene)
+    if rho_sphere is None:
+        rho_sphere = sphere_resistivity(laws, mat)
+    if rho_mesh is None:
+        rho_mesh = sphere_resistivity(laws, mesh_mat)
+    rho_sphere = np.ascontiguousarray(rho_sphere, float)
+    rho_mesh = np.ascontiguousarray(rho_mesh, float)
+    film = film_table(scene)
 
     # --- particle-particle ---------------------------------------------------------------------
     if pairs is None:
@@ -163,9 +186,10 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         keep = conducting[i] & conducting[j] & (node[i] != node[j])
         i, j, d = i[keep], j[keep], d[keep]
         shift = shift[keep] if shift is not None else None
-    _check_pairs(scene, tab, mat, i, j, "particles")
-    G = law.pair_conductances(i, j, d, r, mat, tab.alpha, tab.rho, tab.ratio,
-                              c.contact_area == "hertz", c.use_central_distance)
+    _check_pairs(scene, tab, mat, i, j, "particles", need_alpha=not holm)
+    G, s, f = law.pair_laws(i, j, d, r, mat, tab.alpha, law.pair_resistivity_at(i, j, rho_sphere),
+                            tab.ratio, film, c.contact_area == "hertz", c.use_central_distance,
+                            holm)
     beta = tab.beta[mat[i], mat[j]] if c.enable_electric_heating else None
 
     # --- particle-mesh -------------------------------------------------------------------------
@@ -176,21 +200,53 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     wp, wm, h = walls.particle, walls.mesh, walls.h
     keep = conducting[wp]
     wp, wm, h, wpos = wp[keep], wm[keep], h[keep], walls.point[keep]
-    mesh_mat = np.array([midx[m.material] for m in electrodes], np.int64)
     mwa, mwb = mat[wp], mesh_mat[wm] if len(wm) else np.zeros(0, np.int64)
-    _check_pairs(scene, tab, mat, wp, wm, "particles and meshes", mat_j=mesh_mat)
+    _check_pairs(scene, tab, mat, wp, wm, "particles and meshes", mat_j=mesh_mat,
+                 need_alpha=not holm)
     warea = law.wall_contact_area(r[wp], h, tab.ratio[mwa, mwb], c.contact_area == "hertz")
-    walpha, wrho = tab.alpha[mwa, mwb], tab.rho[mwa, mwb]
-    if c.use_central_distance:
-        wG = law.conductance(warea, h, walpha, wrho)
+    walpha = tab.alpha[mwa, mwb]
+    wrho_a, wrho_b = rho_sphere[wp], rho_mesh[wm]
+    if holm:
+        ws, wf = law.shape_factor(warea, None, walpha, "holm", film[mwa, mwb])
+        wG = law.conductance_from_shape_reference(wrho_a, wrho_b, ws, wf)
     else:
-        wG = law.conductance_contact_radius(warea, walpha, wrho)
+        wrho = 0.5 * (wrho_a + wrho_b)
+        if c.use_central_distance:
+            wG = law.conductance(warea, h, walpha, wrho)
+        else:
+            wG = law.conductance_contact_radius(warea, walpha, wrho)
+        ws, wf = law.shape_factor(warea, h if c.use_central_distance else None, walpha, "wire")
     return ContactNetwork(
         n_nodes=len(node_pos), node_of_particle=node, node_pos=node_pos,
         mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=node[i], nj=node[j], G=G,
         beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
-        pd=d, x=x, r=r, pshift=shift)
+        pd=d, x=x, r=r, pshift=shift, s=s, f=f, ws=ws, wf=wf)
+
+
+def film_table(scene) -> np.ndarray:
+    """filmResistance [Ohm m^2] per material pair (n_mat, n_mat), 0 where not given."""
+    names = [m.name for m in scene.materials]
+    out = np.zeros((len(names), len(names)))
+    for a, na in enumerate(names):
+        for b, nb in enumerate(names):
+            it = scene.interaction(na, nb)
+            if it is not None and it.filmResistance:
+                out[a, b] = it.filmResistance
+    return out
+
+
+def update_resistivity(net: ContactNetwork, rho_sphere, rho_mesh) -> ContactNetwork:
+    """A new ContactNetwork: `net` with the conductances G = 1/((rho_a + rho_b)/2 s + f) at the
+    spheres' resistivities rho_sphere (N,) [Ohm m] and the electrodes' rho_mesh (M,), the same
+    contacts and shape factors (no contact search). `net` itself is left as it was."""
+    if net.s is None:
+        raise ValueError("the network has no shape factors (given as bare edges): rebuild it")
+    rho_sphere = np.ascontiguousarray(rho_sphere, float)
+    rho_mesh = np.ascontiguousarray(rho_mesh, float)
+    G = law.conductance_from_shape(rho_sphere[net.pi], rho_sphere[net.pj], net.s, net.f)
+    wG = law.conductance_from_shape(rho_sphere[net.wp], rho_mesh[net.wm], net.ws, net.wf)
+    return dataclasses.replace(net, G=G, wG=wG)
 
 
 def electrode_trimeshes(scene):

@@ -15,6 +15,21 @@ arrays (or scalars) in SI units.
 
 The per-material-pair values (alpha, rho = (rho_a + rho_b)/2, the ratio (Y*/Y*_orig)^(2/3)) come
 from `granucond_fmu.materials.pair_table`.
+
+Two contact laws (contact_resistance_model), each written as R = rho_c s + f with rho_c the
+contact resistivity [Ohm m], s [1/m] the shape factor of the law and f [Ohm] a film part:
+
+    wire (seed)   R = alpha l_c rho_c / A          s = alpha l_c / A  (= alpha / sqrt(pi A) for
+                                                   l_c = a), f = 0
+    holm          R = (rho_a + rho_b)/(4 a) + R_film/(pi a^2) = rho_c/(2a) + R_film/A
+                                                   s = 1/(2a), f = R_film / A   (a = sqrt(A/pi))
+
+(Holm, Electric Contacts, 1967: the constriction resistance of a circular spot of radius a between
+two half-spaces; R_film [Ohm m^2] = filmResistance of the pair's interaction.) With l_c = a the wire
+law is alpha rho_c/(pi a): alpha = pi/2 gives Holm's constriction, for equal or unequal materials
+alike since rho_c is the mean. A zero area gives s = inf (and f = inf with a film), so G = 0.
+Storing s and f per contact lets a temperature change recompute G = 1/(rho_c(T) s + f) without a
+new contact search (`conductance_from_shape`).
 """
 
 from __future__ import annotations
@@ -77,6 +92,46 @@ def conductance_contact_radius(area, alpha, rho):
     return np.sqrt(np.pi * np.asarray(area, float)) / (alpha * rho)
 
 
+def holm_conductance(area, rho_a, rho_b, film=0.0):
+    """G [S] of Holm's law for a circular contact of area A = pi a^2 [m^2] between materials of
+    resistivities rho_a, rho_b [Ohm m] with a film of resistivity film [Ohm m^2]:
+    1 / ((rho_a + rho_b)/(4 a) + film/(pi a^2)); 0 for a zero area."""
+    area = np.asarray(area, float)
+    a = np.sqrt(area / np.pi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = (np.asarray(rho_a, float) + np.asarray(rho_b, float)) / (4.0 * a) + film / area
+        g = 1.0 / R
+    return np.where(area > 0.0, g, 0.0)
+
+
+def shape_factor(area, length, alpha, model: str, film=0.0):
+    """(s [1/m], f [Ohm]) of R = rho_c s + f for contacts of area A [m^2] (module docstring):
+    wire with wire length `length` [m] (None: the contact radius) and prefactor alpha, or holm with
+    film resistivity film [Ohm m^2]. A zero area gives s = inf (Holm: f = inf too), so G = 0."""
+    area = np.asarray(area, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if model == "holm":
+            s = 1.0 / (2.0 * np.sqrt(area / np.pi))
+            f = np.asarray(film, float) / area
+            f = np.where(area > 0.0, np.nan_to_num(f, nan=0.0), np.inf)
+        else:
+            if length is None:
+                s = alpha / np.sqrt(np.pi * area)
+            else:
+                s = alpha * np.asarray(length, float) / area
+            f = np.zeros(np.shape(s))
+    s = np.where(area > 0.0, s, np.inf)
+    return np.broadcast_to(s, np.broadcast_shapes(np.shape(s), np.shape(f))).copy(), \
+        np.broadcast_to(f, np.broadcast_shapes(np.shape(s), np.shape(f))).copy()
+
+
+def conductance_from_shape_reference(rho_a, rho_b, s, f):
+    """G = 1 / ((rho_a + rho_b)/2 s + f) [S] (numpy; 0 where s is inf)."""
+    rho_c = 0.5 * (np.asarray(rho_a, float) + np.asarray(rho_b, float))
+    with np.errstate(divide="ignore"):
+        return 1.0 / (rho_c * np.asarray(s, float) + np.asarray(f, float))
+
+
 # --- the same laws as one fused kernel over all particle pairs ----------------------------------
 # A million-sphere bed has six million contacts: one pass that reads each contact once replaces a
 # dozen numpy temporaries (4 s -> 0.1 s). tests/test_network.py checks it against the laws above.
@@ -108,29 +163,73 @@ def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
     """G [S] of sphere pairs (i, j) at centre distance d [m]: per material pair (mat indices) the
     tables alpha [-], rho [Ohm m] and the overlap correction ratio [-]; hertz: area model pi R* delta
     (else the overlap circle); central: wire length d (else the contact radius). Parallel over the
-    pairs from PARALLEL_MIN of them on (geometry/builds.py)."""
-    return by_size(len(i), _pair_conductances, _pair_conductances_serial)(
-        i, j, d, r, mat, alpha, rho, ratio, hertz, central)
+    pairs from PARALLEL_MIN of them on (geometry/builds.py). The wire law of `pair_laws`."""
+    i = np.asarray(i, np.int64)
+    j = np.asarray(j, np.int64)
+    rho_c = np.ascontiguousarray(np.asarray(rho, float)[mat[i], mat[j]])
+    return pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, np.zeros_like(alpha), hertz, central,
+                     False)[0]
 
 
-def _pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
+def pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm):
+    """(G [S], s [1/m], f [Ohm]) of sphere pairs (i, j) at centre distance d [m] (R = rho_c s + f,
+    module docstring): rho_c (k,) [Ohm m] the contacts' resistivities; per material pair the tables
+    alpha [-], ratio [-] and film [Ohm m^2]; hertz: area pi R* delta (else the overlap circle);
+    central: wire length d (else the contact radius); holm: Holm's law instead of the wire. The
+    wire law's G is the seed's A/(alpha l rho) itself, not 1/(rho s)."""
+    return by_size(len(i), _pair_laws, _pair_laws_serial)(
+        i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm)
+
+
+def _pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm):
     n = i.shape[0]
     G = np.empty(n)
+    S = np.empty(n)
+    F = np.zeros(n)
     for e in _nb.prange(n):
         a = mat[i[e]]
         b = mat[j[e]]
         area = pair_contact_area(r[i[e]], r[j[e]], d[e], ratio[a, b], hertz)
         if area <= 0.0:
             G[e] = 0.0
+            S[e] = np.inf
+            F[e] = np.inf if holm else 0.0
             continue
-        if central:
-            G[e] = area / (alpha[a, b] * d[e] * rho[a, b]) if d[e] > 0.0 else 0.0
+        if holm:
+            S[e] = 0.5 / np.sqrt(area / np.pi)
+            F[e] = film[a, b] / area
+            G[e] = 1.0 / (rho_c[e] * S[e] + F[e])
+        elif central:
+            if d[e] > 0.0:
+                G[e] = area / (alpha[a, b] * d[e] * rho_c[e])
+                S[e] = alpha[a, b] * d[e] / area
+            else:
+                G[e] = 0.0
+                S[e] = np.inf
         else:
-            G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho[a, b])
+            G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho_c[e])
+            S[e] = alpha[a, b] / np.sqrt(np.pi * area)
+    return G, S, F
+
+
+_pair_laws, _pair_laws_serial = two_builds(_pair_laws)
+
+
+def pair_resistivity_at(i, j, rho_sphere):
+    """Contact resistivities (rho_i + rho_j)/2 [Ohm m] of pairs (i, j) from the spheres' rho."""
+    return 0.5 * (rho_sphere[i] + rho_sphere[j])
+
+
+@_nb.njit(cache=True)
+def conductance_from_shape(rho_a, rho_b, s, f):
+    """G = 1 / ((rho_a + rho_b)/2 s + f) [S] of contacts whose sides have resistivities rho_a,
+    rho_b [Ohm m] (k,), shape factors s [1/m] and films f [Ohm]: the cheap update after a
+    temperature change (0 where s is inf). `conductance_from_shape_reference` is its numpy form."""
+    n = s.shape[0]
+    G = np.empty(n)
+    for e in range(n):
+        G[e] = 1.0 / (0.5 * (rho_a[e] + rho_b[e]) * s[e] + f[e])
     return G
-
-
-_pair_conductances, _pair_conductances_serial = two_builds(_pair_conductances)
 
 
 def pair_contact_points(i, j, d, x, r):
