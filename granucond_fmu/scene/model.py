@@ -37,9 +37,6 @@ class Material:
     poissonsRatio: float | None = None  # [-]
     thermalConductivity: float | None = None  # [W m^-1 K^-1]
     thermalCapacity: float | None = None  # [J kg^-1 K^-1]
-    temperatureCoefficientOfResistivity: float | None = None  # a [1/K] of rho(T) (materials.py)
-    referenceTemperature: float | None = None  # T0 [K] of specificElectricalResistance
-    resistivityTable: list | None = None  # [[T [K], rho [Ohm m]], ...], T increasing
 
 
 @dataclass
@@ -52,7 +49,6 @@ class MaterialInteraction:
     coefficientRestitution: float | None = None
     coefficientFriction: float | None = None
     coefficientRollingFriction: float | None = None
-    filmResistance: float | None = None  # [Ohm m^2], Holm law: R_film = film / (pi a^2)
 
 
 @dataclass
@@ -129,9 +125,6 @@ class ConductivitySettings:
     hypre_full_output: bool = False
     contact_area: str = "overlap"  # overlap | hertz
     solver: str = "auto"  # auto | direct | cg_jacobi | cg_amg
-    contact_resistance_model: str = "wire"  # wire | holm (network/electrical_contact.py)
-    resistivity_tolerance: float = 1e-3  # relative rho(T) change that re-solves [-]
-    runaway_temperature: float = 1e4  # [K]: a run with rho(T) stops beyond it (thermal runaway)
 
 
 @dataclass
@@ -152,6 +145,8 @@ class Scene:
     heat_transfer: dict | None = None  # [enable_heat_transfer]; None = no heat transfer
     modifications: list = field(default_factory=list)  # [[modify]], sorted by time
     frozen: bool = False  # [particles] frozen: no DEM steps even with [simulation]
+    # [particles] periodic, box_lo, box_hi: the periodic box of a static packing; None = no box
+    box: dict | None = None
 
     @property
     def is_static(self) -> bool:
@@ -173,6 +168,27 @@ class Scene:
     def electrodes(self) -> list[Mesh]:
         """The meshes of enable_electrical_conductivity.meshes, in that order."""
         return [self.mesh_by_id(i) for i in self.conductivity.meshes]
+
+    def periodic_cell(self):
+        """(lo (3,) [m], hi (3,) [m], periodic (3,) bool) of the scene's periodic box: the
+        [particles] box of a static packing or the DEM's [simulation] box; None without a
+        periodic axis."""
+        for t in (self.box, self.simulation):
+            if t is not None and any(t.get("periodic") or ()):
+                return (np.asarray(t["box_lo"], float), np.asarray(t["box_hi"], float),
+                        np.asarray(t["periodic"], bool))
+        return None
+
+    def require_electrodes(self) -> None:
+        """SceneError unless the scene has electrodes: `meshes = []` serves only the effective
+        conductivity of a periodic cell (`granucond solve --effective-conductivity`)."""
+        c = self.conductivity
+        if len(c.meshes) < 2:
+            raise self._err(f"[enable_electrical_conductivity] meshes: at least two electrode "
+                            f"meshes are needed, got {c.meshes} (meshes = [] serves only the "
+                            "effective conductivity of a periodic cell: granucond solve "
+                            "--effective-conductivity)", table="enable_electrical_conductivity",
+                            index=None, key="meshes", value=c.meshes)
 
     def conducting_materials(self) -> set[str]:
         g = self.conductivity.particle_group
@@ -324,11 +340,10 @@ class Scene:
         if len(set(c.meshes)) != len(c.meshes):
             raise self._err(f"[{tab}] meshes lists a mesh twice: {c.meshes}", table=tab,
                             index=None, key="meshes", value=c.meshes)
-        if len(c.meshes) < 2:
-            raise self._err(f"[{tab}] meshes: at least two electrode meshes are needed, got "
-                            f"{c.meshes}", table=tab, index=None, key="meshes", value=c.meshes)
+        if len(c.meshes) == 1:  # none: an effective-conductivity cell (require_electrodes)
+            self.require_electrodes()
         electrodes = self.electrodes()
-        if not any(m.kind == "voltage" for m in electrodes):
+        if electrodes and not any(m.kind == "voltage" for m in electrodes):
             raise self._err(
                 f"[{tab}] meshes {c.meshes}: no electrode has a voltage; the potentials have no "
                 "reference. Give at least one mesh `voltage = ...` (e.g. the floor at 0 V)",
@@ -372,10 +387,10 @@ class Scene:
                         value=None, hint="add electricHeatingPrefactor = 1.0 (beta) to the table, "
                         "or set enable_electric_heating = no")
         self._validate_particles(known, names)
+        self._validate_box()
         conducting = self.conducting_materials() | {m.material for m in electrodes}
         for k, m in enumerate(self.materials):
-            if (m.name in conducting and m.specificElectricalResistance is None
-                    and m.resistivityTable is None):
+            if m.name in conducting and m.specificElectricalResistance is None:
                 raise self._err(f"material {m.name!r} conducts but has no "
                                 "specificElectricalResistance [Ohm m]", table="material", index=k,
                                 key="specificElectricalResistance", value=None)
@@ -397,7 +412,6 @@ class Scene:
                                 "needs", table="material", index=k, key="youngsModulus",
                                 value=m.youngsModulus)
             if m.poissonsRatio is not None and not (-1.0 < m.poissonsRatio < 0.5):
-        self._validate_resistivity_laws(conducting, electrodes)
                 raise self._err(f"material {m.name!r} poissonsRatio must lie in (-1, 0.5), got "
                                 f"{m.poissonsRatio!r}", table="material", index=k,
                                 key="poissonsRatio", value=m.poissonsRatio)
@@ -438,106 +452,6 @@ class Scene:
         vtk = s.get("vtk_interval") or 10.0 * dt_out
         for key, v, what, budget, on in (
                 ("output_interval", dt_out, "probes rows", ROW_BUDGET, True),
-    def _validate_resistivity_laws(self, conducting, electrodes):
-        """rho(T) keys (materials.py): a coefficient with specificElectricalResistance, a table
-        instead of it (strictly increasing T > 0, rho in the positive range), rho(T) > 0 at the
-        initial and bath temperatures; filmResistance and the contact law (Holm has no wire
-        length); resistivity_tolerance in (0, 0.5]."""
-        from granucond_fmu.materials import resistivity_law
-
-        c = self.conductivity
-        tab = "enable_electrical_conductivity"
-        if c.contact_resistance_model not in ("wire", "holm"):
-            raise self._err(f"[{tab}] contact_resistance_model must be 'wire' or 'holm', got "
-                            f"{c.contact_resistance_model!r}", table=tab, index=None,
-                            key="contact_resistance_model", value=c.contact_resistance_model,
-                            hint=closest(str(c.contact_resistance_model), ["wire", "holm"]))
-        if c.contact_resistance_model == "holm" and c.use_central_distance:
-            raise self._err(f"[{tab}] use_central_distance = yes sets the wire length of the "
-                            "wire law; the Holm law has no wire length (R = rho/(2a)): set "
-                            "use_central_distance = no or contact_resistance_model = 'wire'",
-                            table=tab, index=None, key="use_central_distance", value=True)
-        tol = c.resistivity_tolerance
-        if not (isinstance(tol, (int, float)) and 0.0 < tol <= 0.5):
-            raise self._err(f"[{tab}] resistivity_tolerance must lie in (0, 0.5], got {tol!r}",
-                            table=tab, index=None, key="resistivity_tolerance", value=tol)
-        if not (isinstance(c.runaway_temperature, (int, float)) and c.runaway_temperature > 0):
-            raise self._err(f"[{tab}] runaway_temperature must be > 0 [K], got "
-                            f"{c.runaway_temperature!r}", table=tab, index=None,
-                            key="runaway_temperature", value=c.runaway_temperature)
-        for k, it in enumerate(self.interactions):
-            f = it.filmResistance
-            if f is None:
-                continue
-            if not (math.isfinite(f) and 0.0 <= f <= schema.MAGNITUDE_MAX):
-                raise self._err(f"[[material_interaction]] #{k + 1} filmResistance must be a "
-                                f"finite number >= 0 [Ohm m^2], got {f!r}",
-                                table="material_interaction", index=k, key="filmResistance",
-                                value=f)
-            if c.contact_resistance_model != "holm" and f > 0.0:
-                raise self._err(f"[[material_interaction]] #{k + 1} filmResistance = {f!r} Ohm "
-                                "m^2 belongs to the Holm law, but contact_resistance_model is "
-                                f"{c.contact_resistance_model!r}", table="material_interaction",
-                                index=k, key="filmResistance", value=f,
-                                hint="set contact_resistance_model = 'holm' in "
-                                f"[{tab}], or remove filmResistance")
-        T_init = (self.heat_transfer or {}).get("initial_temperature")
-        for k, m in enumerate(self.materials):
-            def err(msg, key, m=m, k=k):
-                return self._err(f"material {m.name!r} {key}: {msg}", table="material", index=k,
-                                 key=key, value=getattr(m, key))
-
-            a = m.temperatureCoefficientOfResistivity
-            if a is not None and not (math.isfinite(a) and abs(a) <= 1.0):
-                raise err(f"must be a finite number in [-1, 1] [1/K], got {a!r}",
-                          "temperatureCoefficientOfResistivity")
-            T0 = m.referenceTemperature
-            if T0 is not None and not (math.isfinite(T0) and 0.0 < T0 <= schema.MAGNITUDE_MAX):
-                raise err(f"must be a finite temperature > 0 [K], got {T0!r}",
-                          "referenceTemperature")
-            table = m.resistivityTable
-            if table is not None:
-                if m.specificElectricalResistance is not None or a is not None:
-                    other = ("specificElectricalResistance" if m.specificElectricalResistance
-                             is not None else "temperatureCoefficientOfResistivity")
-                    raise err(f"gives the resistivity, and so does {other}: give one of them "
-                              "(the table holds rho at every temperature)", "resistivityTable")
-                t = np.asarray(table, float)
-                if t.ndim != 2 or t.shape[1] != 2 or len(t) < 2:
-                    raise err("must be a list of at least two [T, rho] pairs",
-                              "resistivityTable")
-                if not (np.isfinite(t).all() and (t[:, 0] > 0).all()
-                        and (np.diff(t[:, 0]) > 0).all()):
-                    raise err(f"temperatures must be finite, > 0 K and strictly increasing, got "
-                              f"{t[:, 0].tolist()}", "resistivityTable")
-                if not ((t[:, 1] >= schema.POSITIVE_MIN) & (t[:, 1] <= schema.MAGNITUDE_MAX)
-                        ).all():
-                    raise err(f"resistivities must lie in {schema.POSITIVE_MIN:g} .. "
-                              f"{schema.MAGNITUDE_MAX:g} Ohm m, got {t[:, 1].tolist()}",
-                              "resistivityTable")
-            if m.name not in conducting:
-                continue
-            law = resistivity_law(m)
-            if not law.depends_on_temperature:
-                continue
-            lo, hi = law.range()
-            key = "resistivityTable" if table is not None else \
-                "temperatureCoefficientOfResistivity"
-            temps = []
-            if T_init is not None and m.name in self.conducting_materials():
-                temps.append(("initial_temperature", float(T_init)))
-            for mesh in electrodes:
-                if mesh.material == m.name and mesh.temperature is not None:
-                    temps.append((f"mesh {mesh.id!r} temperature", float(mesh.temperature)))
-            if table is not None and not any(mesh.material == m.name and mesh.temperature
-                                             is not None for mesh in electrodes) \
-                    and any(mesh.material == m.name for mesh in electrodes):
-                temps.append(("referenceTemperature", law.T0))
-            for what, T in temps:
-                if not lo <= T <= hi or not law.at(T) > 0.0:
-                    raise err(f"gives no resistivity at the {what} {T!r} K (rho(T) > 0 holds on "
-                              f"{lo:.6g} .. {hi:.6g} K)", key)
-
                 ("vtk_interval", vtk, "VTK frames", FRAME_BUDGET, s.get("vtk", True)),
                 ("restart_interval", s.get("restart_interval"), "restart files", FRAME_BUDGET,
                  True)):
@@ -659,6 +573,33 @@ class Scene:
             raise SceneError("particles: one body id per particle is needed", key="body",
                              value=None, file=where)
         self._validate_nested(x, r, where)
+
+    def _validate_box(self):
+        """[particles] periodic, box_lo, box_hi: both corners for a periodic axis, hi > lo and
+        sides of at least two sphere diameters (geometry.periodic.check_box); a moving scene
+        gives its box in [simulation], where the DEM reads it."""
+        b = self.box
+        if b is None or not any(b["periodic"]):
+            return
+        for key in ("box_lo", "box_hi"):
+            if b.get(key) is None:
+                raise self._err(f"[particles] periodic = {list(b['periodic'])} needs box_lo and "
+                                f"box_hi [m], the corners of the periodic box", table="particles",
+                                index=None, key=key, value=None)
+        if not self.is_static:
+            raise self._err("[particles] periodic: a moving scene's periodic box is the DEM's: "
+                            "give periodic, box_lo and box_hi in [simulation]",
+                            table="particles", index=None, key="periodic",
+                            value=list(b["periodic"]))
+        from granucond_fmu.geometry.periodic import check_box
+
+        r = np.asarray(self.particles.radius, float)
+        try:
+            check_box(b["box_lo"], b["box_hi"], b["periodic"], 2.0 * float(r.max()) if len(r)
+                      else 0.0)
+        except SceneError as e:
+            raise self._err(f"[particles] {e.args[0] if e.args else e}", table="particles",
+                            index=None, key="box_hi", value=list(b["box_hi"])) from None
 
     def _validate_nested(self, x, r, where):
         """Refuse two spheres of different bodies of which one lies inside the other (or that

@@ -152,18 +152,6 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple,
         for a in v:
             _in_range(float(a), say, "float")
         return [float(a) for a in v]
-    if kind == "numpairs":
-        if not (isinstance(v, list) and len(v) >= 2 and all(
-                isinstance(row, list) and len(row) == 2 and all(_is_number(a) for a in row)
-                for row in v)):
-            raise say(f"must be a list of at least two [x, y] pairs of numbers, got {v!r}")
-        rows = [[float(a), float(b)] for a, b in v]
-        for row in rows:
-            for a in row:
-                if not math.isfinite(a):
-                    raise say(f"must hold finite numbers, got {v!r}")
-                _in_range(a, say, "float")
-        return rows
     if kind == "bool3":
         if not (isinstance(v, list) and len(v) == 3 and all(isinstance(a, bool) for a in v)):
             raise say(f"must be a list of three booleans, got {v!r}")
@@ -234,12 +222,6 @@ MATERIAL = {
     "specificElectricalResistance": Key("positive", None, "rho [Ohm m]"),
     "thermalConductivity": Key("positive", None, "k [W m^-1 K^-1]"),
     "thermalCapacity": Key("positive", None, "specific heat capacity c_p [J kg^-1 K^-1]"),
-    "temperatureCoefficientOfResistivity": Key(
-        "float", None, "a [K^-1]: rho(T) = rho (1 + a (T - referenceTemperature))"),
-    "referenceTemperature": Key("positive", None,
-                                "T0 [K] at which specificElectricalResistance holds (293.15)"),
-    "resistivityTable": Key("numpairs", None,
-                            "[[T, rho], ...] [K, Ohm m], T increasing, interpolated linearly"),
 }
 
 MATERIAL_INTERACTION = {
@@ -249,8 +231,6 @@ MATERIAL_INTERACTION = {
     "coefficientRestitution": Key("positive", None, "e [-], in (0, 1]", limit=1.0),
     "coefficientFriction": Key("nonnegative", None, "mu [-]"),
     "coefficientRollingFriction": Key("nonnegative", None, "rolling resistance mu_r [-]"),
-    "filmResistance": Key("nonnegative", None,
-                          "film resistivity [Ohm m^2] of the Holm law: R_film = film / (pi a^2)"),
 }
 
 MESH = {
@@ -282,6 +262,10 @@ PARTICLES = {
     "file": Key("str", None, "CSV with header x,y,z,radius[,material][,body] (or [[insertion]])"),
     "material": Key("str", None, "default material of rows without a material column"),
     "frozen": Key("bool", False, "particles do not move: a static bed even with [simulation]"),
+    "periodic": Key("bool3", [False, False, False],
+                    "periodic axes of a static packing's box (a moving scene: [simulation])"),
+    "box_lo": Key("vec3", None, "periodic box lower corner [m] of a static packing"),
+    "box_hi": Key("vec3", None, "periodic box upper corner [m] of a static packing"),
 }
 
 MOTION = {
@@ -380,12 +364,6 @@ ELECTRICAL_CONDUCTIVITY = {
 
 CALCULATE = {
     "id": required("str"),
-    "contact_resistance_model": Key("str", "wire", "wire: alpha l_c rho / A; holm: constriction "
-                                    "rho/(2a) + film/(pi a^2)", ("wire", "holm")),
-    "resistivity_tolerance": Key("positive", 1e-3, "relative change of a sphere's rho(T) that "
-                                 "re-solves the network [-]", limit=0.5),
-    "runaway_temperature": Key("positive", 1e4, "a sphere temperature [K] beyond which a run "
-                               "with rho(T) stops as a thermal runaway"),
     "type": required("str", choices=("voltage", "electric_current", "electric_resistance")),
     "probes": Key("strlist", None, "meshes whose voltage is measured (type voltage)"),
     "ground": Key("str", None, "reference mesh (type voltage)"),

@@ -122,7 +122,9 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
     mods = sorted(array("modify"), key=lambda m: m["time"])
     scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
                   simulation=sim, heat_transfer=heat, modifications=mods,
-                  frozen=bool(pt["frozen"]) if pt is not None else False)
+                  frozen=bool(pt["frozen"]) if pt is not None else False,
+                  box=({k: pt[k] for k in ("periodic", "box_lo", "box_hi")}
+                       if pt is not None else None))
     return scene.validate()
 
 
