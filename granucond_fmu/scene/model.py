@@ -37,6 +37,9 @@ class Material:
     poissonsRatio: float | None = None  # [-]
     thermalConductivity: float | None = None  # [W m^-1 K^-1]
     thermalCapacity: float | None = None  # [J kg^-1 K^-1]
+    temperatureCoefficientOfResistivity: float | None = None  # a [1/K] of rho(T) (materials.py)
+    referenceTemperature: float | None = None  # T0 [K] of specificElectricalResistance
+    resistivityTable: list | None = None  # [[T [K], rho [Ohm m]], ...], T increasing
 
 
 @dataclass
@@ -49,6 +52,7 @@ class MaterialInteraction:
     coefficientRestitution: float | None = None
     coefficientFriction: float | None = None
     coefficientRollingFriction: float | None = None
+    filmResistance: float | None = None  # [Ohm m^2], Holm law: R_film = film / (pi a^2)
 
 
 @dataclass
@@ -125,6 +129,9 @@ class ConductivitySettings:
     hypre_full_output: bool = False
     contact_area: str = "overlap"  # overlap | hertz
     solver: str = "auto"  # auto | direct | cg_jacobi | cg_amg
+    contact_resistance_model: str = "wire"  # wire | holm (network/electrical_contact.py)
+    resistivity_tolerance: float = 1e-3  # relative rho(T) change that re-solves [-]
+    runaway_temperature: float = 1e4  # [K]: a run with rho(T) stops beyond it (thermal runaway)
 
 
 @dataclass
@@ -389,8 +396,10 @@ class Scene:
         self._validate_particles(known, names)
         self._validate_box()
         conducting = self.conducting_materials() | {m.material for m in electrodes}
+        self._validate_resistivity_laws(conducting, electrodes)
         for k, m in enumerate(self.materials):
-            if m.name in conducting and m.specificElectricalResistance is None:
+            if (m.name in conducting and m.specificElectricalResistance is None
+                    and m.resistivityTable is None):
                 raise self._err(f"material {m.name!r} conducts but has no "
                                 "specificElectricalResistance [Ohm m]", table="material", index=k,
                                 key="specificElectricalResistance", value=None)
@@ -428,6 +437,106 @@ class Scene:
         if self.simulation is not None:
             self._validate_budget()
         return self
+
+    def _validate_resistivity_laws(self, conducting, electrodes):
+        """rho(T) keys (materials.py): a coefficient with specificElectricalResistance, a table
+        instead of it (strictly increasing T > 0, rho in the positive range), rho(T) > 0 at the
+        initial and bath temperatures; filmResistance and the contact law (Holm has no wire
+        length); resistivity_tolerance in (0, 0.5]."""
+        from granucond_fmu.materials import resistivity_law
+
+        c = self.conductivity
+        tab = "enable_electrical_conductivity"
+        if c.contact_resistance_model not in ("wire", "holm"):
+            raise self._err(f"[{tab}] contact_resistance_model must be 'wire' or 'holm', got "
+                            f"{c.contact_resistance_model!r}", table=tab, index=None,
+                            key="contact_resistance_model", value=c.contact_resistance_model,
+                            hint=closest(str(c.contact_resistance_model), ["wire", "holm"]))
+        if c.contact_resistance_model == "holm" and c.use_central_distance:
+            raise self._err(f"[{tab}] use_central_distance = yes sets the wire length of the "
+                            "wire law; the Holm law has no wire length (R = rho/(2a)): set "
+                            "use_central_distance = no or contact_resistance_model = 'wire'",
+                            table=tab, index=None, key="use_central_distance", value=True)
+        tol = c.resistivity_tolerance
+        if not (isinstance(tol, (int, float)) and 0.0 < tol <= 0.5):
+            raise self._err(f"[{tab}] resistivity_tolerance must lie in (0, 0.5], got {tol!r}",
+                            table=tab, index=None, key="resistivity_tolerance", value=tol)
+        if not (isinstance(c.runaway_temperature, (int, float)) and c.runaway_temperature > 0):
+            raise self._err(f"[{tab}] runaway_temperature must be > 0 [K], got "
+                            f"{c.runaway_temperature!r}", table=tab, index=None,
+                            key="runaway_temperature", value=c.runaway_temperature)
+        for k, it in enumerate(self.interactions):
+            f = it.filmResistance
+            if f is None:
+                continue
+            if not (math.isfinite(f) and 0.0 <= f <= schema.MAGNITUDE_MAX):
+                raise self._err(f"[[material_interaction]] #{k + 1} filmResistance must be a "
+                                f"finite number >= 0 [Ohm m^2], got {f!r}",
+                                table="material_interaction", index=k, key="filmResistance",
+                                value=f)
+            if c.contact_resistance_model != "holm" and f > 0.0:
+                raise self._err(f"[[material_interaction]] #{k + 1} filmResistance = {f!r} Ohm "
+                                "m^2 belongs to the Holm law, but contact_resistance_model is "
+                                f"{c.contact_resistance_model!r}", table="material_interaction",
+                                index=k, key="filmResistance", value=f,
+                                hint="set contact_resistance_model = 'holm' in "
+                                f"[{tab}], or remove filmResistance")
+        T_init = (self.heat_transfer or {}).get("initial_temperature")
+        for k, m in enumerate(self.materials):
+            def err(msg, key, m=m, k=k):
+                return self._err(f"material {m.name!r} {key}: {msg}", table="material", index=k,
+                                 key=key, value=getattr(m, key))
+
+            a = m.temperatureCoefficientOfResistivity
+            if a is not None and not (math.isfinite(a) and abs(a) <= 1.0):
+                raise err(f"must be a finite number in [-1, 1] [1/K], got {a!r}",
+                          "temperatureCoefficientOfResistivity")
+            T0 = m.referenceTemperature
+            if T0 is not None and not (math.isfinite(T0) and 0.0 < T0 <= schema.MAGNITUDE_MAX):
+                raise err(f"must be a finite temperature > 0 [K], got {T0!r}",
+                          "referenceTemperature")
+            table = m.resistivityTable
+            if table is not None:
+                if m.specificElectricalResistance is not None or a is not None:
+                    other = ("specificElectricalResistance" if m.specificElectricalResistance
+                             is not None else "temperatureCoefficientOfResistivity")
+                    raise err(f"gives the resistivity, and so does {other}: give one of them "
+                              "(the table holds rho at every temperature)", "resistivityTable")
+                t = np.asarray(table, float)
+                if t.ndim != 2 or t.shape[1] != 2 or len(t) < 2:
+                    raise err("must be a list of at least two [T, rho] pairs",
+                              "resistivityTable")
+                if not (np.isfinite(t).all() and (t[:, 0] > 0).all()
+                        and (np.diff(t[:, 0]) > 0).all()):
+                    raise err(f"temperatures must be finite, > 0 K and strictly increasing, got "
+                              f"{t[:, 0].tolist()}", "resistivityTable")
+                if not ((t[:, 1] >= schema.POSITIVE_MIN) & (t[:, 1] <= schema.MAGNITUDE_MAX)
+                        ).all():
+                    raise err(f"resistivities must lie in {schema.POSITIVE_MIN:g} .. "
+                              f"{schema.MAGNITUDE_MAX:g} Ohm m, got {t[:, 1].tolist()}",
+                              "resistivityTable")
+            if m.name not in conducting:
+                continue
+            law = resistivity_law(m)
+            if not law.depends_on_temperature:
+                continue
+            lo, hi = law.range()
+            key = "resistivityTable" if table is not None else \
+                "temperatureCoefficientOfResistivity"
+            temps = []
+            if T_init is not None and m.name in self.conducting_materials():
+                temps.append(("initial_temperature", float(T_init)))
+            for mesh in electrodes:
+                if mesh.material == m.name and mesh.temperature is not None:
+                    temps.append((f"mesh {mesh.id!r} temperature", float(mesh.temperature)))
+            if table is not None and not any(mesh.material == m.name and mesh.temperature
+                                             is not None for mesh in electrodes) \
+                    and any(mesh.material == m.name for mesh in electrodes):
+                temps.append(("referenceTemperature", law.T0))
+            for what, T in temps:
+                if not lo <= T <= hi or not law.at(T) > 0.0:
+                    raise err(f"gives no resistivity at the {what} {T!r} K (rho(T) > 0 holds on "
+                              f"{lo:.6g} .. {hi:.6g} K)", key)
 
     def _validate_budget(self):
         """Refuse a run that cannot finish or whose outputs no disk holds: more DEM steps than

@@ -152,6 +152,18 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple,
         for a in v:
             _in_range(float(a), say, "float")
         return [float(a) for a in v]
+    if kind == "numpairs":
+        if not (isinstance(v, list) and len(v) >= 2 and all(
+                isinstance(row, list) and len(row) == 2 and all(_is_number(a) for a in row)
+                for row in v)):
+            raise say(f"must be a list of at least two [x, y] pairs of numbers, got {v!r}")
+        rows = [[float(a), float(b)] for a, b in v]
+        for row in rows:
+            for a in row:
+                if not math.isfinite(a):
+                    raise say(f"must hold finite numbers, got {v!r}")
+                _in_range(a, say, "float")
+        return rows
     if kind == "bool3":
         if not (isinstance(v, list) and len(v) == 3 and all(isinstance(a, bool) for a in v)):
             raise say(f"must be a list of three booleans, got {v!r}")
@@ -222,6 +234,12 @@ MATERIAL = {
     "specificElectricalResistance": Key("positive", None, "rho [Ohm m]"),
     "thermalConductivity": Key("positive", None, "k [W m^-1 K^-1]"),
     "thermalCapacity": Key("positive", None, "specific heat capacity c_p [J kg^-1 K^-1]"),
+    "temperatureCoefficientOfResistivity": Key(
+        "float", None, "a [K^-1]: rho(T) = rho (1 + a (T - referenceTemperature))"),
+    "referenceTemperature": Key("positive", None,
+                                "T0 [K] at which specificElectricalResistance holds (293.15)"),
+    "resistivityTable": Key("numpairs", None,
+                            "[[T, rho], ...] [K, Ohm m], T increasing, interpolated linearly"),
 }
 
 MATERIAL_INTERACTION = {
@@ -231,6 +249,8 @@ MATERIAL_INTERACTION = {
     "coefficientRestitution": Key("positive", None, "e [-], in (0, 1]", limit=1.0),
     "coefficientFriction": Key("nonnegative", None, "mu [-]"),
     "coefficientRollingFriction": Key("nonnegative", None, "rolling resistance mu_r [-]"),
+    "filmResistance": Key("nonnegative", None,
+                          "film resistivity [Ohm m^2] of the Holm law: R_film = film / (pi a^2)"),
 }
 
 MESH = {
@@ -360,6 +380,12 @@ ELECTRICAL_CONDUCTIVITY = {
     "hypre_full_output": Key("bool", False),
     "contact_area": Key("str", "overlap", choices=("overlap", "hertz")),
     "solver": Key("str", "auto", choices=SOLVERS),
+    "contact_resistance_model": Key("str", "wire", "wire: alpha l_c rho / A; holm: constriction "
+                                    "rho/(2a) + film/(pi a^2)", ("wire", "holm")),
+    "resistivity_tolerance": Key("positive", 1e-3, "relative change of a sphere's rho(T) that "
+                                 "re-solves the network [-]", limit=0.5),
+    "runaway_temperature": Key("positive", 1e4, "a sphere temperature [K] beyond which a run "
+                               "with rho(T) stops as a thermal runaway"),
 }
 
 CALCULATE = {
