@@ -255,13 +255,14 @@ class Simulation:
             return self.dem.contacts()
         p = self.scene.particles
         if self._static_contacts is None:
-            self._static_contacts = (pair_contacts(p.x, p.radius),
+            self._static_contacts = (pair_contacts(p.x, p.radius, self.scene.periodic_cell()),
                                      wall_contacts(p.x, p.radius, electrode_trimeshes(self.scene)))
         return self._static_contacts
 
     def build(self) -> ContactNetwork:
         """Detect contacts, build the network and assemble its Kirchhoff system (no solve)."""
         self.scene_hash  # noqa: B018  (taken before update_scene moves the scene's particles)
+        self.scene.require_electrodes()
         t = time.perf_counter()
         pairs, walls = self._contacts()
         if self.dem is not None:
@@ -283,6 +284,28 @@ class Simulation:
         self._signature_solved = self._contact_signature() if self.dem is not None else None
         self._warm = self._warm_start(old)
         return self.network
+
+    def effective_conductivity(self):
+        """The effective conductivity tensor of the scene's periodic cell, sigma_eff [S/m]
+        (electrics.homogenization: three unit-field solves with periodic fluctuations) of the
+        packing as it is now; needs a box periodic along x, y and z, no electrode meshes."""
+        from granucond_fmu.electrics.homogenization import effective_conductivity
+
+        cell = self.scene.periodic_cell()
+        if cell is None or not np.all(cell[2]):
+            raise SceneError("the effective conductivity needs a periodic cell: periodic = [true, "
+                             "true, true] with box_lo and box_hi ([particles] of a static packing, "
+                             "[simulation] of a moving one)", key="periodic",
+                             value=None if cell is None else cell[2].tolist(),
+                             file=self.scene.file)
+        pairs, walls = self._contacts()
+        if self.dem is not None:
+            self.dem.update_scene()
+        net = build_network(self.scene, pairs, walls)
+        c = self.scene.conductivity
+        return effective_conductivity(net, cell[0], cell[1], solver=c.solver,
+                                      tol=c.hypre_convergence_tolerance,
+                                      maxiter=c.hypre_max_iterations)
 
     def _warm_start(self, old):
         """Node potentials of the previous solve, as a warm start on the new network."""
@@ -879,7 +902,7 @@ def _get_network(meta: dict, rd, n: int, k: int) -> ContactNetwork:
         wn=sub.index("wn", N, length=kw), wm=sub.index("wm", k, length=kw),
         wG=sub.array("wG", "f", shape=(kw,)), wbeta=opt("wbeta", (kw,)),
         wpos=sub.array("wpos", "f", shape=(kw, 3)), pd=opt("pd", (kp,)), x=opt("x", (n, 3)),
-        r=opt("r", (n,)))
+        r=opt("r", (n,)), pshift=opt("pshift", (kp, 3)))
 
 
 def _get_state(meta: dict, rd, prefix: str, net: ContactNetwork) -> ElectricState:
