@@ -67,6 +67,8 @@ def cmd_solve(args):
     if args.solver:
         scene.conductivity.solver = args.solver
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
+    if args.effective_conductivity:
+        return _solve_effective_conductivity(scene, sim, args)
     refuse_untouched_voltage_electrodes(scene, sim, "solve")
     result = sim.solve()
     if result is None:  # solve_system = no: the network is built, nothing is solved
@@ -94,6 +96,34 @@ def cmd_solve(args):
         if args.out:
             print(f"  written          {args.out}/particles.csv, particle_contact_network.csv, "
                   "wall_contact_network.csv, summary.json")
+    return 0
+
+
+def _solve_effective_conductivity(scene, sim, args):
+    """`granucond solve SCENE --effective-conductivity`: sigma_eff of the periodic cell, as a
+    summary or one JSON object (io.outputs.effective_conductivity_summary)."""
+    from granucond_fmu.io.outputs import effective_conductivity_summary
+
+    d = effective_conductivity_summary(scene, sim.effective_conductivity())
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    w = sys.stdout.write
+    w(f"GranuCond solve --effective-conductivity: {scene.file or '<scene>'}\n")
+    w(f"  cell             {' x '.join(f'{v:.6g}' for v in d['box']['side'])} m, "
+      f"{d['particles']} particles, volume fraction {d['volume_fraction']:.4g}\n")
+    w(f"  contacts         {d['contacts']}, coordination Z = {d['coordination']:.4g}, "
+      f"{100 * d['percolating_fraction']:.1f} % of the conducting spheres in clusters that "
+      "wrap around the cell\n")
+    w("  sigma_eff [S/m]  " + "\n                   ".join(
+        " ".join(f"{v:>14.6g}" for v in row) for row in d["effective_conductivity"]) + "\n")
+    w("  eigenvalues      " + " ".join(f"{v:.6g}" for v in d["eigenvalues"]) + " S/m\n")
+    w(f"  bulk             {d['bulk_material']}: {d['bulk_conductivity']:.6g} S/m; "
+      "sigma_eff/sigma_bulk eigenvalues "
+      + " ".join(f"{v:.6g}" for v in d["eigenvalue_ratio"]) + "\n")
+    s = d["solver"]
+    w(f"  solver           {s['method']}, {s['iterations']} iterations, node residual "
+      f"{s['residual']:.2e}, flux/energy mismatch {s['flux_mismatch']:.2e}\n")
     return 0
 
 
@@ -265,14 +295,22 @@ def cmd_fmu(args):
 
 
 def cmd_netlist(args):
-    """`granucond netlist [SCENE] [-o FILE] [--rshunt OHM]`: build the scene's network and write it."""
+    """`granucond netlist [SCENE] [-o FILE] [--rshunt OHM] [--subckt NAME [--reduced]]`: build the
+    scene's network and write it, as a closed DC circuit or as a subcircuit of the bed."""
     from granucond_fmu.simulation import Simulation
-    from granucond_fmu.spice.netlist import write_netlist
+    from granucond_fmu.spice.netlist import check_spice_name, write_netlist
 
+    if args.reduced and args.subckt is None:
+        raise GranuCondError("--reduced writes the reduced subcircuit: name it with --subckt NAME "
+                             "(e.g. --subckt BED --reduced)")
+    if args.subckt is not None:
+        check_spice_name(args.subckt, "--subckt")
     scene = scene_of(args.scene)
     note_packing_at_start(scene, "netlist")
     sim = Simulation(scene)
     sim.build()
+    if args.subckt is not None:
+        return write_subckt_of(sim, args)
     refuse_untouched_voltage_electrodes(scene, sim, "netlist")
     if args.output:
         nl = write_netlist(sim, args.output, rshunt=args.rshunt)
@@ -282,6 +320,27 @@ def cmd_netlist(args):
               + ("tied by rshunt" if args.rshunt is not None else "left out"), file=sys.stderr)
     else:
         write_netlist(sim, sys.stdout, rshunt=args.rshunt)
+    return 0
+
+
+def write_subckt_of(sim, args) -> int:
+    """The `--subckt` branch of `granucond netlist`: the subcircuit to -o FILE or stdout. A pin
+    that no conducting path joins to another pin is named on stderr (an open terminal, not an
+    error: the sources that would make it meaningless are the user's)."""
+    from granucond_fmu.spice.netlist import write_subckt
+
+    sc = write_subckt(sim, args.output or sys.stdout, args.subckt, reduced=args.reduced,
+                      rshunt=args.rshunt)
+    if sc.open_pins:
+        print(f"granucond netlist: pins with no conducting path to another pin (open): "
+              f"{', '.join(map(repr, sc.open_pins))}", file=sys.stderr)
+    if args.output:
+        body = (f"{len(sc.pin_R)} resistors between the pins" if sc.reduced else
+                f"{int(sc.pair_written.sum())} + {int(sc.wall_written.sum())} resistors, "
+                f"{sc.floating_clusters} floating clusters "
+                + ("tied by rshunt" if args.rshunt is not None else "left out"))
+        print(f"granucond netlist: {args.output}: .subckt {sc.name} {' '.join(sc.pin_nodes)} "
+              f"({'reduced' if sc.reduced else 'full'}): {body}", file=sys.stderr)
     return 0
 
 
@@ -296,6 +355,9 @@ def build_parser():
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", metavar="DIR", help="write particle and contact-network CSV files")
     s.add_argument("--solver", choices=["auto", *SOLVERS], help="override the scene's solver")
+    s.add_argument("--effective-conductivity", action="store_true",
+                   help="the 3x3 effective conductivity tensor [S/m] of a periodic cell "
+                        "(periodic x, y, z; no electrode meshes needed)")
     s.set_defaults(func=cmd_solve)
     r = sub.add_parser("run", help="advance a scene in time (the main job); without a file, "
                                    "the built-in default scene (a compaction die)")
@@ -339,8 +401,14 @@ def build_parser():
                    help="scene file (TOML); default: the built-in default scene")
     n.add_argument("-o", "--output", metavar="FILE", help="netlist file (default: stdout)")
     n.add_argument("--rshunt", type=float, default=None,
-                   help="tie floating clusters to ground through this resistance [Ohm] instead of "
-                        "leaving them out")
+                   help="tie floating clusters to ground (with --subckt: to the first pin) "
+                        "through this resistance [Ohm] instead of leaving them out")
+    n.add_argument("--subckt", metavar="NAME", default=None,
+                   help="write the bed as `.subckt NAME <one pin per electrode>`, no sources "
+                        "(then `.include` it and write `X1 <nodes> NAME`)")
+    n.add_argument("--reduced", action="store_true",
+                   help="with --subckt: only the k(k-1)/2 resistors of the electrodes' "
+                        "conductance matrix (exact at DC, tiny for any bed)")
     n.set_defaults(func=cmd_netlist)
     return p
 

@@ -572,7 +572,12 @@ class DEM:
         ti, tj = self.tag[i[k]], self.tag[j[k]]
         lo, hi = np.minimum(ti, tj), np.maximum(ti, tj)
         o = np.lexsort((hi, lo))
-        pairs = PairContacts(lo[o], hi[o], d[k][o])
+        shift = None
+        if self.periodic.any():
+            # j's image at x_j + shift; a pair reordered by tags sees i's image at -shift
+            shift = self.shifts[self.pimg[k]] * np.where(ti < tj, 1.0, -1.0)[:, None]
+            shift = shift[o]
+        pairs = PairContacts(lo[o], hi[o], d[k][o], shift)
         ids = self.meshes.ids
         if mesh_order == "electrodes":
             order = list(self.scene.conductivity.meshes) if self.scene.conductivity else []

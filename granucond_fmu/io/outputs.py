@@ -115,3 +115,46 @@ def summary(result) -> dict:
                      "particle_wall": int(len(result.network.wG))},
         "timings": {k: round(v, 6) for k, v in result.timings.items()},
     }
+
+
+def effective_conductivity_summary(scene, eff) -> dict:
+    """What `granucond solve --effective-conductivity --json` prints, from an
+    electrics.homogenization.EffectiveConductivity `eff` of the scene's periodic cell: the tensor
+    sigma_eff [S/m], its eigenvalues and principal axes, the bulk conductivity 1/rho [S/m] of the
+    best-conducting conducting material (named: for a mixture the ratio refers to it) and the
+    ratios to it, the volume fraction phi (sum of 4/3 pi r^3 over the cell volume, overlaps
+    counted twice), the mean coordination Z (2 contacts / conducting spheres), the contacts, the
+    fraction of conducting nodes in clusters that wrap around the cell, and the solver's checks."""
+    p = scene.particles
+    r = np.asarray(p.radius, float)
+    mats = np.asarray(p.material, dtype=object)
+    conducting = scene.conducting_materials()
+    is_cond = np.array([m in conducting for m in mats.tolist()], bool)
+    vol = 4.0 / 3.0 * math.pi * r ** 3
+    rho = {m.name: m.specificElectricalResistance for m in scene.materials
+           if m.name in conducting and m.specificElectricalResistance is not None}
+    best = min(rho, key=rho.get) if rho else None
+    s_bulk = 1.0 / rho[best] if best is not None else math.nan
+    sigma = np.asarray(eff.sigma, float)
+    lo, hi, _ = scene.periodic_cell()
+    n_cond = int(is_cond.sum())
+    return {
+        "effective_conductivity": sigma.tolist(),
+        "eigenvalues": np.asarray(eff.eigenvalues, float).tolist(),
+        "eigenvectors": np.asarray(eff.eigenvectors, float).T.tolist(),
+        "bulk_material": best,
+        "bulk_conductivity": s_bulk,
+        "ratio_to_bulk": (sigma / s_bulk).tolist(),
+        "eigenvalue_ratio": (np.asarray(eff.eigenvalues, float) / s_bulk).tolist(),
+        "volume_fraction": float(vol.sum()) / eff.volume,
+        "conducting_volume_fraction": float(vol[is_cond].sum()) / eff.volume,
+        "coordination": 2.0 * eff.n_contacts / n_cond if n_cond else 0.0,
+        "contacts": int(eff.n_contacts),
+        "particles": int(len(r)),
+        "conducting_particles": n_cond,
+        "percolating_fraction": eff.wrapping_nodes / eff.n_nodes if eff.n_nodes else 0.0,
+        "box": {"lo": np.asarray(lo).tolist(), "hi": np.asarray(hi).tolist(),
+                "side": (np.asarray(hi) - np.asarray(lo)).tolist(), "volume": eff.volume},
+        "solver": {"method": eff.method, "iterations": int(eff.iterations),
+                   "residual": float(eff.residual), "flux_mismatch": float(eff.flux_mismatch)},
+    }
