@@ -444,6 +444,10 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
     carries no current in either form: nothing inside joins it, so the circuit outside must give
     its node a DC path (a source, or leave the pin on ground)."""
     check_spice_name(name)
+    if reduced and rshunt is not None:
+        raise GranuCondError(f"rshunt = {rshunt!r}: the reduced subcircuit has no internal node "
+                             "to tie (floating clusters carry no current and do not enter Y); "
+                             "rshunt is for the full subcircuit")
     source, net, title = _source_network(source)
     N, M = net.n_nodes, net.n_meshes
     if M == 0:

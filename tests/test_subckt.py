@@ -1,0 +1,288 @@
+"""The bed as a SPICE subcircuit (spice.netlist.build_subckt), full and reduced to the pins'
+conductance matrix: ngspice between sources against `granucond solve` and port_conductances(),
+the reduced form against the full one, floating clusters and open pins, pin names, the Laplacian
+checks of the reduced form, and `granucond netlist --subckt`."""
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from granucond_fmu import cli, gallery
+from granucond_fmu.errors import GranuCondError, SetupError
+from granucond_fmu.geometry.primitives import plate
+from granucond_fmu.network.build import ContactNetwork
+from granucond_fmu.scene import Mesh, load_scene
+from granucond_fmu.simulation import Simulation
+from granucond_fmu.spice import netlist, ngspice as spice
+
+needs_ngspice = pytest.mark.skipif(not spice.available(),
+                                   reason="ngspice not installed (apt-get install -y ngspice "
+                                          "libngspice0)")
+
+
+def wrapped(sc, volts, *, include=None):
+    """A closed circuit: V<m> p<m> 0 DC volts[m] on every pin of the subcircuit `sc` (a Subckt, or
+    its name when `include` gives the file that holds it), X1 between them."""
+    body = f".include {include}\n" if include else sc.text
+    name = sc if include else sc.name
+    src = "".join(f"V{m} p{m} 0 DC {float(v)!r}\n" for m, v in enumerate(volts))
+    pins = " ".join(f"p{m}" for m in range(len(volts)))
+    return f"wrapper\n{body}{src}X1 {pins} {name}\n.op\n.end\n"
+
+
+def pin_currents(sc, volts, **kw):
+    """Currents [A] from each source into the bed's pins, by ngspice (-i(V<m>))."""
+    out = spice.run(wrapped(sc, volts, **kw))
+    return np.array([-out.currents[f"v{m}"] for m in range(len(volts))])
+
+
+def spice_Y(sc, **kw):
+    """The pins' conductance matrix [S] in ngspice: drive each pin in turn at 1 V, the others 0."""
+    k = len(sc.pins)
+    return np.column_stack([pin_currents(sc, np.eye(k)[j], **kw) for j in range(k)])
+
+
+def bed_with_side_electrode(n=300, contrast=1.0, seed=3):
+    """A perturbed FCC bed between floor (0 V) and lid (1 V), a third voltage electrode pressed
+    into one side (0.5 V): three pins, every off-diagonal of Y nonzero."""
+    scene = gallery.fcc_bed(n, seed=seed, jitter=3e-6, contrast=contrast)
+    x, r = scene.particles.x, scene.particles.radius
+    xs = float(np.max(x[:, 0] + r)) - 1e-6
+    c = x.mean(axis=0)
+    h = 0.5 * float(np.ptp(x[:, 2]))
+    side = Mesh("side", plate((xs, c[1], c[2]), h, h, "x", n=1), "copper", voltage=0.5)
+    mats = ([gallery.copper(), gallery.copper("b", rho=gallery.RHO_CU / contrast)]
+            if contrast != 1.0 else None)
+    return gallery.make_scene(x, r, meshes=list(scene.meshes) + [side], materials=mats,
+                              material=scene.particles.material)
+
+
+def test_reduced_port_matrix_is_a_laplacian_and_its_resistors_realise_it():
+    """No ngspice: Y of a 3-electrode bed has Y_ab < 0, zero row sums, and the resistors written
+    give back Y (diagonal = -sum of the off-diagonals) to rounding; k(k-1)/2 lines."""
+    sim = Simulation(bed_with_side_electrode(200))
+    sc = netlist.build_subckt(sim, "BED", reduced=True)
+    Y = sim.port_conductances()
+    assert Y.shape == (3, 3) and (Y[~np.eye(3, dtype=bool)] < 0).all()
+    assert np.abs(Y.sum(axis=1)).max() < 1e-12 * Y.diagonal().max()
+    assert set(sc.pin_R) == {(0, 1), (0, 2), (1, 2)}
+    Yr = np.zeros((3, 3))
+    for (a, b), R in sc.pin_R.items():
+        Yr[a, b] = Yr[b, a] = -1.0 / R
+    np.fill_diagonal(Yr, -Yr.sum(axis=1))
+    assert np.abs(Yr - Y).max() < 1e-13 * np.abs(Y).max()
+    lines = [ln for ln in sc.text.splitlines() if ln[:1] == "R"]
+    assert len(lines) == 3 and lines[0].split()[:3] == ["R0_1", "floor", "lid"]
+    assert sc.text.splitlines()[-1] == ".ends BED"
+
+
+@needs_ngspice
+@pytest.mark.parametrize("reduced", [False, True])
+def test_two_electrode_subckt_between_sources_is_the_solved_bed_resistance(reduced):
+    scene = gallery.fcc_bed(300, jitter=2e-6, seed=2)
+    sim = Simulation(scene)
+    res = sim.solve()
+    sc = netlist.build_subckt(sim, "BED", reduced=reduced)
+    assert sc.pins == ["floor", "lid"] and sc.pin_nodes == ["floor", "lid"]
+    assert f".subckt BED floor lid" in sc.text and "V" not in {ln[:1] for ln in
+                                                               sc.text.splitlines()}
+    I = pin_currents(sc, [0.0, 1.0])  # X1 0-side pin on ground, 1 V on the lid
+    R_spice = 1.0 / I[1]
+    assert I[0] == pytest.approx(-I[1], rel=1e-13)
+    assert R_spice == pytest.approx(res.electric_resistance, rel=1e-12)
+    assert res.electric_resistance > 0 and np.isfinite(res.electric_resistance)
+
+
+@needs_ngspice
+@pytest.mark.parametrize("contrast", [1.0, 1e12])
+def test_three_electrodes_port_matrix_in_ngspice_full_and_reduced(contrast):
+    """Y from ngspice (each pin driven in turn) equals Simulation.port_conductances() (the FMU's
+    Y_a_b) for the full and the reduced subcircuit. At 1e12 contrast ngspice's solve of the full
+    bed keeps only ~-log10(eps C) digits of the small conductances (validation/README.md:
+    ngspice error ~ eps C of the span): the reduced form keeps GranuCond's digits."""
+    sim = Simulation(bed_with_side_electrode(300, contrast=contrast))
+    Y = sim.port_conductances()
+    full = netlist.build_subckt(sim, "BED")
+    red = netlist.build_subckt(sim, "BED", reduced=True)
+    assert full.pins == red.pins == ["floor", "lid", "side"]
+    Yf, Yr = spice_Y(full), spice_Y(red)
+    scale = np.abs(Y).max()
+    assert np.abs(Yr - Y).max() <= 1e-12 * scale
+    # measured: 1e-16 at contrast 1, 1e-4 at 1e12 (ngspice's loss, not GranuCond's)
+    assert np.abs(Yf - Y).max() <= (1e-12 if contrast == 1.0 else 1e-3) * scale
+    # terminal currents of the two forms at the scene's own electrode values (0 V, 1 V, 0.5 V)
+    v = [0.0, 1.0, 0.5]
+    If, Ir = pin_currents(full, v), pin_currents(red, v)
+    st = sim.solve().state
+    assert np.abs(Ir - st.mesh_current).max() <= 1e-12 * np.abs(st.mesh_current).max()
+    if contrast == 1.0:
+        assert np.abs(Ir - If).max() <= 1e-12 * np.abs(If).max()
+
+
+def exact_Y(net):
+    """The pins' conductance matrix of a small network in exact rational arithmetic: the
+    Laplacian's Schur complement onto the meshes (Kron reduction), each G read exactly."""
+    N, M = net.n_nodes, net.n_meshes
+    L = [[Fraction(0)] * (N + M) for _ in range(N + M)]
+    edges = list(zip(net.ni.tolist(), net.nj.tolist(), net.G.tolist()))
+    edges += list(zip(net.wn.tolist(), (N + net.wm).tolist(), net.wG.tolist()))
+    for a, b, g in edges:
+        if a != b and g > 0:
+            g = Fraction(g)
+            L[a][a] += g
+            L[b][b] += g
+            L[a][b] -= g
+            L[b][a] -= g
+    for p in range(N):
+        if L[p][p] == 0:
+            continue
+        for i in range(N + M):
+            if i != p and L[i][p] != 0:
+                f = L[i][p] / L[p][p]
+                L[i] = [x - f * y for x, y in zip(L[i], L[p])]
+    return np.array([[float(L[N + a][N + b]) for b in range(M)] for a in range(M)])
+
+
+def contrast_network():
+    """By hand: three pins, a path of 1e6 S contacts and a path of 1e-6 S ones (1e12 contrast),
+    a cross-link, and a floating two-node cluster (nodes 6, 7) that touches no pin."""
+    ni = [0, 1, 2, 3, 4, 1, 6]
+    nj = [1, 2, 3, 4, 5, 4, 7]
+    G = [1e6, 1e6, 1e-6, 1e-6, 1e6, 3e-3, 2.0]
+    wn = [0, 2, 5, 3]
+    wm = [0, 1, 2, 2]
+    wG = [1e6, 1e6, 1e-6, 5.0]
+    return ContactNetwork.from_edges(8, ["a", "b", "c"], ni, nj, G, wn, wm, wG)
+
+
+@needs_ngspice
+def test_contrast_network_against_exact_arithmetic_and_floating_cluster_left_out_or_tied():
+    """1e12 contrast by hand: the reduced subcircuit in ngspice gives the exact (rational) pin
+    currents to 1e-12; the full one too where ngspice keeps the digits, and within its first-order
+    bound where a stiff contact's current is a difference of nearly equal potentials (measured
+    4.6e-9 with pin c driven). The floating cluster is left out, or tied to the first pin by
+    rshunt without changing a current."""
+    net = contrast_network()
+    full = netlist.build_subckt(net, "NET")
+    tied = netlist.build_subckt(net, "NET", rshunt=1e3)
+    red = netlist.build_subckt(net, "NET", reduced=True)
+    assert full.floating_clusters == 1 and full.floating_nodes == 2
+    assert full.node_names[6] == full.node_names[7] == ""
+    assert "n6" not in full.text and "RS0 n6 a 1000.0" in tied.text  # tied to the first pin
+    assert tied.node_names[6] == "n6" and full.open_pins == []
+    Ye = exact_Y(net)
+    assert np.abs(red.Y - Ye).max() <= 1e-15 * np.abs(Ye).max()
+    assert red.Y[0, 2] == pytest.approx(Ye[0, 2], rel=1e-12)  # -1e-9 S-ish beside 5e5 S
+    rng = np.random.default_rng(5)
+    for v in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], rng.uniform(-2, 2, 3)):
+        Ie = Ye @ np.asarray(v)
+        If, It, Ir = (pin_currents(s, v) for s in (full, tied, red))
+        assert np.abs(Ir - Ie).max() <= 1e-12 * np.abs(Ie).max()
+        assert np.abs(If - Ie).max() <= 1e-7 * np.abs(Ie).max()
+        assert np.array_equal(It, If)  # the tie carries nothing: the same solve, bit for bit
+        assert abs(Ir.sum()) <= 1e-12 * np.abs(Ie).max()  # Kirchhoff over the pins
+
+
+@needs_ngspice
+def test_pin_without_contact_is_open_in_both_forms():
+    """A pin no contact touches: no element inside, open_pins names it, no current through it in
+    ngspice whatever its source, and the reduced form has no resistor at it."""
+    net = ContactNetwork.from_edges(2, ["floor", "lid", "loose"], [0], [1], [4.0],
+                                    [0, 1], [0, 1], [2.0, 2.0])
+    for reduced in (False, True):
+        sc = netlist.build_subckt(net, "B", reduced=reduced)
+        assert sc.open_pins == ["loose"]
+        assert "loose = mesh 'loose' (open" in sc.text
+        I = pin_currents(sc, [0.0, 1.0, 0.3])
+        assert I[2] == 0.0
+        assert I[1] == pytest.approx(0.8, rel=1e-14)  # 1 V over 1/2 + 1/4 + 1/2 Ohm in series
+    assert set(netlist.build_subckt(net, "B", reduced=True).pin_R) == {(0, 1)}
+
+
+@needs_ngspice
+def test_pin_named_gnd_is_renamed_since_ngspice_makes_it_ground():
+    """ngspice reads a node `gnd` as ground 0, even as a subcircuit pin: a mesh `gnd` would be
+    shorted to ground inside the bed. pin_names makes it e_gnd."""
+    net = ContactNetwork.from_edges(1, ["top", "gnd"], [], [], [], [0, 0], [0, 1], [1.0, 1.0])
+    sc = netlist.build_subckt(net, "B")
+    assert sc.pin_nodes == ["top", "e_gnd"]
+    I = pin_currents(sc, [1.0, 0.5])
+    assert I[0] == pytest.approx(0.25, rel=1e-14)  # 0.5 V over 2 Ohm
+    naive = sc.text.replace("e_gnd", "gnd")
+    out = spice.run(wrapped(sc, [1.0, 0.5]).replace(sc.text, naive))
+    assert -out.currents["v0"] == pytest.approx(0.5, rel=1e-14)  # 1 V over 2 Ohm to ground
+
+
+def test_pin_names_are_spice_identifiers_and_unique():
+    got = netlist.pin_names(["floor", "lid-top", "3rd", "n12", "Floor", "0", "die wall", "gnd",
+                             "_x"])
+    assert got == ["floor", "lid_top", "e_3rd", "e_n12", "Floor_4", "e_0", "die_wall", "e_gnd",
+                   "e__x"]
+    assert all(netlist.SPICE_NAME.match(p) for p in got)
+    assert len({p.lower() for p in got}) == len(got)
+
+
+def test_subckt_name_is_validated_and_rshunt_refused_for_reduced():
+    net = contrast_network()
+    for bad in ("1BED", "BED-1", "", "B ED", "b\u00e9d"):
+        with pytest.raises(GranuCondError, match="is not a SPICE identifier") as e:
+            netlist.build_subckt(net, bad)
+        assert repr(bad) in str(e.value)
+    with pytest.raises(GranuCondError, match="rshunt"):
+        netlist.build_subckt(net, "BED", reduced=True, rshunt=1e3)
+
+
+def test_port_resistors_clips_rounding_and_refuses_what_is_not_a_laplacian():
+    Y = np.array([[3.0, -1.0, -2.0], [-1.0, 1.0, 0.0], [-2.0, 0.0, 2.0]])
+    res, clipped = netlist.port_resistors(Y)
+    assert res == {(0, 1): 1.0, (0, 2): 0.5} and clipped == 0  # Y_12 = 0: no resistor
+    e = 1e-13
+    Yc = np.array([[3.0, -1.0 - e, -2.0], [-1.0 - e, 1.0, e], [-2.0, e, 2.0 - e]])
+    res, clipped = netlist.port_resistors(Yc)
+    assert set(res) == {(0, 1), (0, 2)} and clipped == 1
+    Yp = np.array([[1.0, 0.1, -1.1], [0.1, 1.0, -1.1], [-1.1, -1.1, 2.2]])
+    with pytest.raises(SetupError, match="positive off-diagonal"):
+        netlist.port_resistors(Yp)
+    with pytest.raises(SetupError, match="row sum"):
+        netlist.port_resistors(np.array([[2.0, -1.0], [-1.0, 1.0]]))  # a conductance to ground
+    with pytest.raises(SetupError, match="not symmetric"):
+        netlist.port_resistors(np.array([[1.0, -1.0, 0.0], [-0.5, 1.0, -0.5],
+                                         [-0.5, 0.0, 0.5]]))
+    with pytest.raises(SetupError, match="finite"):
+        netlist.port_resistors(np.array([[np.nan, 0.0], [0.0, 0.0]]))
+
+
+def test_reduced_file_size_does_not_grow_with_the_bed():
+    sizes = {}
+    for n in (200, 2000):
+        sim = Simulation(bed_with_side_electrode(n))
+        full = netlist.build_subckt(sim, "BED")
+        red = netlist.build_subckt(sim, "BED", reduced=True)
+        assert sum(ln[:1] == "R" for ln in red.text.splitlines()) == 3
+        sizes[n] = (len(full.text), len(red.text))
+    assert sizes[2000][0] > 8 * sizes[200][0]  # full: a line per contact
+    assert abs(sizes[2000][1] - sizes[200][1]) <= 10  # reduced: the counts' digits in a comment
+
+
+@needs_ngspice
+def test_cli_netlist_subckt_included_in_a_wrapper_gives_the_solved_resistance(tmp_path, capsys):
+    scene_path = gallery.write_static_bed(tmp_path / "bed")
+    res = Simulation(load_scene(scene_path)).solve()
+    R = res.electric_resistance
+    for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
+        out = tmp_path / lib
+        assert cli.main(["netlist", str(scene_path), "--subckt", "BED", "-o", str(out),
+                         *flags]) == 0
+        err = capsys.readouterr().err
+        assert f"{out}: .subckt BED floor lid" in err
+        text = out.read_text()
+        assert "X1 <floor> <lid> BED" in text and ".include" in text
+        circuit = f"bed\n.include {out}\nX1 0 top BED\nV1 top 0 DC 1\n.op\n.end\n"
+        I = -spice.run(circuit).currents["v1"]
+        assert 1.0 / I == pytest.approx(R, rel=1e-12)
+        assert pin_currents("BED", [0.0, 1.0], include=out)[1] == pytest.approx(I, rel=1e-14)
+    assert cli.main(["netlist", str(scene_path), "--reduced"]) == 2
+    assert "--subckt NAME" in capsys.readouterr().err
+    assert cli.main(["netlist", str(scene_path), "--subckt", "9x"]) == 2
+    assert "'9x' is not a SPICE identifier" in capsys.readouterr().err
