@@ -36,6 +36,17 @@ class SolverError(GranuCondError):
         self.result = result
 
 
+class SimulationError(GranuCondError):
+    """A run cannot go on (a thermal runaway, a temperature outside a material's resistivity law):
+    names the sphere, its temperature [K] and the time [s]; what was computed before stays."""
+
+    def __init__(self, message: str, *, sphere=None, temperature=None, time=None,
+                 resistivity=None):
+        super().__init__(message)
+        self.sphere, self.temperature, self.time = sphere, temperature, time
+        self.resistivity = resistivity
+
+
 def closest(name: str, choices) -> str | None:
     """The hint 'did you mean X?' for a misspelt name, or None when nothing is close."""
     match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)

@@ -42,7 +42,9 @@ from granucond_fmu.geometry.contacts import pair_contacts, wall_contacts
 from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 from granucond_fmu.errors import SceneError
 from granucond_fmu.io.state_file import scene_hash
-from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
+from granucond_fmu.network.build import (ContactNetwork, build_network, electrode_trimeshes,
+                                         update_resistivity)
+from granucond_fmu.network.resistivity import ResistivityCoupling
 
 
 CHUNK = 50  # DEM steps between the re-solve checks (on multiples of it: see _advance_dem)
@@ -119,6 +121,14 @@ class Simulation:
         self._mod_next = 0
         self._pending_motions: list = []  # (start time, mesh id, motion dict)
         self._initialized = False
+        # rho(T) (network/resistivity.py): None when every resistivity is constant
+        self.resistivity = ResistivityCoupling(scene) if ResistivityCoupling.active(scene) else None
+        # energy ledger: electric energy [J] fed in up to the clock [s] (the heat's own time when
+        # heat transfer runs, so that it matches the heat steps that used each solve's sources)
+        self._electric_energy = 0.0
+        self._joule_heat = 0.0
+        self._energy_clock = 0.0
+        self._thermal_energy_start = None
 
     # --- set-up --------------------------------------------------------------------------------
     @property
@@ -169,6 +179,7 @@ class Simulation:
 
     def _start_dem(self):
         """The DEM of a moving scene whose t = 0 packing `solve()` has solved without one: built
+        self._account_energy()
         on that packing (nothing has moved), the changes due at t = 0 applied, the re-solve
         triggers referred to the solved network (a DEM contact change from then on re-solves)."""
         self.dem = self._make_dem()
@@ -267,7 +278,12 @@ class Simulation:
         pairs, walls = self._contacts()
         if self.dem is not None:
             self.dem.update_scene()
-        self.network = build_network(self.scene, pairs, walls)
+        rho = {}
+        if self.resistivity is not None:
+            rho_sphere = self._sphere_rho()
+            rho = {"rho_sphere": rho_sphere, "rho_mesh": self.resistivity.rho_mesh}
+            self.resistivity.rho_solved = rho_sphere
+        self.network = build_network(self.scene, pairs, walls, **rho)
         self.timings["network"] += time.perf_counter() - t
         c = self.scene.conductivity
         kinds = [self.electrode_kind(m) for m in self.electrode_ids]
@@ -351,6 +367,7 @@ class Simulation:
         net = self.network
         n_particles = len(self.scene.particles.radius)
         pot = np.full(n_particles, np.nan)
+        self._account_energy()
         ok = net.node_of_particle >= 0
         pot[ok] = state.potential[net.node_of_particle[ok]]
         pair_heat = wall_heat = qp = heat = None
@@ -441,6 +458,7 @@ class Simulation:
         if on and self._initialized:
             self._rebuild_and_solve()
         elif not on:
+        self._account_energy()
             self._set_heat_sources(None)
 
     def _ensure_system(self):
@@ -543,6 +561,102 @@ class Simulation:
         heat transfer, timed changes; returns True when t_end is reached.
 
         The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
+    # --- temperature-dependent resistivity (network/resistivity.py) ----------------------------
+    def _sphere_rho(self) -> np.ndarray:
+        """rho (N,) [Ohm m] of the spheres at their temperatures now."""
+        return self.resistivity.sphere_rho(self.temperatures())
+
+    def _electric_system(self, net: ContactNetwork) -> ElectricSystem:
+        c = self.scene.conductivity
+        kinds = [self.electrode_kind(m) for m in self.electrode_ids]
+        system = ElectricSystem(net, kinds, solver=c.solver, tol=c.hypre_convergence_tolerance,
+                                maxiter=c.hypre_max_iterations, log=self.log,
+                                full_output=c.hypre_full_output)
+        self.timings["assembly"] += system.assembly_seconds
+        return system
+
+    def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> None:
+        """After a heat advance to time t [s]: stop on a thermal runaway (SimulationError), then,
+        unless a rebuild is due anyway, re-solve when a conducting sphere's rho has moved more
+        than resistivity_tolerance since the network's conductances were made."""
+        rc = self.resistivity
+        T = self.temperatures()
+        rho = rc.sphere_rho(T)
+        res = self.result
+        rc.check(T, rho, t, res.electric_resistance if res is not None else None)
+        if (not rebuild_due and self.solve_enabled and self.system is not None
+                and rc.change(rho) > rc.tolerance):
+            self._resolve_resistivity(rho)
+
+    def _resolve_resistivity(self, rho_sphere) -> None:
+        """Solve the network again at the spheres' resistivities rho_sphere (N,) [Ohm m]: the same
+        contacts, G = 1/(rho_c s + f) (no contact search), and a new Kirchhoff system and port
+        relation: new objects, so that whatever is cached on the old ones is not reused."""
+        t = time.perf_counter()
+        old = self.system
+        self.network = update_resistivity(self.network, rho_sphere, self.resistivity.rho_mesh)
+        self.resistivity.rho_solved = rho_sphere
+        self.timings["network"] += time.perf_counter() - t
+        self.system = self._electric_system(self.network)
+        self.ports = None
+        self._warm = self._warm_start(old)
+        self._solve_current(self._warm)
+
+    def _advance_static_coupled(self, t_next: float) -> None:
+        """Heat of a static bed with rho(T) to t_next [s] in segments of at most the
+        resistivity tolerance's worth of change (ResistivityCoupling.segment), each followed by
+        the runaway check and, when due, a re-solve."""
+        rc = self.resistivity
+        t = self.time
+        eps = 1e-12 * max(1.0, abs(t_next))
+        while t < t_next - eps:
+            dt = min(t_next - t, rc.segment(self.heat, rc.change(self._sphere_rho())))
+            c = time.perf_counter()
+            self.heat.advance(dt)
+            self.timings["heat"] += time.perf_counter() - c
+            t = t_next if t_next - (t + dt) <= eps else t + dt
+            self._follow_resistivity(t)
+
+    # --- energy ledger -------------------------------------------------------------------------
+    def _energy_clock_now(self) -> float:
+        h = self.dem.heat if self.dem is not None else self.heat
+        return h.time if h is not None else self.time
+
+    def _power_now(self) -> tuple[float, float]:
+        """(sum V I [W] fed in by the electrodes, Joule heat sources [W]) in effect now."""
+        res = self.result
+        if res is None or not self.solve_enabled:
+            return 0.0, 0.0
+        return float(res.joule_power), float(res.heating_power or 0.0)
+
+    def _account_energy(self) -> None:
+        """Integrate the power in effect up to now (called before it changes)."""
+        clock = self._energy_clock_now()
+        if self._thermal_energy_start is None:
+            self._thermal_energy_start = self.thermal_energy()
+        dt = clock - self._energy_clock
+        if dt > 0.0:
+            P, Q = self._power_now()
+            self._electric_energy += P * dt
+            self._joule_heat += Q * dt
+        self._energy_clock = clock
+
+    def energy_balance(self) -> dict:
+        """The energy ledger since the start [J]: electric (sum V I integrated over time),
+        joule_heat (the Joule heat sources integrated, beta R I^2: equal to electric for beta = 1),
+        stored (thermal energy sum C T now minus at the start), baths (heat into the heat-bath
+        meshes). electric = stored + baths holds to round-off for beta = 1: the heat steps are
+        explicit, so the stored energy changes by dt (sources - bath flows) each step."""
+        clock = self._energy_clock_now()
+        P, Q = self._power_now()
+        dt = max(clock - self._energy_clock, 0.0)
+        h = self.dem.heat if self.dem is not None else self.heat
+        e0 = self._thermal_energy_start
+        return {"electric": self._electric_energy + P * dt, "joule_heat": self._joule_heat + Q * dt,
+                "stored": (h.thermal_energy() - e0) if (h is not None and e0 is not None)
+                else 0.0,
+                "baths": float(h.heat_to_baths) if h is not None else 0.0}
+
         steps up to t_end and carries the remainder (self.time = t_end, the DEM at the last grid
         point <= t_end), so the clock and the steps agree for any step size, and the steps taken
         do not depend on how the time is cut into advances. on_step(sim) is called after each
@@ -587,7 +701,10 @@ class Simulation:
             t = time.perf_counter()
             dem.step(n)
             self.timings["dem"] += time.perf_counter() - t
-            if self._needs_solve():
+            due = self._needs_solve()
+            if self.resistivity is not None:
+                self._follow_resistivity(dem.time, rebuild_due=due)
+            if due:
                 self._rebuild_and_solve()
             if dem.steps < n_target:
                 self.time = dem.time
@@ -606,6 +723,9 @@ class Simulation:
     def temperature_stats(self) -> tuple[float, float]:
         """(mean, max) particle temperature [K]; NaN without heat transfer or particles."""
         T = self.temperatures()
+            if self.resistivity is not None and self.system is not None and self.solve_enabled:
+                self._advance_static_coupled(t_next)
+                return
         if T is None or not len(T):
             return math.nan, math.nan
         return float(T.mean()), float(T.max())
@@ -713,7 +833,13 @@ class Simulation:
         its system, the electric state and the port basis are rebuilt from the arrays. A state
         that cannot be restored (another scene, another version, corrupt, truncated, missing
         entries, wrong shapes or dtypes) raises StateError naming `source` (the file) and leaves
+        plain["energy"] = {"electric": float(self._electric_energy),
+                           "joule_heat": float(self._joule_heat),
+                           "clock": float(self._energy_clock),
+                           "thermal_start": state_file.plain(self._thermal_energy_start)}
         this Simulation as it was."""
+        if self.resistivity is not None and self.resistivity.rho_solved is not None:
+            arrays["rho_solved"] = np.asarray(self.resistivity.rho_solved, float)
         from granucond_fmu.io import state_file
 
         header, arrays = state_file.loads(blob, source)
@@ -812,6 +938,20 @@ class Simulation:
             rnet = net
             if "network" in rdict:  # the result's network is not the current one
                 rnet = _get_network(v(rdict, "network", dict, "result"), rd.sub("r"), n,
+        if "energy" in d:  # the energy ledger (absent in a state of an older GranuCond: zero)
+            e = v(d, "energy", dict, "sim")
+            out["_electric_energy"] = v(e, "electric", float, "energy")
+            out["_joule_heat"] = v(e, "joule_heat", float, "energy")
+            out["_energy_clock"] = v(e, "clock", float, "energy")
+            ts = e.get("thermal_start")
+            if ts is not None and not isinstance(ts, (int, float)):
+                rd.fail("energy thermal_start is not a number")
+            out["_thermal_energy_start"] = None if ts is None else float(ts)
+        if self.resistivity is not None:
+            rc = ResistivityCoupling(self.scene)
+            if rd.has("rho_solved"):
+                rc.rho_solved = rd.array("rho_solved", "f", shape=(n,), dtype=float)
+            out["resistivity"] = rc
                                     len(self.electrode_ids))
                 rnet.x = out["_scene_x"] if rnet.x is None else rnet.x
             net_of_result, net = net, rnet
@@ -902,7 +1042,8 @@ def _get_network(meta: dict, rd, n: int, k: int) -> ContactNetwork:
         wn=sub.index("wn", N, length=kw), wm=sub.index("wm", k, length=kw),
         wG=sub.array("wG", "f", shape=(kw,)), wbeta=opt("wbeta", (kw,)),
         wpos=sub.array("wpos", "f", shape=(kw, 3)), pd=opt("pd", (kp,)), x=opt("x", (n, 3)),
-        r=opt("r", (n,)), pshift=opt("pshift", (kp, 3)))
+        r=opt("r", (n,)), pshift=opt("pshift", (kp, 3)), s=opt("s", (kp,)), f=opt("f", (kp,)),
+        ws=opt("ws", (kw,)), wf=opt("wf", (kw,)))
 
 
 def _get_state(meta: dict, rd, prefix: str, net: ContactNetwork) -> ElectricState:
