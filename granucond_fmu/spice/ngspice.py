@@ -333,11 +333,35 @@ def _shared():
                     self._notes.append(content)
             return 0
 
+        # EXTERNAL sources and accepted time points, for the transient runner (spice/transient.py):
+        # PySpice registers GetVSRCData/GetISRCData (ngSpice_Init_Sync) and, with send_data=True,
+        # SendData once for the whole process; they are routed to _Shared.external, a handler set
+        # only while a transient runs (None: sources read 0, accepted points are ignored at once,
+        # so run_shared's operating points cost nothing more)
+        external = None
+
+        def get_vsrc_data(self, voltage, time, node, ngspice_id):
+            h = _Shared.external
+            voltage[0] = h.source(node, time) if h is not None else 0.0
+            return 0
+
+        def get_isrc_data(self, current, time, node, ngspice_id):
+            h = _Shared.external
+            current[0] = h.source(node, time) if h is not None else 0.0
+            return 0
+
+        @staticmethod
+        def _send_data(data, number_of_vectors, ngspice_id, user_data):
+            h = _Shared.external
+            if h is not None:
+                h.accepted(data, int(number_of_vectors))
+            return 0
+
     _Shared.LIBRARY_PATH = shared_library_path()  # quirk 1: never the unversioned default
     _Shared._notes = []
     _Shared._errors = []
     try:
-        inst = _Shared.new_instance()
+        inst = _Shared.new_instance(send_data=True)  # SendData: spice/transient.py
     except OSError as e:
         raise SpiceNotInstalled(f"cannot load {_Shared.LIBRARY_PATH}: {e}; {INSTALL_HINT}") from None
     _SHARED = (inst, ffi, ffi_string_utf8)
