@@ -176,10 +176,10 @@ class Simulation:
         self._apply_modifications(0.0)
         if self.solve_enabled:
             self._rebuild_and_solve()
+        self._account_energy()
 
     def _start_dem(self):
         """The DEM of a moving scene whose t = 0 packing `solve()` has solved without one: built
-        self._account_energy()
         on that packing (nothing has moved), the changes due at t = 0 applied, the re-solve
         triggers referred to the solved network (a DEM contact change from then on re-solves)."""
         self.dem = self._make_dem()
@@ -364,10 +364,10 @@ class Simulation:
 
     def _finish(self, state: ElectricState):
         """Result, heating and heat sources of a new electric state."""
+        self._account_energy()
         net = self.network
         n_particles = len(self.scene.particles.radius)
         pot = np.full(n_particles, np.nan)
-        self._account_energy()
         ok = net.node_of_particle >= 0
         pot[ok] = state.potential[net.node_of_particle[ok]]
         pair_heat = wall_heat = qp = heat = None
@@ -454,11 +454,11 @@ class Simulation:
         on = bool(on)
         if on == self.solve_enabled:
             return
+        self._account_energy()
         self.solve_enabled = on
         if on and self._initialized:
             self._rebuild_and_solve()
         elif not on:
-        self._account_energy()
             self._set_heat_sources(None)
 
     def _ensure_system(self):
@@ -523,44 +523,6 @@ class Simulation:
         which counts miss, and not for a contact with a mesh that is no electrode (a die wall)."""
         return self.dem.contact_signature(self.electrode_ids)
 
-    # --- time ----------------------------------------------------------------------------------
-    def _apply_modifications(self, t: float) -> None:
-        mods = self.scene.modifications
-        while self._mod_next < len(mods) and mods[self._mod_next]["time"] <= t + 1e-15:
-            m = mods[self._mod_next]
-            self._mod_next += 1
-            if m.get("voltage") is not None:
-                self.set_electrode(m["mesh"], m["voltage"])
-            if m.get("current") is not None:
-                self.set_electrode(m["mesh"], m["current"])
-            if m.get("motion") is not None:
-                self._set_motion(m["mesh"], m["motion"])
-            if m.get("solve_system") is not None:
-                self.set_solve_system(m["solve_system"])
-        while self._pending_motions and self._pending_motions[0][0] <= t + 1e-15:
-            _, mid, motion = self._pending_motions.pop(0)
-            self._set_motion(mid, motion)
-
-    def _set_motion(self, mesh_id, motion: dict) -> None:
-        if self.dem is None:
-            raise SceneError(f"mesh {mesh_id!r} gets a motion, but the bed is static (no "
-                             "[simulation], or frozen particles)", key="motion", value=mesh_id)
-        self.dem.set_motion(mesh_id, _motion(motion))
-
-    def _next_event(self, t_end):
-        times = [t_end]
-        mods = self.scene.modifications
-        if self._mod_next < len(mods):
-            times.append(mods[self._mod_next]["time"])
-        if self._pending_motions:
-            times.append(self._pending_motions[0][0])
-        return min(times)
-
-    def advance(self, t_end: float, *, on_step=None, stop=None) -> bool:
-        """Advance to time t_end [s]: DEM steps (if anything moves), re-solves when triggered,
-        heat transfer, timed changes; returns True when t_end is reached.
-
-        The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
     # --- temperature-dependent resistivity (network/resistivity.py) ----------------------------
     def _sphere_rho(self) -> np.ndarray:
         """rho (N,) [Ohm m] of the spheres at their temperatures now."""
@@ -657,6 +619,44 @@ class Simulation:
                 else 0.0,
                 "baths": float(h.heat_to_baths) if h is not None else 0.0}
 
+    # --- time ----------------------------------------------------------------------------------
+    def _apply_modifications(self, t: float) -> None:
+        mods = self.scene.modifications
+        while self._mod_next < len(mods) and mods[self._mod_next]["time"] <= t + 1e-15:
+            m = mods[self._mod_next]
+            self._mod_next += 1
+            if m.get("voltage") is not None:
+                self.set_electrode(m["mesh"], m["voltage"])
+            if m.get("current") is not None:
+                self.set_electrode(m["mesh"], m["current"])
+            if m.get("motion") is not None:
+                self._set_motion(m["mesh"], m["motion"])
+            if m.get("solve_system") is not None:
+                self.set_solve_system(m["solve_system"])
+        while self._pending_motions and self._pending_motions[0][0] <= t + 1e-15:
+            _, mid, motion = self._pending_motions.pop(0)
+            self._set_motion(mid, motion)
+
+    def _set_motion(self, mesh_id, motion: dict) -> None:
+        if self.dem is None:
+            raise SceneError(f"mesh {mesh_id!r} gets a motion, but the bed is static (no "
+                             "[simulation], or frozen particles)", key="motion", value=mesh_id)
+        self.dem.set_motion(mesh_id, _motion(motion))
+
+    def _next_event(self, t_end):
+        times = [t_end]
+        mods = self.scene.modifications
+        if self._mod_next < len(mods):
+            times.append(mods[self._mod_next]["time"])
+        if self._pending_motions:
+            times.append(self._pending_motions[0][0])
+        return min(times)
+
+    def advance(self, t_end: float, *, on_step=None, stop=None) -> bool:
+        """Advance to time t_end [s]: DEM steps (if anything moves), re-solves when triggered,
+        heat transfer, timed changes; returns True when t_end is reached.
+
+        The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
         steps up to t_end and carries the remainder (self.time = t_end, the DEM at the last grid
         point <= t_end), so the clock and the steps agree for any step size, and the steps taken
         do not depend on how the time is cut into advances. on_step(sim) is called after each
@@ -682,6 +682,9 @@ class Simulation:
 
     def _advance_static(self, t_next):
         if self.heat is not None and t_next > self.time:
+            if self.resistivity is not None and self.system is not None and self.solve_enabled:
+                self._advance_static_coupled(t_next)
+                return
             t = time.perf_counter()
             self.heat.advance(t_next - self.time)
             self.timings["heat"] += time.perf_counter() - t
@@ -723,9 +726,6 @@ class Simulation:
     def temperature_stats(self) -> tuple[float, float]:
         """(mean, max) particle temperature [K]; NaN without heat transfer or particles."""
         T = self.temperatures()
-            if self.resistivity is not None and self.system is not None and self.solve_enabled:
-                self._advance_static_coupled(t_next)
-                return
         if T is None or not len(T):
             return math.nan, math.nan
         return float(T.mean()), float(T.max())
@@ -792,7 +792,13 @@ class Simulation:
                  "builds_solved": int(self._builds_solved),
                  "signature_solved": state_file.plain(self._signature_solved),
                  "n_particles": int(len(self.scene.particles.radius))}
+        plain["energy"] = {"electric": float(self._electric_energy),
+                           "joule_heat": float(self._joule_heat),
+                           "clock": float(self._energy_clock),
+                           "thermal_start": state_file.plain(self._thermal_energy_start)}
         arrays["scene_x"] = np.asarray(self.scene.particles.x, float)
+        if self.resistivity is not None and self.resistivity.rho_solved is not None:
+            arrays["rho_solved"] = np.asarray(self.resistivity.rho_solved, float)
         for name, a in (("x_solved", self._x_solved), ("warm", self._warm)):
             if a is not None:
                 arrays[name] = np.asarray(a)
@@ -833,13 +839,7 @@ class Simulation:
         its system, the electric state and the port basis are rebuilt from the arrays. A state
         that cannot be restored (another scene, another version, corrupt, truncated, missing
         entries, wrong shapes or dtypes) raises StateError naming `source` (the file) and leaves
-        plain["energy"] = {"electric": float(self._electric_energy),
-                           "joule_heat": float(self._joule_heat),
-                           "clock": float(self._energy_clock),
-                           "thermal_start": state_file.plain(self._thermal_energy_start)}
         this Simulation as it was."""
-        if self.resistivity is not None and self.resistivity.rho_solved is not None:
-            arrays["rho_solved"] = np.asarray(self.resistivity.rho_solved, float)
         from granucond_fmu.io import state_file
 
         header, arrays = state_file.loads(blob, source)
@@ -896,6 +896,20 @@ class Simulation:
         out["_x_solved"] = (rd.array("x_solved", "f", shape=(n, 3), dtype=float)
                             if rd.has("x_solved") else None)
         out["_warm"] = rd.array("warm", "f", ndim=1, dtype=float) if rd.has("warm") else None
+        if "energy" in d:  # the energy ledger (absent in a state of an older GranuCond: zero)
+            e = v(d, "energy", dict, "sim")
+            out["_electric_energy"] = v(e, "electric", float, "energy")
+            out["_joule_heat"] = v(e, "joule_heat", float, "energy")
+            out["_energy_clock"] = v(e, "clock", float, "energy")
+            ts = e.get("thermal_start")
+            if ts is not None and not isinstance(ts, (int, float)):
+                rd.fail("energy thermal_start is not a number")
+            out["_thermal_energy_start"] = None if ts is None else float(ts)
+        if self.resistivity is not None:
+            rc = ResistivityCoupling(self.scene)
+            if rd.has("rho_solved"):
+                rc.rho_solved = rd.array("rho_solved", "f", shape=(n,), dtype=float)
+            out["resistivity"] = rc
         # the DEM and the heat transfer: fresh objects built from the scene, their arrays then
         # replaced (a failed restore leaves this Simulation's own untouched)
         dem = heat = None
@@ -938,20 +952,6 @@ class Simulation:
             rnet = net
             if "network" in rdict:  # the result's network is not the current one
                 rnet = _get_network(v(rdict, "network", dict, "result"), rd.sub("r"), n,
-        if "energy" in d:  # the energy ledger (absent in a state of an older GranuCond: zero)
-            e = v(d, "energy", dict, "sim")
-            out["_electric_energy"] = v(e, "electric", float, "energy")
-            out["_joule_heat"] = v(e, "joule_heat", float, "energy")
-            out["_energy_clock"] = v(e, "clock", float, "energy")
-            ts = e.get("thermal_start")
-            if ts is not None and not isinstance(ts, (int, float)):
-                rd.fail("energy thermal_start is not a number")
-            out["_thermal_energy_start"] = None if ts is None else float(ts)
-        if self.resistivity is not None:
-            rc = ResistivityCoupling(self.scene)
-            if rd.has("rho_solved"):
-                rc.rho_solved = rd.array("rho_solved", "f", shape=(n,), dtype=float)
-            out["resistivity"] = rc
                                     len(self.electrode_ids))
                 rnet.x = out["_scene_x"] if rnet.x is None else rnet.x
             net_of_result, net = net, rnet
