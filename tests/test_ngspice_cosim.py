@@ -1,0 +1,105 @@
+"""ngspice transients with EXTERNAL sources (spice/transient.py) and the co-simulation of
+GranuCond.fmu inside an ngspice circuit (spice/cosim.py, validation/ngspice_cosim.py), against
+ngspice's monolithic transient and the analytic RC answer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granucond_fmu.spice import ngspice
+
+if not ngspice.shared_available():
+    pytest.skip(f"the ngspice shared library is missing; {ngspice.INSTALL_HINT}",
+                allow_module_level=True)
+
+from granucond_fmu.spice.transient import run_transient  # noqa: E402
+from validation import ngspice_cosim as nc  # noqa: E402
+
+RC = "rc\nix 0 a external\nr1 a 0 2\nc1 a 0 1u\n.options reltol=1e-7\n.tran 1e-8 1e-5 0 1e-8\n.end\n"
+
+
+def test_external_source_reaches_the_circuit_and_breakpoints_land_exactly():
+    """A 3 A external current source switched on at 2 us into 2 Ohm || 1 uF: V = 6 (1 -
+    exp(-(t - 2 us)/2 us)) V at the breakpoints, which are accepted time points bit for bit;
+    every source request after a breakpoint comes after its accepted point."""
+    bps = np.arange(1, 11) * 1e-6
+    seen, order = [], []
+
+    def on_accept(t, v):
+        seen.append(t)
+
+    def src(t):
+        order.append((t, len(seen)))
+        return 3.0 if t > 2e-6 else 0.0
+
+    r = run_transient(RC, sources={"ix": src}, vectors=["a"], on_accept=on_accept,
+                      breakpoints=bps)
+    assert set(bps) <= set(r.time.tolist())
+    k = np.searchsorted(r.time, bps)
+    tt = bps - 2e-6
+    want = np.where(tt > 0, 6.0 * (1 - np.exp(-np.maximum(tt, 0) / 2e-6)), 0.0)
+    assert np.max(np.abs(r["a"][k] - want)) < 1e-5 * 6.0
+    # a request for a time past breakpoint b_j only after b_j was accepted
+    acc = np.array(seen)
+    for t, n_acc in order:
+        passed = bps[bps < t - 1e-15]
+        if len(passed):
+            assert n_acc and acc[n_acc - 1] >= passed[-1] - 1e-18
+    # the hook is removed: an operating point runs as before
+    assert ngspice.run_shared("t\nv1 a 0 1\nr1 a 0 2\n.op\n.end\n").currents["v1"] == -0.5
+
+
+def test_exception_in_a_source_is_raised_after_the_run():
+    def bad(t):
+        raise ValueError("no value at %g" % t)
+
+    with pytest.raises(ValueError, match="no value"):
+        run_transient(RC, sources={"ix": bad}, vectors=["a"])
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ngcosim")
+    return nc.static_bed_fmu(d), nc.static_bed_fmu(d, heat=True)
+
+
+def test_static_bed_cosim_against_the_monolithic_transient(fmus):
+    """The capacitor-bank pulse into the 500-sphere bed (~19 mOhm): explicit coupling is first
+    order (the error falls 10x for a 10x smaller step: fitted order 0.85..1.15, current within
+    1.5 % of its peak at tau/100); the implicit (Norton, Y) coupling is the monolithic circuit to
+    ngspice's tolerance (<= 1e-5) at tau/10 and tau/100; no source request past a window."""
+    (fmu, scene), _ = fmus
+    bed = nc.FMUBed(fmu, scene)
+    try:
+        out = nc.static_study(bed, ms=(1, 10), log=lambda *a: None)
+    finally:
+        bed.close()
+    assert abs(out["R_bed"] - 0.0193) < 0.001  # rho 1.6e-5 Ohm m: the study's bed
+    assert max(out["ref_error"]) < 1e-6
+    rows = {(r["scheme"], r["m"]): r for r in out["rows"]}
+    assert all(r["late"] == 0 for r in out["rows"])
+    assert 0.85 < out["orders"]["explicit"][0] < 1.15
+    assert rows[("explicit", 1)]["dI"] > 0.02  # the coupling error is really there
+    assert rows[("explicit", 10)]["dI"] < 1.5e-2
+    for m in (1, 10):
+        r = rows[("implicit", m)]
+        assert max(r["dI"], r["dV"], r["dE"]) < 1e-5, r
+
+
+def test_energy_delivered_is_the_joule_heat_in_the_particles(fmus):
+    """Heat transfer without a bath: the FMU's temperature rise times sum(m c) equals its
+    sum of joule_power x h to 1e-12, and the energy the circuit delivered at the terminals
+    (integral of V I) equals it to the coupling's error: below 1e-4 at tau/10 and 10x smaller
+    at tau/100 (first order), about 10 J raising the bed by ~11 K."""
+    _, (fmu, scene) = fmus
+    tau = nc.pulse_tau()
+    rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 100], log=lambda *a: None)
+    for r in rows:
+        assert r["d_bed"] < 1e-12
+        assert 9.0 < r["E_heat"] < 11.0
+    assert rows[0]["d_circuit"] < 1e-4
+    assert rows[1]["d_circuit"] < rows[0]["d_circuit"] / 5
+    assert math.isclose(rows[0]["E_heat"], rows[1]["E_heat"], rel_tol=1e-4)
