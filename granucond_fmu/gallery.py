@@ -39,10 +39,11 @@ def copper(name="copper", rho=RHO_CU, **kw) -> Material:
 
 
 def make_scene(x, radius, *, meshes, materials=None, material=None, interactions=None,
-               body=None, alpha=1.0, beta=1.0, **conductivity) -> Scene:
+               body=None, alpha=1.0, beta=1.0, box=None, **conductivity) -> Scene:
     """A scene from arrays: centres x (N, 3) [m], radius (N,) or scalar [m], a list of Mesh, the
     materials (default: copper), the per-sphere material names (default: the first material) and
-    conductivity keywords. Missing interactions are made for every pair with alpha and beta."""
+    conductivity keywords. Missing interactions are made for every pair with alpha and beta.
+    box: (lo, hi, periodic) of a periodic box ([particles] periodic, box_lo, box_hi)."""
     x = np.atleast_2d(np.asarray(x, float))
     r = np.broadcast_to(np.asarray(radius, float), (len(x),)).copy()
     materials = materials or [copper()]
@@ -57,7 +58,11 @@ def make_scene(x, radius, *, meshes, materials=None, material=None, interactions
                                             coefficientRestitution=0.5, coefficientFriction=0.5)
                         for k, a in enumerate(names) for b in names[k:]]
     cond = ConductivitySettings(meshes=[m.id for m in meshes], **conductivity)
-    return Scene(materials, interactions, list(meshes), Particles(x, r, mats, body), cond).validate()
+    scene = Scene(materials, interactions, list(meshes), Particles(x, r, mats, body), cond)
+    if box is not None:
+        scene.box = {"box_lo": [float(v) for v in box[0]], "box_hi": [float(v) for v in box[1]],
+                     "periodic": [bool(v) for v in box[2]]}
+    return scene.validate()
 
 
 def plate_mesh(mesh_id, z, size, *, center_xy=(0.0, 0.0), material="copper", voltage=None,
@@ -174,6 +179,91 @@ def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltag
     meshes = [plate_mesh("floor", zlo, size, center_xy=c, voltage=0.0),
               plate_mesh("lid", zhi, size, center_xy=c, voltage=voltage)]
     return make_scene(x, radius, meshes=meshes, materials=materials, material=mats, **kw)
+
+
+# --- periodic cells: the effective conductivity in closed form -----------------------------------
+# A Bravais lattice of equal spheres (radius R, nearest-neighbour distance d = 2R - delta, contact
+# radius a, a^2 = R^2 - d^2/4) with Z touching neighbours: every node is a centre of inversion, so
+# the fluctuation vanishes and sigma_eff = (1/V) sum_e G b b^T; cubic symmetry makes the sum over the
+# N Z / 2 contacts of the cell (N Z d^2 / 6) I. With N/V = 3 phi / (4 pi R^3) (phi = N 4/3 pi R^3 / V,
+# overlaps counted twice) and sigma_s = 1/rho:
+#     sigma_eff / sigma_s = rho G Z d^2 phi / (8 pi R^3) = phi Z a / (pi R) x f,
+# f = rho G d^2 / (8 a R^2), the wire-law factor, per wire length:
+#     l = a (contact radius, G = pi a / (alpha rho)):          f = pi d^2 / (8 alpha R^2)  (-> pi/(2 alpha))
+#     l = d (use_central_distance, G = pi a^2 / (alpha d rho)): f = pi a d / (8 alpha R^2)
+# Holm's constriction G = 2 a / rho gives f = d^2 / (4 R^2) -> 1: phi Z a / (pi R) is Holm's law at
+# d = 2R, reached by the wire law with alpha = pi/2 and l = a.
+LATTICES = {  # cubic cell edge / d, basis (fractions of the cell), Z
+    "sc": (1.0, [[0, 0, 0]], 6),
+    "bcc": (2.0 / math.sqrt(3.0), [[0, 0, 0], [0.5, 0.5, 0.5]], 8),
+    "fcc": (math.sqrt(2.0), [[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]], 12),
+}
+
+
+def wire_law_factor(a, d, R, alpha=1.0, central=False) -> float:
+    """f in sigma_eff/sigma_s = phi Z a/(pi R) f for a cubic lattice (see LATTICES' comment)."""
+    if central:
+        return math.pi * a * d / (8.0 * alpha * R * R)
+    return math.pi * d * d / (8.0 * alpha * R * R)
+
+
+def lattice_points(kind, cells, d):
+    """Centres (N, 3) [m] of `cells`^3 cubic cells of lattice `kind` (sc, bcc, fcc) with
+    nearest-neighbour distance d [m], a quarter cell in from the origin; and the cell edge [m]."""
+    edge_ratio, basis, _ = LATTICES[kind]
+    ac = edge_ratio * d
+    ijk = np.stack(np.meshgrid(*[np.arange(cells)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (ijk[:, None, :] + np.asarray(basis, float)[None]).reshape(-1, 3) * ac + 0.25 * ac
+    return x, ac
+
+
+def periodic_lattice(kind="sc", cells=4, r=0.5e-3, delta=2e-6, alpha=1.0, central=False,
+                     rotation=None):
+    """A periodic cell of `cells`^3 cubic cells of lattice `kind` (sc | bcc | fcc) of copper spheres
+    of radius r [m] overlapping their Z nearest neighbours by delta [m], no electrodes. Returns
+    (scene, sigma) with the closed form sigma_eff = sigma_s phi Z a/(pi R) f [S/m] (an isotropic
+    tensor). rotation: (3, 3) applied to the centres about the cell centre (one that maps the
+    cube onto itself keeps the cell periodic)."""
+    d = 2 * r - delta
+    x, ac = lattice_points(kind, cells, d)
+    L = cells * ac
+    if rotation is not None:
+        x = (x - L / 2) @ np.asarray(rotation, float).T + L / 2
+    scene = make_scene(x, r, meshes=[], alpha=alpha, use_central_distance=central,
+                       box=([0.0] * 3, [L] * 3, [True] * 3))
+    N, V = len(x), L ** 3
+    phi = N * 4.0 / 3.0 * math.pi * r ** 3 / V
+    a = math.sqrt(r * r - d * d / 4.0)
+    Z = LATTICES[kind][2]
+    return scene, phi * Z * a / (math.pi * r) * wire_law_factor(a, d, r, alpha, central) / RHO_CU
+
+
+def periodic_bcc_slab(nx=3, ny=2, nz=3, r=0.5e-3, delta=2e-6, delta_wall=1e-6, voltage=1.0,
+                      periodic=True):
+    """A BCC slab of nx x ny x nz cubic cells, periodic along x and y, between a floor (0 V) and a
+    lid plate pressing delta_wall [m] into the lowest and highest of its 2 nz layers of n = nx ny
+    spheres. In the periodic cell every sphere of a layer is equivalent (one potential per layer),
+    with 4 contacts to the layer above: R = 2 / (n G_wall) + (2 nz - 1) / (4 n G_pair).
+    periodic=False: the same spheres without the box (the contacts across the sides missing: a
+    larger R). Returns (scene, R) [Ohm]."""
+    d = 2 * r - delta
+    edge_ratio, basis, _ = LATTICES["bcc"]
+    ac = edge_ratio * d
+    ijk = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
+                   -1).reshape(-1, 3)
+    x = (ijk[:, None, :] + np.asarray(basis, float)[None]).reshape(-1, 3) * ac + 0.25 * ac
+    zlo = float(x[:, 2].min()) - r + delta_wall
+    zhi = float(x[:, 2].max()) + r - delta_wall
+    c = (nx * ac / 2, ny * ac / 2)
+    size = 2 * max(nx, ny) * ac
+    meshes = [plate_mesh("floor", zlo, size, center_xy=c, voltage=0.0),
+              plate_mesh("lid", zhi, size, center_xy=c, voltage=voltage)]
+    box = ([0.0, 0.0, zlo - r], [nx * ac, ny * ac, zhi + r], [True, True, False])
+    scene = make_scene(x, r, meshes=meshes, box=box if periodic else None)
+    n = nx * ny
+    R = 2.0 / (n * contact_conductance_wall(r, delta_wall)) + (2 * nz - 1) / (
+        4 * n * contact_conductance_pair(r, delta))
+    return scene, R
 
 
 def default_scene() -> Scene:

@@ -126,7 +126,7 @@ def periodic_pairs(x, r, lo, hi, periodic):
     i, j = i.astype(np.int64), j.astype(np.int64)
     cells = np.array(list(itertools.product((-1, 0, 1), repeat=3)), float)
     # x_j + shift - x_i = xw_j + cells[im] side - xw_i
-    shift = (cells[im] + wrap[j] - wrap[i]) * side
+    shift = (cells[im] + wrap[i] - wrap[j]) * side
     b = x[j] + shift - x[i]
     d = np.sqrt((b * b).sum(axis=1))
     touch = d < r[i] + r[j]

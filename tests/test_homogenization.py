@@ -1,0 +1,184 @@
+"""Effective conductivity of a periodic cell (electrics/homogenization.py) and the periodic contacts
+it needs (geometry/periodic.py): closed forms of cubic lattices, effective-medium theory of a
+bond-diluted lattice and its percolation threshold, the tensor's transformation under a symmetry of
+the box, a periodic slab between plates against its closed form, and the CLI."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granucond_fmu.electrics.homogenization import (effective_conductivity, unwrap_components,
+                                                    unwrap_components_reference, branch_vectors)
+from granucond_fmu.gallery import (LATTICES, copper, make_scene, periodic_bcc_slab,
+                                   periodic_lattice)
+from granucond_fmu.geometry.contacts import pair_contacts
+from granucond_fmu.network.build import build_network
+from granucond_fmu.simulation import Simulation
+
+
+def _pairs_reference(x, r, lo, hi, per):
+    """Brute force over all pairs and the 27 images: (i, j) -> (d, shift) of touching pairs."""
+    side = np.where(per, hi - lo, 0.0)
+    out = {}
+    for i in range(len(x)):
+        for j in range(i + 1, len(x)):
+            for c in itertools.product((-2, -1, 0, 1, 2), repeat=3):
+                s = np.asarray(c) * side
+                if not np.any(s) and c != (0, 0, 0):
+                    continue
+                d = float(np.linalg.norm(x[j] + s - x[i]))
+                if d < r[i] + r[j]:
+                    out[(i, j)] = (d, s)
+    return out
+
+
+def test_periodic_pairs_match_brute_force_over_images():
+    rng = np.random.default_rng(5)
+    lo, hi = np.array([0.0, -1e-3, 0.0]), np.array([4e-3, 3e-3, 5e-3])
+    per = np.array([True, True, False])
+    x = lo + rng.random((120, 3)) * (hi - lo)
+    x[:7, 0] += 4e-3  # outside the box: wrapped for the search, shifts in the scene's coordinates
+    r = rng.uniform(0.3e-3, 0.45e-3, len(x))
+    p = pair_contacts(x, r, (lo, hi, per))
+    ref = _pairs_reference(x, r, lo, hi, per)
+    got = {(int(i), int(j)): (float(d), s) for i, j, d, s in zip(p.i, p.j, p.d, p.shift)}
+    assert set(got) == set(ref) and len(got) == len(p.i) > 50
+    assert any(np.any(s) for _, s in got.values())
+    for k, (d, s) in got.items():
+        assert d == pytest.approx(ref[k][0], rel=1e-12)
+        np.testing.assert_allclose(s, ref[k][1], rtol=0, atol=1e-15)
+
+
+def test_unwrap_kernel_matches_python_reference():
+    scene, _ = periodic_lattice("sc", 5)
+    lo, hi, _ = scene.periodic_cell()
+    net = build_network(scene)
+    rng = np.random.default_rng(2)
+    seen = set()
+    for p in (0.2, 0.35, 0.7):
+        on = rng.random(len(net.G)) < p
+        args = (net.n_nodes, net.ni[on], net.nj[on], branch_vectors(net)[on], hi - lo)
+        root, wraps, u = unwrap_components(*args)
+        root_r, wraps_r, u_r = unwrap_components_reference(*args)
+        np.testing.assert_array_equal(root, root_r)
+        np.testing.assert_array_equal(wraps, wraps_r)
+        np.testing.assert_allclose(u, u_r, atol=1e-15)
+        seen |= set(wraps.tolist())
+    assert seen == {True, False}  # both wrapping and finite clusters were classified
+
+
+@pytest.mark.parametrize("kind", sorted(LATTICES))
+@pytest.mark.parametrize("central", [False, True])
+def test_cubic_lattices_give_the_closed_form(kind, central):
+    scene, s0 = periodic_lattice(kind, 4, central=central)
+    e = Simulation(scene).effective_conductivity()
+    n = len(scene.particles.radius)
+    assert e.n_contacts == n * LATTICES[kind][2] // 2  # every contact across the faces found
+    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-10)
+    off = e.sigma - np.diag(np.diag(e.sigma))
+    assert np.abs(off).max() <= 1e-12 * s0
+    np.testing.assert_array_equal(e.sigma, e.sigma.T)
+    assert e.wrapping_components == 1 and e.flux_mismatch < 1e-12 and e.residual < 1e-12
+
+
+def test_bond_diluted_simple_cubic_follows_emt_and_vanishes_below_threshold():
+    scene, s0 = periodic_lattice("sc", 12)
+    lo, hi, _ = scene.periodic_cell()
+    net = build_network(scene)
+    G0 = net.G.copy()
+
+    def mean_sigma(p, seeds=(0, 1, 2)):
+        vals = []
+        for seed in seeds:
+            net.G = G0 * (np.random.default_rng(seed).random(len(G0)) < p)
+            e = effective_conductivity(net, lo, hi)
+            assert np.all(np.linalg.eigvalsh(e.sigma) >= -1e-12 * s0)  # PSD
+            vals.append(np.trace(e.sigma) / 3 / s0)
+        return float(np.mean(vals)), e
+
+    for p in (0.5, 0.6, 0.8):
+        emt = (p - 2 / 6) / (1 - 2 / 6)
+        got, _ = mean_sigma(p)
+        assert got == pytest.approx(emt, abs=0.02), p
+    below, e = mean_sigma(0.15)  # bond percolation threshold of SC: 0.2488
+    assert below == 0.0 and e.wrapping_components == 0 and e.wrapping_nodes == 0
+    near, _ = mean_sigma(0.3)
+    assert 0.0 < near < 0.05  # above p_c, below EMT's threshold 1/3: EMT says 0
+
+
+def test_tensor_transforms_with_a_symmetry_of_the_box():
+    """A jittered SC cell (anisotropic, off-diagonal terms) mapped by a signed permutation Q of the
+    axes into a permuted box: sigma' = Q sigma Q^T."""
+    r, delta = 0.5e-3, 4e-6
+    d = 2 * r - delta
+    n = (4, 5, 6)
+    ijk = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+    rng = np.random.default_rng(7)
+    x = (ijk + 0.5) * d + rng.uniform(-1e-6, 1e-6, ijk.shape)
+    L = np.asarray(n, float) * d
+    e1 = Simulation(make_scene(x, r, meshes=[], box=([0] * 3, L, [True] * 3))).effective_conductivity()
+    assert np.abs(e1.sigma[0, 1]) > 1e-6 * e1.sigma[0, 0]  # anisotropic: a real test
+    Q = np.array([[0, 0, -1], [1, 0, 0], [0, -1, 0]], float)
+    x2 = x @ Q.T
+    L2 = np.abs(Q) @ L
+    x2 = np.mod(x2, L2)
+    e2 = Simulation(make_scene(x2, r, meshes=[], box=([0] * 3, L2, [True] * 3))).effective_conductivity()
+    np.testing.assert_allclose(e2.sigma, Q @ e1.sigma @ Q.T, rtol=0, atol=1e-9 * e1.sigma.max())
+
+
+def test_periodic_slab_between_plates_has_the_closed_form_resistance():
+    """A BCC slab periodic along x, y between two plates: R = 2/(n G_w) + (2 nz - 1)/(4 n G_c);
+    without the box the contacts across the sides are missing and R is larger."""
+    scene, R = periodic_bcc_slab(3, 2, 3)
+    res = Simulation(scene).solve()
+    assert res.electric_resistance == pytest.approx(R, rel=1e-10)
+    open_scene, _ = periodic_bcc_slab(3, 2, 3, periodic=False)
+    assert Simulation(open_scene).solve().electric_resistance > 1.2 * R
+
+
+def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, capsys):
+    from granucond_fmu.cli import main
+
+    scene, s0 = periodic_lattice("bcc", 3)
+    x, r = scene.particles.x, scene.particles.radius
+    np.savetxt(tmp_path / "bed.csv", np.c_[x, r], delimiter=",", header="x,y,z,radius",
+               comments="", fmt="%.17g")
+    L = scene.box["box_hi"][0]
+    (tmp_path / "scene.toml").write_text(f"""[[material]]
+name = "copper"
+specificElectricalResistance = {copper().specificElectricalResistance!r}
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+
+[particles]
+file = "bed.csv"
+material = "copper"
+periodic = [true, true, true]
+box_lo = [0.0, 0.0, 0.0]
+box_hi = [{L!r}, {L!r}, {L!r}]
+
+[enable_electrical_conductivity]
+meshes = []
+""")
+    assert main(["solve", str(tmp_path / "scene.toml"), "--effective-conductivity", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    s = np.asarray(d["effective_conductivity"])
+    np.testing.assert_allclose(np.diag(s), s0, rtol=1e-10)
+    np.testing.assert_allclose(d["eigenvalues"], s0, rtol=1e-10)
+    assert d["bulk_material"] == "copper"
+    assert d["bulk_conductivity"] == pytest.approx(1 / 1.7e-8)
+    phi = len(r) * 4 / 3 * math.pi * r[0] ** 3 / L ** 3
+    assert d["volume_fraction"] == pytest.approx(phi)
+    assert d["coordination"] == pytest.approx(8.0) and d["contacts"] == 4 * len(r)
+    assert d["eigenvalue_ratio"][0] == pytest.approx(s0 * 1.7e-8, rel=1e-10)
+    # without the flag a scene without electrodes is one error line naming the key
+    assert main(["solve", str(tmp_path / "scene.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "meshes" in err and "at least two" in err and "--effective-conductivity" in err
