@@ -3,6 +3,7 @@ conductance matrix: ngspice between sources against `granucond solve` and port_c
 the reduced form against the full one, floating clusters and open pins, pin names, the Laplacian
 checks of the reduced form, and `granucond netlist --subckt`."""
 
+import json
 from fractions import Fraction
 
 import numpy as np
@@ -265,24 +266,54 @@ def test_reduced_file_size_does_not_grow_with_the_bed():
     assert abs(sizes[2000][1] - sizes[200][1]) <= 10  # reduced: the counts' digits in a comment
 
 
+def pillar_scene(folder, half_width=2e-3):
+    """gallery.write_static_bed's scene file with only the spheres of a central pillar
+    (|x|, |y| < half_width about the bed's centre; 288 of 2048 at 2 mm): the same floor and lid,
+    a bed that ngspice solves in ~0.02 s (the whole 2048-sphere bed takes ~13 s)."""
+    path = gallery.write_static_bed(folder)
+    csv = path.parent / "particles.csv"
+    a = np.loadtxt(csv, delimiter=",", skiprows=1)
+    keep = np.all(np.abs(a[:, :2] - a[:, :2].mean(axis=0)) < half_width, axis=1)
+    np.savetxt(csv, a[keep], delimiter=",", header="x,y,z,radius", comments="", fmt="%.17g")
+    return path
+
+
+def cli_subckt_resistance(scene_path, out, flags, capsys):
+    """`granucond netlist SCENE --subckt BED -o out [flags]`, then `.include out`, `X1 0 top BED`,
+    `V1 top 0 DC 1` in ngspice: the bed resistance 1/I [Ohm]."""
+    assert cli.main(["netlist", str(scene_path), "--subckt", "BED", "-o", str(out), *flags]) == 0
+    err = capsys.readouterr().err
+    assert f"{out}: .subckt BED floor lid ({'reduced' if flags else 'full'})" in err
+    text = out.read_text()
+    assert "X1 <floor> <lid> BED" in text and ".include" in text
+    circuit = f"bed\n.include {out}\nX1 0 top BED\nV1 top 0 DC 1\n.op\n.end\n"
+    I = -spice.run(circuit).currents["v1"]
+    # the floor on a 0 V source instead of on ground: another matrix, another rounding
+    assert pin_currents("BED", [0.0, 1.0], include=out)[1] == pytest.approx(I, rel=1e-13)
+    return 1.0 / I
+
+
 @needs_ngspice
 def test_cli_netlist_subckt_included_in_a_wrapper_gives_the_solved_resistance(tmp_path, capsys):
-    scene_path = gallery.write_static_bed(tmp_path / "bed")
-    res = Simulation(load_scene(scene_path)).solve()
-    R = res.electric_resistance
+    scene_path = pillar_scene(tmp_path / "bed")
+    R = Simulation(load_scene(scene_path)).solve().electric_resistance
+    assert cli.main(["solve", str(scene_path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["electric_resistance"] == R  # granucond solve's
     for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
-        out = tmp_path / lib
-        assert cli.main(["netlist", str(scene_path), "--subckt", "BED", "-o", str(out),
-                         *flags]) == 0
-        err = capsys.readouterr().err
-        assert f"{out}: .subckt BED floor lid" in err
-        text = out.read_text()
-        assert "X1 <floor> <lid> BED" in text and ".include" in text
-        circuit = f"bed\n.include {out}\nX1 0 top BED\nV1 top 0 DC 1\n.op\n.end\n"
-        I = -spice.run(circuit).currents["v1"]
-        assert 1.0 / I == pytest.approx(R, rel=1e-12)
-        assert pin_currents("BED", [0.0, 1.0], include=out)[1] == pytest.approx(I, rel=1e-14)
+        assert cli_subckt_resistance(scene_path, tmp_path / lib, flags, capsys) == pytest.approx(
+            R, rel=1e-12)
     assert cli.main(["netlist", str(scene_path), "--reduced"]) == 2
     assert "--subckt NAME" in capsys.readouterr().err
     assert cli.main(["netlist", str(scene_path), "--subckt", "9x"]) == 2
     assert "'9x' is not a SPICE identifier" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@needs_ngspice
+def test_cli_subckt_of_the_whole_static_bed(tmp_path, capsys):
+    """The 2048-sphere static bed (ngspice ~13 s for the full form, ~0.01 s for the reduced)."""
+    scene_path = gallery.write_static_bed(tmp_path / "bed")
+    R = Simulation(load_scene(scene_path)).solve().electric_resistance
+    for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
+        assert cli_subckt_resistance(scene_path, tmp_path / lib, flags, capsys) == pytest.approx(
+            R, rel=1e-12)

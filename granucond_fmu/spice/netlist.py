@@ -74,26 +74,31 @@ R_MAX = 1e300  # Ohm: written for a positive conductance whose reciprocal overfl
 
 
 @dataclass
-class Netlist:
-    """A netlist and how to read SPICE results back onto the network.
-
-    node_names: SPICE name per particle node ('' where left out, i.e. floating without rshunt);
-    mesh_names: SPICE name per mesh ('' where left out); vsources: {mesh index: source name} of the
-    voltage electrodes; isources: {mesh index: name} of the current electrodes with I != 0;
+class ContactMap:
+    """Which part of the network a file holds: node_names, SPICE name per particle node ('' where
+    left out, i.e. floating without rshunt); mesh_names, SPICE name per mesh ('' where left out);
     pair_written / wall_written: bool per contact, written as a resistor; R / RW: the resistances
-    [Ohm] written (NaN where not written)."""
+    [Ohm] written (NaN where not written); the floating clusters and their nodes."""
 
-    text: str
     node_names: list
     mesh_names: list
-    vsources: dict
-    isources: dict
     pair_written: np.ndarray
     wall_written: np.ndarray
     R: np.ndarray
     RW: np.ndarray
     floating_clusters: int
     floating_nodes: int
+
+
+@dataclass
+class Netlist(ContactMap):
+    """A netlist and how to read SPICE results back onto the network (ContactMap), with
+    vsources: {mesh index: source name} of the voltage electrodes; isources: {mesh index: name}
+    of the current electrodes with I != 0."""
+
+    text: str
+    vsources: dict
+    isources: dict
     kinds: list
     values: np.ndarray
 
@@ -163,23 +168,9 @@ def _resistance(g: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(r), r, R_MAX)
 
 
-@dataclass
-class _Contacts:
-    """The contact resistors of a network as element lines, and which nodes they keep."""
-
-    lines: list
-    node_names: list
-    mesh_names: list
-    pair_written: np.ndarray
-    wall_written: np.ndarray
-    R: np.ndarray
-    RW: np.ndarray
-    floating_clusters: int
-    floating_nodes: int
-
-
-def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> _Contacts:
-    """The resistor lines R<k> n<a> n<b> / RW<k> <mesh node> n<a> of `net` (module docstring).
+def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> tuple[list, ContactMap]:
+    """The resistor lines R<k> n<a> n<b> / RW<k> <mesh node> n<a> of `net` (module docstring)
+    and the ContactMap of what they hold.
 
     anchors: (M,) bool, the meshes a node must reach by a path of positive conductance to be
     kept (the voltage electrodes of a netlist; every pin of a subcircuit); mesh_nodes: SPICE
@@ -217,11 +208,11 @@ def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> _Contacts:
         for c, k in enumerate(first.tolist()):
             name = f"n{k}" if k < N else mesh_nodes[k - N]
             lines.append(f"RS{c} {name} {tie_to} {_num(rshunt)}")
-    return _Contacts(lines, node_names, mesh_names, pw, ww, R, RW, n_floating_clusters,
-                     int((~grounded[:N]).sum()))
+    return lines, ContactMap(node_names, mesh_names, pw, ww, R, RW, n_floating_clusters,
+                             int((~grounded[:N]).sum()))
 
 
-def _left_out_line(net, c: _Contacts, rshunt, *, tied: str, floating: str) -> str:
+def _left_out_line(net, c: ContactMap, rshunt, *, tied: str, floating: str) -> str:
     return (f"* left out: {int((net.G == 0).sum() + (net.wG == 0).sum())} contacts with G = 0 "
             f"(open); {c.floating_nodes} floating nodes in {c.floating_clusters} clusters "
             + (tied if rshunt is not None else floating))
@@ -240,7 +231,7 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
         if values[m] != 0.0 and not grounded[N + m]:
             raise SetupError(f"current electrode {net.mesh_ids[m]!r} ({values[m]:g} A) has no "
                              "conducting path to a voltage electrode: the current cannot flow")
-    c = _contact_lines(net, is_v, [f"e{m}" for m in range(M)], rshunt=rshunt, tie_to="0")
+    body, c = _contact_lines(net, is_v, [f"e{m}" for m in range(M)], rshunt=rshunt, tie_to="0")
 
     t = title or auto_title or "contact network"
     lines = [f"GranuCond contact network: {t}".replace("\n", " ")[:200]]
@@ -266,13 +257,10 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
         elif values[m] != 0.0:
             isrc[m] = f"i{m}"
             lines.append(f"I{m} 0 e{m} DC {_num(values[m])}")
-    lines += c.lines
+    lines += body
     lines += [".op", ".end", ""]
-    return Netlist(text="\n".join(lines), node_names=c.node_names, mesh_names=c.mesh_names,
-                   vsources=vsrc, isources=isrc, pair_written=c.pair_written,
-                   wall_written=c.wall_written, R=c.R, RW=c.RW,
-                   floating_clusters=c.floating_clusters, floating_nodes=c.floating_nodes,
-                   kinds=kinds, values=values)
+    return Netlist(**vars(c), text="\n".join(lines), vsources=vsrc, isources=isrc, kinds=kinds,
+                   values=values)
 
 
 def netlist_text(source, kinds=None, values=None, *, rshunt=None, title=None) -> str:
@@ -309,16 +297,17 @@ _RESERVED_PIN = re.compile(r"(n\d+|gnd|0)\Z", re.IGNORECASE)
 
 
 @dataclass
-class Subckt:
+class Subckt(ContactMap):
     """A subcircuit of the bed and how to connect it.
 
     pins: mesh ids (network.mesh_ids: the scene's electrode meshes in scene order), one pin each;
-    pin_nodes: the SPICE pin name of each, in the `.subckt` line's order; open_pins: the mesh ids
-    with no conducting path to another pin (no current through them, whatever the circuit).
-    Full form: node_names (n<k>, '' where left out), pair_written / wall_written / R / RW as in
-    `Netlist`. Reduced form: Y (k, k) [S] the port conductance matrix the resistors realise
-    (symmetrised; I = Y V, as the FMU's Y_a_b), pin_R {(a, b): R [Ohm]} of the resistors written
-    (a < b, pin indices), clipped: off-diagonals of Y positive by rounding, written as no resistor."""
+    pin_nodes: the SPICE pin name of each, in the `.subckt` line's order (also mesh_names);
+    open_pins: the mesh ids with no conducting path to another pin (no current through them,
+    whatever the circuit). Full form: the ContactMap of the contacts written (node names n<k>
+    local to the subcircuit). Reduced form (no contact written): Y (k, k) [S] the port
+    conductance matrix the resistors realise (symmetrised; I = Y V, as the FMU's Y_a_b), pin_R
+    {(a, b): R [Ohm]} of the resistors written (a < b, pin indices), clipped: off-diagonals of Y
+    positive by rounding, written as no resistor."""
 
     text: str
     name: str
@@ -326,13 +315,6 @@ class Subckt:
     pin_nodes: list
     reduced: bool
     open_pins: list
-    floating_clusters: int
-    floating_nodes: int
-    node_names: list
-    pair_written: np.ndarray
-    wall_written: np.ndarray
-    R: np.ndarray
-    RW: np.ndarray
     Y: np.ndarray | None = None
     pin_R: dict = field(default_factory=dict)
     clipped: int = 0
@@ -455,7 +437,7 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
                          "electrode (list the meshes in [enable_electrical_conductivity] meshes)")
     pins = list(net.mesh_ids)
     pnodes = pin_names(pins)
-    c = _contact_lines(net, np.ones(M, bool), pnodes, rshunt=rshunt, tie_to=pnodes[0])
+    body, c = _contact_lines(net, np.ones(M, bool), pnodes, rshunt=rshunt, tie_to=pnodes[0])
     # pins that share their component with no other pin: an open terminal in either form
     label, _, _ = grounded_components(net, np.ones(M, bool))
     ml = label[N:]
@@ -491,9 +473,9 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
             f".subckt {name} {' '.join(pnodes)}",
         ]
         lines += [f"R{a}_{b} {pnodes[a]} {pnodes[b]} {r!r}" for (a, b), r in pin_R.items()]
-        node_names = [""] * N
-        pw, ww = np.zeros(len(net.G), bool), np.zeros(len(net.wG), bool)
-        R, RW = np.full(len(net.G), np.nan), np.full(len(net.wG), np.nan)
+        cmap = ContactMap([""] * N, pnodes, np.zeros(len(net.G), bool),
+                          np.zeros(len(net.wG), bool), np.full(len(net.G), np.nan),
+                          np.full(len(net.wG), np.nan), c.floating_clusters, c.floating_nodes)
     else:
         lines += [
             f"* {N} particle nodes n<k> (local to the subcircuit), the pins as the electrode nodes",
@@ -504,13 +486,11 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
                            floating="(no path to any pin)"),
             f".subckt {name} {' '.join(pnodes)}",
         ]
-        lines += c.lines
-        node_names, pw, ww, R, RW = c.node_names, c.pair_written, c.wall_written, c.R, c.RW
+        lines += body
+        cmap = c
     lines += [f".ends {name}", ""]
-    return Subckt(text="\n".join(lines), name=name, pins=pins, pin_nodes=pnodes, reduced=reduced,
-                  open_pins=open_pins, floating_clusters=c.floating_clusters,
-                  floating_nodes=c.floating_nodes, node_names=node_names, pair_written=pw,
-                  wall_written=ww, R=R, RW=RW, Y=Y, pin_R=pin_R, clipped=clipped)
+    return Subckt(**vars(cmap), text="\n".join(lines), name=name, pins=pins, pin_nodes=pnodes,
+                  reduced=reduced, open_pins=open_pins, Y=Y, pin_R=pin_R, clipped=clipped)
 
 
 def subckt_text(source, name, *, reduced=False, rshunt=None) -> str:
