@@ -182,3 +182,23 @@ meshes = []
     assert main(["solve", str(tmp_path / "scene.toml")]) == 2
     err = capsys.readouterr().err
     assert "meshes" in err and "at least two" in err and "--effective-conductivity" in err
+
+
+def test_dem_packing_in_a_periodic_box_gives_the_same_tensor():
+    """The DEM's contacts carry their image shifts: an FCC cell moved by the DEM (periodic
+    [simulation] box, no gravity: every sphere in equilibrium) keeps the closed form."""
+    from granucond_fmu.scene.schema import SIMULATION
+
+    scene, s0 = periodic_lattice("fcc", 3)
+    sim = {k: v.default for k, v in SIMULATION.items()}
+    sim.update(duration=1e-5, gravity=[0.0, 0.0, 0.0], periodic=[True] * 3, box_lo=[0.0] * 3,
+               box_hi=scene.box["box_hi"], vtk=False)
+    scene.box, scene.simulation = None, sim
+    scene.conductivity.solve_system = False  # no electrodes: nothing to solve while it moves
+    s = Simulation(scene.validate())
+    s.initialize()
+    s.advance(2e-7)
+    assert s.dem is not None and s.dem.steps > 0
+    e = s.effective_conductivity()
+    assert e.n_contacts == 6 * len(scene.particles.radius)
+    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-8)
