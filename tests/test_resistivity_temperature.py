@@ -1,0 +1,228 @@
+"""Temperature-dependent resistivity (materials.ResistivityLaw, network/resistivity.py): the laws,
+the re-solve trigger, its convergence as the tolerance shrinks, the energy ledger, thermal runaway.
+
+The analytic case: one copper sphere pressed between two copper plates (gallery.chain(n=1)), all
+its Joule heat in the sphere, adiabatic plates at the reference temperature T0. Each wall contact's
+resistivity is (rho(T) + rho0)/2, so the bed resistance is R(T) = R0 (1 + b (T - T0)) with b = a/2,
+and C dT/dt = P:
+    fixed current I:  T - T0 = (exp(b I^2 R0 t / C) - 1) / b
+    fixed voltage V:  T - T0 = (sqrt(1 + 2 b V^2 t / (C R0)) - 1) / b
+With the plates as heat baths at T0 (conductance H to them), C dT/dt = I^2 R0 (1 + b dT) - H dT:
+a steady rise I^2 R0 / (H - b I^2 R0) when b I^2 R0 < H, an exponential runaway when above.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granucond_fmu import gallery
+from granucond_fmu.errors import SceneError, SimulationError
+from granucond_fmu.materials import resistivity_law
+from granucond_fmu.scene import Material
+from granucond_fmu.simulation import Simulation
+
+T0 = 300.0
+
+
+def one_sphere(coef=0.004, *, current=None, voltage=1.0, tol=1e-3, baths=False, table=None,
+               **kw):
+    """(scene, R0): one sphere between a floor (0 V) and a lid (voltage or current), heat on."""
+    sc, R0 = gallery.chain(n=1, enable_electric_heating=True, lid_current=current,
+                           voltage=voltage, resistivity_tolerance=tol, **kw)
+    sc.heat_transfer = {"initial_temperature": T0, "interval": 1}
+    m = sc.materials[0]
+    if table is not None:
+        m.specificElectricalResistance = None
+        m.resistivityTable = table
+    else:
+        m.temperatureCoefficientOfResistivity = coef
+    m.referenceTemperature = T0
+    if baths:
+        for mesh in sc.meshes:
+            mesh.temperature = T0
+    return sc, R0
+
+
+def heated(sc, t):
+    sim = Simulation(sc)
+    sim.initialize()
+    sim.advance(t)
+    return sim
+
+
+def test_linear_law_and_table():
+    m = Material("cu", specificElectricalResistance=1.7e-8,
+                 temperatureCoefficientOfResistivity=0.004, referenceTemperature=293.15)
+    law = resistivity_law(m)
+    T = np.array([200.0, 293.15, 1000.0])
+    assert law.at(T) == pytest.approx(1.7e-8 * (1 + 0.004 * (T - 293.15)), rel=1e-15)
+    assert law.slope(T) == pytest.approx(np.full(3, 1.7e-8 * 0.004), rel=1e-15)
+    assert law.range() == (293.15 - 250.0, math.inf)
+    assert np.isnan(law.at(40.0))  # rho(T) <= 0: no resistivity there
+    tab = resistivity_law(Material("w", resistivityTable=[[300.0, 5e-8], [1300.0, 3.5e-7],
+                                                          [2300.0, 7e-7]]))
+    assert tab.at(np.array([300.0, 800.0, 1800.0, 2300.0])) == pytest.approx(
+        [5e-8, 2e-7, 5.25e-7, 7e-7], rel=1e-14)
+    assert tab.slope(np.array([800.0, 1800.0])) == pytest.approx([3e-10, 3.5e-10], rel=1e-12)
+    assert np.isnan(tab.at(np.array([299.0, 2301.0]))).all()  # no extrapolation
+
+
+@pytest.mark.parametrize("drive", ["current", "voltage"])
+def test_coefficient_heats_faster_under_current_slower_under_voltage(drive):
+    """Against the closed forms (module docstring), and against a = 0: under a fixed current the
+    resistance rising with T feeds more power, under a fixed voltage less."""
+    t = 0.05
+    kw = {"current": 60.0} if drive == "current" else {"voltage": 0.02}
+    rise = {}
+    for coef in (0.0, 0.004):
+        sc, R0 = one_sphere(coef, **kw)
+        sim = heated(sc, t)
+        C = sim.heat.C[0]
+        b = coef / 2
+        if drive == "current":
+            k = 60.0 ** 2 * R0 / C
+            exact = (math.expm1(b * k * t) / b) if b else k * t
+        else:
+            k = 0.02 ** 2 / (C * R0)
+            exact = (math.sqrt(1 + 2 * b * k * t) - 1) / b if b else k * t
+        rise[coef] = sim.heat.T[0] - T0
+        # the resistivity a solve uses lags the true one by about the tolerance (1e-3)
+        assert rise[coef] == pytest.approx(exact, rel=5e-4 if coef else 1e-12)
+        if coef:
+            assert sim.solves > 20  # re-solved as rho moved, not once
+            assert sim.result.electric_resistance == pytest.approx(
+                R0 * (1 + b * rise[coef]), rel=2e-3)
+    if drive == "current":
+        assert rise[0.004] > 1.03 * rise[0.0]  # +3.5 % over 36 K
+    else:
+        assert rise[0.004] < 0.99 * rise[0.0]
+
+
+def test_error_shrinks_with_the_tolerance():
+    """Fixed current: the error of the temperature rise against the closed form falls in
+    proportion to resistivity_tolerance (about 0.3 tol here) and stays below it."""
+    t, I = 0.05, 60.0
+    errs = []
+    for tol in (3e-2, 1e-2, 3e-3, 1e-3):
+        sc, R0 = one_sphere(0.004, current=I, tol=tol)
+        sim = heated(sc, t)
+        b, k = 0.002, I * I * R0 / sim.heat.C[0]
+        exact = math.expm1(b * k * t) / b
+        errs.append(abs(sim.heat.T[0] - T0 - exact) / exact)
+        assert errs[-1] < tol
+    rates = [math.log(errs[n] / errs[n + 1]) / math.log(tols) for n, tols in
+             enumerate((3.0, 10 / 3, 3.0))]
+    assert min(rates) > 0.9, (errs, rates)
+
+
+def test_table_equal_to_the_linear_law_gives_the_same_run():
+    rho0, a = 1.7e-8, 0.004
+    table = [[250.0, rho0 * (1 + a * (250.0 - T0))], [500.0, rho0 * (1 + a * (500.0 - T0))]]
+    lin = heated(one_sphere(a, current=60.0)[0], 0.03)
+    tab = heated(one_sphere(table=table, current=60.0)[0], 0.03)
+    # the same resistivities to rounding; where a rounding flips a re-solve the runs differ by
+    # the tolerance's worth of lag at most
+    assert tab.heat.T[0] - T0 == pytest.approx(lin.heat.T[0] - T0, rel=1e-4)
+    assert abs(tab.solves - lin.solves) <= 1
+    T = np.linspace(250.0, 500.0, 7)
+    assert tab.resistivity.laws[0].at(T) == pytest.approx(lin.resistivity.laws[0].at(T),
+                                                          rel=1e-14)
+
+
+@pytest.mark.parametrize("drive", ["current", "voltage"])
+def test_energy_balance_closes(drive):
+    """Electric energy fed in (sum V I integrated) = heat stored + heat into the baths, beta = 1,
+    on a chain of five spheres with both plates as baths and re-solves along the way."""
+    kw = {"lid_current": 40.0} if drive == "current" else {"voltage": 0.02}
+    sc, _ = gallery.chain(n=5, enable_electric_heating=True, resistivity_tolerance=1e-3, **kw)
+    sc.heat_transfer = {"initial_temperature": T0, "interval": 1}
+    sc.materials[0].temperatureCoefficientOfResistivity = 0.004
+    sc.materials[0].referenceTemperature = T0
+    for mesh in sc.meshes:
+        mesh.temperature = T0
+    sim = heated(sc, 0.1)
+    e = sim.energy_balance()
+    assert sim.solves > 3 and e["baths"] > 0.05 * e["electric"] > 0
+    assert e["joule_heat"] == pytest.approx(e["electric"], rel=1e-12)
+    assert e["stored"] + e["baths"] == pytest.approx(e["electric"], rel=1e-10)
+
+
+def test_steady_state_below_and_runaway_above_the_threshold():
+    """Baths at T0: b I^2 R0 = H/2 settles at dT = I^2 R0 / (H/2); b I^2 R0 = 2 H runs away and is
+    reported (SimulationError naming the sphere, T, rho, time), not a NaN."""
+    a = 0.04
+    sc, R0 = one_sphere(a, current=1.0, baths=True, tol=1e-2)
+    probe = Simulation(sc)
+    probe.initialize()
+    H = float(probe.heat.wH.sum())
+    b = a / 2
+    I = math.sqrt(0.5 * H / (b * R0))
+    sc, _ = one_sphere(a, current=I, baths=True, tol=1e-2)
+    sim = heated(sc, 0.6)  # ~ 8 relaxation times C / (H/2)
+    assert sim.heat.T[0] - T0 == pytest.approx(I * I * R0 / (0.5 * H), rel=2e-2)
+    sc, _ = one_sphere(a, current=math.sqrt(2 * H / (b * R0)), baths=True, tol=2e-2,
+                       runaway_temperature=600.0)
+    sim = Simulation(sc)
+    sim.initialize()
+    with pytest.raises(SimulationError, match="thermal runaway") as err:
+        sim.advance(10.0)
+    e = err.value
+    assert e.sphere == 0 and 600.0 < e.temperature < 700.0 and 0.0 < e.time < 1.0
+    assert "sphere 0" in str(e) and "runaway_temperature" in str(e)
+    assert np.isfinite(sim.heat.T).all() and math.isfinite(sim.result.electric_resistance)
+
+
+def test_a_temperature_outside_the_table_stops_the_run():
+    table = [[250.0, 1.7e-8], [320.0, 2.2e-8]]
+    sim = Simulation(one_sphere(table=table, current=60.0)[0])
+    sim.initialize()
+    with pytest.raises(SimulationError, match="outside its resistivity law.*not extrapolated"):
+        sim.advance(1.0)
+    assert 319.0 < sim.heat.T[0] < 330.0
+
+
+def test_restart_continues_bit_for_bit():
+    """A state saved between two advances and restored into a new Simulation continues as the
+    uninterrupted run with the same advances (the static segments start at each advance)."""
+    ref = heated(one_sphere(0.004, current=60.0)[0], 0.02)
+    ref.advance(0.04)
+    sim = heated(one_sphere(0.004, current=60.0)[0], 0.02)
+    blob = sim.get_state()
+    again = Simulation(one_sphere(0.004, current=60.0)[0])
+    again.set_state(blob)
+    again.advance(0.04)
+    assert again.heat.T[0] == ref.heat.T[0] and again.solves == ref.solves
+    assert again.energy_balance() == ref.energy_balance()
+
+
+def test_constant_resistivity_runs_as_before():
+    """No coefficient: no coupling object, one solve, the network of the seed's law."""
+    sc, R0 = one_sphere(0.0, current=60.0)
+    sim = heated(sc, 0.05)
+    assert sim.resistivity is None and sim.solves == 1
+    assert sim.result.electric_resistance == pytest.approx(R0, rel=1e-12)
+
+
+def test_bad_keys_are_refused():
+    sc, _ = gallery.chain(n=1)
+    sc.materials[0].temperatureCoefficientOfResistivity = 0.004
+    with pytest.raises(SceneError, match="needs temperatures") as e:
+        Simulation(sc)
+    assert e.value.key == "temperatureCoefficientOfResistivity"
+    sc, _ = one_sphere(0.004)
+    sc.materials[0].resistivityTable = [[300.0, 1e-8], [400.0, 2e-8]]
+    with pytest.raises(SceneError, match="give one of them"):
+        sc.validate()
+    sc, _ = one_sphere(table=[[300.0, 1e-8], [290.0, 2e-8]])
+    with pytest.raises(SceneError, match="strictly increasing"):
+        sc.validate()
+    sc, _ = one_sphere(table=[[310.0, 1e-8], [400.0, 2e-8]])  # 300 K initial: below the table
+    with pytest.raises(SceneError, match="initial_temperature 300"):
+        sc.validate()
+    sc, _ = one_sphere(-0.01)  # rho(300 K) = rho0 (1 - 0.01 * (300 - 300)) fine; at 400 K zero
+    sc.heat_transfer["initial_temperature"] = 400.0
+    with pytest.raises(SceneError, match="gives no resistivity"):
+        sc.validate()
