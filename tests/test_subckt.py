@@ -106,7 +106,8 @@ def test_three_electrodes_port_matrix_in_ngspice_full_and_reduced(contrast):
     Y = sim.port_conductances()
     full = netlist.build_subckt(sim, "BED")
     red = netlist.build_subckt(sim, "BED", reduced=True)
-    assert full.pins == red.pins == ["floor", "lid", "side"]
+    assert full.pins == red.pins == ["floor", "lid", "side"] == full.pin_nodes
+    assert ".subckt BED floor lid side" in full.text and "*   2: side = mesh 'side'" in red.text
     Yf, Yr = spice_Y(full), spice_Y(red)
     scale = np.abs(Y).max()
     assert np.abs(Yr - Y).max() <= 1e-12 * scale
