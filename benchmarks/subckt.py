@@ -1,0 +1,91 @@
+"""Sizes, ngspice times and agreement of the bed's SPICE subcircuit, full and reduced (prints,
+never asserts; the README's subcircuit table).
+
+    python benchmarks/subckt.py [--no-static-bed]
+
+* the default scene and the 2048-sphere static bed (gallery.write_static_bed) through
+  `granucond netlist SCENE --subckt BED -o FILE [--reduced]`: file bytes, the ngspice `.op` of
+  `.include FILE / X1 0 top BED / V1 top 0 DC 1` (wall time), its resistance against
+  `granucond solve`'s;
+* the cases of tests/test_subckt.py: 2 electrodes (FCC 300) against the solve, 3 electrodes
+  (FCC 300 + a side plate, contrast 1 and 1e12) against Simulation.port_conductances(), and the
+  hand-made 1e12-contrast network against exact rational arithmetic.
+"""
+
+import argparse
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granucond_fmu import gallery
+from granucond_fmu.scene import load_scene
+from granucond_fmu.simulation import Simulation
+from granucond_fmu.spice import netlist, ngspice as spice
+
+# the test module's cases and ngspice helpers, one definition
+_spec = importlib.util.spec_from_file_location(
+    "test_subckt", Path(__file__).resolve().parent.parent / "tests" / "test_subckt.py")
+T = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(T)
+
+
+def cli_file(scene, out, reduced):
+    args = ["granucond", "netlist", *([str(scene)] if scene else []), "--subckt", "BED", "-o",
+            str(out), *(["--reduced"] if reduced else [])]
+    subprocess.run(args, capture_output=True, check=True)
+    return out.stat().st_size
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--no-static-bed", action="store_true",
+                   help="skip the 2048-sphere bed (its full form takes ngspice 13-30 s)")
+    a = p.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    d = Path(tempfile.mkdtemp())
+    for reduced in (False, True):
+        n = cli_file(None, d / f"default{int(reduced)}.lib", reduced)
+        print(f"default scene  {'reduced' if reduced else 'full   '}  {n:>8} bytes")
+    if not a.no_static_bed:
+        scene = gallery.write_static_bed(d / "bed")
+        R = Simulation(load_scene(scene)).solve().electric_resistance
+        for reduced in (False, True):
+            out = d / f"static{int(reduced)}.lib"
+            n = cli_file(scene, out, reduced)
+            t = time.perf_counter()
+            I = -spice.run(f"b\n.include {out}\nX1 0 top BED\nV1 top 0 DC 1\n.op\n.end\n"
+                           ).currents["v1"]
+            print(f"static bed     {'reduced' if reduced else 'full   '}  {n:>8} bytes  ngspice "
+                  f"{time.perf_counter() - t:7.3f} s  R off solve {abs(1 / I / R - 1):.1e}")
+    sim = Simulation(gallery.fcc_bed(300, jitter=2e-6, seed=2))
+    R = sim.solve().electric_resistance
+    for reduced in (False, True):
+        I = T.pin_currents(netlist.build_subckt(sim, "BED", reduced=reduced), [0.0, 1.0])
+        print(f"FCC 300, 2 pins {'reduced' if reduced else 'full   '}  R off solve "
+              f"{abs(1 / I[1] / R - 1):.1e}")
+    for contrast in (1.0, 1e12):
+        sim = Simulation(T.bed_with_side_electrode(300, contrast=contrast))
+        Y = sim.port_conductances()
+        for reduced in (False, True):
+            Ys = T.spice_Y(netlist.build_subckt(sim, "BED", reduced=reduced))
+            print(f"FCC 300 + side, contrast {contrast:g}, {'reduced' if reduced else 'full   '}"
+                  f"  max|Y_ngspice - Y| / max|Y| {np.abs(Ys - Y).max() / np.abs(Y).max():.1e}")
+    net = T.contrast_network()
+    Ye = T.exact_Y(net)
+    for reduced in (False, True):
+        sc = netlist.build_subckt(net, "N", reduced=reduced)
+        e = max(np.abs(T.pin_currents(sc, v) - Ye @ v).max() / np.abs(Ye @ v).max()
+                for v in np.eye(3))
+        print(f"hand-made 1e12 {'reduced' if reduced else 'full   '}  pin currents off exact {e:.1e}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
