@@ -22,18 +22,18 @@ from granucond_fmu.simulation import Simulation
 
 
 def _pairs_reference(x, r, lo, hi, per):
-    """Brute force over all pairs and the 27 images: (i, j) -> (d, shift) of touching pairs."""
+    """Brute force over all pairs and the 125 images of shifts -2..2 periods: (i, j) -> (d, shift)
+    of the touching pairs (i < j)."""
     side = np.where(per, hi - lo, 0.0)
     out = {}
-    for i in range(len(x)):
-        for j in range(i + 1, len(x)):
-            for c in itertools.product((-2, -1, 0, 1, 2), repeat=3):
-                s = np.asarray(c) * side
-                if not np.any(s) and c != (0, 0, 0):
-                    continue
-                d = float(np.linalg.norm(x[j] + s - x[i]))
-                if d < r[i] + r[j]:
-                    out[(i, j)] = (d, s)
+    iu, ju = np.triu_indices(len(x), 1)
+    for c in itertools.product((-2, -1, 0, 1, 2), repeat=3):
+        s = np.asarray(c) * side
+        if not np.any(s) and c != (0, 0, 0):
+            continue  # a shift along a closed axis: the same image as c = 0
+        d = np.linalg.norm(x[ju] + s - x[iu], axis=1)
+        for k in np.flatnonzero(d < r[iu] + r[ju]):
+            out[(int(iu[k]), int(ju[k]))] = (float(d[k]), s)
     return out
 
 

@@ -35,3 +35,35 @@ def simple_cubic(nx: int, ny: int, nz: int, radius: float, spacing: float):
     ix, iy, iz = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     x = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1) * spacing + spacing / 2.0
     return x.astype(float)
+
+
+def jammed_periodic(n: int, radius: float, phi: float = 0.66, spread: float = 0.0, seed: int = 0,
+                    iterations: int = 1500):
+    """A random dense packing of n spheres in a cubic box periodic along x, y and z: random
+    centres, radii uniform in radius (1 +- spread) [m], grown to their size over the first half of
+    the iterations while the overlaps relax by steepest descent of the harmonic overlap energy
+    sum (r_i + r_j - d)^2 (each step moves both spheres of a pair apart by a quarter of their
+    overlap; soft-sphere jamming, O'Hern et al. 2003). At a nominal volume fraction phi = sum
+    4/3 pi r^3 / L^3 above random close packing (~0.64) the spheres stay pressed together, the
+    contact number ~6-7 per sphere. Deterministic from seed. Returns centres (n, 3) [m] in
+    [0, L)^3, radii (n,) [m] and the box side L [m]."""
+    from granucond_fmu.geometry.periodic import periodic_pairs
+
+    rng = np.random.default_rng(seed)
+    r_full = radius * (1.0 + rng.uniform(-spread, spread, n))
+    L = float((4.0 / 3.0 * np.pi * np.sum(r_full ** 3) / phi) ** (1.0 / 3.0))
+    x = rng.random((n, 3)) * L
+    lo, hi, per = np.zeros(3), np.full(3, L), np.ones(3, bool)
+    grow = max(1, iterations // 2)
+    for it in range(iterations):
+        r = r_full * min(1.0, 0.5 + 0.5 * it / grow)
+        i, j, d, shift = periodic_pairs(x, r, lo, hi, per)
+        b = x[j] + shift - x[i]
+        d = np.where(d > 0.0, d, 1e-12 * radius)
+        push = (0.25 * (r[i] + r[j] - d) / d)[:, None] * b
+        dx = np.zeros_like(x)
+        for c in range(3):
+            dx[:, c] = (np.bincount(j, push[:, c], minlength=n)
+                        - np.bincount(i, push[:, c], minlength=n))
+        x = np.mod(x + dx, L)
+    return x, r_full, L
