@@ -255,6 +255,24 @@ def test_port_resistors_clips_rounding_and_refuses_what_is_not_a_laplacian():
         netlist.port_resistors(np.array([[np.nan, 0.0], [0.0, 0.0]]))
 
 
+def test_reduced_form_from_an_iterative_solve_is_as_good_as_its_tolerance():
+    """A scene solved by CG-AMG (as `auto` chooses beyond the direct limit): Y to about the
+    tolerance of the direct one, the Laplacian checks pass at 1e4 x the tolerance, the header
+    says which solver; a current electrode in the scene does not change the pins' Y."""
+    Ys = {}
+    for solver in ("direct", "cg_amg"):
+        scene = bed_with_side_electrode(300)
+        scene.conductivity.solver = solver
+        scene.mesh_by_id("side").voltage, scene.mesh_by_id("side").current = None, 1e-3
+        sc = netlist.build_subckt(Simulation(scene), "BED", reduced=True)
+        assert (f"unit solves ({solver}" in sc.text) and len(sc.pin_R) == 3
+        Ys[solver] = sc.Y
+    ref = Simulation(bed_with_side_electrode(300)).port_conductances()  # all voltage electrodes
+    assert np.abs(Ys["direct"] - ref).max() <= 1e-13 * np.abs(ref).max()
+    err = np.abs(Ys["cg_amg"] - ref).max() / np.abs(ref).max()
+    assert 0 < err < 1e-5
+
+
 def test_reduced_file_size_does_not_grow_with_the_bed():
     sizes = {}
     for n in (200, 2000):

@@ -387,10 +387,11 @@ def port_resistors(Y, *, rtol: float = 1e-9):
 
 
 def _all_pin_conductances(source, net):
-    """(Y (k, k) [S] of the pins: every electrode a voltage port, rtol of its solver). From
-    Simulation.port_conductances() (the FMU's Y_a_b) when every electrode of the scene is a
-    voltage electrode; else from the k unit solves of the network with every mesh a voltage
-    electrode (the same solver settings)."""
+    """(Y (k, k) [S] of the pins: every electrode a voltage port, the rtol of its solver, the
+    solver's name). From Simulation.port_conductances() (the FMU's Y_a_b) when every electrode
+    of the scene is a voltage electrode (likewise an ElectricSystem's own port relation); else
+    from the k unit solves of the network with every mesh a voltage electrode (the same solver
+    settings)."""
     from granucond_fmu.electrics.ports import port_relation
     from granucond_fmu.simulation import Simulation
     from granucond_fmu.solvers.registry import choose
@@ -402,15 +403,18 @@ def _all_pin_conductances(source, net):
                   maxiter=c.hypre_max_iterations)
     elif isinstance(source, ElectricSystem):
         kw = dict(solver=source.solver_name, tol=source.tol, maxiter=source.maxiter)
-    if (isinstance(source, Simulation) and source.system is not None
-            and all(k == "voltage" for k in source.system.kinds)):
-        system, Y = source.system, source.port_conductances()
+    system = getattr(source, "system", source)
+    if isinstance(system, ElectricSystem) and system.is_voltage.all():
+        Y = (source.port_conductances() if isinstance(source, Simulation) else
+             port_relation(system).conductance_matrix())
     else:
         system = ElectricSystem(net, ["voltage"] * net.n_meshes, **kw)
         Y = port_relation(system).conductance_matrix()
     # a direct solve's Y is good to rounding; an iterative one's to about its tolerance
-    direct = choose(system.n_unknowns, system.solver_name) == "direct"
-    return Y, (1e-9 if direct else max(1e-9, 1e4 * system.tol))
+    method = choose(system.n_unknowns, system.solver_name)
+    if method == "direct":
+        return Y, 1e-9, "direct"
+    return Y, max(1e-9, 1e4 * system.tol), f"{method}, tolerance {system.tol:g}"
 
 
 def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
@@ -444,7 +448,7 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
     open_pins = [pins[m] for m in range(M) if (ml == ml[m]).sum() == 1]
     Y, pin_R, clipped = None, {}, 0
     if reduced:
-        Y, rtol = _all_pin_conductances(source, net)
+        Y, rtol, method = _all_pin_conductances(source, net)
         pin_R, clipped = port_resistors(Y, rtol=rtol)
         Y = 0.5 * (Y + Y.T)
     t = (title or "contact network").replace("\n", " ")[:200]
@@ -470,6 +474,7 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
             f"* of the full network of {N} particle nodes and "
             f"{int(c.pair_written.sum() + c.wall_written.sum())} contact resistors; "
             f"{clipped} off-diagonals positive by rounding written as no resistor",
+            f"* Y from {M} unit solves ({method}); checked a Laplacian to {rtol:g} of its diagonal",
             f".subckt {name} {' '.join(pnodes)}",
         ]
         lines += [f"R{a}_{b} {pnodes[a]} {pnodes[b]} {r!r}" for (a, b), r in pin_R.items()]
