@@ -2,12 +2,20 @@
 
     python benchmarks/fmu_step.py [--steps 20000] [--dynamic-steps 20] [--json]
 
-1. Microseconds per do_step on an unchanged network, for
-   * a trivial pythonfmu FMU (y = x): the floor of pythonfmu + fmpy per call, in the same run;
+1. Microseconds per do_step on an unchanged network, all in one process, the cases measured in
+   turn (--repeats rounds of --steps steps each; medians and minima over the rounds, the load
+   average before and after), for
+   * a trivial pythonfmu FMU (y = x) with pythonfmu's stock binary: the floor of pythonfmu + fmpy
+     per call, the baseline of the ratios; and the same FMU with GranuCond's patched binary
+     (fmu_src/wrapper), to show what the binary's call path saves;
    * GranuCond.fmu on the static bed (gallery.static_bed as a scene file, gallery.write_static_bed:
      2048 spheres, no heat transfer): do_step alone,
      and set lid.voltage (a new value every step) + do_step + get lid.current;
-   * GranuCond.fmu on the small static bed with heat transfer (500 spheres): the heat advance.
+   * GranuCond.fmu on the small static bed with heat transfer (500 spheres, a step of 0.1 ms):
+     the heat advance, and set + do_step + get, where each new voltage gives new heat sources;
+   * "before": the same FMU instances with the per-step fast paths off (slave.fast_paths = False:
+     the checked generic path, the full superposition for every new input, heat steps one by one
+     with the stability bound computed anew, HeatTransfer.kernel = False), in the same run.
 2. Steps per second when every step moves the particles and re-solves: the small bed with DEM
    (fmu_src/testing.dynamic_scene_toml: skin_distance 1e-12 m) and a communication step of 50 DEM
    steps (one re-solve, k = 2 port solves, per step).
@@ -42,7 +50,7 @@ TRIVIAL = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 
-class GranuCondBenchTrivialFMU(Fmi2Slave):
+class NAME(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.modelName = "Trivial"
@@ -57,6 +65,39 @@ class GranuCondBenchTrivialFMU(Fmi2Slave):
         self.y = self.x
         return True
 '''
+
+
+def trivial_fmu(folder: Path, name: str, patched: bool) -> Path:
+    """The trivial FMU (module and class `name`: unique per FMU in one process), with pythonfmu's
+    stock binary or with GranuCond's patched one (fmu_src/build.py export_library)."""
+    import zipfile
+
+    from pythonfmu import FmuBuilder
+
+    (folder / f"{name}.py").write_text(TRIVIAL.replace("NAME", name))
+    fmu = Path(FmuBuilder.build_FMU(folder / f"{name}.py", dest=folder / f"{name}.fmu"))
+    if patched:
+        lib, why = testing._build_module().export_library()
+        if lib is None:
+            raise RuntimeError(f"no patched wrapper: {why}")
+        member = f"binaries/linux64/{name}.so"
+        new = fmu.with_name(fmu.name + ".tmp")
+        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w") as zout:
+            for item in zin.infolist():
+                data = lib.read_bytes() if item.filename == member else zin.read(item.filename)
+                zout.writestr(item, data)
+        os.replace(new, fmu)
+    return fmu
+
+
+def slave_object(instance_name: str):
+    """The Python slave object of the GranuCond FMU instance of that name in this process (the
+    FMU runs in this interpreter), to switch its fast paths off for the reference."""
+    import gc
+
+    mod = sys.modules["granucond_bed_slave"]
+    return next(o for o in gc.get_objects()
+                if isinstance(o, mod.GranuCondBedFMU) and o.instance_name == instance_name)
 
 
 def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3)):
@@ -81,6 +122,64 @@ def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3
         dt = time.perf_counter() - t0
     slave.time = t
     return 1e6 * dt / n
+
+
+CASES = {  # name: (what, FMU, scene, h [s], set name, get name, set values, reference)
+    "trivial": ("trivial pythonfmu FMU (stock binary)", "trivial", None, 1e-3, "x", "y",
+                (1e-3, 2e-3, 3e-3), False),
+    "trivial_patched": ("trivial FMU, GranuCond's binary", "trivial_patched", None, 1e-3, "x",
+                        "y", (1e-3, 2e-3, 3e-3), False),
+    "bed": ("static bed, 2048 spheres", "bed", "static", 1e-3, "lid.voltage", "lid.current",
+            (1e-3, 2e-3, 3e-3), False),
+    "bed_before": ("  before (fast paths off)", "bed", "static", 1e-3, "lid.voltage",
+                   "lid.current", (1e-3, 2e-3, 3e-3), True),
+    "heat": ("static bed + heat, 500 spheres", "bed", "heat", 1e-4, "lid.voltage",
+             "lid.current", (0.01, 0.02), False),
+    "heat_before": ("  before (fast paths off)", "bed", "heat", 1e-4, "lid.voltage",
+                    "lid.current", (0.01, 0.02), True),
+}
+
+
+def unchanged_network(tmp, bed_fmu, static_scene, heat_scene, steps, repeats) -> dict:
+    """Section 1: us per do_step and per set + do_step + get, each case measured `repeats`
+    times in turn (steps per round; the heat cases a tenth of them), medians and minima."""
+    import statistics
+
+    fmus = {"trivial": trivial_fmu(tmp, "GranuCondBenchTrivial", False),
+            "trivial_patched": trivial_fmu(tmp, "GranuCondBenchTrivialPatched", True),
+            "bed": bed_fmu}
+    scenes = {"static": static_scene, "heat": heat_scene}
+    slaves = {}
+    for name, (_, fmu, scene, *_, ref) in CASES.items():
+        sl = testing.Slave(fmus[fmu], name, logging=False)
+        sl.init(**({"scene_file": str(scenes[scene])} if scene else {}))
+        if ref:
+            obj = slave_object(name)
+            obj.fast_paths = False
+            if obj.sim.heat is not None:
+                obj.sim.heat.kernel = False
+        slaves[name] = sl
+    solves0 = {k: sl["solves"] for k, sl in slaves.items() if CASES[k][2]}
+    out = {k: {"step": [], "set_step_get": []} for k in CASES}
+    load0 = os.getloadavg()
+    for _ in range(repeats):
+        for name, (_, fmu, scene, h, sname, gname, values, ref) in CASES.items():
+            n = steps // 10 if scene == "heat" else steps
+            if ref and scene == "heat":
+                n = max(1, n // 10)
+            sl = slaves[name]
+            out[name]["step"].append(per_step(sl, n, h))
+            out[name]["set_step_get"].append(per_step(sl, n, h, sname, gname, values))
+    load1 = os.getloadavg()
+    res = {"load_average_before": load0, "load_average_after": load1, "repeats": repeats}
+    for name, d in out.items():
+        for kind, xs in d.items():
+            res[f"{name}_{kind}_us"] = statistics.median(xs)
+            res[f"{name}_{kind}_us_min"] = min(xs)
+    res["sparse_solves_during_runs"] = sum(slaves[k]["solves"] - v for k, v in solves0.items())
+    for sl in slaves.values():
+        sl.close()
+    return res
 
 
 def latency(fmu_path, cache_dir, scene_file) -> dict:
@@ -127,6 +226,7 @@ def exit_runs(n: int, patched: bool) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=20000, help="steps per unchanged-network run")
+    p.add_argument("--repeats", type=int, default=5, help="rounds of the unchanged-network runs")
     p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
     p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
     p.add_argument("--json", action="store_true")
@@ -140,10 +240,6 @@ def main(argv=None):
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        from pythonfmu import FmuBuilder
-
-        (tmp / "granucond_bench_trivial.py").write_text(TRIVIAL)
-        trivial = FmuBuilder.build_FMU(tmp / "granucond_bench_trivial.py", dest=tmp / "Trivial.fmu")
         bed_fmu = testing.build_once(tmp)
         heat_scene = testing.static_scene_toml(tmp / "heat.toml")
         dyn_scene = testing.dynamic_scene_toml(tmp / "dyn.toml")
@@ -156,28 +252,8 @@ def main(argv=None):
             res["latency_cold_s"] = latency(bed_fmu, cache, static_scene)
             res["latency_warm_s"] = latency(bed_fmu, cache, static_scene)
 
-        s = testing.Slave(trivial, "trivial", logging=False)
-        s.init()
-        res["trivial_step_us"] = per_step(s, a.steps, 1e-3)
-        res["trivial_set_step_get_us"] = per_step(s, a.steps, 1e-3, "x", "y")
-        s.close()
-
-        bed = testing.Slave(bed_fmu, "bed", logging=False)
-        bed.init(scene_file=str(static_scene))
-        solves = bed["solves"]
-        res["bed_particles"] = 2048
-        res["bed_step_us"] = per_step(bed, a.steps, 1e-3)
-        res["bed_set_step_get_us"] = per_step(bed, a.steps, 1e-3, "lid.voltage", "lid.current")
-        res["bed_sparse_solves_during_runs"] = bed["solves"] - solves
-        bed.close()
-
-        hb = testing.Slave(bed_fmu, "heat", logging=False)
-        hb.init(scene_file=str(heat_scene))
-        n = max(1, a.steps // 10)
-        res["heat_bed_step_us"] = per_step(hb, n, 1e-4)
-        res["heat_bed_set_step_get_us"] = per_step(hb, n, 1e-4, "lid.voltage", "lid.current",
-                                                   values=(0.01, 0.02))
-        hb.close()
+        res.update(unchanged_network(tmp, bed_fmu, static_scene, heat_scene, a.steps,
+                                     a.repeats))
 
         from granucond_fmu.scene import load_scene
         from granucond_fmu.simulation import Simulation
@@ -203,14 +279,18 @@ def main(argv=None):
     if a.json:
         print(json.dumps(res, indent=1))
         return res
-    print("GranuCond.fmu do_step (fmpy FMU2Slave loop, this machine, now)")
-    print(f"  trivial pythonfmu FMU            {res['trivial_step_us']:8.1f} us/step   "
-          f"set+step+get {res['trivial_set_step_get_us']:8.1f} us")
-    print(f"  static bed, 2048 spheres         {res['bed_step_us']:8.1f} us/step   "
-          f"set+step+get {res['bed_set_step_get_us']:8.1f} us   "
-          f"(sparse solves during the runs: {res['bed_sparse_solves_during_runs']})")
-    print(f"  static bed + heat, 500 spheres   {res['heat_bed_step_us']:8.1f} us/step   "
-          f"set+step+get {res['heat_bed_set_step_get_us']:8.1f} us")
+    L0, L1 = res["load_average_before"], res["load_average_after"]
+    print(f"GranuCond.fmu do_step (fmpy FMU2Slave loop, this machine, now; medians of "
+          f"{res['repeats']} rounds, min in brackets; load average {L0[0]:.2f} before, "
+          f"{L1[0]:.2f} after)")
+    base = res["trivial_step_us"], res["trivial_set_step_get_us"]
+    for name, (what, *_) in CASES.items():
+        st, sg = res[f"{name}_step_us"], res[f"{name}_set_step_get_us"]
+        print(f"  {what:36s} {st:8.2f} us/step ({res[f'{name}_step_us_min']:6.2f}) "
+              f"{st / base[0]:6.2f} x   set+step+get {sg:8.2f} us "
+              f"({res[f'{name}_set_step_get_us_min']:6.2f}) {sg / base[1]:6.2f} x")
+    print(f"  (sparse solves during the runs: {res['sparse_solves_during_runs']}; the fast paths "
+          "give the outputs of the reference: tests/test_fmu_speed.py)")
     print(f"  DEM bed, 500 spheres, re-solve each step: {res['dynamic_steps_per_s']:.2f} steps/s "
           f"(h = {res['dynamic_comm_step_s']:.3g} s = 50 DEM steps, "
           f"{res['dynamic_solves_per_step']:.1f} sparse solves/step)")

@@ -102,6 +102,10 @@ def _import_package(resources: str | None) -> str:
 
 
 class GranuCondBedFMU(Fmi2Slave):
+    # False on an instance: none of the per-step fast paths (set/get/do_step, the heat sources by
+    # their quadratic form), the generic checked path instead (the benchmark's before/after and
+    # the tests' reference; the outputs agree)
+    fast_paths = True
     author = "GranuCond"
     description = ("DC current and Joule heating through the contact network of a granular bed "
                    "(GranuCond); electrode voltages/currents in, the other of each pair, port "
@@ -143,6 +147,10 @@ class GranuCondBedFMU(Fmi2Slave):
         self.output_vr = [self.index[f"{m}.{'current' if k == 'voltage' else 'voltage'}"]
                           for m, k in zip(self.electrodes, self.kinds)]
         self.vr_power = self.index["joule_power"]
+        # value references by type and causality, for the per-step set/get fast paths
+        self._reals = frozenset(vr for vr, v in enumerate(self.spec) if v["type"] == "Real")
+        self._real_inputs = frozenset(vr for vr in self._reals
+                                      if self.spec[vr]["causality"] == "input")
         self.vr_resistance = self.index["electric_resistance"]
         self.vr_temperature = (self.index["temperature_mean"], self.index["temperature_max"])
         self.is_set = set()  # value references the host has set
@@ -216,6 +224,19 @@ class GranuCondBedFMU(Fmi2Slave):
             return out
 
     def set_real(self, vrs, values):
+        # the fast path of a co-simulation step: Real inputs, finite values (a Python float is
+        # finite when x - x == 0); anything else goes through _set_many's checks and messages
+        try:
+            if (self.fast_paths and self._real_inputs.issuperset(vrs) and not self.terminated
+                    and all(x - x == 0.0 for x in values) and len(vrs) == len(values)):
+                vals = self.values
+                for vr, x in zip(vrs, values):
+                    vals[vr] = float(x)
+                self.is_set.update(vrs)
+                self.dirty = True
+                return
+        except Exception:  # noqa: BLE001 (not floats: _set_many says what is wrong)
+            pass
         self._set_many(vrs, values, "Real")
 
     def set_integer(self, vrs, values):
@@ -228,6 +249,9 @@ class GranuCondBedFMU(Fmi2Slave):
         self._error("set_boolean: this FMU has no Boolean variables")
 
     def get_real(self, vrs):
+        if not self.dirty and self.fast_paths and self._reals.issuperset(vrs):  # per step
+            vals = self.values
+            return [vals[vr] for vr in vrs]
         return self._get_many(vrs, "Real", float)
 
     def get_integer(self, vrs):
@@ -351,6 +375,12 @@ class GranuCondBedFMU(Fmi2Slave):
         row wants the full state."""
         return self.out_dir is None and self.sim.ports_suffice()
 
+    def _fast_heat(self) -> bool:
+        """Electrode changes may be answered by the port outputs and new Joule heat sources (a
+        static bed with heat transfer: Simulation.heat_sources_suffice), the per-contact state
+        left for later, when no probes.csv row wants it."""
+        return self.fast_paths and self.out_dir is None and self.sim.heat_sources_suffice()
+
     def _sync(self):
         """Bring the Simulation's full state (contact currents, heat sources) up to the inputs
         (a no-op when it holds them already)."""
@@ -363,9 +393,13 @@ class GranuCondBedFMU(Fmi2Slave):
 
         s = self.sim
         vals = self.values
-        if self.dirty and not full and self._fast() and len(self.electrodes) > 0:
-            self._port_outputs()
-            return
+        if self.dirty and not full and len(self.electrodes) > 0:
+            if self._fast():
+                self._port_outputs()
+                return
+            if self._fast_heat():
+                self._port_outputs(heat=True)
+                return
         self._sync()
         row = s.probe_values()
         for k, mid in enumerate(self.electrodes):
@@ -387,11 +421,13 @@ class GranuCondBedFMU(Fmi2Slave):
             self._ports_ref = s.ports
         self.dirty = False
 
-    def _port_outputs(self):
+    def _port_outputs(self, heat: bool = False):
         """The fast path: the electrode outputs, the power and the resistance for the inputs, by
-        Simulation.port_outputs (the Simulation's own state follows at the next _sync)."""
+        Simulation.port_outputs (the Simulation's own state follows at the next _sync); heat:
+        with the heat sources of the inputs too, by Simulation.set_port_electrodes."""
         vals = self.values
-        po = self.sim.port_outputs([vals[vr] for vr in self.input_vr])
+        u = [vals[vr] for vr in self.input_vr]
+        po = self.sim.set_port_electrodes(u) if heat else self.sim.port_outputs(u)
         for vr, y in zip(self.output_vr, po.outputs):
             vals[vr] = y
         vals[self.vr_power] = po.power
@@ -464,6 +500,23 @@ class GranuCondBedFMU(Fmi2Slave):
         return None
 
     def do_step(self, current_time, step_size):
+        # the fast path of a co-simulation on an unchanged static bed without heat transfer (the
+        # port outputs answer every input): a step that starts exactly where the last one ended
+        # (so t is finite and in order), a finite step size > 0 (NaN fails both comparisons), no
+        # output folder. Everything else, refusals included, takes the checked path below; both
+        # give the same outputs.
+        s = self.sim
+        try:
+            if (s is not None and self.fast_paths and current_time == self.start_time + s.time
+                    and 0.0 < step_size < math.inf and self.out_dir is None
+                    and s.ports_suffice()):
+                if self.dirty:
+                    self._port_outputs()
+                s.advance(current_time + step_size - self.start_time)
+                return True
+        except Exception as e:  # noqa: BLE001
+            self._error(f"do_step(t={current_time!r}, h={step_size!r})", e)
+            return False
         try:
             t, h = float(current_time), float(step_size)
             why = self._refuse_step(t, h)
@@ -475,8 +528,11 @@ class GranuCondBedFMU(Fmi2Slave):
             if self._fast():
                 if self.dirty:
                     self._port_outputs()
+            elif self._fast_heat():
+                if self.dirty:
+                    self._port_outputs(heat=True)  # the heat sources of the inputs, by their form
             else:
-                self._sync()  # the heat sources / DEM need the full state of the inputs
+                self._sync()  # the DEM needs the full state of the inputs
             s.advance(t + h - self.start_time)
             self._after_step()
             self._write_row()

@@ -121,6 +121,9 @@ class Simulation:
         self._mod_next = 0
         self._pending_motions: list = []  # (start time, mesh id, motion dict)
         self._initialized = False
+        # set_port_electrodes set the values and the heat sources but not yet the per-contact
+        # state (result): made when read (_catch_up) or by the next _finish
+        self._state_behind = False
         # rho(T) (network/resistivity.py): None when every resistivity is constant
         self.resistivity = ResistivityCoupling(scene) if ResistivityCoupling.active(scene) else None
         # energy ledger: electric energy [J] fed in up to the clock [s] (the heat's own time when
@@ -383,6 +386,7 @@ class Simulation:
                              electric_resistance=probes.bed_resistance(state),
                              probes=probes.evaluate(self.scene.calculate, state),
                              timings=dict(self.timings))
+        self._state_behind = False
         self._set_heat_sources(qp)
 
     def _set_heat_sources(self, qp):
@@ -441,7 +445,7 @@ class Simulation:
             if not math.isfinite(x):
                 raise SceneError(f"electrode {mid!r}: value {x!r} is not finite", key="value",
                                  value=x)
-        if np.array_equal(u, self.values):
+        if np.array_equal(u, self.values) and not self._state_behind:
             return
         self.values = u.copy()
         if self.system is None or not self.solve_enabled:
@@ -490,6 +494,43 @@ class Simulation:
         r = probes.resistance(v[0], v[1], i[0]) if len(v) == 2 else math.nan
         # tuple.__new__: the NamedTuple without its Python-level __new__ (this runs every FMU step)
         return tuple.__new__(PortOutputs, (y, v, i, power, r))
+
+    def heat_sources_suffice(self) -> bool:
+        """True when a change of electrode values needs, besides the port outputs, only new Joule
+        heat sources: a solved static bed with heat transfer whose port basis is built
+        (`set_port_electrodes` gives both from the port relation)."""
+        return (self.ports is not None and self.solve_enabled and self.dem is None
+                and self.heat is not None)
+
+    def set_port_electrodes(self, values) -> PortOutputs:
+        """`set_electrodes(values)` at the cost of the port relation where heat_sources_suffice():
+        the values are set, the heat transfer gets their Joule heat from the port relation's
+        quadratic form (PortRelation.joule_form, the superposition's particle heat to 1e-12), and
+        `port_outputs(values)` is returned; the per-contact state (result) is made when it is
+        read (mesh_values, probe_values, get_state) or by the next set_electrodes. Elsewhere:
+        set_electrodes, then port_outputs."""
+        u = [float(x) for x in values]
+        if not (self.heat_sources_suffice() and len(u) == len(self.values)
+                and all(map(math.isfinite, u))):
+            self.set_electrodes(u)  # and its errors
+            return self.port_outputs(u)
+        self._account_energy()  # the power in effect so far (it changes now)
+        self.values = np.array(u)
+        self._state_behind = True
+        heat = self.heat.source
+        if self.scene.conductivity.enable_electric_heating:
+            self.ports.joule_form(len(heat)).sources(u, out=heat)
+        else:
+            heat[:] = 0.0
+        po = self.port_outputs(u)
+        self._port_power = (po.power, float(heat.sum()))  # for the energy ledger (_power_now)
+        return po
+
+    def _catch_up(self) -> None:
+        """The per-contact state of the values that set_port_electrodes set."""
+        if self._state_behind and self.ports is not None:
+            self._finish(self.ports.state(self.values))
+            self.superpositions += 1
 
     def ports_suffice(self) -> bool:
         """True when a change of electrode values changes nothing but what `port_outputs` gives:
@@ -589,6 +630,8 @@ class Simulation:
         res = self.result
         if res is None or not self.solve_enabled:
             return 0.0, 0.0
+        if self._state_behind:  # set_port_electrodes' values: the port power, the form's heat
+            return self._port_power
         return float(res.joule_power), float(res.heating_power or 0.0)
 
     def _account_energy(self) -> None:
@@ -664,6 +707,13 @@ class Simulation:
         advance there, at a consistent point (whole steps, re-solve checks made; self.time =
         dem.time), and advance returns False."""
         self.initialize()
+        if (self.dem is None and self.heat is None and on_step is None
+                and not self._pending_motions and self._mod_next >= len(self.scene.modifications)):
+            # a static bed without heat transfer and no timed change ahead (an FMU stepping an
+            # unchanged network, ~1 us a step): only the clock moves, as in the loop below
+            if self.time < t_end - 1e-12 * max(1.0, abs(t_end)):
+                self.time = t_end
+            return True
         eps = 1e-12 * max(1.0, abs(t_end))
         while self.time < t_end - eps:
             t_next = max(min(self._next_event(t_end), t_end), self.time)
@@ -725,6 +775,8 @@ class Simulation:
 
     def temperature_stats(self) -> tuple[float, float]:
         """(mean, max) particle temperature [K]; NaN without heat transfer or particles."""
+        if self.dem is None and self.heat is not None:
+            return self.heat.temperature_stats()  # one kernel pass, no copy (every FMU step)
         T = self.temperatures()
         if T is None or not len(T):
             return math.nan, math.nan
@@ -736,6 +788,7 @@ class Simulation:
 
     def mesh_values(self):
         """(voltages [V], currents [A]) of the electrodes now."""
+        self._catch_up()
         if self.result is None:
             nan = np.full(len(self.values), np.nan)
             v = np.where([self.electrode_kind(m) == "voltage" for m in self.electrode_ids],
@@ -750,6 +803,7 @@ class Simulation:
     def probe_values(self) -> dict:
         """The probes.csv row: time, <mesh>.voltage/current (electrodes), <mesh>.fx/fy/fz/z (all
         meshes), electric_resistance [Ohm], joule_power [W], temperature_mean/max [K], solves."""
+        self._catch_up()
         row = {"time": self.time}
         v, i = self.mesh_values()
         for k, mid in enumerate(self.electrode_ids):
@@ -783,6 +837,7 @@ class Simulation:
         JSON values stored with it (a run's schedule, an FMU's variables)."""
         from granucond_fmu.io import state_file
 
+        self._catch_up()
         arrays: dict = {}
         plain = {"time": float(self.time), "values": [float(v) for v in self.values],
                  "solve_enabled": bool(self.solve_enabled), "solves": int(self.solves),
@@ -863,6 +918,7 @@ class Simulation:
         for k, v in new.items():
             setattr(self, k, v)
         self._static_contacts = None
+        self._state_behind = False  # the restored result is that of the restored values
         self.resumed = True
         extra = header.get("extra", {})
         return state_file.from_plain(extra) if isinstance(extra, dict) else {}

@@ -39,10 +39,31 @@ class PortRelation:
     # electrodes, where numpy's per-call cost (~1 us a call) would be most of the step
     _rows: list = field(init=False, repr=False)
     _kinds: list = field(init=False, repr=False)
+    # the Joule heat's quadratic form (joule_form.py), made when first asked for: it lives and dies
+    # with this port relation, so a rebuilt network or system (a new PortRelation) has its own
+    _joule: object = field(init=False, repr=False, default=None)
 
     def __post_init__(self):
         self._rows = self.H.tolist()
         self._kinds = [bool(x) for x in self.system.is_voltage]
+
+    def joule_form(self, n_particles: int):
+        """The particle heat sources [W] as a quadratic form in the electrode values
+        (joule_form.JouleForm: q(u) = sum_{a<=b} u_a u_b Q_ab), from the basis states' contact
+        currents; made once per port relation (n_particles: the scene's sphere count)."""
+        if self._joule is None or self._joule.Q.shape[1] != n_particles:
+            from granucond_fmu.electrics.joule_form import joule_form
+
+            basis = iter(self.basis_states)
+            currents = []
+            for m in range(len(self._kinds)):
+                if self._kinds[m] or self.system.mesh_grounded[m]:  # port_relation's basis order
+                    st = next(basis)
+                    currents.append((st.current, st.wall_current))
+                else:
+                    currents.append(None)  # a floating electrode: no basis state, no current
+            self._joule = joule_form(self.system.net, currents, n_particles)
+        return self._joule
 
     @property
     def is_voltage(self) -> np.ndarray:

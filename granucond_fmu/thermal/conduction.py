@@ -31,6 +31,7 @@ from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import material_indices, pair_table
+from granucond_fmu.thermal.fixed_graph import advance_explicit
 
 
 @dataclass
@@ -217,7 +218,20 @@ class HeatTransfer:
 
     # --- integration ---------------------------------------------------------------------------
     def stable_step(self) -> float:
-        """The largest explicit step [s]: min_i C_i / sum of the conductances at i."""
+        """The largest explicit step [s]: min_i C_i / sum of the conductances at i. Kept for the
+        graph it was computed on: the same array objects pi, pj, H, wp, wH and C (set_contacts
+        and import_state make new ones, so a changed graph is computed anew)."""
+        kept = getattr(self, "_stable", None)
+        if kept is not None:
+            g = kept[0]
+            if (g[0] is self.pi and g[1] is self.pj and g[2] is self.H and g[3] is self.wp
+                    and g[4] is self.wH and g[5] is self.C):
+                return kept[1]
+        lim = self._stable_step()
+        self._stable = ((self.pi, self.pj, self.H, self.wp, self.wH, self.C), lim)
+        return lim
+
+    def _stable_step(self) -> float:
         s = np.zeros(len(self.T))
         np.add.at(s, self.pi, self.H)
         np.add.at(s, self.pj, self.H)
@@ -239,16 +253,50 @@ class HeatTransfer:
         self.heat_to_baths += dt * baths
         self.time += dt
 
+    # False: `advance` is `advance_reference` (the FMU benchmark's before/after, tests)
+    kernel = True
+
     def advance(self, duration: float, safety: float = 0.9) -> int:
         """Integrate over duration [s] in equal sub-steps within safety * the stable step; returns
-        the number of steps."""
+        the number of steps. The steps of `step`, all in one kernel (fixed_graph.py: the same
+        temperatures to rounding)."""
+        if not self.kernel:
+            return self.advance_reference(duration, safety)
+        stable = self.stable_step()
+        lim = stable * safety
+        n = max(1, int(math.ceil(duration / lim))) if math.isfinite(lim) else 1
+        dt = duration / n
+        if not dt <= stable:  # a safety > 1: step() raises its stability error
+            self.step(dt)
+        rate = getattr(self, "_rate", None)
+        if rate is None or rate.shape != self.T.shape:
+            rate = self._rate = np.empty_like(self.T)
+        self.heat_to_baths += advance_explicit(self.T, self.C, self.pi, self.pj, self.H, self.wp,
+                                               self.wH, self.wT, self.source, dt, n, rate)
+        self.time += n * dt
+        return n
+
+    def advance_reference(self, duration: float, safety: float = 0.9) -> int:
+        """`advance` step by step through `step`, the stability bound computed anew at each step
+        (the path before the kernel and the kept bound; for tests and the FMU benchmark's
+        before/after)."""
+        self._stable = None
         lim = self.stable_step() * safety
         n = max(1, int(math.ceil(duration / lim))) if math.isfinite(lim) else 1
         for _ in range(n):
+            self._stable = None
             self.step(duration / n)
         return n
 
     # --- probes --------------------------------------------------------------------------------
+    def temperature_stats(self) -> tuple[float, float]:
+        """(mean, max) particle temperature [K] (NaN without particles): numpy's T.mean() and
+        T.max() to the last digit, by their reductions without the wrappers (every FMU step)."""
+        n = len(self.T)
+        if not n:
+            return math.nan, math.nan
+        return float(np.add.reduce(self.T)) / n, float(np.maximum.reduce(self.T))
+
     def thermal_energy(self) -> float:
         """Total thermal energy sum C_i T_i [J] (relative to 0 K)."""
         return float(self.C @ self.T)

@@ -85,6 +85,22 @@ void py_safe_run(const std::function<void(PyGILState_STATE gilState)>& f)
 
 } // namespace
 
+// GranuCond patch (speed): the method names of the per-step calls, interned once (under the GIL,
+// at the first use) and kept for the life of the process
+struct MethodNames
+{
+    PyObject* doStep;
+    PyObject* setReal;
+    PyObject* getReal;
+};
+
+const MethodNames& names()
+{
+    static const MethodNames n{PyUnicode_InternFromString("do_step"),
+        PyUnicode_InternFromString("set_real"), PyUnicode_InternFromString("get_real")};
+    return n;
+}
+
 class PySlaveInstance : public SlaveInstance
 {
 public:
@@ -123,6 +139,11 @@ public:
     void clearLogBuffer() const
     {
         clearLogStrBuffer();
+        // GranuCond patch (speed): return before making the three field names when the slave
+        // logged nothing, the case of almost every call (a do_step is ~1 us of Python)
+        if (pMessages_ == nullptr || !PyList_Check(pMessages_) || PyList_Size(pMessages_) == 0) {
+            return;
+        }
 
         PyObject* msgField = Py_BuildValue("s", "msg");
         PyObject* categoryField = Py_BuildValue("s", "category");
@@ -229,7 +250,13 @@ public:
     {
         bool status;
         py_safe_run([this, &status, currentTime, stepSize](PyGILState_STATE gilState) {
-            auto f = PyObject_CallMethod(pInstance_, "do_step", "(dd)", currentTime, stepSize);
+            // GranuCond patch (speed): the interned name and two floats, not a format string
+            // parsed (and a name made) per call
+            PyObject* t = PyFloat_FromDouble(currentTime);
+            PyObject* h = PyFloat_FromDouble(stepSize);
+            auto f = PyObject_CallMethodObjArgs(pInstance_, names().doStep, t, h, nullptr);
+            Py_XDECREF(t);
+            Py_XDECREF(h);
             if (f == nullptr) {
                 handle_py_exception("[doStep] PyObject_CallMethod", gilState);
             }
@@ -265,12 +292,13 @@ public:
         py_safe_run([this, &vr, nvr, &values](PyGILState_STATE gilState) {
             PyObject* vrs = PyList_New(nvr);
             PyObject* refs = PyList_New(nvr);
-            for (int i = 0; i < nvr; i++) {
-                PyList_SetItem(vrs, i, Py_BuildValue("i", vr[i]));
-                PyList_SetItem(refs, i, Py_BuildValue("d", values[i]));
+            for (std::size_t i = 0; i < nvr; i++) {
+                PyList_SetItem(vrs, i, PyLong_FromUnsignedLong(vr[i]));
+                PyList_SetItem(refs, i, PyFloat_FromDouble(values[i]));
             }
 
-            auto f = PyObject_CallMethod(pInstance_, "set_real", "(OO)", vrs, refs);
+            // GranuCond patch (speed): interned name, objects made directly (as do_step)
+            auto f = PyObject_CallMethodObjArgs(pInstance_, names().setReal, vrs, refs, nullptr);
             Py_DECREF(vrs);
             Py_DECREF(refs);
             if (f == nullptr) {
@@ -348,11 +376,12 @@ public:
     {
         py_safe_run([this, &vr, nvr, &values](PyGILState_STATE gilState) {
             PyObject* vrs = PyList_New(nvr);
-            for (int i = 0; i < nvr; i++) {
-                PyList_SetItem(vrs, i, Py_BuildValue("i", vr[i]));
+            for (std::size_t i = 0; i < nvr; i++) {
+                PyList_SetItem(vrs, i, PyLong_FromUnsignedLong(vr[i]));
             }
 
-            auto refs = PyObject_CallMethod(pInstance_, "get_real", "O", vrs);
+            // GranuCond patch (speed): interned name, objects made directly (as do_step)
+            auto refs = PyObject_CallMethodObjArgs(pInstance_, names().getReal, vrs, nullptr);
             Py_DECREF(vrs);
             if (refs == nullptr) {
                 handle_py_exception("[getReal] PyObject_CallMethod", gilState);

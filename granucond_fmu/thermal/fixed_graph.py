@@ -1,0 +1,61 @@
+"""Explicit heat steps on a fixed contact graph, all sub-steps in one kernel [K, W, J, s].
+
+    C_i dT_i/dt = sum_j H_ij (T_j - T_i) + sum_walls H_iw (T_w - T_i) + q_i
+
+HeatTransfer.advance (conduction.py) cuts a duration into n equal forward-Euler steps within the
+stability limit; on a graph that does not change during the advance (a static bed, or the DEM's
+contacts between two of its heat steps) every step is the same sweep over the same arrays. This
+kernel runs the n steps in one call, with the arithmetic of `HeatTransfer.step` in the same order
+(rates = sources + pair flows + wall flows; T += dt rate / C; heat into the baths accumulated step
+by step), so it gives the temperatures of the step-by-step path to rounding (tested: 1e-13
+relative over 2000 steps of the 500-sphere bed, heat balance to 1e-12). What the kernel saves is
+the per-step work around the sweep: the stability bound (three np.add.at over the contacts,
+~0.2 ms on 2430 contacts, computed once per graph in conduction.py), the rate arrays and the
+Python calls.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate):
+    """n forward-Euler steps of dt [s] on T (N,) [K] in place (rate: an (N,) work array);
+    returns the heat into the baths over the n steps [J], summed step by step as
+    `HeatTransfer.step` does."""
+    into = 0.0
+    for _ in range(n):
+        for i in range(T.shape[0]):
+            rate[i] = q[i]
+        for e in range(pi.shape[0]):
+            flow = H[e] * (T[pj[e]] - T[pi[e]])
+            rate[pi[e]] += flow
+            rate[pj[e]] -= flow
+        baths = 0.0
+        for e in range(wp.shape[0]):
+            flow = wH[e] * (wT[e] - T[wp[e]])
+            rate[wp[e]] += flow
+            baths -= flow
+        for i in range(T.shape[0]):
+            T[i] += dt * rate[i] / C[i]
+        into += dt * baths
+    return into
+
+
+def advance_explicit_reference(T, C, pi, pj, H, wp, wH, wT, q, dt, n):
+    """numpy version of `advance_explicit` (for tests): T is updated in place; returns the heat
+    into the baths [J]."""
+    into = 0.0
+    for _ in range(n):
+        rate = np.array(q, float)
+        flow = H * (T[pj] - T[pi])
+        np.add.at(rate, pi, flow)
+        np.add.at(rate, pj, -flow)
+        wflow = wH * (wT - T[wp])
+        np.add.at(rate, wp, wflow)
+        T += dt * rate / C
+        into += dt * -float(wflow.sum())
+    return into
+
