@@ -226,3 +226,75 @@ def test_bad_keys_are_refused():
     sc.heat_transfer["initial_temperature"] = 400.0
     with pytest.raises(SceneError, match="gives no resistivity"):
         sc.validate()
+
+
+def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
+    """The DEM bed of test_simulation (64 spheres, a servo lid, heat every 10 steps): after each
+    chunk of DEM steps the conductances in use are within the (tiny) tolerance of rho(T) now, and
+    the energy ledger closes with heat steps between the solves."""
+    from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
+    from granucond_fmu.scene import parse_scene
+
+    text = poured_box_toml(
+        n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002,
+        insert_height=0.004, die_half_width=0.0021, die_height=0.01, lid_z=0.0037,
+        lid_size=0.0042, lid_voltage=0.01, duration=0.01, seed=3, output_interval=0.002,
+        vtk_interval=0.004, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
+        heating=True, heat_interval=10, conductivity="resistivity_tolerance = 1e-7",
+        lid_motion=servo_motion_toml(target_force=0.5, max_velocity=0.05))
+    solves = {}
+    for coef in (0.0, 0.004):
+        sc = parse_scene(text)
+        sc.materials[0].temperatureCoefficientOfResistivity = coef or None
+        sim = Simulation(sc)
+        sim.initialize()
+        sim.advance(0.01)  # 425 DEM steps: 9 chunks
+        solves[coef] = sim.solves
+        e = sim.energy_balance()
+        assert e["electric"] > 0 and e["baths"] > 0
+        assert e["stored"] + e["baths"] == pytest.approx(e["electric"], rel=1e-9)
+    rc = sim.resistivity
+    assert rc.change(rc.sphere_rho(sim.temperatures())) <= 1e-7
+    # (here every chunk rebuilds for the moving lid's contacts anyway, at rho(T) then)
+    assert solves[0.004] >= solves[0.0] > 5
+
+
+def _toml(material="", interaction="", conductivity=""):
+    from granucond_fmu.gallery import poured_box_toml
+
+    text = poured_box_toml(
+        n=8, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002,
+        insert_height=0.004, die_half_width=0.0021, die_height=0.01, lid_z=0.0037,
+        lid_size=0.0042, lid_voltage=0.01, duration=0.01, seed=3, output_interval=0.002,
+        vtk_interval=0.004, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
+        heating=True, heat_interval=10, conductivity=conductivity)
+    text = text.replace('specificElectricalResistance = 1.7e-8\n', material)
+    return text.replace('coefficientRollingFriction = 0.1\n',
+                        'coefficientRollingFriction = 0.1\n' + interaction)
+
+
+def test_scene_file_keys():
+    from granucond_fmu.scene import parse_scene
+
+    sc = parse_scene(_toml(material="resistivityTable = [[250, 1.4e-8], [1300, 9e-8]]\n",
+                           interaction="filmResistance = 2e-12\n",
+                           conductivity='contact_resistance_model = "holm"\n'
+                                        'resistivity_tolerance = 1e-2\n'))
+    assert sc.materials[0].resistivityTable == [[250.0, 1.4e-8], [1300.0, 9e-8]]
+    assert sc.interactions[0].filmResistance == 2e-12
+    assert sc.conductivity.contact_resistance_model == "holm"
+    assert sc.conductivity.resistivity_tolerance == 1e-2
+    sc = parse_scene(_toml(material="specificElectricalResistance = 1.7e-8\n"
+                                    "temperatureCoefficientOfResistivity = 0.0039\n"
+                                    "referenceTemperature = 293.15\n"))
+    assert Simulation(sc).resistivity is not None
+    for material, match in (("resistivityTable = [[250, 1e-8]]\n", "at least two"),
+                            ("resistivityTable = [250, 1e-8]\n", "at least two"),
+                            ('resistivityTable = [[250, "x"], [300, 1e-8]]\n', "pairs of numbers"),
+                            ("resistivityTable = [[250, 0.0], [300, 1e-8]]\n", "resistivities")):
+        with pytest.raises(SceneError, match=match) as e:
+            parse_scene(_toml(material=material))
+        assert e.value.key == "resistivityTable" and e.value.line is not None
+    with pytest.raises(SceneError, match="resistivity_tolerance"):
+        parse_scene(_toml(material="specificElectricalResistance = 1.7e-8\n",
+                          conductivity="resistivity_tolerance = 0.9\n"))
