@@ -86,7 +86,7 @@ def test_two_electrode_subckt_between_sources_is_the_solved_bed_resistance(reduc
     res = sim.solve()
     sc = netlist.build_subckt(sim, "BED", reduced=reduced)
     assert sc.pins == ["floor", "lid"] and sc.pin_nodes == ["floor", "lid"]
-    assert f".subckt BED floor lid" in sc.text and "V" not in {ln[:1] for ln in
+    assert ".subckt BED floor lid" in sc.text and "V" not in {ln[:1] for ln in
                                                                sc.text.splitlines()}
     I = pin_currents(sc, [0.0, 1.0])  # X1 0-side pin on ground, 1 V on the lid
     R_spice = 1.0 / I[1]

@@ -238,8 +238,8 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     lines += [
         "* exported by granucond_fmu.spice.netlist: DC operating point of the contact network",
         f"* {N} particle nodes n<k>, {M} electrode nodes e<m>, ground 0",
-        f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
-        f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)",
+        (f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
+         f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] (repr, 17 digits)"),
         _left_out_line(net, c, rshunt, tied="tied to ground by rshunt",
                        floating="(no path to a voltage electrode)"),
         "* current into the bed from a voltage electrode = -i(V<m>); I<m> 0 e<m> pushes I into the bed",
@@ -399,10 +399,10 @@ def _all_pin_conductances(source, net):
     kw = {}
     if isinstance(source, Simulation):
         c = source.scene.conductivity
-        kw = dict(solver=c.solver, tol=c.hypre_convergence_tolerance,
-                  maxiter=c.hypre_max_iterations)
+        kw = {"solver": c.solver, "tol": c.hypre_convergence_tolerance,
+              "maxiter": c.hypre_max_iterations}
     elif isinstance(source, ElectricSystem):
-        kw = dict(solver=source.solver_name, tol=source.tol, maxiter=source.maxiter)
+        kw = {"solver": source.solver_name, "tol": source.tol, "maxiter": source.maxiter}
     system = getattr(source, "system", source)
     if isinstance(system, ElectricSystem) and system.is_voltage.all():
         Y = (source.port_conductances() if isinstance(source, Simulation) else
@@ -455,8 +455,8 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
     hint = " ".join(f"<{p}>" for p in pnodes)
     lines = [
         f"* GranuCond bed subcircuit {name}: {t}",
-        "* exported by granucond_fmu.spice.netlist: the contact network between its electrodes, "
-        "no sources inside",
+        ("* exported by granucond_fmu.spice.netlist: the contact network between its electrodes, "
+         "no sources inside"),
         "* use it:  .include <this file>",
         f"*          X1 {hint} {name}",
         f"* e.g. {M} pins, the first on ground and 1 V on the others:  .include bed.lib / X1 0 "
@@ -468,12 +468,12 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
         lines.append(f"*   {m}: {p} = mesh {mid!r}{note}")
     if reduced:
         lines += [
-            f"* reduced form: the {M}x{M} port conductance matrix Y [S] (I = Y V, the FMU's "
-            f"Y_a_b) as {len(pin_R)} resistors R<a>_<b> = -1/Y_ab [Ohm] between the pins, exact "
-            "for the DC network",
-            f"* of the full network of {N} particle nodes and "
-            f"{int(c.pair_written.sum() + c.wall_written.sum())} contact resistors; "
-            f"{clipped} off-diagonals positive by rounding written as no resistor",
+            (f"* reduced form: the {M}x{M} port conductance matrix Y [S] (I = Y V, the FMU's "
+             f"Y_a_b) as {len(pin_R)} resistors R<a>_<b> = -1/Y_ab [Ohm] between the pins, exact "
+             "for the DC network"),
+            (f"* of the full network of {N} particle nodes and "
+             f"{int(c.pair_written.sum() + c.wall_written.sum())} contact resistors; "
+             f"{clipped} off-diagonals positive by rounding written as no resistor"),
             f"* Y from {M} unit solves ({method}); checked a Laplacian to {rtol:g} of its diagonal",
             f".subckt {name} {' '.join(pnodes)}",
         ]
@@ -484,9 +484,9 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
     else:
         lines += [
             f"* {N} particle nodes n<k> (local to the subcircuit), the pins as the electrode nodes",
-            f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
-            f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] "
-            "(repr, 17 digits)",
+            (f"* {int(c.pair_written.sum())} particle-particle resistors R<k>, "
+             f"{int(c.wall_written.sum())} particle-mesh resistors RW<k>, R = 1/G [Ohm] "
+             "(repr, 17 digits)"),
             _left_out_line(net, c, rshunt, tied=f"tied to pin {pnodes[0]} by rshunt",
                            floating="(no path to any pin)"),
             f".subckt {name} {' '.join(pnodes)}",
