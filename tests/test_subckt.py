@@ -222,6 +222,7 @@ def test_pin_names_are_spice_identifiers_and_unique():
     assert got == ["floor", "lid_top", "e_3rd", "e_n12", "Floor_4", "e_0", "die_wall", "e_gnd",
                    "e__x"]
     assert all(netlist.SPICE_NAME.match(p) for p in got)
+    assert netlist.pin_names(["a_2", "a", "a"]) == ["a_2", "a", "a_2_2"]
     assert len({p.lower() for p in got}) == len(got)
 
 

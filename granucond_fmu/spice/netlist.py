@@ -339,7 +339,7 @@ def pin_names(mesh_ids) -> list:
         p = re.sub(r"[^A-Za-z0-9_]", "_", str(mid))
         if not p[:1].isalpha() or not p.isascii() or _RESERVED_PIN.match(p):
             p = "e_" + p
-        if p.lower() in used:
+        while p.lower() in used:  # e.g. "Floor" after "floor"; "a_1" given, then "a" twice
             p = f"{p}_{m}"
         used.add(p.lower())
         out.append(p)
