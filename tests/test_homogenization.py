@@ -202,3 +202,16 @@ def test_dem_packing_in_a_periodic_box_gives_the_same_tensor():
     e = s.effective_conductivity()
     assert e.n_contacts == 6 * len(scene.particles.radius)
     np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-8)
+
+
+def test_contact_points_across_a_periodic_face_lie_between_the_touching_images():
+    scene, _ = periodic_lattice("sc", 4)
+    net = build_network(scene)
+    x, r = net.x, net.r
+    wrapped = np.any(net.pshift != 0, axis=1)
+    assert wrapped.sum() == 3 * 16  # one face of the 4x4x4 cell per axis
+    to_i = np.linalg.norm(net.pos - x[net.pi], axis=1)
+    to_j = np.linalg.norm(net.pos - (x[net.pj] + net.pshift), axis=1)
+    delta = r[net.pi] + r[net.pj] - net.pd
+    np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=1e-12)
+    np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=1e-12)

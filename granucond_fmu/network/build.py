@@ -63,6 +63,12 @@ class ContactNetwork:
         """Contact points (k, 3) [m] of the particle pairs, computed when first asked for."""
         if self._pos is None:
             self._pos = law.pair_contact_points(self.pi, self.pj, self.pd, self.x, self.r)
+            k = (np.flatnonzero(np.any(self.pshift != 0.0, axis=1)) if self.pshift is not None
+                 else ())
+            if len(k):  # across a periodic face: on the centre line to j's image
+                i, j, d = self.pi[k], self.pj[k], self.pd[k]
+                t = (self.r[i] - 0.5 * (self.r[i] + self.r[j] - d)) / d
+                self._pos[k] = self.x[i] + (self.x[j] + self.pshift[k] - self.x[i]) * t[:, None]
         return self._pos
 
     @property
