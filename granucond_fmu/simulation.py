@@ -609,11 +609,15 @@ class Simulation:
         """Heat of a static bed with rho(T) to t_next [s] in segments of at most the
         resistivity tolerance's worth of change (ResistivityCoupling.segment), each followed by
         the runaway check and, when due, a re-solve."""
+        from granucond_fmu.thermal.conduction import heat_rates
+
         rc = self.resistivity
         t = self.time
         eps = 1e-12 * max(1.0, abs(t_next))
         while t < t_next - eps:
-            dt = min(t_next - t, rc.segment(self.heat, rc.change(self._sphere_rho())))
+            h = self.heat
+            dTdt = heat_rates(h.T, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source)[0] / h.C
+            dt = min(t_next - t, rc.segment(h.T, dTdt, rc.change(self._sphere_rho())))
             c = time.perf_counter()
             self.heat.advance(dt)
             self.timings["heat"] += time.perf_counter() - c

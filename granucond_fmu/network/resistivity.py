@@ -89,27 +89,23 @@ class ResistivityCoupling:
             return 0.0
         return float(np.max(np.abs(rho[c] - ref) / ref))
 
-    def rate(self, heat) -> float:
-        """max_i |d ln rho_i / dt| [1/s] of the conducting spheres of a HeatTransfer now (its
-        conduction and sources)."""
-        from granucond_fmu.thermal.conduction import heat_rates
-
+    def rate(self, T, dTdt) -> float:
+        """max_i |d ln rho_i / dt| [1/s] of the conducting spheres at temperatures T (N,) [K]
+        changing at dTdt (N,) [K/s] (the heat equation's right-hand side over C)."""
         c = self.conducting
         if not c.any():
             return 0.0
-        q, _ = heat_rates(heat.T, heat.pi, heat.pj, heat.H, heat.wp, heat.wH, heat.wT,
-                          heat.source)
-        dTdt = q / heat.C
-        slope = sphere_resistivity_slope(self.laws, self.mat, heat.T)
-        rho = self.sphere_rho(heat.T)
+        slope = sphere_resistivity_slope(self.laws, self.mat, T)
+        rho = self.sphere_rho(T)
         with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.abs(slope[c] * dTdt[c] / rho[c])
+            r = np.abs(slope[c] * np.asarray(dTdt)[c] / rho[c])
         r = r[np.isfinite(r)]
         return float(r.max()) if len(r) else 0.0
 
-    def segment(self, heat, change: float) -> float:
-        """The heat advance [s] of a static bed before the next check (module docstring)."""
-        rate = self.rate(heat)
+    def segment(self, T, dTdt, change: float) -> float:
+        """The heat advance [s] of a static bed before the next check (module docstring), from
+        temperatures T [K], their rates dTdt [K/s] and the change since the last solve."""
+        rate = self.rate(T, dTdt)
         if rate <= 0.0:
             return math.inf
         budget = max(self.tolerance - change, 0.25 * self.tolerance)

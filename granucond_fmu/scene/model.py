@@ -443,8 +443,6 @@ class Scene:
         instead of it (strictly increasing T > 0, rho in the positive range), rho(T) > 0 at the
         initial and bath temperatures; filmResistance and the contact law (Holm has no wire
         length); resistivity_tolerance in (0, 0.5]."""
-        from granucond_fmu.materials import resistivity_law
-
         c = self.conductivity
         tab = "enable_electrical_conductivity"
         if c.contact_resistance_model not in ("wire", "holm"):
@@ -517,10 +515,15 @@ class Scene:
                               "resistivityTable")
             if m.name not in conducting:
                 continue
-            law = resistivity_law(m)
-            if not law.depends_on_temperature:
+            if table is None and not a:
                 continue
-            lo, hi = law.range()
+            # the range on which rho(T) > 0 (materials.ResistivityLaw.range, which scene/ may not
+            # import): a table's ends, a linear law's zero T0 - 1/a
+            T_ref = T0 if T0 is not None else 293.15
+            if table is not None:
+                lo, hi = float(table[0][0]), float(table[-1][0])
+            else:
+                lo, hi = (T_ref - 1.0 / a, math.inf) if a > 0 else (-math.inf, T_ref - 1.0 / a)
             key = "resistivityTable" if table is not None else \
                 "temperatureCoefficientOfResistivity"
             temps = []
@@ -532,9 +535,9 @@ class Scene:
             if table is not None and not any(mesh.material == m.name and mesh.temperature
                                              is not None for mesh in electrodes) \
                     and any(mesh.material == m.name for mesh in electrodes):
-                temps.append(("referenceTemperature", law.T0))
+                temps.append(("referenceTemperature", T_ref))
             for what, T in temps:
-                if not lo <= T <= hi or not law.at(T) > 0.0:
+                if not (lo <= T <= hi if table is not None else lo < T < hi):
                     raise err(f"gives no resistivity at the {what} {T!r} K (rho(T) > 0 holds on "
                               f"{lo:.6g} .. {hi:.6g} K)", key)
 
