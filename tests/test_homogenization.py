@@ -215,3 +215,32 @@ def test_contact_points_across_a_periodic_face_lie_between_the_touching_images()
     delta = r[net.pi] + r[net.pj] - net.pd
     np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=1e-12)
     np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=1e-12)
+
+
+def test_iterative_solvers_agree_with_the_factorisation():
+    scene, _ = periodic_lattice("sc", 8)
+    lo, hi, _ = scene.periodic_cell()
+    net = build_network(scene)
+    net.G = net.G * (np.random.default_rng(3).random(len(net.G)) < 0.6)
+    ref = effective_conductivity(net, lo, hi, solver="direct")
+    assert abs(ref.sigma[0, 1]) > 1e-4 * ref.sigma[0, 0]  # diluted: off-diagonal terms
+    for name in ("cg_amg", "cg_jacobi"):
+        e = effective_conductivity(net, lo, hi, solver=name, tol=1e-9)
+        assert e.method == name and e.iterations > 3
+        np.testing.assert_allclose(e.sigma, ref.sigma, rtol=0, atol=1e-12 * ref.sigma.max())
+        assert e.flux_mismatch < 1e-7  # first order in the error of w; the energy form: second
+
+
+def test_a_body_split_across_the_cell_is_refused():
+    from granucond_fmu.errors import SetupError
+
+    scene, _ = periodic_lattice("sc", 4)
+    body = np.arange(len(scene.particles.radius))
+    x = scene.particles.x
+    L = scene.box["box_hi"][0]
+    lo_face = np.flatnonzero(x[:, 0] < 0.2 * L)
+    hi_face = np.flatnonzero(x[:, 0] > 0.8 * L)
+    body[hi_face[0]] = body[lo_face[0]]  # one body of two spheres on opposite faces
+    scene.particles.body = body
+    with pytest.raises(SetupError, match="half the periodic cell"):
+        Simulation(scene.validate()).effective_conductivity()

@@ -160,6 +160,27 @@ def unwrap_components_reference(n, a, b, bvec, side):
     return root, np.array([wraps_of[root[i]] for i in range(n)], bool), u
 
 
+def _check_bodies(net, side):
+    """SetupError for a rigid body (a node of several spheres) as wide as half the periodic cell
+    along an axis: its spheres were wrapped to opposite faces (or it is too large for the cell),
+    so its node position is not that of one image."""
+    node = np.asarray(net.node_of_particle, np.int64)
+    if net.x is None or len(node) == net.n_nodes:
+        return  # one sphere per node
+    ok = node >= 0
+    x = np.asarray(net.x, float)[ok]
+    lo = np.full((net.n_nodes, 3), np.inf)
+    hi = np.full((net.n_nodes, 3), -np.inf)
+    np.minimum.at(lo, node[ok], x)
+    np.maximum.at(hi, node[ok], x)
+    bad = np.flatnonzero(np.any(hi - lo >= 0.5 * np.asarray(side), axis=1))
+    if len(bad):
+        k = int(bad[0])
+        raise SetupError(f"node {k}: a rigid body whose spheres lie {np.max(hi[k] - lo[k]):.6g} m "
+                         "apart, half the periodic cell or more: give the spheres of each body "
+                         "unwrapped (as one piece, narrower than half the cell)")
+
+
 def _inflow(n, a, b, current):
     """Net current into each node [A] of edge currents from a to b."""
     return np.bincount(b, current, minlength=n) - np.bincount(a, current, minlength=n)
@@ -180,6 +201,7 @@ def effective_conductivity(net, lo, hi, *, solver: str = "auto", tol: float = 1e
     b = np.asarray(net.nj, np.int64)[on]
     G = G[on]
     bvec = branch_vectors(net)[on]
+    _check_bodies(net, side)
     root, wraps, _ = unwrap_components(N, a, b, bvec, side)
     keep = wraps[a]  # both ends share the component
     a, b, G, bvec = a[keep], b[keep], G[keep], bvec[keep]
