@@ -312,9 +312,11 @@ class Simulation:
 
         cell = self.scene.periodic_cell()
         if cell is None or not np.all(cell[2]):
-            raise SceneError("the effective conductivity needs a periodic cell: periodic = [true, "
-                             "true, true] with box_lo and box_hi ([particles] of a static packing, "
-                             "[simulation] of a moving one)", key="periodic",
+            got = ("no periodic box" if cell is None else
+                   "periodic = [" + ", ".join(str(bool(v)).lower() for v in cell[2]) + "]")
+            raise SceneError(f"the effective conductivity needs a periodic cell, got {got}: "
+                             "periodic = [true, true, true] with box_lo and box_hi ([particles] "
+                             "of a static packing, [simulation] of a moving one)", key="periodic",
                              value=None if cell is None else cell[2].tolist(),
                              file=self.scene.file)
         pairs, walls = self._contacts()

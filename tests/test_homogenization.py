@@ -244,3 +244,39 @@ def test_a_body_split_across_the_cell_is_refused():
     scene.particles.body = body
     with pytest.raises(SetupError, match="half the periodic cell"):
         Simulation(scene.validate()).effective_conductivity()
+
+
+@pytest.mark.parametrize("particles_keys,flag,words", [
+    ("periodic = [true, true, true]\n", True, ["box_lo", "box_hi", "periodic"]),
+    ("periodic = [true, true, true]\nbox_lo = [0.0, 0.0, 0.0]\nbox_hi = [0.0015, 0.01, 0.01]\n",
+     True, ["box_hi", "at least twice", "axis x"]),
+    ("", True, ["effective conductivity needs a periodic cell", "periodic"]),
+    ("periodic = [true, true, false]\nbox_lo = [0.0, 0.0, 0.0]\nbox_hi = [0.01, 0.01, 0.01]\n",
+     True, ["periodic cell", "[true, true, false]"]),
+])
+def test_bad_periodic_cells_are_one_error_line(tmp_path, capsys, particles_keys, flag, words):
+    from granucond_fmu.cli import main
+
+    np.savetxt(tmp_path / "bed.csv", [[0.001, 0.001, 0.001, 5e-4], [0.0029, 0.001, 0.001, 5e-4]],
+               delimiter=",", header="x,y,z,radius", comments="", fmt="%.17g")
+    (tmp_path / "scene.toml").write_text(f"""[[material]]
+name = "copper"
+specificElectricalResistance = 1.7e-8
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+
+[particles]
+file = "bed.csv"
+material = "copper"
+{particles_keys}
+[enable_electrical_conductivity]
+meshes = []
+""")
+    args = ["solve", str(tmp_path / "scene.toml")] + (["--effective-conductivity"] if flag else [])
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("granucond: error:")
+    for w in words:
+        assert w in err[0], (w, err[0])
