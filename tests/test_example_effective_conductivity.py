@@ -4,6 +4,7 @@ compaction series on 250 spheres (the example module imported by path)."""
 from __future__ import annotations
 
 import importlib.util
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ def test_percolation_sweep_is_monotone_and_vanishes_without_copper(ex):
     s = [r["sigma_ratio"] for r in rows]
     assert s[0] == 0.0 and s[1] == 0.0  # f = 0.1: far below site percolation (~0.3)
     # nested copper sets: Rayleigh monotonicity (to rounding)
-    assert all(b >= a * (1 - 1e-12) for a, b in zip(s, s[1:]))
+    assert all(b >= a * (1 - 1e-12) for a, b in itertools.pairwise(s))
     assert 0.05 < s[-1] < 1.0 and rows[-1]["wrapping"] > 0.95
     assert 5.0 < rows[-1]["z_copper"] < 8.5  # a random dense packing: ~6-7 contacts per sphere
     one = rows[-1]
@@ -50,6 +51,6 @@ def test_written_cell_is_a_scene_the_cli_solves(ex, tmp_path, capsys):
     scene = ex.write_cell(tmp_path / "cell", n=250, seed=4, f=1.0, iterations=400)
     assert main(["solve", str(scene), "--effective-conductivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    x, r, L, u = ex.packing(250, 4, 400)
+    x, r, L, _ = ex.packing(250, 4, 400)
     want = ex.solve_cell(x, r, np.full(3, L), np.ones(250, bool))["sigma"]
     np.testing.assert_allclose(d["effective_conductivity"], want, rtol=1e-12, atol=0)

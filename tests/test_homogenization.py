@@ -12,10 +12,19 @@ import math
 import numpy as np
 import pytest
 
-from granucond_fmu.electrics.homogenization import (effective_conductivity, unwrap_components,
-                                                    unwrap_components_reference, branch_vectors)
-from granucond_fmu.gallery import (LATTICES, copper, make_scene, periodic_bcc_slab,
-                                   periodic_lattice)
+from granucond_fmu.electrics.homogenization import (
+    branch_vectors,
+    effective_conductivity,
+    unwrap_components,
+    unwrap_components_reference,
+)
+from granucond_fmu.gallery import (
+    LATTICES,
+    copper,
+    make_scene,
+    periodic_bcc_slab,
+    periodic_lattice,
+)
 from granucond_fmu.geometry.contacts import pair_contacts
 from granucond_fmu.network.build import build_network
 from granucond_fmu.simulation import Simulation

@@ -69,10 +69,10 @@ def cell_scene(x, r, side, copper_mask):
 def solve_cell(x, r, side, copper_mask) -> dict:
     """sigma_eff [S/m] of one cell and what goes with it."""
     if not copper_mask.any():
-        return dict(sigma=np.zeros((3, 3)), wrapping=0.0, contacts=0)
+        return {"sigma": np.zeros((3, 3)), "wrapping": 0.0, "contacts": 0}
     e = Simulation(cell_scene(x, r, side, copper_mask)).effective_conductivity()
-    return dict(sigma=e.sigma, wrapping=e.wrapping_nodes / max(e.n_nodes, 1),
-                contacts=e.n_contacts)
+    return {"sigma": e.sigma, "wrapping": e.wrapping_nodes / max(e.n_nodes, 1),
+            "contacts": e.n_contacts}
 
 
 def sweep(n=N_SPHERES, fractions=FRACTIONS, seeds=SEEDS, iterations=1000):
@@ -85,11 +85,11 @@ def sweep(n=N_SPHERES, fractions=FRACTIONS, seeds=SEEDS, iterations=1000):
             cu = u < f
             s = solve_cell(x, r, np.full(3, L), cu)
             sig = s["sigma"] * RHO_CU
-            rows.append(dict(seed=seed, f=float(f), copper=float(cu.mean()),
-                             sigma_ratio=float(np.trace(sig) / 3), sxx=float(sig[0, 0]),
-                             syy=float(sig[1, 1]), szz=float(sig[2, 2]),
-                             z_copper=2 * s["contacts"] / max(int(cu.sum()), 1),
-                             wrapping=s["wrapping"]))
+            rows.append({"seed": seed, "f": float(f), "copper": float(cu.mean()),
+                         "sigma_ratio": float(np.trace(sig) / 3), "sxx": float(sig[0, 0]),
+                         "syy": float(sig[1, 1]), "szz": float(sig[2, 2]),
+                         "z_copper": 2 * s["contacts"] / max(int(cu.sum()), 1),
+                         "wrapping": s["wrapping"]})
     return rows
 
 
@@ -107,10 +107,10 @@ def compaction(n=N_SPHERES, seed=1, strains=STRAINS, fractions=COMPACTED_FRACTIO
             side = np.array([L, L, L * (1.0 - eps)])
             s = solve_cell(x, r, side, cu)
             sig = s["sigma"] * RHO_CU
-            rows.append(dict(f=float(f), eps=float(eps), sxx=float(sig[0, 0]),
-                             syy=float(sig[1, 1]), szz=float(sig[2, 2]),
-                             anisotropy=float(2 * sig[2, 2] / (sig[0, 0] + sig[1, 1])),
-                             z_copper=2 * s["contacts"] / max(int(cu.sum()), 1)))
+            rows.append({"f": float(f), "eps": float(eps), "sxx": float(sig[0, 0]),
+                         "syy": float(sig[1, 1]), "szz": float(sig[2, 2]),
+                         "anisotropy": float(2 * sig[2, 2] / (sig[0, 0] + sig[1, 1])),
+                         "z_copper": 2 * s["contacts"] / max(int(cu.sum()), 1)})
     return rows
 
 
@@ -168,8 +168,8 @@ def write_cell(folder, n=N_SPHERES, seed=1, f=0.5, iterations=1000):
     mats = np.where(u < f, "copper", "insulator")
     with open(folder / "particles.csv", "w", encoding="utf-8") as fh:
         fh.write("x,y,z,radius,material\n")
-        for p, rad, m in zip(x.tolist(), r.tolist(), mats.tolist()):
-            fh.write(f"{p[0]!r},{p[1]!r},{p[2]!r},{rad!r},{m}\n")
+        fh.writelines(f"{p[0]!r},{p[1]!r},{p[2]!r},{rad!r},{m}\n"
+                      for p, rad, m in zip(x.tolist(), r.tolist(), mats.tolist()))
     (folder / "scene.toml").write_text(f"""# {n} spheres, copper fraction {f} (seed {seed}): examples/effective_conductivity
 [[material]]
 name = "copper"

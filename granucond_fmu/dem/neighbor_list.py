@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 
 from granucond_fmu.geometry.neighbors import cell_keys
+
 # the list's periodic images: where they live since the static search shares them (re-exported)
 from granucond_fmu.geometry.periodic import build_pairs, ghosts, make_shifts  # noqa: F401
 

@@ -155,6 +155,6 @@ def effective_conductivity_summary(scene, eff) -> dict:
         "percolating_fraction": eff.wrapping_nodes / eff.n_nodes if eff.n_nodes else 0.0,
         "box": {"lo": np.asarray(lo).tolist(), "hi": np.asarray(hi).tolist(),
                 "side": (np.asarray(hi) - np.asarray(lo)).tolist(), "volume": eff.volume},
-        "solver": {"method": eff.method, "iterations": int(eff.iterations),
+        "solver": {"method": eff.method, "iterations": eff.iterations,
                    "residual": float(eff.residual), "flux_mismatch": float(eff.flux_mismatch)},
     }
