@@ -217,6 +217,7 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path
     from granucond_fmu.scene import load_scene
 
     scene = load_scene(scene_path) if scene_path else default_scene()
+    scene.require_electrodes()  # an FMU's ports are its electrodes (meshes = [] is a cell)
     scene_file = str(Path(scene_path).resolve()) if scene_path else ""
     table = variable_table(scene, scene_file)
     output = Path(output) if output else Path.cwd() / f"{MODEL_NAME}.fmu"

@@ -150,15 +150,14 @@ def test_periodic_slab_between_plates_has_the_closed_form_resistance():
     assert Simulation(open_scene).solve().electric_resistance > 1.2 * R
 
 
-def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, capsys):
-    from granucond_fmu.cli import main
-
+def _write_bcc_cell(folder):
+    """The BCC cell of 3^3 cubic cells as a scene file without electrodes; returns (path, sigma)."""
     scene, s0 = periodic_lattice("bcc", 3)
     x, r = scene.particles.x, scene.particles.radius
-    np.savetxt(tmp_path / "bed.csv", np.c_[x, r], delimiter=",", header="x,y,z,radius",
+    np.savetxt(folder / "bed.csv", np.c_[x, r], delimiter=",", header="x,y,z,radius",
                comments="", fmt="%.17g")
     L = scene.box["box_hi"][0]
-    (tmp_path / "scene.toml").write_text(f"""[[material]]
+    (folder / "scene.toml").write_text(f"""[[material]]
 name = "copper"
 specificElectricalResistance = {copper().specificElectricalResistance!r}
 
@@ -176,6 +175,16 @@ box_hi = [{L!r}, {L!r}, {L!r}]
 [enable_electrical_conductivity]
 meshes = []
 """)
+    return folder / "scene.toml", s0
+
+
+def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, capsys):
+    from granucond_fmu.cli import main
+
+    _, s0 = _write_bcc_cell(tmp_path)
+    scene, _ = periodic_lattice("bcc", 3)
+    x, r = scene.particles.x, scene.particles.radius
+    L = scene.box["box_hi"][0]
     assert main(["solve", str(tmp_path / "scene.toml"), "--effective-conductivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     s = np.asarray(d["effective_conductivity"])
@@ -289,3 +298,20 @@ meshes = []
     assert len(err) == 1 and err[0].startswith("granucond: error:")
     for w in words:
         assert w in err[0], (w, err[0])
+
+
+@pytest.mark.parametrize("command", [["run", "--quiet", "--no-plot"], ["netlist"],
+                                     ["fmu", "build", "--scene"]])
+def test_a_cell_without_electrodes_serves_no_other_command(tmp_path, capsys, command):
+    from granucond_fmu.cli import main
+
+    path, _ = _write_bcc_cell(tmp_path)
+    args = command + [str(path)]
+    if command[0] == "fmu":
+        args += ["-o", str(tmp_path / "x.fmu")]
+    elif command[0] == "run":
+        args += ["--out", str(tmp_path / "out")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "meshes" in err[0] and "--effective-conductivity" in err[0]
+    assert not (tmp_path / "x.fmu").exists()
