@@ -183,7 +183,7 @@ def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, 
 
     _, s0 = _write_bcc_cell(tmp_path)
     scene, _ = periodic_lattice("bcc", 3)
-    x, r = scene.particles.x, scene.particles.radius
+    r = scene.particles.radius
     L = scene.box["box_hi"][0]
     assert main(["solve", str(tmp_path / "scene.toml"), "--effective-conductivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
