@@ -283,7 +283,9 @@ class Simulation:
             self.dem.update_scene()
         rho = {}
         if self.resistivity is not None:
-            rho_sphere = self._sphere_rho()
+            T = self.temperatures()
+            rho_sphere = self.resistivity.sphere_rho(T)
+            self.resistivity.check(T, rho_sphere, self.time)  # no NaN resistivity into a network
             rho = {"rho_sphere": rho_sphere, "rho_mesh": self.resistivity.rho_mesh}
             self.resistivity.rho_solved = rho_sphere
         self.network = build_network(self.scene, pairs, walls, **rho)

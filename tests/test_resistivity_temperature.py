@@ -21,7 +21,7 @@ import pytest
 from granucond_fmu import gallery
 from granucond_fmu.errors import SceneError, SimulationError
 from granucond_fmu.materials import resistivity_law
-from granucond_fmu.scene import Material
+from granucond_fmu.scene import Material, MaterialInteraction
 from granucond_fmu.simulation import Simulation
 
 T0 = 300.0
@@ -298,3 +298,25 @@ def test_scene_file_keys():
     with pytest.raises(SceneError, match="resistivity_tolerance"):
         parse_scene(_toml(material="specificElectricalResistance = 1.7e-8\n",
                           conductivity="resistivity_tolerance = 0.9\n"))
+
+
+def test_a_network_is_never_built_at_a_temperature_outside_the_law():
+    """solve_system off while the sphere cools below its table, then on: refused by name, not a
+    network of NaN conductances."""
+    table = [[295.0, 1.7e-8], [400.0, 2.3e-8]]
+    sc, _ = one_sphere(table=table, current=60.0, baths=True)
+    for mesh in sc.meshes:
+        mesh.temperature = 280.0  # baths below the table: the sphere cools out of it
+    with pytest.raises(SceneError, match="electrode 'floor' .* outside its resistivity law"):
+        Simulation(sc)  # the copper punches themselves have no rho at 280 K
+    sc.meshes[0].material = sc.meshes[1].material = "punch"
+    sc.materials.append(gallery.copper("punch"))
+    sc.interactions.append(MaterialInteraction(("copper", "punch"), contactResistancePrefactor=1.0,
+                                               electricHeatingPrefactor=1.0))
+    sim = Simulation(sc)
+    sim.set_solve_system(False)
+    sim.initialize()
+    sim.advance(2.0)
+    assert sim.heat.T[0] < 295.0
+    with pytest.raises(SimulationError, match="outside its resistivity law"):
+        sim.set_solve_system(True)

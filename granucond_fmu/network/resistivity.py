@@ -50,6 +50,11 @@ class ResistivityCoupling:
             law = self.laws[midx[m.material]]
             T = m.temperature if (heat_on and m.temperature is not None) else law.T0
             rho_m.append(float(law.at(T)))
+            if not rho_m[-1] > 0.0:
+                lo, hi = law.range()
+                raise SceneError(f"electrode {m.id!r} (material {m.material!r}) at {T!r} K lies "
+                                 f"outside its resistivity law (rho(T) > 0 on {lo:.6g} .. "
+                                 f"{hi:.6g} K)", key="temperature", value=T, file=scene.file)
         self.rho_mesh = np.array(rho_m, float)
         self.rho_solved: np.ndarray | None = None  # sphere rho [Ohm m] of the network's G
 
