@@ -315,3 +315,14 @@ def test_a_cell_without_electrodes_serves_no_other_command(tmp_path, capsys, com
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "meshes" in err[0] and "--effective-conductivity" in err[0]
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_an_unconverged_solve_is_an_error_naming_the_keys():
+    from granucond_fmu.errors import SolverError
+
+    scene, _ = periodic_lattice("sc", 6)
+    lo, hi, _ = scene.periodic_cell()
+    net = build_network(scene)
+    net.G = net.G * (np.random.default_rng(1).random(len(net.G)) < 0.7)
+    with pytest.raises(SolverError, match="hypre_convergence_tolerance.*hypre_max_iterations"):
+        effective_conductivity(net, lo, hi, solver="cg_jacobi", tol=1e-12, maxiter=2)
