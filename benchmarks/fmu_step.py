@@ -100,28 +100,30 @@ def slave_object(instance_name: str):
                 if isinstance(o, mod.GranuCondBedFMU) and o.instance_name == instance_name)
 
 
-def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3)):
-    """Microseconds per step: do_step only, or set + do_step + get."""
+def per_step(slave, n, h, set_name=None, get_name=None, values=(1e-3, 2e-3, 3e-3), cpu=False):
+    """Microseconds per step: do_step only, or set + do_step + get; wall-clock time, or with
+    cpu=True (wall, CPU) pairs: the process's CPU time, which a loaded machine inflates less
+    (the FMU runs in this process, in this thread)."""
     fmu = slave.fmu
     t = slave.time
     if set_name is None:
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for _ in range(n):
             fmu.doStep(t, h)
             t += h
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
     else:
         vs, vg = [slave.vr(set_name)], [slave.vr(get_name)]
         m = len(values)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for k in range(n):
             fmu.setReal(vs, [values[k % m]])
             fmu.doStep(t, h)
             fmu.getReal(vg)
             t += h
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
     slave.time = t
-    return 1e6 * dt / n
+    return (1e6 * dt / n, 1e6 * dc / n) if cpu else 1e6 * dt / n
 
 
 CASES = {  # name: (what, FMU, scene, h [s], set name, get name, set values, reference)
@@ -168,14 +170,16 @@ def unchanged_network(tmp, bed_fmu, static_scene, heat_scene, steps, repeats) ->
             if ref and scene == "heat":
                 n = max(1, n // 10)
             sl = slaves[name]
-            out[name]["step"].append(per_step(sl, n, h))
-            out[name]["set_step_get"].append(per_step(sl, n, h, sname, gname, values))
+            out[name]["step"].append(per_step(sl, n, h, cpu=True))
+            out[name]["set_step_get"].append(per_step(sl, n, h, sname, gname, values, cpu=True))
     load1 = os.getloadavg()
-    res = {"load_average_before": load0, "load_average_after": load1, "repeats": repeats}
+    res = {"load_average_before": load0, "load_average_after": load1, "repeats": repeats,
+           "steps": steps}
     for name, d in out.items():
         for kind, xs in d.items():
-            res[f"{name}_{kind}_us"] = statistics.median(xs)
-            res[f"{name}_{kind}_us_min"] = min(xs)
+            res[f"{name}_{kind}_us"] = statistics.median(x[0] for x in xs)
+            res[f"{name}_{kind}_us_min"] = min(x[0] for x in xs)
+            res[f"{name}_{kind}_cpu_us"] = statistics.median(x[1] for x in xs)
     res["sparse_solves_during_runs"] = sum(slaves[k]["solves"] - v for k, v in solves0.items())
     for sl in slaves.values():
         sl.close()
@@ -225,8 +229,8 @@ def exit_runs(n: int, patched: bool) -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=20000, help="steps per unchanged-network run")
-    p.add_argument("--repeats", type=int, default=5, help="rounds of the unchanged-network runs")
+    p.add_argument("--steps", type=int, default=10000, help="steps per unchanged-network round")
+    p.add_argument("--repeats", type=int, default=11, help="rounds of the unchanged-network runs")
     p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
     p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
     p.add_argument("--json", action="store_true")
@@ -280,15 +284,20 @@ def main(argv=None):
         print(json.dumps(res, indent=1))
         return res
     L0, L1 = res["load_average_before"], res["load_average_after"]
-    print(f"GranuCond.fmu do_step (fmpy FMU2Slave loop, this machine, now; medians of "
-          f"{res['repeats']} rounds, min in brackets; load average {L0[0]:.2f} before, "
-          f"{L1[0]:.2f} after)")
-    base = res["trivial_step_us"], res["trivial_set_step_get_us"]
+    print(f"GranuCond.fmu do_step (fmpy FMU2Slave loop, this machine, now): medians of "
+          f"{res['repeats']} rounds of {res['steps']} steps (heat: a tenth; before: a hundredth), "
+          f"wall clock [min] and process CPU time; load average {L0[0]:.2f} before, "
+          f"{L1[0]:.2f} after")
+    print(f"  {'':34s} {'do_step us':>10s} {'[min]':>7s} {'x':>6s} {'CPU us':>8s} {'x':>6s}   "
+          f"{'set+step+get':>12s} {'[min]':>7s} {'x':>6s} {'CPU us':>8s} {'x':>6s}")
     for name, (what, *_) in CASES.items():
-        st, sg = res[f"{name}_step_us"], res[f"{name}_set_step_get_us"]
-        print(f"  {what:36s} {st:8.2f} us/step ({res[f'{name}_step_us_min']:6.2f}) "
-              f"{st / base[0]:6.2f} x   set+step+get {sg:8.2f} us "
-              f"({res[f'{name}_set_step_get_us_min']:6.2f}) {sg / base[1]:6.2f} x")
+        cols = []
+        for kind in ("step", "set_step_get"):
+            w, m, c = (res[f"{name}_{kind}_us"], res[f"{name}_{kind}_us_min"],
+                       res[f"{name}_{kind}_cpu_us"])
+            w0, c0 = res[f"trivial_{kind}_us"], res[f"trivial_{kind}_cpu_us"]
+            cols.append(f"{w:10.2f} {m:7.2f} {w / w0:6.2f} {c:8.2f} {c / c0:6.2f}")
+        print(f"  {what:34s} {cols[0]}   {cols[1]:>}")
     print(f"  (sparse solves during the runs: {res['sparse_solves_during_runs']}; the fast paths "
           "give the outputs of the reference: tests/test_fmu_speed.py)")
     print(f"  DEM bed, 500 spheres, re-solve each step: {res['dynamic_steps_per_s']:.2f} steps/s "

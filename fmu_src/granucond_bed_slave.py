@@ -48,6 +48,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Integer, Real, String
 
 LAYOUT_NAME = "granucond_bed_layout.json"
+_INF = math.inf
 _TYPES = {"Real": Real, "Integer": Integer, "String": String}
 
 if locals() is not globals():
@@ -227,14 +228,16 @@ class GranuCondBedFMU(Fmi2Slave):
         # the fast path of a co-simulation step: Real inputs, finite values (a Python float is
         # finite when x - x == 0); anything else goes through _set_many's checks and messages
         try:
-            if (self.fast_paths and self._real_inputs.issuperset(vrs) and not self.terminated
-                    and all(x - x == 0.0 for x in values) and len(vrs) == len(values)):
-                vals = self.values
-                for vr, x in zip(vrs, values):
-                    vals[vr] = float(x)
-                self.is_set.update(vrs)
-                self.dirty = True
-                return
+            if (self.fast_paths and len(vrs) == len(values) and not self.terminated
+                    and self._real_inputs.issuperset(vrs)):
+                values = [float(x) for x in values]
+                if all(map(math.isfinite, values)):
+                    vals = self.values
+                    for vr, x in zip(vrs, values):
+                        vals[vr] = x
+                    self.is_set.update(vrs)
+                    self.dirty = True
+                    return
         except Exception:  # noqa: BLE001 (not floats: _set_many says what is wrong)
             pass
         self._set_many(vrs, values, "Real")
@@ -427,11 +430,12 @@ class GranuCondBedFMU(Fmi2Slave):
         with the heat sources of the inputs too, by Simulation.set_port_electrodes."""
         vals = self.values
         u = [vals[vr] for vr in self.input_vr]
-        po = self.sim.set_port_electrodes(u) if heat else self.sim.port_outputs(u)
-        for vr, y in zip(self.output_vr, po.outputs):
-            vals[vr] = y
-        vals[self.vr_power] = po.power
-        vals[self.vr_resistance] = po.resistance  # NaN unless two electrodes, as in probes.csv
+        y, _, _, power, resistance = (self.sim.set_port_electrodes(u) if heat
+                                      else self.sim.port_outputs(u))
+        for vr, ym in zip(self.output_vr, y):
+            vals[vr] = ym
+        vals[self.vr_power] = power
+        vals[self.vr_resistance] = resistance  # NaN unless two electrodes, as in probes.csv
         self.dirty = False
 
     def _after_step(self):
@@ -508,11 +512,10 @@ class GranuCondBedFMU(Fmi2Slave):
         s = self.sim
         try:
             if (s is not None and self.fast_paths and current_time == self.start_time + s.time
-                    and 0.0 < step_size < math.inf and self.out_dir is None
-                    and s.ports_suffice()):
-                if self.dirty:
+                    and 0.0 < step_size < _INF and self.out_dir is None
+                    and s.advance_idle(current_time + step_size - self.start_time)):
+                if self.dirty:  # the outputs of the inputs (advance_idle moved only the clock)
                     self._port_outputs()
-                s.advance(current_time + step_size - self.start_time)
                 return True
         except Exception as e:  # noqa: BLE001
             self._error(f"do_step(t={current_time!r}, h={step_size!r})", e)

@@ -523,11 +523,14 @@ class Simulation:
         self._state_behind = True
         heat = self.heat.source
         if self.scene.conductivity.enable_electric_heating:
-            self.ports.joule_form(len(heat)).sources(u, out=heat)
+            form = self.ports.joule_form(len(heat))
+            form.sources(u, out=heat)
+            total = form.total(u)
         else:
             heat[:] = 0.0
+            total = 0.0
         po = self.port_outputs(u)
-        self._port_power = (po.power, float(heat.sum()))  # for the energy ledger (_power_now)
+        self._port_power = (po.power, total)  # for the energy ledger (_power_now)
         return po
 
     def _catch_up(self) -> None:
@@ -535,6 +538,21 @@ class Simulation:
         if self._state_behind and self.ports is not None:
             self._finish(self.ports.state(self.values))
             self.superpositions += 1
+
+    def advance_idle(self, t_end: float) -> bool:
+        """`advance(t_end)` at the cost of a few comparisons where nothing can happen before
+        t_end (an FMU stepping an unchanged network): ports_suffice() (a solved static bed
+        without heat transfer, its port basis built) and no timed change pending. Then only the
+        clock moves, as advance would move it, and True is returned; otherwise nothing is done
+        and False is returned (call advance)."""
+        if (self.ports is None or not self.solve_enabled or self.dem is not None
+                or self.heat is not None or self._pending_motions
+                or self._mod_next < len(self.scene.modifications) or not self.scene.is_static):
+            return False
+        a = t_end if t_end >= 0.0 else -t_end  # advance's tolerance, 1e-12 max(1, |t_end|)
+        if self.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):
+            self.time = t_end
+        return True
 
     def ports_suffice(self) -> bool:
         """True when a change of electrode values changes nothing but what `port_outputs` gives:
@@ -715,13 +733,6 @@ class Simulation:
         advance there, at a consistent point (whole steps, re-solve checks made; self.time =
         dem.time), and advance returns False."""
         self.initialize()
-        if (self.dem is None and self.heat is None and on_step is None
-                and not self._pending_motions and self._mod_next >= len(self.scene.modifications)):
-            # a static bed without heat transfer and no timed change ahead (an FMU stepping an
-            # unchanged network, ~1 us a step): only the clock moves, as in the loop below
-            if self.time < t_end - 1e-12 * max(1.0, abs(t_end)):
-                self.time = t_end
-            return True
         eps = 1e-12 * max(1.0, abs(t_end))
         while self.time < t_end - eps:
             t_next = max(min(self._next_event(t_end), t_end), self.time)

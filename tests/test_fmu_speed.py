@@ -80,6 +80,7 @@ def test_joule_form_is_the_superposed_heat_on_the_500_sphere_bed(heat_scene):
     sim.set_electrodes([0.0, 0.01])
     q = form.sources([0.0, 0.01])
     assert q.sum() == pytest.approx(sim.result.heating_power, rel=1e-12)
+    assert form.total([0.0, 0.01]) == pytest.approx(q.sum(), rel=1e-12)
     assert q.sum() == pytest.approx(0.01 * sim.result.state.mesh_current[1], rel=1e-9)
 
 
@@ -210,6 +211,57 @@ def test_set_port_electrodes_refuses_what_set_electrodes_refuses(heat_scene):
         sim.set_port_electrodes([0.0, math.nan])
     with pytest.raises(Exception, match="electrode values"):
         sim.set_port_electrodes([0.0, 0.01, 0.02])
+
+
+def test_advance_idle_moves_only_the_clock_and_only_where_nothing_can_happen(heat_scene,
+                                                                           tmp_path):
+    plain = testing.static_scene_toml(tmp_path / "plain.toml", heat=False)
+    a, b = _sim(plain), _sim(plain)
+    for t in (1e-3, 1e-3 + 1e-16, 0.5e-3, 7.25):  # a step, a step within the tolerance, back
+        assert a.advance_idle(t)
+        assert b.advance(t)
+        assert a.time == b.time
+    pa, pb = a.probe_values(), b.probe_values()
+    assert all(pa[k] == pb[k] or (math.isnan(pa[k]) and math.isnan(pb[k])) for k in pb)
+    # heat transfer: the heat must step (advance), nothing done here
+    h = _sim(heat_scene)
+    assert not h.advance_idle(1e-3) and h.time == 0.0
+    # a timed change ahead: advance must apply it
+    scene = load_scene(plain)
+    scene.modifications.append({"time": 5e-3, "mesh": "lid", "voltage": 0.02})
+    m = Simulation(scene, want_ports=True)
+    m.initialize()
+    assert not m.advance_idle(1e-3) and m.time == 0.0
+    m.advance(6e-3)
+    assert m.values[1] == 0.02
+    assert m.advance_idle(7e-3) and m.time == 7e-3  # nothing pending any more
+
+
+@pytest.mark.parametrize("kinds", [[True], [True, True], [True, False], [False, True, True],
+                                   [True, False, True, False, True, False, True, True, False]])
+def test_unrolled_port_values_are_the_loop_to_the_bit(kinds):
+    from granucond_fmu.electrics.ports import _unrolled
+
+    rng = np.random.default_rng(len(kinds))
+    k = len(kinds)
+    rows = rng.normal(size=(k, k)).tolist()
+    u = rng.normal(size=k).tolist()
+    fast = _unrolled(rows, kinds)
+    if k > 8:
+        assert fast is None  # the loop serves
+        return
+    y, v, i = [], [], []
+    power = 0.0
+    for row, is_v, um in zip(rows, kinds, u):
+        ym = 0.0
+        for h, un in zip(row, u):
+            ym += h * un
+        y.append(ym)
+        vm, im = (um, ym) if is_v else (ym, um)
+        v.append(vm)
+        i.append(im)
+        power += vm * im
+    assert fast(*u) == (y, v, i, power)
 
 
 # --- the FMU: fast paths against the same FMU with them off ----------------------------------

@@ -31,6 +31,15 @@ class JouleForm:
 
     pairs: list  # [(a, b)] with a <= b, k(k+1)/2 of them
     Q: np.ndarray  # (k(k+1)/2, N) [W / unit value^2]
+    totals: list = None  # sum over the particles of each Q[p] [W / unit value^2]
+
+    def __post_init__(self):
+        if self.totals is None:
+            self.totals = [float(x) for x in self.Q.sum(axis=1)]
+
+    def total(self, u) -> float:
+        """The bed's Joule heat [W] for electrode values u: sum_i q_i(u), without the vector."""
+        return sum(u[a] * u[b] * t for (a, b), t in zip(self.pairs, self.totals))
 
     def sources(self, u, out=None) -> np.ndarray:
         """Heat source per particle [W] for electrode values u (a sequence of k floats), written

@@ -39,6 +39,7 @@ class PortRelation:
     # electrodes, where numpy's per-call cost (~1 us a call) would be most of the step
     _rows: list = field(init=False, repr=False)
     _kinds: list = field(init=False, repr=False)
+    _fast: object = field(init=False, repr=False)
     # the Joule heat's quadratic form (joule_form.py), made when first asked for: it lives and dies
     # with this port relation, so a rebuilt network or system (a new PortRelation) has its own
     _joule: object = field(init=False, repr=False, default=None)
@@ -46,6 +47,7 @@ class PortRelation:
     def __post_init__(self):
         self._rows = self.H.tolist()
         self._kinds = [bool(x) for x in self.system.is_voltage]
+        self._fast = _unrolled(self._rows, self._kinds)
 
     def joule_form(self, n_particles: int):
         """The particle heat sources [W] as a quadratic form in the electrode values
@@ -71,9 +73,13 @@ class PortRelation:
 
     def port_values(self, u):
         """(y, mesh voltages [V], mesh currents [A], power sum V_m I_m [W]) for electrode values u
-        (a sequence of floats: V of voltage, A of current electrodes), as Python lists, in
+        (a sequence of k floats: V of voltage, A of current electrodes), as Python lists, in
         O(k^2): y = H u holds the current of each voltage electrode and the voltage of each
-        current one. The power is what the electrodes feed into the bed (= sum R I^2, Tellegen)."""
+        current one. The power is what the electrodes feed into the bed (= sum R I^2, Tellegen).
+        Plain Python floats: for a handful of electrodes numpy's per-call cost (~1 us) would be
+        most of an FMU step; up to 8 electrodes the products are unrolled (_unrolled)."""
+        if self._fast is not None:
+            return self._fast(*u)
         y, v, i = [], [], []
         power = 0.0
         for row, is_v, um in zip(self._rows, self._kinds, u):
@@ -133,6 +139,29 @@ class PortRelation:
         info = SolveInfo("superposition", iterations=0, converged=all(
             st.converged for st in self.basis_states))
         return s.state_from(x, u, info, s.span(u) if np.any(u) else first.span)
+
+
+def _unrolled(rows, kinds, k_max: int = 8):
+    """port_values for this H as one Python function of the k values with the products
+    unrolled (the loop's arithmetic in the loop's order: y_m = 0.0 + H_m0 u_0 + H_m1 u_1 + ...,
+    power = 0.0 + V_0 I_0 + ...), ~4x faster than the loop for two electrodes; None beyond
+    k_max electrodes. The H entries are the function's defaults (floats, no source text)."""
+    k = len(rows)
+    if not 1 <= k <= k_max:
+        return None
+    h = [f"h{m}_{n}" for m in range(k) for n in range(k)]
+    args = ", ".join(f"u{n}" for n in range(k))
+    lines = [f"def port_values({args}, *, {', '.join(f'{x}=_h[{j}]' for j, x in enumerate(h))}):"]
+    for m in range(k):
+        lines.append(f"    y{m} = 0.0" + "".join(f" + h{m}_{n} * u{n}" for n in range(k)))
+    v = [f"u{m}" if kinds[m] else f"y{m}" for m in range(k)]
+    i = [f"y{m}" if kinds[m] else f"u{m}" for m in range(k)]
+    ys = ", ".join(f"y{m}" for m in range(k))
+    lines.append(f"    return [{ys}], [{', '.join(v)}], [{', '.join(i)}], 0.0"
+                 + "".join(f" + {a} * {b}" for a, b in zip(v, i)))
+    scope = {"_h": [float(x) for row in rows for x in row]}
+    exec("\n".join(lines), scope)  # noqa: S102 (generated from k alone; H enters as numbers)
+    return scope["port_values"]
 
 
 def port_relation(system: ElectricSystem) -> PortRelation:
