@@ -40,7 +40,7 @@ import numpy as np
 from granucond_fmu.electrics import heating, probes
 from granucond_fmu.geometry.contacts import pair_contacts, wall_contacts
 from granucond_fmu.electrics.system import ElectricState, ElectricSystem
-from granucond_fmu.errors import SceneError
+from granucond_fmu.errors import SceneError, SimulationError
 from granucond_fmu.io.state_file import scene_hash
 from granucond_fmu.network.build import (ContactNetwork, build_network, electrode_trimeshes,
                                          update_resistivity)
@@ -608,7 +608,11 @@ class Simulation:
         T = self.temperatures()
         rho = rc.sphere_rho(T)
         res = self.result
-        rc.check(T, rho, t, res.electric_resistance if res is not None else None)
+        try:
+            rc.check(T, rho, t, res.electric_resistance if res is not None else None)
+        except SimulationError:
+            self.time = t  # the run stands where it stopped: the heat (and the DEM) are at t
+            raise
         if (not rebuild_due and self.solve_enabled and self.system is not None
                 and rc.change(rho) > rc.tolerance):
             self._resolve_resistivity(rho)

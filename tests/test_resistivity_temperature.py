@@ -320,3 +320,73 @@ def test_a_network_is_never_built_at_a_temperature_outside_the_law():
     assert sim.heat.T[0] < 295.0
     with pytest.raises(SimulationError, match="outside its resistivity law"):
         sim.set_solve_system(True)
+
+
+def test_a_run_stopped_by_a_runaway_keeps_the_moment_it_stopped(tmp_path, capsys):
+    """granucond run of a current-driven sphere between bath plates above the runaway threshold:
+    exit status 2 with the runaway named, and the rows so far plus the row, VTK frame and restart
+    file of the stopping moment."""
+    from granucond_fmu.cli import main as cli_main
+
+    r, dw = 0.5e-3, 1e-6
+    np.savetxt(tmp_path / "particles.csv", [[0.0, 0.0, r - dw, r]], delimiter=",",
+               header="x,y,z,radius", comments="")
+    plates = "".join(f"""
+[[mesh]]
+id = "{name}"
+type = "plate"
+center = [0.0, 0.0, {z!r}]
+size = [0.002, 0.002]
+material = "copper"
+{bc}
+temperature = 300.0
+""" for name, z, bc in (("floor", 0.0, "voltage = 0.0"), ("lid", 2 * r - 2 * dw,
+                                                            "current = 130.0")))
+    (tmp_path / "scene.toml").write_text(f"""
+[simulation]
+duration = 1.0
+output_interval = 0.01
+vtk_interval = 0.02
+
+[[material]]
+name = "copper"
+specificElectricalResistance = 1.7e-8
+temperatureCoefficientOfResistivity = 0.04
+referenceTemperature = 300.0
+density = 8900.0
+youngsModulus = 1.1e11
+poissonsRatio = 0.34
+thermalConductivity = 400.0
+thermalCapacity = 385.0
+
+[[material_interaction]]
+materials = ["copper", "copper"]
+contactResistancePrefactor = 1.0
+electricHeatingPrefactor = 1.0
+coefficientRestitution = 0.5
+coefficientFriction = 0.5
+{plates}
+[particles]
+file = "particles.csv"
+material = "copper"
+frozen = "yes"
+
+[enable_electrical_conductivity]
+meshes = ["floor", "lid"]
+enable_electric_heating = "yes"
+resistivity_tolerance = 2e-2
+runaway_temperature = 800.0
+
+[enable_heat_transfer]
+initial_temperature = 300.0
+""")
+    out = tmp_path / "out"
+    assert cli_main(["run", str(tmp_path / "scene.toml"), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "granucond: error: thermal runaway at t = " in err
+    assert "sphere 0 (material 'copper')" in err and "Traceback" not in err
+    rows = np.genfromtxt(out / "probes.csv", delimiter=",", names=True)
+    t_stop = float(err.split("thermal runaway at t = ")[1].split(" s")[0])
+    assert rows["time"][-1] == pytest.approx(t_stop, rel=1e-5) and len(rows) >= 5
+    assert rows["temperature_max"][-1] > 800.0 and np.isfinite(rows["temperature_max"]).all()
+    assert (out / "restart.granucond").is_file() and len(list((out / "vtk").glob("particles_*.vtp"))) == 4

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import GranuCondError
+from granucond_fmu.errors import GranuCondError, SimulationError
 from granucond_fmu.io import vtk
 
 RESTART_NAME = "restart.granucond"
@@ -433,8 +433,16 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
                              grid_time(sched.next_vtk, sched.dt_vtk),
                              grid_time(sched.next_restart, sched.dt_restart) if sched.dt_restart
                              else math.inf, end_at)
-                if not sim.advance(target, on_step=on_step, stop=caught):
-                    break
+                try:
+                    if not sim.advance(target, on_step=on_step, stop=caught):
+                        break
+                except SimulationError:
+                    # the run cannot go on (a thermal runaway): the row, the VTK frame and the
+                    # restart file of the moment it stopped are kept with everything before
+                    writer.row(sim.probe_values())
+                    writer.frame()
+                    writer.restart(sched)
+                    raise
             stopped = caught()
             if stopped:
                 log(f"granucond: interrupted at t = {sim.time:.6g} s "
