@@ -1,6 +1,8 @@
-"""The material pair table of a scene: every per-(material a, material b) quantity, derived once.
+"""The material pair table of a scene: every per-(material a, material b) quantity, derived once;
+and each material's resistivity as a function of temperature (ResistivityLaw, at the end).
 
     pair_table(scene) -> PairTable        arrays (n_mat, n_mat), index = the scene's material order
+    resistivity_laws(scene) -> [ResistivityLaw]; sphere_resistivity(laws, mat, T) -> rho (N,)
 
 The network (conductances, heating prefactors), the heat transfer (conductances, area correction)
 and the DEM (contact stiffness, damping, friction) all read their pair values from here:
