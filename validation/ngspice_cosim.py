@@ -8,8 +8,8 @@ Circuits (SI units; the bed between node `bt` and ground, its current measured b
 * PULSE, the pulse of a resistance-sintering press: a 10 mF bank at 50 V, a switch closing at
   0.1 ms (ngspice `sw`, Ron 0.1 mOhm), a 10 uH inductor with 5 mOhm ESR, a 2.2 mF capacitor at the
   press terminals (it carries the explicit coupling: see cosim.py) and the bed (~19 mOhm: the
-  500-sphere bed of fmu_src/testing.static_scene_toml with the FMU parameter
-  main_material.specificElectricalResistance = 1.6e-5 Ohm m, a graphite-like powder).
+  500-sphere bed of fmu_src/testing.static_scene_toml with the particles' resistivity set to
+  1.6e-5 Ohm m in the scene, a graphite-like powder).
   tau = sqrt(L C) = 316 us; damping ratio ~0.4: an under-damped pulse of ~1 ms.
 * BUCK, a buck converter feeding the bed: 12 V, an ideal switch driven by a 20 kHz PULSE at duty
   0.15, a freewheeling diode, L = 10 uH (2 mOhm), C = 2.2 mF at the bed.
@@ -37,7 +37,7 @@ from granucond_fmu.spice.cosim import cosimulate
 from granucond_fmu.spice.transient import run_transient
 
 ROOT = Path(__file__).resolve().parents[1]
-RHO_BED = 1.6e-5  # Ohm m: the particles' resistivity (FMU parameter), bed ~19 mOhm
+RHO_BED = 1.6e-5  # Ohm m: the particles' resistivity in the study's scene, bed ~19 mOhm
 OPTIONS = "reltol=1e-7 abstol=1e-9 vntol=1e-9 chgtol=1e-16"
 
 PULSE = dict(C=10e-3, V0=50.0, L=10e-6, ESR=5e-3, Cs=2.2e-3, t_on=0.1e-3, Ron=1e-4, t_end=3e-3)
@@ -89,24 +89,25 @@ class FMUBed:
     every electrode a voltage electrode; answer(V) sets `<pin>.voltage` and reads `<pin>.current`,
     `Y_<a>_<b>` and `joule_power`; step(t, h) is doStep."""
 
-    def __init__(self, fmu_path, scene_file, *, rho=RHO_BED, name="bed"):
+    def __init__(self, fmu_path, scene_file, *, name="bed"):
         self.slave = _testing().Slave(fmu_path, name)
         self.pins = [v.name[:-8] for v in self.slave.md.modelVariables
                      if v.name.endswith(".voltage") and v.causality == "input"]
-        self.slave.init(scene_file=str(scene_file),
-                        **{"main_material.specificElectricalResistance": rho})
+        self.slave.init(scene_file=str(scene_file))
         s = self.slave
         self._vin = [s.vr(f"{p}.voltage") for p in self.pins]
         self._vout = ([s.vr(f"{p}.current") for p in self.pins]
                       + [s.vr(f"Y_{a}_{b}") for a in self.pins for b in self.pins]
-                      + [s.vr("joule_power")])
+                      + [s.vr("joule_power"), s.vr("electric_resistance")])
+        self.resistance = []  # [Ohm] at every answer: the bed's R as the circuit met it
 
     def answer(self, V):
         k = len(self.pins)
         f = self.slave.fmu
         f.setReal(self._vin, [float(v) for v in V])
         out = np.array(f.getReal(self._vout))
-        return out[:k], out[k:k + k * k].reshape(k, k), float(out[-1])
+        self.resistance.append(float(out[-1]))
+        return out[:k], out[k:k + k * k].reshape(k, k), float(out[-2])
 
     def step(self, t, h):
         self.slave.step(h)
@@ -120,13 +121,48 @@ class FMUBed:
         self.slave.close()
 
 
-def static_bed_fmu(folder, *, heat=False):
-    """(fmu path, scene path) of the small static copper bed (500 spheres, floor and lid);
-    heat=True: heat transfer from 293.15 K with no bath, so all Joule heat stays in the bed."""
+def _bed_text(heat: bool, rho: float) -> str:
     t = _testing()
-    scene = t.static_scene_toml(Path(folder) / f"static_bed{'_heat' if heat else ''}.toml",
-                                heat=heat, floor_temperature=None)
-    return t.build_once(folder, str(scene)), scene
+    with tempfile.TemporaryDirectory() as tmp:
+        text = t.static_scene_toml(Path(tmp) / "bed.toml", heat=heat,
+                                   floor_temperature=None).read_text()
+    old = "specificElectricalResistance = 1.7e-8\n"
+    if old not in text:
+        raise AssertionError("the small copper bed's resistivity line moved: " + old)
+    return text.replace(old, f"specificElectricalResistance = {rho!r}\n", 1)
+
+
+def static_bed_fmu(folder, *, heat=False, rho=RHO_BED):
+    """(fmu path, scene path) of the small static bed (fmu_src/testing.static_scene_toml: 500
+    spheres of 0.5 mm FCC between floor and lid) with particles of resistivity rho [Ohm m] (the
+    study's 1.6e-5: a ~19 mOhm bed); heat=True: heat transfer from 293.15 K with no bath, so all
+    Joule heat stays in the particles."""
+    scene = Path(folder) / f"static_bed{'_heat' if heat else ''}.toml"
+    scene.write_text(_bed_text(heat, rho))
+    return _testing().build_once(folder, str(scene)), scene
+
+
+def dynamic_bed_fmu(folder, *, rho=8e-7, lid_velocity=-5e-2, youngs_modulus=1e7):
+    """(fmu path, scene path) of a bed whose resistance falls while the pulse runs: the small
+    bed with DEM (no gravity), Young's modulus softened to youngs_modulus [Pa] (contact areas of
+    stiff copper: youngsModulusOriginal and use_heat_conduction_area), the lid driven down at
+    lid_velocity [m/s], the network re-solved whenever a particle moved 0.1 um; heat transfer,
+    no bath. Measured: R falls from ~22 to ~13 mOhm over the first 0.9 ms (then the bed, which
+    has no side walls, starts to spread and R rises again)."""
+    text = _bed_text(True, rho)
+    for old, new in (("youngsModulus = 1.1e11\n",
+                      f"youngsModulus = {youngs_modulus!r}\nyoungsModulusOriginal = 1.1e11\n"),
+                     ('voltage = 0.01\n', 'voltage = 0.01\n\n[mesh.motion]\nkind = "velocity"\n'
+                      f'velocity = [0.0, 0.0, {lid_velocity!r}]\n'),
+                     ('enable_electric_heating = "yes"\n', 'enable_electric_heating = "yes"\n'
+                      'use_heat_conduction_area = "yes"\nskin_distance = 1e-7\n')):
+        if old not in text:
+            raise AssertionError("the small copper bed's scene text changed: " + old)
+        text = text.replace(old, new, 1)
+    text += '\n[simulation]\nduration = 1.0\ntimestep = "auto"\ngravity = [0.0, 0.0, 0.0]\n'
+    scene = Path(folder) / "dynamic_bed.toml"
+    scene.write_text(text)
+    return _testing().build_once(folder, str(scene)), scene
 
 
 # --------------------------------------------------------------------------------------------------
@@ -212,3 +248,326 @@ def static_study(bed, circuit=None, *, tau=None, t_end=None, ms=(1, 3, 10, 30, 1
                           fitted_order([r["h"] for r in rr], [r["dE"] for r in rr]))
     return dict(rows=rows, ref=ref, ref_error=ref_error, runs=runs, R_bed=R, orders=orders,
                 grid=grid, tau=tau)
+
+
+def heat_capacity(scene_file) -> tuple[float, float | None]:
+    """(sum of the particles' heat capacities m c [J/K], the DEM time step [s] or None) of a
+    scene with heat transfer."""
+    from granucond_fmu.scene.toml import load_scene
+    from granucond_fmu.simulation import Simulation
+
+    sim = Simulation(load_scene(scene_file))
+    sim.initialize()
+    heat = sim.dem.heat if sim.dem is not None else sim.heat
+    return float(np.sum(heat.C)), (float(sim.dem.dt) if sim.dem is not None else None)
+
+
+def energy_balance(fmu_path, scene_file, *, hs, scheme="implicit", circuit=None, t_end=None,
+                   log=print) -> list:
+    """The pulse into the bed with heat transfer and no bath: for each communication step h [s],
+    E_circuit (integral of V I delivered at the terminals, from ngspice's accepted points),
+    E_bed (sum of the FMU's joule_power x h) and E_heat = sum(m c) x the rise of the FMU's
+    temperature_mean (all particles alike: the Joule heat GranuCond put into them) [J]."""
+    circuit = circuit or pulse_circuit()
+    t_end = t_end or PULSE["t_end"]
+    C, dem_dt = heat_capacity(scene_file)
+    rows = []
+    for k, h in enumerate(hs):
+        bed = FMUBed(fmu_path, scene_file, name=f"heat{k}")
+        try:
+            T0 = bed["temperature_mean"]
+            r = cosim(circuit, bed, scheme, h, t_end, min(h, pulse_tau() / 3000))
+            E_heat = C * (bed["temperature_mean"] - T0)
+        finally:
+            bed.close()
+        row = dict(h=h, E_circuit=float(r.E_circuit[-1]), E_bed=float(r.E_bed[-1]),
+                   E_heat=float(E_heat), dT=float(E_heat / C), scheme=scheme, run=r,
+                   R=np.array(bed.resistance[1:]), dem_dt=dem_dt)
+        row["d_circuit"] = abs(row["E_circuit"] - row["E_heat"]) / row["E_heat"]
+        row["d_bed"] = abs(row["E_bed"] - row["E_heat"]) / row["E_heat"]
+        rows.append(row)
+        log(f"  {scheme} h = {h:.3g} s: circuit {row['E_circuit']:.6f} J, FMU sum P h "
+            f"{row['E_bed']:.6f} J, heat C dT {row['E_heat']:.6f} J (dT {row['dT']:.3f} K): "
+            f"circuit/heat {row['d_circuit']:.1e}, sum P h/heat {row['d_bed']:.1e}")
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------
+# the buck converter, plots, the report section
+# --------------------------------------------------------------------------------------------------
+def buck_study(bed, *, ms=(1, 10), log=print) -> dict:
+    """The buck converter feeding the static bed: the monolithic run (TMAX = T/1000, T the
+    switching period) and the co-simulations at h = T/(10 m), both couplings; errors as in
+    static_study on the grid t = j T/10."""
+    T = 1.0 / BUCK["f"]
+    t_end = BUCK["t_end"]
+    _, Y, _ = bed.answer(np.zeros(2))
+    grid = np.arange(0.0, t_end * (1 + 1e-12), T / 10)
+    ref = monolithic(buck_circuit(), f"rbed bt 0 {float(-1 / Y[0, 1])!r}\n", grid[-1], T / 1000,
+                     grid)
+    Ir = on_grid(ref["t"], ref["I"], grid[1:])
+    rows, runs = [], {}
+    for scheme in ("explicit", "implicit"):
+        for m in ms:
+            h = T / (10 * m)
+            r = cosim(buck_circuit(), bed, scheme, h, grid[-1], min(h, T / 1000))
+            c = r.circuit
+            dI = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], grid[1:]) - Ir))
+                       / np.max(np.abs(Ir)))
+            dE = float(abs(r.E_circuit[-1] - ref["E"][-1]) / ref["E"][-1])
+            rows.append(dict(scheme=scheme, m=m, h=h, dI=dI, dE=dE, s=c.seconds))
+            runs[(scheme, m)] = r
+            log(f"  buck {scheme:<8} h = T/{10 * m:<4} dI {dI:.2e} dE {dE:.2e} {c.seconds:.2f} s")
+    return dict(rows=rows, runs=runs, ref=ref, T=T)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_pulse(st, path):
+    """Bed current, bed voltage and energy delivered: the monolithic run and the co-simulations
+    at the coarsest step (tau/10), explicit and implicit."""
+    plt = _plt()
+    ref = st["ref"]
+    m0 = min(m for _, m in st["runs"])
+    fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    ax[0].plot(1e3 * ref["t"], ref["I"], "k-", lw=2.5, alpha=0.35, label="monolithic ngspice")
+    ax[1].plot(1e3 * ref["t"], ref["V"], "k-", lw=2.5, alpha=0.35, label="monolithic ngspice")
+    ax[2].plot(1e3 * ref["t"], ref["E"], "k-", lw=2.5, alpha=0.35, label="monolithic ngspice")
+    for scheme, style in (("explicit", "C3--"), ("implicit", "C0:")):
+        r = st["runs"][(scheme, m0)]
+        c = r.circuit
+        lab = f"co-simulation, {scheme}, h = tau/{10 * m0}"
+        ax[0].plot(1e3 * c.time, c["vsense#branch"], style, lw=1.2, label=lab)
+        ax[1].plot(1e3 * c.time, c["bt"], style, lw=1.2, label=lab)
+        ax[2].plot(1e3 * r.t, r.E_circuit, style, lw=1.2, label=lab)
+    ax[0].set_ylabel("bed current [A]")
+    ax[1].set_ylabel("bed voltage [V]")
+    ax[2].set_ylabel("energy delivered [J]")
+    ax[2].set_xlabel("time [ms]")
+    ax[0].set_title(f"10 mF / 50 V bank into the bed (R = {1e3 * st['R_bed']:.1f} mOhm), "
+                    f"tau = {1e6 * st['tau']:.0f} us")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_order(st, dyn, path):
+    """Error against the communication step: static bed (current, energy; both couplings, the
+    reference's own error) and the dynamic bed's energy balance, with the fitted orders."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.3))
+    tau = st["tau"]
+    for scheme, c in (("explicit", "C3"), ("implicit", "C0")):
+        rr = [r for r in st["rows"] if r["scheme"] == scheme]
+        x = [tau / r["h"] for r in rr]
+        o = st["orders"][scheme]
+        ax[0].loglog(x, [r["dI"] for r in rr], "o-", color=c,
+                     label=f"{scheme}: current (order {o[0]:.2f})")
+        ax[0].loglog(x, [r["dE"] for r in rr], "s--", color=c,
+                     label=f"{scheme}: energy (order {o[1]:.2f})")
+    ax[0].axhline(max(st["ref_error"]), color="k", lw=0.8, ls=":",
+                  label="monolithic reference: TMAX against TMAX/2")
+    ax[0].set_xlabel("tau / h")
+    ax[0].set_ylabel("max error / max |reference|")
+    ax[0].set_title("static bed: co-simulation against the monolithic transient")
+    for scheme, c in (("explicit", "C3"), ("implicit", "C0")):
+        rr = [r for r in dyn if r["scheme"] == scheme]
+        if not rr:
+            continue
+        x = [tau / r["h"] for r in rr]
+        o = fitted_order([r["h"] for r in rr], [r["d_circuit"] for r in rr])
+        ax[1].loglog(x, [r["d_circuit"] for r in rr], "o-", color=c,
+                     label=f"{scheme}: |E_circuit - E_heat| / E_heat (order {o:.2f})")
+    if dyn and dyn[0].get("dem_dt"):
+        ax[1].axvline(tau / dyn[0]["dem_dt"], color="k", lw=0.8, ls=":",
+                      label="h = the DEM time step")
+    ax[1].set_xlabel("tau / h")
+    ax[1].set_ylabel("relative energy-balance error")
+    ax[1].set_title("compacting bed: energy delivered against Joule heat")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_dynamic(dyn, path):
+    """The compacting bed at the finest step: its resistance, the current and both energies."""
+    plt = _plt()
+    r = min((q for q in dyn if q["scheme"] == "implicit"), key=lambda q: q["h"])
+    run = r["run"]
+    fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    ax[0].plot(1e3 * run.t, 1e3 * r["R"][:len(run.t)], "C2")
+    ax[0].set_ylabel("bed resistance [mOhm]")
+    ax[0].set_title(f"compacting bed, implicit coupling, h = {1e6 * r['h']:.2f} us")
+    ax[1].plot(1e3 * run.circuit.time, run.circuit["vsense#branch"], "C0", label="bed current")
+    ax[1].set_ylabel("bed current [A]")
+    ax[2].plot(1e3 * run.t, run.E_circuit, "C0", label="delivered by the circuit: int V I dt")
+    ax[2].plot(1e3 * run.t, run.E_bed, "C3--", label="GranuCond: sum joule_power h")
+    ax[2].plot([1e3 * run.t[-1]], [r["E_heat"]], "ko",
+               label=f"GranuCond: sum(m c) dT_mean = {r['E_heat']:.4f} J")
+    ax[2].set_ylabel("energy [J]")
+    ax[2].set_xlabel("time [ms]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    ax[1].legend(fontsize=7)
+    ax[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_buck(bk, path):
+    """The buck converter's bed current and voltage, co-simulated (h = T/100) and monolithic,
+    with a zoom on the last two switching periods."""
+    plt = _plt()
+    ref, T = bk["ref"], bk["T"]
+    m = max(mm for _, mm in bk["runs"])
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6))
+    for col, (lo, hi) in enumerate(((0.0, ref["t"][-1]), (ref["t"][-1] - 2 * T, ref["t"][-1]))):
+        sel = (ref["t"] >= lo) & (ref["t"] <= hi)
+        ax[0, col].plot(1e3 * ref["t"][sel], ref["I"][sel], "k-", lw=2.5, alpha=0.35,
+                        label="monolithic ngspice")
+        ax[1, col].plot(1e3 * ref["t"][sel], ref["V"][sel], "k-", lw=2.5, alpha=0.35,
+                        label="monolithic ngspice")
+        for scheme, style in (("explicit", "C3--"), ("implicit", "C0:")):
+            c = bk["runs"][(scheme, m)].circuit
+            s2 = (c.time >= lo) & (c.time <= hi)
+            lab = f"co-simulation, {scheme}, h = T/{10 * m}"
+            ax[0, col].plot(1e3 * c.time[s2], c["vsense#branch"][s2], style, lw=1.2, label=lab)
+            ax[1, col].plot(1e3 * c.time[s2], c["bt"][s2], style, lw=1.2, label=lab)
+        ax[1, col].set_xlabel("time [ms]")
+    ax[0, 0].set_title(f"buck converter {BUCK['Vin']:g} V, {BUCK['f'] / 1e3:g} kHz, duty "
+                       f"{BUCK['duty']:g} into the bed")
+    ax[0, 1].set_title("the last two switching periods")
+    ax[0, 0].set_ylabel("bed current [A]")
+    ax[1, 0].set_ylabel("bed voltage [V]")
+    for a in ax.flat:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
+    """The whole co-simulation validation: static study, full-vs-reduced subcircuit check,
+    dynamic energy balance, buck converter; writes the PNGs into outdir and returns the report's
+    markdown section."""
+    from granucond_fmu.scene.toml import load_scene
+    from granucond_fmu.spice.netlist import build_subckt
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    tau = pulse_tau()
+    md = ["## ngspice co-simulation: GranuCond.fmu inside a circuit", "",
+          "The bed is GranuCond.fmu, coupled to ngspice's shared library "
+          "(granucond_fmu/spice/cosim.py: breakpoints at the communication times, the FMU "
+          "stepped at each accepted one, EXTERNAL sources held over the window). Circuits and "
+          "settings: validation/ngspice_cosim.py.", ""]
+    with tempfile.TemporaryDirectory() as tmp:
+        log("  static bed")
+        fmu, scene = static_bed_fmu(tmp)
+        bed = FMUBed(fmu, scene)
+        try:
+            st = static_study(bed, log=log)
+            bk = buck_study(bed, log=log)
+        finally:
+            bed.close()
+        # the reduced subcircuit (the reference) against the full one of 2530 resistors
+        ftmax = full_subckt_tmax or tau / 100
+        grid = st["grid"]
+        sub = {red: build_subckt(load_scene(scene), "bed", reduced=red) for red in (False, True)}
+        x = "xbed " + " ".join({"floor": "0", "lid": "bt"}[p] for p in sub[True].pins) + " bed\n"
+        fr = {red: monolithic(pulse_circuit(), sub[red].text + x, grid[-1], ftmax, grid)
+              for red in (False, True)}
+        d_full = float(np.max(np.abs(on_grid(fr[False]["t"], fr[False]["I"], grid[1:])
+                                     - on_grid(fr[True]["t"], fr[True]["I"], grid[1:])))
+                       / np.max(np.abs(fr[False]["I"])))
+        log(f"  full subcircuit against the reduced one (TMAX {ftmax:.2g} s): dI {d_full:.1e}, "
+            f"{fr[False]['seconds']:.1f} s against {fr[True]['seconds']:.2f} s")
+        log("  compacting bed")
+        dfmu, dscene = dynamic_bed_fmu(tmp)
+        dyn = []
+        for scheme in ("implicit", "explicit"):
+            dyn += energy_balance(dfmu, dscene, hs=[tau / m for m in (10, 20, 30, 100, 300)],
+                                  scheme=scheme, t_end=1.2e-3, log=log)
+    dem_dt = dyn[0]["dem_dt"]
+    Rd = dyn[0]["R"][np.isfinite(dyn[0]["R"])]
+    plot_pulse(st, outdir / "ngspice_cosim_pulse.png")
+    plot_order(st, dyn, outdir / "ngspice_cosim_order.png")
+    plot_dynamic(dyn, outdir / "ngspice_cosim_dynamic.png")
+    plot_buck(bk, outdir / "ngspice_cosim_buck.png")
+    e = st["ref_error"]
+    md += [f"### Static bed (R = {1e3 * st['R_bed']:.2f} mOhm), capacitor-bank pulse, "
+           f"tau = {1e6 * tau:.0f} us", "",
+           f"Monolithic reference: the circuit with the bed's reduced subcircuit, TMAX = tau/3000; "
+           f"its own error against TMAX/2: current {e[0]:.1e}, voltage {e[1]:.1e}, energy "
+           f"{e[2]:.1e}. The full subcircuit (2530 resistors) against the reduced one (TMAX = "
+           f"{ftmax:.2g} s): current {d_full:.1e} ({fr[False]['seconds']:.0f} s against "
+           f"{fr[True]['seconds']:.2f} s).", "",
+           "| coupling | h | current error | voltage error | energy error | ngspice points | "
+           "wall [s] |", "|---|---|---|---|---|---|---|"]
+    md += [f"| {r['scheme']} | tau/{10 * r['m']} | {r['dI']:.2e} | {r['dV']:.2e} | "
+           f"{r['dE']:.2e} | {len(st['runs'][(r['scheme'], r['m'])].circuit.time)} | "
+           f"{r['s']:.2f} |" for r in st["rows"]]
+    oe, oi = st["orders"]["explicit"], st["orders"]["implicit"]
+    md += ["", f"Fitted order (log error against log h): explicit current {oe[0]:.2f}, energy "
+           f"{oe[1]:.2f} (expected 1: a zero-order hold of the bed's answer). Implicit: at "
+           "ngspice's own tolerance at every step (the static linear bed is exact in the "
+           f"Norton form); its difference grows with the number of breakpoints (order "
+           f"{oi[0]:.2f}: more restarts of ngspice's integration), not with h.", "",
+           "![pulse](ngspice_cosim_pulse.png)", "", "![order](ngspice_cosim_order.png)", "",
+           "### Compacting bed: energy balance", "",
+           "The small bed with DEM, its lid driven down at 5 cm/s (validation/ngspice_cosim.py "
+           "dynamic_bed_fmu): R falls from "
+           f"{1e3 * Rd[0]:.1f} to {1e3 * Rd.min():.1f} mOhm during the pulse "
+           f"(run to 1.2 ms; DEM time step {1e6 * dem_dt:.1f} us). E_circuit: integral of V I at the terminals from ngspice's accepted "
+           "points; E_heat: sum(m c) x the rise of temperature_mean (heat transfer, no bath: "
+           "all Joule heat stays in the particles); sum P h: the FMU's joule_power x h.", "",
+           "| coupling | h | E_circuit [J] | E_heat [J] | sum P h [J] | abs(E_circuit - E_heat) / "
+           "E_heat |", "|---|---|---|---|---|---|"]
+    md += [f"| {r['scheme']} | tau/{tau / r['h']:.0f} | {r['E_circuit']:.6f} | "
+           f"{r['E_heat']:.6f} | {r['E_bed']:.6f} | {r['d_circuit']:.1e} |" for r in dyn]
+    for scheme in ("implicit", "explicit"):
+        rr = [r for r in dyn if r["scheme"] == scheme and r["h"] > dem_dt]
+        md.append(f"\n{scheme}: fitted order of the balance error over h > the DEM step "
+                  f"{fitted_order([r['h'] for r in rr], [r['d_circuit'] for r in rr]):.2f}")
+    md += ["", "Below the DEM time step the FMU integrates the Joule heat in DEM steps (the heat "
+           "advances with the DEM), not in communication steps: the balance then stops "
+           "improving, at the level of the last rows. GranuCond's own ledger "
+           "(Simulation.energy_balance) closes to ~1e-11 on the same scene."]
+    md += ["", "![dynamic](ngspice_cosim_dynamic.png)", "",
+           "### Buck converter feeding the static bed", "",
+           "| coupling | h | current error | energy error | wall [s] |", "|---|---|---|---|---|"]
+    md += [f"| {r['scheme']} | T/{10 * r['m']} | {r['dI']:.2e} | {r['dE']:.2e} | {r['s']:.2f} |"
+           for r in bk["rows"]]
+    md += ["", "![buck](ngspice_cosim_buck.png)", ""]
+    return "\n".join(md) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m validation.ngspice_cosim",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("-o", "--output", default="ngspice_cosim_report", help="output directory")
+    a = p.parse_args(argv)
+    md = run(a.output)
+    Path(a.output, "ngspice_cosim.md").write_text(md)
+    print(md)
+    print(f"written {a.output}/ngspice_cosim.md and its PNG plots")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -13,6 +13,10 @@ Writes DIR/report.md (markdown tables) and PNG plots:
    mesh-current error over a compaction run, DEM time step and softened Young's modulus with and
    without the area correction against the stiff reference. If it cannot run or raises, the
    section says FAILED and why.
+6. ngspice co-simulation (validation/ngspice_cosim.py): GranuCond.fmu inside a capacitor-bank
+   pulse and a buck converter, against the monolithic ngspice transient (error against the
+   communication step, explicit and implicit coupling, fitted orders), and the energy balance of
+   a compacting bed (ngspice_cosim_*.png). FAILED and why when it cannot run.
 
 Times are wall-clock seconds on this machine (GranuCond: the best of 3 runs of assembly + solver
 setup + solve; ngspice: one shared-library run incl. loading the netlist).
@@ -115,12 +119,27 @@ def dem_section(outdir, log=print) -> str:
         return f"## DEM-dependent parts\n\nFAILED: the experiments raised `{msg}`\n"
 
 
+def cosim_section(outdir, log=print) -> str:
+    """The ngspice co-simulation section (validation/ngspice_cosim.py); FAILED and why when it
+    cannot run (no shared library, no FMU build) or raises."""
+    try:
+        from . import ngspice_cosim
+
+        return ngspice_cosim.run(outdir, log=log)
+    except Exception as e:  # written into the report as a failure instead of losing the report
+        msg = f"{type(e).__name__}: {e}"
+        log(f"ngspice co-simulation section FAILED: {msg}")
+        return f"## ngspice co-simulation\n\nFAILED: `{msg}`\n"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m validation.report", description=__doc__)
     p.add_argument("-o", "--output", default="validation_report", help="output directory")
     p.add_argument("--full", action="store_true", help="the full cross-check suite (minutes)")
     p.add_argument("--big", action="store_true", help="larger ngspice scaling points (FCC 2000)")
     p.add_argument("--no-dem", action="store_true", help="leave out the DEM section")
+    p.add_argument("--no-cosim", action="store_true",
+                   help="leave out the ngspice co-simulation section")
     a = p.parse_args(argv)
     out = a.output
     os.makedirs(out, exist_ok=True)
@@ -222,6 +241,10 @@ def main(argv=None) -> int:
         print("5. DEM-dependent parts")
         md.append(dem_section(out) if not a.no_dem else "## DEM-dependent parts\n\nleft out "
                   "(--no-dem)\n")
+
+        print("6. ngspice co-simulation")
+        md.append(cosim_section(out) if not a.no_cosim else "## ngspice co-simulation\n\n"
+                  "left out (--no-cosim)\n")
     except GranuCondError as e:
         print(f"validation.report: error: {e}", file=sys.stderr)
         return 2
