@@ -225,20 +225,28 @@ class GranuCondBedFMU(Fmi2Slave):
             return out
 
     def set_real(self, vrs, values):
-        # the fast path of a co-simulation step: Real inputs, finite values (a Python float is
-        # finite when x - x == 0); anything else goes through _set_many's checks and messages
+        # the fast path of a co-simulation step: Real inputs, finite values (a float x is finite
+        # when x - x == 0.0: not for inf or NaN); anything else goes through _set_many's checks
+        # and messages
         try:
-            if (self.fast_paths and len(vrs) == len(values) and not self.terminated
-                    and self._real_inputs.issuperset(vrs)):
-                values = [float(x) for x in values]
-                if all(map(math.isfinite, values)):
-                    vals = self.values
-                    for vr, x in zip(vrs, values):
-                        vals[vr] = x
-                    self.is_set.update(vrs)
-                    self.dirty = True
-                    return
-        except Exception:  # noqa: BLE001 (not floats: _set_many says what is wrong)
+            if self.fast_paths and not self.terminated and len(vrs) == len(values):
+                if len(vrs) == 1:  # the usual case: one input a call
+                    vr, x = vrs[0], float(values[0])
+                    if vr in self._real_inputs and x - x == 0.0:
+                        self.values[vr] = x
+                        self.is_set.add(vr)
+                        self.dirty = True
+                        return
+                elif self._real_inputs.issuperset(vrs):
+                    xs = [float(x) for x in values]
+                    if all(map(math.isfinite, xs)):
+                        vals = self.values
+                        for vr, x in zip(vrs, xs):
+                            vals[vr] = x
+                        self.is_set.update(vrs)
+                        self.dirty = True
+                        return
+        except Exception:  # noqa: BLE001 (not numbers: _set_many says what is wrong)
             pass
         self._set_many(vrs, values, "Real")
 

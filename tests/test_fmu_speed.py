@@ -328,12 +328,19 @@ def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, tmp_path):
             assert s["lid.current"] == good  # ignored
         with pytest.raises(FMICallException, match="status 3"):
             s.fmu.setReal([s.vr("lid.current")], [1.0])  # an output
+        pair = [s.vr("floor.voltage"), s.vr("lid.voltage")]
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.setReal(pair, [0.0, math.nan])  # two at once, one of them bad
+        assert s["lid.current"] == pytest.approx(good, rel=1e-13)  # lid refused
+        s.fmu.setReal(pair, [0.0, 0.02])  # two good ones: the fast path of several values
+        assert s["lid.current"] == pytest.approx(2 * good, rel=1e-12)
+        s.fmu.setReal(pair, [0.0, 0.01])
         for t, h in ((s.time, math.nan), (s.time, 0.0), (s.time, -1e-3), (s.time + 1e-3, 1e-3),
                      (math.nan, 1e-3), (s.time, math.inf)):
             with pytest.raises(FMICallException, match="status 3"):
                 s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         s.step(1e-3)  # a refused step changed nothing: the next correct one proceeds
-        assert s["lid.current"] == good
-        assert len(s.errors()) == 9
+        assert s["lid.current"] == pytest.approx(good, rel=1e-13)  # H u against the full state
+        assert len(s.errors()) == 10
     finally:
         s.close()
