@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # (module, name of the parallel build; its serial twin is name + "_serial")
 TWINS = [(mesh_contacts, "_contact_pass"), (neighbors, "_pair_pass"),
-         (assembly, "_sort_merge"), (electrical_contact, "_pair_conductances"),
+         (assembly, "_sort_merge"), (electrical_contact, "_pair_laws"),
          (electrical_contact, "_pair_contact_points"), (conduction, "_pair_conductance")]
 
 
@@ -45,7 +45,7 @@ Simulation(load_scene(d / "scene.toml")).solve()
 sim = Simulation(default_scene())
 sim.advance(2e-4)  # about 27 DEM steps
 for m, name in [(mesh_contacts, "_contact_pass"), (neighbors, "_pair_pass"),
-                (assembly, "_sort_merge"), (electrical_contact, "_pair_conductances"),
+                (assembly, "_sort_merge"), (electrical_contact, "_pair_laws"),
                 (conduction, "_pair_conductance"), (walls, "_cand_pass")]:
     print(name, len(getattr(m, name).signatures), len(getattr(m, name + "_serial").signatures))
 """
