@@ -70,7 +70,8 @@ def test_static_bed_cosim_against_the_monolithic_transient(fmus):
     """The capacitor-bank pulse into the 500-sphere bed (~19 mOhm): explicit coupling is first
     order (the error falls 10x for a 10x smaller step: fitted order 0.85..1.15, current within
     1.5 % of its peak at tau/100); the implicit (Norton, Y) coupling is the monolithic circuit to
-    ngspice's tolerance (<= 1e-5) at tau/10 and tau/100; no source request past a window."""
+    ngspice's tolerance (<= 1e-5) at tau/10 and tau/100, and to 1e-10 the monolithic run with the
+    same breakpoints; no source request past a window."""
     (fmu, scene), _ = fmus
     bed = nc.FMUBed(fmu, scene)
     try:
@@ -87,6 +88,8 @@ def test_static_bed_cosim_against_the_monolithic_transient(fmus):
     for m in (1, 10):
         r = rows[("implicit", m)]
         assert max(r["dI"], r["dV"], r["dE"]) < 1e-5, r
+        # against ngspice's monolithic run with the same breakpoints: the same circuit
+        assert r["dI_same"] < 1e-10, r
 
 
 def test_energy_delivered_is_the_joule_heat_in_the_particles(fmus):
@@ -103,3 +106,26 @@ def test_energy_delivered_is_the_joule_heat_in_the_particles(fmus):
     assert rows[0]["d_circuit"] < 1e-4
     assert rows[1]["d_circuit"] < rows[0]["d_circuit"] / 5
     assert math.isclose(rows[0]["E_heat"], rows[1]["E_heat"], rel_tol=1e-4)
+
+
+def test_example_writes_both_circuits(tmp_path):
+    """examples/ngspice_cosim/run_ngspice_cosim.py, shortened to 1 ms at tau/10: both PNGs are
+    written, the pulse delivers energy that GranuCond turns into Joule heat (to the coupling's
+    O(h) error mid-pulse: 3e-3 at tau/10, below 1e-2; P_k h of the held input against the
+    integral of V(t) I(t)) and the buck converter's bed current settles near Vout/R (positive, below 12 V / R)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "ngspice_cosim" / "run_ngspice_cosim.py"
+    spec = importlib.util.spec_from_file_location("run_ngspice_cosim", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    res = mod.main(["--out", str(tmp_path), "--t-end", "1e-3", "--steps-per-tau", "10"])
+    assert (tmp_path / "pulse.png").is_file() and (tmp_path / "buck.png").is_file()
+    r, T = res["pulse"]
+    assert r.E_circuit[-1] > 1.0
+    assert abs(r.E_circuit[-1] - r.E_bed[-1]) < 1e-2 * r.E_bed[-1]
+    assert T[-1] > T[0] + 0.5
+    b, _ = res["buck"]
+    I_end = b.circuit["vsense#branch"][-1]
+    assert 10.0 < I_end < 12.0 / 0.0194

@@ -236,10 +236,19 @@ def static_study(bed, circuit=None, *, tau=None, t_end=None, ms=(1, 3, 10, 30, 1
             r = cosim(circuit, bed, scheme, h, grid[-1], min(tmax, h))
             c = r.circuit
             dI, dV, dE = errors(c.time, c["vsense#branch"], c["bt"], r.E_circuit[-1])
+            # the monolithic run with the co-simulation's breakpoints (each restarts ngspice's
+            # integration at first order): how much of the difference is ngspice's own
+            same = monolithic(circuit, bed_text, grid[-1], min(tmax, h),
+                              np.arange(1, int(round(grid[-1] / h)) + 1) * h)
+            dI_same = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], cmp)
+                                          - on_grid(same["t"], same["I"], cmp)))
+                            / np.max(np.abs(same["I"])))
             rows.append(dict(scheme=scheme, m=m, h=h, dI=dI, dV=dV, dE=dE, s=c.seconds,
-                             late=r.late_requests, E_bed=r.E_bed[-1], E=r.E_circuit[-1]))
+                             late=r.late_requests, E_bed=r.E_bed[-1], E=r.E_circuit[-1],
+                             dI_same=dI_same))
             runs[(scheme, m)] = r
-            log(f"  {scheme:<8} h = tau/{10 * m:<5} dI {dI:.2e} dV {dV:.2e} dE {dE:.2e}  "
+            log(f"  {scheme:<8} h = tau/{10 * m:<5} dI {dI:.2e} dV {dV:.2e} dE {dE:.2e} "
+                f"(dI against the same breakpoints {dI_same:.1e})  "
                 f"{c.seconds:.2f} s, {len(c.time)} points, late requests {r.late_requests}")
     orders = {}
     for scheme in ("explicit", "implicit"):
@@ -517,17 +526,21 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
            f"{e[2]:.1e}. The full subcircuit (2530 resistors) against the reduced one (TMAX = "
            f"{ftmax:.2g} s): current {d_full:.1e} ({fr[False]['seconds']:.0f} s against "
            f"{fr[True]['seconds']:.2f} s).", "",
-           "| coupling | h | current error | voltage error | energy error | ngspice points | "
-           "wall [s] |", "|---|---|---|---|---|---|---|"]
+           "current error 2: against the monolithic run with the same breakpoints (every "
+           "t_k: ngspice restarts its integration at each).", "",
+           "| coupling | h | current error | voltage error | energy error | current error 2 | "
+           "ngspice points | wall [s] |", "|---|---|---|---|---|---|---|---|"]
     md += [f"| {r['scheme']} | tau/{10 * r['m']} | {r['dI']:.2e} | {r['dV']:.2e} | "
-           f"{r['dE']:.2e} | {len(st['runs'][(r['scheme'], r['m'])].circuit.time)} | "
-           f"{r['s']:.2f} |" for r in st["rows"]]
+           f"{r['dE']:.2e} | {r['dI_same']:.1e} | "
+           f"{len(st['runs'][(r['scheme'], r['m'])].circuit.time)} | {r['s']:.2f} |"
+           for r in st["rows"]]
     oe, oi = st["orders"]["explicit"], st["orders"]["implicit"]
     md += ["", f"Fitted order (log error against log h): explicit current {oe[0]:.2f}, energy "
-           f"{oe[1]:.2f} (expected 1: a zero-order hold of the bed's answer). Implicit: at "
-           "ngspice's own tolerance at every step (the static linear bed is exact in the "
-           f"Norton form); its difference grows with the number of breakpoints (order "
-           f"{oi[0]:.2f}: more restarts of ngspice's integration), not with h.", "",
+           f"{oe[1]:.2f} (expected 1: a zero-order hold of the bed's answer). Implicit: the "
+           "static linear bed is exact in the Norton form; its difference to the reference "
+           f"grows as h shrinks (fitted {oi[0]:.2f}) only because every communication time is "
+           "a breakpoint that restarts ngspice's integration: against the monolithic run with "
+           "the same breakpoints it is at rounding level (current error 2).", "",
            "![pulse](ngspice_cosim_pulse.png)", "", "![order](ngspice_cosim_order.png)", "",
            "### Compacting bed: energy balance", "",
            "The small bed with DEM, its lid driven down at 5 cm/s (validation/ngspice_cosim.py "
