@@ -228,20 +228,25 @@ def test_bad_keys_are_refused():
         sc.validate()
 
 
-def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
-    """The DEM bed of test_simulation (64 spheres, a servo lid, heat every 10 steps): after each
-    chunk of DEM steps the conductances in use are within the (tiny) tolerance of rho(T) now, and
-    the energy ledger closes with heat steps between the solves."""
+def _moving_bed_text():
     from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
-    from granucond_fmu.scene import parse_scene
 
-    text = poured_box_toml(
+    return poured_box_toml(
         n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002,
         insert_height=0.004, die_half_width=0.0021, die_height=0.01, lid_z=0.0037,
         lid_size=0.0042, lid_voltage=0.01, duration=0.01, seed=3, output_interval=0.002,
         vtk_interval=0.004, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
         heating=True, heat_interval=10, conductivity="resistivity_tolerance = 1e-7",
         lid_motion=servo_motion_toml(target_force=0.5, max_velocity=0.05))
+
+
+def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
+    """The DEM bed of test_simulation (64 spheres, a servo lid, heat every 10 steps): after each
+    chunk of DEM steps the conductances in use are within the (tiny) tolerance of rho(T) now, and
+    the energy ledger closes with heat steps between the solves."""
+    from granucond_fmu.scene import parse_scene
+
+    text = _moving_bed_text()
     solves = {}
     for coef in (0.0, 0.004):
         sc = parse_scene(text)
@@ -390,3 +395,37 @@ initial_temperature = 300.0
     assert rows["time"][-1] == pytest.approx(t_stop, rel=1e-5) and len(rows) >= 5
     assert rows["temperature_max"][-1] > 800.0 and np.isfinite(rows["temperature_max"]).all()
     assert (out / "restart.granucond").is_file() and len(list((out / "vtk").glob("particles_*.vtp"))) == 4
+
+
+def test_a_moving_bed_with_rho_T_restarts_bit_for_bit():
+    from granucond_fmu.scene import parse_scene
+
+    def sim():
+        sc = parse_scene(_moving_bed_text())
+        sc.materials[0].temperatureCoefficientOfResistivity = 0.004
+        s = Simulation(sc)
+        s.initialize()
+        return s
+
+    ref = sim()
+    ref.advance(0.003)
+    blob = ref.get_state()
+    ref.advance(0.006)
+    sc = parse_scene(_moving_bed_text())
+    sc.materials[0].temperatureCoefficientOfResistivity = 0.004
+    again = Simulation(sc)
+    again.set_state(blob)
+    again.advance(0.006)
+    assert np.array_equal(again.temperatures(), ref.temperatures())
+    assert np.array_equal(again.network.G, ref.network.G) and again.solves == ref.solves
+    assert again.energy_balance() == ref.energy_balance()
+
+
+def test_a_resistivity_set_after_construction_is_used():
+    """As the FMU does: Simulation(scene), then the material's resistivity overridden, then
+    initialize: the rho(T) law of the override, not of the file."""
+    sc, R0 = one_sphere(0.004, current=60.0)
+    sim = Simulation(sc)
+    sc.override_material("copper", specificElectricalResistance=2 * gallery.RHO_CU)
+    sim.initialize()
+    assert sim.result.electric_resistance == pytest.approx(2 * R0, rel=1e-12)

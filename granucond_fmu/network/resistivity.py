@@ -36,18 +36,39 @@ class ResistivityCoupling:
 
     def __init__(self, scene):
         self.scene = scene
-        c = scene.conductivity
-        self.laws = resistivity_laws(scene)
         self.mat = material_indices(scene)
         names = scene.conducting_materials()
         self.conducting = np.array([m.name in names for m in scene.materials])[self.mat]
-        self.tolerance = float(c.resistivity_tolerance)
-        self.runaway_temperature = float(c.runaway_temperature)
+        self.rho_mesh  # noqa: B018  (an electrode outside its law is refused now)
+        self.rho_solved: np.ndarray | None = None  # sphere rho [Ohm m] of the network's G
+
+    @property
+    def tolerance(self) -> float:
+        """resistivity_tolerance [-] of the scene."""
+        return float(self.scene.conductivity.resistivity_tolerance)
+
+    @property
+    def runaway_temperature(self) -> float:
+        """runaway_temperature [K] of the scene."""
+        return float(self.scene.conductivity.runaway_temperature)
+
+    @property
+    def laws(self) -> list:
+        """The materials' ResistivityLaws, read from the scene when asked for (a parameter
+        changed after construction, such as an FMU's resistivity, is in them)."""
+        return resistivity_laws(self.scene)
+
+    @property
+    def rho_mesh(self) -> np.ndarray:
+        """rho (M,) [Ohm m] of the electrodes: at the bath temperature, or the law's T0 for an
+        adiabatic mesh (or without heat transfer); SceneError for one outside its law."""
+        scene = self.scene
+        laws = self.laws
         midx = scene.material_index()
         heat_on = scene.heat_transfer is not None
         rho_m = []
         for m in scene.electrodes():
-            law = self.laws[midx[m.material]]
+            law = laws[midx[m.material]]
             T = m.temperature if (heat_on and m.temperature is not None) else law.T0
             rho_m.append(float(law.at(T)))
             if not rho_m[-1] > 0.0:
@@ -55,8 +76,7 @@ class ResistivityCoupling:
                 raise SceneError(f"electrode {m.id!r} (material {m.material!r}) at {T!r} K lies "
                                  f"outside its resistivity law (rho(T) > 0 on {lo:.6g} .. "
                                  f"{hi:.6g} K)", key="temperature", value=T, file=scene.file)
-        self.rho_mesh = np.array(rho_m, float)
-        self.rho_solved: np.ndarray | None = None  # sphere rho [Ohm m] of the network's G
+        return np.array(rho_m, float)
 
     @staticmethod
     def active(scene) -> bool:
