@@ -200,8 +200,11 @@ LATTICES = {  # cubic cell edge / d, basis (fractions of the cell), Z
 }
 
 
-def wire_law_factor(a, d, R, alpha=1.0, central=False) -> float:
-    """f in sigma_eff/sigma_s = phi Z a/(pi R) f for a cubic lattice (see LATTICES' comment)."""
+def wire_law_factor(a, d, R, alpha=1.0, central=False, model="wire") -> float:
+    """f in sigma_eff/sigma_s = phi Z a/(pi R) f for a cubic lattice (see LATTICES' comment);
+    model "holm": Holm's constriction G = 2a/rho, f = d^2/(4 R^2)."""
+    if model == "holm":
+        return d * d / (4.0 * R * R)
     if central:
         return math.pi * a * d / (8.0 * alpha * R * R)
     return math.pi * d * d / (8.0 * alpha * R * R)
@@ -218,9 +221,10 @@ def lattice_points(kind, cells, d):
 
 
 def periodic_lattice(kind="sc", cells=4, r=0.5e-3, delta=2e-6, alpha=1.0, central=False,
-                     rotation=None):
+                     rotation=None, model="wire"):
     """A periodic cell of `cells`^3 cubic cells of lattice `kind` (sc | bcc | fcc) of copper spheres
-    of radius r [m] overlapping their Z nearest neighbours by delta [m], no electrodes. Returns
+    of radius r [m] overlapping their Z nearest neighbours by delta [m], no electrodes, with the
+    contact law `model` (contact_resistance_model: wire, with alpha and central, or holm). Returns
     (scene, sigma) with the closed form sigma_eff = sigma_s phi Z a/(pi R) f [S/m] (an isotropic
     tensor). rotation: (3, 3) applied to the centres about the cell centre (one that maps the
     cube onto itself keeps the cell periodic)."""
@@ -229,13 +233,15 @@ def periodic_lattice(kind="sc", cells=4, r=0.5e-3, delta=2e-6, alpha=1.0, centra
     L = cells * ac
     if rotation is not None:
         x = (x - L / 2) @ np.asarray(rotation, float).T + L / 2
+    law = {} if model == "wire" else {"contact_resistance_model": model}
     scene = make_scene(x, r, meshes=[], alpha=alpha, use_central_distance=central,
-                       box=([0.0] * 3, [L] * 3, [True] * 3))
+                       box=([0.0] * 3, [L] * 3, [True] * 3), **law)
     N, V = len(x), L ** 3
     phi = N * 4.0 / 3.0 * math.pi * r ** 3 / V
     a = math.sqrt(r * r - d * d / 4.0)
     Z = LATTICES[kind][2]
-    return scene, phi * Z * a / (math.pi * r) * wire_law_factor(a, d, r, alpha, central) / RHO_CU
+    f = wire_law_factor(a, d, r, alpha, central, model)
+    return scene, phi * Z * a / (math.pi * r) * f / RHO_CU
 
 
 def periodic_bcc_slab(nx=3, ny=2, nz=3, r=0.5e-3, delta=2e-6, delta_wall=1e-6, voltage=1.0,

@@ -82,9 +82,10 @@ def test_unwrap_kernel_matches_python_reference():
 
 
 @pytest.mark.parametrize("kind", sorted(LATTICES))
-@pytest.mark.parametrize("central", [False, True])
-def test_cubic_lattices_give_the_closed_form(kind, central):
-    scene, s0 = periodic_lattice(kind, 4, central=central)
+@pytest.mark.parametrize("law", [{}, {"central": True}, {"alpha": math.pi / 2},
+                                 {"model": "holm"}])
+def test_cubic_lattices_give_the_closed_form(kind, law):
+    scene, s0 = periodic_lattice(kind, 4, **law)
     e = Simulation(scene).effective_conductivity()
     n = len(scene.particles.radius)
     assert e.n_contacts == n * LATTICES[kind][2] // 2  # every contact across the faces found
