@@ -221,18 +221,15 @@ def lattice_points(kind, cells, d):
 
 
 def periodic_lattice(kind="sc", cells=4, r=0.5e-3, delta=2e-6, alpha=1.0, central=False,
-                     rotation=None, model="wire"):
+                     model="wire"):
     """A periodic cell of `cells`^3 cubic cells of lattice `kind` (sc | bcc | fcc) of copper spheres
     of radius r [m] overlapping their Z nearest neighbours by delta [m], no electrodes, with the
     contact law `model` (contact_resistance_model: wire, with alpha and central, or holm). Returns
     (scene, sigma) with the closed form sigma_eff = sigma_s phi Z a/(pi R) f [S/m] (an isotropic
-    tensor). rotation: (3, 3) applied to the centres about the cell centre (one that maps the
-    cube onto itself keeps the cell periodic)."""
+    tensor)."""
     d = 2 * r - delta
     x, ac = lattice_points(kind, cells, d)
     L = cells * ac
-    if rotation is not None:
-        x = (x - L / 2) @ np.asarray(rotation, float).T + L / 2
     law = {} if model == "wire" else {"contact_resistance_model": model}
     scene = make_scene(x, r, meshes=[], alpha=alpha, use_central_distance=central,
                        box=([0.0] * 3, [L] * 3, [True] * 3), **law)
