@@ -151,13 +151,11 @@ def test_periodic_slab_between_plates_has_the_closed_form_resistance():
     assert Simulation(open_scene).solve().electric_resistance > 1.2 * R
 
 
-def _write_bcc_cell(folder):
-    """The BCC cell of 3^3 cubic cells as a scene file without electrodes; returns (path, sigma)."""
-    scene, s0 = periodic_lattice("bcc", 3)
-    x, r = scene.particles.x, scene.particles.radius
+def _write_cell(folder, x, r, particles_keys):
+    """A scene file of copper spheres (centres x [m], radii r [m], in folder/bed.csv) without
+    electrodes, its [particles] table ending in `particles_keys` (TOML lines)."""
     np.savetxt(folder / "bed.csv", np.c_[x, r], delimiter=",", header="x,y,z,radius",
                comments="", fmt="%.17g")
-    L = scene.box["box_hi"][0]
     (folder / "scene.toml").write_text(f"""[[material]]
 name = "copper"
 specificElectricalResistance = {copper().specificElectricalResistance!r}
@@ -169,14 +167,20 @@ contactResistancePrefactor = 1.0
 [particles]
 file = "bed.csv"
 material = "copper"
-periodic = [true, true, true]
-box_lo = [0.0, 0.0, 0.0]
-box_hi = [{L!r}, {L!r}, {L!r}]
-
+{particles_keys}
 [enable_electrical_conductivity]
 meshes = []
 """)
-    return folder / "scene.toml", s0
+    return folder / "scene.toml"
+
+
+def _write_bcc_cell(folder):
+    """The BCC cell of 3^3 cubic cells as a scene file without electrodes; returns (path, sigma)."""
+    scene, s0 = periodic_lattice("bcc", 3)
+    L = scene.box["box_hi"][0]
+    box = (f"periodic = [true, true, true]\nbox_lo = [0.0, 0.0, 0.0]\n"
+           f"box_hi = [{L!r}, {L!r}, {L!r}]\n")
+    return _write_cell(folder, scene.particles.x, scene.particles.radius, box), s0
 
 
 def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, capsys):
@@ -276,23 +280,8 @@ def test_a_body_split_across_the_cell_is_refused():
 def test_bad_periodic_cells_are_one_error_line(tmp_path, capsys, particles_keys, flag, words):
     from granucond_fmu.cli import main
 
-    np.savetxt(tmp_path / "bed.csv", [[0.001, 0.001, 0.001, 5e-4], [0.0029, 0.001, 0.001, 5e-4]],
-               delimiter=",", header="x,y,z,radius", comments="", fmt="%.17g")
-    (tmp_path / "scene.toml").write_text(f"""[[material]]
-name = "copper"
-specificElectricalResistance = 1.7e-8
-
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-
-[particles]
-file = "bed.csv"
-material = "copper"
-{particles_keys}
-[enable_electrical_conductivity]
-meshes = []
-""")
+    _write_cell(tmp_path, [[0.001, 0.001, 0.001], [0.0029, 0.001, 0.001]], [5e-4, 5e-4],
+                particles_keys)
     args = ["solve", str(tmp_path / "scene.toml")] + (["--effective-conductivity"] if flag else [])
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
