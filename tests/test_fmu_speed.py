@@ -344,3 +344,46 @@ def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, tmp_path):
         assert len(s.errors()) == 10
     finally:
         s.close()
+
+
+def test_fast_path_follows_a_temperature_dependent_resistivity(heat_scene):
+    """rho(T) (network/resistivity.py) re-solves the heating bed on new network, system and port
+    relation objects: the quadratic form of the old ones is not reused, and the fast path
+    (set_port_electrodes, the heat kernel) follows the slow path. rho(T) ends each heat segment
+    where the resistivity change reaches its tolerance, so whether a re-solve falls at the end of
+    a segment or after the next is decided at rounding level: the two paths may differ by a
+    re-solve, and agree to the coupling's tolerance, not to rounding."""
+    tol = 1e-3
+    sims = []
+    for _ in range(2):
+        scene = load_scene(heat_scene)
+        for m in scene.materials:
+            m.temperatureCoefficientOfResistivity = 0.004
+        scene.conductivity.resistivity_tolerance = tol
+        sim = Simulation(scene, want_ports=True)
+        sim.initialize()
+        sims.append(sim)
+    fast, slow = sims
+    slow.heat.kernel = False
+    n = len(fast.heat.T)
+    forms = set()
+    t = 0.0
+    for k in range(12):
+        u = [0.0, 0.05 if k % 2 else 0.04]
+        fast.set_port_electrodes(u)
+        # the sources are those of the network now, whichever re-solve made it
+        slow_q = _superposed_heat(fast.ports, u, n)
+        assert np.abs(fast.heat.source - slow_q).max() <= 1e-12 * slow_q.max()
+        forms.add(id(fast.ports.joule_form(n)))
+        slow.set_electrodes(u)
+        t += 5e-3
+        fast.advance(t)
+        slow.advance(t)
+    assert min(fast.solves, slow.solves) > 20  # re-solved on the way (2 basis solves each)
+    assert abs(fast.solves - slow.solves) <= 4
+    assert len(forms) >= 3  # a new form for each port relation met at a step start
+    rise = (slow.heat.T - 293.15).max()
+    assert rise > 0.1
+    assert np.abs(fast.heat.T - slow.heat.T).max() <= tol * rise
+    pf, ps = fast.probe_values(), slow.probe_values()
+    assert pf["lid.current"] == pytest.approx(ps["lid.current"], rel=tol)
