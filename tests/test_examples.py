@@ -4,6 +4,7 @@ configurations (the example modules are imported by path)."""
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import math
 from pathlib import Path
 
@@ -199,3 +200,45 @@ def test_cosim_run_leaves_the_tree_clean_and_plots_have_legends(tmp_path, monkey
         shown = {t.get_text() for a in main_axes for t in a.get_legend().get_texts()}
         drawn = {ln.get_label() for a in fig.axes for ln in a.get_lines()}
         assert drawn <= shown, drawn - shown
+
+
+# --- effective conductivity of a periodic cell (examples/effective_conductivity, 250 spheres) ----
+
+@pytest.fixture(scope="module")
+def effc():
+    return _load("effective_conductivity")
+
+
+def test_effective_conductivity_sweep_is_monotone_and_vanishes_without_copper(effc):
+    rows = effc.sweep(n=250, fractions=(0.0, 0.1, 0.5, 0.8, 1.0), seeds=(4,), iterations=400)
+    s = [r["sigma_ratio"] for r in rows]
+    assert s[0] == 0.0 and s[1] == 0.0  # f = 0.1: far below site percolation (~0.3)
+    # nested copper sets: Rayleigh monotonicity (to rounding)
+    assert all(b >= a * (1 - 1e-12) for a, b in itertools.pairwise(s))
+    assert 0.05 < s[-1] < 1.0 and rows[-1]["wrapping"] > 0.95
+    assert 5.0 < rows[-1]["z_copper"] < 8.5  # a random dense packing: ~6-7 contacts per sphere
+    one = rows[-1]
+    assert max(one["sxx"], one["syy"], one["szz"]) < 1.5 * min(one["sxx"], one["syy"], one["szz"])
+
+
+def test_effective_conductivity_compaction_makes_z_the_better_conducting_axis(effc):
+    rows = effc.compaction(n=250, seed=4, strains=(0.0, 0.02, 0.04), fractions=(1.0,),
+                         iterations=400)
+    a = [r["anisotropy"] for r in rows]
+    assert a[0] == pytest.approx(1.0, abs=0.3)
+    assert a[1] > a[0] and a[2] > a[1] > 1.05
+    assert rows[2]["szz"] > rows[0]["szz"]  # harder z contacts conduct more
+    assert np.isfinite([r["sxx"] for r in rows]).all()
+
+
+def test_effective_conductivity_cell_is_a_scene_the_cli_solves(effc, tmp_path, capsys):
+    import json
+
+    from granucond_fmu.cli import main
+
+    scene = effc.write_cell(tmp_path / "cell", n=250, seed=4, f=1.0, iterations=400)
+    assert main(["solve", str(scene), "--effective-conductivity", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    x, r, L, _ = effc.packing(250, 4, 400)
+    want = effc.solve_cell(x, r, np.full(3, L), np.ones(250, bool))["sigma"]
+    np.testing.assert_allclose(d["effective_conductivity"], want, rtol=1e-12, atol=0)
