@@ -316,3 +316,21 @@ def test_an_unconverged_solve_is_an_error_naming_the_keys():
     net.G = net.G * (np.random.default_rng(1).random(len(net.G)) < 0.7)
     with pytest.raises(SolverError, match="hypre_convergence_tolerance.*hypre_max_iterations"):
         effective_conductivity(net, lo, hi, solver="cg_jacobi", tol=1e-12, maxiter=2)
+
+
+def test_random_packing_lies_below_the_voigt_bound():
+    """On a jammed random cell sigma_eff lies below the Voigt bound (1/V) sum G b b^T (the
+    dissipation of the trial field w = 0, which the solution minimises) in the Loewner order, and
+    strictly: the fluctuations of a random packing lower it (by 1.6 % here, 7 contacts a sphere)."""
+    from granucond_fmu.geometry.packings import jammed_periodic
+
+    x, r, L = jammed_periodic(200, 0.5e-3, 0.65, 0.05, seed=3, iterations=300)
+    scene = make_scene(x, r, meshes=[], box=([0.0] * 3, [L] * 3, [True] * 3))
+    e = Simulation(scene).effective_conductivity()
+    net = build_network(scene)
+    b = branch_vectors(net)
+    voigt = (b.T * net.G) @ b / L ** 3
+    gap = np.linalg.eigvalsh(voigt - e.sigma)
+    assert gap.min() > -1e-12 * np.abs(voigt).max()
+    assert np.trace(e.sigma) < (1 - 1e-3) * np.trace(voigt)
+    assert np.all(e.eigenvalues > 0) and e.wrapping_components == 1
