@@ -135,13 +135,14 @@ def test_heat_kernel_is_the_step_by_step_path_and_conserves_energy(heat_scene):
     dt = 0.5 * h.stable_step()
     T1, T2 = h.T.copy(), h.T.copy()
     work = np.empty_like(T1)
-    b1 = advance_explicit(T1, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt, 2000, work)
-    b2 = advance_explicit_reference(T2, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt,
-                                    2000)
+    b1, t1 = advance_explicit(T1, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt, 2000,
+                              work, 0.0, 0.0)
+    b2, t2 = advance_explicit_reference(T2, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt,
+                                        2000, 0.0, 0.0)
     rise = np.abs(T2 - h.T).max()
     assert rise > 1.0
-    assert np.abs(T1 - T2).max() <= 1e-13 * np.abs(T2).max()
-    assert b1 == pytest.approx(b2, rel=1e-12)
+    assert np.abs(T1 - T2).max() <= 1e-13 * np.abs(T2).max()  # numpy's add.at: other order
+    assert b1 == pytest.approx(b2, rel=1e-12) and t1 == pytest.approx(2000 * dt, rel=1e-13)
     # energy: heat in = stored + to the baths, to rounding
     stored = float(h.C @ (T1 - h.T))
     heat_in = 2000 * dt * h.source.sum()
@@ -156,9 +157,11 @@ def test_heat_advance_kernel_against_reference_with_sub_steps(heat_scene):
     dur = 7.3 * a.heat.stable_step()  # 9 sub-steps per advance
     for _ in range(50):
         assert a.heat.advance(dur) == b.heat.advance(dur) == 9
-    assert np.abs(a.heat.T - b.heat.T).max() <= 1e-12 * (b.heat.T - 293.15).max()
-    assert a.heat.heat_to_baths == pytest.approx(b.heat.heat_to_baths, rel=1e-12)
-    assert a.heat.time == pytest.approx(b.heat.time, rel=1e-14)
+    assert (b.heat.T - 293.15).max() > 1.0
+    # the kernel does the step path's arithmetic in its order: the same numbers to the bit
+    assert np.array_equal(a.heat.T, b.heat.T)
+    assert a.heat.heat_to_baths == b.heat.heat_to_baths != 0.0
+    assert a.heat.time == b.heat.time
 
 
 def test_stable_step_is_kept_per_contact_graph(heat_scene):

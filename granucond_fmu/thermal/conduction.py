@@ -259,7 +259,7 @@ class HeatTransfer:
     def advance(self, duration: float, safety: float = 0.9) -> int:
         """Integrate over duration [s] in equal sub-steps within safety * the stable step; returns
         the number of steps. The steps of `step`, all in one kernel (fixed_graph.py: the same
-        temperatures to rounding)."""
+        temperatures, heat into the baths and time to the bit)."""
         if not self.kernel:
             return self.advance_reference(duration, safety)
         stable = self.stable_step()
@@ -271,9 +271,9 @@ class HeatTransfer:
         rate = getattr(self, "_rate", None)
         if rate is None or rate.shape != self.T.shape:
             rate = self._rate = np.empty_like(self.T)
-        self.heat_to_baths += advance_explicit(self.T, self.C, self.pi, self.pj, self.H, self.wp,
-                                               self.wH, self.wT, self.source, dt, n, rate)
-        self.time += n * dt
+        self.heat_to_baths, self.time = advance_explicit(
+            self.T, self.C, self.pi, self.pj, self.H, self.wp, self.wH, self.wT, self.source, dt,
+            n, rate, float(self.heat_to_baths), float(self.time))
         return n
 
     def advance_reference(self, duration: float, safety: float = 0.9) -> int:

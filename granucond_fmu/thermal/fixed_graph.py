@@ -7,8 +7,9 @@ stability limit; on a graph that does not change during the advance (a static be
 contacts between two of its heat steps) every step is the same sweep over the same arrays. This
 kernel runs the n steps in one call, with the arithmetic of `HeatTransfer.step` in the same order
 (rates = sources + pair flows + wall flows; T += dt rate / C; heat into the baths accumulated step
-by step), so it gives the temperatures of the step-by-step path to rounding (tested: 1e-13
-relative over 2000 steps of the 500-sphere bed, heat balance to 1e-12). What the kernel saves is
+by step), so it gives the temperatures, the heat into the baths and the clock of the step-by-step
+path to the bit (tested over 50 advances of 9 sub-steps on the 500-sphere bed; the heat balance
+to 1e-12). What the kernel saves is
 the per-step work around the sweep: the stability bound (three np.add.at over the contacts,
 ~0.2 ms on 2430 contacts, computed once per graph in conduction.py), the rate arrays and the
 Python calls.
@@ -21,11 +22,10 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate):
+def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate, heat_to_baths, time):
     """n forward-Euler steps of dt [s] on T (N,) [K] in place (rate: an (N,) work array);
-    returns the heat into the baths over the n steps [J], summed step by step as
-    `HeatTransfer.step` does."""
-    into = 0.0
+    returns (heat_to_baths + the heat into the baths [J], time + n dt [s]), both summed step by
+    step as `HeatTransfer.step` sums them, so that the result is that path's to the bit."""
     for _ in range(n):
         for i in range(T.shape[0]):
             rate[i] = q[i]
@@ -40,14 +40,14 @@ def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate):
             baths -= flow
         for i in range(T.shape[0]):
             T[i] += dt * rate[i] / C[i]
-        into += dt * baths
-    return into
+        heat_to_baths += dt * baths
+        time += dt
+    return heat_to_baths, time
 
 
-def advance_explicit_reference(T, C, pi, pj, H, wp, wH, wT, q, dt, n):
-    """numpy version of `advance_explicit` (for tests): T is updated in place; returns the heat
-    into the baths [J]."""
-    into = 0.0
+def advance_explicit_reference(T, C, pi, pj, H, wp, wH, wT, q, dt, n, heat_to_baths, time):
+    """numpy version of `advance_explicit` (for tests): T is updated in place; returns
+    (heat_to_baths [J], time [s]) after the n steps."""
     for _ in range(n):
         rate = np.array(q, float)
         flow = H * (T[pj] - T[pi])
@@ -56,6 +56,6 @@ def advance_explicit_reference(T, C, pi, pj, H, wp, wH, wT, q, dt, n):
         wflow = wH * (wT - T[wp])
         np.add.at(rate, wp, wflow)
         T += dt * rate / C
-        into += dt * -float(wflow.sum())
-    return into
-
+        heat_to_baths += dt * -float(wflow.sum())
+        time += dt
+    return heat_to_baths, time
