@@ -18,7 +18,8 @@ if not ngspice.shared_available():
 from granucond_fmu.spice.transient import run_transient  # noqa: E402
 from validation import ngspice_cosim as nc  # noqa: E402
 
-RC = "rc\nix 0 a external\nr1 a 0 2\nc1 a 0 1u\n.options reltol=1e-7\n.tran 1e-8 1e-5 0 1e-8\n.end\n"
+RC = ("rc\nix 0 a external\nr1 a 0 2\nc1 a 0 1u\n.options reltol=1e-7\n"
+      ".tran 1e-8 1e-5 0 1e-8\n.end\n")
 
 
 def test_external_source_reaches_the_circuit_and_breakpoints_land_exactly():
@@ -112,11 +113,13 @@ def test_example_writes_both_circuits(tmp_path):
     """examples/ngspice_cosim/run_ngspice_cosim.py, shortened to 1 ms at tau/10: both PNGs are
     written, the pulse delivers energy that GranuCond turns into Joule heat (to the coupling's
     O(h) error mid-pulse: 3e-3 at tau/10, below 1e-2; P_k h of the held input against the
-    integral of V(t) I(t)) and the buck converter's bed current settles near Vout/R (positive, below 12 V / R)."""
+    integral of V(t) I(t)) and the buck converter's bed current settles near Vout/R (positive,
+    below 12 V / R)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "examples" / "ngspice_cosim" / "run_ngspice_cosim.py"
+    path = (Path(__file__).resolve().parents[1] / "examples" / "ngspice_cosim"
+            / "run_ngspice_cosim.py")
     spec = importlib.util.spec_from_file_location("run_ngspice_cosim", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -176,7 +176,8 @@ def monolithic(circuit: str, bed_text: str, t_end: float, tmax: float, grid) -> 
     r = run_transient(text, sources={}, vectors=["bt", "vsense#branch"],
                       breakpoints=[g for g in grid if 0 < g < t_end])
     V, I = r["bt"], r["vsense#branch"]
-    E = np.concatenate([[0.0], np.cumsum(0.5 * (V[1:] * I[1:] + V[:-1] * I[:-1]) * np.diff(r.time))])
+    P = V * I
+    E = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * np.diff(r.time))])
     return dict(t=r.time, V=V, I=I, E=E, seconds=r.seconds)
 
 
@@ -312,8 +313,8 @@ def buck_study(bed, *, ms=(1, 10), log=print) -> dict:
     t_end = BUCK["t_end"]
     _, Y, _ = bed.answer(np.zeros(2))
     grid = np.arange(0.0, t_end * (1 + 1e-12), T / 10)
-    ref = monolithic(buck_circuit(), f"rbed bt 0 {float(-1 / Y[0, 1])!r}\n", grid[-1], T / 1000,
-                     grid)
+    bed_text = f"rbed bt 0 {float(-1 / Y[0, 1])!r}\n"
+    ref = monolithic(buck_circuit(), bed_text, grid[-1], T / 1000, grid)
     Ir = on_grid(ref["t"], ref["I"], grid[1:])
     rows, runs = [], {}
     for scheme in ("explicit", "implicit"):
@@ -324,9 +325,16 @@ def buck_study(bed, *, ms=(1, 10), log=print) -> dict:
             dI = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], grid[1:]) - Ir))
                        / np.max(np.abs(Ir)))
             dE = float(abs(r.E_circuit[-1] - ref["E"][-1]) / ref["E"][-1])
-            rows.append(dict(scheme=scheme, m=m, h=h, dI=dI, dE=dE, s=c.seconds))
+            same = monolithic(buck_circuit(), bed_text, grid[-1], min(h, T / 1000),
+                              np.arange(1, int(round(grid[-1] / h)) + 1) * h)
+            dI_same = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], grid[1:])
+                                          - on_grid(same["t"], same["I"], grid[1:])))
+                            / np.max(np.abs(Ir)))
+            rows.append(dict(scheme=scheme, m=m, h=h, dI=dI, dE=dE, s=c.seconds,
+                             dI_same=dI_same))
             runs[(scheme, m)] = r
-            log(f"  buck {scheme:<8} h = T/{10 * m:<4} dI {dI:.2e} dE {dE:.2e} {c.seconds:.2f} s")
+            log(f"  buck {scheme:<8} h = T/{10 * m:<4} dI {dI:.2e} dE {dE:.2e} (against the same "
+                f"breakpoints {dI_same:.1e}) {c.seconds:.2f} s")
     return dict(rows=rows, runs=runs, ref=ref, T=T)
 
 
@@ -394,9 +402,11 @@ def plot_order(st, dyn, path):
         if not rr:
             continue
         x = [tau / r["h"] for r in rr]
-        o = fitted_order([r["h"] for r in rr], [r["d_circuit"] for r in rr])
+        big = [r for r in rr if r["h"] > (r.get("dem_dt") or 0.0)]
+        o = fitted_order([r["h"] for r in big], [r["d_circuit"] for r in big])
         ax[1].loglog(x, [r["d_circuit"] for r in rr], "o-", color=c,
-                     label=f"{scheme}: |E_circuit - E_heat| / E_heat (order {o:.2f})")
+                     label=f"{scheme}: |E_circuit - E_heat| / E_heat (order {o:.2f} for "
+                     "h > the DEM step)")
     if dyn and dyn[0].get("dem_dt"):
         ax[1].axvline(tau / dyn[0]["dem_dt"], color="k", lw=0.8, ls=":",
                       label="h = the DEM time step")
@@ -417,7 +427,10 @@ def plot_dynamic(dyn, path):
     r = min((q for q in dyn if q["scheme"] == "implicit"), key=lambda q: q["h"])
     run = r["run"]
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
-    ax[0].plot(1e3 * run.t, 1e3 * r["R"][:len(run.t)], "C2")
+    ax[0].plot(1e3 * run.t, 1e3 * r["R"][:len(run.t)], "C2",
+               label="electric_resistance of the FMU at the communication points (steps: "
+               "the network re-solves)")
+    ax[0].legend(fontsize=7)
     ax[0].set_ylabel("bed resistance [mOhm]")
     ax[0].set_title(f"compacting bed, implicit coupling, h = {1e6 * r['h']:.2f} us")
     ax[1].plot(1e3 * run.circuit.time, run.circuit["vsense#branch"], "C0", label="bed current")
@@ -546,9 +559,9 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
            "The small bed with DEM, its lid driven down at 5 cm/s (validation/ngspice_cosim.py "
            "dynamic_bed_fmu): R falls from "
            f"{1e3 * Rd[0]:.1f} to {1e3 * Rd.min():.1f} mOhm during the pulse "
-           f"(run to 1.2 ms; DEM time step {1e6 * dem_dt:.1f} us). E_circuit: integral of V I at the terminals from ngspice's accepted "
-           "points; E_heat: sum(m c) x the rise of temperature_mean (heat transfer, no bath: "
-           "all Joule heat stays in the particles); sum P h: the FMU's joule_power x h.", "",
+           f"(run to 1.2 ms; DEM time step {1e6 * dem_dt:.1f} us). E_circuit: integral of V I "
+           "at the terminals from ngspice's accepted points; E_heat: sum(m c) x the rise of "
+           "temperature_mean (heat transfer, no bath: all Joule heat stays in the particles); sum P h: the FMU's joule_power x h.", "",
            "| coupling | h | E_circuit [J] | E_heat [J] | sum P h [J] | abs(E_circuit - E_heat) / "
            "E_heat |", "|---|---|---|---|---|---|"]
     md += [f"| {r['scheme']} | tau/{tau / r['h']:.0f} | {r['E_circuit']:.6f} | "
@@ -563,9 +576,13 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
            "(Simulation.energy_balance) closes to ~1e-11 on the same scene."]
     md += ["", "![dynamic](ngspice_cosim_dynamic.png)", "",
            "### Buck converter feeding the static bed", "",
-           "| coupling | h | current error | energy error | wall [s] |", "|---|---|---|---|---|"]
-    md += [f"| {r['scheme']} | T/{10 * r['m']} | {r['dI']:.2e} | {r['dE']:.2e} | {r['s']:.2f} |"
-           for r in bk["rows"]]
+           f"Reference: the monolithic run, TMAX = T/1000 (T = {1e6 * bk['T']:.0f} us, the "
+           "switching period); current error 2: against the monolithic run with the same "
+           "breakpoints.", "",
+           "| coupling | h | current error | energy error | current error 2 | wall [s] |",
+           "|---|---|---|---|---|---|"]
+    md += [f"| {r['scheme']} | T/{10 * r['m']} | {r['dI']:.2e} | {r['dE']:.2e} | "
+           f"{r['dI_same']:.1e} | {r['s']:.2f} |" for r in bk["rows"]]
     md += ["", "![buck](ngspice_cosim_buck.png)", ""]
     return "\n".join(md) + "\n"
 
