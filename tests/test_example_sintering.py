@@ -20,7 +20,7 @@ def ex():
 
 
 def test_pulse_with_rho_T_heats_more_and_closes_its_energy(ex, tmp_path):
-    kw = dict(n=60, current=2000.0, t_on=0.01, t_end=0.02, sample=2e-3, tol=1e-2)
+    kw = {"n": 60, "current": 2000.0, "t_on": 0.01, "t_end": 0.02, "sample": 2e-3, "tol": 1e-2}
     runs = {"rho(T)": ex.run(ex.ALPHA_CU, **kw), "constant rho": ex.run(0.0, **kw)}
     hot, const = runs["rho(T)"], runs["constant rho"]
     assert hot["resistance"][0] == pytest.approx(const["resistance"][0], rel=1e-12)

@@ -58,7 +58,7 @@ def test_alpha_pi_over_2_maps_the_wire_law_onto_holm_for_any_materials():
     alpha = pi/2 and l_c = a equals Holm's (rho_a + rho_b)/(4a) contact by contact; another alpha
     scales it by 2 alpha / pi."""
     mats = [gallery.copper(), gallery.copper("brass", rho=1e-7)]
-    kw = dict(materials=mats, material=["copper", "brass", "copper", "brass"])
+    kw = {"materials": mats, "material": ["copper", "brass", "copper", "brass"]}
     holm = build_network(chain(contact_resistance_model="holm", **kw))
     a, aw = radii()
     want = (gallery.RHO_CU + 1e-7) / (4 * a)

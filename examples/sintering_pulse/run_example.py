@@ -70,7 +70,7 @@ def run(coefficient: float, *, t_end=T_END, sample=SAMPLE, log=None, **kw) -> di
     sim.initialize()
     rec = {k: [] for k in ("time", "current", "resistance", "T_max", "T_mean", "electric",
                            "stored", "baths", "solves")}
-    n = int(round(t_end / sample))
+    n = round(t_end / sample)
     t0 = time.perf_counter()
     for k in range(n + 1):
         if k:
@@ -114,7 +114,7 @@ def plot(path: Path, runs: dict) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
-    style = {"rho(T)": dict(color="C3"), "constant rho": dict(color="C0", ls="--")}
+    style = {"rho(T)": {"color": "C3"}, "constant rho": {"color": "C0", "ls": "--"}}
     for name, r in runs.items():
         t = r["time"] * 1e3
         ax[0].plot(t, r["current"], label=name, **style[name])

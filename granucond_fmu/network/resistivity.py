@@ -26,8 +26,12 @@ import math
 import numpy as np
 
 from granucond_fmu.errors import SceneError, SimulationError
-from granucond_fmu.materials import (material_indices, resistivity_laws, sphere_resistivity,
-                                     sphere_resistivity_slope)
+from granucond_fmu.materials import (
+    material_indices,
+    resistivity_laws,
+    sphere_resistivity,
+    sphere_resistivity_slope,
+)
 
 
 class ResistivityCoupling:
