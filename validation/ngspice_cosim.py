@@ -561,7 +561,8 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
            f"{1e3 * Rd[0]:.1f} to {1e3 * Rd.min():.1f} mOhm during the pulse "
            f"(run to 1.2 ms; DEM time step {1e6 * dem_dt:.1f} us). E_circuit: integral of V I "
            "at the terminals from ngspice's accepted points; E_heat: sum(m c) x the rise of "
-           "temperature_mean (heat transfer, no bath: all Joule heat stays in the particles); sum P h: the FMU's joule_power x h.", "",
+           "temperature_mean (heat transfer, no bath: all Joule heat stays in the particles); "
+           "sum P h: the FMU's joule_power x h.", "",
            "| coupling | h | E_circuit [J] | E_heat [J] | sum P h [J] | abs(E_circuit - E_heat) / "
            "E_heat |", "|---|---|---|---|---|---|"]
     md += [f"| {r['scheme']} | tau/{tau / r['h']:.0f} | {r['E_circuit']:.6f} | "
