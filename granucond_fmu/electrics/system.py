@@ -202,6 +202,12 @@ class ElectricSystem:
         self._x = None
 
     @property
+    def method(self) -> str:
+        """The solver method this system's solves use ("direct", "cg_amg", ...): the scene's
+        `solver` with "auto" resolved by the system's size."""
+        return solvers.choose(self.n_unknowns, self.solver_name)
+
+    @property
     def solver(self):
         """The solver set up at the first solve (a `solvers.interface.Solver`), None before."""
         return self._solver

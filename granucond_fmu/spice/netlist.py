@@ -394,7 +394,6 @@ def _all_pin_conductances(source, net):
     settings)."""
     from granucond_fmu.electrics.ports import port_relation
     from granucond_fmu.simulation import Simulation
-    from granucond_fmu.solvers.registry import choose
 
     kw = {}
     if isinstance(source, Simulation):
@@ -411,7 +410,7 @@ def _all_pin_conductances(source, net):
         system = ElectricSystem(net, ["voltage"] * net.n_meshes, **kw)
         Y = port_relation(system).conductance_matrix()
     # a direct solve's Y is good to rounding; an iterative one's to about its tolerance
-    method = choose(system.n_unknowns, system.solver_name)
+    method = system.method
     if method == "direct":
         return Y, 1e-9, "direct"
     return Y, max(1e-9, 1e4 * system.tol), f"{method}, tolerance {system.tol:g}"
