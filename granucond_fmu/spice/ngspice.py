@@ -9,6 +9,11 @@ Two runners, one result type (`SpiceResult`: node potentials [V] and voltage-sou
                        by `read_rawfile`
     run(text, runner="auto")   the shared library when PySpice can load it, else the batch runner
 
+Transients with EXTERNAL sources (spice/transient.py, the co-simulation of spice/cosim.py) use the
+same shared instance: `_shared()` creates it with SendData on and routes PySpice's
+GetVSRCData/GetISRCData/SendData callbacks to `_Shared.external`, a handler present only while
+such a transient runs (otherwise external sources read 0 and accepted points are ignored).
+
 Results are never read from ngspice's `print` output: it has 6 significant digits, which would make
 every comparison below 1e-6 meaningless.
 
