@@ -132,3 +132,36 @@ def test_example_writes_both_circuits(tmp_path):
     b, _ = res["buck"]
     I_end = b.circuit["vsense#branch"][-1]
     assert 10.0 < I_end < 12.0 / 0.0194
+
+
+@pytest.mark.slow
+def test_full_static_study_orders(fmus):
+    """The report's sweep tau/10 ... tau/1000: explicit current and energy first order (0.9..1.1
+    fitted over five steps), implicit at rounding level against the monolithic run with the same
+    breakpoints at every step."""
+    (fmu, scene), _ = fmus
+    bed = nc.FMUBed(fmu, scene, name="bedfull")
+    try:
+        out = nc.static_study(bed, log=lambda *a: None)
+    finally:
+        bed.close()
+    oI, oE = out["orders"]["explicit"]
+    assert 0.9 < oI < 1.1 and 0.9 < oE < 1.1
+    for r in out["rows"]:
+        if r["scheme"] == "implicit":
+            assert r["dI_same"] < 1e-10 and r["dI"] < 2e-6, r
+
+
+@pytest.mark.slow
+def test_compacting_bed_energy_balance(tmp_path):
+    """The compacting bed (DEM, lid at 5 cm/s): R falls by over 30 % during the pulse, and the
+    energy the circuit delivers equals sum(m c) dT_mean to 1.5e-2 at tau/10 and 3e-3 at tau/30
+    (communication steps above the DEM step: the error falls with h)."""
+    fmu, scene = nc.dynamic_bed_fmu(tmp_path)
+    tau = nc.pulse_tau()
+    rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 30], t_end=1.2e-3,
+                             log=lambda *a: None)
+    R = rows[-1]["R"][np.isfinite(rows[-1]["R"])]
+    assert R.min() < 0.7 * R[0]
+    assert rows[0]["d_circuit"] < 1.5e-2
+    assert rows[1]["d_circuit"] < 3e-3 and rows[1]["d_circuit"] < rows[0]["d_circuit"] / 2
