@@ -504,3 +504,27 @@ def test_probe_times_are_the_grid_without_rounding_noise(tmp_path):
         assert text == repr(float(f"{k * dt_out:.15g}")), (k, text)
         assert abs(t - k * dt_out) <= 1e-15 * max(t, dt_out)
     assert float(times[-1]) == 0.006
+
+
+def test_scene_hash_leaves_out_settings_at_their_default():
+    """A key added later at its default keeps the hash of files saved before it; any other value
+    of it changes the hash."""
+    import dataclasses
+
+    from granucond_fmu.io.state_file import _canonical
+
+    @dataclasses.dataclass
+    class Old:
+        a: float = 1.0
+
+    @dataclasses.dataclass
+    class New:
+        a: float = 1.0
+        added: float | None = None
+        tol: float = 1e-3
+
+    assert _canonical(Old(a=2.0)) == _canonical(New(a=2.0))
+    assert _canonical(Old(a=2.0)) != _canonical(New(a=2.0, added=0.5))
+    assert _canonical(Old(a=2.0)) != _canonical(New(a=2.0, tol=2e-3))
+    # 1 (int) is not the float default 1.0 of `a`: kept, so the hash sees the type change too
+    assert _canonical(New(a=1)) != _canonical(New())

@@ -1,12 +1,12 @@
 """The saved state of a Simulation (restart files, the FMU's serialized state): data only.
 
-Format "granucond-state", version 2 (README, "Restart / state file format"): a NumPy .npz archive
+Format "granucond-state", version 3 (README, "Restart / state file format"): a NumPy .npz archive
 (a zip of .npy files, `np.savez`, uncompressed) holding
 
     __header__      uint8 array: UTF-8 JSON object (NaN and +-Infinity written as Python's json does)
     <name>          numeric arrays (bool, int, uint, float), e.g. "dem/x", "heat/T", "net/G"
 
-The header holds {"format": "granucond-state", "version": 2, "scene": <sha256 of the scene>,
+The header holds {"format": "granucond-state", "version": 3, "scene": <sha256 of the scene>,
 "sim": {plain values of the Simulation}, "extra": {what the caller adds: the run schedule, the
 FMU's variables}}. Reading never unpickles (`allow_pickle=False`: an object array is refused) and
 never executes anything; every entry is checked (zip CRC, the header's format, version and keys,
@@ -16,7 +16,9 @@ what is wrong (`StateError`).
 `scene_hash` is the sha256 of a canonical JSON of the checked scene as it starts (particles,
 meshes, materials, settings; arrays by dtype, shape and the sha256 of their bytes), leaving out
 what a continued run may change: [simulation] duration and the output settings (output_interval,
-vtk, vtk_interval, restart_interval), and file names and lines.
+vtk, vtk_interval, restart_interval), and file names and lines. A setting at its declared default
+is left out too, so that a key added in a later version (at its default in every older scene)
+keeps the hash of the files saved before it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import numpy as np
 from granucond_fmu.errors import GranuCondError
 
 FORMAT = "granucond-state"
-VERSION = 2
+VERSION = 3  # 3: settings at their defaults left out of the scene hash (2 hashed every field)
 HEADER = "__header__"
 # [simulation] keys a continued run may change (a longer run, other output intervals)
 FREE_SIMULATION_KEYS = ("duration", "output_interval", "vtk", "vtk_interval", "restart_interval")
@@ -95,7 +97,8 @@ def loads(blob: bytes, source: str = "state") -> tuple[dict, dict]:
         raise StateError(f"{source}: format {header.get('format')!r}, not {FORMAT!r}")
     if header.get("version") != VERSION:
         raise StateError(f"{source}: {FORMAT} version {header.get('version')!r}; this GranuCond "
-                         f"reads version {VERSION} only")
+                         f"reads version {VERSION} only (version 2 files hashed their scene "
+                         "differently: run again, or continue with the GranuCond that wrote it)")
     for k, a in arrays.items():
         if a.dtype.kind not in _NUMERIC:
             raise StateError(f"{source}: entry {k!r} has dtype {a.dtype}, not a numeric array")
@@ -205,10 +208,22 @@ def from_plain(v):
 _SKIP_FIELDS = {"file", "line", "_src"}
 
 
+_PLAIN = (bool, int, float, str, type(None))
+
+
+def _at_default(f, value) -> bool:
+    """The dataclass field `f` holds its declared default (a plain value, the same type)."""
+    if f.default is dataclasses.MISSING or not isinstance(value, _PLAIN):
+        return False
+    return type(value) is type(f.default) and (value == f.default or value is f.default)
+
+
 def _canonical(v):
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        # a field at its default is left out: a key added in a later version (at its default in
+        # every older scene) keeps the hash of the files saved before it
         return {f.name: _canonical(getattr(v, f.name)) for f in dataclasses.fields(v)
-                if f.name not in _SKIP_FIELDS}
+                if f.name not in _SKIP_FIELDS and not _at_default(f, getattr(v, f.name))}
     if isinstance(v, np.ndarray):
         if v.dtype.kind == "O":
             return [_canonical(x) for x in v.tolist()]
