@@ -15,8 +15,8 @@ if not ngspice.shared_available():
     pytest.skip(f"the ngspice shared library is missing; {ngspice.INSTALL_HINT}",
                 allow_module_level=True)
 
-from granucond_fmu.spice.transient import run_transient  # noqa: E402
-from validation import ngspice_cosim as nc  # noqa: E402
+from granucond_fmu.spice.transient import run_transient
+from validation import ngspice_cosim as nc
 
 RC = ("rc\nix 0 a external\nr1 a 0 2\nc1 a 0 1u\n.options reltol=1e-7\n"
       ".tran 1e-8 1e-5 0 1e-8\n.end\n")
@@ -55,7 +55,7 @@ def test_external_source_reaches_the_circuit_and_breakpoints_land_exactly():
 
 def test_exception_in_a_source_is_raised_after_the_run():
     def bad(t):
-        raise ValueError("no value at %g" % t)
+        raise ValueError(f"no value at {t:g}")
 
     with pytest.raises(ValueError, match="no value"):
         run_transient(RC, sources={"ix": bad}, vectors=["a"])

@@ -240,7 +240,7 @@ def static_study(bed, circuit=None, *, tau=None, t_end=None, ms=(1, 3, 10, 30, 1
             # the monolithic run with the co-simulation's breakpoints (each restarts ngspice's
             # integration at first order): how much of the difference is ngspice's own
             same = monolithic(circuit, bed_text, grid[-1], min(tmax, h),
-                              np.arange(1, int(round(grid[-1] / h)) + 1) * h)
+                              np.arange(1, round(grid[-1] / h) + 1) * h)
             dI_same = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], cmp)
                                           - on_grid(same["t"], same["I"], cmp)))
                             / np.max(np.abs(same["I"])))
@@ -326,7 +326,7 @@ def buck_study(bed, *, ms=(1, 10), log=print) -> dict:
                        / np.max(np.abs(Ir)))
             dE = float(abs(r.E_circuit[-1] - ref["E"][-1]) / ref["E"][-1])
             same = monolithic(buck_circuit(), bed_text, grid[-1], min(h, T / 1000),
-                              np.arange(1, int(round(grid[-1] / h)) + 1) * h)
+                              np.arange(1, round(grid[-1] / h) + 1) * h)
             dI_same = float(np.max(np.abs(on_grid(c.time, c["vsense#branch"], grid[1:])
                                           - on_grid(same["t"], same["I"], grid[1:])))
                             / np.max(np.abs(Ir)))

@@ -27,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 OUT = HERE / "out"
 sys.path.insert(0, str(ROOT))
-from validation import ngspice_cosim as nc  # noqa: E402
+from validation import ngspice_cosim as nc
 
 
 def run_circuit(fmu, scene, circuit, h, t_end, scheme):

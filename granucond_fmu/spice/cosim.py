@@ -96,7 +96,7 @@ def cosimulate(circuit: str, bed, nodes: dict, *, h: float, t_end: float, scheme
     missing = [p for p in pins if p not in nodes]
     if missing:
         raise SetupError(f"nodes has no circuit node for the bed's pins {missing} (pins: {pins})")
-    n = int(round(t_end / h))
+    n = round(t_end / h)
     t_end = float(n * h)
     h = float(h)
     grid = np.arange(n + 1) * h

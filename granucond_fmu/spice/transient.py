@@ -97,7 +97,7 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
     the EXTERNAL sources answered by `sources` {name: f(t [s]) -> value [A or V]}, landing on
     every time in `breakpoints` [s]; returns the accepted points (TransientResult) and calls
     on_accept(t, {vector: value}) at each of them."""
-    ng, ffi, ffi_string = _ng._shared()
+    ng, _ffi, ffi_string = _ng._shared()
     cls = type(ng)
     if cls.external is not None:
         raise _ng.SpiceError("another ngspice transient is running in this process (the shared "
