@@ -90,6 +90,8 @@ def cosimulate(circuit: str, bed, nodes: dict, *, h: float, t_end: float, scheme
     options: extra `.options` text (e.g. "reltol=1e-6"); uic: start from the circuit's initial
     conditions (`.tran ... uic`: capacitors' ic=, everything else 0) instead of an operating
     point (the pins start at 0 V). Returns a CosimResult."""
+    if scheme not in SCHEMES:
+        raise SetupError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     if not (h > 0 and t_end > 0):
         raise SetupError(f"h and t_end must be > 0, got h={h!r}, t_end={t_end!r}")
     pins = list(bed.pins)
