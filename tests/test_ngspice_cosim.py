@@ -165,3 +165,22 @@ def test_compacting_bed_energy_balance(tmp_path):
     assert R.min() < 0.7 * R[0]
     assert rows[0]["d_circuit"] < 1.5e-2
     assert rows[1]["d_circuit"] < 3e-3 and rows[1]["d_circuit"] < rows[0]["d_circuit"] / 2
+
+
+@pytest.mark.parametrize("kw, says", [(dict(scheme="implict"), "scheme must be one of"),
+                                      (dict(nodes={"lid": "bt"}), "floor"),
+                                      (dict(h=0.0), "h and t_end must be > 0")])
+def test_bad_arguments_are_refused_before_the_bed_is_asked(kw, says):
+    from granucond_fmu.errors import SetupError
+    from granucond_fmu.spice.cosim import cosimulate
+
+    class Bed:
+        pins = ["floor", "lid"]
+
+        def answer(self, V):
+            raise AssertionError("the bed was asked")
+
+    args = dict(nodes={"floor": "0", "lid": "bt"}, h=1e-6, t_end=1e-5, scheme="implicit")
+    args.update(kw)
+    with pytest.raises(SetupError, match=says):
+        cosimulate("c\nr1 bt 0 1\n", Bed(), args.pop("nodes"), **args)
