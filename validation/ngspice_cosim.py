@@ -1,7 +1,7 @@
 """The bed inside a power-electronics circuit: GranuCond.fmu co-simulated with ngspice
 (granucond_fmu/spice/cosim.py) against ngspice's monolithic transient of the same circuit.
 
-    python -m validation.ngspice_cosim [-o DIR]      # the study, its table and plots (~1 min)
+    python -m validation.ngspice_cosim [-o DIR]      # the study, its table and plots (~3 min)
 
 Circuits (SI units; the bed between node `bt` and ground, its current measured by `vsense`):
 
