@@ -535,7 +535,7 @@ class Simulation:
 
     def _catch_up(self) -> None:
         """The per-contact state of the values that set_port_electrodes set."""
-        if self._state_behind and self.ports is not None:
+        if self._state_behind and self.ports is not None and self.solve_enabled:
             self._finish(self.ports.state(self.values))
             self.superpositions += 1
 
