@@ -15,7 +15,9 @@
      the heat advance, and set + do_step + get, where each new voltage gives new heat sources;
    * "before": the same FMU instances with the per-step fast paths off (slave.fast_paths = False:
      the checked generic path, the full superposition for every new input, heat steps one by one
-     with the stability bound computed anew, HeatTransfer.kernel = False), in the same run.
+     with the stability bound computed anew, HeatTransfer.kernel = False), in the same run. It
+     still has the new binary and the unrolled y = H u, so it is a little faster than the code
+     before them was (README, FMU speed: that tree measured alongside).
 2. Steps per second when every step moves the particles and re-solves: the small bed with DEM
    (fmu_src/testing.dynamic_scene_toml: skin_distance 1e-12 m) and a communication step of 50 DEM
    steps (one re-solve, k = 2 port solves, per step).
