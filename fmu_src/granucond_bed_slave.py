@@ -246,7 +246,7 @@ class GranuCondBedFMU(Fmi2Slave):
                         self.is_set.update(vrs)
                         self.dirty = True
                         return
-        except Exception:  # noqa: BLE001 (not numbers: _set_many says what is wrong)
+        except Exception:  # noqa: BLE001, S110 (not numbers: _set_many says what is wrong)
             pass
         self._set_many(vrs, values, "Real")
 

@@ -550,7 +550,7 @@ class Simulation:
                 or self._mod_next < len(self.scene.modifications) or not self.scene.is_static):
             return False
         a = t_end if t_end >= 0.0 else -t_end  # advance's tolerance, 1e-12 max(1, |t_end|)
-        if self.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):
+        if self.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):  # noqa: FURB136 (no call)
             self.time = t_end
         return True
 

@@ -137,7 +137,7 @@ def test_heat_kernel_is_the_step_by_step_path_and_conserves_energy(heat_scene):
     work = np.empty_like(T1)
     b1, t1 = advance_explicit(T1, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt, 2000,
                               work, 0.0, 0.0)
-    b2, t2 = advance_explicit_reference(T2, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt,
+    b2, _ = advance_explicit_reference(T2, h.C, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source, dt,
                                         2000, 0.0, 0.0)
     rise = np.abs(T2 - h.T).max()
     assert rise > 1.0

@@ -264,7 +264,7 @@ class HeatTransfer:
             return self.advance_reference(duration, safety)
         stable = self.stable_step()
         lim = stable * safety
-        n = max(1, int(math.ceil(duration / lim))) if math.isfinite(lim) else 1
+        n = max(1, math.ceil(duration / lim)) if math.isfinite(lim) else 1
         dt = duration / n
         if not dt <= stable:  # a safety > 1: step() raises its stability error
             self.step(dt)
@@ -282,7 +282,7 @@ class HeatTransfer:
         before/after)."""
         self._stable = None
         lim = self.stable_step() * safety
-        n = max(1, int(math.ceil(duration / lim))) if math.isfinite(lim) else 1
+        n = max(1, math.ceil(duration / lim)) if math.isfinite(lim) else 1
         for _ in range(n):
             self._stable = None
             self.step(duration / n)
