@@ -184,3 +184,53 @@ def test_bad_arguments_are_refused_before_the_bed_is_asked(kw, says):
     args.update(kw)
     with pytest.raises(SetupError, match=says):
         cosimulate("c\nr1 bt 0 1\n", Bed(), args.pop("nodes"), **args)
+
+
+class _ResistorBed:
+    """A three-electrode resistive bed (conductances between the pins [S]) with the FMU's
+    protocol: I = Y V, Y the Laplacian."""
+
+    pins = ["a", "b", "c"]
+
+    def __init__(self, g_ab, g_ac, g_bc):
+        self.g = dict(ab=g_ab, ac=g_ac, bc=g_bc)
+        g = self.g
+        self.Y = np.array([[g["ab"] + g["ac"], -g["ab"], -g["ac"]],
+                           [-g["ab"], g["ab"] + g["bc"], -g["bc"]],
+                           [-g["ac"], -g["bc"], g["ac"] + g["bc"]]])
+
+    def answer(self, V):
+        I = self.Y @ V
+        return I, self.Y, float(V @ I)
+
+    def step(self, t, h):
+        pass
+
+
+@pytest.mark.parametrize("scheme, tol", [("implicit", 1e-10), ("explicit", 0.1)])
+def test_three_pin_bed_against_its_resistors(scheme, tol):
+    """Pins a and b driven through RC sections, c on ground: the co-simulated pin potentials
+    against the monolithic run of the same three resistors with the same breakpoints -- the
+    implicit (matrix Norton) form to 1e-10, the explicit one within its O(h) 10 %."""
+    from granucond_fmu.spice.cosim import cosimulate
+
+    bed = _ResistorBed(2.0, 1.0, 0.5)
+    circuit = ("three pins\nv1 s1 0 pulse(0 1 0 1u 1u 1 2)\nr1 s1 na 1\nca na 0 1u\n"
+               "v2 s2 0 pulse(0 -2 2u 1u 1u 1 2)\nr2 s2 nb 2\ncb nb 0 2u\n")
+    h, t_end = 2e-7, 1e-5
+    r = cosimulate(circuit, bed, {"a": "na", "b": "nb", "c": "0"}, h=h, t_end=t_end,
+                   scheme=scheme, options="reltol=1e-8", max_step=h)
+    mono = circuit + "".join(f"rg{k} {x} {y} {1 / bed.g[k]!r}\n" for k, x, y in
+                             (("ab", "na", "nb"), ("ac", "na", "0"), ("bc", "nb", "0")))
+    mono += f".options reltol=1e-8\n.tran {h!r} {t_end!r} 0 {h!r}\n.end\n"
+    grid = np.arange(1, 51) * h
+    ref = run_transient(mono, sources={}, vectors=["na", "nb"], breakpoints=grid)
+    for node in ("na", "nb"):
+        a = r.circuit[node][np.searchsorted(r.circuit.time, grid)]
+        b = ref[node][np.searchsorted(ref.time, grid)]
+        err = np.max(np.abs(a - b)) / np.max(np.abs(b))
+        # measured: implicit 1.3e-14 / 3.0e-14, explicit 4.3e-2 / 2.9e-2
+        assert err < tol, (node, err)
+        if scheme == "explicit":
+            assert err > 1e-3  # the zero-order hold's error is there (h Y/C = 0.6 at pin a)
+    assert r.late_requests == 0
