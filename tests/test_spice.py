@@ -74,16 +74,16 @@ def test_note_lines_are_not_fatal_and_are_kept():
     runner's callback keeps them as messages."""
     from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi
 
-    ng = spice._shared()[0]
+    ng = spice.shared_instance()[0]
     line = ffi.new("char[]", b"stderr Note: Starting dynamic gmin stepping")
     ng.clear_output()
     NgSpiceShared._send_char(line, 0, ng._self_c)  # PySpice's own filter
     assert ng._error_in_stderr is True
     ng.clear_output()
-    ng._notes.clear()
+    ng.notes.clear()
     type(ng)._send_char(line, 0, ng._self_c)  # ours
     assert not ng._error_in_stderr
-    assert ng._notes == ["Note: Starting dynamic gmin stepping"]
+    assert ng.notes == ["Note: Starting dynamic gmin stepping"]
     out = spice.run_shared("t\nV1 a 0 DC 1\nR1 a 0 2\n.op\n.end\n")
     assert out.currents["v1"] == -0.5
 

@@ -10,7 +10,7 @@ Two runners, one result type (`SpiceResult`: node potentials [V] and voltage-sou
     run(text, runner="auto")   the shared library when PySpice can load it, else the batch runner
 
 Transients with EXTERNAL sources (spice/transient.py, the co-simulation of spice/cosim.py) use the
-same shared instance: `_shared()` creates it with SendData on and routes PySpice's
+same shared instance: `shared_instance()` creates it with SendData on and routes PySpice's
 GetVSRCData/GetISRCData/SendData callbacks to `_Shared.external`, a handler present only while
 such a transient runs (otherwise external sources read 0 and accepted points are ignored).
 
@@ -176,7 +176,7 @@ def read_rawfile(path):
     return plots
 
 
-def _check_messages(lines, runner, strict=True):
+def check_messages(lines, runner, strict=True):
     bad = [ln.strip() for ln in lines if any(f.lower() in ln.lower() for f in _FATAL)]
     if strict and bad:
         raise SpiceError(f"ngspice ({runner}) did not solve the circuit as a plain linear operating "
@@ -265,7 +265,7 @@ def run_batch(text: str, *, timeout: float | None = None, keep_dir: str | None =
         pl = plots[-1]
         volt, cur = _split_vectors(pl["names"], pl["data"][0].real)
         lines = (p.stdout + "\n" + p.stderr).splitlines()
-        _check_messages(lines, "batch", strict)
+        check_messages(lines, "batch", strict)
         msgs = [ln for ln in lines if ln.startswith(_BENIGN)]
         return SpiceResult(volt, cur, seconds, "batch", msgs)
     finally:
@@ -299,7 +299,7 @@ def shared_library_path() -> str:
 _SHARED = None
 
 
-def _shared():
+def shared_instance():
     """The one NgSpiceShared instance of this process (ngspice's library is a singleton)."""
     global _SHARED
     if _SHARED is not None:
@@ -325,17 +325,17 @@ def _shared():
             if prefix == "stderr":
                 self._stderr.append(content)
                 if content.startswith(_BENIGN) or not content.strip():
-                    self._notes.append(content)
+                    self.notes.append(content)
                 else:
                     self._error_in_stderr = True
-                    self._errors.append(content)
+                    self.errors.append(content)
             else:
                 self._stdout.append(content)
                 if "error" in content.lower():
                     self._error_in_stdout = True
-                    self._errors.append(content)
+                    self.errors.append(content)
                 elif content.startswith(_BENIGN):
-                    self._notes.append(content)
+                    self.notes.append(content)
             return 0
 
         # EXTERNAL sources and accepted time points, for the transient runner (spice/transient.py):
@@ -363,8 +363,8 @@ def _shared():
             return 0
 
     _Shared.LIBRARY_PATH = shared_library_path()  # quirk 1: never the unversioned default
-    _Shared._notes = []
-    _Shared._errors = []
+    _Shared.notes = []
+    _Shared.errors = []
     try:
         inst = _Shared.new_instance(send_data=True)  # SendData: spice/transient.py
     except OSError as e:
@@ -376,14 +376,14 @@ def _shared():
 def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
     """Run netlist `text` in the shared ngspice library and read the operating-point vectors
     (float64) straight from ngspice's memory."""
-    ng, ffi, ffi_string = _shared()
+    ng, ffi, ffi_string = shared_instance()
     if strict:
         check_netlist(text)
     from PySpice.Spice.NgSpice.Shared import NgSpiceCommandError
 
     lib = ng._ngspice_shared
-    ng._notes.clear()
-    ng._errors.clear()
+    ng.notes.clear()
+    ng.errors.clear()
     t = time.perf_counter()
     try:
         ng.destroy()  # the previous plots: free them and make the new one unambiguous
@@ -393,19 +393,19 @@ def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
         ng.remove_circuit()
     except Exception:
         pass
-    ng._notes.clear()
-    ng._errors.clear()
+    ng.notes.clear()
+    ng.errors.clear()
     try:
         ng.load_circuit(text)
-        if ng._errors:
-            raise SpiceError("ngspice rejected the netlist: " + " | ".join(ng._errors[:5]))
+        if ng.errors:
+            raise SpiceError("ngspice rejected the netlist: " + " | ".join(ng.errors[:5]))
         ng.run()
     except NgSpiceCommandError:
-        raise SpiceError("ngspice failed: " + " | ".join(ng._errors[:5])) from None
+        raise SpiceError("ngspice failed: " + " | ".join(ng.errors[:5])) from None
     except SpiceError:
         raise
     except Exception as e:  # PySpice raises NameError / NgSpiceCircuitError on a bad netlist
-        raise SpiceError(f"ngspice failed: {e} " + " | ".join(ng._errors[:5])) from None
+        raise SpiceError(f"ngspice failed: {e} " + " | ".join(ng.errors[:5])) from None
     plot = ng.last_plot
     if not plot.lower().startswith("op"):
         raise SpiceError(f"ngspice produced plot {plot!r}, not an operating point (does the "
@@ -426,14 +426,14 @@ def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
         names.append(name)
         values.append(float(val))
     seconds = time.perf_counter() - t
-    _check_messages(ng._notes + ng._stdout, "shared", strict)
+    check_messages(ng.notes + ng._stdout, "shared", strict)
     volt, cur = _split_vectors(names, values)
-    return SpiceResult(volt, cur, seconds, "shared", list(ng._notes))
+    return SpiceResult(volt, cur, seconds, "shared", list(ng.notes))
 
 
 def shared_available() -> bool:
     try:
-        _shared()
+        shared_instance()
         return True
     except SpiceNotInstalled:
         return False

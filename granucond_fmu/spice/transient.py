@@ -19,7 +19,7 @@ t_k. A co-simulation master therefore sees the circuit's accepted state at each 
 in `on_accept` and can change what the sources return for the times after it (transient docs:
 granucond_fmu/spice/cosim.py). Measured: the accepted times equal the breakpoints bit for bit.
 
-The callbacks are the ones PySpice 1.5 registers once per process (ngspice.py `_shared`): one
+The callbacks are the ones PySpice 1.5 registers once per process (ngspice.py `shared_instance`): one
 handler is active at a time (`_Shared.external`), removed after the run, so `run_shared` is
 unaffected. A Python exception inside a callback cannot cross ngspice's C frames: it is kept, the
 sources then return 0, and `run_transient` raises it after ngspice returns.
@@ -97,7 +97,7 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
     the EXTERNAL sources answered by `sources` {name: f(t [s]) -> value [A or V]}, landing on
     every time in `breakpoints` [s]; returns the accepted points (TransientResult) and calls
     on_accept(t, {vector: value}) at each of them."""
-    ng, _ffi, ffi_string = _ng._shared()
+    ng, _ffi, ffi_string = _ng.shared_instance()
     cls = type(ng)
     if cls.external is not None:
         raise _ng.SpiceError("another ngspice transient is running in this process (the shared "
@@ -109,13 +109,13 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
         ng.destroy()
     except Exception:
         pass
-    ng._notes.clear()
-    ng._errors.clear()
+    ng.notes.clear()
+    ng.errors.clear()
     cls.external = h
     try:
         ng.load_circuit(text)
-        if ng._errors:
-            raise _ng.SpiceError("ngspice rejected the netlist: " + " | ".join(ng._errors[:5]))
+        if ng.errors:
+            raise _ng.SpiceError("ngspice rejected the netlist: " + " | ".join(ng.errors[:5]))
         for tb in breakpoints:
             if not lib.ngSpice_SetBkpt(float(tb)):
                 raise _ng.SpiceError(f"ngspice refused a breakpoint at {tb!r} s")
@@ -123,13 +123,13 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
     except _ng.SpiceError:
         raise
     except Exception as e:  # PySpice's NgSpiceCommandError and friends
-        raise _ng.SpiceError(f"ngspice failed: {e} " + " | ".join(ng._errors[:5])) from None
+        raise _ng.SpiceError(f"ngspice failed: {e} " + " | ".join(ng.errors[:5])) from None
     finally:
         cls.external = None
     if h.error is not None:
         raise h.error
-    _ng._check_messages(ng._notes + ng._stdout, "shared (transient)")
+    _ng.check_messages(ng.notes + ng._stdout, "shared (transient)")
     rows = np.array(h.rows, dtype=float).reshape(-1, 1 + len(h.vectors))
     values = {v: rows[:, k + 1].copy() for k, v in enumerate(h.vectors)}
     return TransientResult(rows[:, 0].copy(), values, _time.perf_counter() - t0,
-                           h.requests, list(ng._notes))
+                           h.requests, list(ng.notes))
