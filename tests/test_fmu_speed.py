@@ -243,7 +243,7 @@ def test_advance_idle_moves_only_the_clock_and_only_where_nothing_can_happen(hea
 @pytest.mark.parametrize("kinds", [[True], [True, True], [True, False], [False, True, True],
                                    [True, False, True, False, True, False, True, True, False]])
 def test_unrolled_port_values_are_the_loop_to_the_bit(kinds):
-    from granucond_fmu.electrics.ports import _unrolled
+    from granucond_fmu.electrics.ports import _unrolled, outputs_loop
 
     rng = np.random.default_rng(len(kinds))
     k = len(kinds)
@@ -253,17 +253,8 @@ def test_unrolled_port_values_are_the_loop_to_the_bit(kinds):
     if k > 8:
         assert fast is None  # the loop serves
         return
-    y, v, i = [], [], []
-    power = 0.0
-    for row, is_v, um in zip(rows, kinds, u):
-        ym = 0.0
-        for h, un in zip(row, u):
-            ym += h * un
-        y.append(ym)
-        vm, im = (um, ym) if is_v else (ym, um)
-        v.append(vm)
-        i.append(im)
-        power += vm * im
+    y, v, i, power = outputs_loop(rows, kinds, u)
+    assert power == sum(a * b for a, b in zip(v, i)) and len(y) == k
     assert fast(*u) == (y, v, i, power)
 
 

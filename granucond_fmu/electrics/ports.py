@@ -80,18 +80,7 @@ class PortRelation:
         most of an FMU step; up to 8 electrodes the products are unrolled (_unrolled)."""
         if self._fast is not None:
             return self._fast(*u)
-        y, v, i = [], [], []
-        power = 0.0
-        for row, is_v, um in zip(self._rows, self._kinds, u):
-            ym = 0.0
-            for h, un in zip(row, u):
-                ym += h * un
-            y.append(ym)
-            vm, im = (um, ym) if is_v else (ym, um)
-            v.append(vm)
-            i.append(im)
-            power += vm * im
-        return y, v, i, power
+        return outputs_loop(self._rows, self._kinds, u)
 
     def outputs(self, u) -> np.ndarray:
         """y = H u: currents [A] of voltage electrodes, voltages [V] of current electrodes."""
@@ -192,3 +181,22 @@ def port_relation(system: ElectricSystem) -> PortRelation:
                 uidx = system.uidx[N + n]
                 H[n, m] = st.mesh_voltage[n] if uidx >= 0 else np.nan
     return PortRelation(system, X, H, states)
+
+
+def outputs_loop(rows, kinds, u):
+    """(y, v, i, power) of the port relation y = H u in plain floats: rows of H, kinds (True for
+    a voltage port), u the port values (V or A); v [V] and i [A] per port, power sum v i [W]. The
+    loop behind PortRelation.port_values above 8 electrodes, and the reference of its unrolled
+    form."""
+    y, v, i = [], [], []
+    power = 0.0
+    for row, is_v, um in zip(rows, kinds, u):
+        ym = 0.0
+        for h, un in zip(row, u):
+            ym += h * un
+        y.append(ym)
+        vm, im = (um, ym) if is_v else (ym, um)
+        v.append(vm)
+        i.append(im)
+        power += vm * im
+    return y, v, i, power

@@ -373,6 +373,18 @@ def shared_instance():
     return _SHARED
 
 
+def reset_instance(ng) -> None:
+    """Free the shared instance's previous plots and circuit (a new plot is then unambiguous)
+    and clear its message lists."""
+    for free in (ng.destroy, ng.remove_circuit):
+        try:
+            free()
+        except Exception:  # nothing to free yet
+            pass
+    ng.notes.clear()
+    ng.errors.clear()
+
+
 def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
     """Run netlist `text` in the shared ngspice library and read the operating-point vectors
     (float64) straight from ngspice's memory."""
@@ -382,19 +394,8 @@ def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
     from PySpice.Spice.NgSpice.Shared import NgSpiceCommandError
 
     lib = ng._ngspice_shared
-    ng.notes.clear()
-    ng.errors.clear()
     t = time.perf_counter()
-    try:
-        ng.destroy()  # the previous plots: free them and make the new one unambiguous
-    except Exception:
-        pass
-    try:
-        ng.remove_circuit()
-    except Exception:
-        pass
-    ng.notes.clear()
-    ng.errors.clear()
+    reset_instance(ng)
     try:
         ng.load_circuit(text)
         if ng.errors:

@@ -105,12 +105,7 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
     h = _Handler(sources, vectors, on_accept, ffi_string)
     lib = ng._ngspice_shared
     t0 = _time.perf_counter()
-    try:
-        ng.destroy()
-    except Exception:
-        pass
-    ng.notes.clear()
-    ng.errors.clear()
+    _ng.reset_instance(ng)
     cls.external = h
     try:
         ng.load_circuit(text)
