@@ -106,30 +106,29 @@ def equal_accuracy(case, log=print):
 
 
 # --------------------------------------------------------------------------------------------------
-def dem_section(outdir, log=print) -> str:
-    """The DEM-dependent experiments (see validation/dem_report.py); when they cannot run or
-    raise, the section says FAILED and why (the sections before it stay in the report)."""
-    try:
-        from . import dem_report
+def _section(module: str, name: str, title: str, outdir, log) -> str:
+    """The report section written by validation/<module>.py's run(outdir, log); when it cannot run
+    or raises, the section says FAILED and why (the sections before it stay in the report)."""
+    import importlib
 
-        return dem_report.run(outdir, log=log)
+    try:
+        return importlib.import_module(f"{__package__}.{module}").run(outdir, log=log)
     except Exception as e:  # written into the report as a failure instead of losing the report
         msg = f"{type(e).__name__}: {e}"
-        log(f"DEM section FAILED: {msg}")
-        return f"## DEM-dependent parts\n\nFAILED: the experiments raised `{msg}`\n"
+        log(f"{name} section FAILED: {msg}")
+        return f"## {title}\n\nFAILED: `{msg}`\n"
+
+
+def dem_section(outdir, log=print) -> str:
+    """The DEM-dependent experiments (see validation/dem_report.py)."""
+    return _section("dem_report", "DEM", "DEM-dependent parts", outdir, log)
 
 
 def cosim_section(outdir, log=print) -> str:
-    """The ngspice co-simulation section (validation/ngspice_cosim.py); FAILED and why when it
+    """The ngspice co-simulation section (validation/ngspice_cosim.py): FAILED and why when it
     cannot run (no shared library, no FMU build) or raises."""
-    try:
-        from . import ngspice_cosim
-
-        return ngspice_cosim.run(outdir, log=log)
-    except Exception as e:  # written into the report as a failure instead of losing the report
-        msg = f"{type(e).__name__}: {e}"
-        log(f"ngspice co-simulation section FAILED: {msg}")
-        return f"## ngspice co-simulation\n\nFAILED: `{msg}`\n"
+    return _section("ngspice_cosim", "ngspice co-simulation", "ngspice co-simulation", outdir,
+                    log)
 
 
 def main(argv=None) -> int:
