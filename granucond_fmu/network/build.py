@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from granucond_fmu.network import electrical_contact as law
-from granucond_fmu.geometry.contacts import PairContacts, WallContacts, pair_contacts, wall_contacts
+from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
+from granucond_fmu.geometry.given_contacts import scene_pair_contacts
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import (PairTable, material_indices, pair_table, resistivity_laws,
                                      sphere_resistivity)
@@ -186,7 +187,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
 
     # --- particle-particle ---------------------------------------------------------------------
     if pairs is None:
-        pairs = pair_contacts(x, r, scene.periodic_cell())
+        pairs = scene_pair_contacts(scene)
     i, j, d, shift = pairs.i, pairs.j, pairs.d, pairs.shift
     if not (conducting.all() and p.body is None):
         keep = conducting[i] & conducting[j] & (node[i] != node[j])

@@ -89,6 +89,9 @@ class Particles:
     body: np.ndarray | None = None  # (N,) int64, None = every sphere its own body
     file: str | None = None
     line: np.ndarray | None = None  # (N,) line of each sphere in `file` (for error messages)
+    # (i, j) sphere index arrays (i < j) of the contacts another DEM engine gave (a LAMMPS
+    # pair/local dump, scene.particles_lammps): used instead of the contact search; None: search
+    pairs: tuple | None = None
 
     def line_of(self, k: int) -> int | None:
         """The line of sphere k in the particle file, None when not read from a file."""

@@ -279,7 +279,20 @@ MESH = {
 }
 
 PARTICLES = {
-    "file": Key("str", None, "CSV with header x,y,z,radius[,material][,body] (or [[insertion]])"),
+    "file": Key("str", None, "CSV with header x,y,z,radius[,material][,body], or a LAMMPS / "
+                "LIGGGHTS dump custom file (.dump, .lammpstrj, .gz) (or [[insertion]])"),
+    "format": Key("str", "auto", "file format: auto (a dump by its name or first line 'ITEM:'), "
+                  "csv, lammps, liggghts", ("auto", "csv", "lammps", "liggghts")),
+    "timestep": Key("int", None, "dump: the frame at this timestep; default the last frame"),
+    "length_scale": Key("positive", None, "dump: metres per length unit of the file (0.01 for "
+                        "units cgs, 1e-6 micro); default 1 (units si)"),
+    "radius_scale": Key("positive", 1.0, "dump: a further factor on the radii [-]"),
+    "type_materials": Key("table", None, "dump: material of each atom type, {1 = \"copper\", "
+                          "2 = \"glass\"}; default: material for every type"),
+    "contacts": Key("str", None, "dump: a LAMMPS dump local file of the pairs (compute "
+                    "pair/local + property/local patom1 patom2), used instead of the search"),
+    "contact_columns": Key("strlist", None, "contacts: the columns holding id i, id j [and the "
+                           "distance]; default patom1 patom2 (dump_modify colname)"),
     "material": Key("str", None, "default material of rows without a material column"),
     "frozen": Key("bool", False, "particles do not move: a static bed even with [simulation]"),
     "periodic": Key("bool3", [False, False, False],

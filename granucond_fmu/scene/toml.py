@@ -4,6 +4,7 @@ read or generated, particles read or inserted; the result validated."""
 from __future__ import annotations
 
 import re
+import sys
 import tomllib
 from pathlib import Path
 
@@ -16,7 +17,9 @@ from granucond_fmu.geometry.stl import read_stl
 from granucond_fmu.scene import schema
 from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialInteraction, Mesh,
                                        Particles, Probe, Scene)
+from granucond_fmu.scene import particles_lammps as pl
 from granucond_fmu.scene.particles_csv import read_particles_csv
+from granucond_fmu.scene.particles_lammps import looks_like_dump
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
@@ -99,6 +102,7 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
         raise SceneError("the scene has no particles: give [particles] file = \"bed.csv\" or "
                          "[[insertion]] tables", key="particles", value=None, file=file)
     parts = []
+    dump_box = None
     if pt is not None and pt["file"] is not None:
         ppath = Path(pt["file"])
         ppath = ppath if ppath.is_absolute() else (base / ppath)
@@ -107,7 +111,20 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
                              value=pt["file"], file=file,
                              line=src.line_of("particles", None, "file"),
                              hint="the path is relative to the scene file")
-        parts.append(read_particles_csv(ppath, pt["material"]))
+        fmt = pt["format"]
+        if fmt == "auto":
+            fmt = "lammps" if looks_like_dump(ppath) else "csv"
+        if fmt == "csv":
+            for k in _DUMP_KEYS:
+                if pt[k] != schema.PARTICLES[k].default:
+                    raise SceneError(f"[particles] {k} applies to a LAMMPS / LIGGGHTS dump, but "
+                                     f"{ppath.name} is read as CSV", key=k, value=pt[k], file=file,
+                                     line=src.line_of("particles", None, k),
+                                     hint="set format = \"lammps\" (or \"liggghts\") for a dump")
+            parts.append(read_particles_csv(ppath, pt["material"]))
+        else:
+            dumped, dump_box = _read_dump_particles(ppath, fmt, pt, src, base, bool(insertions))
+            parts.append(dumped)
     if not parts and not insertions:
         raise SceneError("[particles] needs file = \"bed.csv\" (or add [[insertion]] tables)",
                          key="file", value=None, file=file,
@@ -123,9 +140,117 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
     scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
                   simulation=sim, heat_transfer=heat, modifications=mods,
                   frozen=bool(pt["frozen"]) if pt is not None else False,
-                  box=({k: pt[k] for k in ("periodic", "box_lo", "box_hi")}
+                  box=(dump_box if dump_box is not None else
+                       {k: pt[k] for k in ("periodic", "box_lo", "box_hi")}
                        if pt is not None else None))
+    if dump_box is not None and any(dump_box["periodic"]) and not scene.is_static:
+        per = [bool(v) for v in (sim or {}).get("periodic") or (False,) * 3]
+        if per != list(dump_box["periodic"]):
+            raise SceneError(f"[particles] file: the dump's box is periodic along "
+                             f"{_axes(dump_box['periodic'])}, [simulation] periodic = "
+                             f"{str(per).lower()}: a moving scene's periodic box is the DEM's",
+                             key="periodic", value=per, file=file,
+                             line=src.line_of("simulation", None, "periodic"),
+                             hint="give [simulation] the dump's periodic, box_lo and box_hi, or "
+                                  "frozen = true in [particles] for a static bed")
+        scene.box = None
+    if pt is not None and pt["contacts"] is not None and not scene.is_static:
+        raise SceneError("[particles] contacts: the contacts of a dump serve a static bed; a "
+                         "moving scene finds its own", key="contacts", value=pt["contacts"],
+                         file=file, line=src.line_of("particles", None, "contacts"),
+                         hint="frozen = true in [particles], or drop contacts")
     return scene.validate()
+
+
+# the [particles] keys that only a dump reads
+_DUMP_KEYS = ("timestep", "length_scale", "radius_scale", "type_materials", "contacts",
+              "contact_columns")
+
+
+def _axes(periodic) -> str:
+    return " ".join("xyz"[a] for a in range(3) if periodic[a]) or "no axis"
+
+
+def _read_dump_particles(path: Path, fmt: str, pt: dict, src, base: Path, inserted: bool):
+    """Particles of a LAMMPS / LIGGGHTS dump frame (scene.particles_lammps) with their materials
+    from the atom types, the box of the frame as [particles] periodic / box_lo / box_hi, and the
+    contacts of a pair/local file when `contacts` is given; prints one line saying what was read
+    (frame, box, scales) and one for the contacts."""
+    file = src.file
+
+    def err(msg, key, value=None, hint=None):
+        return SceneError(f"[particles] {key}: {msg}", key=key, value=value, file=file,
+                          line=src.line_of("particles", None, key), hint=hint)
+
+    for k in ("periodic", "box_lo", "box_hi"):
+        if pt[k] != schema.PARTICLES[k].default:
+            raise err(f"the dump's header gives the box (ITEM: BOX BOUNDS with its periodic "
+                      f"flags); {k} is for a CSV packing", k, pt[k], hint=f"remove {k}")
+    d = pl.read_dump(path, timestep=pt["timestep"], length_scale=pt["length_scale"],
+                     radius_scale=pt["radius_scale"], engine=fmt)
+    n = len(d.ids)
+    tm = pt["type_materials"]
+    if tm is not None:
+        names = {}
+        for k, v in tm.items():
+            try:
+                t = int(k)
+            except ValueError:
+                raise err(f"the keys are atom types (integers), got {k!r}", "type_materials",
+                          tm) from None
+            if not isinstance(v, str) or not v:
+                raise err(f"type {k}: a material name is needed, got {v!r}", "type_materials", tm)
+            names[t] = v
+        if d.types is None:
+            raise SceneError("[particles] type_materials needs the column 'type' in the dump",
+                             key="type_materials", value=tm, file=str(path),
+                             hint="dump custom ... id type x y z radius")
+        missing = sorted(set(np.unique(d.types).tolist()) - set(names))
+        if missing and pt["material"] is None:
+            k = int(np.flatnonzero(d.types == missing[0])[0])
+            raise SceneError(f"atom type {missing[0]} has no material in [particles] "
+                             f"type_materials ({tm})", key="type_materials", value=missing[0],
+                             file=str(path), line=int(d.line[k]),
+                             hint=f"add {missing[0]} = \"<material>\" or a default material")
+        mats = np.array([names.get(int(t), pt["material"]) for t in d.types], dtype=object)
+    elif pt["material"] is not None:
+        mats = np.full(n, pt["material"], dtype=object)
+    else:
+        raise err("a dump has no material names: give material = \"<name>\" (every atom) or "
+                  "type_materials = {1 = \"<name>\", ...} (per atom type)", "material")
+    box = {"periodic": [bool(v) for v in d.box.periodic],
+           "box_lo": [float(v) for v in d.box.lo], "box_hi": [float(v) for v in d.box.hi]}
+    print(f"granucond: particles: {d.note}", file=sys.stderr)
+    pairs = None
+    if pt["contacts"] is not None:
+        if inserted:
+            raise err("the contacts of a dump cannot serve [[insertion]] spheres as well",
+                      "contacts", pt["contacts"], hint="drop contacts or the insertions")
+        cpath = Path(pt["contacts"])
+        cpath = cpath if cpath.is_absolute() else base / cpath
+        if not cpath.is_file():
+            raise err(f"contact file not found: {cpath}", "contacts", pt["contacts"],
+                      hint="the path is relative to the scene file")
+        c = pl.read_contacts(cpath, timestep=d.timestep, columns=pt["contact_columns"],
+                             length_scale=_scale_of(pt))
+        cell = ((d.box.lo, d.box.hi, d.box.periodic) if d.box.periodic.any() else None)
+        if cell is not None:
+            from granucond_fmu.geometry.periodic import check_box
+
+            check_box(d.box.lo, d.box.hi, d.box.periodic, 2.0 * float(d.radius.max()))
+        i, j, listed, dropped = pl.contact_pairs(d.ids, d.x, d.radius, c, cpath, cell)
+        pairs = (i, j)
+        print(f"granucond: particles: {cpath.name}: {len(c.id_i)} rows at timestep "
+              f"{c.timestep}, {listed} pairs, {dropped} of them not touching (within the "
+              f"neighbour cutoff only) left out: {len(i)} contacts used instead of the search",
+              file=sys.stderr)
+    return Particles(x=d.x, radius=d.radius, material=mats, file=str(path), line=d.line,
+                     pairs=pairs), box
+
+
+def _scale_of(pt: dict) -> float:
+    """The length factor the dump was read with (the contact file's distances take the same)."""
+    return pt["length_scale"] if pt["length_scale"] is not None else 1.0
 
 
 def _primitive_triangles(t: dict, src, k: int) -> np.ndarray:
