@@ -178,11 +178,6 @@ def test_type_materials_map_atom_types(tmp_path):
 
 # --- contacts from pair/local --------------------------------------------------------------------
 
-def _network_arrays(scene):
-    net = build_network(scene)
-    return net
-
-
 def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, capsys):
     """LAMMPS's pair/local dump of the slab: the same pairs, d and shifts as the periodic search,
     the same conductances bit for bit, the same R."""
@@ -205,10 +200,9 @@ def _compare_given_with_search(given, searched):
     np.testing.assert_array_equal(gi, ref.i[order])
     np.testing.assert_array_equal(gj, ref.j[order])
     a, b = build_network(given), build_network(searched)
-    ka = np.lexsort((a.pj if hasattr(a, "pj") else a.j, a.pi if hasattr(a, "pi") else a.i))
-    kb = np.lexsort((b.pj if hasattr(b, "pj") else b.j, b.pi if hasattr(b, "pi") else b.i))
-    for name in ("G",):
-        np.testing.assert_array_equal(getattr(a, name)[ka], getattr(b, name)[kb])
+    ka, kb = np.lexsort((a.pj, a.pi)), np.lexsort((b.pj, b.pi))
+    assert len(ka) == len(ref.i)
+    np.testing.assert_array_equal(a.G[ka], b.G[kb])  # bit for bit
 
 
 def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_network(tmp_path,
@@ -232,6 +226,26 @@ def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_netwo
     assert "124 pairs, 4 of them not touching" in err and "120 contacts used" in err
     _compare_given_with_search(given, searched)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
+
+
+def test_the_network_is_built_on_the_given_contacts_not_on_a_search(tmp_path):
+    """A pair/local file without the pairs across the periodic faces: the network then has only
+    the open slab's contacts (R of gallery periodic=False), although the box is periodic and a
+    search would find them."""
+    gal, R = _slab()
+    open_scene, _ = periodic_bcc_slab(3, 2, 3, periodic=False)
+    R_open = Simulation(open_scene).solve().electric_resistance
+    inner = pair_contacts(gal.particles.x, gal.particles.radius)  # no box: no wrap pairs
+    text = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n%d\nITEM: BOX BOUNDS pp pp ff\n"
+            % len(inner.i) + "\n".join(LAMMPS_DUMP.splitlines()[5:8])
+            + "\nITEM: ENTRIES index patom1 patom2\n"
+            + "".join(f"{k + 1} {a + 1} {b + 1}\n" for k, (a, b) in enumerate(zip(inner.i,
+                                                                                 inner.j))))
+    (tmp_path / "pairs.local").write_text(text)
+    given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"'))
+    assert given.periodic_cell() is not None
+    R_given = Simulation(given).solve().electric_resistance
+    assert R_given == pytest.approx(R_open, rel=1e-12) and R_given > 1.2 * R
 
 
 def test_pair_local_of_another_frame_or_atom_is_refused(tmp_path):

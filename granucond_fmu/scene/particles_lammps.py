@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -284,14 +285,17 @@ def _table(fr: Frame, path: Path, what: str) -> np.ndarray:
     not a number, or a NaN/inf gets an error naming its line."""
     ncol = len(fr.columns)
     n = len(fr.rows)
-    flat = " ".join(fr.rows).split()
-    if len(flat) == n * ncol:
+    with warnings.catch_warnings():
+        # numpy parses the text in C; a field it cannot read ends the array early (and warns):
+        # the count then differs and the loop below names the line
+        warnings.simplefilter("ignore")
         try:
-            a = np.array(flat, dtype=float).reshape(n, ncol)
+            a = np.fromstring(" ".join(fr.rows), dtype=float, sep=" ")
         except ValueError:
-            a = None
-        if a is not None and np.isfinite(a).all():
-            return a
+            a = np.empty(0)
+    if a.size == n * ncol and np.isfinite(a).all() and all(
+            len(r.split()) == ncol for r in fr.rows):
+        return a.reshape(n, ncol)
     for k, row in enumerate(fr.rows):
         parts = row.split()
         line = fr.first_line + k
