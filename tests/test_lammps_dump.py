@@ -248,6 +248,57 @@ def test_the_network_is_built_on_the_given_contacts_not_on_a_search(tmp_path):
     assert R_given == pytest.approx(R_open, rel=1e-12) and R_given > 1.2 * R
 
 
+def test_liggghts_pair_gran_local_contacts(tmp_path, capsys):
+    """LIGGGHTS's `compute cpgl all pair/gran/local pos id force` (dump local c_cpgl[1..12]:
+    positions of both spheres, the two ids and a periodic flag, the force): contact_columns names
+    the id columns c_cpgl[7], c_cpgl[8]; the network is the searched one."""
+    gal, R = _slab()
+    x = gal.particles.x
+    searched = load_scene(write_scene(tmp_path, LAMMPS_DUMP))
+    ref = pair_contacts(x, gal.particles.radius, searched.periodic_cell())
+    cols = " ".join(f"c_cpgl[{k}]" for k in range(1, 13))
+    rows = []
+    for a, b, sh in zip(ref.i, ref.j, ref.shift):
+        flag = int(np.any(sh != 0))
+        f = " ".join(f"{v:g}" for v in (*x[a], *x[b], a + 1, b + 1, flag, 0.1, 0.0, -0.2))
+        rows.append(f)
+    text = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n%d\nITEM: BOX BOUNDS pp pp ff\n"
+            "0 0.00345717\n0 0.00230478\n-0.000710902 0.00416808\nITEM: ENTRIES %s \n"
+            % (len(rows), cols) + "\n".join(rows) + "\n")
+    (tmp_path / "contacts.liggghts").write_text(text)
+    given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='format = "liggghts"\n'
+                                   'contacts = "contacts.liggghts"\n'
+                                   'contact_columns = ["c_cpgl[7]", "c_cpgl[8]"]'))
+    assert "120 contacts used instead of the search" in capsys.readouterr().err
+    _compare_given_with_search(given, searched)
+
+
+def test_fully_periodic_dump_gives_the_effective_conductivity_of_the_lattice(tmp_path):
+    """A dump of a BCC cell with box pp pp pp (no electrodes): sigma_eff of its closed form."""
+    from granucond_fmu.gallery import periodic_lattice
+
+    cell, s0 = periodic_lattice("bcc", 3)
+    lo, hi = np.array(cell.box["box_lo"]), np.array(cell.box["box_hi"])
+    (tmp_path / "cell.lammpstrj").write_text(dump_text(cell.particles.x, cell.particles.radius,
+                                                       lo, hi, flags="pp pp pp"))
+    (tmp_path / "scene.toml").write_text(
+        '[[material]]\nname = "copper"\nspecificElectricalResistance = 1.7e-8\n\n'
+        '[[material_interaction]]\nmaterials = ["copper", "copper"]\n'
+        'contactResistancePrefactor = 1.0\n\n[particles]\nfile = "cell.lammpstrj"\n'
+        'material = "copper"\n\n[enable_electrical_conductivity]\nmeshes = []\n')
+    e = Simulation(load_scene(tmp_path / "scene.toml")).effective_conductivity()
+    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-10)
+
+
+def test_six_digit_positions_are_said(tmp_path, capsys):
+    """LAMMPS's default %g keeps 6 significant digits: the note says so and how to write more."""
+    text = re.sub(r"(?m)^(\d+ 1) (\S+) (\S+) (\S+)",
+                  lambda m: m.group(1) + " " + " ".join(f"{float(v):g}" for v in m.groups()[1:]),
+                  LAMMPS_DUMP)
+    load_scene(write_scene(tmp_path, text))
+    assert ("positions written with 6 significant digits" in capsys.readouterr().err)
+
+
 def test_pair_local_of_another_frame_or_atom_is_refused(tmp_path):
     (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS.replace("1 1 32 0.00099800000000000019",
                                                                "1 1 32 0.00091"))

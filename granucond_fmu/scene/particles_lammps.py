@@ -338,6 +338,19 @@ def _integers(v: np.ndarray, name: str, fr: Frame, path: Path, order=None) -> np
     return v.astype(np.int64)
 
 
+def _digits(fr: Frame, names) -> int:
+    """The most significant digits of the position fields in the frame's first 100 rows (LAMMPS
+    writes %g, 6 digits, unless dump_modify format says otherwise)."""
+    idx = [fr.columns.index(c) for c in names]
+    best = 0
+    for row in fr.rows[:100]:
+        parts = row.split()
+        for k in idx:
+            m = parts[k].lower().split("e")[0].lstrip("+-").replace(".", "").lstrip("0")
+            best = max(best, len(m.rstrip("0")) if m else 1)
+    return best
+
+
 @dataclass
 class DumpParticles:
     """What a dump frame gives: sorted atom ids (N,), types (N,) or None, centres x (N, 3) [m],
@@ -453,6 +466,10 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     which = ("the last" if timestep is None else "the asked") + (f" of {len(steps)} frames"
                                                                   if len(steps) > 1 else " frame")
     rs = f", radii x {radius_scale:g} (radius_scale)" if radius_scale != 1.0 else ""
+    digits = _digits(fr, pos[0])
+    if digits < 10:
+        rs += (f"; positions written with {digits} significant digits: an overlap is known to "
+               f"about 1e-{digits} of a coordinate (write dump_modify format float %.17g)")
     note = (f"{path.name}: {name} dump, timestep {fr.timestep} ({which}), {n} atoms, "
             f"{'/'.join(pos[0])} and {rname}, box {box.flags}, {unit_note}{rs}")
     return DumpParticles(ids, types, np.ascontiguousarray(xyz), np.ascontiguousarray(r), line,
