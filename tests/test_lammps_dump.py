@@ -147,11 +147,26 @@ def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, capsys):
     scene = load_scene(path)
     err = capsys.readouterr().err
     assert "LIGGGHTS dump" in err and "lengths x 0.01 (length_scale)" in err
+    assert "box bounds written" not in err  # the test writes them with %.17g
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
     # the same file without the scale: a cm dump read as metres is refused by its UNITS item
     cgs = "ITEM: UNITS\ncgs\n" + text
     with pytest.raises(SceneError, match=r"units cgs.*length_scale = 0.01"):
         load_scene(write_scene(tmp_path, cgs, name="cgs.dump"))
+
+
+def test_liggghts_header_label_and_six_digit_box(tmp_path, capsys):
+    """LIGGGHTS's header as its dump_custom.cpp writes it: an optional ITEM: LABEL after the
+    timestep (dump_modify label) and the box bounds with %g; the note says what the 6 digits of
+    the period mean for the contacts across the periodic faces."""
+    text = LAMMPS_DUMP.replace("ITEM: NUMBER OF ATOMS", "ITEM: LABEL\nslab\nITEM: NUMBER OF ATOMS")
+    lines = text.splitlines()
+    for k in (7, 8, 9):
+        lines[k] = " ".join(f"{float(v):g}" for v in lines[k].split())
+    scene = load_scene(write_scene(tmp_path, "\n".join(lines) + "\n", keys='format = "liggghts"'))
+    assert "box bounds written with 6 significant digits (LIGGGHTS writes %g)" in \
+        capsys.readouterr().err
+    assert scene.box["box_hi"][0] == 0.00345717 and len(scene.particles.radius) == 36
 
 
 def test_type_materials_map_atom_types(tmp_path):

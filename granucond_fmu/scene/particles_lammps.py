@@ -95,6 +95,7 @@ class Box:
     hi: np.ndarray
     periodic: np.ndarray
     flags: str
+    digits: int = 17  # significant digits of its bounds as written (LIGGGHTS: %g, 6)
 
 
 @dataclass
@@ -171,9 +172,11 @@ def _read_box(rd: _Lines, header: str) -> Box:
             rd.fail(f"bad box header {header.strip()!r}: an axis is periodic on both sides or on "
                     f"neither, got {w!r}", value=header.strip())
     lo, hi = np.zeros(3), np.zeros(3)
+    digits = 0
     for a in range(3):
         line = _need(rd, f"the {'xyz'[a]} bounds of the box")
         parts = line.split()
+        digits = max([digits] + [_significant(p) for p in parts])
         try:
             if len(parts) != 2:
                 raise ValueError
@@ -184,7 +187,13 @@ def _read_box(rd: _Lines, header: str) -> Box:
         if not (math.isfinite(lo[a]) and math.isfinite(hi[a]) and hi[a] > lo[a]):
             rd.fail(f"bad box line {line.strip()!r}: the {'xyz'[a]} bounds need finite lo < hi",
                     value=line.strip())
-    return Box(lo, hi, np.array([w == "pp" for w in flags]), " ".join(flags))
+    return Box(lo, hi, np.array([w == "pp" for w in flags]), " ".join(flags), digits)
+
+
+def _significant(text: str) -> int:
+    """Significant digits of a number as written ("0.00123" -> 3, "1.5e-3" -> 2)."""
+    m = text.lower().split("e")[0].lstrip("+-").replace(".", "").lstrip("0").rstrip("0")
+    return len(m) if m else 1
 
 
 def iter_frames(path: Path, kind: str = "ATOMS", want=None):
@@ -215,6 +224,9 @@ def iter_frames(path: Path, kind: str = "ATOMS", want=None):
                         + ", ITEM: BOX BOUNDS, ITEM: " + kind)
             step = _int_line(rd, "the timestep")
             h = _need(rd, f"ITEM: {count_item.strip()}").strip()
+            if h == "ITEM: LABEL":  # LIGGGHTS's dump_modify label: a name line after the step
+                _need(rd, "the label")
+                h = _need(rd, f"ITEM: {count_item.strip()}").strip()
             if not h.startswith("ITEM: " + count_item):
                 rd.fail(f"expected 'ITEM: {count_item.strip()}' after the timestep, got {h!r}",
                         value=h)
@@ -345,9 +357,7 @@ def _digits(fr: Frame, names) -> int:
     best = 0
     for row in fr.rows[:100]:
         parts = row.split()
-        for k in idx:
-            m = parts[k].lower().split("e")[0].lstrip("+-").replace(".", "").lstrip("0")
-            best = max(best, len(m.rstrip("0")) if m else 1)
+        best = max([best] + [_significant(parts[k]) for k in idx])
     return best
 
 
@@ -470,6 +480,10 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     if digits < 10:
         rs += (f"; positions written with {digits} significant digits: an overlap is known to "
                f"about 1e-{digits} of a coordinate (write dump_modify format float %.17g)")
+    if box.periodic.any() and box.digits < 10:
+        rs += (f"; box bounds written with {box.digits} significant digits ({name} writes %g): "
+               f"the period, and with it the overlap of a contact across a periodic face, is "
+               f"known to about 1e-{box.digits} of the box side")
     note = (f"{path.name}: {name} dump, timestep {fr.timestep} ({which}), {n} atoms, "
             f"{'/'.join(pos[0])} and {rname}, box {box.flags}, {unit_note}{rs}")
     return DumpParticles(ids, types, np.ascontiguousarray(xyz), np.ascontiguousarray(r), line,
