@@ -59,6 +59,18 @@ def print_summary(scene, result, out=None):
 
 
 def cmd_solve(args):
+    # under mpirun (or with --solver petsc) PETSc says how many ranks there are; with more than
+    # one, rank 0 runs the command and drives the others (solvers.petsc_mpi); nothing here loads
+    # MPI otherwise
+    from granucond_fmu.solvers import petsc_mpi
+
+    if petsc_mpi.launched_ranks() > 1 or args.solver == "petsc":
+        if petsc_mpi.world_size() > 1:
+            return petsc_mpi.run_distributed(lambda: _cmd_solve(args, distributed=True))
+    return _cmd_solve(args)
+
+
+def _cmd_solve(args, distributed=False):
     from granucond_fmu.io.outputs import summary, write_all
     from granucond_fmu.simulation import Simulation
 
@@ -66,6 +78,10 @@ def cmd_solve(args):
     note_packing_at_start(scene, "solve")
     if args.solver:
         scene.conductivity.solver = args.solver
+    if distributed and scene.conductivity.solver != "petsc":
+        raise GranuCondError(f"solve under mpirun: solver = {scene.conductivity.solver!r} runs on "
+                             "one process; give --solver petsc (the rows are then distributed "
+                             "over the ranks) or run without mpirun")
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))
     if args.effective_conductivity:
         return _solve_effective_conductivity(scene, sim, args)

@@ -59,6 +59,8 @@ def test_scaling_kernel_matches_the_two_products():
 
 @pytest.mark.parametrize("name", list(registry.SOLVERS))
 def test_every_registered_solver_solves_and_preconditions(name):
+    if name not in registry.available():
+        pytest.skip(f"{name}: backend not installed (petsc: the `mpi` extra, README)")
     A = _grounded_grid(seed=2, contrast=1e3)
     x_true = np.random.default_rng(5).random(A.shape[0])
     b = A @ x_true

@@ -1,6 +1,7 @@
 """The solvers of the reduced network system A x = b by name, and the choice among them.
 
-    SOLVERS   {name: solver class}: direct (solvers.direct), cg_jacobi and cg_amg (solvers.cg)
+    SOLVERS   {name: solver class}: direct (solvers.direct), cg_jacobi and cg_amg (solvers.cg),
+              petsc (solvers.petsc: PETSc CG + hypre BoomerAMG, serial or over MPI ranks)
     NAMES     "auto" and every key of SOLVERS: the values the scene key `solver` and the CLI accept
     choose    the name for a system of n unknowns (`auto`: direct while cheap, cg_amg beyond)
     make      the solver of a name, set up on A
@@ -18,12 +19,21 @@ from granucond_fmu.solvers import direct
 from granucond_fmu.solvers.cg import AMGCG, JacobiCG
 from granucond_fmu.solvers.direct import DirectSolver
 from granucond_fmu.solvers.interface import Solver
+from granucond_fmu.solvers.petsc import PetscSolver  # imports petsc4py only when set up
 
-SOLVERS = {"direct": DirectSolver, "cg_jacobi": JacobiCG, "cg_amg": AMGCG}
+SOLVERS = {"direct": DirectSolver, "cg_jacobi": JacobiCG, "cg_amg": AMGCG, "petsc": PetscSolver}
 NAMES = ("auto", *SOLVERS)
 
 DIRECT_LIMIT_CHOLMOD = 30_000  # unknowns; CHOLMOD factors an FCC network of 2e4 in ~0.4 s
 DIRECT_LIMIT_SUPERLU = 3_000  # SuperLU needs ~7 s at 2e4 in 3D: keep it to small systems
+
+
+def available() -> tuple:
+    """The names of SOLVERS whose backend is installed here (petsc needs the `mpi` extra), found
+    without importing it: what a sweep over every solver runs."""
+    from granucond_fmu.solvers import petsc
+
+    return tuple(n for n in SOLVERS if n != "petsc" or petsc.installed())
 
 
 def direct_limit() -> int:
