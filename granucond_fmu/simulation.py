@@ -127,12 +127,18 @@ class Simulation:
         self._state_behind = False
         # rho(T) (network/resistivity.py): None when every resistivity is constant
         self.resistivity = ResistivityCoupling(scene) if ResistivityCoupling.active(scene) else None
-        # energy ledger: electric energy [J] fed in up to the clock [s] (the heat's own time when
-        # heat transfer runs, so that it matches the heat steps that used each solve's sources)
+        # energy ledger: electric energy [J] fed in up to the clock [s], the Simulation's (the
+        # host's) clock: _now()
         self._electric_energy = 0.0
         self._joule_heat = 0.0
         self._energy_clock = 0.0
         self._thermal_energy_start = None
+        # the Joule heat owed to the particles of a DEM with heat transfer (_owe): per particle
+        # [J], the sources in effect integrated from the end of the last heat step to
+        # _owed_clock [s] on the Simulation's clock; paid into the next heat step (_pay_owed)
+        self._owed = None
+        self._owed_clock = 0.0
+        self._inner_time = None  # inside an advance: the Simulation's time at a chunk's end [s]
 
     # --- set-up --------------------------------------------------------------------------------
     @property
@@ -175,6 +181,7 @@ class Simulation:
         sc = self.scene
         if not sc.is_static:
             self.dem = self._make_dem()
+            self._start_owed()
         else:
             self._start_static_heat()
         self._apply_modifications(0.0)
@@ -187,6 +194,7 @@ class Simulation:
         on that packing (nothing has moved), the changes due at t = 0 applied, the re-solve
         triggers referred to the solved network (a DEM contact change from then on re-solves)."""
         self.dem = self._make_dem()
+        self._start_owed()
         if self.system is not None:
             self._x_solved = self.dem.positions()
             self._builds_solved = self.dem.n_builds
@@ -400,6 +408,8 @@ class Simulation:
         target = self.dem.heat if self.dem is not None else self.heat
         if target is None:
             return
+        if self.dem is not None:
+            self._owe(self._now())  # the sources in effect so far (they change now)
         n = len(self.scene.particles.radius)
         target.set_sources(np.zeros(n) if (qp is None or not self.solve_enabled) else qp)
 
@@ -649,12 +659,75 @@ class Simulation:
             self.heat.advance(dt)
             self.timings["heat"] += time.perf_counter() - c
             t = t_next if t_next - (t + dt) <= eps else t + dt
-            self._follow_resistivity(t)
+            self._inner_time = t  # a re-solve's sources take effect at the segment's end
+            try:
+                self._follow_resistivity(t)
+            finally:
+                self._inner_time = None
 
     # --- energy ledger -------------------------------------------------------------------------
+    def _now(self) -> float:
+        """The Simulation's clock [s]: its time, or inside an advance the time that the chunk
+        of DEM steps (or the rho(T) heat segment of a static bed) just taken ends at (a re-solve
+        there changes the sources at that time)."""
+        t = self._inner_time
+        return self.time if t is None else t
+
     def _energy_clock_now(self) -> float:
-        h = self.dem.heat if self.dem is not None else self.heat
-        return h.time if h is not None else self.time
+        """The ledger's clock: the Simulation's (the host's), not the heat's own."""
+        return self._now()
+
+    def _start_owed(self) -> None:
+        """Nothing owed, from the DEM's time on (a DEM with heat transfer; else no ledger)."""
+        dem = self.dem
+        self._owed = np.zeros(len(dem.heat.source)) if dem.heat is not None else None
+        self._owed_clock = float(dem.time)
+
+    def _owe(self, t: float) -> None:
+        """Add the heat sources in effect [W], integrated from _owed_clock to t [s], to the owed
+        heat (called before the sources change: set_electrodes, re-solves, solve_system off)."""
+        if self._owed is None:
+            return
+        d = t - self._owed_clock
+        if d != 0.0:
+            self._owed += self.dem.heat.source * d
+            self._owed_clock = t
+
+    def _pay_owed(self, m: int) -> None:
+        """m DEM steps, the last of which ends a heat step (of K = interval * dt): that heat step
+        runs with the source (owed + q (t_b - owed_clock)) / K, t_b its end and q the sources in
+        effect, so that the heat put in up to t_b is the integral of the sources over the
+        Simulation's clock; then the owed is zero at t_b."""
+        dem = self.dem
+        heat = dem.heat
+        q = heat.source.copy()
+        t_b = (dem.steps + m) * dem.dt  # the DEM's grid time after the m steps (dem.time)
+        K = heat.settings.interval * dem.dt
+        heat.source[:] = (self._owed + q * (t_b - self._owed_clock)) / K
+        try:
+            dem.step(m)
+        finally:
+            heat.source[:] = q
+        self._owed[:] = 0.0
+        self._owed_clock = float(dem.time)
+
+    def _owing(self) -> bool:
+        """True when the next heat step must pay owed heat: the owed clock is not at the start
+        of the heat step that the DEM's steps are in (a window, a re-solve or the end of an
+        advance fell inside it)."""
+        dem = self.dem
+        k = dem.heat.settings.interval
+        return self._owed_clock != (dem.steps - dem.steps % k) * dem.dt or bool(
+            self._owed.any())
+
+    def owed_heat(self) -> float:
+        """The Joule heat [J] the particles are owed now: the sources in effect since the end
+        of the last heat step of a DEM, integrated on the Simulation's clock (paid by the next
+        heat step; at most one heat step of the sources); 0 without DEM heat transfer."""
+        if self._owed is None:
+            return 0.0
+        q = self.dem.heat.source
+        return float(self._owed.sum() + q.sum() * (self._now() - self._owed_clock))
 
     def _power_now(self) -> tuple[float, float]:
         """(sum V I [W] fed in by the electrodes, Joule heat sources [W]) in effect now."""
@@ -678,11 +751,16 @@ class Simulation:
         self._energy_clock = clock
 
     def energy_balance(self) -> dict:
-        """The energy ledger since the start [J]: electric (sum V I integrated over time),
+        """The energy ledger since the start [J], on the Simulation's clock (the host's: the
+        sources are piecewise constant between set_electrodes calls and re-solves, and are
+        integrated over exactly those windows): electric (sum V I integrated over time),
         joule_heat (the Joule heat sources integrated, beta R I^2: equal to electric for beta = 1),
         stored (thermal energy sum C T now minus at the start), baths (heat into the heat-bath
-        meshes). electric = stored + baths holds to round-off for beta = 1: the heat steps are
-        explicit, so the stored energy changes by dt (sources - bath flows) each step."""
+        meshes) and owed (`owed_heat`: the heat of the current partial heat step of a DEM, not
+        yet in the particles; 0 for a static bed, whose heat advances by the exact durations).
+        joule_heat = stored + baths + owed holds to round-off: the heat steps are explicit, so
+        the stored energy changes by dt (sources - bath flows) each step, and a DEM's heat step
+        after a window boundary carries the owed heat (_pay_owed)."""
         clock = self._energy_clock_now()
         P, Q = self._power_now()
         dt = max(clock - self._energy_clock, 0.0)
@@ -691,7 +769,8 @@ class Simulation:
         return {"electric": self._electric_energy + P * dt, "joule_heat": self._joule_heat + Q * dt,
                 "stored": (h.thermal_energy() - e0) if (h is not None and e0 is not None)
                 else 0.0,
-                "baths": float(h.heat_to_baths) if h is not None else 0.0}
+                "baths": float(h.heat_to_baths) if h is not None else 0.0,
+                "owed": self.owed_heat()}
 
     # --- time ----------------------------------------------------------------------------------
     def _apply_modifications(self, t: float) -> None:
@@ -736,7 +815,18 @@ class Simulation:
         do not depend on how the time is cut into advances. on_step(sim) is called after each
         chunk of steps (progress); stop(), when given, is asked after each chunk: True ends the
         advance there, at a consistent point (whole steps, re-solve checks made; self.time =
-        dem.time), and advance returns False."""
+        dem.time), and advance returns False.
+
+        Joule heat on the host's clock: the heat sources are piecewise constant on the
+        Simulation's clock, changing at set_electrodes and at re-solves (these at the time the
+        chunk of DEM steps ends: dem.time, or t_end after the last chunk), and the heat put into
+        the particles is their integral over exactly those windows, not whole DEM steps of the
+        latest sources. With a DEM the heat steps run on its grid, so the sources in effect since
+        the last heat step are owed (a vector [J] per particle, _owe, called before the sources
+        change) and paid by the next heat step, which runs with the one-step source
+        (owed + q (t_b - t_owed)) / K (_pay_owed). At every heat step boundary the heat put in is
+        exact to rounding; between them only the current partial step's heat is owed
+        (energy_balance's "owed"). A static bed's heat advances by the exact durations."""
         self.initialize()
         eps = 1e-12 * max(1.0, abs(t_end))
         while self.time < t_end - eps:
@@ -767,6 +857,12 @@ class Simulation:
         """DEM steps up to the last grid point <= t_next [s] (a micro-step of tolerance for the
         rounding of t_next), in chunks ending on absolute multiples of CHUNK steps or at t_next,
         each followed by the re-solve checks; False when stop() ended it after a chunk."""
+        try:
+            return self._advance_dem_steps(t_next, on_step, stop)
+        finally:
+            self._inner_time = None
+
+    def _advance_dem_steps(self, t_next, on_step, stop) -> bool:
         dem = self.dem
         n_target = int(math.floor(t_next / dem.dt + 1e-6))
         while dem.steps < n_target:
@@ -776,8 +872,15 @@ class Simulation:
             # run is cut into advances (an interrupted and continued run, an FMU's small steps)
             n = min(n_target, (dem.steps // CHUNK + 1) * CHUNK) - dem.steps
             t = time.perf_counter()
-            dem.step(n)
+            if dem.heat is None:
+                dem.step(n)
+            else:
+                self._step_heat(n)
             self.timings["dem"] += time.perf_counter() - t
+            # the Simulation's time at this chunk's end, when a re-solve's sources take effect:
+            # dem.time, or t_next after the last chunk (the host's communication point, whose
+            # outputs are those of the DEM's state at its last grid point)
+            self._inner_time = dem.time if dem.steps < n_target else t_next
             due = self._needs_solve()
             if self.resistivity is not None:
                 self._follow_resistivity(dem.time, rebuild_due=due)
@@ -790,6 +893,24 @@ class Simulation:
                 if stop is not None and stop():
                     return False
         return True
+
+    def _step_heat(self, n: int) -> None:
+        """n DEM steps with heat transfer, the first heat step among them paying the owed heat
+        (_pay_owed) when a window boundary fell inside it; the owed clock then follows the heat
+        steps (each of the sources in effect, nothing owed)."""
+        dem = self.dem
+        k = dem.heat.settings.interval
+        m = k - dem.steps % k  # steps to the end of the current heat step
+        owing = self._owing()
+        if m <= n and owing:
+            self._pay_owed(m)
+            n -= m
+            owing = False
+            if n == 0:
+                return
+        dem.step(n)
+        if not owing:
+            self._owed_clock = (dem.steps - dem.steps % k) * dem.dt
 
     # --- probes --------------------------------------------------------------------------------
     def temperatures(self) -> np.ndarray | None:
@@ -874,7 +995,10 @@ class Simulation:
         plain["energy"] = {"electric": float(self._electric_energy),
                            "joule_heat": float(self._joule_heat),
                            "clock": float(self._energy_clock),
-                           "thermal_start": state_file.plain(self._thermal_energy_start)}
+                           "thermal_start": state_file.plain(self._thermal_energy_start),
+                           "owed_clock": float(self._owed_clock)}
+        if self._owed is not None:
+            arrays["energy/owed"] = self._owed
         arrays["scene_x"] = np.asarray(self.scene.particles.x, float)
         if self.resistivity is not None and self.resistivity.rho_solved is not None:
             arrays["rho_solved"] = np.asarray(self.resistivity.rho_solved, float)
@@ -1011,6 +1135,19 @@ class Simulation:
             heat.import_state(v(d, "heat", dict, "sim"), rd.sub("heat/"))
         out["dem"] = dem
         out["heat"] = heat if dem is None else None
+        # the owed Joule heat of a DEM with heat transfer (absent in an older state: nothing
+        # owed from the DEM's last heat step on, as that GranuCond's heat steps assumed)
+        out["_owed"], out["_owed_clock"] = None, 0.0
+        if dem is not None and dem.heat is not None:
+            k = dem.heat.settings.interval
+            out["_owed"] = (rd.array("energy/owed", "f", shape=(n,), dtype=float).copy()
+                            if rd.has("energy/owed") else np.zeros(n))
+            e = d.get("energy")
+            oc = e.get("owed_clock") if isinstance(e, dict) else None
+            if oc is not None and not isinstance(oc, (int, float)):
+                rd.fail("energy owed_clock is not a number")
+            out["_owed_clock"] = (float(oc) if oc is not None
+                                  else (dem.steps - dem.steps % k) * dem.dt)
         # the network, its Kirchhoff system, the electric result and the port basis
         net = system = result = ports = None
         if "network" in d:

@@ -257,7 +257,9 @@ def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
         solves[coef] = sim.solves
         e = sim.energy_balance()
         assert e["electric"] > 0 and e["baths"] > 0
-        assert e["stored"] + e["baths"] == pytest.approx(e["electric"], rel=1e-9)
+        # (the ledger is on the Simulation's clock: the heat of the steps since the last heat
+        # step, every 10 DEM steps, is owed)
+        assert e["stored"] + e["baths"] + e["owed"] == pytest.approx(e["electric"], rel=1e-9)
     rc = sim.resistivity
     assert rc.change(rc.sphere_rho(sim.temperatures())) <= 1e-7
     # (here every chunk rebuilds for the moving lid's contacts anyway, at rho(T) then)
