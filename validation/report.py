@@ -38,7 +38,7 @@ from granucond_fmu.solvers import registry
 
 from . import cases, compare, crosscheck, hard, reference, scaling
 
-SOLVERS = tuple(registry.SOLVERS)  # every registered solver is swept (a new backend too)
+SOLVERS = registry.available()  # every registered solver installed here (a new backend too)
 TOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
 MAXITER = 3000  # CG on a 1e5 chain would need ~n iterations: beyond this it counts as not converged
 
