@@ -79,6 +79,14 @@ def dump_text(x, r, lo, hi, flags="pp pp ff", step=0, columns="id type x y z rad
     return "\n".join(lines) + "\n"
 
 
+def local_text(header, rows, box=None, step=0):
+    """A dump local frame as LAMMPS writes it: header = [the ENTRIES columns], rows (text lines),
+    box lines (default: the fixture's, %.17g)."""
+    box = box or LAMMPS_DUMP.splitlines()[5:8]
+    return "\n".join(["ITEM: TIMESTEP", str(step), "ITEM: NUMBER OF ENTRIES", str(len(rows)),
+                      "ITEM: BOX BOUNDS pp pp ff", *box, "ITEM: ENTRIES " + header[0], *rows]) + "\n"
+
+
 def test_lammps_dump_of_a_periodic_slab_gives_the_closed_form_resistance(tmp_path):
     """LAMMPS's own dump of the BCC slab (box pp pp ff): the periodic box reaches the static
     network through the header, and R equals R = 2/(n G_w) + (2 nz - 1)/(4 n G_c)."""
@@ -232,9 +240,8 @@ def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_netwo
     far = [(1, 3), (1, 5), (2, 6), (7, 12)]  # ids at two layers or more apart: not touching
     rows = ([(int(a) + 1, int(b) + 1) for a, b in zip(ref.i, ref.j)]
             + [(int(b) + 1, int(a) + 1) for a, b in zip(ref.i, ref.j)] + far)
-    text = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n%d\nITEM: BOX BOUNDS pp pp ff\n" % len(rows)
-            + "\n".join(LAMMPS_DUMP.splitlines()[5:8]) + "\nITEM: ENTRIES index patom1 patom2\n"
-            + "".join(f"{k + 1} {a} {b}\n" for k, (a, b) in enumerate(rows)))
+    text = local_text(["index patom1 patom2"], [f"{k + 1} {a} {b}" for k, (a, b) in
+                                                enumerate(rows)])
     (tmp_path / "pairs.local").write_text(text)
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"'))
     err = capsys.readouterr().err
@@ -251,11 +258,8 @@ def test_the_network_is_built_on_the_given_contacts_not_on_a_search(tmp_path):
     open_scene, _ = periodic_bcc_slab(3, 2, 3, periodic=False)
     R_open = Simulation(open_scene).solve().electric_resistance
     inner = pair_contacts(gal.particles.x, gal.particles.radius)  # no box: no wrap pairs
-    text = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n%d\nITEM: BOX BOUNDS pp pp ff\n"
-            % len(inner.i) + "\n".join(LAMMPS_DUMP.splitlines()[5:8])
-            + "\nITEM: ENTRIES index patom1 patom2\n"
-            + "".join(f"{k + 1} {a + 1} {b + 1}\n" for k, (a, b) in enumerate(zip(inner.i,
-                                                                                 inner.j))))
+    text = local_text(["index patom1 patom2"], [f"{k + 1} {a + 1} {b + 1}" for k, (a, b) in
+                                                enumerate(zip(inner.i, inner.j))])
     (tmp_path / "pairs.local").write_text(text)
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"'))
     assert given.periodic_cell() is not None
@@ -267,7 +271,7 @@ def test_liggghts_pair_gran_local_contacts(tmp_path, capsys):
     """LIGGGHTS's `compute cpgl all pair/gran/local pos id force` (dump local c_cpgl[1..12]:
     positions of both spheres, the two ids and a periodic flag, the force): contact_columns names
     the id columns c_cpgl[7], c_cpgl[8]; the network is the searched one."""
-    gal, R = _slab()
+    gal, _ = _slab()
     x = gal.particles.x
     searched = load_scene(write_scene(tmp_path, LAMMPS_DUMP))
     ref = pair_contacts(x, gal.particles.radius, searched.periodic_cell())
@@ -277,9 +281,8 @@ def test_liggghts_pair_gran_local_contacts(tmp_path, capsys):
         flag = int(np.any(sh != 0))
         f = " ".join(f"{v:g}" for v in (*x[a], *x[b], a + 1, b + 1, flag, 0.1, 0.0, -0.2))
         rows.append(f)
-    text = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n%d\nITEM: BOX BOUNDS pp pp ff\n"
-            "0 0.00345717\n0 0.00230478\n-0.000710902 0.00416808\nITEM: ENTRIES %s \n"
-            % (len(rows), cols) + "\n".join(rows) + "\n")
+    text = local_text([cols + " "], rows,
+                      box=["0 0.00345717", "0 0.00230478", "-0.000710902 0.00416808"])
     (tmp_path / "contacts.liggghts").write_text(text)
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='format = "liggghts"\n'
                                    'contacts = "contacts.liggghts"\n'
@@ -348,8 +351,8 @@ def test_pair_local_of_another_frame_or_atom_is_refused(tmp_path):
                          "\n3 1 0.00028809778432562329 nan "),
      r"bed.dump:12: column 'y': 'nan' is not a finite number"),
     (lambda t: t.replace("\n5 1 ", "\n5 1 7 "), r"bed.dump:14: the atom row has 7 fields"),
-    (lambda t: t.replace("\n5 1 ", "\n4 1 "), r"bed.dump:\d+: column 'id': atom id 4 is given "
-                                               r"twice"),
+    (lambda t: t.replace("\n5 1 ", "\n4 1 "),
+     r"bed.dump:\d+: column 'id': atom id 4 is given twice"),
 ])
 def test_malformed_dump_gives_one_clear_error(tmp_path, edit, message):
     with pytest.raises(SceneError, match=message):

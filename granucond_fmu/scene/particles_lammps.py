@@ -70,9 +70,7 @@ def _open_text(path: Path):
 def looks_like_dump(path: Path) -> bool:
     """True when `path` is a LAMMPS/LIGGGHTS dump: its name ends in one of DUMP_SUFFIXES (before
     .gz), or its first non-blank line starts with "ITEM:"."""
-    name = path.name.lower()
-    if name.endswith(".gz"):
-        name = name[:-3]
+    name = path.name.lower().removesuffix(".gz")
     if any(name.endswith(s) for s in DUMP_SUFFIXES):
         return True
     try:
@@ -257,11 +255,10 @@ def iter_frames(path: Path, kind: str = "ATOMS", want=None):
             for k in range(n):
                 row = rd.next()
                 if row is None or row.lstrip().startswith("ITEM:"):
-                    got = k
                     rd.fail(f"truncated frame: timestep {step} declares {n} "
                             f"{'atoms' if kind == 'ATOMS' else 'entries'}, the "
-                            f"{'file ends' if row is None else 'next ITEM starts'} after {got}",
-                            line=rd.no if row is not None else rd.no, value=n)
+                            f"{'file ends' if row is None else 'next ITEM starts'} after {k}",
+                            value=n)
                 if keep:
                     rows.append(row)
             yield Frame(step, box, columns, rows if keep else None, first, units, label)
@@ -506,9 +503,9 @@ def read_contacts(path: Path, *, timestep: int, columns=None,
                   length_scale: float = 1.0) -> DumpContacts:
     """The pairs of the `dump local` frame at `timestep` of `path`: the atom ids from the columns
     `columns` = [id_i, id_j] or [id_i, id_j, distance] (names as in its ITEM: ENTRIES header),
-    by default patom1 patom2 (or id1 id2, atom1 atom2) named by dump_modify colname; distances
-    times length_scale [m]."""
-    fr, steps = pick_frame(path, "ENTRIES", timestep)
+    by default columns named patom1 patom2 (or id1 id2, atom1 atom2; with dist); distances times
+    length_scale [m]."""
+    fr, _ = pick_frame(path, "ENTRIES", timestep)
     head = fr.first_line - 1
     if columns is None:
         cand = next((c for c in CONTACT_ID_NAMES if set(c) <= set(fr.columns)), None)

@@ -14,10 +14,10 @@ from granucond_fmu.errors import SceneError, closest
 from granucond_fmu.geometry import insertion as ins
 from granucond_fmu.geometry import primitives as mp
 from granucond_fmu.geometry.stl import read_stl
+from granucond_fmu.scene import particles_lammps as pl
 from granucond_fmu.scene import schema
 from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialInteraction, Mesh,
                                        Particles, Probe, Scene)
-from granucond_fmu.scene import particles_lammps as pl
 from granucond_fmu.scene.particles_csv import read_particles_csv
 from granucond_fmu.scene.particles_lammps import looks_like_dump
 
