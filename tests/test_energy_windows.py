@@ -21,7 +21,7 @@ from granucond_fmu.simulation import CHUNK, Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src is not a package)
+import testing  # (fmu_src is not a package)
 
 sys.path.remove(str(ROOT / "fmu_src"))
 
@@ -33,8 +33,9 @@ def dem_scene(tmp_path_factory) -> Path:
     steps re-solves the network (new sources in the middle of the run)."""
     p = tmp_path_factory.mktemp("energy") / "dem_heat.toml"
     text = testing.static_scene_toml(p, heat=True).read_text()
-    for old, new in (('voltage = 0.01\n', 'voltage = 0.01\n\n[mesh.motion]\nkind = "oscillation"\n'
-                      'direction = [0.0, 0.0, -1.0]\namplitude = 2e-7\nfrequency = 200.0\n'),
+    for old, new in (('voltage = 0.01\n', ('voltage = 0.01\n\n[mesh.motion]\nkind = "oscillation"\n'
+                                          'direction = [0.0, 0.0, -1.0]\namplitude = 2e-7\n'
+                                          'frequency = 200.0\n')),
                      ('enable_electric_heating = "yes"\n',
                       'enable_electric_heating = "yes"\nskin_distance = 1e-12\n')):
         assert old in text
@@ -82,7 +83,7 @@ def test_heat_is_the_host_integral_of_the_joule_power(dem_scene, frac, steps):
     h = frac * dt
     solves0 = sim.solves
     powers = []
-    E_host = drive(sim, h, int(round(steps / frac)), powers=powers)
+    E_host = drive(sim, h, round(steps / frac), powers=powers)
     assert sim.solves - solves0 >= 2  # re-solves in the run (new sources while it runs)
     e = sim.energy_balance()
     assert e["baths"] > 0.0  # the floor bath takes heat: the ledger's bath term is exercised
