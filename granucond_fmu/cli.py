@@ -64,9 +64,8 @@ def cmd_solve(args):
     # MPI otherwise
     from granucond_fmu.solvers import petsc_mpi
 
-    if petsc_mpi.launched_ranks() > 1 or args.solver == "petsc":
-        if petsc_mpi.world_size() > 1:
-            return petsc_mpi.run_distributed(lambda: _cmd_solve(args, distributed=True))
+    if (petsc_mpi.launched_ranks() > 1 or args.solver == "petsc") and petsc_mpi.world_size() > 1:
+        return petsc_mpi.run_distributed(lambda: _cmd_solve(args, distributed=True))
     return _cmd_solve(args)
 
 

@@ -17,13 +17,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the top-level validation/ package
 
-from granucond_fmu import gallery  # noqa: E402
-from granucond_fmu.cli import main  # noqa: E402
-from granucond_fmu.electrics.system import ElectricSystem  # noqa: E402
-from granucond_fmu.errors import SolverError  # noqa: E402
-from granucond_fmu.simulation import Simulation  # noqa: E402
-from granucond_fmu.solvers import petsc  # noqa: E402
-from validation import cases  # noqa: E402
+from granucond_fmu import gallery
+from granucond_fmu.cli import main
+from granucond_fmu.electrics.system import ElectricSystem
+from granucond_fmu.errors import SolverError
+from granucond_fmu.simulation import Simulation
+from granucond_fmu.solvers import petsc
+from validation import cases
 
 needs_petsc = pytest.mark.skipif(not petsc.installed(),
                                  reason=f"needs petsc4py (the `mpi` extra): {petsc.INSTALL}")
@@ -146,7 +146,8 @@ def mpirun_solve(scene, out, ranks=2) -> subprocess.CompletedProcess:
                OMPI_MCA_rmaps_base_oversubscribe="1")
     cmd = [MPIRUN, "--oversubscribe", "-np", str(ranks), sys.executable, "-m", "granucond_fmu.cli",
            "solve", str(scene), "--solver", "petsc", "--json", "--out", str(out)]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300,
+                          check=False)
 
 
 def _json_of(stdout: str) -> dict:
@@ -161,7 +162,7 @@ def _json_of(stdout: str) -> dict:
 def test_mpirun_two_ranks_equals_the_serial_answer(tmp_path, capsys, lid_current):
     scene = write_bed(tmp_path / "bed", lid_current=lid_current)
     ref, phi_ref = _serial(scene, "direct", tmp_path / "direct", capsys)
-    amg, phi_amg = _serial(scene, "cg_amg", tmp_path / "amg", capsys)
+    _, phi_amg = _serial(scene, "cg_amg", tmp_path / "amg", capsys)
     one, phi_one = _serial(scene, "petsc", tmp_path / "one", capsys)
     run = mpirun_solve(scene, tmp_path / "two")
     assert run.returncode == 0, run.stderr
@@ -187,6 +188,7 @@ def test_mpirun_two_ranks_equals_the_serial_answer(tmp_path, capsys, lid_current
 
 
 @needs_mpirun
+@pytest.mark.slow
 def test_mpirun_needs_the_petsc_solver_and_stops_every_rank(tmp_path):
     scene = write_bed(tmp_path / "bed")
     text = scene.read_text().replace("[enable_electrical_conductivity]",
@@ -195,7 +197,7 @@ def test_mpirun_needs_the_petsc_solver_and_stops_every_rank(tmp_path):
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     run = subprocess.run([MPIRUN, "--oversubscribe", "-np", "2", sys.executable, "-m",
                           "granucond_fmu.cli", "solve", str(scene)], capture_output=True,
-                         text=True, env=env, timeout=120)
+                         text=True, env=env, timeout=120, check=False)
     assert run.returncode != 0
     assert "solver = 'cg_amg' runs on one process; give --solver petsc" in run.stderr
 
@@ -209,7 +211,7 @@ def test_default_path_loads_neither_mpi4py_nor_petsc4py(tmp_path):
 
     def run(extra=""):
         out = subprocess.run([sys.executable, "-c", code.format(extra)], capture_output=True,
-                             text=True, env=env, timeout=120)
+                             text=True, env=env, timeout=120, check=False)
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout.strip().splitlines()[-1])
 

@@ -33,9 +33,9 @@ import numpy as np
 from granucond_fmu.errors import SetupError
 from granucond_fmu.solvers.interface import SolveInfo
 
-INSTALL = ("apt-get install -y libpetsc-real3.18-dev openmpi-bin && pip install cython mpi4py "
-           "wheel && PETSC_DIR=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real pip install "
-           "--no-build-isolation petsc4py==3.18.5")
+INSTALL = ("apt-get install -y libpetsc-real3.18-dev openmpi-bin && pip install numpy cython "
+           "wheel setuptools mpi4py && PETSC_DIR=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real "
+           "pip install --no-build-isolation petsc4py==3.18.5")
 
 # BoomerAMG settings for 3D contact networks unless PETSC_OPTIONS gives others: HMIS coarsening
 # with ext+i interpolation (truncated to 4 entries) and strong threshold 0.5 are hypre's advice for
@@ -192,9 +192,9 @@ class PetscSolver:
         size = PETSc.COMM_WORLD.getSize()
         self.dist = petsc_mpi.driver() if size > 1 else None
         if size > 1 and self.dist is None:
-            raise SetupError(f"solver = 'petsc' under MPI with {size} ranks: only `granucond solve` "
-                             "distributes the system over ranks; run this command without mpirun "
-                             "(petsc then runs serially)")
+            raise SetupError(f"solver = 'petsc' under MPI with {size} ranks: only `granucond "
+                             "solve` distributes the system over ranks; run this command without "
+                             "mpirun (petsc then runs serially)")
         if self.dist is None:
             self.eng = _KSPEngine(PETSc, PETSc.COMM_SELF, n, 0, n, *row_block(self.A, 0, n))
         else:
