@@ -142,6 +142,29 @@ def test_scaled_coordinates_diameter_and_any_column_order_give_the_same_bed(tmp_
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
 
 
+def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, capsys):
+    """xu yu zu: atoms that crossed the periodic faces sit whole periods outside the box; they
+    are wrapped into it (where the plates meet them) and the search and the given contacts give
+    the slab's R."""
+    gal, R = _slab()
+    x, r = gal.particles.x.copy(), gal.particles.radius
+    lo, hi = np.array(gal.box["box_lo"]), np.array(gal.box["box_hi"])
+    L = hi - lo
+    x[::3, 0] += 2 * L[0]
+    x[1::4, 1] -= L[1]
+    text = dump_text(x, r, lo, hi, columns="id type x y z radius").replace(
+        "ITEM: ATOMS id type x y z radius", "ITEM: ATOMS id type xu yu zu radius")
+    searched = load_scene(write_scene(tmp_path, text))
+    np.testing.assert_allclose(searched.particles.x, gal.particles.x, rtol=0, atol=1e-18)
+    assert Simulation(searched).solve().electric_resistance == pytest.approx(R, rel=1e-9)
+    (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
+    given = load_scene(write_scene(tmp_path, text, keys='contacts = "pairs.local"\n'
+                                   'contact_columns = ["c_cl[1]", "c_cl[2]"]'))
+    assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-9)
+    _compare_given_with_search(given, searched, bitwise=False)
+    assert "atoms wrapped into the periodic box" in capsys.readouterr().err
+
+
 def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, capsys):
     """A LIGGGHTS dump as its tutorials write it (`id type type x y z ix iy iz vx ... radius mass`,
     type named twice), gzipped, in centimetres with length_scale = 0.01: the slab's R."""
@@ -215,7 +238,7 @@ def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, capsys):
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
 
 
-def _compare_given_with_search(given, searched):
+def _compare_given_with_search(given, searched, bitwise=True):
     p = searched.particles
     ref = pair_contacts(p.x, p.radius, searched.periodic_cell())
     gi, gj = given.particles.pairs
@@ -225,7 +248,10 @@ def _compare_given_with_search(given, searched):
     a, b = build_network(given), build_network(searched)
     ka, kb = np.lexsort((a.pj, a.pi)), np.lexsort((b.pj, b.pi))
     assert len(ka) == len(ref.i)
-    np.testing.assert_array_equal(a.G[ka], b.G[kb])  # bit for bit
+    if bitwise:
+        np.testing.assert_array_equal(a.G[ka], b.G[kb])
+    else:  # shifted by whole periods: x_j + shift - x_i rounds differently
+        np.testing.assert_allclose(a.G[ka], b.G[kb], rtol=1e-9)
 
 
 def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_network(tmp_path,

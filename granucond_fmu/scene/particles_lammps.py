@@ -456,6 +456,15 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     xyz = np.stack([_column(fr, a, c, path) for c in pos[0]], axis=1)
     if pos[1]:
         xyz = box.lo + xyz * (box.hi - box.lo)
+    # into the box along its periodic axes (unwrapped xu, or x a little outside between two
+    # re-neighbourings): the same periodic packing, and the electrode meshes, which meet no
+    # periodic images, see every sphere where its wall contacts are; a sphere inside is unchanged
+    side = box.hi - box.lo
+    k = np.zeros_like(xyz)
+    k[:, box.periodic] = np.floor((xyz[:, box.periodic] - box.lo[box.periodic])
+                                  / side[box.periodic])
+    wrapped = int(np.count_nonzero(k.any(axis=1)))
+    xyz = xyz - k * side
     if "radius" in cols:
         r = _column(fr, a, "radius", path).copy()
         rname = "radius"
@@ -473,6 +482,8 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     which = ("the last" if timestep is None else "the asked") + (f" of {len(steps)} frames"
                                                                   if len(steps) > 1 else " frame")
     rs = f", radii x {radius_scale:g} (radius_scale)" if radius_scale != 1.0 else ""
+    if wrapped:
+        rs += f", {wrapped} atoms wrapped into the periodic box"
     digits = _digits(fr, pos[0])
     if digits < 10:
         rs += (f"; positions written with {digits} significant digits: an overlap is known to "
