@@ -6,7 +6,8 @@ error (file, line, what) for each kind of malformed dump.
 tests/data/lammps/ holds files written by LAMMPS itself (Debian's lammps 20220106, `lmp -in
 in.slab`): bed.dump (dump custom id type x y z radius, %.17g) and pairs.local (dump local index
 c_cl[1] c_cl[2] c_cp of compute property/local patom1 patom2 and compute pair/local dist) of the
-slab of slab.data (= gallery.periodic_bcc_slab(3, 2, 3))."""
+slab of slab.data (= gallery.periodic_bcc_slab(3, 2, 3)); `lmp -in in.slab_run`: bed_run.dump.gz,
+steps 0 and 2 of a short run of it (dump custom/gz)."""
 
 from __future__ import annotations
 
@@ -125,6 +126,28 @@ def test_multi_frame_dump_picks_the_last_frame_or_the_asked_timestep(tmp_path, c
     with pytest.raises(SceneError, match=r"timestep 7 is not in the dump \(timesteps: 0, 500, "
                                          r"1000\)"):
         load_scene(write_scene(tmp_path, text, keys="timestep = 7"))
+
+
+def test_lammps_gzipped_run_picks_its_last_frame_or_the_asked_one(tmp_path, capsys):
+    """LAMMPS's dump custom/gz of two steps of a run of the slab (tests/data/lammps/in.slab_run):
+    the last frame (step 2, the spheres have moved) by default, step 0 (the slab as built, its
+    closed-form R) when asked; a contact file without the picked step is refused."""
+    gal, R = _slab()
+    text = gzip.decompress((DATA / "bed_run.dump.gz").read_bytes()).decode()
+    last = load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True))
+    assert "timestep 2 (the last of 2 frames)" in capsys.readouterr().err
+    moved = np.abs(last.particles.x - gal.particles.x).max()
+    assert 1e-12 < moved < 1e-6  # 37 nm in two steps of the overlapping spheres
+    first = load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True,
+                                   keys="timestep = 0"))
+    np.testing.assert_array_equal(first.particles.x, gal.particles.x)
+    assert Simulation(first).solve().electric_resistance == pytest.approx(R, rel=1e-10)
+    (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
+    with pytest.raises(SceneError, match=r"pairs.local: timestep 2 is not in the dump "
+                                         r"\(timesteps: 0\)"):
+        load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True,
+                               keys='contacts = "pairs.local"\n'
+                                    'contact_columns = ["c_cl[1]", "c_cl[2]"]'))
 
 
 def test_scaled_coordinates_diameter_and_any_column_order_give_the_same_bed(tmp_path):
