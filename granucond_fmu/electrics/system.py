@@ -38,10 +38,8 @@ def _find(parent, a):
 
 
 @nb.njit(cache=True)
-def components(n, eu, ev, g):
-    """Component label of each node 0..n-1 over the edges (eu, ev) of positive conductance g [S]:
-    the smallest node id of its component (union-find)."""
-    parent = np.arange(n)
+def _union(parent, eu, ev, g):
+    """Join, in the union-find forest `parent`, the ends of the edges (eu, ev) with g [S] > 0."""
     for e in range(eu.shape[0]):
         if g[e] > 0.0:
             a = _find(parent, eu[e])
@@ -51,9 +49,22 @@ def components(n, eu, ev, g):
                     parent[b] = a
                 else:
                     parent[a] = b
-    for k in range(n):
+
+
+@nb.njit(cache=True)
+def _roots(parent):
+    for k in range(parent.shape[0]):
         parent[k] = _find(parent, k)
     return parent
+
+
+@nb.njit(cache=True)
+def components(n, eu, ev, g):
+    """Component label of each node 0..n-1 over the edges (eu, ev) of positive conductance g [S]:
+    the smallest node id of its component (union-find)."""
+    parent = np.arange(n)
+    _union(parent, eu, ev, g)
+    return _roots(parent)
 
 
 @nb.njit(cache=True)
@@ -90,10 +101,11 @@ def grounded_components(net: ContactNetwork, is_voltage) -> tuple[np.ndarray, np
     The unknowns of the Kirchhoff system and the nodes a SPICE netlist keeps are the grounded
     ones; the floating ones have no potential (NaN) and carry no current."""
     N, M = net.n_nodes, net.n_meshes
-    eu = np.concatenate([net.ni, net.wn])
-    ev = np.concatenate([net.nj, N + net.wm])
-    g = np.concatenate([net.G, net.wG])
-    labels = components(N + M, eu, ev, g)
+    # the pairs and the wall contacts joined group by group: no concatenated copy of the pairs
+    labels = np.arange(N + M)
+    _union(labels, np.asarray(net.ni), np.asarray(net.nj), np.asarray(net.G, float))
+    _union(labels, np.asarray(net.wn), N + np.asarray(net.wm), np.asarray(net.wG, float))
+    labels = _roots(labels)
     grounded = np.isin(labels, np.unique(labels[N + np.flatnonzero(is_voltage)]))
     n_floating_clusters = int(len(np.unique(labels[:N][~grounded[:N]])))
     return labels, grounded, n_floating_clusters
@@ -176,26 +188,31 @@ class ElectricSystem:
         self.floating_nodes = int((~grounded[:N]).sum())
         # reduced system: particle-particle and wall edges in unknown indices (-1 = Dirichlet)
         # a zero-conductance edge may join a grounded node to a floating one: both ends must be in
-        pe = grounded[net.ni] & grounded[net.nj]
+        if grounded[:N].all():
+            # every particle node is an unknown, numbered as the nodes (the particles come first):
+            # the network's own arrays serve, no copies (1.4 GB at 1e7 spheres)
+            pa, pb, pg = net.ni, net.nj, net.G
+        else:
+            pe = grounded[net.ni] & grounded[net.nj]
+            pa, pb, pg = self.uidx[net.ni[pe]], self.uidx[net.nj[pe]], net.G[pe]
         we = grounded[net.wn] & grounded[N + net.wm]
         wu = self.uidx[net.wn[we]]
         wv = self.uidx[N + net.wm[we]]
-        ea = np.concatenate([self.uidx[net.ni[pe]], wu])
-        eb = np.concatenate([self.uidx[net.nj[pe]], wv])
-        eg = np.concatenate([net.G[pe], net.wG[we]])
-        self.A = laplacian(self.n_unknowns, ea, eb, eg)
+        wg = net.wG[we]
+        self.A = laplacian(self.n_unknowns, pa, pb, pg, more=[(wu, wv, wg)])
         # right-hand side = C @ mesh voltages + injected currents
         wm = net.wm[we]
         vmask = self.is_voltage[wm]
         # edge form of the system, for residuals that keep a tiny conductance beside a huge one:
-        # in A's diagonal (1e6 + 1e-6) the small one has lost most of its digits
+        # in A's diagonal (1e6 + 1e-6) the small one has lost most of its digits; the voltage
+        # electrodes are the slots n_unknowns.. of the potential vector
         self.vmeshes = np.flatnonzero(self.is_voltage)
         vslot = np.full(M, -1, np.int64)
         vslot[self.vmeshes] = self.n_unknowns + np.arange(len(self.vmeshes))
-        eb = eb.copy()
-        eb[len(ea) - len(wu):][vmask] = vslot[wm[vmask]]
-        self.e_a, self.e_b, self.e_g = ea, eb, eg
-        self.C = sp.csr_matrix((net.wG[we][vmask], (wu[vmask], wm[vmask])),
+        wb = wv.copy()
+        wb[vmask] = vslot[wm[vmask]]
+        self._edges = ((pa, pb, pg), (wu, wb, wg))
+        self.C = sp.csr_matrix((wg[vmask], (wu[vmask], wm[vmask])),
                                shape=(self.n_unknowns, M))
         self.assembly_seconds = time.perf_counter() - t0
         self._solver = None
@@ -246,7 +263,8 @@ class ElectricSystem:
         nU = self.n_unknowns
         phi = np.concatenate([x, np.asarray(values, float)[self.vmeshes]])
         r = np.zeros(nU + len(self.vmeshes))
-        _edge_flux(self.e_a, self.e_b, self.e_g, phi, r)
+        for a, b, g in self._edges:
+            _edge_flux(a, b, g, phi, r)
         r = r[:nU]
         self._add_injected(r, values)
         return r
@@ -338,7 +356,8 @@ class ElectricSystem:
         """A p [A] for a correction p [V] (Dirichlet nodes held at 0), summed edge by edge."""
         phi = np.concatenate([p, np.zeros(len(self.vmeshes))])
         y = np.zeros(len(phi))
-        _edge_flux(self.e_a, self.e_b, self.e_g, phi, y)
+        for a, b, g in self._edges:
+            _edge_flux(a, b, g, phi, y)
         return -y[: self.n_unknowns]
 
     def _refine(self, x, values, info, atol, span, max_steps=200):

@@ -16,26 +16,32 @@ from granucond_fmu.geometry.builds import by_size, two_builds
 
 
 @nb.njit(cache=True)
-def _count(n, eu, ev):
-    deg = np.ones(n, np.int64)  # the diagonal
+def _count(deg, eu, ev):
+    """deg[u] += 1 for each end u >= 0 of the edges (eu, ev) that joins two unknowns."""
     for e in range(eu.shape[0]):
         u, v = eu[e], ev[e]
         if u >= 0 and v >= 0:
             deg[u] += 1
             deg[v] += 1
-    return deg
 
 
 @nb.njit(cache=True)
-def _fill(n, eu, ev, g, diag_extra, indptr):
+def _fill_diagonal(n, diag_extra, indptr):
+    """CSR arrays with each row's diagonal first (diag_extra) and the write position w of each row."""
     nnz = indptr[n]
     indices = np.empty(nnz, np.int32)  # laplacian() keeps nnz < 2^31
-    data = np.zeros(nnz)
+    data = np.empty(nnz)
     w = indptr[:-1].copy()
     for u in range(n):
         indices[w[u]] = u
         data[w[u]] = diag_extra[u]
         w[u] += 1
+    return indices, data, w
+
+
+@nb.njit(cache=True)
+def _fill(eu, ev, g, indptr, indices, data, w):
+    """Write the edges (eu, ev, g) into the rows: g on both diagonals, -g off the diagonal."""
     for e in range(eu.shape[0]):
         u, v, ge = eu[e], ev[e], g[e]
         if u >= 0:
@@ -49,7 +55,6 @@ def _fill(n, eu, ev, g, diag_extra, indptr):
             indices[w[v]] = u
             data[w[v]] = -ge
             w[v] += 1
-    return indices, data
 
 
 def _sort_merge(n, indptr, indices, data, counts):
@@ -95,22 +100,35 @@ def _compact(n, indptr, indices, data, counts):
     return newptr, ni, nd
 
 
-def laplacian(n: int, eu, ev, g, diag_extra=None) -> sp.csr_matrix:
+def _index(a):
+    """a as a contiguous int32 or int64 array (copied only when it is neither or not contiguous)."""
+    a = np.asarray(a)
+    return np.ascontiguousarray(a) if a.dtype in (np.int32, np.int64) else a.astype(np.int64)
+
+
+def laplacian(n: int, eu, ev, g, diag_extra=None, more=()) -> sp.csr_matrix:
     """CSR matrix (n x n) [S] of sum_e g_e (e_u - e_v)(e_u - e_v)^T plus diag(diag_extra).
 
-    eu, ev: (k,) int64 unknown indices of the edge ends, -1 for an end that is not an unknown
-    (a Dirichlet node: the edge then adds g to the diagonal of the other end only); g: (k,) [S]."""
-    eu = np.ascontiguousarray(eu, np.int64)
-    ev = np.ascontiguousarray(ev, np.int64)
-    g = np.ascontiguousarray(g, np.float64)
+    eu, ev: (k,) unknown indices of the edge ends (int64 or int32), -1 for an end that is not an
+    unknown (a Dirichlet node: the edge then adds g to the diagonal of the other end only);
+    g: (k,) [S]. more: further edge groups (eu, ev, g) of the same matrix (the wall contacts beside
+    the pairs), assembled without concatenating them (at 1e7 spheres a copy of the pair arrays
+    costs 1.4 GB)."""
+    groups = [(eu, ev, g), *more]
+    groups = [(_index(a), _index(b), np.ascontiguousarray(c, np.float64)) for a, b, c in groups]
     extra = np.zeros(n) if diag_extra is None else np.ascontiguousarray(diag_extra, np.float64)
-    deg = _count(n, eu, ev)
+    deg = np.ones(n, np.int64)  # the diagonal
+    for a, b, _ in groups:
+        _count(deg, a, b)
     indptr = np.zeros(n + 1, np.int64)
     np.cumsum(deg, out=indptr[1:])
     if indptr[-1] >= 2**31 - 1:
         raise ValueError(f"the network has {indptr[-1]} matrix entries: more than 32-bit CSR "
                          "indices hold")
-    indices, data = _fill(n, eu, ev, g, extra, indptr)
+    indices, data, w = _fill_diagonal(n, extra, indptr)
+    for a, b, c in groups:
+        _fill(a, b, c, indptr, indices, data, w)
+    del w
     counts = np.zeros(n, np.int64)
     by_size(n, _sort_merge, _sort_merge_serial)(n, indptr, indices, data, counts)
     if np.array_equal(counts, deg):

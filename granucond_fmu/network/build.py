@@ -194,10 +194,14 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         i, j, d = i[keep], j[keep], d[keep]
         shift = shift[keep] if shift is not None else None
     _check_pairs(scene, tab, mat, i, j, "particles", need_alpha=not holm)
-    G, s, f = law.pair_laws(i, j, d, r, mat, tab.alpha, law.pair_resistivity_at(i, j, rho_sphere),
-                            tab.ratio, film, c.contact_area == "hertz", c.use_central_distance,
-                            holm)
+    G, s, f = law.pair_laws(i, j, d, r, mat, tab.alpha, rho_sphere, tab.ratio, film,
+                            c.contact_area == "hertz", c.use_central_distance, holm,
+                            per_sphere=True)
     beta = tab.beta[mat[i], mat[j]] if c.enable_electric_heating else None
+    if p.body is None and conducting.all():
+        ni, nj = i, j  # node = sphere: the pair arrays themselves (0.9 GB of copies at 1e7)
+    else:
+        ni, nj = node[i], node[j]
 
     # --- particle-mesh -------------------------------------------------------------------------
     if walls is None:
@@ -225,7 +229,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         ws, wf = law.shape_factor(warea, h if c.use_central_distance else None, walpha, "wire")
     return ContactNetwork(
         n_nodes=len(node_pos), node_of_particle=node, node_pos=node_pos,
-        mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=node[i], nj=node[j], G=G,
+        mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=ni, nj=nj, G=G,
         beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
         pd=d, x=x, r=r, pshift=shift, s=s, f=f, ws=ws, wf=wf)

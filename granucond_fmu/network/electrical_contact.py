@@ -171,17 +171,20 @@ def pair_conductances(i, j, d, r, mat, alpha, rho, ratio, hertz, central):
                      False)[0]
 
 
-def pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm):
+def pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm,
+              per_sphere=False):
     """(G [S], s [1/m], f [Ohm]) of sphere pairs (i, j) at centre distance d [m] (R = rho_c s + f,
-    module docstring): rho_c (k,) [Ohm m] the contacts' resistivities; per material pair the tables
-    alpha [-], ratio [-] and film [Ohm m^2]; hertz: area pi R* delta (else the overlap circle);
-    central: wire length d (else the contact radius); holm: Holm's law instead of the wire. The
-    wire law's G is the seed's A/(alpha l rho) itself, not 1/(rho s)."""
+    module docstring): rho_c (k,) [Ohm m] the contacts' resistivities, or with per_sphere the
+    spheres' resistivities (N,), of which each contact takes the mean (as pair_resistivity_at, in
+    the kernel: no (k,) temporary); per material pair the tables alpha [-], ratio [-] and film
+    [Ohm m^2]; hertz: area pi R* delta (else the overlap circle); central: wire length d (else the
+    contact radius); holm: Holm's law instead of the wire. The wire law's G is the seed's
+    A/(alpha l rho) itself, not 1/(rho s)."""
     return by_size(len(i), _pair_laws, _pair_laws_serial)(
-        i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm)
+        i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm, per_sphere)
 
 
-def _pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm):
+def _pair_laws(i, j, d, r, mat, alpha, rho, ratio, film, hertz, central, holm, per_sphere):
     n = i.shape[0]
     G = np.empty(n)
     S = np.empty(n)
@@ -189,6 +192,7 @@ def _pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm)
     for e in _nb.prange(n):
         a = mat[i[e]]
         b = mat[j[e]]
+        rho_e = 0.5 * (rho[i[e]] + rho[j[e]]) if per_sphere else rho[e]
         area = pair_contact_area(r[i[e]], r[j[e]], d[e], ratio[a, b], hertz)
         if area <= 0.0:
             G[e] = 0.0
@@ -198,16 +202,16 @@ def _pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm)
         if holm:
             S[e] = 0.5 / np.sqrt(area / np.pi)
             F[e] = film[a, b] / area
-            G[e] = 1.0 / (rho_c[e] * S[e] + F[e])
+            G[e] = 1.0 / (rho_e * S[e] + F[e])
         elif central:
             if d[e] > 0.0:
-                G[e] = area / (alpha[a, b] * d[e] * rho_c[e])
+                G[e] = area / (alpha[a, b] * d[e] * rho_e)
                 S[e] = alpha[a, b] * d[e] / area
             else:
                 G[e] = 0.0
                 S[e] = np.inf
         else:
-            G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho_c[e])
+            G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho_e)
             S[e] = alpha[a, b] / np.sqrt(np.pi * area)
     return G, S, F
 

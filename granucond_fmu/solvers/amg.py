@@ -225,17 +225,35 @@ def _aggregate(indptr, indices, data, strong, keep_isolated):
     return agg, nagg
 
 
-def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0):
-    """P = (I - omega D_f^-1 A_f) P0 with P0[i, agg[i]] = p0[i] (the candidate, normalised per
-    aggregate). A_f: strong entries plus the lumped diagonal dfil. Rows are written with an upper
-    bound length, compacted by the caller."""
+def _smooth_p_count_src(indptr, indices, strong, agg, rowlen):
+    """rowlen[i] = entries of row i of P = (I - omega D_f^-1 A_f) P0: the distinct aggregates of
+    i and of its strong neighbours (rows hold ~13 entries: a scan of the row beats a marker)."""
     n = indptr.shape[0] - 1
-    # row i has at most (row length of A) entries: the own aggregate plus one per strong neighbour
-    pj = np.empty(indptr[n], np.int32)
-    px = np.empty(indptr[n])
-    rowlen = np.zeros(n, np.int64)
     for i in nb.prange(n):
-        s = indptr[i]
+        m = 1 if agg[i] >= 0 else 0
+        for k in range(indptr[i], indptr[i + 1]):
+            if not strong[k]:
+                continue
+            a = agg[indices[k]]
+            if a < 0 or a == agg[i]:
+                continue
+            seen = False
+            for k2 in range(indptr[i], k):
+                if strong[k2] and agg[indices[k2]] == a:
+                    seen = True
+                    break
+            if not seen:
+                m += 1
+        rowlen[i] = m
+
+
+def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0, pp, pj, px):
+    """P = (I - omega D_f^-1 A_f) P0 with P0[i, agg[i]] = p0[i] (the candidate, normalised per
+    aggregate), written into the exact CSR arrays (pp from `_smooth_p_count_src`). A_f: strong
+    entries plus the lumped diagonal dfil."""
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = pp[i]
         m = 0
         w = omega / dfil[i] if dfil[i] != 0.0 else 0.0
         if agg[i] >= 0:
@@ -259,28 +277,10 @@ def _smooth_p_src(indptr, indices, data, strong, dfil, agg, omega, p0):
                 pj[s + m] = a
                 px[s + m] = v
                 m += 1
-        rowlen[i] = m
-    return rowlen, pj, px
 
 
+_smooth_p_count_par, _smooth_p_count_ser = _both(_smooth_p_count_src)
 _smooth_p_par, _smooth_p_ser = _both(_smooth_p_src)
-
-
-def _compact_src(cnt, ip, pj, px):
-    """Rows of (pj, px) start at cnt[i]; copy them to the exact CSR with row pointer ip."""
-    n = ip.shape[0] - 1
-    oj = np.empty(ip[n], np.int32)
-    ox = np.empty(ip[n])
-    for i in nb.prange(n):
-        s = cnt[i]
-        o = ip[i]
-        for t in range(ip[i + 1] - o):
-            oj[o + t] = pj[s + t]
-            ox[o + t] = px[s + t]
-    return oj, ox
-
-
-_compact_par, _compact_ser = _both(_compact_src)
 
 
 @nb.njit(cache=True)
@@ -303,33 +303,36 @@ def _transpose(indptr, indices, data, ncols):
     return tp, tj, tx
 
 
-def _spgemm_bound_src(ap, aj, bp, nchunks):
-    """Upper bound of the entries of each row chunk of A @ B (the multiply count)."""
+def _spgemm_count_src(ap, aj, bp, bj, ncols, nchunks, rowcnt):
+    """Symbolic Gustavson pass: rowcnt[i] = the number of distinct columns of row i of A @ B."""
     n = ap.shape[0] - 1
-    bound = np.zeros(nchunks + 1, np.int64)
-    for c in nb.prange(nchunks):
-        lo = n * c // nchunks
-        hi = n * (c + 1) // nchunks
-        m = 0
-        for k in range(ap[lo], ap[hi]):
-            j = aj[k]
-            m += bp[j + 1] - bp[j]
-        bound[c + 1] = m
-    return bound
-
-
-def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, ncols, nchunks, start, tj, tx, rowcnt):
-    """Gustavson product, one pass: chunk c writes its rows contiguously from start[c] of the
-    scratch (tj, tx); rowcnt gets the row lengths."""
-    n = ap.shape[0] - 1
-    used = np.zeros(nchunks, np.int64)
     for c in nb.prange(nchunks):
         lo = n * c // nchunks
         hi = n * (c + 1) // nchunks
         mark = np.full(ncols, -1, np.int64)
-        m = start[c]
         for i in range(lo, hi):
-            s = m
+            m = 0
+            for k in range(ap[i], ap[i + 1]):
+                j = aj[k]
+                for t in range(bp[j], bp[j + 1]):
+                    col = bj[t]
+                    if mark[col] != i:
+                        mark[col] = i
+                        m += 1
+            rowcnt[i] = m
+
+
+def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, ncols, nchunks, cp, cj, cx):
+    """Numeric Gustavson pass into the exact CSR arrays of A @ B (row pointer cp from the
+    symbolic pass): each row's columns in the order of first appearance."""
+    n = ap.shape[0] - 1
+    for c in nb.prange(nchunks):
+        lo = n * c // nchunks
+        hi = n * (c + 1) // nchunks
+        mark = np.full(ncols, -1, np.int64)
+        for i in range(lo, hi):
+            s = cp[i]
+            m = s
             for k in range(ap[i], ap[i + 1]):
                 j = aj[k]
                 a = ax[k]
@@ -338,51 +341,35 @@ def _spgemm_fill_src(ap, aj, ax, bp, bj, bx, ncols, nchunks, start, tj, tx, rowc
                     q = mark[col]
                     if q < s:
                         mark[col] = m
-                        tj[m] = col
-                        tx[m] = a * bx[t]
+                        cj[m] = col
+                        cx[m] = a * bx[t]
                         m += 1
                     else:
-                        tx[q] += a * bx[t]
-            rowcnt[i] = m - s
-        used[c] = m - start[c]
-    return used
+                        cx[q] += a * bx[t]
 
 
-def _spgemm_gather_src(n, nchunks, start, tj, tx, cp, cj, cx):
-    for c in nb.prange(nchunks):
-        lo = n * c // nchunks
-        hi = n * (c + 1) // nchunks
-        o = cp[lo]
-        s = start[c]
-        for t in range(cp[hi] - o):
-            cj[o + t] = tj[s + t]
-            cx[o + t] = tx[s + t]
-
-
-_spgemm_bound_par, _spgemm_bound_ser = _both(_spgemm_bound_src)
+_spgemm_count_par, _spgemm_count_ser = _both(_spgemm_count_src)
 _spgemm_fill_par, _spgemm_fill_ser = _both(_spgemm_fill_src)
-_spgemm_gather_par, _spgemm_gather_ser = _both(_spgemm_gather_src)
 
 
 def spgemm(a, b, ncols, parallel=True, nchunks=16):
     """C = A @ B for CSR triplets a=(indptr, indices, data), b likewise; returns a CSR triplet
-    (column indices unsorted). One numeric pass into a scratch sized by the multiply count (only
-    the used part of which is ever touched), then a compaction."""
+    (column indices unsorted). A symbolic pass counts each row's entries, the numeric pass writes
+    them into the exact arrays: no scratch sized by the multiply count (at 1e7 spheres that
+    scratch reserved 6 GB of address space, which `prlimit --as` counts)."""
     n = a[0].shape[0] - 1
     if not parallel:
         nchunks = 1
-    bound_k, fill_k, gather_k = ((_spgemm_bound_par, _spgemm_fill_par, _spgemm_gather_par) if parallel
-                                 else (_spgemm_bound_ser, _spgemm_fill_ser, _spgemm_gather_ser))
-    start = np.cumsum(bound_k(a[0], a[1], b[0], nchunks))
-    tj = np.empty(start[-1], np.int32)
-    tx = np.empty(start[-1])
+    count_k, fill_k = ((_spgemm_count_par, _spgemm_fill_par) if parallel
+                       else (_spgemm_count_ser, _spgemm_fill_ser))
     rowcnt = np.empty(n + 1, np.int64)
     rowcnt[0] = 0
-    fill_k(a[0], a[1], a[2], b[0], b[1], b[2], ncols, nchunks, start, tj, tx, rowcnt[1:])
+    count_k(a[0], a[1], b[0], b[1], ncols, nchunks, rowcnt[1:])
     cp = np.cumsum(rowcnt)
+    del rowcnt
     cj = np.empty(cp[-1], np.int32)
     cx = np.empty(cp[-1])
-    gather_k(n, nchunks, start, tj, tx, cp, cj, cx)
+    fill_k(a[0], a[1], a[2], b[0], b[1], b[2], ncols, nchunks, cp, cj, cx)
     return cp, cj, cx
 
 
@@ -568,10 +555,16 @@ def build_prolongation(A, theta, omega, w=None, parallel=True, keep_isolated=Fal
         keep = np.zeros(A.shape[0], np.bool_)
     agg, nagg = _aggregate(ip, ij, ix, strong, keep)
     p0, wc = _fit_candidate(agg, nagg, w)
-    rowlen, pj, px = (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0)
+    # two passes into the exact arrays: a scratch of A's size would be 1.5 GB at 1e7 spheres
+    rowlen = np.empty(A.shape[0], np.int64)
+    (_smooth_p_count_par if parallel else _smooth_p_count_ser)(ip, ij, strong, agg, rowlen)
     pp = np.zeros(A.shape[0] + 1, np.int64)
     np.cumsum(rowlen, out=pp[1:])
-    pj, px = (_compact_par if parallel else _compact_ser)(ip, pp, pj, px)
+    del rowlen
+    pj = np.empty(pp[-1], np.int32)
+    px = np.empty(pp[-1])
+    (_smooth_p_par if parallel else _smooth_p_ser)(ip, ij, ix, strong, dfil, agg, omega, p0, pp, pj,
+                                                   px)
     return sp.csr_matrix((px, pj, pp), shape=(A.shape[0], nagg)), agg, wc
 
 

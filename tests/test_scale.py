@@ -1,0 +1,118 @@
+"""The memory-lean paths of the network build, assembly and AMG setup (issue 11 item 4): the same
+numbers as the obvious references, without the copies the large beds cannot afford."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granucond_fmu import gallery
+from granucond_fmu.electrics.system import ElectricSystem
+from granucond_fmu.network import electrical_contact as law
+from granucond_fmu.network.assembly import laplacian, laplacian_reference
+from granucond_fmu.network.build import build_network
+from granucond_fmu.solvers import amg
+from granucond_fmu.solvers.scaling import Scaled
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.int64])
+def test_laplacian_of_edge_groups_equals_the_concatenated_reference(dtype):
+    """Pairs and wall edges given as two groups (no concatenated copy) assemble the same matrix as
+    one concatenated list through scipy's COO route, duplicates and Dirichlet ends included."""
+    rng = np.random.default_rng(3)
+    n = 300
+    eu = rng.integers(0, n, 2000).astype(dtype)
+    ev = ((eu + 1 + rng.integers(0, n - 1, 2000)) % n).astype(dtype)
+    g = rng.uniform(0.1, 2.0, 2000)
+    wu = rng.integers(0, n, 40)
+    wv = np.where(rng.random(40) < 0.5, -1, rng.integers(0, n, 40))
+    wv[wv == wu] = -1
+    wg = rng.uniform(0.1, 2.0, 40)
+    A = laplacian(n, eu, ev, g, more=[(wu, wv, wg)])
+    R = laplacian_reference(n, np.r_[eu, wu], np.r_[ev, wv], np.r_[g, wg])
+    assert abs(A - R).max() <= 1e-13 * abs(R).max()
+    # a Laplacian with Dirichlet ends: row sums are the conductances to the Dirichlet nodes
+    assert np.allclose(np.asarray(A.sum(axis=1)).ravel(),
+                       np.bincount(wu[wv < 0], weights=wg[wv < 0], minlength=n), atol=1e-12)
+
+
+def test_plain_bed_shares_the_pair_arrays_and_solves_to_kirchhoff():
+    """A bed of conducting spheres without bodies: node = sphere, so the network's node arrays
+    and the system's edge form are the pair arrays themselves (no copies at 1e7 spheres), and the
+    solve still meets Kirchhoff's law at every node and the current balance at the plates."""
+    net = build_network(gallery.fcc_bed(3000))
+    assert net.ni is net.pi and net.nj is net.pj
+    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-10)
+    pa, pb, pg = system._edges[0]
+    assert pa is net.ni and pb is net.nj and pg is net.G
+    st = system.solve([0.0, 1.0])
+    x = st.potential[system.unknown_nodes[system.unknown_nodes < net.n_nodes]]
+    r = system.rhs([0.0, 1.0]) - system.A @ x
+    assert np.max(np.abs(r) / system.A.diagonal()) < 1e-9
+    assert st.current_balance < 1e-8
+    assert st.mesh_current[1] == pytest.approx(-st.mesh_current[0], rel=1e-8)
+
+
+def test_floating_spheres_take_the_copying_path_with_the_same_physics():
+    """A sphere far from the bed floats: the system numbers only the grounded nodes (the copying
+    path) and gives the same plate current as the bed without it."""
+    scene = gallery.fcc_bed(2000)
+    base = ElectricSystem(build_network(scene), ["voltage", "voltage"], tol=1e-11).solve([0, 1])
+    p = scene.particles
+    far = np.asarray(p.x, float).max(axis=0) + 0.05  # well above the lid, inside no mesh
+    x = np.vstack([np.asarray(p.x, float), far, far + [0.0, 0.0, 0.0009]])
+    r = np.r_[np.asarray(p.radius, float), 0.5e-3, 0.5e-3]  # two touching floaters
+    scene2 = gallery.make_scene(x, r, meshes=scene.electrodes(),
+                                materials=scene.materials)
+    system = ElectricSystem(build_network(scene2), ["voltage", "voltage"], tol=1e-11)
+    assert system.floating_nodes == 2 and system._edges[0][0] is not system.net.ni
+    st = system.solve([0, 1])
+    assert np.isnan(st.potential[-2:]).all()
+    assert st.mesh_current[0] == pytest.approx(base.mesh_current[0], rel=1e-9)
+
+
+def test_per_sphere_resistivity_kernel_equals_the_contact_resistivities():
+    """The contacts' mean resistivity taken inside the kernel gives the same conductances and
+    shape factors, to the last bit, as the (k,) array of pair_resistivity_at."""
+    scene = gallery.fcc_bed(3000, contrast=1e3, fraction_b=0.4)
+    net = build_network(scene)
+    from granucond_fmu.materials import (material_indices, pair_table, resistivity_laws,
+                                         sphere_resistivity)
+
+    mat = material_indices(scene)
+    rho = sphere_resistivity(resistivity_laws(scene), mat)
+    tab = pair_table(scene)
+    r = np.asarray(scene.particles.radius, float)
+    film = np.zeros_like(tab.alpha)
+    G, s, f = law.pair_laws(net.pi, net.pj, net.pd, r, mat, tab.alpha,
+                            law.pair_resistivity_at(net.pi, net.pj, rho), tab.ratio, film,
+                            False, False, False)
+    assert np.array_equal(G, net.G) and np.array_equal(s, net.s)
+    assert len(np.unique(np.round(np.log10(G), 1))) > 1  # the two materials are both there
+
+
+def test_two_pass_prolongation_and_galerkin_equal_scipy():
+    """The exact-size (two-pass) smoothed prolongation is (I - omega D_f^-1 A_f) P0 and the
+    symbolic + numeric R A P is P^T A P, on a 1e6-contrast bed (weak links dropped)."""
+    scene = gallery.fcc_bed(6000, contrast=1e6, fraction_b=0.3)
+    sc = Scaled(ElectricSystem(build_network(scene), ["voltage", "voltage"]).A)
+    As, w = sc.As, 1.0 / sc.s
+    theta, omega = 0.05, 2.0 / 3.0
+    for parallel in (True, False):
+        P, agg, _ = amg.build_prolongation(As, theta, omega, w, parallel)
+        # reference: P0, A_f (strong entries + the lumped diagonal) and the Jacobi step by scipy
+        ip, ij, ix = amg._csr_arrays(As)
+        d = As.diagonal()
+        strong, dfil = amg._strength_ser(ip, ij, ix, d, theta, w)
+        p0, _ = amg._fit_candidate(agg, int(agg.max()) + 1, w)
+        rows = np.flatnonzero(agg >= 0)
+        P0 = sp.csr_matrix((p0[rows], (rows, agg[rows])), shape=P.shape)
+        S = sp.csr_matrix((ix * strong, ij, ip), shape=As.shape)
+        S.eliminate_zeros()
+        Af = S + sp.diags(dfil)
+        dinv = np.divide(1.0, dfil, out=np.zeros_like(dfil), where=dfil != 0.0)
+        Pref = (sp.identity(As.shape[0]) - omega * sp.diags(dinv) @ Af) @ P0
+        Pref.eliminate_zeros()
+        assert abs(P - Pref).max() <= 1e-14 * abs(Pref).max() and P.nnz == Pref.nnz
+        C = amg.galerkin(As, P, parallel)
+        Cref = (P.T @ As @ P).tocsr()
+        assert abs(C - Cref).max() <= 1e-13 * abs(Cref).max()
