@@ -398,7 +398,13 @@ def build_parser():
     bsub = b.add_subparsers(dest="what", required=True)
     be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
     be.add_argument("--particles", type=int, default=100_000)
-    be.add_argument("--solver", default="all", choices=["all", *SOLVERS])
+    be.add_argument("--solver", "--solvers", dest="solver", default="all",
+                    help="solvers to time on the same matrix, comma separated (" + ", ".join(SOLVERS)
+                         + ", pyamg = pyamg's smoothed aggregation), or all (default: every "
+                         "solver but petsc, and pyamg)")
+    be.add_argument("--ranks", default="1",
+                    help="rank counts of petsc, comma separated (default 1); k > 1 runs "
+                         "`mpirun -np k` after this process has freed its bed")
     be.add_argument("--tol", type=float, default=1e-7)
     be.add_argument("--contrast", type=float, default=1.0,
                     help="conductance contrast of a second material (1 = one material)")
