@@ -93,13 +93,14 @@ def test_unconverged_petsc_solve_is_refused_naming_the_keys():
     assert e.value.result is not None and e.value.result.method == "petsc"
 
 
-def write_bed(folder, *, contrast=1e12, lid_current=None) -> Path:
-    """A 500-sphere FCC bed of copper and a material of rho_Cu / contrast (30 %) between plates,
-    plus a floating pair of spheres beside it, as scene.toml + particles.csv in `folder`; the lid
-    at 1 V, or fed lid_current [A]; hypre_convergence_tolerance = TOL."""
+def write_bed(folder, *, contrast=1e12, lid_current=None, n=400, tol=TOL) -> Path:
+    """An FCC bed of about n spheres (gallery.fcc_bed; 500 for n = 400) of copper and a material of
+    rho_Cu / contrast (30 %) between plates, plus a floating pair of spheres beside it, as
+    scene.toml + particles.csv in `folder`; the lid at 1 V, or fed lid_current [A];
+    hypre_convergence_tolerance = tol (benchmarks/petsc_ranks.py writes larger ones)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    sc = gallery.fcc_bed(400, seed=3, contrast=contrast)
+    sc = gallery.fcc_bed(n, seed=3, contrast=contrast)
     x, r = sc.particles.x, sc.particles.radius
     mats = np.asarray(sc.particles.material, dtype=object)
     r0 = float(r.max())
@@ -123,7 +124,7 @@ def write_bed(folder, *, contrast=1e12, lid_current=None) -> Path:
                  f'size = [{float(s[0])!r}, {float(s[1])!r}]\nmaterial = "copper"\n{bc}\n\n')
     text += ('[particles]\nfile = "particles.csv"\nmaterial = "copper"\n\n'
              '[enable_electrical_conductivity]\nid = "conductivity"\nmeshes = ["floor", "lid"]\n'
-             f"hypre_convergence_tolerance = {TOL!r}\n")
+             f"hypre_convergence_tolerance = {tol!r}\n")
     (folder / "scene.toml").write_text(text)
     return folder / "scene.toml"
 
