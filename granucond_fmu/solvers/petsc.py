@@ -4,7 +4,7 @@ rows distributed over MPI ranks (`granucond_fmu.solvers.petsc_mpi`).
 It stops on the error estimate cg_amg stops on, in volts: max|z| with z = M^-1 r, M one BoomerAMG
 V-cycle, at a third of the tolerance. PETSc's own test (the 2-norm of the preconditioned residual
 relative to the first) misleads at high contrast, where the nodes of tiny conductance carry the
-error: `_KSPEngine.converged` replaces it. The edge-form refinement and the certification of
+error: `KSPEngine.converged` replaces it. The edge-form refinement and the certification of
 `ElectricSystem` (edge-sum residual, current and power balance) then run on it as on every other
 solver, with `precondition` one V-cycle.
 
@@ -48,6 +48,11 @@ BOOMERAMG_DEFAULTS = {
 }
 
 
+# rank 0's driver of the other ranks (a petsc_mpi.Driver) while `mpirun ... granucond solve` runs,
+# set by petsc_mpi.run_distributed; None otherwise
+DRIVER = None
+
+
 def installed() -> bool:
     """True when petsc4py can be imported (looked up without importing it)."""
     import importlib.util
@@ -85,7 +90,7 @@ def row_block(A, lo: int, hi: int):
     return A.indptr[lo: hi + 1] - a, A.indices[a:b].copy(), A.data[a:b].copy()
 
 
-class _KSPEngine:
+class KSPEngine:
     """KSP CG + PC hypre/BoomerAMG on this rank's rows lo..hi-1 of the n x n network matrix [S].
 
     The same object runs serially (comm of one rank) and on every rank of a distributed solve;
@@ -183,20 +188,18 @@ class PetscSolver:
     def __init__(self, A):
         t = time.perf_counter()
         PETSc = import_petsc()
-        from granucond_fmu.solvers import petsc_mpi
-
         self.A = A.tocsr()
         if not (self.A.diagonal() > 0).all():
             raise ValueError("the system has a row without conductance (zero diagonal)")
         n = A.shape[0]
         size = PETSc.COMM_WORLD.getSize()
-        self.dist = petsc_mpi.driver() if size > 1 else None
+        self.dist = DRIVER if size > 1 else None
         if size > 1 and self.dist is None:
             raise SetupError(f"solver = 'petsc' under MPI with {size} ranks: only `granucond "
                              "solve` distributes the system over ranks; run this command without "
                              "mpirun (petsc then runs serially)")
         if self.dist is None:
-            self.eng = _KSPEngine(PETSc, PETSc.COMM_SELF, n, 0, n, *row_block(self.A, 0, n))
+            self.eng = KSPEngine(PETSc, PETSc.COMM_SELF, n, 0, n, *row_block(self.A, 0, n))
         else:
             self.eng = self.dist.setup(self.A)
         self.setup_seconds = time.perf_counter() - t

@@ -20,10 +20,9 @@ import time
 
 import numpy as np
 
-from granucond_fmu.solvers import petsc as _petsc
+from granucond_fmu.solvers import petsc as petsc_solver
 
 _TAG = 11
-_DRIVER = None
 
 
 def launched_ranks() -> int:
@@ -44,18 +43,13 @@ def _mpi():
         from granucond_fmu.errors import SetupError
 
         raise SetupError("mpirun with solver 'petsc' needs mpi4py and petsc4py (the `mpi` "
-                         f"extra): {_petsc.INSTALL}") from None
-    return MPI, _petsc.import_petsc()
+                         f"extra): {petsc_solver.INSTALL}") from None
+    return MPI, petsc_solver.import_petsc()
 
 
 def world_size() -> int:
     """Ranks of MPI_COMM_WORLD as PETSc sees it (loads petsc4py, not mpi4py)."""
-    return _petsc.import_petsc().COMM_WORLD.getSize()
-
-
-def driver():
-    """The rank-0 driver of a `run_distributed` session, or None outside one."""
-    return _DRIVER
+    return petsc_solver.import_petsc().COMM_WORLD.getSize()
 
 
 class _Engines:
@@ -103,15 +97,15 @@ class Driver:
         comm = self.comm
         size = comm.Get_size()
         n = A.shape[0]
-        off = _petsc.ownership(n, size)
+        off = petsc_solver.ownership(n, size)
         key = time.perf_counter_ns()
         print(f"petsc: {n} unknowns over {size} ranks, rows per rank "
               + " ".join(str(int(c)) for c in np.diff(off)), file=sys.stderr)
         for k in range(1, size):
             comm.send(("setup", key, (n, int(off[k]), int(off[k + 1]))), dest=k, tag=_TAG)
-            _send_block(comm, k, _petsc.row_block(A, off[k], off[k + 1]))
-        eng = _petsc._KSPEngine(self.PETSc, self.PETSc.COMM_WORLD, n, 0, int(off[1]),
-                                *_petsc.row_block(A, 0, off[1]))
+            _send_block(comm, k, petsc_solver.row_block(A, off[k], off[k + 1]))
+        eng = petsc_solver.KSPEngine(self.PETSc, self.PETSc.COMM_WORLD, n, 0, int(off[1]),
+                                *petsc_solver.row_block(A, 0, off[1]))
         eng.key = key
         return self.shared.attach(eng)
 
@@ -167,7 +161,7 @@ def serve(comm, PETSc) -> int:
             return 0
         if what == "setup":
             n, lo, hi = args
-            eng = _petsc._KSPEngine(PETSc, PETSc.COMM_WORLD, n, lo, hi, *_recv_block(comm))
+            eng = petsc_solver.KSPEngine(PETSc, PETSc.COMM_WORLD, n, lo, hi, *_recv_block(comm))
             engines[key] = shared.attach(eng)
         elif what == "solve":
             eng = engines[key]
@@ -186,7 +180,6 @@ def serve(comm, PETSc) -> int:
 def run_distributed(fn) -> int:
     """Run `fn()` (the solve command) on rank 0 as the driver of the other ranks, which serve it;
     returns fn's exit code on rank 0 and 0 on the others."""
-    global _DRIVER
     MPI, PETSc = _mpi()
     comm = MPI.COMM_WORLD
     if comm.Get_rank() != 0:
@@ -196,9 +189,9 @@ def run_distributed(fn) -> int:
             print(f"granucond: rank {comm.Get_rank()}: {type(e).__name__}: {e}", file=sys.stderr)
             comm.Abort(1)
             raise
-    _DRIVER = Driver(comm, PETSc)
+    petsc_solver.DRIVER = Driver(comm, PETSc)
     try:
         return fn()
     finally:
-        _DRIVER.stop()
-        _DRIVER = None
+        petsc_solver.DRIVER.stop()
+        petsc_solver.DRIVER = None
