@@ -116,3 +116,27 @@ def test_two_pass_prolongation_and_galerkin_equal_scipy():
         C = amg.galerkin(As, P, parallel)
         Cref = (P.T @ As @ P).tocsr()
         assert abs(C - Cref).max() <= 1e-13 * abs(Cref).max()
+
+
+def test_wall_contacts_of_the_spheres_near_a_mesh_equal_the_search_over_all():
+    """Searching only the spheres whose box meets a mesh's box finds every contact of the search
+    over all spheres, with the same points and distances: the plates of a bed and a tilted
+    triangle through it."""
+    from granucond_fmu.geometry.contacts import wall_contacts
+    from granucond_fmu.geometry.mesh_contacts import TriMesh, sphere_mesh_contacts
+    from granucond_fmu.network.build import electrode_trimeshes
+
+    scene = gallery.fcc_bed(5000, polydisperse=0.1)
+    x = np.asarray(scene.particles.x, float)
+    r = np.asarray(scene.particles.radius, float)
+    c = x.mean(axis=0)
+    tilt = np.array([[[c[0] - 3e-3, c[1] - 3e-3, c[2] - 1e-3], [c[0] + 3e-3, c[1] - 3e-3, c[2]],
+                      [c[0], c[1] + 3e-3, c[2] + 1e-3]]])
+    meshes = electrode_trimeshes(scene) + [TriMesh(tilt)]
+    w = wall_contacts(x, r, meshes)
+    assert np.count_nonzero(w.mesh == 2) > 10  # the tilted triangle cuts through spheres
+    for m, mesh in enumerate(meshes):
+        ref = sphere_mesh_contacts(x, r, mesh, 0.0)
+        k = w.mesh == m
+        assert np.array_equal(w.particle[k], ref.particle)
+        assert np.array_equal(w.h[k], ref.distance) and np.array_equal(w.point[k], ref.point)

@@ -51,15 +51,34 @@ def pair_contacts(x, radius, box=None) -> PairContacts:
     return PairContacts(i, j, d)
 
 
+def _near_box(x, radius, vertices) -> np.ndarray:
+    """Indices (increasing) of the spheres whose bounding box meets the vertices' bounding box,
+    widened by a rounding margin (so that no touching sphere is left out)."""
+    if len(vertices) == 0:
+        return np.zeros(0, np.int64)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    pad = 1e-9 * (float(np.max(np.abs(np.r_[lo, hi]))) + float(radius.max(initial=0.0))) + 1e-300
+    r = radius + pad
+    near = np.ones(len(x), bool)
+    for k in range(3):  # axis by axis: (N,) temporaries, not (N, 3)
+        near &= (x[:, k] + r >= lo[k]) & (x[:, k] - r <= hi[k])
+    return np.flatnonzero(near)
+
+
 def wall_contacts(x, radius, meshes) -> WallContacts:
     """Every contact of a sphere with a mesh of `meshes` (a list of TriMesh), each counted once per
     mesh feature (face, or a shared edge or vertex), tagged with the position of the mesh in the list."""
     from granucond_fmu.geometry.mesh_contacts import sphere_mesh_contacts
 
+    x = np.asarray(x, float)
+    radius = np.broadcast_to(np.asarray(radius, float), (len(x),))
     parts = []
     for m, mesh in enumerate(meshes):
-        c = sphere_mesh_contacts(x, radius, mesh, 0.0)
-        parts.append(WallContacts(np.asarray(c.particle, np.int64),
+        # only spheres whose bounding box meets the mesh's can touch it: a plate under a bed of
+        # 1e6 spheres meets one layer of them (the search over all cost 0.3 s at 1e6)
+        near = _near_box(x, radius, np.asarray(mesh.vertices, float))
+        c = sphere_mesh_contacts(x[near], radius[near], mesh, 0.0)
+        parts.append(WallContacts(near[np.asarray(c.particle, np.int64)],
                                   np.full(len(c.particle), m, np.int64),
                                   np.asarray(c.point, float).reshape(-1, 3),
                                   np.asarray(c.distance, float)))
