@@ -154,17 +154,25 @@ def test_full_static_study_orders(fmus):
 
 @pytest.mark.slow
 def test_compacting_bed_energy_balance(tmp_path):
-    """The compacting bed (DEM, lid at 5 cm/s): R falls by over 30 % during the pulse, and the
-    energy the circuit delivers equals sum(m c) dT_mean to 1.5e-2 at tau/10 and 3e-3 at tau/30
-    (communication steps above the DEM step: the error falls with h)."""
+    """The compacting die (DEM, side walls, lid at 5 cm/s): R falls monotonically by over half
+    during the pulse; the heat in the particles (sum(m c) dT_mean + the owed heat of the partial
+    DEM step, from the FMU's serialized ledger) is the integral of its Joule sources to 1e-13 at
+    every h, and the sum of its own joule_power x h to 1e-12 for h below the DEM step (it was
+    1.4-1.6e-3 short there); the circuit's energy meets it within the coupling's error."""
     fmu, scene = nc.dynamic_bed_fmu(tmp_path)
     tau = nc.pulse_tau()
-    rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 30], t_end=1.2e-3,
+    rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 100, tau / 300], t_end=1.2e-3,
                              log=lambda *a: None)
     R = rows[-1]["R"][np.isfinite(rows[-1]["R"])]
-    assert R.min() < 0.7 * R[0]
-    assert rows[0]["d_circuit"] < 1.5e-2
-    assert rows[1]["d_circuit"] < 3e-3 and rows[1]["d_circuit"] < rows[0]["d_circuit"] / 2
+    # (between re-solves R moves by rounding only: the superposition of new inputs)
+    assert np.all(np.diff(R) <= 1e-12 * R[0]) and R[-1] < 0.5 * R[0]
+    assert rows[0]["h"] > rows[0]["dem_dt"] > rows[1]["h"]
+    for r in rows:
+        assert r["d_ledger"] < 1e-13
+        assert r["E_owed"] > 0.0  # the runs end inside a DEM step: the owed term is exercised
+    assert rows[1]["d_bed"] < 1e-12 and rows[2]["d_bed"] < 1e-12
+    assert rows[0]["d_bed"] < 1e-3  # re-solves at the 50-step chunk ends inside two windows
+    assert rows[0]["d_circuit"] < 3e-2 and rows[2]["d_circuit"] < 1e-3
 
 
 @pytest.mark.parametrize("kw, says", [(dict(scheme="implict"), "scheme must be one of"),

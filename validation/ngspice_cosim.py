@@ -117,6 +117,23 @@ class FMUBed:
     def __getitem__(self, name):
         return self.slave[name]
 
+    def ledger(self, scene_file) -> dict:
+        """The FMU's own energy ledger (Simulation.energy_balance [J]: electric, joule_heat,
+        stored, baths, owed), read from its serialized FMU state (fmi2SerializeFMUstate: the
+        Simulation's data-only state) restored into a Simulation of the scene."""
+        from granucond_fmu.scene.toml import load_scene
+        from granucond_fmu.simulation import Simulation
+
+        f = self.slave.fmu
+        state = f.getFMUState()
+        try:
+            blob = f.serializeFMUState(state)
+        finally:
+            f.freeFMUState(state)
+        sim = Simulation(load_scene(scene_file))
+        sim.set_state(blob, source="FMU state")
+        return sim.energy_balance()
+
     def close(self):
         self.slave.close()
 
@@ -142,26 +159,50 @@ def static_bed_fmu(folder, *, heat=False, rho=RHO_BED):
     return _testing().build_once(folder, str(scene)), scene
 
 
-def dynamic_bed_fmu(folder, *, rho=8e-7, lid_velocity=-5e-2, youngs_modulus=1e7):
-    """(fmu path, scene path) of a bed whose resistance falls while the pulse runs: the small
-    bed with DEM (no gravity), Young's modulus softened to youngs_modulus [Pa] (contact areas of
-    stiff copper: youngsModulusOriginal and use_heat_conduction_area), the lid driven down at
-    lid_velocity [m/s], the network re-solved whenever a particle moved 0.1 um; heat transfer,
-    no bath. Measured: R falls from ~22 to ~13 mOhm over the first 0.9 ms (then the bed, which
-    has no side walls, starts to spread and R rises again)."""
+def die_bed_text(*, rho=8e-7, lid_velocity=-5e-2, youngs_modulus=1e7) -> str:
+    """The scene text of the compacting die: the small bed (fmu_src/testing.static_scene_toml:
+    500 copper spheres of 0.5 mm, FCC, between floor and lid) with DEM (no gravity) inside the
+    side walls of an open box (a generated `box` mesh, the die: no electrode, no heat bath) that
+    touch the packing's outer spheres, Young's modulus softened to youngs_modulus [Pa] (contact
+    areas of stiff copper: youngsModulusOriginal and use_heat_conduction_area), the lid driven
+    down at lid_velocity [m/s], the network re-solved whenever a particle moved 0.1 um; heat
+    transfer, no bath."""
     text = _bed_text(True, rho)
+    with tempfile.TemporaryDirectory() as tmp:
+        from granucond_fmu.scene.toml import load_scene
+
+        p = Path(tmp) / "bed.toml"
+        p.write_text(text)
+        sc = load_scene(p)
+    x, r = sc.particles.x, sc.particles.radius[:, None]
+    lo, hi = [float(a) for a in (x - r).min(axis=0)], [float(a) for a in (x + r).max(axis=0)]
+    box = (f'\n[[mesh]]\nid = "die"\ntype = "box"\nlo = [{lo[0]!r}, {lo[1]!r}, -0.001]\n'
+           f'hi = [{hi[0]!r}, {hi[1]!r}, {hi[2] + 0.002!r}]\nopen_top = true\nn = 2\n'
+           'material = "wall"\n')
     for old, new in (("youngsModulus = 1.1e11\n",
                       f"youngsModulus = {youngs_modulus!r}\nyoungsModulusOriginal = 1.1e11\n"),
                      ('voltage = 0.01\n', 'voltage = 0.01\n\n[mesh.motion]\nkind = "velocity"\n'
-                      f'velocity = [0.0, 0.0, {lid_velocity!r}]\n'),
+                      f'velocity = [0.0, 0.0, {lid_velocity!r}]\n' + box),
                      ('enable_electric_heating = "yes"\n', 'enable_electric_heating = "yes"\n'
-                      'use_heat_conduction_area = "yes"\nskin_distance = 1e-7\n')):
+                      'use_heat_conduction_area = "yes"\nskin_distance = 1e-7\n'),
+                     ('[[material_interaction]]\n',
+                      f'[[material]]\nname = "wall"\ndensity = 3900.0\n'
+                      f'youngsModulus = {youngs_modulus!r}\npoissonsRatio = 0.22\n\n'
+                      '[[material_interaction]]\nmaterials = ["copper", "wall"]\n'
+                      'coefficientRestitution = 0.5\ncoefficientFriction = 0.1\n\n'
+                      '[[material_interaction]]\n')):
         if old not in text:
             raise AssertionError("the small copper bed's scene text changed: " + old)
         text = text.replace(old, new, 1)
-    text += '\n[simulation]\nduration = 1.0\ntimestep = "auto"\ngravity = [0.0, 0.0, 0.0]\n'
-    scene = Path(folder) / "dynamic_bed.toml"
-    scene.write_text(text)
+    return text + '\n[simulation]\nduration = 1.0\ntimestep = "auto"\ngravity = [0.0, 0.0, 0.0]\n'
+
+
+def dynamic_bed_fmu(folder, **kw):
+    """(fmu path, scene path) of the compacting die (die_bed_text, keywords to it): a bed whose
+    resistance falls while the pulse runs, monotonically (the side walls keep it from
+    spreading). Measured: R falls from ~22 to ~10 mOhm over 1.2 ms."""
+    scene = Path(folder) / "die_bed.toml"
+    scene.write_text(die_bed_text(**kw))
     return _testing().build_once(folder, str(scene)), scene
 
 
@@ -276,8 +317,14 @@ def energy_balance(fmu_path, scene_file, *, hs, scheme="implicit", circuit=None,
                    log=print) -> list:
     """The pulse into the bed with heat transfer and no bath: for each communication step h [s],
     E_circuit (integral of V I delivered at the terminals, from ngspice's accepted points),
-    E_bed (sum of the FMU's joule_power x h) and E_heat = sum(m c) x the rise of the FMU's
-    temperature_mean (all particles alike: the Joule heat GranuCond put into them) [J]."""
+    E_bed (sum of the FMU's joule_power x h), E_stored = sum(m c) x the rise of the FMU's
+    temperature_mean (all particles alike), E_owed (the heat of the current partial DEM step,
+    not yet in the particles: the FMU's ledger, read from its serialized state) and E_heat =
+    E_stored + E_owed (no bath: the Joule heat GranuCond put into the particles) [J].
+    d_bed = |E_bed - E_heat| / E_heat (the FMU against its own outputs), d_circuit =
+    |E_circuit - E_heat| / E_heat (that and the coupling's error), d_ledger = |joule_heat -
+    E_heat| / E_heat (the heat against the integral of the Joule sources on the FMU's clock,
+    which also sees a re-solve inside a window)."""
     circuit = circuit or pulse_circuit()
     t_end = t_end or PULSE["t_end"]
     C, dem_dt = heat_capacity(scene_file)
@@ -287,18 +334,23 @@ def energy_balance(fmu_path, scene_file, *, hs, scheme="implicit", circuit=None,
         try:
             T0 = bed["temperature_mean"]
             r = cosim(circuit, bed, scheme, h, t_end, min(h, pulse_tau() / 3000))
-            E_heat = C * (bed["temperature_mean"] - T0)
+            E_stored = C * (bed["temperature_mean"] - T0)
+            led = bed.ledger(scene_file)
         finally:
             bed.close()
+        E_heat = E_stored + led["baths"] + led["owed"]
         row = dict(h=h, E_circuit=float(r.E_circuit[-1]), E_bed=float(r.E_bed[-1]),
-                   E_heat=float(E_heat), dT=float(E_heat / C), scheme=scheme, run=r,
+                   E_heat=float(E_heat), E_stored=float(E_stored), E_owed=float(led["owed"]),
+                   ledger=led, dT=float(E_stored / C), scheme=scheme, run=r,
                    R=np.array(bed.resistance[1:]), dem_dt=dem_dt)
         row["d_circuit"] = abs(row["E_circuit"] - row["E_heat"]) / row["E_heat"]
         row["d_bed"] = abs(row["E_bed"] - row["E_heat"]) / row["E_heat"]
+        row["d_ledger"] = abs(led["joule_heat"] - row["E_heat"]) / row["E_heat"]
         rows.append(row)
         log(f"  {scheme} h = {h:.3g} s: circuit {row['E_circuit']:.6f} J, FMU sum P h "
-            f"{row['E_bed']:.6f} J, heat C dT {row['E_heat']:.6f} J (dT {row['dT']:.3f} K): "
-            f"circuit/heat {row['d_circuit']:.1e}, sum P h/heat {row['d_bed']:.1e}")
+            f"{row['E_bed']:.6f} J, heat C dT + owed {row['E_heat']:.6f} J (dT {row['dT']:.3f} "
+            f"K, owed {row['E_owed']:.2e} J): circuit/heat {row['d_circuit']:.1e}, sum P h/heat "
+            f"{row['d_bed']:.1e}, ledger/heat {row['d_ledger']:.1e}")
     return rows
 
 
@@ -397,22 +449,25 @@ def plot_order(st, dyn, path):
     ax[0].set_xlabel("tau / h")
     ax[0].set_ylabel("max error / max |reference|")
     ax[0].set_title("static bed: co-simulation against the monolithic transient")
+    tiny = 1e-17  # a difference of 0 on the log axis
     for scheme, c in (("explicit", "C3"), ("implicit", "C0")):
         rr = [r for r in dyn if r["scheme"] == scheme]
         if not rr:
             continue
         x = [tau / r["h"] for r in rr]
-        big = [r for r in rr if r["h"] > (r.get("dem_dt") or 0.0)]
-        o = fitted_order([r["h"] for r in big], [r["d_circuit"] for r in big])
+        o = fitted_order([r["h"] for r in rr], [r["d_circuit"] for r in rr])
         ax[1].loglog(x, [r["d_circuit"] for r in rr], "o-", color=c,
-                     label=f"{scheme}: |E_circuit - E_heat| / E_heat (order {o:.2f} for "
-                     "h > the DEM step)")
+                     label=f"{scheme}: |E_circuit - E_heat| / E_heat (order {o:.2f})")
+        ax[1].loglog(x, [max(r["d_bed"], tiny) for r in rr], "s--", color=c,
+                     label=f"{scheme}: |sum P h - E_heat| / E_heat")
+        ax[1].loglog(x, [max(r["d_ledger"], tiny) for r in rr], "^:", color=c,
+                     label=f"{scheme}: |ledger - E_heat| / E_heat")
     if dyn and dyn[0].get("dem_dt"):
         ax[1].axvline(tau / dyn[0]["dem_dt"], color="k", lw=0.8, ls=":",
                       label="h = the DEM time step")
     ax[1].set_xlabel("tau / h")
     ax[1].set_ylabel("relative energy-balance error")
-    ax[1].set_title("compacting bed: energy delivered against Joule heat")
+    ax[1].set_title("compacting die: energy against the heat in the particles")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
@@ -422,7 +477,7 @@ def plot_order(st, dyn, path):
 
 
 def plot_dynamic(dyn, path):
-    """The compacting bed at the finest step: its resistance, the current and both energies."""
+    """The compacting die at the finest step: its resistance, the current and the energies."""
     plt = _plt()
     r = min((q for q in dyn if q["scheme"] == "implicit"), key=lambda q: q["h"])
     run = r["run"]
@@ -432,13 +487,14 @@ def plot_dynamic(dyn, path):
                "the network re-solves)")
     ax[0].legend(fontsize=7)
     ax[0].set_ylabel("bed resistance [mOhm]")
-    ax[0].set_title(f"compacting bed, implicit coupling, h = {1e6 * r['h']:.2f} us")
+    ax[0].set_title(f"compacting die, implicit coupling, h = {1e6 * r['h']:.2f} us")
     ax[1].plot(1e3 * run.circuit.time, run.circuit["vsense#branch"], "C0", label="bed current")
     ax[1].set_ylabel("bed current [A]")
     ax[2].plot(1e3 * run.t, run.E_circuit, "C0", label="delivered by the circuit: int V I dt")
     ax[2].plot(1e3 * run.t, run.E_bed, "C3--", label="GranuCond: sum joule_power h")
     ax[2].plot([1e3 * run.t[-1]], [r["E_heat"]], "ko",
-               label=f"GranuCond: sum(m c) dT_mean = {r['E_heat']:.4f} J")
+               label=f"GranuCond: sum(m c) dT_mean + owed = {r['E_heat']:.4f} J "
+               f"(sum P h: {r['d_bed']:.0e} from it)")
     ax[2].set_ylabel("energy [J]")
     ax[2].set_xlabel("time [ms]")
     for a in ax:
@@ -555,26 +611,36 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
            "a breakpoint that restarts ngspice's integration: against the monolithic run with "
            "the same breakpoints it is at rounding level (current error 2).", "",
            "![pulse](ngspice_cosim_pulse.png)", "", "![order](ngspice_cosim_order.png)", "",
-           "### Compacting bed: energy balance", "",
-           "The small bed with DEM, its lid driven down at 5 cm/s (validation/ngspice_cosim.py "
-           "dynamic_bed_fmu): R falls from "
-           f"{1e3 * Rd[0]:.1f} to {1e3 * Rd.min():.1f} mOhm during the pulse "
+           "### Compacting die: energy balance", "",
+           "The small bed with DEM in a die (validation/ngspice_cosim.py dynamic_bed_fmu: side "
+           "walls touching the packing, Young's modulus softened to 1e7 Pa with the stiff "
+           "contact areas), its lid driven down at 5 cm/s: R falls monotonically from "
+           f"{1e3 * Rd[0]:.1f} to {1e3 * Rd[-1]:.1f} mOhm during the pulse "
            f"(run to 1.2 ms; DEM time step {1e6 * dem_dt:.1f} us). E_circuit: integral of V I "
-           "at the terminals from ngspice's accepted points; E_heat: sum(m c) x the rise of "
-           "temperature_mean (heat transfer, no bath: all Joule heat stays in the particles); "
-           "sum P h: the FMU's joule_power x h.", "",
-           "| coupling | h | E_circuit [J] | E_heat [J] | sum P h [J] | abs(E_circuit - E_heat) / "
-           "E_heat |", "|---|---|---|---|---|---|"]
+           "at the terminals from ngspice's accepted points; sum P h: the FMU's joule_power x h "
+           "(the energy of its held outputs); E_heat = sum(m c) x the rise of temperature_mean "
+           "+ the owed heat of the current partial DEM step (the FMU's ledger, read from its "
+           "serialized state; heat transfer, no bath: all Joule heat stays in the particles); "
+           "ledger: the FMU's joule_heat, the Joule sources integrated on its clock.", "",
+           "| coupling | h | E_circuit [J] | sum P h [J] | E_heat [J] | owed [J] | "
+           "abs(E_circuit - E_heat) / E_heat | abs(sum P h - E_heat) / E_heat | "
+           "abs(ledger - E_heat) / E_heat |", "|---|---|---|---|---|---|---|---|---|"]
     md += [f"| {r['scheme']} | tau/{tau / r['h']:.0f} | {r['E_circuit']:.6f} | "
-           f"{r['E_heat']:.6f} | {r['E_bed']:.6f} | {r['d_circuit']:.1e} |" for r in dyn]
+           f"{r['E_bed']:.6f} | {r['E_heat']:.6f} | {r['E_owed']:.1e} | {r['d_circuit']:.1e} | "
+           f"{r['d_bed']:.1e} | {r['d_ledger']:.1e} |" for r in dyn]
     for scheme in ("implicit", "explicit"):
-        rr = [r for r in dyn if r["scheme"] == scheme and r["h"] > dem_dt]
-        md.append(f"\n{scheme}: fitted order of the balance error over h > the DEM step "
+        rr = [r for r in dyn if r["scheme"] == scheme]
+        md.append(f"\n{scheme}: fitted order of abs(E_circuit - E_heat) / E_heat "
                   f"{fitted_order([r['h'] for r in rr], [r['d_circuit'] for r in rr]):.2f}")
-    md += ["", "Below the DEM time step the FMU integrates the Joule heat in DEM steps (the heat "
-           "advances with the DEM), not in communication steps: the balance then stops "
-           "improving, at the level of the last rows. GranuCond's own ledger "
-           "(Simulation.energy_balance) closes to ~1e-11 on the same scene."]
+    md += ["", "The heat in the particles is the integral of the Joule sources on the FMU's "
+           "clock to rounding at every h (last column): the sources in effect since the last "
+           "DEM step are owed and paid into the next one (Simulation.energy_balance). Against "
+           "the FMU's own outputs (sum P h) it is at rounding level whenever every re-solve "
+           "falls on a communication point (h below the DEM step: a re-solve after an "
+           "advance's last chunk takes effect at its end); for h above the DEM step the windows "
+           "that contain a 50-step chunk end (steps 50 and 100 here) re-solve inside the "
+           "window, where the host cannot see it. E_circuit against E_heat is the coupling's "
+           "error, falling with h."]
     md += ["", "![dynamic](ngspice_cosim_dynamic.png)", "",
            "### Buck converter feeding the static bed", "",
            f"Reference: the monolithic run, TMAX = T/1000 (T = {1e6 * bk['T']:.0f} us, the "
