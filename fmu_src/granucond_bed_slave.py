@@ -332,6 +332,12 @@ class GranuCondBedFMU(Fmi2Slave):
                              "or empty for the built-in default scene)", key="scene_file",
                              value=path)
         scene = load_scene(path) if path else default_scene()
+        if scene.conductivity.solver == "petsc":
+            # the FMU keeps MPI out of its host's process: petsc4py would initialise MPI there
+            raise SceneError(f"scene {path!r}: solver = 'petsc' is not available in the FMU (it "
+                             "would load MPI into the host's process); use 'auto' or 'cg_amg' "
+                             "here, and petsc with `granucond solve`", key="solver",
+                             value="petsc")
         sim = Simulation(scene, want_ports=True)
         ids = sim.electrode_ids
         kinds = [sim.electrode_kind(m) for m in ids]

@@ -285,6 +285,22 @@ def test_electrodes_must_match_the_fmu(fmu_path):
         bed.close()
 
 
+def test_the_fmu_refuses_solver_petsc_and_loads_no_mpi(fmu_path, scenes, tmp_path):
+    text = Path(scenes["plain"]).read_text().replace(
+        "[enable_electrical_conductivity]", '[enable_electrical_conductivity]\nsolver = "petsc"')
+    assert 'solver = "petsc"' in text
+    scene = tmp_path / "petsc.toml"
+    scene.write_text(text)
+    bed = testing.Slave(fmu_path)
+    try:
+        with pytest.raises(FMICallException, match=ERROR):
+            bed.init(scene_file=str(scene))
+        assert any("solver = 'petsc' is not available in the FMU" in e for e in bed.errors())
+        assert "petsc4py" not in sys.modules and "mpi4py" not in sys.modules
+    finally:
+        bed.close()
+
+
 def test_bad_parameter_and_bad_calls_are_logged(fmu_path, scenes):
     bed = testing.Slave(fmu_path)
     try:
