@@ -221,3 +221,15 @@ def test_default_path_loads_neither_mpi4py_nor_petsc4py(tmp_path):
     if petsc.installed():  # asked for, petsc loads petsc4py; serially still no mpi4py
         rc, mpi, petsc4py_loaded = run(", '--solver', 'petsc'")
         assert rc == 0 and petsc4py_loaded and not mpi
+
+
+def test_petsc_without_petsc4py_names_the_install_command(monkeypatch):
+    import scipy.sparse as sp
+
+    from granucond_fmu.errors import SetupError
+    from granucond_fmu.solvers import registry
+
+    monkeypatch.setitem(sys.modules, "petsc4py", None)  # as on a machine without the extra
+    with pytest.raises(SetupError, match=r"solver = 'petsc' needs petsc4py.*apt-get install -y "
+                                         r"libpetsc-real3.18-dev.*petsc4py==3.18.5"):
+        registry.make("petsc", sp.identity(3, format="csr"))
