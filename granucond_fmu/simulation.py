@@ -195,6 +195,9 @@ class Simulation:
         triggers referred to the solved network (a DEM contact change from then on re-solves)."""
         self.dem = self._make_dem()
         self._start_owed()
+        self._account_energy()  # (the ledger's thermal energy at the start: the DEM's, now)
+        if self.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
+            self._set_heat_sources(self.result.particle_heat)
         if self.system is not None:
             self._x_solved = self.dem.positions()
             self._builds_solved = self.dem.n_builds

@@ -170,3 +170,14 @@ def test_restart_with_owed_heat_continues_bit_for_bit(dem_scene):
     k = c.dem.heat.settings.interval
     assert c._owed_clock == (c.dem.steps - c.dem.steps % k) * c.dem.dt
     assert not c._owed.any()
+
+
+def test_solve_then_advance_heats_with_the_solved_sources(dem_scene):
+    """solve() of a moving scene, then advance(): the DEM built on the solved packing gets the
+    solve's Joule heat (it had none until the first re-solve, while the ledger counted it)."""
+    sim = Simulation(load_scene(dem_scene))
+    P = sim.solve([0.0, 0.5]).joule_power
+    sim.advance(3e-7)  # 3.8 DEM steps of 7.85e-8 s: the re-solve after them counts from 3e-7
+    e = sim.energy_balance()
+    assert e["joule_heat"] == pytest.approx(P * 3e-7, rel=1e-12)
+    assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= 1e-10 * e["joule_heat"]
