@@ -49,7 +49,9 @@ def make_scene(x, radius, *, meshes, materials=None, material=None, interactions
     materials = materials or [copper()]
     names = [m.name for m in materials]
     if material is None:
-        mats = np.full(len(x), names[0], dtype=object)
+        # fill(), not np.full: np.full makes one str object per sphere (63 B each, 0.6 GB at 1e7)
+        mats = np.empty(len(x), dtype=object)
+        mats.fill(names[0])
     else:
         mats = np.broadcast_to(np.asarray(material, dtype=object), (len(x),)).copy()
     if interactions is None:
@@ -175,7 +177,9 @@ def fcc_bed(n=2000, r=0.5e-3, spacing_ratio=0.999, jitter=0.3e-6, seed=1, voltag
     mats = None
     if contrast != 1.0:
         materials.append(copper("b", rho=RHO_CU / contrast))
-        mats = np.where(rng.random(len(x)) < fraction_b, "b", "copper").astype(object)
+        mats = np.empty(len(x), dtype=object)  # two shared str objects, not one per sphere
+        mats.fill("copper")
+        mats[rng.random(len(x)) < fraction_b] = "b"
     meshes = [plate_mesh("floor", zlo, size, center_xy=c, voltage=0.0),
               plate_mesh("lid", zhi, size, center_xy=c, voltage=voltage)]
     return make_scene(x, radius, meshes=meshes, materials=materials, material=mats, **kw)

@@ -145,6 +145,9 @@ def build_bed(n: int, contrast: float, log=print) -> tuple[dict, object]:
     system = ElectricSystem(net, ["voltage", "voltage"])
     t_asm = time.perf_counter() - t
     t_build = time.perf_counter() - t0
+    # what no solve of the bench reads: the centre distances (contact points) and the shape
+    # factors (a resistivity update); 1 GB at 1e7 spheres. A Simulation keeps them.
+    net.pd = net.s = net.f = None
     out = {"particles": int(len(p.radius)), "unknowns": int(system.n_unknowns),
            "contacts": int(net.n_edges), "matrix_entries": int(system.A.nnz),
            "contrast": contrast, "scene_seconds": round(t_scene, 4),

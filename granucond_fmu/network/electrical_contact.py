@@ -180,15 +180,19 @@ def pair_laws(i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm,
     [Ohm m^2]; hertz: area pi R* delta (else the overlap circle); central: wire length d (else the
     contact radius); holm: Holm's law instead of the wire. The wire law's G is the seed's
     A/(alpha l rho) itself, not 1/(rho s)."""
-    return by_size(len(i), _pair_laws, _pair_laws_serial)(
-        i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm, per_sphere)
-
-
-def _pair_laws(i, j, d, r, mat, alpha, rho, ratio, film, hertz, central, holm, per_sphere):
-    n = i.shape[0]
-    G = np.empty(n)
-    S = np.empty(n)
+    n = len(i)
+    G, S = np.empty(n), np.empty(n)
+    # numpy's zeros, not numba's: calloc'd pages stay unmapped until written, and the wire law
+    # writes F only at zero-area contacts (0.5 GB of zeros at 1e7 spheres otherwise resident)
     F = np.zeros(n)
+    by_size(n, _pair_laws, _pair_laws_serial)(
+        i, j, d, r, mat, alpha, rho_c, ratio, film, hertz, central, holm, per_sphere, G, S, F)
+    return G, S, F
+
+
+def _pair_laws(i, j, d, r, mat, alpha, rho, ratio, film, hertz, central, holm, per_sphere, G, S,
+               F):
+    n = i.shape[0]
     for e in _nb.prange(n):
         a = mat[i[e]]
         b = mat[j[e]]
@@ -213,7 +217,6 @@ def _pair_laws(i, j, d, r, mat, alpha, rho, ratio, film, hertz, central, holm, p
         else:
             G[e] = np.sqrt(np.pi * area) / (alpha[a, b] * rho_e)
             S[e] = alpha[a, b] / np.sqrt(np.pi * area)
-    return G, S, F
 
 
 _pair_laws, _pair_laws_serial = two_builds(_pair_laws)
