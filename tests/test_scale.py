@@ -140,3 +140,16 @@ def test_wall_contacts_of_the_spheres_near_a_mesh_equal_the_search_over_all():
         k = w.mesh == m
         assert np.array_equal(w.particle[k], ref.particle)
         assert np.array_equal(w.h[k], ref.distance) and np.array_equal(w.point[k], ref.point)
+
+
+def test_blocked_galerkin_equals_the_whole_product():
+    """R A P summed over row blocks of A P equals the product formed at once (and scipy's)."""
+    scene = gallery.fcc_bed(8000, contrast=1e6, fraction_b=0.3)
+    sc = Scaled(ElectricSystem(build_network(scene), ["voltage", "voltage"]).A)
+    P, _, _ = amg.build_prolongation(sc.As, 0.05, 2.0 / 3.0, 1.0 / sc.s, True)
+    whole = amg.galerkin(sc.As, P, True)
+    ref = amg.galerkin_reference(sc.As, P)
+    for rows in (1000, 2999, sc.As.shape[0] - 1):
+        blocked = amg.galerkin(sc.As, P, True, block_rows=rows)
+        assert abs(blocked - whole).max() <= 1e-14 * abs(whole).max()
+        assert abs(blocked - ref).max() <= 1e-14 * abs(ref).max()

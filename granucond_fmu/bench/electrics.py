@@ -30,11 +30,13 @@ import numpy as np
 
 # bytes per matrix entry (nnz of the reduced Laplacian) that a solver adds to what the build holds,
 # measured at 1e6 spheres today (FCC, 12.7 entries per row), with a margin of about 1.3
-EXTRA_BYTES_PER_ENTRY = {"cg_amg": 40.0, "petsc": 110.0, "pyamg": 120.0, "cg_jacobi": 12.0,
+# (cg_amg 28, petsc 61 B per entry at 1e6)
+EXTRA_BYTES_PER_ENTRY = {"cg_amg": 40.0, "petsc": 80.0, "pyamg": 120.0, "cg_jacobi": 12.0,
                          "direct": 400.0}
 # bytes per matrix entry of a whole bench child under mpirun (rank 0: bed, network, system and its
-# rows of PETSc's matrix; each further rank: its rows and its part of BoomerAMG)
-MPI_BYTES_PER_ENTRY = {"rank0": 140.0, "other": 60.0}
+# rows of PETSc's matrix; each further rank: its rows and its part of BoomerAMG): 93 and 48 B per
+# entry at 1e6 on 2 ranks, with a margin
+MPI_BYTES_PER_ENTRY = {"rank0": 120.0, "other": 62.0}
 
 
 def _status(key: str) -> float:

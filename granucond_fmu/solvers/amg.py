@@ -373,15 +373,35 @@ def spgemm(a, b, ncols, parallel=True, nchunks=16):
     return cp, cj, cx
 
 
-def galerkin(A_csr, P_csr, parallel=True):
-    """Fast R A P with R = P^T (numba); returns a scipy csr_matrix (column indices unsorted)."""
+# a fine level of more rows than this forms R A P block by block (GALERKIN_BLOCK_ROWS rows of A P
+# at a time): the whole A P would be 1.5 GB at 1e7 spheres. Smaller levels (every test) form it at
+# once, so their digits do not depend on the blocking.
+GALERKIN_BLOCKED_ABOVE = 2_500_000
+GALERKIN_BLOCK_ROWS = 2_000_000
+
+
+def galerkin(A_csr, P_csr, parallel=True, block_rows=None):
+    """Fast R A P with R = P^T (numba); returns a scipy csr_matrix (column indices unsorted, sorted
+    when blocked). Above GALERKIN_BLOCKED_ABOVE rows (or with block_rows given) it is the sum over
+    row blocks b of P_b^T (A_b P): only one block of A P exists at a time."""
     a = (np.asarray(A_csr.indptr, np.int64), A_csr.indices, A_csr.data)
     p = (np.asarray(P_csr.indptr, np.int64), P_csr.indices, P_csr.data)
     nc = P_csr.shape[1]
-    r = _transpose(p[0], p[1], p[2], nc)
-    ap_ = spgemm(a, p, nc, parallel)
-    c = spgemm(r, ap_, nc, parallel)
-    return sp.csr_matrix((c[2], c[1], c[0]), shape=(nc, nc))
+    n = A_csr.shape[0]
+    if block_rows is None:
+        block_rows = GALERKIN_BLOCK_ROWS if n > GALERKIN_BLOCKED_ABOVE else n
+    C = None
+    for lo in range(0, n, max(int(block_rows), 1)):
+        hi = min(n, lo + int(block_rows))
+        ab = (a[0][lo:hi + 1] - a[0][lo], a[1][a[0][lo]:a[0][hi]], a[2][a[0][lo]:a[0][hi]])
+        pb = (p[0][lo:hi + 1] - p[0][lo], p[1][p[0][lo]:p[0][hi]], p[2][p[0][lo]:p[0][hi]])
+        r = _transpose(pb[0], pb[1], pb[2], nc)
+        ap_ = spgemm(ab, p, nc, parallel)
+        c = spgemm(r, ap_, nc, parallel)
+        del r, ap_
+        Cb = sp.csr_matrix((c[2], c[1], c[0]), shape=(nc, nc))
+        C = Cb if C is None else C + Cb
+    return C
 
 
 def galerkin_reference(A_csr, P_csr):
