@@ -153,3 +153,16 @@ def test_blocked_galerkin_equals_the_whole_product():
         blocked = amg.galerkin(sc.As, P, True, block_rows=rows)
         assert abs(blocked - whole).max() <= 1e-14 * abs(whole).max()
         assert abs(blocked - ref).max() <= 1e-14 * abs(ref).max()
+
+
+def test_counting_cell_order_is_the_stable_argsort():
+    """The counting sort of the neighbour search orders spheres as a stable argsort of their cell
+    keys and gives each cell's first slot."""
+    from granucond_fmu.geometry.neighbors import _cell_starts, cell_order
+
+    keys = np.random.default_rng(5).integers(0, 97, 5000)
+    order, start = cell_order(keys, 100)
+    ref = np.argsort(keys, kind="stable")
+    assert np.array_equal(order, ref)
+    assert np.array_equal(start, _cell_starts(keys[ref], 100))
+    assert start[-1] == len(keys) and np.all(keys[order][start[3]:start[4]] == 3)

@@ -36,6 +36,25 @@ def _cell_starts(sorted_keys, ncells):
     return start
 
 
+@nb.njit(cache=True)
+def cell_order(keys, ncells):
+    """(order, start): the spheres sorted by cell key by a counting sort (stable: within a cell in
+    index order, the order of np.argsort(keys, kind="stable")) and each cell's first slot in it,
+    start (ncells + 1,). O(N), where the comparison sort cost 0.08 s at 1e6 spheres."""
+    start = np.zeros(ncells + 1, np.int64)
+    for k in keys:
+        start[k + 1] += 1
+    for c in range(ncells):
+        start[c + 1] += start[c]
+    pos = start[:-1].copy()
+    order = np.empty(keys.shape[0], np.int64)
+    for p in range(keys.shape[0]):
+        k = keys[p]
+        order[pos[k]] = p
+        pos[k] += 1
+    return order, start
+
+
 def _pair_pass(x, r, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, fill):
     """Count (fill=False) or write (fill=True) the pairs i<j with |xi-xj| < ri+rj+cutoff."""
     n = x.shape[0]
@@ -103,8 +122,7 @@ def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
         cs *= 1.26
     nc = (np.floor(extent / cs).astype(np.int64) + 1)
     keys = cell_keys(x, lo, cs, nc)
-    order = np.argsort(keys, kind="stable").astype(np.int64)
-    start = _cell_starts(keys[order], int(np.prod(nc)))
+    order, start = cell_order(keys, int(np.prod(nc)))
     counts = np.zeros(n, np.int64)
     empty_i = np.empty(0, np.int64)
     empty_d = np.empty(0)
