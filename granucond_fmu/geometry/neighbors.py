@@ -55,8 +55,11 @@ def cell_order(keys, ncells):
     return order, start
 
 
-def _pair_pass(x, r, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, fill):
-    """Count (fill=False) or write (fill=True) the pairs i<j with |xi-xj| < ri+rj+cutoff."""
+def _pair_pass(x, r, xs, rs, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d,
+               fill):
+    """Count (fill=False) or write (fill=True) the pairs i<j with |xi-xj| < ri+rj+cutoff. xs, rs:
+    x and r in cell order (x[order]), so that a cell's candidates are read from consecutive
+    memory (the same numbers: the pairs come out identical)."""
     n = x.shape[0]
     for p in nb.prange(n):
         k = keys[p]
@@ -82,10 +85,10 @@ def _pair_pass(x, r, cutoff, order, keys, start, nc, counts, offsets, out_i, out
                         q = order[s]
                         if q <= p:
                             continue
-                        d0 = x[q, 0] - x[p, 0]
-                        d1 = x[q, 1] - x[p, 1]
-                        d2 = x[q, 2] - x[p, 2]
-                        lim = r[p] + r[q] + cutoff
+                        d0 = xs[s, 0] - x[p, 0]
+                        d1 = xs[s, 1] - x[p, 1]
+                        d2 = xs[s, 2] - x[p, 2]
+                        lim = r[p] + rs[s] + cutoff
                         dd = d0 * d0 + d1 * d1 + d2 * d2
                         if dd < lim * lim:
                             if fill:
@@ -127,15 +130,17 @@ def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
     empty_i = np.empty(0, np.int64)
     empty_d = np.empty(0)
     pair_pass = by_size(n, _pair_pass, _pair_pass_serial)
-    pair_pass(x, radius, cutoff, order, keys, start, nc, counts, counts, empty_i, empty_i, empty_d,
-              False)
+    xs, rs = x[order], radius[order]
+    pair_pass(x, radius, xs, rs, cutoff, order, keys, start, nc, counts, counts, empty_i, empty_i,
+              empty_d, False)
     offsets = np.zeros(n, np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     total = int(counts.sum())
     out_i = np.empty(total, np.int64)
     out_j = np.empty(total, np.int64)
     out_d = np.empty(total)
-    pair_pass(x, radius, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j, out_d, True)
+    pair_pass(x, radius, xs, rs, cutoff, order, keys, start, nc, counts, offsets, out_i, out_j,
+              out_d, True)
     return out_i, out_j, out_d
 
 
