@@ -37,6 +37,21 @@ def _cell_starts(sorted_keys, ncells):
 
 
 @nb.njit(cache=True)
+def _bounds(x, r):
+    """Corner lo, hi (3,) [m] of the centres' bounding box and the largest radius, in one pass
+    (numpy's axis-0 reductions of an (N, 3) array took 0.045 s at 1e6)."""
+    lo = x[0].copy()
+    hi = x[0].copy()
+    rmax = r[0]
+    for p in range(1, x.shape[0]):
+        for k in range(3):
+            lo[k] = min(lo[k], x[p, k])
+            hi[k] = max(hi[k], x[p, k])
+        rmax = max(rmax, r[p])
+    return lo, hi, rmax
+
+
+@nb.njit(cache=True)
 def cell_order(keys, ncells):
     """(order, start): the spheres sorted by cell key by a counting sort (stable: within a cell in
     index order, the order of np.argsort(keys, kind="stable")) and each cell's first slot in it,
@@ -117,9 +132,9 @@ def sphere_pairs(x: np.ndarray, radius: np.ndarray, cutoff: float = 0.0):
     n = x.shape[0]
     if n < 2:
         return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
-    lo = x.min(axis=0)
-    extent = x.max(axis=0) - lo
-    cs = 2.0 * float(radius.max()) + float(cutoff)
+    lo, hi, rmax = _bounds(x, radius)
+    extent = hi - lo
+    cs = 2.0 * rmax + float(cutoff)
     # a sparse cloud would make a dense grid of empty cells: grow the cell until cells <= 4 N
     while np.prod(np.floor(extent / cs) + 1.0) > 4.0 * n + 64:
         cs *= 1.26

@@ -25,18 +25,16 @@ def _count(deg, eu, ev):
             deg[v] += 1
 
 
-@nb.njit(cache=True)
-def _fill_diagonal(n, diag_extra, indptr):
-    """CSR arrays with each row's diagonal first (diag_extra) and the write position w of each row."""
-    nnz = indptr[n]
-    indices = np.empty(nnz, np.int32)  # laplacian() keeps nnz < 2^31
-    data = np.empty(nnz)
-    w = indptr[:-1].copy()
-    for u in range(n):
-        indices[w[u]] = u
-        data[w[u]] = diag_extra[u]
-        w[u] += 1
-    return indices, data, w
+def _fill_diagonal(n, diag_extra, indptr, indices, data, w):
+    """Each row's diagonal first (diag_extra) and the write position w of each row after it; in
+    parallel: these writes are the first touch of the matrix's fresh pages."""
+    for u in nb.prange(n):
+        indices[indptr[u]] = u
+        data[indptr[u]] = diag_extra[u]
+        w[u] = indptr[u] + 1
+
+
+_fill_diagonal, _fill_diagonal_serial = two_builds(_fill_diagonal)
 
 
 @nb.njit(cache=True)
@@ -125,7 +123,10 @@ def laplacian(n: int, eu, ev, g, diag_extra=None, more=()) -> sp.csr_matrix:
     if indptr[-1] >= 2**31 - 1:
         raise ValueError(f"the network has {indptr[-1]} matrix entries: more than 32-bit CSR "
                          "indices hold")
-    indices, data, w = _fill_diagonal(n, extra, indptr)
+    indices = np.empty(indptr[-1], np.int32)  # nnz < 2^31, checked above
+    data = np.empty(indptr[-1])
+    w = np.empty(n, np.int64)
+    by_size(n, _fill_diagonal, _fill_diagonal_serial)(n, extra, indptr, indices, data, w)
     for a, b, c in groups:
         _fill(a, b, c, indptr, indices, data, w)
     del w

@@ -169,7 +169,13 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     holm = c.contact_resistance_model == "holm"
     midx = scene.material_index()
     mat = material_indices(scene)
-    conducting_names = scene.conducting_materials()
+    if scene.conductivity.particle_group == "all":
+        # the materials the spheres are made of, from their indices (Scene.conducting_materials
+        # makes a set of N name objects: 0.07 s at 1e6 spheres)
+        present = np.flatnonzero(np.bincount(mat, minlength=len(scene.materials)))
+        conducting_names = {scene.materials[k].name for k in present}
+    else:
+        conducting_names = scene.conducting_materials()
     conducting_mat = np.array([m.name in conducting_names for m in scene.materials])
     conducting = conducting_mat[mat]
     node, node_pos = _body_nodes(scene, conducting)
