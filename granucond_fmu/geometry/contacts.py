@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from granucond_fmu.geometry.neighbors import sphere_pairs
@@ -51,6 +52,20 @@ def pair_contacts(x, radius, box=None) -> PairContacts:
     return PairContacts(i, j, d)
 
 
+@nb.njit(cache=True)
+def _box_mask(x, r, lo, hi):
+    """True for the spheres (centres x [m], radii r [m]) whose bounding box meets [lo, hi]."""
+    out = np.empty(x.shape[0], np.bool_)
+    for p in range(x.shape[0]):
+        ok = True
+        for k in range(3):
+            if x[p, k] + r[p] < lo[k] or x[p, k] - r[p] > hi[k]:
+                ok = False
+                break
+        out[p] = ok
+    return out
+
+
 def _near_box(x, radius, vertices) -> np.ndarray:
     """Indices (increasing) of the spheres whose bounding box meets the vertices' bounding box,
     widened by a rounding margin (so that no touching sphere is left out)."""
@@ -58,11 +73,8 @@ def _near_box(x, radius, vertices) -> np.ndarray:
         return np.zeros(0, np.int64)
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     pad = 1e-9 * (float(np.max(np.abs(np.r_[lo, hi]))) + float(radius.max(initial=0.0))) + 1e-300
-    r = radius + pad
-    near = np.ones(len(x), bool)
-    for k in range(3):  # axis by axis: (N,) temporaries, not (N, 3)
-        near &= (x[:, k] + r >= lo[k]) & (x[:, k] - r <= hi[k])
-    return np.flatnonzero(near)
+    return np.flatnonzero(_box_mask(np.ascontiguousarray(x), np.ascontiguousarray(radius + pad),
+                                    lo, hi))
 
 
 def wall_contacts(x, radius, meshes) -> WallContacts:
