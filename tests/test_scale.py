@@ -166,3 +166,16 @@ def test_counting_cell_order_is_the_stable_argsort():
     assert np.array_equal(order, ref)
     assert np.array_equal(start, _cell_starts(keys[ref], 100))
     assert start[-1] == len(keys) and np.all(keys[order][start[3]:start[4]] == 3)
+
+
+def test_bench_solver_lists_expand_all_and_refuse_a_bad_name_before_building():
+    from granucond_fmu.bench import electrics as be
+    from granucond_fmu.solvers import registry
+
+    every = [k for k in registry.SOLVERS if k != "petsc"] + ["pyamg"]
+    assert be._solver_names("all") == every
+    assert be._solver_names("cg_amg,all") == ["cg_amg"] + [k for k in every if k != "cg_amg"]
+    assert "direct" not in be._solver_names("all", registry.direct_limit() + 1)
+    assert be._solver_names("petsc, cg_amg,petsc") == ["petsc", "cg_amg"]
+    with pytest.raises(SystemExit, match="unknown solver 'amg'"):
+        be.run(10 ** 9, solver="cg_amg,amg", warm_up=False)  # refused before any bed is built

@@ -181,19 +181,26 @@ def _pyamg_baseline(A, b, tol, maxiter):
     return s * y, setup, solve, len(res) - 1
 
 
-def _solver_names(solver: str, n_unknowns: int) -> list[str]:
+def _solver_names(solver: str, n_unknowns: int | None = None) -> list[str]:
+    """The solvers of a comma list (registry.SOLVERS, `pyamg`, and `all` for every solver but
+    petsc, plus pyamg), each once, in the order given; `all` leaves out direct above the direct
+    limit when n_unknowns is known. Checked before any bed is built."""
     from granucond_fmu.solvers import registry as solvers
 
-    if solver == "all":
-        names = [k for k in solvers.SOLVERS if k != "petsc"] + ["pyamg"]
-        if n_unknowns > solvers.direct_limit():
-            names.remove("direct")
-        return names
-    names = [s.strip() for s in solver.split(",") if s.strip()]
-    for k in names:
-        if k not in solvers.SOLVERS and k != "pyamg":
+    names = []
+    for k in (s.strip() for s in solver.split(",") if s.strip()):
+        if k == "all":
+            every = [j for j in solvers.SOLVERS if j != "petsc"] + ["pyamg"]
+            if n_unknowns is not None and n_unknowns > solvers.direct_limit():
+                every.remove("direct")
+            names += [j for j in every if j not in names]
+        elif k in solvers.SOLVERS or k == "pyamg":
+            names += [k] if k not in names else []
+        else:
             raise SystemExit(f"unknown solver {k!r}: choose from "
                              + ", ".join([*solvers.SOLVERS, "pyamg", "all"]))
+    if not names:
+        raise SystemExit(f"no solver in {solver!r}: give e.g. --solvers cg_amg,petsc")
     return names
 
 
@@ -219,6 +226,7 @@ def run(n: int, solver: str = "all", tol: float = 1e-7, contrast: float = 1.0, l
     "all"; ranks: the rank counts of `petsc`."""
     from granucond_fmu.solvers import registry as solvers
 
+    _solver_names(solver)  # a bad name is refused before minutes of building
     out = {"tolerance": tol, "load_average": list(os.getloadavg()), "solvers": {}}
     if warm_up:
         out["warm_up_seconds"] = round(_warm_up(), 3)
