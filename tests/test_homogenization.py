@@ -334,3 +334,31 @@ def test_random_packing_lies_below_the_voigt_bound():
     assert gap.min() > -1e-12 * np.abs(voigt).max()
     assert np.trace(e.sigma) < (1 - 1e-3) * np.trace(voigt)
     assert np.all(e.eigenvalues > 0) and e.wrapping_components == 1
+
+
+def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp_path, capsys):
+    """Spheres written a period or two outside the box (an unwrapped export) are the same packing:
+    moved in along the periodic axes (the electrode plates, which meet no images, would miss them),
+    inside ones untouched, and sigma_eff unchanged."""
+    from granucond_fmu.geometry.periodic import wrap_into_box
+    from granucond_fmu.scene.toml import load_scene
+
+    scene, s0 = periodic_lattice("bcc", 3)
+    x, r = scene.particles.x.copy(), scene.particles.radius
+    L = scene.box["box_hi"][0]
+    lo, hi = np.zeros(3), np.full(3, L)
+    out = x.copy()
+    out[::2, 0] += L
+    out[1::4, 1] -= 2 * L
+    xw, moved = wrap_into_box(out, lo, hi, [True, True, False])
+    assert moved == len(np.flatnonzero((np.arange(len(x)) % 2 == 0) | (np.arange(len(x)) % 4 == 1)))
+    np.testing.assert_allclose(xw, x, rtol=0, atol=1e-15 * L)
+    assert np.array_equal(wrap_into_box(x, lo, hi, [True] * 3)[0], x)  # inside: bit for bit
+    box = (f"periodic = [true, true, true]\nbox_lo = [0.0, 0.0, 0.0]\n"
+           f"box_hi = [{L!r}, {L!r}, {L!r}]\n")
+    loaded = load_scene(_write_cell(tmp_path, out, r, box))
+    assert "spheres moved into the periodic box" in capsys.readouterr().err
+    assert (loaded.particles.x >= 0).all() and (loaded.particles.x < L).all()
+    np.testing.assert_allclose(loaded.particles.x, x, rtol=0, atol=1e-15 * L)
+    sigma = Simulation(loaded).effective_conductivity().sigma
+    np.testing.assert_allclose(np.diag(sigma), s0, rtol=1e-10)

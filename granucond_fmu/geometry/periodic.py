@@ -19,6 +19,21 @@ from granucond_fmu.errors import SceneError
 from granucond_fmu.geometry.neighbors import sphere_pairs
 
 
+def wrap_into_box(x, lo, hi, periodic):
+    """(x (N, 3) [m] moved by whole periods into [lo, hi) along the periodic axes, the number of
+    spheres moved). The same periodic packing; the electrode meshes, which meet no periodic images,
+    then see every sphere where its wall contacts are. A sphere inside is unchanged (bit for bit)."""
+    x = np.asarray(x, float)
+    per = np.asarray(periodic, bool)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    k = np.zeros_like(x)
+    k[:, per] = np.floor((x[:, per] - lo[per]) / (hi - lo)[per])
+    moved = k.any(axis=1)
+    if not moved.any():
+        return x, 0
+    return x - k * (hi - lo), int(np.count_nonzero(moved))
+
+
 def make_shifts(period):
     """The 27 image shifts (27, 3) [m] for periods (3,) [m] (0 on non-periodic axes); index 13 = 0."""
     s = np.array(list(itertools.product((-1, 0, 1), repeat=3)), float)

@@ -41,6 +41,7 @@ import numpy as np
 
 from granucond_fmu.errors import SceneError
 from granucond_fmu.geometry.given_contacts import given_pair_contacts
+from granucond_fmu.geometry.periodic import wrap_into_box
 
 DUMP_SUFFIXES = (".dump", ".lammpstrj", ".liggghts", ".lammps", ".lmp")
 FORMATS = ("auto", "csv", "lammps", "liggghts")
@@ -456,15 +457,8 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     xyz = np.stack([_column(fr, a, c, path) for c in pos[0]], axis=1)
     if pos[1]:
         xyz = box.lo + xyz * (box.hi - box.lo)
-    # into the box along its periodic axes (unwrapped xu, or x a little outside between two
-    # re-neighbourings): the same periodic packing, and the electrode meshes, which meet no
-    # periodic images, see every sphere where its wall contacts are; a sphere inside is unchanged
-    side = box.hi - box.lo
-    k = np.zeros_like(xyz)
-    k[:, box.periodic] = np.floor((xyz[:, box.periodic] - box.lo[box.periodic])
-                                  / side[box.periodic])
-    wrapped = int(np.count_nonzero(k.any(axis=1)))
-    xyz = xyz - k * side
+    # unwrapped xu, or x a little outside between two re-neighbourings
+    xyz, wrapped = wrap_into_box(xyz, box.lo, box.hi, box.periodic)
     if "radius" in cols:
         r = _column(fr, a, "radius", path).copy()
         rname = "radius"

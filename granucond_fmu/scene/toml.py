@@ -13,6 +13,7 @@ import numpy as np
 from granucond_fmu.errors import SceneError, closest
 from granucond_fmu.geometry import insertion as ins
 from granucond_fmu.geometry import primitives as mp
+from granucond_fmu.geometry.periodic import wrap_into_box
 from granucond_fmu.geometry.stl import read_stl
 from granucond_fmu.scene import particles_lammps as pl
 from granucond_fmu.scene import schema
@@ -159,7 +160,17 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
                          "moving scene finds its own", key="contacts", value=pt["contacts"],
                          file=file, line=src.line_of("particles", None, "contacts"),
                          hint="frozen = true in [particles], or drop contacts")
-    return scene.validate()
+    scene = scene.validate()
+    box = scene.box
+    p = scene.particles
+    if box is not None and dump_box is None and any(box["periodic"]) and len(p.radius):
+        # a CSV packing in a static periodic box, as a dump: spheres outside it along a periodic
+        # axis are moved in by whole periods, or the electrode plates would miss their contacts
+        p.x, moved = wrap_into_box(p.x, box["box_lo"], box["box_hi"], box["periodic"])
+        if moved:
+            print(f"granucond: particles: {moved} spheres moved into the periodic box by whole "
+                  "periods", file=sys.stderr)
+    return scene
 
 
 # the [particles] keys that only a dump reads
