@@ -31,7 +31,7 @@ from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import material_indices, pair_table
-from granucond_fmu.thermal.fixed_graph import advance_explicit
+from granucond_fmu.thermal.fixed_graph import advance_explicit, rates_into
 
 
 @dataclass
@@ -85,16 +85,8 @@ def wall_conductance(r, h, k, ratio, hertz):
 def heat_rates(T, pi, pj, H, wp, wH, wT, q):
     """dE_i/dt [W] of each particle: conduction of pairs (pi, pj, H [W/K]) and of wall contacts
     (wp, wH [W/K], bath temperature wT [K]) plus the sources q [W]; also the heat into the baths [W]."""
-    out = q.copy()
-    for e in range(pi.shape[0]):
-        flow = H[e] * (T[pj[e]] - T[pi[e]])
-        out[pi[e]] += flow
-        out[pj[e]] -= flow
-    into_baths = 0.0
-    for e in range(wp.shape[0]):
-        flow = wH[e] * (wT[e] - T[wp[e]])
-        out[wp[e]] += flow
-        into_baths -= flow
+    out = np.empty_like(q)
+    into_baths = rates_into(out, T, pi, pj, H, wp, wH, wT, q)
     return out, into_baths
 
 

@@ -22,22 +22,31 @@ import numpy as np
 
 
 @nb.njit(cache=True)
+def rates_into(rate, T, pi, pj, H, wp, wH, wT, q):
+    """dE_i/dt [W] of each particle written into `rate` (N,): the sources q [W], conduction of the
+    pairs (pi, pj, H [W/K]) and of the wall contacts (wp, wH [W/K], bath temperature wT [K]);
+    returns the heat flow into the baths [W]. The one sweep of the step path and of this kernel."""
+    for i in range(T.shape[0]):
+        rate[i] = q[i]
+    for e in range(pi.shape[0]):
+        flow = H[e] * (T[pj[e]] - T[pi[e]])
+        rate[pi[e]] += flow
+        rate[pj[e]] -= flow
+    baths = 0.0
+    for e in range(wp.shape[0]):
+        flow = wH[e] * (wT[e] - T[wp[e]])
+        rate[wp[e]] += flow
+        baths -= flow
+    return baths
+
+
+@nb.njit(cache=True)
 def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate, heat_to_baths, time):
     """n forward-Euler steps of dt [s] on T (N,) [K] in place (rate: an (N,) work array);
     returns (heat_to_baths + the heat into the baths [J], time + n dt [s]), both summed step by
     step as `HeatTransfer.step` sums them, so that the result is that path's to the bit."""
     for _ in range(n):
-        for i in range(T.shape[0]):
-            rate[i] = q[i]
-        for e in range(pi.shape[0]):
-            flow = H[e] * (T[pj[e]] - T[pi[e]])
-            rate[pi[e]] += flow
-            rate[pj[e]] -= flow
-        baths = 0.0
-        for e in range(wp.shape[0]):
-            flow = wH[e] * (wT[e] - T[wp[e]])
-            rate[wp[e]] += flow
-            baths -= flow
+        baths = rates_into(rate, T, pi, pj, H, wp, wH, wT, q)
         for i in range(T.shape[0]):
             T[i] += dt * rate[i] / C[i]
         heat_to_baths += dt * baths
