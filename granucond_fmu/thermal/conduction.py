@@ -31,7 +31,7 @@ from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import material_indices, pair_table
-from granucond_fmu.thermal.fixed_graph import advance_explicit, rates_into
+from granucond_fmu.thermal.fixed_graph import advance_explicit, rates_into, rates_reference
 
 
 @dataclass
@@ -92,13 +92,7 @@ def heat_rates(T, pi, pj, H, wp, wH, wT, q):
 
 def heat_rates_reference(T, pi, pj, H, wp, wH, wT, q):
     """numpy version of `heat_rates` (for tests)."""
-    out = np.array(q, float)
-    flow = H * (T[pj] - T[pi])
-    np.add.at(out, pi, flow)
-    np.add.at(out, pj, -flow)
-    wflow = wH * (wT - T[wp])
-    np.add.at(out, wp, wflow)
-    return out, -float(wflow.sum())
+    return rates_reference(T, pi, pj, H, wp, wH, wT, q)
 
 
 class HeatTransfer:

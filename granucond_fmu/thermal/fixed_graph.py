@@ -54,17 +54,23 @@ def advance_explicit(T, C, pi, pj, H, wp, wH, wT, q, dt, n, rate, heat_to_baths,
     return heat_to_baths, time
 
 
+def rates_reference(T, pi, pj, H, wp, wH, wT, q):
+    """numpy version of `rates_into` (for tests): (dE_i/dt (N,) [W], heat flow into the baths [W])."""
+    out = np.array(q, float)
+    flow = H * (T[pj] - T[pi])
+    np.add.at(out, pi, flow)
+    np.add.at(out, pj, -flow)
+    wflow = wH * (wT - T[wp])
+    np.add.at(out, wp, wflow)
+    return out, -float(wflow.sum())
+
+
 def advance_explicit_reference(T, C, pi, pj, H, wp, wH, wT, q, dt, n, heat_to_baths, time):
     """numpy version of `advance_explicit` (for tests): T is updated in place; returns
     (heat_to_baths [J], time [s]) after the n steps."""
     for _ in range(n):
-        rate = np.array(q, float)
-        flow = H * (T[pj] - T[pi])
-        np.add.at(rate, pi, flow)
-        np.add.at(rate, pj, -flow)
-        wflow = wH * (wT - T[wp])
-        np.add.at(rate, wp, wflow)
+        rate, baths = rates_reference(T, pi, pj, H, wp, wH, wT, q)
         T += dt * rate / C
-        heat_to_baths += dt * -float(wflow.sum())
+        heat_to_baths += dt * baths
         time += dt
     return heat_to_baths, time
