@@ -168,18 +168,20 @@ def _resistance(g: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(r), r, R_MAX)
 
 
-def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> tuple[list, ContactMap]:
+def _contact_lines(net, components, mesh_nodes, *, rshunt, tie_to,
+                   write=True) -> tuple[list, ContactMap]:
     """The resistor lines R<k> n<a> n<b> / RW<k> <mesh node> n<a> of `net` (module docstring)
-    and the ContactMap of what they hold.
+    and the ContactMap of what they hold (write=False: the map only, no lines).
 
-    anchors: (M,) bool, the meshes a node must reach by a path of positive conductance to be
-    kept (the voltage electrodes of a netlist; every pin of a subcircuit); mesh_nodes: SPICE
+    components: grounded_components(net, anchors) with anchors the meshes a node must reach by a
+    path of positive conductance to be kept (the voltage electrodes of a netlist; every pin of a
+    subcircuit), computed once by the caller, which also reads them; mesh_nodes: SPICE
     name per mesh; nodes that reach no anchor are left out, or with `rshunt` [Ohm] kept and tied
     from the lowest-numbered node of each such cluster to the node `tie_to` by RS<c>."""
     if rshunt is not None and not (np.isfinite(rshunt) and rshunt > 0):
         raise GranuCondError(f"rshunt must be a positive finite resistance in Ohm, got {rshunt!r}")
     N, M = net.n_nodes, net.n_meshes
-    label, grounded, n_floating_clusters = grounded_components(net, anchors)
+    label, grounded, n_floating_clusters = components
     keep = grounded | (rshunt is not None)
     node_names = [f"n{k}" if keep[k] else "" for k in range(N)]
     mesh_names = [mesh_nodes[m] if keep[N + m] else "" for m in range(M)]
@@ -190,6 +192,10 @@ def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> tuple[list, C
     RW = np.full(len(net.wG), np.nan)
     R[pw] = _resistance(net.G[pw])
     RW[ww] = _resistance(net.wG[ww])
+    cmap = ContactMap(node_names, mesh_names, pw, ww, R, RW, n_floating_clusters,
+                      int((~grounded[:N]).sum()))
+    if not write:
+        return [], cmap
     idx = np.flatnonzero(pw)
     ni, nj, Rs = net.ni[idx], net.nj[idx], R[idx]
     lines = [f"R{k} n{a} n{b} {r!r}" for k, a, b, r in
@@ -208,8 +214,7 @@ def _contact_lines(net, anchors, mesh_nodes, *, rshunt, tie_to) -> tuple[list, C
         for c, k in enumerate(first.tolist()):
             name = f"n{k}" if k < N else mesh_nodes[k - N]
             lines.append(f"RS{c} {name} {tie_to} {_num(rshunt)}")
-    return lines, ContactMap(node_names, mesh_names, pw, ww, R, RW, n_floating_clusters,
-                             int((~grounded[:N]).sum()))
+    return lines, cmap
 
 
 def _left_out_line(net, c: ContactMap, rshunt, *, tied: str, floating: str) -> str:
@@ -226,12 +231,14 @@ def build_netlist(source, kinds=None, values=None, *, rshunt=None, title=None) -
     if not is_v.any():
         raise SetupError("no voltage electrode: the potentials have no reference (SPICE needs a DC "
                          "path to ground); give at least one mesh a voltage (e.g. the floor at 0 V)")
-    _, grounded, _ = grounded_components(net, is_v)
+    components = grounded_components(net, is_v)
+    grounded = components[1]
     for m in np.flatnonzero(~is_v):
         if values[m] != 0.0 and not grounded[N + m]:
             raise SetupError(f"current electrode {net.mesh_ids[m]!r} ({values[m]:g} A) has no "
                              "conducting path to a voltage electrode: the current cannot flow")
-    body, c = _contact_lines(net, is_v, [f"e{m}" for m in range(M)], rshunt=rshunt, tie_to="0")
+    body, c = _contact_lines(net, components, [f"e{m}" for m in range(M)], rshunt=rshunt,
+                             tie_to="0")
 
     t = title or auto_title or "contact network"
     lines = [f"GranuCond contact network: {t}".replace("\n", " ")[:200]]
@@ -440,10 +447,12 @@ def build_subckt(source, name, *, reduced=False, rshunt=None) -> Subckt:
                          "electrode (list the meshes in [enable_electrical_conductivity] meshes)")
     pins = list(net.mesh_ids)
     pnodes = pin_names(pins)
-    body, c = _contact_lines(net, np.ones(M, bool), pnodes, rshunt=rshunt, tie_to=pnodes[0])
+    components = grounded_components(net, np.ones(M, bool))
+    # the reduced form writes no contact: their map only (the counts in its header)
+    body, c = _contact_lines(net, components, pnodes, rshunt=rshunt, tie_to=pnodes[0],
+                             write=not reduced)
     # pins that share their component with no other pin: an open terminal in either form
-    label, _, _ = grounded_components(net, np.ones(M, bool))
-    ml = label[N:]
+    ml = components[0][N:]
     open_pins = [pins[m] for m in range(M) if (ml == ml[m]).sum() == 1]
     Y, pin_R, clipped = None, {}, 0
     if reduced:
