@@ -385,21 +385,19 @@ def reset_instance(ng) -> None:
     ng.errors.clear()
 
 
-def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
-    """Run netlist `text` in the shared ngspice library and read the operating-point vectors
-    (float64) straight from ngspice's memory."""
-    ng, ffi, ffi_string = shared_instance()
-    if strict:
-        check_netlist(text)
+def load_and_run(ng, text: str, before_run=None) -> None:
+    """Load netlist `text` into the shared instance `ng` (its previous plots and circuit freed)
+    and run it; before_run(lib), when given, runs between the two (the transient's breakpoints).
+    Every failure is a SpiceError with ngspice's own error lines."""
     from PySpice.Spice.NgSpice.Shared import NgSpiceCommandError
 
-    lib = ng._ngspice_shared
-    t = time.perf_counter()
     reset_instance(ng)
     try:
         ng.load_circuit(text)
         if ng.errors:
             raise SpiceError("ngspice rejected the netlist: " + " | ".join(ng.errors[:5]))
+        if before_run is not None:
+            before_run(ng._ngspice_shared)
         ng.run()
     except NgSpiceCommandError:
         raise SpiceError("ngspice failed: " + " | ".join(ng.errors[:5])) from None
@@ -407,6 +405,17 @@ def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
         raise
     except Exception as e:  # PySpice raises NameError / NgSpiceCircuitError on a bad netlist
         raise SpiceError(f"ngspice failed: {e} " + " | ".join(ng.errors[:5])) from None
+
+
+def run_shared(text: str, *, strict: bool = True) -> SpiceResult:
+    """Run netlist `text` in the shared ngspice library and read the operating-point vectors
+    (float64) straight from ngspice's memory."""
+    ng, ffi, ffi_string = shared_instance()
+    if strict:
+        check_netlist(text)
+    lib = ng._ngspice_shared
+    t = time.perf_counter()
+    load_and_run(ng, text)
     plot = ng.last_plot
     if not plot.lower().startswith("op"):
         raise SpiceError(f"ngspice produced plot {plot!r}, not an operating point (does the "

@@ -103,22 +103,16 @@ def run_transient(text: str, *, sources: dict, vectors, on_accept=None,
         raise _ng.SpiceError("another ngspice transient is running in this process (the shared "
                              "library is one instance)")
     h = _Handler(sources, vectors, on_accept, ffi_string)
-    lib = ng._ngspice_shared
     t0 = _time.perf_counter()
-    _ng.reset_instance(ng)
-    cls.external = h
-    try:
-        ng.load_circuit(text)
-        if ng.errors:
-            raise _ng.SpiceError("ngspice rejected the netlist: " + " | ".join(ng.errors[:5]))
+
+    def set_breakpoints(lib):
         for tb in breakpoints:
             if not lib.ngSpice_SetBkpt(float(tb)):
                 raise _ng.SpiceError(f"ngspice refused a breakpoint at {tb!r} s")
-        ng.run()
-    except _ng.SpiceError:
-        raise
-    except Exception as e:  # PySpice's NgSpiceCommandError and friends
-        raise _ng.SpiceError(f"ngspice failed: {e} " + " | ".join(ng.errors[:5])) from None
+
+    cls.external = h
+    try:
+        _ng.load_and_run(ng, text, set_breakpoints)
     finally:
         cls.external = None
     if h.error is not None:
