@@ -112,16 +112,15 @@ def cosimulate(circuit: str, bed, nodes: dict, *, h: float, t_end: float, scheme
     def hold(V, I, Y):
         Yl = Y[np.ix_(live, live)]
         if scheme == "explicit":
-            windows.append((I[live].copy(), np.zeros_like(Yl)))
+            I0l, Yl = I[live].copy(), np.zeros_like(Yl)
         else:
-            windows.append((I[live] - Y[live] @ V, Yl.copy()))
-        for a, ka in zip(tags, live):
-            if scheme == "explicit":
-                held[f"ibed_{a}"] = I[ka]
-            else:
-                held[f"ibed_{a}"] = I[ka] - Y[ka] @ V
-                for b, kb in zip(tags, live):
-                    held[f"vybed_{a}_{b}"] = Y[ka, kb]
+            I0l = np.array([I[ka] - Y[ka] @ V for ka in live])  # per row: the held values' bits
+            for a, row in zip(tags, Yl):
+                for b, y in zip(tags, row):
+                    held[f"vybed_{a}_{b}"] = y
+        windows.append((I0l, Yl))
+        for a, i0 in zip(tags, I0l):
+            held[f"ibed_{a}"] = i0
 
     V0 = np.zeros(len(pins))
     I0, Y0, _ = bed.answer(V0)
@@ -187,8 +186,8 @@ def _delivered_energy(res: TransientResult, names, grid, windows) -> np.ndarray:
     t = res.time
     V = np.stack([res[nm] for nm in names], axis=1)
     w = np.clip(np.searchsorted(grid, t[1:], side="left") - 1, 0, len(windows) - 1)
-    I0 = np.array([windows[k][0] for k in w])
-    Y = np.array([windows[k][1] for k in w])
+    I0 = np.array([win[0] for win in windows])[w]
+    Y = np.array([win[1] for win in windows])[w]
     p_end = np.einsum("ia,ia->i", V[1:], I0 + np.einsum("iab,ib->ia", Y, V[1:]))
     p_start = np.einsum("ia,ia->i", V[:-1], I0 + np.einsum("iab,ib->ia", Y, V[:-1]))
     dE = 0.5 * (p_start + p_end) * np.diff(t)
