@@ -243,11 +243,6 @@ def resistivity_laws(scene) -> list:
     return [resistivity_law(m) for m in scene.materials]
 
 
-def temperature_dependent(scene) -> bool:
-    """True when a material's resistivity depends on temperature (a coefficient or a table)."""
-    return any(law.depends_on_temperature for law in resistivity_laws(scene))
-
-
 def sphere_resistivity(laws, mat, T=None) -> np.ndarray:
     """rho [Ohm m] of each sphere (material indices mat (N,)) at temperatures T (N,) [K]; T None:
     each law at its reference temperature. NaN where T lies outside a law's range."""

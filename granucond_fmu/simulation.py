@@ -302,14 +302,8 @@ class Simulation:
             self.resistivity.rho_solved = rho_sphere
         self.network = build_network(self.scene, pairs, walls, **rho)
         self.timings["network"] += time.perf_counter() - t
-        c = self.scene.conductivity
-        kinds = [self.electrode_kind(m) for m in self.electrode_ids]
         old = self.system
-        self.system = ElectricSystem(self.network, kinds, solver=c.solver,
-                                     tol=c.hypre_convergence_tolerance,
-                                     maxiter=c.hypre_max_iterations, log=self.log,
-                                     full_output=c.hypre_full_output)
-        self.timings["assembly"] += self.system.assembly_seconds
+        self.system = self._electric_system(self.network)
         self.ports = None
         self._x_solved = (self.dem.positions() if self.dem is not None
                           else np.asarray(self.scene.particles.x, float))
@@ -559,6 +553,7 @@ class Simulation:
         without heat transfer, its port basis built) and no timed change pending. Then only the
         clock moves, as advance would move it, and True is returned; otherwise nothing is done
         and False is returned (call advance)."""
+        # ports_suffice() spelled out: this runs every FMU step, one method call is 5 % of it
         if (self.ports is None or not self.solve_enabled or self.dem is not None
                 or self.heat is not None or self._pending_motions
                 or self._mod_next < len(self.scene.modifications) or not self.scene.is_static):
@@ -676,10 +671,6 @@ class Simulation:
         t = self._inner_time
         return self.time if t is None else t
 
-    def _energy_clock_now(self) -> float:
-        """The ledger's clock: the Simulation's (the host's), not the heat's own."""
-        return self._now()
-
     def _start_owed(self) -> None:
         """Nothing owed, from the DEM's time on (a DEM with heat transfer; else no ledger)."""
         dem = self.dem
@@ -743,7 +734,7 @@ class Simulation:
 
     def _account_energy(self) -> None:
         """Integrate the power in effect up to now (called before it changes)."""
-        clock = self._energy_clock_now()
+        clock = self._now()  # the ledger's clock: the host's, not the heat's own
         if self._thermal_energy_start is None:
             self._thermal_energy_start = self.thermal_energy()
         dt = clock - self._energy_clock
@@ -764,7 +755,7 @@ class Simulation:
         joule_heat = stored + baths + owed holds to round-off: the heat steps are explicit, so
         the stored energy changes by dt (sources - bath flows) each step, and a DEM's heat step
         after a window boundary carries the owed heat (_pay_owed)."""
-        clock = self._energy_clock_now()
+        clock = self._now()
         P, Q = self._power_now()
         dt = max(clock - self._energy_clock, 0.0)
         h = self.dem.heat if self.dem is not None else self.heat

@@ -19,7 +19,7 @@ import numpy as np
 from granucond_fmu.geometry.neighbors import cell_keys
 
 # the list's periodic images: where they live since the static search shares them (re-exported)
-from granucond_fmu.geometry.periodic import build_pairs, ghosts, make_shifts  # noqa: F401
+from granucond_fmu.geometry.periodic import build_pairs  # noqa: F401
 
 
 def spatial_order(x, cell):

@@ -323,8 +323,7 @@ class ElectricSystem:
         elif self._x is not None:
             x0 = self._x
         if self._solver is None:
-            name = solvers.choose(self.n_unknowns, self.solver_name)  # checks the name
-            self._solver = solvers.make(name, self.A) if self.n_unknowns else None
+            self._solver = solvers.make(self.method, self.A) if self.n_unknowns else None
         if self.n_unknowns == 0:
             x = np.zeros(0)
             info = SolveInfo("none")

@@ -86,8 +86,10 @@ class ResistivityCoupling:
     def active(scene) -> bool:
         """True when a conducting material or an electrode's material has rho(T); SceneError when
         it has no temperatures to follow (no [enable_heat_transfer])."""
-        names = scene.conducting_materials() | {m.material for m in scene.electrodes()}
         laws = resistivity_laws(scene)
+        if not any(law.depends_on_temperature for law in laws):
+            return False  # every scene with constant rho: no set of N material names
+        names = scene.conducting_materials() | {m.material for m in scene.electrodes()}
         dep = [(k, m) for k, m in enumerate(scene.materials)
                if m.name in names and laws[k].depends_on_temperature]
         if not dep:

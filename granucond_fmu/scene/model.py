@@ -378,10 +378,10 @@ class Scene:
             raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
                             f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
                             value=c.contact_area)
+        grains = self.conducting_materials()  # a set over every sphere: made once here
         if c.enable_electric_heating:
             # only pairs that can carry current need beta: conducting particles with each other or
             # with an electrode (a pair with an insulator, or of two meshes, makes no heat)
-            grains = self.conducting_materials()
             electrode_mats = {m.material for m in electrodes}
 
             def can_heat(a, b):
@@ -398,8 +398,8 @@ class Scene:
                         "or set enable_electric_heating = no")
         self._validate_particles(known, names)
         self._validate_box()
-        conducting = self.conducting_materials() | {m.material for m in electrodes}
-        self._validate_resistivity_laws(conducting, electrodes)
+        conducting = grains | {m.material for m in electrodes}
+        self._validate_resistivity_laws(conducting, electrodes, grains)
         for k, m in enumerate(self.materials):
             if (m.name in conducting and m.specificElectricalResistance is None
                     and m.resistivityTable is None):
@@ -441,9 +441,10 @@ class Scene:
             self._validate_budget()
         return self
 
-    def _validate_resistivity_laws(self, conducting, electrodes):
-        """rho(T) keys (materials.py): a coefficient with specificElectricalResistance, a table
-        instead of it (strictly increasing T > 0, rho in the positive range), rho(T) > 0 at the
+    def _validate_resistivity_laws(self, conducting, electrodes, grains):
+        """rho(T) keys (materials.py) of the `conducting` materials (grains: those of the
+        conducting spheres, electrodes' besides): a coefficient with specificElectricalResistance,
+        a table instead of it (strictly increasing T > 0, rho in the positive range), rho(T) > 0 at the
         initial and bath temperatures; filmResistance and the contact law (Holm has no wire
         length); resistivity_tolerance in (0, 0.5]."""
         c = self.conductivity
@@ -530,7 +531,7 @@ class Scene:
             key = "resistivityTable" if table is not None else \
                 "temperatureCoefficientOfResistivity"
             temps = []
-            if T_init is not None and m.name in self.conducting_materials():
+            if T_init is not None and m.name in grains:
                 temps.append(("initial_temperature", float(T_init)))
             for mesh in electrodes:
                 if mesh.material == m.name and mesh.temperature is not None:

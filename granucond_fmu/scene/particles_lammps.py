@@ -44,7 +44,6 @@ from granucond_fmu.geometry.given_contacts import given_pair_contacts
 from granucond_fmu.geometry.periodic import wrap_into_box
 
 DUMP_SUFFIXES = (".dump", ".lammpstrj", ".liggghts", ".lammps", ".lmp")
-FORMATS = ("auto", "csv", "lammps", "liggghts")
 ENGINE = {"lammps": "LAMMPS", "liggghts": "LIGGGHTS"}
 # the units styles of LAMMPS whose lengths are metres
 SI_UNITS = ("si",)
