@@ -402,6 +402,7 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
     if writer.vtk_on:
         files += [writer.out / f"{n}.pvd" for n in writer.series]
     row_at = frame_at = None  # the time of the last row and frame written
+    failed = None  # a SimulationError that stopped the run (raised after the end is written)
     if same_folder:  # a continued run that stands on its last grid row or frame already
         if sched.next_out and \
                 abs(grid_time(sched.next_out - 1, sched.dt_out) - sim.time) <= eps:
@@ -436,13 +437,11 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
                 try:
                     if not sim.advance(target, on_step=on_step, stop=caught):
                         break
-                except SimulationError:
+                except SimulationError as e:
                     # the run cannot go on (a thermal runaway): the row, the VTK frame and the
-                    # restart file of the moment it stopped are kept with everything before
-                    writer.row(sim.probe_values())
-                    writer.frame()
-                    writer.restart(sched)
-                    raise
+                    # restart file of the moment it stopped are written below, as at an end
+                    failed = e
+                    break
             stopped = caught()
             if stopped:
                 log(f"granucond: interrupted at t = {sim.time:.6g} s "
@@ -456,6 +455,8 @@ def run(sim, outdir, *, progress=None, log=print, resume: dict | None = None) ->
             if frame_at != sim.time:
                 writer.frame()
             writer.restart(sched)
+            if failed is not None:
+                raise failed
     finally:
         writer.close()
     return RunSummary(time=sim.time, rows=writer.rows, frames=writer.frames, solves=sim.solves,
