@@ -51,10 +51,11 @@ def _status(key: str) -> float:
     return 0.0
 
 
-def _reset_peak() -> None:
-    """Reset the resident high-water mark to the current resident set (Linux clear_refs 5)."""
+def _reset_peak(pid="self") -> None:
+    """Reset the resident high-water mark of process `pid` (this one by default) to its current
+    resident set (Linux clear_refs 5)."""
     try:
-        with open("/proc/self/clear_refs", "w") as f:
+        with open(f"/proc/{pid}/clear_refs", "w") as f:
             f.write("5")
     except OSError:
         pass
@@ -386,13 +387,8 @@ def _mpi_child(n: int, tol: float, contrast: float, ref_file: str) -> int:
     def drive():
         bed, system = build_bed(n, contrast, log=lambda *a: print(*a, file=sys.stderr))
         b = system.rhs(np.array([0.0, 1.0]))
-        _reset_peak()
-        for pid in pids[1:]:
-            try:
-                with open(f"/proc/{pid}/clear_refs", "w") as f:
-                    f.write("5")
-            except OSError:
-                pass
+        for pid in ["self", *pids[1:]]:
+            _reset_peak(pid)
         t = time.perf_counter()
         s = solvers.make("petsc", system.A)
         setup = time.perf_counter() - t
