@@ -26,6 +26,7 @@ halving TMAX. The order: the least-squares slope of log(error) against log(h).
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 import tempfile
@@ -139,10 +140,10 @@ class FMUBed:
 
 
 def _bed_text(heat: bool, rho: float) -> str:
-    t = _testing()
-    with tempfile.TemporaryDirectory() as tmp:
-        text = t.static_scene_toml(Path(tmp) / "bed.toml", heat=heat,
-                                   floor_temperature=None).read_text()
+    from granucond_fmu.gallery import small_copper_bed_toml
+
+    # the text testing.static_scene_toml writes to its file
+    text = small_copper_bed_toml(_testing().SEED, heat=heat, floor_temperature=None)
     old = "specificElectricalResistance = 1.7e-8\n"
     if old not in text:
         raise AssertionError("the small copper bed's resistivity line moved: " + old)
@@ -167,13 +168,10 @@ def die_bed_text(*, rho=8e-7, lid_velocity=-5e-2, youngs_modulus=1e7) -> str:
     areas of stiff copper: youngsModulusOriginal and use_heat_conduction_area), the lid driven
     down at lid_velocity [m/s], the network re-solved whenever a particle moved 0.1 um; heat
     transfer, no bath."""
-    text = _bed_text(True, rho)
-    with tempfile.TemporaryDirectory() as tmp:
-        from granucond_fmu.scene.toml import load_scene
+    from granucond_fmu.scene.toml import parse_scene
 
-        p = Path(tmp) / "bed.toml"
-        p.write_text(text)
-        sc = load_scene(p)
+    text = _bed_text(True, rho)
+    sc = parse_scene(text)  # its file paths are absolute: no folder needed
     x, r = sc.particles.x, sc.particles.radius[:, None]
     lo, hi = [float(a) for a in (x - r).min(axis=0)], [float(a) for a in (x + r).max(axis=0)]
     box = (f'\n[[mesh]]\nid = "die"\ntype = "box"\nlo = [{lo[0]!r}, {lo[1]!r}, -0.001]\n'
@@ -301,6 +299,7 @@ def static_study(bed, circuit=None, *, tau=None, t_end=None, ms=(1, 3, 10, 30, 1
                 grid=grid, tau=tau)
 
 
+@functools.lru_cache(maxsize=8)
 def heat_capacity(scene_file) -> tuple[float, float | None]:
     """(sum of the particles' heat capacities m c [J/K], the DEM time step [s] or None) of a
     scene with heat transfer."""
