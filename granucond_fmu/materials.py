@@ -35,6 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granucond_fmu.scene.schema import REFERENCE_TEMPERATURE  # [K], referenceTemperature default
+
 
 def effective_modulus(E1, nu1, E2, nu2):
     """Y* [Pa] of two elastic bodies (Young's moduli E [Pa], Poisson ratios nu [-]):
@@ -70,8 +72,8 @@ def pair_conductivity(k_a, k_b):
 class PairTable:
     """Per material pair (n_mat, n_mat) arrays of a scene (see the module docstring for the math):
     Ystar, Gstar [Pa], rho [Ohm m], k [W/m/K], ratio, alpha, beta, restitution, friction,
-    rolling_friction [-]; interaction (object array): the pair's MaterialInteraction or None,
-    defined (bool): it is not None. names: the material names (the index order)."""
+    rolling_friction [-], film (filmResistance [Ohm m^2], 0 where not given); interaction (object
+    array): the pair's MaterialInteraction or None, defined (bool): it is not None. names: the material names (the index order)."""
 
     names: tuple
     interaction: np.ndarray
@@ -86,6 +88,7 @@ class PairTable:
     restitution: np.ndarray
     friction: np.ndarray
     rolling_friction: np.ndarray
+    film: np.ndarray
 
 
 def _value(v):
@@ -106,6 +109,7 @@ def pair_table(scene) -> PairTable:
     e = np.full((nm, nm), np.nan)
     mu = np.full((nm, nm), np.nan)
     mur = np.full((nm, nm), np.nan)
+    film = np.zeros((nm, nm))
     heating = scene.conductivity.enable_electric_heating
     # float64 scalars: an unchecked scene's zero modulus gives inf, not a ZeroDivisionError
     E = [None if m.youngsModulus is None else np.float64(m.youngsModulus) for m in mats]
@@ -129,6 +133,7 @@ def pair_table(scene) -> PairTable:
             e[a, b] = _value(it.coefficientRestitution)
             mu[a, b] = _value(it.coefficientFriction)
             mur[a, b] = it.coefficientRollingFriction or 0.0
+            film[a, b] = it.filmResistance or 0.0
     rho1 = np.array([m.specificElectricalResistance or np.nan for m in mats])
     k1 = np.array([m.thermalConductivity or np.nan for m in mats], float)
     ratio = np.ones((nm, nm))
@@ -145,7 +150,7 @@ def pair_table(scene) -> PairTable:
     arrays = dict(Ystar=Ystar, Gstar=Gstar, rho=pair_resistivity(rho1[:, None], rho1[None, :]),
                   k=np.ascontiguousarray(pair_conductivity(k1[:, None], k1[None, :])),
                   ratio=ratio, alpha=alpha, beta=beta, restitution=e, friction=mu,
-                  rolling_friction=mur, interaction=inter, defined=defined)
+                  rolling_friction=mur, film=film, interaction=inter, defined=defined)
     for v in arrays.values():
         v.flags.writeable = False
     return PairTable(names=names, **arrays)
@@ -173,7 +178,6 @@ def material_indices(scene) -> np.ndarray:
 #                 outside the table is an error that names it, not a guess)
 # Outside its range a law returns NaN; the Simulation turns that into an error naming the sphere.
 
-REFERENCE_TEMPERATURE = 293.15  # [K], referenceTemperature when not given
 
 
 @dataclass(frozen=True)

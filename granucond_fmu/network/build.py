@@ -189,7 +189,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         rho_mesh = sphere_resistivity(laws, mesh_mat)
     rho_sphere = np.ascontiguousarray(rho_sphere, float)
     rho_mesh = np.ascontiguousarray(rho_mesh, float)
-    film = film_table(scene)
+    film = tab.film
 
     # --- particle-particle ---------------------------------------------------------------------
     if pairs is None:
@@ -239,18 +239,6 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
         beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
         pd=d, x=x, r=r, pshift=shift, s=s, f=f, ws=ws, wf=wf)
-
-
-def film_table(scene) -> np.ndarray:
-    """filmResistance [Ohm m^2] per material pair (n_mat, n_mat), 0 where not given."""
-    names = [m.name for m in scene.materials]
-    out = np.zeros((len(names), len(names)))
-    for a, na in enumerate(names):
-        for b, nb in enumerate(names):
-            it = scene.interaction(na, nb)
-            if it is not None and it.filmResistance:
-                out[a, b] = it.filmResistance
-    return out
 
 
 def update_resistivity(net: ContactNetwork, rho_sphere, rho_mesh) -> ContactNetwork:

@@ -523,7 +523,7 @@ class Scene:
                 continue
             # the range on which rho(T) > 0 (materials.ResistivityLaw.range, which scene/ may not
             # import): a table's ends, a linear law's zero T0 - 1/a
-            T_ref = T0 if T0 is not None else 293.15
+            T_ref = T0 if T0 is not None else schema.REFERENCE_TEMPERATURE
             if table is not None:
                 lo, hi = float(table[0][0]), float(table[-1][0])
             else:

@@ -23,6 +23,7 @@ _MISSING = object()
 MAGNITUDE_MAX = 1e20  # |number| <= 1e20 in SI units
 POSITIVE_MIN = 1e-20  # a quantity that must be > 0 is >= 1e-20 in SI units
 INT_MAX = 2 ** 63 - 1  # integers fit int64
+REFERENCE_TEMPERATURE = 293.15  # [K]: referenceTemperature of a rho(T) law when not given
 
 
 @dataclass(frozen=True)
