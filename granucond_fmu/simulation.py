@@ -596,10 +596,6 @@ class Simulation:
         return self.dem.contact_signature(self.electrode_ids)
 
     # --- temperature-dependent resistivity (network/resistivity.py) ----------------------------
-    def _sphere_rho(self) -> np.ndarray:
-        """rho (N,) [Ohm m] of the spheres at their temperatures now."""
-        return self.resistivity.sphere_rho(self.temperatures())
-
     def _electric_system(self, net: ContactNetwork) -> ElectricSystem:
         c = self.scene.conductivity
         kinds = [self.electrode_kind(m) for m in self.electrode_ids]
@@ -609,10 +605,11 @@ class Simulation:
         self.timings["assembly"] += system.assembly_seconds
         return system
 
-    def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> None:
+    def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> np.ndarray:
         """After a heat advance to time t [s]: stop on a thermal runaway (SimulationError), then,
         unless a rebuild is due anyway, re-solve when a conducting sphere's rho has moved more
-        than resistivity_tolerance since the network's conductances were made."""
+        than resistivity_tolerance since the network's conductances were made. Returns the
+        spheres' rho (N,) [Ohm m] at t."""
         rc = self.resistivity
         T = self.temperatures()
         rho = rc.sphere_rho(T)
@@ -625,6 +622,7 @@ class Simulation:
         if (not rebuild_due and self.solve_enabled and self.system is not None
                 and rc.change(rho) > rc.tolerance):
             self._resolve_resistivity(rho)
+        return rho
 
     def _resolve_resistivity(self, rho_sphere) -> None:
         """Solve the network again at the spheres' resistivities rho_sphere (N,) [Ohm m]: the same
@@ -649,17 +647,18 @@ class Simulation:
         rc = self.resistivity
         t = self.time
         eps = 1e-12 * max(1.0, abs(t_next))
+        rho = rc.sphere_rho(self.temperatures())  # then each segment's end gives the next's
         while t < t_next - eps:
             h = self.heat
             dTdt = heat_rates(h.T, h.pi, h.pj, h.H, h.wp, h.wH, h.wT, h.source)[0] / h.C
-            dt = min(t_next - t, rc.segment(h.T, dTdt, rc.change(self._sphere_rho())))
+            dt = min(t_next - t, rc.segment(h.T, dTdt, rho))
             c = time.perf_counter()
             self.heat.advance(dt)
             self.timings["heat"] += time.perf_counter() - c
             t = t_next if t_next - (t + dt) <= eps else t + dt
             self._inner_time = t  # a re-solve's sources take effect at the segment's end
             try:
-                self._follow_resistivity(t)
+                rho = self._follow_resistivity(t)
             finally:
                 self._inner_time = None
 

@@ -120,23 +120,25 @@ class ResistivityCoupling:
             return 0.0
         return float(np.max(np.abs(rho[c] - ref) / ref))
 
-    def rate(self, T, dTdt) -> float:
+    def rate(self, T, dTdt, rho) -> float:
         """max_i |d ln rho_i / dt| [1/s] of the conducting spheres at temperatures T (N,) [K]
-        changing at dTdt (N,) [K/s] (the heat equation's right-hand side over C)."""
+        changing at dTdt (N,) [K/s] (the heat equation's right-hand side over C), rho (N,)
+        [Ohm m] their resistivities at T (sphere_rho(T))."""
         c = self.conducting
         if not c.any():
             return 0.0
         slope = sphere_resistivity_slope(self.laws, self.mat, T)
-        rho = self.sphere_rho(T)
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.abs(slope[c] * np.asarray(dTdt)[c] / rho[c])
         r = r[np.isfinite(r)]
         return float(r.max()) if len(r) else 0.0
 
-    def segment(self, T, dTdt, change: float) -> float:
+    def segment(self, T, dTdt, rho) -> float:
         """The heat advance [s] of a static bed before the next check (module docstring), from
-        temperatures T [K], their rates dTdt [K/s] and the change since the last solve."""
-        rate = self.rate(T, dTdt)
+        temperatures T [K], their rates dTdt [K/s] and the resistivities rho [Ohm m] at T (their
+        change since the last solve)."""
+        change = self.change(rho)
+        rate = self.rate(T, dTdt, rho)
         if rate <= 0.0:
             return math.inf
         budget = max(self.tolerance - change, 0.25 * self.tolerance)
