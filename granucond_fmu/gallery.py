@@ -215,11 +215,13 @@ def wire_law_factor(a, d, R, alpha=1.0, central=False, model="wire") -> float:
 
 
 def lattice_points(kind, cells, d):
-    """Centres (N, 3) [m] of `cells`^3 cubic cells of lattice `kind` (sc, bcc, fcc) with
-    nearest-neighbour distance d [m], a quarter cell in from the origin; and the cell edge [m]."""
+    """Centres (N, 3) [m] of `cells`^3 (an int) or nx x ny x nz (a 3-tuple) cubic cells of
+    lattice `kind` (sc, bcc, fcc) with nearest-neighbour distance d [m], a quarter cell in from
+    the origin; and the cell edge [m]."""
     edge_ratio, basis, _ = LATTICES[kind]
     ac = edge_ratio * d
-    ijk = np.stack(np.meshgrid(*[np.arange(cells)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    ijk = np.stack(np.meshgrid(*[np.arange(c) for c in np.broadcast_to(cells, 3)],
+                               indexing="ij"), -1).reshape(-1, 3)
     x = (ijk[:, None, :] + np.asarray(basis, float)[None]).reshape(-1, 3) * ac + 0.25 * ac
     return x, ac
 
@@ -254,11 +256,7 @@ def periodic_bcc_slab(nx=3, ny=2, nz=3, r=0.5e-3, delta=2e-6, delta_wall=1e-6, v
     periodic=False: the same spheres without the box (the contacts across the sides missing: a
     larger R). Returns (scene, R) [Ohm]."""
     d = 2 * r - delta
-    edge_ratio, basis, _ = LATTICES["bcc"]
-    ac = edge_ratio * d
-    ijk = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
-                   -1).reshape(-1, 3)
-    x = (ijk[:, None, :] + np.asarray(basis, float)[None]).reshape(-1, 3) * ac + 0.25 * ac
+    x, ac = lattice_points("bcc", (nx, ny, nz), d)
     zlo = float(x[:, 2].min()) - r + delta_wall
     zhi = float(x[:, 2].max()) + r - delta_wall
     c = (nx * ac / 2, ny * ac / 2)
