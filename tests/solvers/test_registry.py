@@ -1,0 +1,129 @@
+"""The solver package: one registry of names, the scaling kernel against its reference, and every
+registered solver behind the same two calls (solve, precondition)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granucond_fmu.network.assembly import laplacian
+from granucond_fmu.scene import schema
+from granucond_fmu.solvers import registry
+from granucond_fmu.solvers.scaling import Scaled, _scale_entries, scale_reference
+
+
+def _grounded_grid(n=12, seed=0, contrast=1e6):
+    """The reduced Laplacian [S] of an n x n grid whose first row is tied to a 0 V plate."""
+    rng = np.random.default_rng(seed)
+    idx = np.arange(n * n).reshape(n, n)
+    a = np.r_[idx[:, :-1].ravel(), idx[:-1, :].ravel()]
+    b = np.r_[idx[:, 1:].ravel(), idx[1:, :].ravel()]
+    g = 10.0 ** rng.uniform(0, np.log10(contrast), len(a))
+    # the plate: Dirichlet ends are -1 in the laplacian's edge list
+    a = np.r_[a, idx[0]]
+    b = np.r_[b, np.full(n, -1)]
+    g = np.r_[g, np.ones(n)]
+    return laplacian(n * n, a, b, g).tocsr()
+
+
+def test_scene_and_registry_share_one_list_of_names():
+    assert schema.SOLVERS == registry.NAMES == ("auto", *registry.SOLVERS)
+    assert schema.ELECTRICAL_CONDUCTIVITY["solver"].choices == registry.NAMES
+    for name, cls in registry.SOLVERS.items():
+        assert cls.name == name
+
+
+def test_unknown_solver_names_the_value_and_the_closest_name():
+    with pytest.raises(ValueError, match=r"unknown solver 'cg_amq'.*auto, direct.*'cg_amg'"):
+        registry.choose(10, "cg_amq")
+
+
+def test_auto_factors_small_systems_and_iterates_on_large_ones():
+    assert registry.choose(10) == "direct"
+    assert registry.choose(registry.direct_limit() + 1) == "cg_amg"
+    assert registry.choose(10**7, "cg_jacobi") == "cg_jacobi"
+    assert registry.direct_backend() in ("cholmod", "superlu")
+
+
+def test_scaling_kernel_matches_the_two_products():
+    A = _grounded_grid(seed=1)
+    s = 1.0 / np.sqrt(A.diagonal())
+    fast = Scaled(A).As
+    ref = scale_reference(A, s)
+    assert np.allclose(fast.toarray(), ref.toarray(), rtol=1e-15, atol=0)
+    assert np.allclose(fast.diagonal(), 1.0, rtol=1e-15)
+    assert (fast != fast.T).nnz == 0  # exactly symmetric
+    assert np.array_equal(_scale_entries(A.indptr, A.indices, A.data, s), fast.data)
+    with pytest.raises(ValueError, match="zero diagonal"):
+        Scaled(sp.csr_matrix(np.diag([1.0, 0.0])))
+
+
+@pytest.mark.parametrize("name", list(registry.SOLVERS))
+def test_every_registered_solver_solves_and_preconditions(name):
+    if name not in registry.available():
+        pytest.skip(f"{name}: backend not installed (petsc: the `mpi` extra, README)")
+    A = _grounded_grid(seed=2, contrast=1e3)
+    x_true = np.random.default_rng(5).random(A.shape[0])
+    b = A @ x_true
+    solver = registry.make(name, A)
+    x, info = solver.solve(b, None, atol=1e-10, maxiter=5000)
+    assert info.method == name and info.converged
+    assert np.max(np.abs(x - x_true)) < 1e-7
+    z = solver.precondition(b - A @ np.zeros_like(b))
+    assert z.shape == b.shape and np.all(np.isfinite(z))
+    assert solver.exact == (name == "direct")
+    if solver.exact:
+        assert np.allclose(z, x, rtol=0, atol=1e-12)
+
+
+@pytest.fixture
+def superlu(monkeypatch):
+    """The direct solver as on a machine without scikit-sparse: SuperLU instead of CHOLMOD."""
+    from granucond_fmu.solvers import direct
+    monkeypatch.setattr(direct, "_cholmod", None)
+    monkeypatch.setattr(direct, "BACKEND", "superlu")
+    assert registry.direct_backend() == "superlu"
+    return direct
+
+
+def test_superlu_preconditioner_is_symmetric_to_rounding(superlu):
+    A = _grounded_grid(contrast=1e12)
+    s = superlu.DirectSolver(A)
+    assert s.backend == "superlu"
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        r1, r2 = rng.standard_normal((2, A.shape[0]))
+        a, b = float(s.precondition(r1) @ r2), float(r1 @ s.precondition(r2))
+        assert abs(a - b) <= 1e-14 * abs(a)
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_default_backend_refines_a_12_decade_chain_to_rounding(seed):
+    """The same chain with the machine's direct backend (CHOLMOD where scikit-sparse is installed,
+    else SuperLU), against the exact partial series sums; the plain fixed-point refinement stopped
+    at 1.8e-5 of the span (before electrics commit 6d2774e), unrestarted CG at 7.4e-11 with CHOLMOD
+    on seed 2. Needs no ngspice: it sat in test_validation_fast.py, skipped without ngspice."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the top-level validation/
+    from validation import cases, compare
+
+    r = compare.run_case(cases.random_chain(10_000, 12, seed=seed), "shared", with_spice=False)
+    assert r.passed, r.failures
+    assert r.gc["dV"] <= 1e-14
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_superlu_refines_a_12_decade_chain_to_rounding(superlu, seed):
+    """1e4 nodes in series over 12 decades: eps kappa of the assembled A is ~0.3, so even its
+    exact inverse contracts the fixed-point refinement only by 0.27 per step (SuperLU's factor
+    0.53, CHOLMOD's 0.23 by luck of rounding) and the refinement goes on by CG, which stalled at
+    5e-11 of the span without restarts (seed 0 with SuperLU, seed 2 with CHOLMOD too)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the top-level validation/
+    from validation import cases, compare
+
+    c = cases.random_chain(10_000, 12, seed=seed)
+    r = compare.run_case(c, "shared", with_spice=False)
+    assert r.passed, r.failures
+    assert r.gc["dV"] <= 1e-14
