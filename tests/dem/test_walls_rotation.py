@@ -329,7 +329,7 @@ def test_restart_of_a_rotating_mesh_steps_on_bit_for_bit():
 
 def test_scene_rotation_keys_reach_the_dem(tmp_path):
     from granucond_fmu.scene import load_scene
-    from granucond_fmu.simulation import _motion
+    from granucond_fmu.simulation.simulation import _motion
 
     (tmp_path / "p.csv").write_text("x,y,z,radius\n0.006,0,0.0004995,0.0005\n")
     (tmp_path / "s.toml").write_text("""

@@ -82,7 +82,7 @@ def test_module_name_is_unique(fmu_path):
     with zipfile.ZipFile(fmu_path) as z:
         assert z.read("resources/slavemodule.txt").decode().strip() == "granucond_bed_slave"
         names = z.namelist()
-    assert "resources/granucond_fmu/simulation.py" in names
+    assert "resources/granucond_fmu/simulation/simulation.py" in names
     assert "resources/requirements.txt" in names
 
 
