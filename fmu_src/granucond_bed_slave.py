@@ -10,11 +10,12 @@ Y_a_b, probes.
 Life cycle: `__init__` only reads the table (pythonfmu instantiates the class at build time);
 exit_initialization_mode loads the scene (parameter scene_file; empty: the built-in default
 scene, `gallery.default_scene()`), checks it against the table, applies the parameters and inputs
-and initializes the Simulation (the first network solve). do_step(t, h) advances it to t + h with
-the inputs held. Where `Simulation.ports_suffice()` (a static bed without heat transfer), changed
-electrode values are answered by `Simulation.port_outputs` alone (O(k^2)); the full superposition
-(`set_electrodes`: contact currents, heat sources) is made when something needs it: heat
-transfer, the DEM, the output folder, a saved state.
+and initializes the Simulation (the first network solve). do_step(t, h) is `Simulation.step(t + h,
+inputs)` with the inputs held, which chooses the cheapest sufficient path itself (on an unchanged
+static network the port relation alone, O(k^2)) and returns what changed; a get after a set is
+`Simulation.outputs(inputs)`. The slave uses only the Simulation's public API (the list in
+granucond_fmu/simulation/simulation.py; tests/fmu/test_slave.py checks it). Inputs are checked
+(finite) once, when they are set.
 
 Errors: pythonfmu 0.7 turns a Python exception into fmi2Fatal and releases the Python instance, so
 no exception leaves this class. Every FMI call catches, logs the reason (with the traceback where
@@ -163,7 +164,6 @@ class GranuCondBedFMU(Fmi2Slave):
         self.out_dir = None
         self._probe_file = None
         self._probe_cols = None  # the columns of probes.csv, fixed by its first row
-        self._ports_ref = None  # the port basis whose Y_a_b the outputs hold
         self.terminated = False  # fmi2Terminate was called: no step, no set (FMI 2.0)
 
     # --- errors ------------------------------------------------------------------------------
@@ -374,8 +374,7 @@ class GranuCondBedFMU(Fmi2Slave):
         scene = sim.scene
         self._open_output(out)
         self.dirty = True
-        self._refresh(full=True)
-        self._write_row()
+        self._write_row(self._refresh(full=True).row)
         import granucond_fmu
 
         self.log(f"GranuCond: initialized in {time.perf_counter() - t0:.2f} s (package "
@@ -386,82 +385,50 @@ class GranuCondBedFMU(Fmi2Slave):
     def _inputs(self) -> list:
         return [float(self.values[vr]) for vr in self.input_vr]
 
-    def _fast(self) -> bool:
-        """Electrode changes may be answered by the port outputs alone: nothing but them depends
-        on the electrode values between steps (Simulation.ports_suffice) and no probes.csv
-        row wants the full state."""
-        return self.out_dir is None and self.sim.ports_suffice()
-
-    def _fast_heat(self) -> bool:
-        """Electrode changes may be answered by the port outputs and new Joule heat sources (a
-        static bed with heat transfer: Simulation.heat_sources_suffice), the per-contact state
-        left for later, when no probes.csv row wants it."""
-        return self.fast_paths and self.out_dir is None and self.sim.heat_sources_suffice()
+    def _full(self) -> bool:
+        """The host wants the full state every step: a probes.csv row (output folder), or the
+        fast paths are off (the benchmark's and the tests' reference)."""
+        return self.out_dir is not None or not self.fast_paths
 
     def _sync(self):
-        """Bring the Simulation's full state (contact currents, heat sources) up to the inputs
-        (a no-op when it holds them already)."""
+        """Bring the Simulation's full state up to the inputs (a no-op when it holds them)."""
         self.sim.set_electrodes(self._inputs())
 
     def _refresh(self, full: bool = False):
-        """Outputs for the current inputs (and the time reached). Fast path: a changed electrode
-        value on an unchanged static network costs the port outputs, O(k^2)."""
-        import numpy as np
+        """The outputs for the inputs at the time reached (Simulation.outputs chooses the path);
+        returns them (Simulation.StepOutputs)."""
+        out = self.sim.outputs(self._inputs() if self.dirty else None, full=full or self._full())
+        self._apply(out)
+        return out
 
-        s = self.sim
+    def _apply(self, out):
+        """Map a Simulation.StepOutputs onto the FMU's variables (None fields: unchanged)."""
         vals = self.values
-        if self.dirty and not full and len(self.electrodes) > 0:
-            if self._fast():
-                self._port_outputs()
-                return
-            if self._fast_heat():
-                self._port_outputs(heat=True)
-                return
-        self._sync()
-        row = s.probe_values()
-        for k, mid in enumerate(self.electrodes):
-            vals[self.index[f"{mid}.voltage"]] = row[f"{mid}.voltage"]
-            vals[self.index[f"{mid}.current"]] = row[f"{mid}.current"]
-        for name in ("electric_resistance", "joule_power", "temperature_mean", "temperature_max",
-                     "residual"):
-            vals[self.index[name]] = row[name]
-        vals[self.index["solves"]] = int(row["solves"])
-        for mid in self.layout["meshes"]:  # a mesh of the build scene absent here: NaN
-            for c in ("fx", "fy", "fz", "z"):
-                vals[self.index[f"{mid}.{c}"]] = row.get(f"{mid}.{c}", math.nan)
-        if (s.ports is not None and s.ports is not self._ports_ref) or full:
-            Y = s.port_conductances() if s.solve_enabled else np.full(
-                (len(self.electrodes),) * 2, math.nan)
+        if out.ports is not None:
+            y, _, _, power, resistance = out.ports
+            for vr, ym in zip(self.output_vr, y):
+                vals[vr] = ym
+            vals[self.vr_power] = power
+            vals[self.vr_resistance] = resistance  # NaN unless two electrodes, as in probes.csv
+        if out.temperatures is not None:
+            vals[self.vr_temperature[0]], vals[self.vr_temperature[1]] = out.temperatures
+        row = out.row
+        if row is not None:
+            for mid in self.electrodes:
+                vals[self.index[f"{mid}.voltage"]] = row[f"{mid}.voltage"]
+                vals[self.index[f"{mid}.current"]] = row[f"{mid}.current"]
+            for name in ("electric_resistance", "joule_power", "temperature_mean",
+                         "temperature_max", "residual"):
+                vals[self.index[name]] = row[name]
+            vals[self.index["solves"]] = int(row["solves"])
+            for mid in self.layout["meshes"]:  # a mesh of the build scene absent here: NaN
+                for c in ("fx", "fy", "fz", "z"):
+                    vals[self.index[f"{mid}.{c}"]] = row.get(f"{mid}.{c}", math.nan)
+        if out.Y is not None:
             for a, ma in enumerate(self.electrodes):
                 for b, mb in enumerate(self.electrodes):
-                    vals[self.index[f"Y_{ma}_{mb}"]] = float(Y[a, b])
-            self._ports_ref = s.ports
+                    vals[self.index[f"Y_{ma}_{mb}"]] = float(out.Y[a, b])
         self.dirty = False
-
-    def _port_outputs(self, heat: bool = False):
-        """The fast path: the electrode outputs, the power and the resistance for the inputs, by
-        Simulation.port_outputs (the Simulation's own state follows at the next _sync); heat:
-        with the heat sources of the inputs too, by Simulation.set_port_electrodes."""
-        vals = self.values
-        u = [vals[vr] for vr in self.input_vr]
-        y, _, _, power, resistance = (self.sim.set_port_electrodes(u) if heat
-                                      else self.sim.port_outputs(u))
-        for vr, ym in zip(self.output_vr, y):
-            vals[vr] = ym
-        vals[self.vr_power] = power
-        vals[self.vr_resistance] = resistance  # NaN unless two electrodes, as in probes.csv
-        self.dirty = False
-
-    def _after_step(self):
-        """Outputs after an advance: only what can have changed."""
-        s = self.sim
-        if s.dem is not None or self.dirty:
-            self._refresh(full=s.dem is not None)
-            return
-        if s.heat is not None:
-            mean, hi = s.temperature_stats()
-            self.values[self.vr_temperature[0]] = mean
-            self.values[self.vr_temperature[1]] = hi
 
     # --- output folder -----------------------------------------------------------------------
     def _open_output(self, folder: str):
@@ -473,12 +440,11 @@ class GranuCondBedFMU(Fmi2Slave):
         self._probe_file = open(self.out_dir / "probes.csv", "w", encoding="utf-8")
         self._probe_cols = None
 
-    def _write_row(self):
-        if self.out_dir is None or self._probe_file is None:
+    def _write_row(self, row: dict | None):
+        """The probes.csv row of the Simulation's row (the full outputs of the step)."""
+        if self.out_dir is None or self._probe_file is None or row is None:
             return
-        self._sync()
-        row = self.sim.probe_values()
-        row["time"] = self.sim.time + self.start_time
+        row = dict(row, time=self.sim.time + self.start_time)
         if self._probe_cols is None:
             self._probe_cols = list(row)
             self._probe_file.write(",".join(self._probe_cols) + "\n")
@@ -518,41 +484,29 @@ class GranuCondBedFMU(Fmi2Slave):
         return None
 
     def do_step(self, current_time, step_size):
-        # the fast path of a co-simulation on an unchanged static bed without heat transfer (the
-        # port outputs answer every input): a step that starts exactly where the last one ended
-        # (so t is finite and in order), a finite step size > 0 (NaN fails both comparisons), no
-        # output folder. Everything else, refusals included, takes the checked path below; both
-        # give the same outputs.
+        # the per-step fast path: a step that starts exactly where the last one ended (so t is
+        # finite and in order) with a finite step size > 0 (NaN fails both comparisons) goes
+        # straight to Simulation.step, which chooses the cheapest sufficient path itself;
+        # everything else, refusals included, takes the checked path below
         s = self.sim
         try:
-            if (s is not None and self.fast_paths and current_time == self.start_time + s.time
-                    and 0.0 < step_size < _INF and self.out_dir is None
-                    and s.advance_idle(current_time + step_size - self.start_time)):
-                if self.dirty:  # the outputs of the inputs (advance_idle moved only the clock)
-                    self._port_outputs()
-                return True
-        except Exception as e:  # noqa: BLE001
-            self._error(f"do_step(t={current_time!r}, h={step_size!r})", e)
-            return False
-        try:
-            t, h = float(current_time), float(step_size)
-            why = self._refuse_step(t, h)
-            if why is not None:
-                self.log(f"GranuCond do_step(t={current_time!r}, h={step_size!r}) refused: {why}",
-                         Fmi2Status.error)
-                return False
-            s = self.sim
-            if self._fast():
-                if self.dirty:
-                    self._port_outputs()
-            elif self._fast_heat():
-                if self.dirty:
-                    self._port_outputs(heat=True)  # the heat sources of the inputs, by their form
+            if (s is not None and current_time == self.start_time + s.time
+                    and 0.0 < step_size < _INF and not self.terminated):
+                t, h = current_time, step_size
             else:
-                self._sync()  # the DEM needs the full state of the inputs
-            s.advance(t + h - self.start_time)
-            self._after_step()
-            self._write_row()
+                t, h = float(current_time), float(step_size)
+                why = self._refuse_step(t, h)
+                if why is not None:
+                    self.log(f"GranuCond do_step(t={current_time!r}, h={step_size!r}) refused: "
+                             f"{why}", Fmi2Status.error)
+                    return False
+                s = self.sim
+            full = self._full()
+            out = s.step(t + h - self.start_time, self._inputs() if self.dirty else None,
+                         full=full)
+            self._apply(out)
+            if full:
+                self._write_row(out.row)
             return True
         except Exception as e:  # noqa: BLE001
             self._error(f"do_step(t={current_time!r}, h={step_size!r})", e)
@@ -576,7 +530,6 @@ class GranuCondBedFMU(Fmi2Slave):
         collect its garbage while the interpreter is whole: left to the interpreter's
         finalization, freeing it there corrupted the heap (README of fmu_src/wrapper)."""
         self.sim = None
-        self._ports_ref = None
         gc.collect()
 
     def __del__(self):
@@ -648,7 +601,6 @@ class GranuCondBedFMU(Fmi2Slave):
             self.sim = sim
             if opened:
                 self._open_output(str(self._param("output_folder") or "").strip())
-            self._ports_ref = None
             self.dirty = bool(fmu.get("dirty"))
         except ValueError as e:  # bytes that are not a state of this FMU: refused, one line
             self.log(f"GranuCond set FMU state: refused: {e}", Fmi2Status.error)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from granucond_fmu.errors import SetupError, SolverError
+from granucond_fmu.errors import SceneError, SetupError, SolverError
 from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.solvers import registry as solvers
 
@@ -262,3 +262,21 @@ def effective_conductivity(net, lo, hi, *, solver: str = "auto", tol: float = 1e
         sigma=sigma, eigenvalues=ev, eigenvectors=evec, volume=V, n_contacts=int(on.sum()),
         n_nodes=N, wrapping_nodes=int(wraps.sum()), wrapping_components=int(pinned.sum()),
         method=method, iterations=iterations, residual=residual, flux_mismatch=mismatch)
+
+
+def scene_effective_conductivity(scene, network) -> EffectiveConductivity:
+    """sigma_eff [S/m] of the scene's periodic cell, of the network that network() builds (called
+    once the cell is checked), with the scene's solver settings; SceneError unless the scene has
+    a box periodic along x, y and z."""
+    cell = scene.periodic_cell()
+    if cell is None or not np.all(cell[2]):
+        got = ("no periodic box" if cell is None else
+               "periodic = [" + ", ".join(str(bool(v)).lower() for v in cell[2]) + "]")
+        raise SceneError(f"the effective conductivity needs a periodic cell, got {got}: "
+                         "periodic = [true, true, true] with box_lo and box_hi ([particles] "
+                         "of a static packing, [simulation] of a moving one)", key="periodic",
+                         value=None if cell is None else cell[2].tolist(), file=scene.file)
+    c = scene.conductivity
+    return effective_conductivity(network(), cell[0], cell[1], solver=c.solver,
+                                  tol=c.hypre_convergence_tolerance,
+                                  maxiter=c.hypre_max_iterations)

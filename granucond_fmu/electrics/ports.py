@@ -67,6 +67,30 @@ class PortRelation:
             self._joule = joule_form(self.system.net, currents, n_particles)
         return self._joule
 
+    # --- saved state (simulation/saved_state.py composes the parts) ---------------------------
+    def export_state(self) -> tuple[list, dict]:
+        """(plain values: one entry per basis state, arrays: X, H and each basis state's arrays
+        under "<j>/")."""
+        arrays = {"X": self.X, "H": self.H}
+        plain = []
+        for j, st in enumerate(self.basis_states):
+            meta, a = st.export_state()
+            plain.append(meta)
+            arrays.update({f"{j}/{name}": v for name, v in a.items()})
+        return plain, arrays
+
+    @staticmethod
+    def import_state(plain: list, reader, system: ElectricSystem) -> "PortRelation":
+        """The PortRelation of `export_state` on `system` (shapes checked against its network);
+        reader: a state_file.Reader over its entries, `plain` with its values restored."""
+        net = system.net
+        k = net.n_meshes
+        X = reader.array("X", "f", shape=(system.n_unknowns, k), dtype=float)
+        H = reader.array("H", "f", shape=(k, k), dtype=float)
+        states = [ElectricState.import_state(s, reader.sub(f"{j}/"), net, f"ports/{j}")
+                  for j, s in enumerate(plain)]
+        return PortRelation(system, X, H, states)
+
     @property
     def is_voltage(self) -> np.ndarray:
         return self.system.is_voltage

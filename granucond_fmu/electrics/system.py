@@ -15,6 +15,7 @@ sum G dV^2 = sum V_m I_m (holds even for unconverged CG, so it certifies the boo
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -150,6 +151,39 @@ class ElectricState:
     def mesh(self, mesh_id):
         k = self.mesh_ids.index(mesh_id)
         return float(self.mesh_voltage[k]), float(self.mesh_current[k])
+
+    # --- saved state (simulation/saved_state.py composes the parts) ---------------------------
+    def export_state(self) -> tuple[dict, dict]:
+        """(plain values, arrays) of the state: the array fields as entries, the others as values,
+        with the list of array entries ("arrays")."""
+        meta, arrays = {}, {}
+        for f in dataclasses.fields(self):
+            a = getattr(self, f.name)
+            if isinstance(a, np.ndarray):
+                arrays[f.name] = a
+            else:
+                meta[f.name] = a
+        meta["arrays"] = list(arrays)
+        return meta, arrays
+
+    @staticmethod
+    def import_state(meta: dict, reader, net, where: str = "state") -> "ElectricState":
+        """The ElectricState of `export_state` on network `net` (shapes checked against it);
+        reader: a state_file.Reader over its entries, `meta` with its plain values restored."""
+        M = net.n_meshes
+        shapes = {"potential": (net.n_nodes,), "mesh_voltage": (M,), "mesh_current": (M,),
+                  "mesh_current_kirchhoff": (M,), "current": (len(net.G),),
+                  "wall_current": (len(net.wG),)}
+        kw = {name: reader.array(name, "fi", shape=shape) for name, shape in shapes.items()}
+        for name, types in (("mesh_ids", list), ("method", str), ("iterations", int),
+                            ("converged", bool), ("residual", float), ("error_estimate", float),
+                            ("power_balance", float), ("current_balance", float),
+                            ("joule_power_unit", float), ("span", float), ("n_unknowns", int),
+                            ("floating_nodes", int), ("floating_clusters", int),
+                            ("setup_seconds", float), ("solve_seconds", float),
+                            ("history", list)):
+            kw[name] = reader.value(meta, name, types, where)
+        return ElectricState(**kw)
 
 
 class ElectricSystem:

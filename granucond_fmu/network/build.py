@@ -41,7 +41,7 @@ class ContactNetwork:
     nj: np.ndarray
     G: np.ndarray
     beta: np.ndarray | None  # None: no heating asked for
-    _pos: np.ndarray | None
+    pos_cache: np.ndarray | None  # the contact points once computed (`pos`); None until then
     wp: np.ndarray
     wn: np.ndarray
     wm: np.ndarray
@@ -62,15 +62,15 @@ class ContactNetwork:
     @property
     def pos(self) -> np.ndarray:
         """Contact points (k, 3) [m] of the particle pairs, computed when first asked for."""
-        if self._pos is None:
-            self._pos = law.pair_contact_points(self.pi, self.pj, self.pd, self.x, self.r)
+        if self.pos_cache is None:
+            self.pos_cache = law.pair_contact_points(self.pi, self.pj, self.pd, self.x, self.r)
             k = (np.flatnonzero(np.any(self.pshift != 0.0, axis=1)) if self.pshift is not None
                  else ())
             if len(k):  # across a periodic face: on the centre line to j's image
                 i, j, d = self.pi[k], self.pj[k], self.pd[k]
                 t = (self.r[i] - 0.5 * (self.r[i] + self.r[j] - d)) / d
-                self._pos[k] = self.x[i] + (self.x[j] + self.pshift[k] - self.x[i]) * t[:, None]
-        return self._pos
+                self.pos_cache[k] = self.x[i] + (self.x[j] + self.pshift[k] - self.x[i]) * t[:, None]
+        return self.pos_cache
 
     @property
     def n_meshes(self) -> int:
@@ -79,6 +79,53 @@ class ContactNetwork:
     @property
     def n_edges(self) -> int:
         return len(self.G) + len(self.wG)
+
+    # --- saved state (simulation/saved_state.py composes the parts) ---------------------------
+    def export_state(self) -> tuple[dict, dict]:
+        """(plain values, arrays) of the network: every array field under its entry name, the other
+        fields as values, and the list of array entries ("arrays"). The contact points' cache is
+        the entry "_pos" (the name state files of format 3 give it)."""
+        meta, arrays = {}, {}
+        for f in dataclasses.fields(self):
+            a = getattr(self, f.name)
+            name = _ENTRY.get(f.name, f.name)
+            if isinstance(a, np.ndarray):
+                arrays[name] = a
+            else:
+                meta[name] = a
+        meta["arrays"] = list(arrays)
+        return meta, arrays
+
+    @staticmethod
+    def import_state(meta: dict, reader, n: int, k: int) -> "ContactNetwork":
+        """The network of `export_state` (n particles, k electrodes): reader is a
+        state_file.Reader over its entries (shapes, dtypes and index ranges checked: the indices
+        reach compiled kernels)."""
+        N = reader.value(meta, "n_nodes", int, "network")
+        mesh_ids = reader.value(meta, "mesh_ids", list, "network")
+        if len(mesh_ids) != k:
+            reader.fail(f"the network has {len(mesh_ids)} electrodes, the scene {k}")
+        have = set(reader.value(meta, "arrays", list, "network"))
+        pi = reader.index("pi", n)
+        kp = len(pi)
+        wp = reader.index("wp", n)
+        kw = len(wp)
+
+        def opt(name, shape):
+            return reader.array(name, "f", shape=shape) if name in have else None
+
+        return ContactNetwork(
+            n_nodes=N, node_of_particle=reader.index("node_of_particle", N, lo=-1, length=n),
+            node_pos=reader.array("node_pos", "f", shape=(N, 3)),
+            mesh_ids=[str(m) for m in mesh_ids], pi=pi, pj=reader.index("pj", n, length=kp),
+            ni=reader.index("ni", N, length=kp), nj=reader.index("nj", N, length=kp),
+            G=reader.array("G", "f", shape=(kp,)), beta=opt("beta", (kp,)),
+            pos_cache=opt("_pos", (kp, 3)), wp=wp, wn=reader.index("wn", N, length=kw),
+            wm=reader.index("wm", k, length=kw), wG=reader.array("wG", "f", shape=(kw,)),
+            wbeta=opt("wbeta", (kw,)), wpos=reader.array("wpos", "f", shape=(kw, 3)),
+            pd=opt("pd", (kp,)), x=opt("x", (n, 3)), r=opt("r", (n,)),
+            pshift=opt("pshift", (kp, 3)), s=opt("s", (kp,)), f=opt("f", (kp,)),
+            ws=opt("ws", (kw,)), wf=opt("wf", (kw,)))
 
     @staticmethod
     def from_edges(n_nodes, mesh_ids, ni, nj, G, wn, wm, wG, *, beta=None, wbeta=None,
@@ -96,9 +143,12 @@ class ContactNetwork:
             node_pos=np.zeros((n_nodes, 3)) if node_pos is None else np.asarray(node_pos, float),
             mesh_ids=list(mesh_ids), pi=ni, pj=nj, ni=ni, nj=nj, G=G,
             beta=np.ones(len(G)) if beta is None else np.asarray(beta, float),
-            _pos=np.zeros((len(G), 3)), wp=wn, wn=wn, wm=wm, wG=wG,
+            pos_cache=np.zeros((len(G), 3)), wp=wn, wn=wn, wm=wm, wG=wG,
             wbeta=np.ones(len(wG)) if wbeta is None else np.asarray(wbeta, float),
             wpos=np.zeros((len(wG), 3)))
+
+
+_ENTRY = {"pos_cache": "_pos"}  # field -> saved-state entry, where they differ
 
 
 def _check_pairs(scene, tab: PairTable, mat, i, j, what, mat_j=None, need_alpha=True):
@@ -254,7 +304,7 @@ def build_network(scene, pairs: PairContacts | None = None, walls: WallContacts 
     return ContactNetwork(
         n_nodes=len(node_pos), node_of_particle=node, node_pos=node_pos,
         mesh_ids=[m.id for m in electrodes], pi=i, pj=j, ni=ni, nj=nj, G=G,
-        beta=beta, _pos=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
+        beta=beta, pos_cache=None, wp=wp, wn=node[wp], wm=wm, wG=wG,
         wbeta=tab.beta[mwa, mwb] if c.enable_electric_heating else None, wpos=wpos,
         pd=d, x=x, r=r, pshift=shift, s=s, f=f, ws=ws, wf=wf)
 

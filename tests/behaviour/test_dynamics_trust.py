@@ -268,7 +268,7 @@ def test_a_contact_opening_while_another_closes_re_solves():
     tag = np.argsort(dem.tag)  # internal index of each scene particle
     dem.v[tag[2], 2], dem.v[tag[3], 2] = -v, v
     dem.v[tag[4], 2], dem.v[tag[5], 2] = v, -v
-    counts, sig = dem.contact_counts(), sim._contact_signature()
+    counts, sig = dem.contact_counts(), sim.policy.signature(sim.dem)
     builds = dem.n_builds
     sim.advance((n + 0.5) * dem.dt)
     assert dem.n_builds == builds  # no list rebuild, no skin-distance move: only the set
@@ -277,9 +277,9 @@ def test_a_contact_opening_while_another_closes_re_solves():
                 for a, b, e in zip(i, j, dd) if e < dem.r[a] + dem.r[b]}
     assert (2, 3) not in touching and (4, 5) in touching
     assert dem.contact_counts() == counts  # the counts cannot see it
-    assert sim._contact_signature() != sig
+    assert sim.policy.signature(sim.dem) != sig
     assert sim.solves == 2  # ... the set does: the network was solved again
-    assert all(isinstance(a, int) for a in sim._contact_signature())
+    assert all(isinstance(a, int) for a in sim.policy.signature(sim.dem))
 
 
 def test_the_contact_signature_does_not_depend_on_the_internal_order():

@@ -329,7 +329,7 @@ def test_restart_of_a_rotating_mesh_steps_on_bit_for_bit():
 
 def test_scene_rotation_keys_reach_the_dem(tmp_path):
     from granucond_fmu.scene import load_scene
-    from granucond_fmu.simulation.simulation import _motion
+    from granucond_fmu.simulation.dynamics import mesh_motion
 
     (tmp_path / "p.csv").write_text("x,y,z,radius\n0.006,0,0.0004995,0.0005\n")
     (tmp_path / "s.toml").write_text("""
@@ -362,7 +362,7 @@ motion = {kind = "rotation", axis = [0, 0, 2], center = [0.001, 0.0, 0.0], angul
     sc = load_scene(tmp_path / "s.toml")
     mo = sc.meshes[0].motion
     assert mo["kind"] == "rotation" and mo["start"] == 0.002
-    m = _motion(mo)
+    m = mesh_motion(mo)
     assert (m.axis, m.center, m.angular_velocity, m.velocity) == (
         (0.0, 0.0, 2.0), (0.001, 0.0, 0.0), 3.0, (0.0, 0.0, 0.01))
     code, p = m.params(None)

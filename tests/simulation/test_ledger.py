@@ -168,8 +168,8 @@ def test_restart_with_owed_heat_continues_bit_for_bit(dem_scene):
     c = Simulation(load_scene(dem_scene))
     c.set_state(state_file.dumps(header, arrays))
     k = c.dem.heat.settings.interval
-    assert c._owed_clock == (c.dem.steps - c.dem.steps % k) * c.dem.dt
-    assert not c._owed.any()
+    assert c.ledger.owed_clock == (c.dem.steps - c.dem.steps % k) * c.dem.dt
+    assert not c.ledger.owed.any()
 
 
 def test_solve_then_advance_heats_with_the_solved_sources(dem_scene):

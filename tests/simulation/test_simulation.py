@@ -39,8 +39,8 @@ def test_resolves_follow_the_neighbour_list_and_the_skin_distance():
     assert solves[-1] >= 1 + (builds[-1] - builds[0]) // 2 and solves[-1] > 1
     assert solves[-1] <= builds[-1] + 20 * 10
     # at a solve the network matches the particles: no particle moved more than skin_distance
-    moved = np.linalg.norm(sim.dem.positions() - sim._x_solved, axis=1).max()
-    assert moved <= sc.skin_distance() + 1e-12 or sim.dem.n_builds == sim._builds_solved
+    moved = np.linalg.norm(sim.dem.positions() - sim.policy.x_solved, axis=1).max()
+    assert moved <= sc.skin_distance() + 1e-12 or sim.dem.n_builds == sim.policy.builds_solved
     r = sim.probe_values()
     assert r["lid.current"] > 0 and math.isclose(r["lid.current"], -r["floor.current"],
                                                  rel_tol=1e-9)
