@@ -36,8 +36,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import NamedTuple
-
 import numpy as np
 
 from granucond_fmu.errors import SceneError, SimulationError
@@ -48,24 +46,17 @@ from granucond_fmu.network.build import ContactNetwork, build_network, electrode
 from granucond_fmu.network.build import update_resistivity
 from granucond_fmu.network.resistivity import ResistivityCoupling
 from granucond_fmu.simulation import dynamics, saved_state
+from granucond_fmu.simulation.probe_row import probe_row
 from granucond_fmu.simulation.electric_bed import (ElectricBed, PortOutputs, Result,
                                                     electrode_power, electrode_values)
 from granucond_fmu.simulation.ledger import EnergyLedger
 from granucond_fmu.simulation.resolve import ResolvePolicy
+from granucond_fmu.simulation.stepping import StepOutputs, StepPolicy
 from granucond_fmu.simulation.timeline import Timeline
 
 __all__ = ["CHUNK", "PortOutputs", "Result", "Simulation", "StepOutputs", "electrode_power"]
 
 CHUNK = 50  # DEM steps between the re-solve checks (on multiples of it: see _advance_dem)
-
-
-class StepOutputs(NamedTuple):
-    """What a `step` or `outputs` call changed (None: unchanged since the last call)."""
-
-    ports: PortOutputs | None  # electrode outputs, power, resistance (the fast path)
-    temperatures: tuple | None  # (mean, max) [K]
-    row: dict | None  # every probes.csv column (probe_values)
-    Y: np.ndarray | None  # (k, k) port conductances [S] of a new network
 
 
 class Simulation:
@@ -85,13 +76,12 @@ class Simulation:
         self.resumed = False  # True once a state of get_state() has been restored
         self.initialized = False
         self._static_contacts = None  # (pairs, walls) of a static bed, found once
-        # rho(T) (network/resistivity.py): None when every resistivity is constant
         self.resistivity = ResistivityCoupling(scene) if ResistivityCoupling.active(scene) else None
         self.electrics = self._new_electrics(want_ports)
         self.policy = ResolvePolicy(scene.skin_distance(), self.electrode_ids, self.resistivity)
         self.timeline = Timeline(scene.modifications)
         self.ledger = EnergyLedger()
-        self._reported_ports = None  # the port basis whose Y the last StepOutputs carried
+        self.stepping = StepPolicy()
 
     def _new_electrics(self, want_ports: bool) -> ElectricBed:
         return ElectricBed(self.scene, self.timings, log=self.log, want_ports=want_ports,
@@ -111,9 +101,7 @@ class Simulation:
     # --- set-up --------------------------------------------------------------------------------
     @property
     def scene_hash(self) -> str:
-        """sha256 of the scene (state_file.scene_hash) that a saved state of it carries, taken
-        when first asked for and at the latest at the first network build, before anything
-        moves (changes made to the scene before, such as an FMU's parameters, are in it)."""
+        """sha256 of the scene as it starts (state_file.scene_hash), which saved states carry."""
         if self._scene_hash is None:
             self._scene_hash = scene_hash(self.scene)
         return self._scene_hash
@@ -138,15 +126,14 @@ class Simulation:
 
     def initialize(self) -> None:
         """Build what the scene needs (DEM, heat transfer), apply the changes due at t = 0 and solve
-        the network once (if solve_system). Idempotent. After a `solve()` of a moving scene it
-        builds the DEM that solve left out, on the solved packing."""
+        once (if solve_system). Idempotent; after a `solve()` it builds the DEM solve left out."""
         if self.initialized:
             if self.dem is None and not self.scene.is_static:
                 self._start_dem()
             return
         self.initialized = True
         if not self.scene.is_static:
-            self.dem = self._make_dem(self.timeline)
+            self.dem = dynamics.make_dem(self.scene, self.timeline, self.user_log)
             self.ledger.start_owed(self.dem)
         else:
             self._start_static_heat()
@@ -155,14 +142,9 @@ class Simulation:
             self._rebuild_and_solve()
         self._account_energy()
 
-    def _make_dem(self, timeline: Timeline):
-        return dynamics.make_dem(self.scene, timeline, self.user_log)
-
     def _start_dem(self):
-        """The DEM of a moving scene whose t = 0 packing `solve()` has solved without one: built
-        on that packing, the changes due at t = 0 applied, the re-solve triggers referred to the
-        solved network (a DEM contact change from then on re-solves)."""
-        self.dem = self._make_dem(self.timeline)
+        """The DEM of a moving scene that `solve()` solved without one, on the solved packing."""
+        self.dem = dynamics.make_dem(self.scene, self.timeline, self.user_log)
         self.ledger.start_owed(self.dem)
         self._account_energy()  # (the ledger's thermal energy at the start: the DEM's, now)
         if self.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
@@ -172,8 +154,7 @@ class Simulation:
         self._apply_changes(self.time)
 
     def _start_static_heat(self):
-        """Heat transfer of a static bed (None without [enable_heat_transfer]) with its contacts,
-        found once: the pairs, and the wall contacts of every heat-bath mesh."""
+        """Heat transfer of a static bed (None without [enable_heat_transfer]), connected once."""
         self.heat = dynamics.make_static_heat(self.scene)
         if self.heat is not None:
             dynamics.connect_static_heat(self.heat, self.scene, self._contacts()[0])
@@ -241,9 +222,7 @@ class Simulation:
 
     def solve(self, values=None) -> Result | None:
         """Solve the bed now for electrode values (default: the current ones) and return the
-        Result; with solve_system = no the network is built and None returned. Before
-        `initialize`, the packing as it is (t = 0) is solved: a static bed gets its heat transfer,
-        a moving scene no DEM yet (a later `advance` builds it on this packing)."""
+        Result (None with solve_system = no). Before `initialize`: the packing at t = 0, no DEM."""
         el = self.electrics
         if values is not None:
             el.values = np.asarray(values, float).copy()
@@ -263,8 +242,7 @@ class Simulation:
         return self.result
 
     def set_electrode(self, mesh_id, value) -> None:
-        """Set the voltage [V] (voltage electrode) or current [A] (current electrode) of a mesh.
-        On an unchanged network the new state follows by superposition, not by a solve."""
+        """Set the voltage [V] (voltage electrode) or current [A] (current electrode) of a mesh."""
         if mesh_id not in self.electrode_ids:
             raise SceneError(f"{mesh_id!r} is not an electrode of enable_electrical_conductivity",
                              key="mesh", value=mesh_id)
@@ -304,11 +282,8 @@ class Simulation:
         return self._ensure_ports().conductance_matrix()
 
     def port_outputs(self, values) -> PortOutputs:
-        """The electrodes for electrode values `values` (electrode order) on the current network,
-        from its port relation, leaving the state as it is: y = H u, the mesh voltages [V] and
-        currents [A], the power sum V I [W] and the two-electrode resistance [Ohm] (inf when no
-        current flows, NaN for another number of electrodes); equal to probe_values() of the
-        full state at these values to 1e-13 relative (electrics/ports.py)."""
+        """PortOutputs of electrode values `values` on the current network, from its port
+        relation (the state left as it is): equal to the full state's to 1e-13 (ports.py)."""
         if self.ports is None:
             self._ensure_ports()
         return self.electrics.port_outputs(values)
@@ -326,9 +301,8 @@ class Simulation:
                 and self.heat is None)
 
     def set_port_electrodes(self, values) -> PortOutputs:
-        """`set_electrodes(values)` at the cost of the port relation where heat_sources_suffice()
-        (the heat sources from its quadratic form, PortRelation.joule_form; the per-contact state
-        made when read), then `port_outputs(values)`."""
+        """`set_electrodes(values)`, then `port_outputs(values)`; where heat_sources_suffice(),
+        at the cost of the port relation (heat sources from PortRelation.joule_form)."""
         u = self.electrics.check_values(values).tolist()
         if not self.heat_sources_suffice():
             self.set_electrodes(u)
@@ -351,56 +325,19 @@ class Simulation:
         return True
 
     def step(self, t_end: float, inputs=None, *, full: bool = False) -> StepOutputs:
-        """Advance to t_end [s] with the electrode values `inputs` (electrode order, finite: the
-        caller checks them when they are set; None: unchanged) held, and return what changed.
-        The cheapest sufficient path is taken: on an unchanged static network the port
-        relation answers (O(k^2)); with static heat transfer its quadratic form gives the heat
-        sources; otherwise the full state. full: the caller wants the full state (a probes row)
-        every step."""
-        if not full and self.advance_idle(t_end):
-            # tuple.__new__: the NamedTuple without its Python-level __new__ (every FMU step)
-            return tuple.__new__(StepOutputs, (None if inputs is None
-                                               else self.port_outputs(inputs), None, None, None))
-        ports = None
-        if inputs is not None and not full and self.ports_suffice():
-            ports = self.port_outputs(inputs)
-        elif inputs is not None and not full and self.heat_sources_suffice():
-            ports = self.electrics.set_port_values(list(inputs), self.heat.source)
-        else:
-            self.electrics.set_values(np.asarray(self.values if inputs is None else inputs,
-                                                 float))
-        self.advance(t_end)
-        if self.dem is not None or full or (inputs is not None and ports is None):
-            return self.outputs(None, full=True)
-        temps = self.temperature_stats() if self.heat is not None else None
-        return StepOutputs(ports, temps, None, None)
+        """Advance to t_end [s] with the electrode values `inputs` held (None: unchanged) and
+        return what changed, by the cheapest sufficient path (stepping.StepPolicy.step)."""
+        return self.stepping.step(self, t_end, inputs, full)
 
     def outputs(self, inputs=None, *, full: bool = False) -> StepOutputs:
         """The outputs at the current time for the electrode values `inputs` (None: the current
-        ones), by the cheapest sufficient path (see `step`); full: every column, with the port
-        conductances when the network is new (or always with a DEM)."""
-        if inputs is not None and not full:
-            if self.ports_suffice():
-                return StepOutputs(self.port_outputs(inputs), None, None, None)
-            if self.heat_sources_suffice():
-                return StepOutputs(self.electrics.set_port_values(list(inputs), self.heat.source),
-                                   None, None, None)
-        if inputs is not None:
-            self.electrics.set_values(np.asarray(inputs, float))
-        row = self.probe_values()
-        Y = None
-        if self.dem is not None or (self.ports is not None
-                                    and self.ports is not self._reported_ports):
-            k = len(self.values)
-            Y = self.port_conductances() if self.solve_enabled else np.full((k, k), math.nan)
-            self._reported_ports = self.ports
-        return StepOutputs(None, None, row, Y)
+        ones), by the cheapest sufficient path (stepping.StepPolicy.outputs)."""
+        return self.stepping.outputs(self, inputs, full)
 
     # --- rho(T) --------------------------------------------------------------------------------
     def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> np.ndarray:
-        """After a heat advance to time t [s]: stop on a thermal runaway (SimulationError), then,
-        unless a rebuild is due anyway, make the conductances again when the policy says so.
-        Returns the spheres' rho (N,) [Ohm m] at t."""
+        """After a heat advance to t [s]: stop on a thermal runaway (SimulationError), else make the
+        conductances again when due (and no rebuild is); returns the spheres' rho (N,) [Ohm m]."""
         rc = self.resistivity
         T = self.temperatures()
         rho = rc.sphere_rho(T)
@@ -422,8 +359,7 @@ class Simulation:
 
     def _advance_static_coupled(self, t_next: float) -> None:
         """Heat of a static bed with rho(T) to t_next [s] in segments of at most the resistivity
-        tolerance's worth of change (ResistivityCoupling.segment), each followed by the runaway
-        check and, when due, new conductances."""
+        tolerance's worth of change (ResistivityCoupling.segment), each followed up as above."""
         from granucond_fmu.thermal.conduction import heat_rates
 
         t = self.time
@@ -445,12 +381,12 @@ class Simulation:
 
     # --- energy ledger -------------------------------------------------------------------------
     def _now(self) -> float:
-        """The Simulation's clock [s]: its time, or inside an advance the time the chunk of DEM
-        steps (or the rho(T) heat segment) just taken ends at."""
+        """The Simulation's clock [s]: its time, or inside an advance the end of the chunk of DEM
+        steps (or rho(T) heat segment) just taken."""
         t = self._inner_time
         return self.time if t is None else t
 
-    def _thermal(self):
+    def _thermal(self):  # the heat transfer in effect: the DEM's or the static bed's, or None
         return self.dem.heat if self.dem is not None else self.heat
 
     def _account_energy(self) -> None:
@@ -474,19 +410,13 @@ class Simulation:
     # --- time ----------------------------------------------------------------------------------
     def _apply_changes(self, t: float) -> None:
         """The timed changes due at time t [s]."""
-        for kind, change in self.timeline.due(t):
-            if kind == "motion":
+        for action, change in self.timeline.due(t):
+            if action == "electrode":
+                self.set_electrode(*change)
+            elif action == "motion":
                 self._set_motion(*change)
-                continue
-            m = change
-            if m.get("voltage") is not None:
-                self.set_electrode(m["mesh"], m["voltage"])
-            if m.get("current") is not None:
-                self.set_electrode(m["mesh"], m["current"])
-            if m.get("motion") is not None:
-                self._set_motion(m["mesh"], m["motion"])
-            if m.get("solve_system") is not None:
-                self.set_solve_system(m["solve_system"])
+            else:
+                self.set_solve_system(change)
 
     def _set_motion(self, mesh_id, motion: dict) -> None:
         if self.dem is None:
@@ -499,12 +429,10 @@ class Simulation:
         transfer, timed changes; returns True when t_end is reached.
 
         The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
-        steps up to t_end and carries the remainder (self.time = t_end, the DEM at the last grid
-        point <= t_end), so the steps taken do not depend on how time is cut into advances.
-        on_step(sim) is called after each chunk of steps (progress); stop() is asked after each
-        chunk: True ends the advance there, at a consistent point (whole steps, re-solve checks
-        made; self.time = dem.time), and advance returns False. The Joule heat follows the
-        Simulation's clock exactly (ledger.py: the owed heat of the DEM's heat steps)."""
+        steps up to t_end and carries the remainder, so the steps taken do not depend on how time
+        is cut into advances. on_step(sim) is called after each chunk (progress); stop() is asked
+        after each chunk: True ends the advance at a consistent point (self.time = dem.time) and
+        returns False. The Joule heat follows the Simulation's clock exactly (ledger.py)."""
         self.initialize()
         eps = 1e-12 * max(1.0, abs(t_end))
         while self.time < t_end - eps:
@@ -589,31 +517,8 @@ class Simulation:
         return self.electrics.mesh_values()
 
     def probe_values(self) -> dict:
-        """The probes.csv row: time, <mesh>.voltage/current (electrodes), <mesh>.fx/fy/fz/z (all
-        meshes), electric_resistance [Ohm], joule_power [W], temperature_mean/max [K], solves."""
-        row = {"time": self.time}
-        v, i = self.mesh_values()
-        for k, mid in enumerate(self.electrode_ids):
-            row[f"{mid}.voltage"] = float(v[k])
-            row[f"{mid}.current"] = float(i[k])
-        for m in self.scene.meshes:
-            if self.dem is not None:
-                f = self.dem.mesh_force(m.id)
-                z = float(self.dem.mesh_position(m.id)[2])
-            else:
-                f = np.full(3, np.nan)
-                z = float(np.asarray(m.triangles)[:, :, 2].mean())
-            row[f"{m.id}.fx"], row[f"{m.id}.fy"], row[f"{m.id}.fz"] = (float(a) for a in f)
-            row[f"{m.id}.z"] = z
-        res = self.result
-        row["electric_resistance"] = (float(res.electric_resistance)
-                                      if res is not None and res.electric_resistance is not None
-                                      else math.nan)
-        row["joule_power"] = float(res.joule_power) if res is not None else 0.0
-        row["temperature_mean"], row["temperature_max"] = self.temperature_stats()
-        row["solves"] = self.solves
-        row["residual"] = float(res.state.residual) if res is not None else math.nan
-        return row
+        """The probes.csv row now (probe_row.probe_row: its columns and units)."""
+        return probe_row(self)
 
     # --- state ---------------------------------------------------------------------------------
     def parts(self) -> dict:
@@ -643,16 +548,14 @@ class Simulation:
         self.electrics, self.policy = restored["electrics"], restored["policy"]
         self.timeline, self.ledger = restored["timeline"], restored["ledger"]
         self._static_contacts = None
-        self._reported_ports = None
+        self.stepping = StepPolicy()
         self.resumed = True
         return extra
 
     def restored_parts(self):
-        """Fresh parts of this Simulation's scene, for saved_state to fill (nothing of this
-        Simulation's own is touched until all is read)."""
-        electrics = self._new_electrics(self.want_ports)
-        policy = ResolvePolicy(self.scene.skin_distance(), self.electrode_ids, None)
-        return {"electrics": electrics, "policy": policy,
+        """Fresh parts of this Simulation's scene, for saved_state to fill."""
+        return {"electrics": self._new_electrics(self.want_ports),
+                "policy": ResolvePolicy(self.scene.skin_distance(), self.electrode_ids, None),
                 "timeline": Timeline(self.scene.modifications), "ledger": EnergyLedger(),
                 "resistivity": ResistivityCoupling(self.scene) if self.resistivity is not None
                 else None}

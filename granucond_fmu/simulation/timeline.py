@@ -34,13 +34,19 @@ class Timeline:
         return min(times)
 
     def due(self, t: float):
-        """Yield the changes due at time t [s], each once, in order: ("modify", table) for a
-        [[modify]], ("motion", (mesh id, motion table)) for a motion starting."""
+        """Yield the changes due at time t [s], each once, in order: ("electrode", (mesh id,
+        value)), ("motion", (mesh id, motion table)) or ("solve_system", on)."""
         mods = self.modifications
         while self.next < len(mods) and mods[self.next]["time"] <= t + DUE:
             m = mods[self.next]
             self.next += 1
-            yield "modify", m
+            for key in ("voltage", "current"):
+                if m.get(key) is not None:
+                    yield "electrode", (m["mesh"], m[key])
+            if m.get("motion") is not None:
+                yield "motion", (m["mesh"], m["motion"])
+            if m.get("solve_system") is not None:
+                yield "solve_system", m["solve_system"]
         while self.pending and self.pending[0][0] <= t + DUE:
             _, mid, motion = self.pending.pop(0)
             yield "motion", (mid, motion)
