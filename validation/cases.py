@@ -224,12 +224,12 @@ def full_cases():
 
 
 def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra="", E=1.0e6,
-              dt_fraction=0.1):
+              timestep_fraction=0.1):
     """A bed made by the DEM (gallery.poured_box_toml): n polydisperse copper spheres (r 0.40-0.50
     mm, Young's modulus E [Pa] softened from 1.1e11) on a lattice in a box die, falling under
     gravity while a lid servo at 1 V presses them to `force` [N] (at most vmax [m/s], its gain);
-    `extra` goes into [enable_electrical_conductivity]; the DEM step is dt_fraction of the
-    Rayleigh time."""
+    `extra` goes into [enable_electrical_conductivity]; the DEM step is timestep_fraction of
+    the Rayleigh time."""
     from granucond_fmu.scene import parse_scene
 
     side = 1.05e-3 * math.ceil(math.sqrt(n / 6.0)) + 0.2e-3
@@ -240,7 +240,7 @@ def dem_scene(n=200, seed=5, duration=0.05, force=0.5, vmax=0.1, gain=1.0, extra
         insert_height=iz, die_half_width=side / 2 + 0.1e-3, die_height=0.03, lid_z=iz + 0.3e-3,
         lid_size=side + 0.2e-3, lid_voltage=1.0,
         lid_motion=gallery.servo_motion_toml(target_force=force, max_velocity=vmax, gain=gain),
-        duration=duration, seed=seed, timestep_fraction=dt_fraction, youngs_modulus=E,
+        duration=duration, seed=seed, timestep_fraction=timestep_fraction, youngs_modulus=E,
         conductivity=extra)
     return parse_scene(text)
 

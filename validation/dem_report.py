@@ -8,8 +8,8 @@ a) skin_distance: the electrics do not act on the mechanics, so every skin dista
    DEM trajectory. At every sample (1 ms) the "truth" is a fresh network + solve of the current
    contacts; the Simulation's own lid current (from its last solve) is compared with it. Reported:
    the solves and the max / mean relative error of the lid current over samples with current.
-b) DEM time step: dt_fraction (of the Rayleigh time) 0.05 ... 0.4; the bed resistance at the end
-   against the smallest step.
+b) DEM time step: timestep_fraction (of the Rayleigh time) 0.05 ... 0.4; the bed resistance at the
+   end against the smallest step.
 c) softened modulus: a 500-sphere FCC block in an insulating die pressed to 1 N (gravity off, so
    the geometry is the same for every modulus); E = 1e7, 1e8, 1e9 Pa with use_heat_conduction_area
    on (overlap scaled by (Y*/Y*_orig)^(2/3)) and off, against the stiffest affordable reference
@@ -121,10 +121,11 @@ def run(outdir, log=print) -> str:
            "saturate at the list builds for large skin distances.", ""]
     # b) time step
     fr = [0.05, 0.1, 0.2, 0.4]
-    res = [end_resistance(dt_fraction=f) for f in fr]
+    res = [end_resistance(timestep_fraction=f) for f in fr]
     ref = res[0][0]
     md += ["### b) DEM time step against the bed resistance", "",
-           "| dt_fraction | dt [s] | R_bed [Ohm] | error vs smallest dt |", "|---|---|---|---|"]
+           "| timestep_fraction | dt [s] | R_bed [Ohm] | error vs smallest dt |",
+           "|---|---|---|---|"]
     for f, (R, dt, F) in zip(fr, res):
         md.append(f"| {f} | {dt:.3g} | {R:.6g} | {abs(R - ref) / ref:.2e} |")
     log(f"  dem: time step rows {[(f, r[0]) for f, r in zip(fr, res)]}")

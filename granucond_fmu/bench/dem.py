@@ -95,7 +95,7 @@ def bench_scene(rx: int, resistivity: float | None = None):
     scene = Scene([mat], [it], [floor], Particles(x, r, np.full(len(r), "bead", dtype=object)),
                   ConductivitySettings(meshes=[] if resistivity is None else ["floor"]))
     dt = float(rayleigh_time(0.5 * DMIN, RHO, E, NU)) / 20.0
-    settings = DEMSettings(dt=dt, skin=SKIN, periodic=(True, True, False), box_lo=tuple(lo),
+    settings = DEMSettings(timestep=dt, skin=SKIN, periodic=(True, True, False), box_lo=tuple(lo),
                            box_hi=(hi[0], hi[1], hi[2]), tsuji="polynomial", velocities=v)
     return scene, settings, w
 

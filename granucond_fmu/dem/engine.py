@@ -43,6 +43,8 @@ from granucond_fmu.errors import GranuCondError, SceneError, closest
 from granucond_fmu.geometry.builds import PARALLEL_MIN, two_builds
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
 from granucond_fmu.geometry.mesh_contacts import TriMesh
+from granucond_fmu.scene.schema import SIMULATION
+from granucond_fmu.scene.settings import scene_key, table_values
 
 # BLOWUP_STEP_FRACTION (engine_common.py): the step's displacement, in smallest radii, that is a
 # blow-up (`DEM._check_blowup`)
@@ -57,26 +59,34 @@ BODY_STATE = ("X", "V", "q", "pq", "F", "T", "W")
 
 @dataclass
 class DEMSettings:
-    """DEM settings, SI units.
+    """DEM settings, SI units. The fields that are [simulation] keys carry its names and defaults
+    (scene.schema.SIMULATION, the one place they are written; `from_table` builds them from the
+    checked table):
 
-    dt [s] (None: dt_fraction * the smallest Rayleigh time; a larger user dt than the stable limit is
-    warned about, see timestep.py); gravity (3,) [m/s^2]; skin [m] of the Verlet list (None: 0.1 of
-    the mean diameter); periodic (3,) bool with box_lo, box_hi (3,) [m] for the periodic axes;
-    tsuji: "exact" (collision restitution = coefficientRestitution) or "polynomial" (LAMMPS's fit);
-    characteristic_velocity [m/s] for the Hertz-time check; sort: spatially sort at rebuilds;
-    velocities (N, 3) [m/s] initial (default 0)."""
+    timestep [s] (None: timestep_fraction * the smallest Rayleigh time; a larger user step than
+    the stable limit is warned about, see timestep.py); gravity (3,) [m/s^2]; skin [m] of the
+    Verlet list (None: 0.1 of the mean diameter); periodic (3,) bool with box_lo, box_hi (3,) [m]
+    for the periodic axes; tsuji: "exact" (collision restitution = coefficientRestitution) or
+    "polynomial" (LAMMPS's fit). Not scene keys: characteristic_velocity [m/s] for the Hertz-time
+    check; sort: spatially sort at rebuilds; velocities (N, 3) [m/s] initial (default 0)."""
 
-    dt: float | None = None
-    dt_fraction: float = 0.1
-    gravity: tuple = (0.0, 0.0, -9.81)
-    skin: float | None = None
-    periodic: tuple = (False, False, False)
-    box_lo: tuple | None = None
-    box_hi: tuple | None = None
-    tsuji: str = "exact"
+    timestep: float | None = scene_key(SIMULATION, "timestep")
+    timestep_fraction: float = scene_key(SIMULATION, "timestep_fraction")
+    gravity: tuple = scene_key(SIMULATION, "gravity", convert=tuple)
+    skin: float | None = scene_key(SIMULATION, "skin")
+    periodic: tuple = scene_key(SIMULATION, "periodic", convert=tuple)
+    box_lo: tuple | None = scene_key(SIMULATION, "box_lo", convert=tuple)
+    box_hi: tuple | None = scene_key(SIMULATION, "box_hi", convert=tuple)
+    tsuji: str = scene_key(SIMULATION, "tsuji")
     characteristic_velocity: float = 1.0
     sort: bool = True
     velocities: np.ndarray | None = None
+
+    @classmethod
+    def from_table(cls, simulation: dict, **plain) -> "DEMSettings":
+        """The settings of a checked [simulation] table (Scene.simulation); `plain`: the fields
+        that are not scene keys."""
+        return cls(**table_values(cls, simulation), **plain)
 
 
 @nb.njit(cache=True)
@@ -206,8 +216,8 @@ class DEM(EngineCommon):
         self.t_rayleigh, self.dt_limit = (step_limits(r, rho[mat], E[mat], nu[mat],
                                                       s.characteristic_velocity) if n else
                                           (np.inf, np.inf))
-        self.dt = choose_dt(s.dt, s.dt_fraction, r, rho[mat], E[mat], nu[mat],
-                            s.characteristic_velocity) if n else (s.dt or 1e-6)
+        self.dt = choose_dt(s.timestep, s.timestep_fraction, r, rho[mat], E[mat], nu[mat],
+                            s.characteristic_velocity) if n else (s.timestep or 1e-6)
         self.skin = verlet_skin(s.skin, r)
         self.g = np.asarray(s.gravity, float).reshape(3)
         self.periodic, self.box_lo, self.box_hi = periodic_box(s)

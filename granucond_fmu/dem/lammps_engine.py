@@ -90,7 +90,8 @@ class LammpsDEM(EngineCommon):
         self.m = rho * 4.0 / 3.0 * np.pi * r ** 3
         self.I = 0.4 * self.m * r * r
         self.t_rayleigh, self.dt_limit = step_limits(r, rho, E, nu, s.characteristic_velocity)
-        self.dt = choose_dt(s.dt, s.dt_fraction, r, rho, E, nu, s.characteristic_velocity)
+        self.dt = choose_dt(s.timestep, s.timestep_fraction, r, rho, E, nu,
+                            s.characteristic_velocity)
         self.skin = verlet_skin(s.skin, r)
         self.g = np.asarray(s.gravity, float).reshape(3)
         self.periodic, box_lo, box_hi = periodic_box(s)

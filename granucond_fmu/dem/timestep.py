@@ -4,8 +4,9 @@
     t_H = 2.87 (m*^2 / (R* E*^2 v))^(1/5)   Hertz collision duration of two equal spheres at impact
                                              speed v (Johnson, Contact Mechanics 11.4)
 
-Default step: dt_fraction * min t_R. A user step above the stable limit min(0.25 t_R, t_H(v)/10)
-(v a characteristic speed, 1 m/s by default) gets a warning that names the limit.
+Default step: timestep_fraction * min t_R. A user step above the stable limit
+min(0.25 t_R, t_H(v)/10) (v a characteristic speed, 1 m/s by default) gets a warning that names
+the limit.
 """
 
 from __future__ import annotations
@@ -43,15 +44,18 @@ def step_limits(radius, density, E, nu, velocity=1.0):
     return tR, min(RAYLEIGH_LIMIT * tR, HERTZ_LIMIT * tH)
 
 
-def choose_dt(dt, dt_fraction, radius, density, E, nu, velocity=1.0) -> float:
-    """The step [s]: the user's dt (warned about when above the stable limit) or dt_fraction * t_R."""
+def choose_dt(timestep, timestep_fraction, radius, density, E, nu, velocity=1.0) -> float:
+    """The step dt [s]: the user's timestep [s] (warned about when above the stable limit) or
+    timestep_fraction * t_R (the [simulation] keys of those names)."""
     tR, limit = step_limits(radius, density, E, nu, velocity)
+    dt = timestep
     if dt is None:
-        return min(dt_fraction * tR, limit)
+        return min(timestep_fraction * tR, limit)
     if not (math.isfinite(dt) and dt > 0):
         from granucond_fmu.errors import SceneError
 
-        raise SceneError(f"dt must be a number > 0 [s], got {dt!r}", key="dt", value=dt)
+        raise SceneError(f"timestep must be a number > 0 [s], got {dt!r}", key="timestep",
+                         value=dt)
     if dt > limit:
         warnings.warn(f"DEM time step dt = {dt:.4g} s is above the stable limit {limit:.4g} s "
                       f"(min of {RAYLEIGH_LIMIT} Rayleigh time {tR:.4g} s and {HERTZ_LIMIT} Hertz "

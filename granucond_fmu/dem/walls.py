@@ -47,6 +47,8 @@ from granucond_fmu.errors import SceneError
 from granucond_fmu.geometry.builds import by_size, two_builds
 from granucond_fmu.geometry.mesh_contacts import (TriMesh, accept_contact, closest_on_triangle,
                                                   snap_region)
+from granucond_fmu.scene.schema import MOTION
+from granucond_fmu.scene.settings import scene_key, table_values
 
 FIXED, VELOCITY, OSCILLATION, SERVO, ROTATION = 0, 1, 2, 3, 4
 _KINDS = {"fixed": FIXED, "velocity": VELOCITY, "oscillation": OSCILLATION, "servo": SERVO,
@@ -69,22 +71,30 @@ class MeshMotion:
     the direction); max_velocity [m/s], the speed far from the target; the mesh velocity is
     max_velocity * clip(gain * (F_target - F) / F_target, -1, 1) along direction, F = the force of the
     bed on the mesh against direction [N].
+    The fields are the keys of [mesh.motion] with its defaults (scene.schema.MOTION, written there
+    once); a MeshMotion built in Python without a kind is "fixed".
     """
 
-    kind: str = "fixed"
-    velocity: tuple = (0.0, 0.0, 0.0)
-    direction: tuple = (0.0, 0.0, -1.0)
-    amplitude: float = 0.0
-    frequency: float = 0.0
-    phase: float = 0.0
-    target_force: float | None = None
-    target_pressure: float | None = None
-    area: float | None = None
-    max_velocity: float = 0.01
-    gain: float = 1.0
-    axis: tuple = (0.0, 0.0, 1.0)
-    angular_velocity: float = 0.0
-    center: tuple | None = None
+    kind: str = scene_key(MOTION, "kind", default="fixed")
+    velocity: tuple = scene_key(MOTION, "velocity", convert=tuple)
+    direction: tuple = scene_key(MOTION, "direction", convert=tuple)
+    amplitude: float = scene_key(MOTION, "amplitude")
+    frequency: float = scene_key(MOTION, "frequency")
+    phase: float = scene_key(MOTION, "phase")
+    target_force: float | None = scene_key(MOTION, "target_force")
+    target_pressure: float | None = scene_key(MOTION, "target_pressure")
+    area: float | None = scene_key(MOTION, "area")
+    max_velocity: float = scene_key(MOTION, "max_velocity")
+    gain: float = scene_key(MOTION, "gain")
+    axis: tuple = scene_key(MOTION, "axis", convert=tuple)
+    angular_velocity: float = scene_key(MOTION, "angular_velocity")
+    center: tuple | None = scene_key(MOTION, "center", convert=tuple)
+
+    @classmethod
+    def from_table(cls, motion: dict) -> "MeshMotion":
+        """The motion of a checked [mesh.motion] table (Mesh.motion; its `start` is the
+        Simulation's schedule, not the motion's)."""
+        return cls(**table_values(cls, motion))
 
     def params(self, mesh: TriMesh, key: str = "motion") -> tuple[int, np.ndarray]:
         """(kind code, parameters (10,)) for the kernels; raises SceneError on a bad setting.

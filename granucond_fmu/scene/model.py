@@ -14,6 +14,7 @@ import numpy as np
 from granucond_fmu.errors import SceneError, closest
 from granucond_fmu.geometry.stl import degenerate_mask
 from granucond_fmu.scene import schema
+from granucond_fmu.scene.settings import settings_of
 
 # What a scene may hold (the README's error section lists them). Lengths: float64 products of
 # coordinates, radii and overlaps stay finite and a contact area of a 1e-300 m sphere does not
@@ -114,27 +115,10 @@ class Probe:
     meshes: list[str] | None = None
 
 
-@dataclass
+@settings_of(schema.ELECTRICAL_CONDUCTIVITY)
 class ConductivitySettings:
-    """The keywords of `enable_electrical_conductivity`, under their seed names and defaults."""
-
-    meshes: list[str]
-    id: str = "conductivity"
-    particle_group: str | list[str] = "all"
-    enable_electric_heating: bool = False
-    use_heat_conduction_area: bool = True
-    use_central_distance: bool = False
-    solve_system: bool = True
-    skin_distance: float | None = None  # [m]; None = half of the smallest radius
-    verbose: bool = False
-    hypre_max_iterations: int = 10000
-    hypre_convergence_tolerance: float = 1e-7
-    hypre_full_output: bool = False
-    contact_area: str = "overlap"  # overlap | hertz
-    solver: str = "auto"  # auto | direct | cg_jacobi | cg_amg
-    contact_resistance_model: str = "wire"  # wire | holm (network/electrical_contact.py)
-    resistivity_tolerance: float = 1e-3  # relative rho(T) change that re-solves [-]
-    runaway_temperature: float = 1e4  # [K]: a run with rho(T) stops beyond it (thermal runaway)
+    """The keys of [enable_electrical_conductivity] under their seed names: one field per Key of
+    schema.ELECTRICAL_CONDUCTIVITY, with its default and meaning (meshes first, it has none)."""
 
 
 @dataclass

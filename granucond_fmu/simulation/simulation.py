@@ -230,13 +230,7 @@ class Simulation:
     def _heat_settings(self):
         from granucond_fmu.thermal.conduction import HeatSettings
 
-        ht = self.scene.heat_transfer
-        c = self.scene.conductivity
-        return HeatSettings(initial_temperature=ht["initial_temperature"],
-                            mesh_temperature={m.id: m.temperature for m in self.scene.meshes
-                                              if m.temperature is not None},
-                            contact_area=c.contact_area, area_correction=c.use_heat_conduction_area,
-                            interval=ht["interval"])
+        return HeatSettings.from_scene(self.scene)
 
     def _make_dem(self, pending: list | None = None):
         """A DEM of the scene as it starts, of its [simulation] engine (engine.DEM, or
@@ -247,12 +241,7 @@ class Simulation:
         pending = self._pending_motions if pending is None else pending
 
         s = self.scene.simulation
-        settings = DEMSettings(dt=s["timestep"], dt_fraction=s["timestep_fraction"],
-                               gravity=tuple(s["gravity"]), skin=s["skin"],
-                               periodic=tuple(s["periodic"]),
-                               box_lo=tuple(s["box_lo"]) if s["box_lo"] else None,
-                               box_hi=tuple(s["box_hi"]) if s["box_hi"] else None,
-                               tsuji=s["tsuji"])
+        settings = DEMSettings.from_table(s)
         motions = {}
         for m in self.scene.meshes:
             if m.motion is None:
@@ -1200,13 +1189,7 @@ def _motion(m: dict):
     """dem.walls.MeshMotion of the checked keys of a [mesh.motion] table."""
     from granucond_fmu.dem.walls import MeshMotion
 
-    return MeshMotion(kind=m["kind"], velocity=tuple(m["velocity"]),
-                      direction=tuple(m["direction"]), amplitude=m["amplitude"],
-                      frequency=m["frequency"], phase=m["phase"], target_force=m["target_force"],
-                      target_pressure=m["target_pressure"], area=m["area"],
-                      max_velocity=m["max_velocity"], gain=m["gain"], axis=tuple(m["axis"]),
-                      angular_velocity=m["angular_velocity"],
-                      center=None if m["center"] is None else tuple(m["center"]))
+    return MeshMotion.from_table(m)
 
 
 # --- the saved state's pieces (get_state / set_state) -------------------------------------------

@@ -31,23 +31,37 @@ from granucond_fmu.geometry.contacts import PairContacts, WallContacts
 from granucond_fmu.network.electrical_contact import pair_contact_area, wall_contact_area
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import material_indices, pair_table
+from granucond_fmu.scene.schema import ELECTRICAL_CONDUCTIVITY, HEAT_TRANSFER
+from granucond_fmu.scene.settings import scene_key, table_values
 from granucond_fmu.thermal.fixed_graph import advance_explicit, rates_into, rates_reference
 
 
 @dataclass
 class HeatSettings:
-    """Settings of heat transfer, SI units.
+    """Settings of heat transfer, SI units; the fields that are scene keys carry their names and
+    defaults (scene.schema, written there once).
 
-    initial_temperature [K] of every particle (or an (N,) array); mesh_temperature: {mesh id: T [K]}
-    for meshes that are heat baths (others exchange no heat); contact_area "overlap" | "hertz";
-    area_correction: correct the overlap by (Y*/Y*_orig)^(2/3) (use_heat_conduction_area);
-    interval: DEM steps per heat step (the heat step is interval * dt)."""
+    initial_temperature [K] of every particle (or an (N,) array) and interval, DEM steps per heat
+    step (the heat step is interval * dt), of [enable_heat_transfer]; contact_area "overlap" |
+    "hertz" and use_heat_conduction_area (correct the overlap by (Y*/Y*_orig)^(2/3)) of
+    [enable_electrical_conductivity], the electrics' contact area; mesh_temperature: {mesh id:
+    T [K]} for meshes that are heat baths (others exchange no heat)."""
 
-    initial_temperature: float | np.ndarray = 293.15
+    initial_temperature: float | np.ndarray = scene_key(HEAT_TRANSFER, "initial_temperature")
     mesh_temperature: dict = field(default_factory=dict)
-    contact_area: str = "overlap"
-    area_correction: bool = True
-    interval: int = 1
+    contact_area: str = scene_key(ELECTRICAL_CONDUCTIVITY, "contact_area")
+    use_heat_conduction_area: bool = scene_key(ELECTRICAL_CONDUCTIVITY,
+                                               "use_heat_conduction_area")
+    interval: int = scene_key(HEAT_TRANSFER, "interval")
+
+    @classmethod
+    def from_scene(cls, scene) -> "HeatSettings":
+        """The heat settings of a scene with [enable_heat_transfer]: its keys, the contact-area
+        keys of [enable_electrical_conductivity] and the meshes' bath temperatures [K]."""
+        return cls(**table_values(cls, scene.heat_transfer, HEAT_TRANSFER),
+                   **table_values(cls, vars(scene.conductivity), ELECTRICAL_CONDUCTIVITY),
+                   mesh_temperature={m.id: m.temperature for m in scene.meshes
+                                     if m.temperature is not None})
 
 
 def pair_conductance(i, j, d, r, mat, k_pair, ratio, hertz):
@@ -132,7 +146,7 @@ class HeatTransfer:
             mass = rho * 4.0 / 3.0 * np.pi * self.r ** 3
         cap = np.array([m.thermalCapacity or np.nan for m in mats])[self.mat]
         self.C = np.asarray(mass, float) * cap  # [J/K]
-        self.ratio = table.ratio if s.area_correction else np.ones((len(mats), len(mats)))
+        self.ratio = table.ratio if s.use_heat_conduction_area else np.ones((len(mats), len(mats)))
         self.T = np.broadcast_to(np.asarray(s.initial_temperature, float), (n,)).copy()
         if not np.isfinite(self.T).all():
             raise SceneError("initial_temperature must be finite [K]", key="initial_temperature",

@@ -54,7 +54,7 @@ def collide(e, v0, dt=5e-8, r2=R):
     gap = 1e-6
     x = [[0, 0, 0], [R + r2 + gap, 0, 0]]
     v = np.array([[0.5 * v0, 0, 0], [-0.5 * v0, 0, 0]])
-    d = DEM(scene(x, r=[R, r2], e=e), DEMSettings(gravity=(0, 0, 0), dt=dt, velocities=v))
+    d = DEM(scene(x, r=[R, r2], e=e), DEMSettings(gravity=(0, 0, 0), timestep=dt, velocities=v))
     d.step(int(3e-4 / dt))
     u = d.velocities()
     assert d.contacts()[0].i.size == 0  # apart again
@@ -74,7 +74,7 @@ def test_head_on_restitution_unequal_spheres():
 def test_wall_restitution(e):
     # impact over a shared edge of the plate's triangles: still one contact
     d = DEM(scene([[0.0, 0.0, R + 1e-6]], e=e, meshes=[floor()]),
-            DEMSettings(gravity=(0, 0, 0), dt=5e-8, velocities=np.array([[0, 0, -0.5]])))
+            DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=np.array([[0, 0, -0.5]])))
     d.step(4000)
     assert d.velocities()[0, 2] / 0.5 == pytest.approx(e, rel=0.01)
     assert d.velocities()[0, 2] > 0
@@ -84,7 +84,7 @@ def test_energy_conserved_without_damping():
     # e = 1, mu = 0: Hertz contacts are conservative; velocity Verlet keeps the energy to O(dt^2)
     x = [[0, 0, 0], [2 * R + 1e-6, 0.3e-3, 0], [4 * R + 3e-6, 0, 0.1e-3]]
     v = np.array([[0.6, 0, 0], [0, 0, 0], [-0.5, 0.05, 0]])
-    d = DEM(scene(x, e=1.0, mu=0.0), DEMSettings(gravity=(0, 0, 0), dt=2e-7, velocities=v))
+    d = DEM(scene(x, e=1.0, mu=0.0), DEMSettings(gravity=(0, 0, 0), timestep=2e-7, velocities=v))
     e0 = d.kinetic_energy()
     worst = 0.0
     for _ in range(300):
@@ -222,7 +222,7 @@ def test_oblique_collision_matches_lammps():
     density 8900, fix nve/sphere, dt = 1e-8 s, 30000 steps."""
     x = [[-0.0005005, 0, 0], [0.0005005, 0.0002, 0.0001]]
     v = np.array([[0.5, 0.3, 0], [-0.5, 0, 0]])
-    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), dt=1e-8, tsuji="polynomial",
+    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), timestep=1e-8, tsuji="polynomial",
                                          velocities=v))
     d.step(30000)
     u, w = d.velocities(), d.angular_velocities()
@@ -239,7 +239,7 @@ def test_head_on_polynomial_gives_lammps_restitution():
     # LAMMPS 2022 gives 0.61607198 for e = 0.5 (its alpha fit); the exact alpha gives 0.5
     x = [[-0.0005005, 0, 0], [0.0005005, 0, 0]]
     v = np.array([[0.5, 0, 0], [-0.5, 0, 0]])
-    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), dt=1e-8, tsuji="polynomial",
+    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), timestep=1e-8, tsuji="polynomial",
                                          velocities=v))
     d.step(30000)
     assert d.velocities()[1, 0] == pytest.approx(0.30803599, rel=1e-7)

@@ -36,7 +36,7 @@ def bed_dem(cut=None, rolling=0.0):
     scene = Scene([mat], [it], [], Particles(x, r, np.full(len(r), "bead", dtype=object)),
                   ConductivitySettings(meshes=[]))
     dt = float(rayleigh_time(0.5 * DMIN, RHO, E, NU)) / 20.0
-    dem = DEM(scene, DEMSettings(dt=dt, skin=SKIN, periodic=periodic, box_lo=tuple(lo),
+    dem = DEM(scene, DEMSettings(timestep=dt, skin=SKIN, periodic=periodic, box_lo=tuple(lo),
                                  box_hi=tuple(hi), tsuji="polynomial", velocities=v))
     dem.w[np.argsort(dem.tag)] = w
     return dem

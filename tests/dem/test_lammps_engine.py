@@ -368,7 +368,7 @@ def test_velocity_and_oscillation_motions_move_the_lammps_walls():
 
     meshes = [floor(), Mesh("lid", plate((0, 0, 0.004), 0.02, 0.02, "z", flip=True), "m")]
     sc = scene([[0, 0, 0.002]], meshes=meshes)
-    d = LammpsDEM(sc, DEMSettings(dt=1e-6, gravity=(0, 0, 0)), motions={
+    d = LammpsDEM(sc, DEMSettings(timestep=1e-6, gravity=(0, 0, 0)), motions={
         "floor": MeshMotion("velocity", velocity=(0.0, 0.0, 0.1)),
         "lid": MeshMotion("oscillation", direction=(0, 0, 1), amplitude=1e-4, frequency=50.0)})
     d.step(1000)
@@ -458,7 +458,7 @@ def test_periodic_collision_through_the_image_in_lammps():
     # image (1 um away); LAMMPS's wrapped positions, GranuCond's image contacts, e = 0.5
     x = [[0.2e-3, 1e-3, 1e-3], [5.9e-3 + 0.2e-3 - 2 * R - 1e-6, 1e-3, 1e-3]]
     v = np.array([[-0.2, 0, 0], [0.0, 0, 0]])
-    st = DEMSettings(gravity=(0, 0, 0), dt=5e-8, velocities=v, skin=5e-5,
+    st = DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=v, skin=5e-5,
                      periodic=(True, True, True), box_lo=(0, 0, 0), box_hi=(5.9e-3, 5e-3, 5e-3))
     d = LammpsDEM(scene(x, e=0.5), st)
     d.step(300)
@@ -533,7 +533,7 @@ def test_blow_up_check_reads_the_largest_speed_reduced_by_lammps():
     for f, blows in ((0.98, False), (1.02, True)):
         v = np.zeros((3, 3))
         v[2, 2] = f * vmax
-        d = LammpsDEM(scene(x), DEMSettings(gravity=(0, 0, 0), dt=dt, velocities=v))
+        d = LammpsDEM(scene(x), DEMSettings(gravity=(0, 0, 0), timestep=dt, velocities=v))
         if blows:
             with pytest.raises(GranuCondError, match="blew up .*" + re.escape(
                     f"sphere 2 moves at {f * vmax:.3g} m/s")):

@@ -149,7 +149,7 @@ def _tumbler():
     """An asymmetric body of three unequal overlapping spheres, no gravity, no contacts."""
     x = np.array([[0, 0, 0], [1.3e-3, 0, 0], [0.2e-3, 0.9e-3, 0.1e-3]])
     rad = np.array([R0, 0.7 * R0, 0.4 * R0])
-    return _dem(_scene(x, rad, [3, 3, 3]), dt=2e-6, gravity=(0, 0, 0))
+    return _dem(_scene(x, rad, [3, 3, 3]), timestep=2e-6, gravity=(0, 0, 0))
 
 
 def test_free_body_conserves_energy_and_angular_momentum():

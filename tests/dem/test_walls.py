@@ -82,7 +82,7 @@ def test_oscillating_and_moving_meshes_follow_their_motion():
     A, f, v = 1e-4, 50.0, (0.01, 0.0, 0.0)
     meshes = [Mesh("osc", plate((0, 0, 0.05), 0.01, 0.01), "m"),
               Mesh("mov", plate((0, 0, -0.05), 0.01, 0.01), "m")]
-    d = DEM(scene([[0, 0, 0]], meshes=meshes), DEMSettings(dt=1e-6, gravity=(0, 0, 0)),
+    d = DEM(scene([[0, 0, 0]], meshes=meshes), DEMSettings(timestep=1e-6, gravity=(0, 0, 0)),
             motions={"osc": MeshMotion("oscillation", direction=(0, 0, 2), amplitude=A,
                                        frequency=f),
                      "mov": MeshMotion("velocity", velocity=v)})
@@ -144,7 +144,7 @@ def test_periodic_bed_wraps_and_keeps_contacts():
     # a sphere crossing the periodic face hits its neighbour through the image
     x = [[0.2e-3, 1e-3, 1e-3], [5.9e-3 + 0.2e-3 - 2 * R - 1e-6, 1e-3, 1e-3]]  # image 1 um away
     v = np.array([[-0.2, 0, 0], [0.0, 0, 0]])
-    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), dt=5e-8, velocities=v, skin=5e-5,
+    d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=v, skin=5e-5,
                                          periodic=(True, True, True), box_lo=(0, 0, 0),
                                          box_hi=(5.9e-3, 5e-3, 5e-3)))
     d.step(6000)
@@ -184,10 +184,10 @@ def test_history_survives_rebuild_and_sort():
 def test_user_step_above_limit_warns_with_the_limit():
     tR = float(rayleigh_time(R, RHO, E, NU))
     with pytest.warns(UserWarning, match="stable limit"):
-        DEM(scene([[0, 0, 0]]), DEMSettings(dt=tR))
+        DEM(scene([[0, 0, 0]]), DEMSettings(timestep=tR))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        d = DEM(scene([[0, 0, 0]]), DEMSettings(dt_fraction=0.05))
+        d = DEM(scene([[0, 0, 0]]), DEMSettings(timestep_fraction=0.05))
     assert d.dt == pytest.approx(0.05 * tR, rel=1e-12)
 
 
@@ -212,6 +212,6 @@ def test_stl_mesh_wall(tmp_path):
     write_stl(path, plate((0, 0, 0), 10.0, 10.0, n=3), binary=True)  # in mm
     wall = stl_mesh("floor", path, "m", scale=1e-3)
     d = DEM(scene([[1e-3, 0.5e-3, R + 1e-6]], e=0.5, meshes=[wall]),
-            DEMSettings(gravity=(0, 0, 0), dt=5e-8, velocities=np.array([[0, 0, -0.5]])))
+            DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=np.array([[0, 0, -0.5]])))
     d.step(4000)
     assert d.velocities()[0, 2] / 0.5 == pytest.approx(0.5, rel=0.01)

@@ -39,7 +39,7 @@ def test_rotating_mesh_vertices_follow_rodrigues_composed_with_translation_and_c
     c1, v1 = np.array([0.02, -0.01, 0.004]), np.array([0.1, 0.0, -0.05])
     a1, om1 = np.array([1.0, 2.0, 3.0]), 3.0
     w1 = om1 * a1 / np.linalg.norm(a1)
-    d = DEM(s, DEMSettings(gravity=(0, 0, 0), dt=5e-6),
+    d = DEM(s, DEMSettings(gravity=(0, 0, 0), timestep=5e-6),
             motions={"m": MeshMotion("rotation", axis=tuple(a1), angular_velocity=om1,
                                      center=tuple(c1), velocity=tuple(v1))})
     v0 = d.meshes.meshes[0].vertices.copy()

@@ -30,14 +30,14 @@ def two_spheres(delta=1e-6, k=(400.0, 50.0), c=(385.0, 450.0), meshes=()):
 
 def test_conductance_is_2_k_a():
     s = two_spheres()
-    h = HeatTransfer(s, HeatSettings(area_correction=False))
+    h = HeatTransfer(s, HeatSettings(use_heat_conduction_area=False))
     h.set_contacts(PairContacts(np.array([0]), np.array([1]), np.array([2 * R - 1e-6])),
                    WallContacts.empty())
     d = 2 * R - 1e-6
     a = math.sqrt((4 * R * R - d * d) / 4)
     k = 2 * 400 * 50 / 450
     assert h.H[0] == pytest.approx(2 * k * a, rel=1e-12)
-    hz = HeatTransfer(s, HeatSettings(contact_area="hertz", area_correction=False))
+    hz = HeatTransfer(s, HeatSettings(contact_area="hertz", use_heat_conduction_area=False))
     hz.set_contacts(PairContacts(np.array([0]), np.array([1]), np.array([d])),
                     WallContacts.empty())
     assert hz.H[0] == pytest.approx(2 * k * math.sqrt(R / 2 * 1e-6), rel=1e-12)
