@@ -21,7 +21,7 @@ ALLOWED = {
     "errors": set(),
     "geometry": {"errors"},
     "solvers": {"errors"},
-    "scene": {"errors", "geometry", "solvers"},  # solvers: the registry's solver names only
+    "scene": {"errors", "geometry"},
     "materials": {"errors", "scene"},
     "network": {"errors", "geometry", "scene", "materials"},
     "electrics": {"errors", "scene", "network", "solvers"},

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from granucond_fmu.errors import SceneError, closest
-from granucond_fmu.solvers import registry as solver_registry
 
 _MISSING = object()
 
@@ -405,7 +404,10 @@ MODIFY = {
     "motion": Key("table", None, "new motion of the mesh (keys of [mesh.motion])"),
 }
 
-SOLVERS = solver_registry.NAMES  # "auto" and every registered solver, from the one registry
+# The vocabulary of the `solver` key: "auto" and the solvers of solvers.registry.SOLVERS, in its
+# order. The scene is read before anything is solved, so it declares the names (the registry may
+# not import the scene); tests/solvers/test_registry.py holds the two lists equal.
+SOLVERS = ("auto", "direct", "cg_jacobi", "cg_amg", "petsc")
 
 ELECTRICAL_CONDUCTIVITY = {
     "id": Key("str", "conductivity", "command id"),

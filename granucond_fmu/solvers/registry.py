@@ -9,7 +9,9 @@
 The iterative solvers stop when max_i |z_i| <= tolerance * voltage span (the seed's
 hypre_convergence_tolerance, read as an error estimate relative to the applied span), or after
 hypre_max_iterations. A new backend is one module with a class of the `Solver` interface
-(solvers.interface) and one entry in SOLVERS.
+(solvers.interface), one entry in SOLVERS and its name in scene.schema.SOLVERS, the vocabulary of
+the scene's `solver` key (the scene is read before anything is solved and does not import this
+module; tests/solvers/test_registry.py holds NAMES equal to it).
 """
 
 from __future__ import annotations
