@@ -240,7 +240,7 @@ def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | Non
 
 MATERIAL = {
     "name": required("str", "material name"),
-    "density": Key("positive", None, "kg m^-3"),
+    "density": Key("positive", None, "density [kg m^-3] (the DEM and heat transfer need it)"),
     "youngsModulus": Key("positive", None, "Young's modulus [Pa]"),
     "youngsModulusOriginal": Key("positive", None,
                                  "unsoftened Young's modulus [Pa], for the area correction"),
@@ -275,7 +275,8 @@ MESH = {
     "center": Key("numlist", None, "plate: centre (3) [m]; cylinder: axis (x, y) [m]"),
     "size": Key("vec2", None, "plate: edge lengths [m]"),
     "normal": Key("str", "z", "plate: normal axis", ("x", "y", "z")),
-    "n": Key("posint", 1, "subdivisions per side", limit=1000),
+    "n": Key("posint", 1, "subdivisions per side [-] (cylinder: along its height)",
+             limit=1000),
     "flip": Key("bool", False, "plate: normal towards -normal"),
     "lo": Key("vec3", None, "box: lower corner [m]"),
     "hi": Key("vec3", None, "box: upper corner [m]"),
@@ -283,13 +284,14 @@ MESH = {
     "radius": Key("positive", None, "cylinder radius [m]"),
     "z0": Key("float", None, "cylinder bottom [m]"),
     "z1": Key("float", None, "cylinder top [m]"),
-    "segments": Key("posint", 48, "cylinder facets around", limit=4096),
+    "segments": Key("posint", 48, "cylinder facets around its axis [-]", limit=4096),
     "caps": Key("bool", False, "cylinder with end caps"),
     "temperature": Key("positive", None, "heat bath temperature [K] (enable_heat_transfer)"),
     "motion": Key("table", None, "[mesh.motion]: how the mesh moves"),
     "voltage": Key("float", None, "voltage electrode [V]"),
     "current": Key("float", None, "current electrode, current into the bed [A]"),
-    "scale": Key("positive", 1.0, "factor applied to the STL coordinates (0.001 for mm)"),
+    "scale": Key("positive", 1.0, "factor applied to the STL coordinates [m per file unit] "
+                  "(0.001 for mm)"),
 }
 
 PARTICLES = {
@@ -297,9 +299,10 @@ PARTICLES = {
                 "LIGGGHTS dump custom file (.dump, .lammpstrj, .gz) (or [[insertion]])"),
     "format": Key("str", "auto", "file format: auto (a dump by its name or first line 'ITEM:'), "
                   "csv, lammps, liggghts", ("auto", "csv", "lammps", "liggghts")),
-    "timestep": Key("int", None, "dump: the frame at this timestep; default the last frame"),
-    "length_scale": Key("positive", None, "dump: metres per length unit of the file (0.01 for "
-                        "units cgs, 1e-6 micro); default 1 (units si)"),
+    "timestep": Key("int", None, "dump: the frame at this timestep [DEM steps of the dump]; "
+                     "default the last frame"),
+    "length_scale": Key("positive", None, "dump: metres per length unit of the file [m] (0.01 "
+                        "for units cgs, 1e-6 micro); default 1 (units si)"),
     "radius_scale": Key("positive", 1.0, "dump: a further factor on the radii [-]"),
     "type_materials": Key("table", None, "dump: material of each atom type, {1 = \"copper\", "
                           "2 = \"glass\"}; default: material for every type"),
@@ -319,7 +322,8 @@ MOTION = {
     "kind": required("str", "fixed | velocity | oscillation | servo | rotation",
                      ("fixed", "velocity", "oscillation", "servo", "rotation")),
     "velocity": Key("vec3", [0.0, 0.0, 0.0], "velocity [m/s] (rotation: of its centre)"),
-    "direction": Key("vec3", [0.0, 0.0, -1.0], "oscillation axis / servo pressing direction"),
+    "direction": Key("vec3", [0.0, 0.0, -1.0], "oscillation axis / servo pressing direction [-] "
+                     "(normalised)"),
     "amplitude": Key("nonnegative", 0.0, "oscillation amplitude [m]"),
     "frequency": Key("nonnegative", 0.0, "oscillation frequency [Hz]"),
     "phase": Key("float", 0.0, "oscillation phase [rad]"),
@@ -328,7 +332,7 @@ MOTION = {
     "area": Key("positive", None, "servo area [m^2] (default: projected mesh area)"),
     "max_velocity": Key("positive", 0.01, "servo speed far from the target [m/s]"),
     "gain": Key("positive", 1.0, "servo gain [-]"),
-    "axis": Key("vec3", [0.0, 0.0, 1.0], "rotation axis (normalised; right-handed)"),
+    "axis": Key("vec3", [0.0, 0.0, 1.0], "rotation axis [-] (normalised; right-handed)"),
     "center": Key("vec3", None, "rotation: a point of the axis at the motion's start [m]"),
     "angular_velocity": Key("float", 0.0, "rotation: angular velocity about axis [rad/s]"),
     "start": Key("nonnegative", 0.0, "time [s] at which the motion starts"),
@@ -337,9 +341,9 @@ MOTION = {
 SIMULATION = {
     "duration": required("positive", "simulated time [s]"),
     "timestep": Key("auto_positive", None, "DEM time step [s] or \"auto\""),
-    "timestep_fraction": Key("positive", 0.1, "auto step as a fraction of the Rayleigh time"),
+    "timestep_fraction": Key("positive", 0.1, "auto step as a fraction of the Rayleigh time [-]"),
     "gravity": Key("vec3", [0.0, 0.0, -9.81], "[m s^-2]"),
-    "seed": Key("int", 0, "random seed of insertions"),
+    "seed": Key("int", 0, "random seed of insertions [-]"),
     "skin": Key("positive", None, "Verlet skin of the DEM [m]"),
     "output_interval": Key("positive", None, "probes.csv interval [s]; default duration/100"),
     "vtk": Key("bool", True, "write VTK files for ParaView"),
@@ -362,7 +366,7 @@ INSERTION = {
     "radius": Key("positive", None, "cylinder radius [m]"),
     "z0": Key("float", None, "cylinder bottom [m]"),
     "z1": Key("float", None, "cylinder top [m]"),
-    "count": Key("posint", None, "number of spheres"),
+    "count": Key("posint", None, "number of spheres [-] (of bodies with template)"),
     "volume_fraction": Key("positive", None, "solid fraction of the region [-]"),
     "method": Key("str", "random", "random | lattice", ("random", "lattice")),
     "material": required("str", "material of the spheres"),
@@ -392,7 +396,7 @@ TEMPLATE = {
 
 HEAT_TRANSFER = {
     "initial_temperature": Key("positive", 293.15, "[K]"),
-    "interval": Key("posint", 1, "DEM steps per heat step"),
+    "interval": Key("posint", 1, "DEM steps per heat step [-] (explicit, stability-checked)"),
 }
 
 MODIFY = {
@@ -413,18 +417,27 @@ ELECTRICAL_CONDUCTIVITY = {
     "id": Key("str", "conductivity", "command id"),
     "meshes": required("strlist", "electrode meshes"),
     "particle_group": Key("value", "all", "'all' or a list of conducting material names"),
-    "enable_electric_heating": Key("bool", False),
-    "use_heat_conduction_area": Key("bool", True),
-    "use_central_distance": Key("bool", False),
-    "solve_system": Key("bool", True),
+    "enable_electric_heating": Key("bool", False, "Joule heat of the contacts [W] (needs "
+                                   "electricHeatingPrefactor of every conducting pair)"),
+    "use_heat_conduction_area": Key("bool", True, "contact areas [m^2] of the overlap corrected "
+                                    "by (Y*/Y*_orig)^(2/3) (youngsModulusOriginal), as LIGGGHTS"),
+    "use_central_distance": Key("bool", False, "wire length l_c [m] of the wire law: the centre "
+                                "distance (yes) or the contact radius (no)"),
+    "solve_system": Key("bool", True, "solve the network for potentials [V] and currents [A] "
+                        "(a [[modify]] switches it)"),
     "skin_distance": Key("positive", None, "[m]; default half of the smallest radius"),
-    "verbose": Key("bool", False),
-    "hypre_max_iterations": Key("posint", 10000),
+    "verbose": Key("bool", False, "a line per solve on stderr: method, iterations, residual, "
+                   "error estimate, current balance, time [s]"),
+    "hypre_max_iterations": Key("posint", 10000, "iteration limit of the iterative solvers [-]"),
     "hypre_convergence_tolerance": Key("positive", 1e-7,
-                                       "error estimate of the potentials / voltage span"),
-    "hypre_full_output": Key("bool", False),
-    "contact_area": Key("str", "overlap", choices=("overlap", "hertz")),
-    "solver": Key("str", "auto", choices=SOLVERS),
+                                       "error estimate of the potentials / voltage span [-], in "
+                                       "(0, 1)"),
+    "hypre_full_output": Key("bool", False, "with verbose: every iteration's max|z| / voltage "
+                             "span [-]"),
+    "contact_area": Key("str", "overlap", "contact area [m^2]: the overlap circle, or Hertz "
+                        "pi R* delta", ("overlap", "hertz")),
+    "solver": Key("str", "auto", "solver of the network: auto (direct while cheap, cg_amg "
+                  "beyond), direct, CG with Jacobi or AMG, petsc (the `mpi` extra)", SOLVERS),
     "contact_resistance_model": Key("str", "wire", "wire: alpha l_c rho / A; holm: constriction "
                                     "rho/(2a) + film/(pi a^2)", ("wire", "holm")),
     "resistivity_tolerance": Key("positive", 1e-3, "relative change of a sphere's rho(T) that "
@@ -434,8 +447,10 @@ ELECTRICAL_CONDUCTIVITY = {
 }
 
 CALCULATE = {
-    "id": required("str"),
-    "type": required("str", choices=("voltage", "electric_current", "electric_resistance")),
+    "id": required("str", "probe name, its key in the results (probes.csv columns)"),
+    "type": required("str", "voltage [V] of probes against ground, electric_current [A] from "
+                     "mesh into the bed, electric_resistance [Ohm] between two meshes",
+                     ("voltage", "electric_current", "electric_resistance")),
     "probes": Key("strlist", None, "meshes whose voltage is measured (type voltage)"),
     "ground": Key("str", None, "reference mesh (type voltage)"),
     "mesh": Key("str", None, "mesh (type electric_current)"),

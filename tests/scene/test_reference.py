@@ -1,0 +1,46 @@
+"""The scene-key reference (docs/scene-keys.md) is the text scene.reference generates from the
+schema, and the schema gives it what it needs: a meaning with a unit for every key."""
+
+import subprocess
+import sys
+
+import pytest
+
+from granucond_fmu.scene import reference, schema
+from tests.support import ROOT
+
+ALL_TABLES = {**{name: keys for name, (_, keys) in schema.TABLES.items()},
+              "mesh.motion": schema.MOTION}
+# kinds whose values are numbers: their meaning names the unit in brackets ([m], [-], ...)
+NUMERIC = {"float", "positive", "nonnegative", "int", "posint", "vec3", "vec2", "numlist",
+           "numpairs", "spheres", "auto_positive"}
+
+
+def test_the_committed_reference_is_the_generated_one():
+    committed = (ROOT / "docs" / "scene-keys.md").read_text(encoding="utf-8")
+    assert committed == reference.markdown(), \
+        "docs/scene-keys.md is stale: python -m granucond_fmu.scene.reference -o docs/scene-keys.md"
+
+
+@pytest.mark.parametrize("table", list(ALL_TABLES))
+def test_every_key_has_a_meaning_with_its_unit_and_a_listed_kind(table):
+    for name, key in ALL_TABLES[table].items():
+        assert key.doc, f"[{table}] {name} has no doc"
+        assert key.kind in reference.KINDS, f"[{table}] {name}: kind {key.kind!r} not described"
+        if key.kind in NUMERIC:
+            assert "[" in key.doc, f"[{table}] {name}: the doc {key.doc!r} names no unit"
+
+
+def test_every_table_and_key_appears_in_the_reference():
+    text = reference.markdown()
+    for table, keys in ALL_TABLES.items():
+        assert f"[{table}]" in text
+        for name in keys:
+            assert f"| `{name}` |" in text
+
+
+def test_the_command_writes_the_file(tmp_path):
+    out = tmp_path / "keys.md"
+    subprocess.run([sys.executable, "-m", "granucond_fmu.scene.reference", "-o", str(out)],
+                   check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
+    assert out.read_text(encoding="utf-8") == reference.markdown()
