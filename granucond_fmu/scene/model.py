@@ -255,7 +255,35 @@ class Scene:
                           line=self._src.line_of(table, index, key), hint=hint)
 
     def validate(self) -> "Scene":
-        """Check cross references and values; raise SceneError naming the key and value."""
+        """Check cross references and values; raise SceneError naming the key and value. The
+        steps run in this order, each on what the ones before it have checked."""
+        names = self._validate_material_names()
+        self._validate_interaction_pairs(names)
+        ids = self._validate_meshes(names)
+        electrodes = self._validate_electrodes(ids)
+        self._validate_conductivity_keys(names)
+        grains = self.conducting_materials()  # a set over every sphere: made once here
+        self._validate_heating_prefactors(grains, electrodes)
+        self._validate_particles(set(names), names)
+        self._validate_box()
+        conducting = grains | {m.material for m in electrodes}
+        self._validate_resistivity_laws(conducting, electrodes, grains)
+        self._validate_material_values(conducting)
+        self._validate_restitution()
+        for k, p in enumerate(self.calculate):
+            self._validate_probe(k, p, ids)
+        for k, m in enumerate(self.modifications):
+            self._validate_modify(k, m, ids)
+        if self.simulation is not None:
+            self._validate_budget()
+            if self.simulation.get("engine", "granucond") == "lammps":
+                from granucond_fmu.scene.lammps_meshes import check_scene
+
+                check_scene(self)  # an STL mesh, a mesh LAMMPS has no wall for: refused now
+        return self
+
+    def _validate_material_names(self) -> list[str]:
+        """The [[material]] names: at least one, none twice."""
         names = [m.name for m in self.materials]
         if not names:
             raise SceneError("the scene has no [[material]]", key="material", value=None,
@@ -264,19 +292,22 @@ class Scene:
             if names.index(name) != k:
                 raise self._err(f"material {name!r} is defined twice", table="material", index=k,
                                 key="name", value=name)
-        known = set(names)
+        return names
 
-        def need_material(name, table, index, key):
-            if name not in known:
-                label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
-                raise self._err(f"{label} {key}: unknown material {name!r}", table=table,
-                                index=index, key=key, value=name,
-                                hint=closest(name, names) or "materials: " + ", ".join(names))
+    def _need_material(self, name, names, table, index, key):
+        """SceneError unless `name` is one of the material `names`."""
+        if name not in names:
+            label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+            raise self._err(f"{label} {key}: unknown material {name!r}", table=table,
+                            index=index, key=key, value=name,
+                            hint=closest(name, names) or "materials: " + ", ".join(names))
 
+    def _validate_interaction_pairs(self, names):
+        """Each [[material_interaction]] names known materials, and each pair has one table."""
         pairs = []
         for k, it in enumerate(self.interactions):
             for name in it.materials:
-                need_material(name, "material_interaction", k, "materials")
+                self._need_material(name, names, "material_interaction", k, "materials")
             pair = tuple(sorted(it.materials))
             if pair in pairs:
                 # two tables for one pair: which one a law reads would depend on its loop order
@@ -286,44 +317,58 @@ class Scene:
                                 table="material_interaction", index=k, key="materials",
                                 value=list(it.materials))
             pairs.append(pair)
+
+    def _validate_meshes(self, names) -> list[str]:
+        """Each [[mesh]]: a new id, a known material, one of voltage and current, triangles of
+        finite coordinates within LENGTH_MAX and of nonzero area, voltage and current within the
+        scene's number limits. Returns the mesh ids."""
         ids = [m.id for m in self.meshes]
         for k, m in enumerate(self.meshes):
             if ids.index(m.id) != k:
                 raise self._err(f"mesh id {m.id!r} is defined twice", table="mesh", index=k,
                                 key="id", value=m.id)
-            need_material(m.material, "mesh", k, "material")
+            self._need_material(m.material, names, "mesh", k, "material")
             if m.voltage is not None and m.current is not None:
                 raise self._err(f"mesh {m.id!r} sets both voltage ({m.voltage} V) and current "
                                 f"({m.current} A); an electrode takes one of them: remove the other",
                                 table="mesh", index=k, key="current", value=m.current)
-            tri = np.asarray(m.triangles, float)
-            if tri.ndim != 3 or tri.shape[1:] != (3, 3) or len(tri) == 0:
-                raise self._err(f"mesh {m.id!r} has no triangles", table="mesh", index=k,
-                                key="file", value=m.file)
-            if not np.isfinite(tri).all():
-                raise self._err(f"mesh {m.id!r} has non-finite coordinates", table="mesh",
-                                index=k, key="file", value=m.file)
-            big = np.flatnonzero(np.abs(tri).max(axis=(1, 2)) > LENGTH_MAX)
-            if len(big):
-                raise self._err(f"mesh {m.id!r} triangle {int(big[0])}: a vertex coordinate "
-                                f"{float(np.abs(tri[big[0]]).max()):.6g} m is beyond the limit "
-                                f"|x| <= {LENGTH_MAX:g} m (check scale / the file's unit)",
-                                table="mesh", index=k, key="file" if m.file else "center",
-                                value=m.file)
-            degenerate = degenerate_mask(tri)
-            if degenerate.all():
-                # a mesh of zero area touches nothing: its electrode would give R = inf silently
-                raise self._err(f"mesh {m.id!r}{' (' + m.file + ')' if m.file else ''}: all "
-                                f"{len(tri)} triangles have zero area (triangle 0: "
-                                f"{tri[0].tolist()}); a mesh needs triangles of nonzero area",
-                                table="mesh", index=k, key="file" if m.file else "size",
-                                value=m.file)
+            self._validate_mesh_triangles(k, m)
             for key in ("voltage", "current"):
                 v = getattr(m, key)
                 if v is not None and not (math.isfinite(v) and abs(v) <= schema.MAGNITUDE_MAX):
                     raise self._err(f"mesh {m.id!r} {key} = {v!r} is beyond the limit |x| <= "
                                     f"{schema.MAGNITUDE_MAX:g} of a number in a scene",
                                     table="mesh", index=k, key=key, value=v)
+        return ids
+
+    def _validate_mesh_triangles(self, k, m):
+        """Mesh k's triangles: (m, 3, 3), finite, within LENGTH_MAX [m], not all of zero area."""
+        tri = np.asarray(m.triangles, float)
+        if tri.ndim != 3 or tri.shape[1:] != (3, 3) or len(tri) == 0:
+            raise self._err(f"mesh {m.id!r} has no triangles", table="mesh", index=k,
+                            key="file", value=m.file)
+        if not np.isfinite(tri).all():
+            raise self._err(f"mesh {m.id!r} has non-finite coordinates", table="mesh",
+                            index=k, key="file", value=m.file)
+        big = np.flatnonzero(np.abs(tri).max(axis=(1, 2)) > LENGTH_MAX)
+        if len(big):
+            raise self._err(f"mesh {m.id!r} triangle {int(big[0])}: a vertex coordinate "
+                            f"{float(np.abs(tri[big[0]]).max()):.6g} m is beyond the limit "
+                            f"|x| <= {LENGTH_MAX:g} m (check scale / the file's unit)",
+                            table="mesh", index=k, key="file" if m.file else "center",
+                            value=m.file)
+        degenerate = degenerate_mask(tri)
+        if degenerate.all():
+            # a mesh of zero area touches nothing: its electrode would give R = inf silently
+            raise self._err(f"mesh {m.id!r}{' (' + m.file + ')' if m.file else ''}: all "
+                            f"{len(tri)} triangles have zero area (triangle 0: "
+                            f"{tri[0].tolist()}); a mesh needs triangles of nonzero area",
+                            table="mesh", index=k, key="file" if m.file else "size",
+                            value=m.file)
+
+    def _validate_electrodes(self, ids) -> list[Mesh]:
+        """[enable_electrical_conductivity] meshes: known ids, none twice, not just one, at least
+        one voltage electrode among them. Returns the electrode meshes."""
         c = self.conductivity
         tab = "enable_electrical_conductivity"
         for mid in c.meshes:
@@ -342,6 +387,13 @@ class Scene:
                 f"[{tab}] meshes {c.meshes}: no electrode has a voltage; the potentials have no "
                 "reference. Give at least one mesh `voltage = ...` (e.g. the floor at 0 V)",
                 table=tab, index=None, key="meshes", value=c.meshes)
+        return electrodes
+
+    def _validate_conductivity_keys(self, names):
+        """particle_group ('all' or known materials; one name becomes a list),
+        hypre_convergence_tolerance in (0, 1), contact_area overlap | hertz."""
+        c = self.conductivity
+        tab = "enable_electrical_conductivity"
         if c.particle_group != "all":
             if isinstance(c.particle_group, str):
                 c.particle_group = [c.particle_group]
@@ -351,7 +403,7 @@ class Scene:
                                 f"names, got {c.particle_group!r}", table=tab, index=None,
                                 key="particle_group", value=c.particle_group)
             for name in c.particle_group:
-                need_material(name, tab, None, "particle_group")
+                self._need_material(name, names, tab, None, "particle_group")
         if not 0.0 < c.hypre_convergence_tolerance < 1.0:
             raise self._err(f"[{tab}] hypre_convergence_tolerance must lie in (0, 1) (an error "
                             f"estimate relative to the voltage span), got "
@@ -362,28 +414,33 @@ class Scene:
             raise self._err(f"[{tab}] contact_area must be 'overlap' or 'hertz', got "
                             f"{c.contact_area!r}", table=tab, index=None, key="contact_area",
                             value=c.contact_area)
-        grains = self.conducting_materials()  # a set over every sphere: made once here
-        if c.enable_electric_heating:
-            # only pairs that can carry current need beta: conducting particles with each other or
-            # with an electrode (a pair with an insulator, or of two meshes, makes no heat)
-            electrode_mats = {m.material for m in electrodes}
 
-            def can_heat(a, b):
-                return ((a in grains and (b in grains or b in electrode_mats))
-                        or (b in grains and a in electrode_mats))
+    def _validate_heating_prefactors(self, grains, electrodes):
+        """With enable_electric_heating: electricHeatingPrefactor (beta) on every pair that can
+        carry current."""
+        if not self.conductivity.enable_electric_heating:
+            return
+        # only pairs that can carry current need beta: conducting particles with each other or
+        # with an electrode (a pair with an insulator, or of two meshes, makes no heat)
+        electrode_mats = {m.material for m in electrodes}
 
-            for k, it in enumerate(self.interactions):
-                if it.electricHeatingPrefactor is None and can_heat(*it.materials):
-                    raise self._err(
-                        f"[[material_interaction]] #{k + 1} materials = {list(it.materials)} has no "
-                        "electricHeatingPrefactor, which enable_electric_heating = yes needs",
-                        table="material_interaction", index=k, key="electricHeatingPrefactor",
-                        value=None, hint="add electricHeatingPrefactor = 1.0 (beta) to the table, "
-                        "or set enable_electric_heating = no")
-        self._validate_particles(known, names)
-        self._validate_box()
-        conducting = grains | {m.material for m in electrodes}
-        self._validate_resistivity_laws(conducting, electrodes, grains)
+        def can_heat(a, b):
+            return ((a in grains and (b in grains or b in electrode_mats))
+                    or (b in grains and a in electrode_mats))
+
+        for k, it in enumerate(self.interactions):
+            if it.electricHeatingPrefactor is None and can_heat(*it.materials):
+                raise self._err(
+                    f"[[material_interaction]] #{k + 1} materials = {list(it.materials)} has no "
+                    "electricHeatingPrefactor, which enable_electric_heating = yes needs",
+                    table="material_interaction", index=k, key="electricHeatingPrefactor",
+                    value=None, hint="add electricHeatingPrefactor = 1.0 (beta) to the table, "
+                    "or set enable_electric_heating = no")
+
+    def _validate_material_values(self, conducting):
+        """Each [[material]]: a resistivity when it conducts, positive quantities in the scene's
+        range, youngsModulusOriginal with what the area correction needs, poissonsRatio in
+        (-1, 0.5)."""
         for k, m in enumerate(self.materials):
             if (m.name in conducting and m.specificElectricalResistance is None
                     and m.resistivityTable is None):
@@ -411,23 +468,15 @@ class Scene:
                 raise self._err(f"material {m.name!r} poissonsRatio must lie in (-1, 0.5), got "
                                 f"{m.poissonsRatio!r}", table="material", index=k,
                                 key="poissonsRatio", value=m.poissonsRatio)
+
+    def _validate_restitution(self):
+        """coefficientRestitution of each [[material_interaction]] in (0, 1]."""
         for k, it in enumerate(self.interactions):
             e = it.coefficientRestitution
             if e is not None and not 0.0 < e <= 1.0:
                 raise self._err(f"[[material_interaction]] #{k + 1} coefficientRestitution must "
                                 f"lie in (0, 1], got {e!r}", table="material_interaction",
                                 index=k, key="coefficientRestitution", value=e)
-        for k, p in enumerate(self.calculate):
-            self._validate_probe(k, p, ids)
-        for k, m in enumerate(self.modifications):
-            self._validate_modify(k, m, ids)
-        if self.simulation is not None:
-            self._validate_budget()
-            if self.simulation.get("engine", "granucond") == "lammps":
-                from granucond_fmu.scene.lammps_meshes import check_scene
-
-                check_scene(self)  # an STL mesh, a mesh LAMMPS has no wall for: refused now
-        return self
 
     def _validate_resistivity_laws(self, conducting, electrodes, grains):
         """rho(T) keys (materials.py) of the `conducting` materials (grains: those of the

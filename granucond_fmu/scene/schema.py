@@ -447,7 +447,7 @@ ELECTRICAL_CONDUCTIVITY = {
 }
 
 CALCULATE = {
-    "id": required("str", "probe name, its key in the results (probes.csv columns)"),
+    "id": required("str", "probe name: its key among the results' probes"),
     "type": required("str", "voltage [V] of probes against ground, electric_current [A] from "
                      "mesh into the bed, electric_resistance [Ohm] between two meshes",
                      ("voltage", "electric_current", "electric_resistance")),

@@ -32,9 +32,43 @@ def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
 
 
 def parse_scene(text: str, *, file: str | None = None, base: Path | None = None) -> Scene:
-    """Build and validate a Scene from TOML text; relative paths are taken from `base`."""
+    """Build and validate a Scene from TOML text; relative paths are taken from `base`. The steps
+    run in the order of the file's dependencies: the TOML and its table shapes, materials,
+    meshes, particles (read or inserted), the remaining tables, the Scene's validation."""
     src = schema.SourceText(text, file)
     base = base or Path(".")
+    doc = _SceneTables(_load_toml(text, src), src)
+    materials = [Material(**t) for t in doc.array("material")]
+    interactions = []
+    for t in doc.array("material_interaction"):
+        t["materials"] = tuple(t["materials"])
+        interactions.append(MaterialInteraction(**t))
+    meshes = [_mesh(k, t, src, base) for k, t in enumerate(doc.array("mesh"))]
+    sim = doc.table("simulation") if "simulation" in doc else None
+    insertions = doc.array("insertion")
+    pt = doc.table("particles") if "particles" in doc else None
+    particles, dump_box = _particles(doc, pt, insertions, sim, src, base)
+    cond = ConductivitySettings(**doc.table("enable_electrical_conductivity"))
+    probes = [Probe(**t) for t in doc.array("calculate")]
+    heat = doc.table("enable_heat_transfer") if "enable_heat_transfer" in doc else None
+    mods = sorted(doc.array("modify"), key=lambda m: m["time"])
+    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
+                  simulation=sim, heat_transfer=heat, modifications=mods,
+                  frozen=bool(pt["frozen"]) if pt is not None else False,
+                  box=(dump_box if dump_box is not None else
+                       {k: pt[k] for k in ("periodic", "box_lo", "box_hi")}
+                       if pt is not None else None))
+    _check_dump_in_motion(scene, pt, sim, dump_box, src)
+    scene = scene.validate()
+    if dump_box is None:
+        _wrap_into_static_box(scene)
+    return scene
+
+
+def _load_toml(text: str, src: schema.SourceText) -> dict:
+    """The TOML document of a scene file; SceneError at the line TOML refuses, and for an unknown
+    table or one written with the wrong brackets ([x] for an array, [[x]] for a table)."""
+    file = src.file
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -58,47 +92,61 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
         if shape == "table" and not isinstance(value, dict):
             raise SceneError(f"[[{name}]] must be a single table: write [{name}]", key=name,
                              value=None, file=file, line=src.line_of(name, 0, None))
+    return doc
 
-    def array(name):
-        return [schema.check_table(t, schema.TABLES[name][1], table=name, index=k, src=src)
-                for k, t in enumerate(doc.get(name, []))]
 
-    def table(name):
-        if name not in doc:
-            raise SceneError(f"the scene has no [{name}] table", key=name, value=None, file=file)
-        return schema.check_table(doc[name], schema.TABLES[name][1], table=name, index=None,
-                                  src=src)
+class _SceneTables:
+    """The tables of a scene's TOML document, each checked against its schema when taken."""
 
-    materials = [Material(**t) for t in array("material")]
-    interactions = []
-    for t in array("material_interaction"):
-        t["materials"] = tuple(t["materials"])
-        interactions.append(MaterialInteraction(**t))
-    meshes = []
-    for k, t in enumerate(array("mesh")):
-        motion = None
-        if t["motion"] is not None:
-            motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
-                                        src=src)
-        if (t["file"] is None) == (t["type"] is None):
-            raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
-                             "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",
-                             key="file",
-                             value=t["file"], file=file, line=src.line_of("mesh", k, "file"))
-        if t["file"] is not None:
-            path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(
-                t["file"])
-            tri = _read_mesh_triangles(path, t["scale"], src, k)
-            where = str(path)
-        else:
-            tri = _primitive_triangles(t, src, k)
-            where = None
-        meshes.append(Mesh(id=t["id"], triangles=tri, material=t["material"], voltage=t["voltage"],
-                           current=t["current"], file=where, temperature=t["temperature"],
-                           motion=motion))
-    sim = table("simulation") if "simulation" in doc else None
-    insertions = array("insertion")
-    pt = table("particles") if "particles" in doc else None
+    def __init__(self, doc: dict, src: schema.SourceText):
+        self.doc, self.src = doc, src
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.doc
+
+    def array(self, name: str) -> list[dict]:
+        """The checked tables of [[name]] (none: an empty list)."""
+        return [schema.check_table(t, schema.TABLES[name][1], table=name, index=k, src=self.src)
+                for k, t in enumerate(self.doc.get(name, []))]
+
+    def table(self, name: str) -> dict:
+        """The checked [name]; SceneError when the scene has none."""
+        if name not in self.doc:
+            raise SceneError(f"the scene has no [{name}] table", key=name, value=None,
+                             file=self.src.file)
+        return schema.check_table(self.doc[name], schema.TABLES[name][1], table=name,
+                                  index=None, src=self.src)
+
+
+def _mesh(k: int, t: dict, src: schema.SourceText, base: Path) -> Mesh:
+    """The Mesh of the checked [[mesh]] #k: its motion checked, its triangles read from the STL
+    file (relative to base) or generated."""
+    motion = None
+    if t["motion"] is not None:
+        motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
+                                    src=src)
+    if (t["file"] is None) == (t["type"] is None):
+        raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
+                         "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",
+                         key="file",
+                         value=t["file"], file=src.file, line=src.line_of("mesh", k, "file"))
+    if t["file"] is not None:
+        path = (base / t["file"]).resolve() if not Path(t["file"]).is_absolute() else Path(
+            t["file"])
+        tri = _read_mesh_triangles(path, t["scale"], src, k)
+        where = str(path)
+    else:
+        tri = _primitive_triangles(t, src, k)
+        where = None
+    return Mesh(id=t["id"], triangles=tri, material=t["material"], voltage=t["voltage"],
+                current=t["current"], file=where, temperature=t["temperature"], motion=motion)
+
+
+def _particles(doc: _SceneTables, pt: dict | None, insertions: list[dict], sim: dict | None,
+               src: schema.SourceText, base: Path):
+    """(Particles, the dump's box or None): the spheres of the [particles] file (a CSV or a dump)
+    and of the checked [[insertion]] tables (with their [[template]] bodies), joined."""
+    file = src.file
     if pt is None and not insertions:
         raise SceneError("the scene has no particles: give [particles] file = \"bed.csv\" or "
                          "[[insertion]] tables", key="particles", value=None, file=file)
@@ -131,20 +179,17 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
                          key="file", value=None, file=file,
                          line=src.line_of("particles", None, None))
     seed = sim["seed"] if sim is not None else 0
-    templates = _templates(array("template"), src)
+    templates = _templates(doc.array("template"), src)
     for k, t in enumerate(insertions):
         parts.append(_insert(t, seed + k if t["seed"] is None else t["seed"], src, k, templates))
-    particles = _join_particles(parts)
-    cond = ConductivitySettings(**table("enable_electrical_conductivity"))
-    probes = [Probe(**t) for t in array("calculate")]
-    heat = table("enable_heat_transfer") if "enable_heat_transfer" in doc else None
-    mods = sorted(array("modify"), key=lambda m: m["time"])
-    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
-                  simulation=sim, heat_transfer=heat, modifications=mods,
-                  frozen=bool(pt["frozen"]) if pt is not None else False,
-                  box=(dump_box if dump_box is not None else
-                       {k: pt[k] for k in ("periodic", "box_lo", "box_hi")}
-                       if pt is not None else None))
+    return _join_particles(parts), dump_box
+
+
+def _check_dump_in_motion(scene: Scene, pt: dict | None, sim: dict | None, dump_box,
+                          src: schema.SourceText) -> None:
+    """A moving scene of a dump: its periodic box is the DEM's ([simulation] periodic must agree
+    with the dump's; the static box is dropped), and it finds its own contacts (no `contacts`)."""
+    file = src.file
     if dump_box is not None and any(dump_box["periodic"]) and not scene.is_static:
         per = [bool(v) for v in (sim or {}).get("periodic") or (False,) * 3]
         if per != list(dump_box["periodic"]):
@@ -161,17 +206,19 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
                          "moving scene finds its own", key="contacts", value=pt["contacts"],
                          file=file, line=src.line_of("particles", None, "contacts"),
                          hint="frozen = true in [particles], or drop contacts")
-    scene = scene.validate()
+
+
+def _wrap_into_static_box(scene: Scene) -> None:
+    """A CSV packing in a static periodic box, as a dump: spheres outside it along a periodic
+    axis are moved in by whole periods, or the electrode plates would miss their contacts; one
+    line on stderr says how many."""
     box = scene.box
     p = scene.particles
-    if box is not None and dump_box is None and any(box["periodic"]) and len(p.radius):
-        # a CSV packing in a static periodic box, as a dump: spheres outside it along a periodic
-        # axis are moved in by whole periods, or the electrode plates would miss their contacts
+    if box is not None and any(box["periodic"]) and len(p.radius):
         p.x, moved = wrap_into_box(p.x, box["box_lo"], box["box_hi"], box["periodic"])
         if moved:
             print(f"granucond: particles: {moved} spheres moved into the periodic box by whole "
                   "periods", file=sys.stderr)
-    return scene
 
 
 # the [particles] keys that only a dump reads
