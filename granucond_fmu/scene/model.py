@@ -25,6 +25,9 @@ STEP_BUDGET = 1e9  # DEM steps of one run (duration / timestep)
 ROW_BUDGET = 1e6  # probes.csv rows of one run (duration / output_interval)
 FRAME_BUDGET = 1e4  # VTK frames and restart files of one run (duration / interval)
 
+# [simulation] keys a hand-built Scene.simulation may leave out take the schema's defaults
+_SIM = schema.SIMULATION
+
 
 @dataclass
 class Material:
@@ -276,7 +279,7 @@ class Scene:
             self._validate_modify(k, m, ids)
         if self.simulation is not None:
             self._validate_budget()
-            if self.simulation.get("engine", "granucond") == "lammps":
+            if self.simulation.get("engine", _SIM["engine"].default) == "lammps":
                 from granucond_fmu.scene.lammps_meshes import check_scene
 
                 check_scene(self)  # an STL mesh, a mesh LAMMPS has no wall for: refused now
@@ -605,7 +608,8 @@ class Scene:
         vtk = s.get("vtk_interval") or 10.0 * dt_out
         for key, v, what, budget, on in (
                 ("output_interval", dt_out, "probes rows", ROW_BUDGET, True),
-                ("vtk_interval", vtk, "VTK frames", FRAME_BUDGET, s.get("vtk", True)),
+                ("vtk_interval", vtk, "VTK frames", FRAME_BUDGET,
+                 s.get("vtk", _SIM["vtk"].default)),
                 ("restart_interval", s.get("restart_interval"), "restart files", FRAME_BUDGET,
                  True)):
             if on and v is not None and end / v > budget:
@@ -620,7 +624,7 @@ class Scene:
         # "auto": dt <= timestep_fraction x the smallest Rayleigh time (dem.timestep), so this
         # count is a lower bound of the steps the run takes
         tr = self._rayleigh_time_min()
-        frac = s.get("timestep_fraction") or 0.1
+        frac = s.get("timestep_fraction") or _SIM["timestep_fraction"].default
         if tr is not None and end / (frac * tr) > STEP_BUDGET:
             n = end / (frac * tr)
             raise self._err(f"[simulation] duration = {end!r} s needs at least {n:.3g} DEM steps "
