@@ -44,3 +44,28 @@ def test_the_command_writes_the_file(tmp_path):
     subprocess.run([sys.executable, "-m", "granucond_fmu.scene.reference", "-o", str(out)],
                    check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
     assert out.read_text(encoding="utf-8") == reference.markdown()
+
+
+def test_the_readme_example_scene_reads(tmp_path):
+    """The example of the README's "Scene file (TOML)" section is a scene that reads and
+    validates, given its files: two plates and a column of three copper spheres of r = 1 mm."""
+    import numpy as np
+
+    from granucond_fmu.geometry.primitives import plate
+    from granucond_fmu.geometry.stl import write_stl
+    from granucond_fmu.scene import load_scene
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("### Scene file (TOML)", 1)[1]
+    text = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    r = 1e-3
+    (tmp_path / "meshes").mkdir()
+    write_stl(tmp_path / "meshes" / "floor.stl", plate((0, 0, 0.0), 4 * r, 4 * r, "z"))
+    write_stl(tmp_path / "meshes" / "lid.stl", plate((0, 0, 6 * r), 4 * r, 4 * r, "z", flip=True))
+    z = np.array([0.999, 2.999, 4.999]) * r  # 1 um into each plate
+    np.savetxt(tmp_path / "particles.csv", np.c_[np.zeros((3, 2)), z, np.full(3, r)],
+               delimiter=",", header="x,y,z,radius", comments="")
+    (tmp_path / "scene.toml").write_text(text, encoding="utf-8")
+    sc = load_scene(tmp_path / "scene.toml")
+    assert [m.voltage for m in sc.electrodes()] == [0.0, 100.0]
+    assert len(sc.particles.radius) == 3 and sc.conductivity.solver == "auto"
