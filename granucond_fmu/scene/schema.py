@@ -340,11 +340,12 @@ MOTION = {
 
 SIMULATION = {
     "duration": required("positive", "simulated time [s]"),
-    "timestep": Key("auto_positive", None, "DEM time step [s] or \"auto\""),
+    "timestep": Key("auto_positive", None, "DEM time step [s] or \"auto\" (the default): "
+                    "timestep_fraction x the smallest Rayleigh time, within the stable limit"),
     "timestep_fraction": Key("positive", 0.1, "auto step as a fraction of the Rayleigh time [-]"),
     "gravity": Key("vec3", [0.0, 0.0, -9.81], "[m s^-2]"),
     "seed": Key("int", 0, "random seed of insertions [-]"),
-    "skin": Key("positive", None, "Verlet skin of the DEM [m]"),
+    "skin": Key("positive", None, "Verlet skin of the DEM [m]; default 0.2 of the mean radius"),
     "output_interval": Key("positive", None, "probes.csv interval [s]; default duration/100"),
     "vtk": Key("bool", True, "write VTK files for ParaView"),
     "vtk_interval": Key("positive", None, "VTK interval [s]; default 10 output intervals"),
@@ -425,7 +426,9 @@ ELECTRICAL_CONDUCTIVITY = {
                                 "distance (yes) or the contact radius (no)"),
     "solve_system": Key("bool", True, "solve the network for potentials [V] and currents [A] "
                         "(a [[modify]] switches it)"),
-    "skin_distance": Key("positive", None, "[m]; default half of the smallest radius"),
+    "skin_distance": Key("positive", None, "a run re-solves the network when a sphere has moved "
+                         "this far [m] since the last solve; default half of the smallest "
+                         "radius"),
     "verbose": Key("bool", False, "a line per solve on stderr: method, iterations, residual, "
                    "error estimate, current balance, time [s]"),
     "hypre_max_iterations": Key("posint", 10000, "iteration limit of the iterative solvers [-]"),
