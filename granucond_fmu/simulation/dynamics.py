@@ -10,45 +10,28 @@ import numpy as np
 
 from granucond_fmu.geometry.contacts import wall_contacts
 from granucond_fmu.geometry.mesh_contacts import TriMesh
+from granucond_fmu.scene.schema import SIMULATION
 
 
 def mesh_motion(m: dict):
     """dem.walls.MeshMotion of the checked keys of a [mesh.motion] table."""
     from granucond_fmu.dem.walls import MeshMotion
 
-    return MeshMotion(kind=m["kind"], velocity=tuple(m["velocity"]),
-                      direction=tuple(m["direction"]), amplitude=m["amplitude"],
-                      frequency=m["frequency"], phase=m["phase"], target_force=m["target_force"],
-                      target_pressure=m["target_pressure"], area=m["area"],
-                      max_velocity=m["max_velocity"], gain=m["gain"], axis=tuple(m["axis"]),
-                      angular_velocity=m["angular_velocity"],
-                      center=None if m["center"] is None else tuple(m["center"]))
+    return MeshMotion.from_table(m)
 
 
 def heat_settings(scene):
     """thermal.conduction.HeatSettings of the scene's [enable_heat_transfer]."""
     from granucond_fmu.thermal.conduction import HeatSettings
 
-    ht = scene.heat_transfer
-    c = scene.conductivity
-    return HeatSettings(initial_temperature=ht["initial_temperature"],
-                        mesh_temperature={m.id: m.temperature for m in scene.meshes
-                                          if m.temperature is not None},
-                        contact_area=c.contact_area, area_correction=c.use_heat_conduction_area,
-                        interval=ht["interval"])
+    return HeatSettings.from_scene(scene)
 
 
 def dem_settings(scene):
     """dem.engine.DEMSettings of the scene's [simulation]."""
     from granucond_fmu.dem.engine import DEMSettings
 
-    s = scene.simulation
-    return DEMSettings(dt=s["timestep"], dt_fraction=s["timestep_fraction"],
-                       gravity=tuple(s["gravity"]), skin=s["skin"],
-                       periodic=tuple(s["periodic"]),
-                       box_lo=tuple(s["box_lo"]) if s["box_lo"] else None,
-                       box_hi=tuple(s["box_hi"]) if s["box_hi"] else None,
-                       tsuji=s["tsuji"])
+    return DEMSettings.from_table(scene.simulation)
 
 
 def make_dem(scene, timeline, user_log=None):
@@ -68,7 +51,7 @@ def make_dem(scene, timeline, user_log=None):
             motions[m.id] = mesh_motion(m.motion)
     heat = heat_settings(scene) if scene.heat_transfer is not None else None
     engine = DEM
-    if scene.simulation.get("engine", "granucond") == "lammps":
+    if scene.simulation.get("engine", SIMULATION["engine"].default) == "lammps":
         from granucond_fmu.dem.lammps_engine import LammpsDEM
 
         engine = LammpsDEM
