@@ -68,7 +68,7 @@ def measure(engine: str, n_particles: int, steps: int, chunk: int, warm: int) ->
              "network": 0.0}
     n_chunks = max(1, steps // chunk)
     due = 0
-    verlet = getattr(dem, "_verlet", None)  # LAMMPS: the pair candidates' list (in "contacts")
+    verlet = getattr(dem, "verlet", None)  # LAMMPS: the pair candidates' list (in "contacts")
     lists0 = verlet.builds if verlet is not None else 0
     for _ in range(n_chunks):
         run0, gat0 = tm.get("run", 0.0), tm.get("gather", 0.0)

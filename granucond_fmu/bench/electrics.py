@@ -182,7 +182,7 @@ def _pyamg_baseline(A, b, tol, maxiter):
     return s * y, setup, solve, len(res) - 1
 
 
-def _solver_names(solver: str, n_unknowns: int | None = None) -> list[str]:
+def solver_names(solver: str, n_unknowns: int | None = None) -> list[str]:
     """The solvers of a comma list (registry.SOLVERS, `pyamg`, and `all` for every solver but
     petsc, plus pyamg), each once, in the order given; `all` leaves out direct above the direct
     limit when n_unknowns is known. Checked before any bed is built."""
@@ -227,7 +227,7 @@ def run(n: int, solver: str = "all", tol: float = 1e-7, contrast: float = 1.0, l
     "all"; ranks: the rank counts of `petsc`."""
     from granucond_fmu.solvers import registry as solvers
 
-    _solver_names(solver)  # a bad name is refused before minutes of building
+    solver_names(solver)  # a bad name is refused before minutes of building
     out = {"tolerance": tol, "load_average": list(os.getloadavg()), "solvers": {}}
     if warm_up:
         out["warm_up_seconds"] = round(_warm_up(), 3)
@@ -244,7 +244,7 @@ def run(n: int, solver: str = "all", tol: float = 1e-7, contrast: float = 1.0, l
     b = system.rhs(np.array([0.0, 1.0]))
     span = 1.0
     nnz = A.nnz
-    names = _solver_names(solver, system.n_unknowns)
+    names = solver_names(solver, system.n_unknowns)
     direct_ok = system.n_unknowns <= solvers.direct_limit()
     ref = None
     if direct_ok:

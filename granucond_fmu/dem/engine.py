@@ -257,7 +257,7 @@ class DEM(EngineCommon):
         self.wh = self.whr = np.zeros((0, 3))
         self.was = np.zeros(0, np.int8)
         self._pending = False
-        self._build()
+        self.rebuild_lists()
         # --- heat ---
         self.heat = None
         if heat is not None:
@@ -306,7 +306,10 @@ class DEM(EngineCommon):
         return self.rb.body_positions()
 
     # --- neighbour list -------------------------------------------------------------------------
-    def _build(self):
+    def rebuild_lists(self):
+        """Build the pair and wall candidate lists anew (periodic centres wrapped, spheres
+        spatially sorted if settings.sort), carrying the contact histories over by sphere
+        tag; what the step loop does when a sphere or a mesh moved half the skin."""
         t0 = time.perf_counter()
         n = self.n
         if self.periodic.any():
@@ -443,7 +446,7 @@ class DEM(EngineCommon):
             # before a rebuild: NaN or far-flung centres would wreck its cell binning
             self._check_blowup()
             if stop:
-                self._build()
+                self.rebuild_lists()
 
     def _check_blowup(self):
         """GranuCondError when a centre or velocity is not finite, or when a sphere or a mesh

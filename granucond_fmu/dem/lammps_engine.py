@@ -95,7 +95,9 @@ class LammpsDEM(EngineCommon):
         self.g = np.asarray(s.gravity, float).reshape(3)
         self.periodic, box_lo, box_hi = periodic_box(s)
         self._cell = (box_lo, box_hi, self.periodic.copy()) if self.periodic.any() else None
-        self._verlet = VerletContacts(self.r, self.skin, self._cell)
+        # the pair candidates' list of `contacts` (its box is _cell; bench.dem_lammps counts its
+        # builds)
+        self.verlet = VerletContacts(self.r, self.skin, self._cell)
         types = lammps_setup.contact_sets(scene, s.tsuji).types
         self._type = np.array([types.index(a) + 1 for a in pmat], np.int64)
         # --- meshes (translation only, as walls.MeshSet) ---
@@ -324,6 +326,12 @@ class LammpsDEM(EngineCommon):
             self.timings["gather"] += time.perf_counter() - t0
         return a
 
+    @property
+    def gathered(self) -> tuple:
+        """Names of the per-sphere arrays ("x", "v", ...) gathered from LAMMPS since the last
+        step: what this chunk has paid a gather for."""
+        return tuple(k for k in self._cache if isinstance(k, str) and k != "pairs")
+
     def _gather(self, name):
         return self._fetch(name).copy()
 
@@ -402,7 +410,7 @@ class LammpsDEM(EngineCommon):
             # pair_contacts of the gathered positions, ordered as engine.DEM.contacts gives them
             # (by i, then j), from a Verlet list of candidates within the skin: per chunk only
             # their distance test (the full cell search of 1e5 spheres cost 0.4 s a chunk)
-            c = self._verlet.contacts(self._fetch("x"))
+            c = self.verlet.contacts(self._fetch("x"))
             self._cache["pairs"] = c
         return c
 
@@ -460,7 +468,7 @@ class LammpsDEM(EngineCommon):
     def memory_bytes(self) -> int:
         """Bytes of GranuCond's arrays of this engine (LAMMPS's own memory not counted)."""
         return int(sum(a.nbytes for a in self.__dict__.values() if isinstance(a, np.ndarray))
-                   + self._verlet.memory_bytes())
+                   + self.verlet.memory_bytes())
 
     # --- saved state (restart files, FMU states) ------------------------------------------------
     # GranuCond's arrays (positions, velocities, angular velocities, mesh offsets, velocities,

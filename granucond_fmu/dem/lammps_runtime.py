@@ -32,7 +32,7 @@ INSTALL = 'pip install "granucond_fmu[lammps]"  (PyPI\'s LAMMPS 22 Jul 2025 with
 PETSC_CONFLICT = MPI_CONFLICT  # errors.MPI_CONFLICT: one MPI per process
 
 
-def _libmpi_candidates():
+def libmpi_candidates():
     """Where the mpich wheel puts libmpi.so.12: this environment's lib folder (venv or not)."""
     seen = []
     for base in (sys.prefix, sys.base_prefix, os.path.dirname(os.path.dirname(sys.executable))):
@@ -68,7 +68,7 @@ def load():
     # forced, not a default: an Open MPI choice inherited from a `petsc` process would make
     # mpi4py load Open MPI beside the MPICH that liblammps links (one MPI per process)
     os.environ["MPI4PY_MPIABI"] = "mpich"
-    for p in _libmpi_candidates():
+    for p in libmpi_candidates():
         if p.is_file():
             ctypes.CDLL(str(p), mode=ctypes.RTLD_GLOBAL)
             break

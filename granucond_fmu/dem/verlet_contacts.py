@@ -81,7 +81,7 @@ def _touching_periodic(x, r, ci, cj, side, per, oi, oj, od, osh):
 
 
 @nb.njit(cache=True)
-def _largest_move2(x, xref, side, per):
+def largest_move2(x, xref, side, per):
     """The largest squared displacement [m^2] of a sphere from xref, a whole number of box sides
     taken off on the periodic axes (a wrapped sphere has not moved a box side)."""
     m = 0.0
@@ -98,7 +98,7 @@ def _largest_move2(x, xref, side, per):
 
 
 def largest_move_reference(x, xref, box=None) -> float:
-    """Slow reference of _largest_move2 (numpy): the largest displacement [m] from xref."""
+    """Slow reference of largest_move2 (numpy): the largest displacement [m] from xref."""
     d = np.asarray(x, float) - np.asarray(xref, float)
     if box is not None and np.any(box[2]):
         side = np.where(box[2], np.asarray(box[1], float) - np.asarray(box[0], float), 1.0)
@@ -136,7 +136,7 @@ class VerletContacts:
         moved more than skin/2 since its build."""
         if self.xref is None:
             return True
-        return _largest_move2(x, self.xref, self.side, self.per) > (0.5 * self.skin) ** 2
+        return largest_move2(x, self.xref, self.side, self.per) > (0.5 * self.skin) ** 2
 
     def build(self, x) -> None:
         """The candidate list of positions x (N, 3) [m]: pairs (i < j, by i then j) whose centre

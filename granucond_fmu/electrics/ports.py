@@ -47,7 +47,7 @@ class PortRelation:
     def __post_init__(self):
         self._rows = self.H.tolist()
         self._kinds = [bool(x) for x in self.system.is_voltage]
-        self._fast = _unrolled(self._rows, self._kinds)
+        self._fast = unrolled_port_values(self._rows, self._kinds)
 
     def joule_form(self, n_particles: int):
         """The particle heat sources [W] as a quadratic form in the electrode values
@@ -77,7 +77,8 @@ class PortRelation:
         O(k^2): y = H u holds the current of each voltage electrode and the voltage of each
         current one. The power is what the electrodes feed into the bed (= sum R I^2, Tellegen).
         Plain Python floats: for a handful of electrodes numpy's per-call cost (~1 us) would be
-        most of an FMU step; up to 8 electrodes the products are unrolled (_unrolled)."""
+        most of an FMU step; up to 8 electrodes the products are unrolled
+        (unrolled_port_values)."""
         if self._fast is not None:
             return self._fast(*u)
         return outputs_loop(self._rows, self._kinds, u)
@@ -130,7 +131,7 @@ class PortRelation:
         return s.state_from(x, u, info, s.span(u) if np.any(u) else first.span)
 
 
-def _unrolled(rows, kinds, k_max: int = 8):
+def unrolled_port_values(rows, kinds, k_max: int = 8):
     """port_values for this H as one Python function of the k values with the products
     unrolled (the loop's arithmetic in the loop's order: y_m = 0.0 + H_m0 u_0 + H_m1 u_1 + ...,
     power = 0.0 + V_0 I_0 + ...), ~4x faster than the loop for two electrodes; None beyond

@@ -211,7 +211,8 @@ class ElectricSystem:
         vslot[self.vmeshes] = self.n_unknowns + np.arange(len(self.vmeshes))
         wb = wv.copy()
         wb[vmask] = vslot[wm[vmask]]
-        self._edges = ((pa, pb, pg), (wu, wb, wg))
+        # edges: (end a, end b, conductance [S]) of the particle-particle, then the wall edges
+        self.edges = ((pa, pb, pg), (wu, wb, wg))
         self.C = sp.csr_matrix((wg[vmask], (wu[vmask], wm[vmask])),
                                shape=(self.n_unknowns, M))
         self.assembly_seconds = time.perf_counter() - t0
@@ -263,7 +264,7 @@ class ElectricSystem:
         nU = self.n_unknowns
         phi = np.concatenate([x, np.asarray(values, float)[self.vmeshes]])
         r = np.zeros(nU + len(self.vmeshes))
-        for a, b, g in self._edges:
+        for a, b, g in self.edges:
             _edge_flux(a, b, g, phi, r)
         r = r[:nU]
         self._add_injected(r, values)
@@ -355,7 +356,7 @@ class ElectricSystem:
         """A p [A] for a correction p [V] (Dirichlet nodes held at 0), summed edge by edge."""
         phi = np.concatenate([p, np.zeros(len(self.vmeshes))])
         y = np.zeros(len(phi))
-        for a, b, g in self._edges:
+        for a, b, g in self.edges:
             _edge_flux(a, b, g, phi, y)
         return -y[: self.n_unknowns]
 

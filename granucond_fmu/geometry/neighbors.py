@@ -27,16 +27,6 @@ def cell_keys(x, lo, cs, nc):
 
 
 @nb.njit(cache=True)
-def _cell_starts(sorted_keys, ncells):
-    start = np.zeros(ncells + 1, np.int64)
-    for k in sorted_keys:
-        start[k + 1] += 1
-    for c in range(ncells):
-        start[c + 1] += start[c]
-    return start
-
-
-@nb.njit(cache=True)
 def _bounds(x, r):
     """Corner lo, hi (3,) [m] of the centres' bounding box and the largest radius, in one pass
     (numpy's axis-0 reductions of an (N, 3) array took 0.045 s at 1e6)."""

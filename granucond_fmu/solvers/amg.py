@@ -90,7 +90,8 @@ def _strength_src(indptr, indices, data, diag, theta, w):
     return strong, dfil
 
 
-_strength_par, _strength_ser = _both(_strength_src)
+# public: a step of build_prolongation that a reference of the smoothed prolongator rebuilds on
+strength_parallel, strength_serial = _both(_strength_src)
 
 
 @nb.njit(cache=True)
@@ -135,10 +136,10 @@ def auto_near_null(A, theta, max_component=20000):
     M-matrix; one sparse LU over the union of these components). The largest component and any of
     more than `max_component` nodes keep the constant candidate. Returns (w, number of components
     treated)."""
-    ip, ij, ix = _csr_arrays(A)
+    ip, ij, ix = csr_arrays(A)
     n = A.shape[0]
     d = _diag_par(ip, ij, ix)
-    strong, _ = _strength_par(ip, ij, ix, d, theta, np.ones(n))
+    strong, _ = strength_parallel(ip, ij, ix, d, theta, np.ones(n))
     label, sizes = _components(ip, ij, strong)
     w = np.ones(n)
     if sizes.shape[0] <= 1:
@@ -526,12 +527,14 @@ class _Level:
     __slots__ = ("n", "A", "ip", "ij", "ix", "dinv", "P", "R", "par", "blocks", "x", "b", "r")
 
 
-def _csr_arrays(M):
+def csr_arrays(M):
+    """(indptr int64, indices int32, data float64) of the CSR matrix M: the dtypes every kernel
+    here is compiled for (no copy where M has them already)."""
     return np.asarray(M.indptr, np.int64), np.asarray(M.indices, np.int32), np.asarray(M.data, np.float64)
 
 
 @nb.njit(cache=True)
-def _fit_candidate(agg, nagg, w):
+def fit_candidate(agg, nagg, w):
     """Tentative prolongator values p0 = w / ||w_aggregate|| and the coarse candidate ||w_agg||."""
     wc = np.zeros(nagg)
     for i in range(agg.shape[0]):
@@ -564,17 +567,17 @@ _offdiag_ratio_par, _offdiag_ratio_ser = _both(_offdiag_ratio_src)
 def build_prolongation(A, theta, omega, w=None, parallel=True, keep_isolated=False):
     """Aggregation + candidate-fitted tentative prolongator + filtered Jacobi smoothing.
     w: near-null candidate (default ones). Returns (P csr, agg, coarse candidate)."""
-    ip, ij, ix = _csr_arrays(A)
+    ip, ij, ix = csr_arrays(A)
     if w is None:
         w = np.ones(A.shape[0])
     d = (_diag_par if parallel else _diag_ser)(ip, ij, ix)
-    strong, dfil = (_strength_par if parallel else _strength_ser)(ip, ij, ix, d, theta, w)
+    strong, dfil = (strength_parallel if parallel else strength_serial)(ip, ij, ix, d, theta, w)
     if keep_isolated:
         keep = (_offdiag_ratio_par if parallel else _offdiag_ratio_ser)(ip, ij, ix, d, w) > 0.5
     else:
         keep = np.zeros(A.shape[0], np.bool_)
     agg, nagg = _aggregate(ip, ij, ix, strong, keep)
-    p0, wc = _fit_candidate(agg, nagg, w)
+    p0, wc = fit_candidate(agg, nagg, w)
     # two passes into the exact arrays: a scratch of A's size would be 1.5 GB at 1e7 spheres
     rowlen = np.empty(A.shape[0], np.int64)
     (_smooth_p_count_par if parallel else _smooth_p_count_ser)(ip, ij, strong, agg, rowlen)
@@ -637,7 +640,7 @@ class AMGPreconditioner:
             L = _Level()
             L.n = A.shape[0]
             L.A = A
-            L.ip, L.ij, L.ix = _csr_arrays(A)
+            L.ip, L.ij, L.ix = csr_arrays(A)
             L.par = L.n >= _PAR_MIN_ROWS
             L.blocks = blocks if L.par else 1
             d = (_diag_par if L.par else _diag_ser)(L.ip, L.ij, L.ix)
@@ -656,7 +659,7 @@ class AMGPreconditioner:
             if P.shape[1] == 0 or P.shape[1] >= L.n * 0.95:  # no coarsening progress
                 break
             Ac = galerkin(A, P, L.par)
-            L.P = _csr_arrays(P)
+            L.P = csr_arrays(P)
             L.R = _transpose(L.P[0], L.P[1], L.P[2], P.shape[1])
             A = Ac
         # coarsest: dense Cholesky of the diagonally scaled matrix
@@ -719,7 +722,7 @@ def pcg(A, b, x0, precond, *, atol_z: float, maxiter: int, z_weights=None):
     b = 0 returns the exact solution 0 at once. maxiter reached: converged False, last x (the CG
     iterate of least A-norm error) returned."""
     A = sp.csr_matrix(A)
-    ip, ij, ix = _csr_arrays(A)
+    ip, ij, ix = csr_arrays(A)
     b = np.ascontiguousarray(b, dtype=np.float64)
     n = b.shape[0]
     if not np.any(b):

@@ -12,11 +12,13 @@ from granucond_fmu.solvers.interface import SolveInfo
 from granucond_fmu.solvers.scaling import Scaled
 
 try:  # CHOLMOD: two orders of magnitude faster than SuperLU on 3D contact networks
-    from sksparse.cholmod import cholesky as _cholmod
+    from sksparse.cholmod import cholesky as cholmod_cholesky
 except Exception:  # pragma: no cover - depends on the machine
-    _cholmod = None
+    cholmod_cholesky = None
+# cholmod_cholesky: scikit-sparse's factorisation, None without it (DirectSolver then uses SuperLU);
+# public so that a test can stand for a machine without scikit-sparse by setting it to None
 
-BACKEND = "cholmod" if _cholmod is not None else "superlu"  # the factorisation DirectSolver uses
+BACKEND = "cholmod" if cholmod_cholesky is not None else "superlu"  # what DirectSolver factors with
 
 
 class DirectSolver:
@@ -29,8 +31,8 @@ class DirectSolver:
         t = time.perf_counter()
         self.sc = Scaled(A, fast=False)
         As = self.sc.As
-        if _cholmod is not None:
-            self._factor = _cholmod(As.tocsc())
+        if cholmod_cholesky is not None:
+            self._factor = cholmod_cholesky(As.tocsc())
         else:
             # symmetric mode, diagonal pivots only: the factor of an SPD matrix is L D L^T in LU
             # form (U = D L^T to rounding), which keeps precondition() symmetric (see there)

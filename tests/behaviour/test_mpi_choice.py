@@ -126,7 +126,7 @@ def test_solver_petsc_beside_mpi4py_on_mpich_is_refused_in_one_line():
     # mpi4py on MPICH as lammps_runtime.load gets it (MPICH's libmpi opened first), without LAMMPS
     before = ("import ctypes, os\n"
               "from granucond_fmu.dem import lammps_runtime\n"
-              "libs = [p for p in lammps_runtime._libmpi_candidates() if p.is_file()]\n"
+              "libs = [p for p in lammps_runtime.libmpi_candidates() if p.is_file()]\n"
               "if not libs:\n    print('SKIP no MPICH libmpi.so.12: ' + lammps_runtime.INSTALL)\n"
               "    sys.exit(0)\n"
               "import importlib.util\n"

@@ -511,7 +511,7 @@ def test_scene_hash_leaves_out_settings_at_their_default():
     of it changes the hash."""
     import dataclasses
 
-    from granucond_fmu.io.state_file import _canonical
+    from granucond_fmu.io.state_file import scene_hash
 
     @dataclasses.dataclass
     class Old:
@@ -523,8 +523,9 @@ def test_scene_hash_leaves_out_settings_at_their_default():
         added: float | None = None
         tol: float = 1e-3
 
-    assert _canonical(Old(a=2.0)) == _canonical(New(a=2.0))
-    assert _canonical(Old(a=2.0)) != _canonical(New(a=2.0, added=0.5))
-    assert _canonical(Old(a=2.0)) != _canonical(New(a=2.0, tol=2e-3))
+    # scene_hash takes any dataclass: these stand for a scene section before and after a key
+    assert scene_hash(Old(a=2.0)) == scene_hash(New(a=2.0))
+    assert scene_hash(Old(a=2.0)) != scene_hash(New(a=2.0, added=0.5))
+    assert scene_hash(Old(a=2.0)) != scene_hash(New(a=2.0, tol=2e-3))
     # 1 (int) is not the float default 1.0 of `a`: kept, so the hash sees the type change too
-    assert _canonical(New(a=1)) != _canonical(New())
+    assert scene_hash(New(a=1)) != scene_hash(New())

@@ -497,13 +497,13 @@ def test_cached_contacts_equal_a_fresh_full_search_at_every_chunk_of_a_pressed_d
     assert len(thrown) >= 3
     dem = LammpsDEM(sc, DEMSettings(skin=skin, velocities=v), motions={
         "lid": MeshMotion("servo", target_force=0.5, max_velocity=0.05)})
-    b0 = dem._verlet.builds
+    b0 = dem.verlet.builds
     touching, met = 0, set()
     for chunk in range(150):
         dem.step(5)
         pairs, walls = dem.contacts(mesh_order="scene")
         x = dem.positions()
-        c = pair_contacts(x, dem.r, dem._cell)
+        c = pair_contacts(x, dem.r, dem.verlet.box)  # the engine's periodic box (None here)
         o = np.lexsort((c.j, c.i))
         assert np.array_equal(pairs.i, c.i[o]) and np.array_equal(pairs.j, c.j[o]), chunk
         assert np.array_equal(pairs.d, c.d[o]), chunk
@@ -514,7 +514,7 @@ def test_cached_contacts_equal_a_fresh_full_search_at_every_chunk_of_a_pressed_d
     # the thrown pairs met (measured 11 of 29), and the list was both rebuilt as the bed moved
     # and reused between builds (measured 18 builds in 150 chunks; a rebuild at one skin of move
     # instead of skin/2 misses a contact at chunk 92)
-    builds = dem._verlet.builds - b0
+    builds = dem.verlet.builds - b0
     assert len(met) >= 5 and touching > 150 * 30
     assert 5 <= builds <= 75, builds
 
@@ -541,5 +541,5 @@ def test_blow_up_check_reads_the_largest_speed_reduced_by_lammps():
         else:
             d.step(3)
             assert d.positions()[2, 2] == pytest.approx(3 * dt * f * vmax, rel=1e-9)
-            assert "v" not in d._cache  # the velocities were not gathered
+            assert "v" not in d.gathered  # the velocities were not gathered
         d.close()

@@ -87,7 +87,9 @@ def drive(out: str, fail: str = "") -> int:
     return 0
 
 
-def _child(out, fail, distributed):
+def child_main(out, fail, distributed):
+    """What each child process of CHILD runs: drive() on one rank, or under
+    lammps_mpi.run_distributed on several; exits with its status."""
     from granucond_fmu.dem import lammps_mpi
 
     def fn():
@@ -97,7 +99,7 @@ def _child(out, fail, distributed):
 
 
 CHILD = ("import sys; sys.path.insert(0, {root!r}); import tests.dem.test_lammps_mpi as t; "
-         "t._child({out!r}, {fail!r}, {dist!r})")
+         "t.child_main({out!r}, {fail!r}, {dist!r})")
 
 
 def run_child(out, ranks: int, fail: str = "") -> subprocess.CompletedProcess:

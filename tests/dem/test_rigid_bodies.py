@@ -207,7 +207,7 @@ def test_body_force_reduction_matches_reference():
     x = np.array([[0, 0, 0], [0.8e-3, 0, 0], [5e-3, 0, 0], [5e-3, 0.7e-3, 0.2e-3], [-5e-3, 0, 0]])
     dem = _dem(_scene(x, R0, [0, 0, 1, 1, 2]), gravity=(0.3, -2.0, -9.81))
     _, _, s, *_ = dem.kernel_arguments()
-    b = dem._body_arguments()[0]
+    b = dem.rb.arrays(dem.sb, dem.dref)  # the Bodies tuple the step loop takes
     s.fbuf[:] = rng.normal(size=s.fbuf.shape)
     s.tbuf[:] = rng.normal(size=s.tbuf.shape) * 1e-3
     from granucond_fmu.dem.rigid_bodies import body_forces

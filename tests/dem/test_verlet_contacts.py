@@ -81,6 +81,6 @@ def test_largest_move_kernel_against_the_numpy_reference():
     y = x + rng.normal(0.0, 1e-4, x.shape)
     y[:, [0, 2]] = np.mod(y[:, [0, 2]], hi[[0, 2]])  # wrapped across the periodic faces
     side = np.where(box[2], hi - lo, 0.0)
-    m = np.sqrt(vc_mod._largest_move2(y, x, side, box[2]))
+    m = np.sqrt(vc_mod.largest_move2(y, x, side, box[2]))
     assert m == pytest.approx(largest_move_reference(y, x, box), rel=1e-12)
     assert m < 1e-3  # the wrap was taken off (a box side is 1e-2 m)

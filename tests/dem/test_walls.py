@@ -171,7 +171,7 @@ def test_history_survives_rebuild_and_sort():
     for a in ("x", "xref", "v", "w", "f", "tq", "r", "m", "minv", "I", "iinv", "mat", "tag"):
         setattr(d, a, np.ascontiguousarray(getattr(d, a)[perm]))
     d.cp = np.ascontiguousarray(inv[d.cp], np.int32)
-    d._build()
+    d.rebuild_lists()
     h1 = {int(d.tag[p]): d.wh[k].copy() for k, p in enumerate(d.cp) if d.was[k]}
     assert h0.keys() == h1.keys() and len(h0) == 3
     for k in h0:

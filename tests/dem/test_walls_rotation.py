@@ -132,7 +132,8 @@ def test_sphere_at_rest_on_a_spinning_disk_is_carried_at_the_disk_speed():
     # the body-frame contact search (centres turned back) agrees with a search on the turned
     # vertices
     _, w = d.contacts(mesh_order="scene")
-    ref = wall_contacts(d.positions(), d._scene_order(d.r), d.trimeshes())
+    # the radii in scene order: the sphere of scene index tag[k] sits in internal slot k
+    ref = wall_contacts(d.positions(), d.r[np.argsort(d.tag)], d.trimeshes())
     assert len(w.h) == len(ref.h) == 1
     assert np.abs(w.point - ref.point).max() < 1e-15 and abs(w.h[0] - ref.h[0]) < 1e-15
     # the drive: the bed's torque on the disk about its axis is minus the rate of change of the

@@ -164,14 +164,25 @@ def test_heat_advance_kernel_against_reference_with_sub_steps(heat_scene):
     assert a.heat.time == b.heat.time
 
 
+def _explicit_limit(h) -> float:
+    """min_i C_i / (sum of the conductances at i) [s] of HeatTransfer h's graph now, summed as
+    stable_step sums them (pairs i, pairs j, walls): the same number to the bit."""
+    s = np.zeros(len(h.T))
+    np.add.at(s, h.pi, h.H)
+    np.add.at(s, h.pj, h.H)
+    np.add.at(s, h.wp, h.wH)
+    with np.errstate(divide="ignore"):
+        return float(np.where(s > 0, h.C / s, np.inf).min())
+
+
 def test_stable_step_is_kept_per_contact_graph(heat_scene):
     sim = _sim(heat_scene)
     h = sim.heat
     lim = h.stable_step()
-    assert lim == h._stable_step()
+    assert lim == _explicit_limit(h)
     # a new graph (the contacts set again, conductances doubled): computed anew
     h.H = 2.0 * h.H
-    assert h.stable_step() == pytest.approx(h._stable_step(), rel=0) and h.stable_step() < lim
+    assert h.stable_step() == pytest.approx(_explicit_limit(h), rel=0) and h.stable_step() < lim
     # the explicit step's limit still guards step()
     with pytest.raises(Exception, match="stability"):
         h.step(1.01 * h.stable_step())
@@ -243,13 +254,13 @@ def test_advance_idle_moves_only_the_clock_and_only_where_nothing_can_happen(hea
 @pytest.mark.parametrize("kinds", [[True], [True, True], [True, False], [False, True, True],
                                    [True, False, True, False, True, False, True, True, False]])
 def test_unrolled_port_values_are_the_loop_to_the_bit(kinds):
-    from granucond_fmu.electrics.ports import _unrolled, outputs_loop
+    from granucond_fmu.electrics.ports import unrolled_port_values, outputs_loop
 
     rng = np.random.default_rng(len(kinds))
     k = len(kinds)
     rows = rng.normal(size=(k, k)).tolist()
     u = rng.normal(size=k).tolist()
-    fast = _unrolled(rows, kinds)
+    fast = unrolled_port_values(rows, kinds)
     if k > 8:
         assert fast is None  # the loop serves
         return

@@ -42,7 +42,7 @@ def test_plain_bed_shares_the_pair_arrays_and_solves_to_kirchhoff():
     net = build_network(gallery.fcc_bed(3000))
     assert net.ni is net.pi and net.nj is net.pj
     system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-10)
-    pa, pb, pg = system._edges[0]
+    pa, pb, pg = system.edges[0]
     assert pa is net.ni and pb is net.nj and pg is net.G
     st = system.solve([0.0, 1.0])
     x = st.potential[system.unknown_nodes[system.unknown_nodes < net.n_nodes]]
@@ -64,7 +64,7 @@ def test_floating_spheres_take_the_copying_path_with_the_same_physics():
     scene2 = gallery.make_scene(x, r, meshes=scene.electrodes(),
                                 materials=scene.materials)
     system = ElectricSystem(build_network(scene2), ["voltage", "voltage"], tol=1e-11)
-    assert system.floating_nodes == 2 and system._edges[0][0] is not system.net.ni
+    assert system.floating_nodes == 2 and system.edges[0][0] is not system.net.ni
     st = system.solve([0, 1])
     assert np.isnan(st.potential[-2:]).all()
     assert st.mesh_current[0] == pytest.approx(base.mesh_current[0], rel=1e-9)
@@ -100,10 +100,10 @@ def test_two_pass_prolongation_and_galerkin_equal_scipy():
     for parallel in (True, False):
         P, agg, _ = amg.build_prolongation(As, theta, omega, w, parallel)
         # reference: P0, A_f (strong entries + the lumped diagonal) and the Jacobi step by scipy
-        ip, ij, ix = amg._csr_arrays(As)
+        ip, ij, ix = amg.csr_arrays(As)
         d = As.diagonal()
-        strong, dfil = amg._strength_ser(ip, ij, ix, d, theta, w)
-        p0, _ = amg._fit_candidate(agg, int(agg.max()) + 1, w)
+        strong, dfil = amg.strength_serial(ip, ij, ix, d, theta, w)
+        p0, _ = amg.fit_candidate(agg, int(agg.max()) + 1, w)
         rows = np.flatnonzero(agg >= 0)
         P0 = sp.csr_matrix((p0[rows], (rows, agg[rows])), shape=P.shape)
         S = sp.csr_matrix((ix * strong, ij, ip), shape=As.shape)
@@ -158,13 +158,14 @@ def test_blocked_galerkin_equals_the_whole_product():
 def test_counting_cell_order_is_the_stable_argsort():
     """The counting sort of the neighbour search orders spheres as a stable argsort of their cell
     keys and gives each cell's first slot."""
-    from granucond_fmu.geometry.neighbors import _cell_starts, cell_order
+    from granucond_fmu.geometry.neighbors import cell_order
 
     keys = np.random.default_rng(5).integers(0, 97, 5000)
     order, start = cell_order(keys, 100)
     ref = np.argsort(keys, kind="stable")
     assert np.array_equal(order, ref)
-    assert np.array_equal(start, _cell_starts(keys[ref], 100))
+    # each cell's first slot: the running count of the keys below it (integers, exact)
+    assert np.array_equal(start, np.r_[0, np.cumsum(np.bincount(keys, minlength=100))])
     assert start[-1] == len(keys) and np.all(keys[order][start[3]:start[4]] == 3)
 
 
@@ -173,9 +174,9 @@ def test_bench_solver_lists_expand_all_and_refuse_a_bad_name_before_building():
     from granucond_fmu.solvers import registry
 
     every = [k for k in registry.SOLVERS if k != "petsc"] + ["pyamg"]
-    assert be._solver_names("all") == every
-    assert be._solver_names("cg_amg,all") == ["cg_amg"] + [k for k in every if k != "cg_amg"]
-    assert "direct" not in be._solver_names("all", registry.direct_limit() + 1)
-    assert be._solver_names("petsc, cg_amg,petsc") == ["petsc", "cg_amg"]
+    assert be.solver_names("all") == every
+    assert be.solver_names("cg_amg,all") == ["cg_amg"] + [k for k in every if k != "cg_amg"]
+    assert "direct" not in be.solver_names("all", registry.direct_limit() + 1)
+    assert be.solver_names("petsc, cg_amg,petsc") == ["petsc", "cg_amg"]
     with pytest.raises(SystemExit, match="unknown solver 'amg'"):
         be.run(10 ** 9, solver="cg_amg,amg", warm_up=False)  # refused before any bed is built

@@ -8,7 +8,7 @@ import scipy.sparse as sp
 from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.scene import schema
 from granucond_fmu.solvers import registry
-from granucond_fmu.solvers.scaling import Scaled, _scale_entries, scale_reference
+from granucond_fmu.solvers.scaling import Scaled, scale_reference
 
 
 def _grounded_grid(n=12, seed=0, contrast=1e6):
@@ -52,7 +52,9 @@ def test_scaling_kernel_matches_the_two_products():
     assert np.allclose(fast.toarray(), ref.toarray(), rtol=1e-15, atol=0)
     assert np.allclose(fast.diagonal(), 1.0, rtol=1e-15)
     assert (fast != fast.T).nnz == 0  # exactly symmetric
-    assert np.array_equal(_scale_entries(A.indptr, A.indices, A.data, s), fast.data)
+    # the one pass: each entry a_ij (s_i s_j) in CSR order, the kernel's arithmetic to the bit
+    row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    assert np.array_equal(A.data * (s[row] * s[A.indices]), fast.data)
     with pytest.raises(ValueError, match="zero diagonal"):
         Scaled(sp.csr_matrix(np.diag([1.0, 0.0])))
 
@@ -79,7 +81,7 @@ def test_every_registered_solver_solves_and_preconditions(name):
 def superlu(monkeypatch):
     """The direct solver as on a machine without scikit-sparse: SuperLU instead of CHOLMOD."""
     from granucond_fmu.solvers import direct
-    monkeypatch.setattr(direct, "_cholmod", None)
+    monkeypatch.setattr(direct, "cholmod_cholesky", None)
     monkeypatch.setattr(direct, "BACKEND", "superlu")
     assert registry.direct_backend() == "superlu"
     return direct
