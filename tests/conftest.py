@@ -1,12 +1,19 @@
 """Fixtures shared by the test packages (tests/<stage>/ mirrors granucond_fmu/<stage>/; behaviour
 tests of the CLI, the runs and the examples are in tests/behaviour/, the FMU's in tests/fmu/).
-Shared builders that are not fixtures (the small DEM scenes) are in tests/support.py."""
+Shared builders that are not fixtures (the small DEM scenes, fmu_src/testing.py) are in
+tests/support.py.
+
+The small static bed and its FMU are session fixtures here, not in tests/fmu/: the restart and
+the LAMMPS tests drive the same FMU, and one build serves every module (a build took 1.7 s here,
+five modules built it)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from tests.support import ROOT
+from tests.support import ROOT, testing
 
 
 @pytest.fixture(scope="session")
@@ -14,3 +21,26 @@ def root():
     """The repository root (README.md, examples/, fmu_src/, validation/)."""
     return ROOT
 
+
+@pytest.fixture(scope="session")
+def static_bed_toml(tmp_path_factory) -> Path:
+    """The small static copper bed as a scene file (testing.static_scene_toml: the seed's 500
+    spheres between the floor at 0 V and the lid at 10 mV, electric heating, heat transfer with
+    the floor a 293.15 K bath), written once per session. Read only: a test that changes the
+    scene writes its own copy."""
+    return testing.static_scene_toml(tmp_path_factory.mktemp("static_bed") / "heat.toml")
+
+
+@pytest.fixture(scope="session")
+def plain_bed_toml(static_bed_toml) -> Path:
+    """The same bed without heat transfer (heat=False), beside static_bed_toml; read only."""
+    return testing.static_scene_toml(static_bed_toml.parent / "plain.toml", heat=False)
+
+
+@pytest.fixture(scope="session")
+def static_bed_fmu(tmp_path_factory, static_bed_toml) -> Path:
+    """GranuCond.fmu built once per session for static_bed_toml (its scene_file starts at that
+    file; the floor and lid electrodes); skipped without pythonfmu. Read only: a test that needs
+    the file elsewhere copies it."""
+    pytest.importorskip("pythonfmu")
+    return testing.build_once(tmp_path_factory.mktemp("static_bed_fmu"), str(static_bed_toml))

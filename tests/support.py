@@ -1,7 +1,10 @@
-"""What several test modules share: the repository root and the small scenes the DEM and Simulation tests build on (each described where it is defined)."""
+"""What several test modules share: the repository root, fmu_src/testing.py (imported once, here)
+and the small scenes the DEM and Simulation tests build on (each described where it is defined).
+The session fixtures of the small static bed and its FMU are in tests/conftest.py."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +15,15 @@ from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInterac
                                  Particles, Scene)
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# fmu_src/testing.py: the FMU's helpers (build_once, static_scene_toml, Slave, the C host), also
+# used by the benchmark and the co-simulation example; fmu_src is no package, so it is imported
+# from its folder, once for every test module (`from tests.support import testing`)
+sys.path.insert(0, str(ROOT / "fmu_src"))
+try:
+    import testing  # noqa: E402,F401
+finally:
+    sys.path.remove(str(ROOT / "fmu_src"))
 
 
 # --- the DEM unit scene: spheres of one soft material "m" (E = 1e8 Pa), no electrodes ---------
@@ -34,15 +46,17 @@ def floor(size=0.02, n=4):
 
 
 # --- the Simulation's DEM bed: 64 copper spheres poured into a box die under a lid ----------
-def scene_text(duration=0.01, lid_z=0.0037, lid_motion="", conductivity="", extra=""):
+def scene_text(duration=0.01, lid_z=0.0037, lid_motion="", conductivity="", extra="",
+               output_interval=0.002, vtk_interval=0.004):
     """The DEM bed of these tests (gallery.poured_box_toml): 64 copper ("cu", E softened to 1 MPa)
     spheres of 0.45 mm poured into a 4.2 mm box die (the floor, 0 V, a 293.15 K bath) under a lid
-    at lid_z [m] and 10 mV, with electric heating and heat transfer every 10 DEM steps."""
+    at lid_z [m] and 10 mV, with electric heating and heat transfer every 10 DEM steps; probes
+    every output_interval [s], VTK frames every vtk_interval [s]."""
     return poured_box_toml(
         n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002, insert_height=0.004,
         die_half_width=0.0021, die_height=0.01, lid_z=lid_z, lid_size=0.0042, lid_voltage=0.01,
-        lid_motion=lid_motion, duration=duration, seed=3, output_interval=0.002,
-        vtk_interval=0.004, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
+        lid_motion=lid_motion, duration=duration, seed=3, output_interval=output_interval,
+        vtk_interval=vtk_interval, material="cu", thermal=True, beta=1.0, floor_temperature=293.15,
         heating=True, conductivity=conductivity, heat_interval=10, extra=extra)
 
 

@@ -397,17 +397,10 @@ def test_the_fmu_reports_the_full_state_at_1e12_contrast(tmp_path):
     a changed input (the fast path, port_outputs), and Y_a_b, against 1/R of the network."""
     pytest.importorskip("pythonfmu")
     pytest.importorskip("fmpy")
-    import sys
-    from pathlib import Path
-
     from granucond_fmu.scene import load_scene
 
-    fmu_src = str(Path(__file__).resolve().parents[2] / "fmu_src")
-    sys.path.insert(0, fmu_src)
-    try:
-        import testing
-    finally:
-        sys.path.remove(fmu_src)
+    from tests.support import testing
+
     scene = contrast_chain_toml(tmp_path)
     sim = Simulation(load_scene(scene), want_ports=True)
     sim.initialize()

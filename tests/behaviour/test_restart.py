@@ -23,25 +23,21 @@ import pytest
 from granucond_fmu import gallery
 from granucond_fmu.cli import main as cli_main
 from granucond_fmu.errors import GranuCondError
-from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
 from granucond_fmu.io import run as run_mod
 from granucond_fmu.io import state_file
 from granucond_fmu.io.vtk import PVDSeries
 from granucond_fmu.scene import parse_scene
 from granucond_fmu.simulation import Simulation
 
-SERVO = servo_motion_toml(target_force=0.5, max_velocity=0.05)
+from tests import support
+from tests.support import SERVO
 
 
 def scene_text(duration=0.006, output_interval=0.002, vtk_interval=0.004, extra=""):
-    """64 copper spheres poured into a box die under a servo lid (the bed of test_simulation),
-    with electric heating and heat transfer every 10 DEM steps (the floor a 293.15 K bath)."""
-    return poured_box_toml(
-        n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002, insert_height=0.004,
-        die_half_width=0.0021, die_height=0.01, lid_z=0.0037, lid_size=0.0042, lid_voltage=0.01,
-        lid_motion=SERVO, duration=duration, seed=3, output_interval=output_interval,
-        vtk_interval=vtk_interval, material="cu", thermal=True, beta=1.0,
-        floor_temperature=293.15, heating=True, heat_interval=10, extra=extra)
+    """The Simulation tests' bed (tests.support.scene_text: 64 copper spheres poured into a box
+    die, electric heating, heat transfer every 10 DEM steps) under the servo lid."""
+    return support.scene_text(duration, lid_motion=SERVO, extra=extra,
+                              output_interval=output_interval, vtk_interval=vtk_interval)
 
 
 def write_scene(folder, **kw) -> Path:
@@ -427,19 +423,14 @@ def test_run_of_a_static_scene(tmp_path, capsys):
 
 
 # --- the FMU's serialized state -------------------------------------------------------------------
-def test_fmu_refuses_bad_states_without_dying(tmp_path):
-    pytest.importorskip("pythonfmu")
+def test_fmu_refuses_bad_states_without_dying(static_bed_toml, static_bed_fmu, tmp_path):
     pytest.importorskip("fmpy")
     from fmpy.fmi1 import FMICallException
-    root = Path(__file__).resolve().parents[2]
-    sys.path.insert(0, str(root / "fmu_src"))
-    try:
-        import testing
-    finally:
-        sys.path.remove(str(root / "fmu_src"))
-    scene = testing.static_scene_toml(tmp_path / "heat.toml")
-    fmu = testing.build_once(tmp_path, str(scene))
-    bed = testing.Slave(fmu)
+
+    from tests.support import testing
+
+    scene = static_bed_toml
+    bed = testing.Slave(static_bed_fmu)
     try:
         bed.init(scene_file=str(scene))
         bed.step(1e-3)

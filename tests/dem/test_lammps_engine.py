@@ -410,19 +410,11 @@ def test_engines_agree_within_the_seed_scatter_on_the_ci_die():
 
 
 @needs_lammps
-def test_fmu_steps_a_lammps_bed_and_rolls_it_back(tmp_path):
-    pytest.importorskip("pythonfmu")
+def test_fmu_steps_a_lammps_bed_and_rolls_it_back(static_bed_fmu, tmp_path):
     pytest.importorskip("fmpy")
-    import sys
-    from pathlib import Path
+    from tests.support import testing
 
-    root = Path(__file__).resolve().parents[2]
-    sys.path.insert(0, str(root / "fmu_src"))
-    try:
-        import testing  # fmu_src/testing.py
-    finally:
-        sys.path.remove(str(root / "fmu_src"))
-    fmu = testing.build_once(tmp_path, str(testing.static_scene_toml(tmp_path / "heat.toml")))
+    fmu = static_bed_fmu  # the FMU of the small static bed: floor and lid, as the DEM bed here
     scene = tmp_path / "dyn.toml"
     scene.write_text(lammps_text(scene_text(duration=0.01, lid_motion=SERVO)))
     bed = testing.Slave(fmu)

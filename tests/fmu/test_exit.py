@@ -18,21 +18,18 @@ import pytest
 pytest.importorskip("pythonfmu")
 fmpy = pytest.importorskip("fmpy")
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py)
-
-sys.path.remove(str(ROOT / "fmu_src"))
+from tests.support import testing  # noqa: E402
 
 STEPS, H, V = 10, 1e-3, 0.01
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
+def built(tmp_path_factory, heat_scene, fmu_path):
+    """The session's FMU and its scene, a folder of this module's own for the processes' work
+    (the C host is compiled there) and the FMU extracted once for the C host."""
     d = tmp_path_factory.mktemp("fmu_exit")
-    scene = testing.static_scene_toml(d / "bed.toml")
-    fmu = testing.build_once(d, str(scene))
-    return {"dir": d, "scene": scene, "fmu": fmu, "unzip": Path(fmpy.extract(str(fmu)))}
+    return {"dir": d, "scene": heat_scene, "fmu": fmu_path,
+            "unzip": Path(fmpy.extract(str(fmu_path)))}
 
 
 @pytest.fixture(scope="module")

@@ -12,18 +12,8 @@ import pytest
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py)
-
-sys.path.remove(str(ROOT / "fmu_src"))
+from tests.support import ROOT, testing  # noqa: E402
 NS = 1_000_000_000  # libcosim counts time in nanoseconds
-
-
-@pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory, scene):
-    """GranuCond.fmu built for the 500-sphere bed (floor and lid, the scene of every test here)."""
-    return testing.build_once(tmp_path_factory.mktemp("fmu_hosts"), str(scene))
 
 
 @pytest.fixture(scope="session")
@@ -36,8 +26,9 @@ def source_fmu(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def scene(tmp_path_factory):
-    return testing.static_scene_toml(tmp_path_factory.mktemp("hosts") / "bed.toml")
+def scene(heat_scene):
+    """The 500-sphere bed of fmu_path (floor and lid), the scene of every test here."""
+    return heat_scene
 
 
 def _vrs(path):

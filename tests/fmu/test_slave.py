@@ -16,26 +16,11 @@ import pytest
 pytest.importorskip("pythonfmu")
 fmpy = pytest.importorskip("fmpy")
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py)
-
-sys.path.remove(str(ROOT / "fmu_src"))
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
+from tests.support import ROOT, testing  # noqa: E402
+
 ERROR = r"failed with status 3 \(error\)"  # fmpy's message for fmi2Error
-
-
-@pytest.fixture(scope="session")
-def scenes(tmp_path_factory):
-    d = tmp_path_factory.mktemp("scenes")
-    return {"heat": testing.static_scene_toml(d / "heat.toml"),
-            "plain": testing.static_scene_toml(d / "plain.toml", heat=False)}
-
-
-@pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory, scenes):
-    return testing.build_once(tmp_path_factory.mktemp("fmu"), str(scenes["heat"]))
 
 
 def same(a: dict, b: dict):

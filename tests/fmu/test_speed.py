@@ -20,7 +20,6 @@ from __future__ import annotations
 import gc
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,16 +33,7 @@ from granucond_fmu.scene import load_scene
 from granucond_fmu.simulation import Simulation
 from granucond_fmu.thermal.fixed_graph import advance_explicit, advance_explicit_reference
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py)
-
-sys.path.remove(str(ROOT / "fmu_src"))
-
-
-@pytest.fixture(scope="module")
-def heat_scene(tmp_path_factory):
-    return testing.static_scene_toml(tmp_path_factory.mktemp("speed") / "heat.toml")
+from tests.support import testing
 
 
 def _sim(path) -> Simulation:
@@ -228,8 +218,8 @@ def test_set_port_electrodes_refuses_what_set_electrodes_refuses(heat_scene):
 
 
 def test_advance_idle_moves_only_the_clock_and_only_where_nothing_can_happen(heat_scene,
-                                                                           tmp_path):
-    plain = testing.static_scene_toml(tmp_path / "plain.toml", heat=False)
+                                                                           plain_bed_toml):
+    plain = plain_bed_toml
     a, b = _sim(plain), _sim(plain)
     for t in (1e-3, 1e-3 + 1e-16, 0.5e-3, 7.25):  # a step, a step within the tolerance, back
         assert a.advance_idle(t)
@@ -271,11 +261,6 @@ def test_unrolled_port_values_are_the_loop_to_the_bit(kinds):
 
 # --- the FMU: fast paths against the same FMU with them off ----------------------------------
 
-@pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory, heat_scene):
-    return testing.build_once(tmp_path_factory.mktemp("fmu_speed"), str(heat_scene))
-
-
 def _slave_object(name):
     mod = sys.modules["granucond_bed_slave"]
     return next(o for o in gc.get_objects()
@@ -283,9 +268,8 @@ def _slave_object(name):
 
 
 @pytest.mark.parametrize("heat", [True, False])
-def test_fmu_fast_paths_give_the_reference_outputs(fmu_path, heat_scene, tmp_path, heat):
-    scene = heat_scene if heat else testing.static_scene_toml(tmp_path / "plain.toml",
-                                                              heat=False)
+def test_fmu_fast_paths_give_the_reference_outputs(fmu_path, heat_scene, plain_bed_toml, heat):
+    scene = heat_scene if heat else plain_bed_toml
     fast = testing.Slave(fmu_path, f"fast{heat}")
     ref = testing.Slave(fmu_path, f"ref{heat}")
     try:
@@ -318,10 +302,10 @@ def test_fmu_fast_paths_give_the_reference_outputs(fmu_path, heat_scene, tmp_pat
         ref.close()
 
 
-def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, tmp_path):
+def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, plain_bed_toml):
     from fmpy.fmi1 import FMICallException
 
-    scene = testing.static_scene_toml(tmp_path / "plain.toml", heat=False)
+    scene = plain_bed_toml
     s = testing.Slave(fmu_path, "hostile")
     try:
         s.init(scene_file=str(scene))

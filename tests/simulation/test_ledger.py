@@ -10,7 +10,6 @@ takes effect at the advance's end, the next window's start)."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,11 +18,7 @@ import pytest
 from granucond_fmu.scene.toml import load_scene
 from granucond_fmu.simulation import CHUNK, Simulation
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # (fmu_src is not a package)
-
-sys.path.remove(str(ROOT / "fmu_src"))
+from tests.support import testing
 
 
 @pytest.fixture(scope="module")
@@ -117,11 +112,11 @@ def test_owed_is_paid_on_the_next_heat_step(dem_scene):
     assert CHUNK > 3  # (no re-solve check in between: the chunk is not over)
 
 
-def test_static_path_is_exact_durations_bit_for_bit(tmp_path):
+def test_static_path_is_exact_durations_bit_for_bit(static_bed_toml):
     """The static bed (no DEM) advances its heat by the exact durations with the sources of each
     window: the Simulation's temperatures equal, bit for bit, a HeatTransfer driven by hand
     with the same sources and durations; nothing is owed and the ledger closes."""
-    scene = testing.static_scene_toml(tmp_path / "static.toml", heat=True)
+    scene = static_bed_toml
     sim = Simulation(load_scene(scene))
     sim.initialize()
     ref = Simulation(load_scene(scene))

@@ -7,8 +7,6 @@ main_material and its checked overrides."""
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,11 +16,7 @@ from granucond_fmu.electrics import probes
 from granucond_fmu.errors import SceneError
 from granucond_fmu.simulation import Simulation
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py: the small static bed as a scene file)
-
-sys.path.remove(str(ROOT / "fmu_src"))
+from tests.support import testing  # fmu_src/testing.py: the small static bed as a scene file
 
 
 def _direct(scene):
@@ -100,10 +94,10 @@ def test_set_electrodes_is_one_superposition_and_equals_set_electrode():
         a.set_electrodes([0.0, math.nan])
 
 
-def test_ports_suffice_only_for_a_static_bed_without_heat(tmp_path):
+def test_ports_suffice_only_for_a_static_bed_without_heat(static_bed_toml):
     assert _solved(gallery.cubic_lattice()[0]).ports_suffice()
     assert not Simulation(gallery.cubic_lattice()[0], want_ports=True).ports_suffice()  # no basis
-    heat = _solved(_load(testing.static_scene_toml(tmp_path / "heat.toml")))
+    heat = _solved(_load(static_bed_toml))
     assert not heat.ports_suffice()
 
 
@@ -113,9 +107,9 @@ def _load(path):
     return load_scene(path)
 
 
-def test_temperature_stats(tmp_path):
+def test_temperature_stats(static_bed_toml):
     assert all(math.isnan(x) for x in _solved(gallery.cubic_lattice()[0]).temperature_stats())
-    sim = _solved(_load(testing.static_scene_toml(tmp_path / "heat.toml")))
+    sim = _solved(_load(static_bed_toml))
     sim.advance(2e-3)
     T = sim.temperatures()
     assert sim.temperature_stats() == (float(T.mean()), float(T.max()))
@@ -131,9 +125,9 @@ def test_resumed_after_set_state():
     assert other.resumed is True
 
 
-def test_every_attribute_is_set_in_init(tmp_path):
+def test_every_attribute_is_set_in_init(static_bed_toml, tmp_path):
     """No method adds an attribute: what __init__ sets is all there is (static, heat, DEM)."""
-    for scene in (gallery.cubic_lattice()[0], _load(testing.static_scene_toml(tmp_path / "h.toml")),
+    for scene in (gallery.cubic_lattice()[0], _load(static_bed_toml),
                   _load(testing.dynamic_scene_toml(tmp_path / "d.toml", duration=1e-4))):
         sim = Simulation(scene, want_ports=True)
         names = set(vars(sim))
