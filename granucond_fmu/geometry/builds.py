@@ -3,6 +3,7 @@
     kernel, kernel_serial = two_builds(kernel)
     loop, loop_serial = two_builds(loop, parallel=False, serial_callees={"kernel": kernel_serial})
     by_size(n, kernel, kernel_serial)(...)      # the parallel build from PARALLEL_MIN items on
+    BUILDS["granucond_fmu.<stage>.<module>.kernel"]  # (parallel, serial): what was compiled
 
 Used by every stage with parallel loops over spheres, pairs or rows (geometry, network, thermal,
 dem; solvers/amg.py has its own pair of builds). numba compiles a build on its first call, so a
@@ -36,6 +37,10 @@ import numba as nb
 # against 30-100 us parallel), and a small scene compiles no parallel build at all
 PARALLEL_MIN = 4000
 
+# every pair two_builds made, by "<module>.<function>" of its source: (parallel build, serial
+# build), numba dispatchers whose .signatures say which builds a process has compiled or loaded
+BUILDS: dict = {}
+
 
 def by_size(n: int, parallel_build, serial_build):
     """The build of a kernel for n items: parallel from PARALLEL_MIN on, else serial."""
@@ -53,4 +58,6 @@ def two_builds(src, parallel: bool = True, serial_callees: dict | None = None):
     copy.__qualname__ = src.__qualname__ + "_serial"
     copy.__doc__ = f"Serial build of `{src.__name__}` (prange runs as range)."
     first = nb.njit(cache=True, parallel=True)(src) if parallel else nb.njit(cache=True)(src)
-    return first, nb.njit(cache=True)(copy)
+    pair = first, nb.njit(cache=True)(copy)
+    BUILDS[f"{src.__module__}.{src.__qualname__}"] = pair
+    return pair

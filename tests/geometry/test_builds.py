@@ -38,6 +38,7 @@ from granucond_fmu.geometry import mesh_contacts, neighbors
 from granucond_fmu.network import assembly, electrical_contact
 from granucond_fmu.thermal import conduction
 from granucond_fmu.dem import walls
+from granucond_fmu.geometry.builds import BUILDS
 import tempfile, pathlib
 d = pathlib.Path(tempfile.mkdtemp())
 write_seed_example(d, "seed_voltage")
@@ -47,7 +48,8 @@ sim.advance(2e-4)  # about 27 DEM steps
 for m, name in [(mesh_contacts, "_contact_pass"), (neighbors, "_pair_pass"),
                 (assembly, "_sort_merge"), (electrical_contact, "_pair_laws"),
                 (conduction, "_pair_conductance"), (walls, "_cand_pass")]:
-    print(name, len(getattr(m, name).signatures), len(getattr(m, name + "_serial").signatures))
+    par, ser = BUILDS[m.__name__ + "." + name]
+    print(name, len(par.signatures), len(ser.signatures))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
