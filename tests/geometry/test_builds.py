@@ -18,7 +18,7 @@ from granucond_fmu.thermal import conduction
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# (module, name of the parallel build; its serial twin is name + "_serial")
+# (module, its kernel compared here, by its key in builds.BUILDS: "<module>.<function>")
 TWINS = [(mesh_contacts, "_contact_pass"), (neighbors, "_pair_pass"),
          (assembly, "_sort_merge"), (electrical_contact, "_pair_laws"),
          (electrical_contact, "_pair_contact_points"), (conduction, "_pair_conductance")]
@@ -73,7 +73,7 @@ def test_parallel_and_serial_builds_agree_bit_for_bit():
     x = fcc_block(5000, r, 0.999, 0.3e-6, seed=4)
     rad = np.full(len(x), r)
     assert len(x) >= builds.PARALLEL_MIN
-    saved = {(m, n): getattr(m, n) for m, n in TWINS}
+    saved = {(m, n): builds.BUILDS[f"{m.__name__}.{n}"] for m, n in TWINS}
     out = {}
     try:
         for which in ("parallel", "serial"):
@@ -96,7 +96,8 @@ def test_parallel_and_serial_builds_agree_bit_for_bit():
     finally:
         for m, _ in TWINS:
             setattr(m, "by_size", builds.by_size)
-        assert all(getattr(m, n) is f for (m, n), f in saved.items())
+        assert all(builds.BUILDS[f"{m.__name__}.{n}"] is f for (m, n), f in saved.items())
+        assert all(m.by_size is builds.by_size for m, _ in TWINS)  # the routing undone
     assert len(out["parallel"][0]) > 10_000 and len(out["parallel"][3]) > 100
     for a, b in zip(out["parallel"], out["serial"]):
         assert a.dtype == b.dtype and np.array_equal(a, b)
