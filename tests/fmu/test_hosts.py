@@ -25,12 +25,6 @@ def source_fmu(tmp_path_factory):
         dest=tmp_path_factory.mktemp("source") / "PowerElectronics.fmu"))
 
 
-@pytest.fixture(scope="session")
-def scene(heat_scene):
-    """The 500-sphere bed of fmu_path (floor and lid), the scene of every test here."""
-    return heat_scene
-
-
 def _vrs(path):
     from fmpy import read_model_description
 
@@ -41,7 +35,7 @@ def _libcosim():
     return pytest.importorskip("libcosimpy.CosimExecution")
 
 
-def test_libcosim_steps_the_bed(fmu_path, scene):
+def test_libcosim_steps_the_bed(fmu_path, heat_scene):
     _libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -50,7 +44,7 @@ def test_libcosim_steps_the_bed(fmu_path, scene):
     vr = _vrs(fmu_path)
     ex = CosimExecution.from_step_size(step_size=NS // 1000)
     bed = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu_path), instance_name="bed"))
-    ex.string_initial_value(bed, vr["scene_file"], str(scene))
+    ex.string_initial_value(bed, vr["scene_file"], str(heat_scene))
     ex.real_initial_value(bed, vr["lid.voltage"], 0.02)
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
@@ -64,7 +58,7 @@ def test_libcosim_steps_the_bed(fmu_path, scene):
     assert got["joule_power"] == pytest.approx(0.02 * got["lid.current"], rel=1e-7)
 
 
-def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, scene):
+def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, heat_scene):
     _libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -75,7 +69,7 @@ def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, sce
     ex = CosimExecution.from_step_size(step_size=int(h * NS))
     bed = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu_path), instance_name="bed"))
     src = ex.add_local_slave(CosimLocalSlave(fmu_path=str(source_fmu), instance_name="bank"))
-    ex.string_initial_value(bed, vb["scene_file"], str(scene))
+    ex.string_initial_value(bed, vb["scene_file"], str(heat_scene))
     ex.real_initial_value(bed, vb["lid.voltage"], 0.0)
     C, V0, Rs = 500.0, 0.2, 2e-5
     ex.integer_initial_value(src, vs["mode"], 0)
