@@ -12,18 +12,8 @@ import pytest
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "fmu_src"))
-import testing  # noqa: E402  (fmu_src/testing.py)
-
-sys.path.remove(str(ROOT / "fmu_src"))
+from tests.support import ROOT, testing  # noqa: E402
 NS = 1_000_000_000  # libcosim counts time in nanoseconds
-
-
-@pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory, scene):
-    """GranuCond.fmu built for the 500-sphere bed (floor and lid, the scene of every test here)."""
-    return testing.build_once(tmp_path_factory.mktemp("fmu_hosts"), str(scene))
 
 
 @pytest.fixture(scope="session")
@@ -33,11 +23,6 @@ def source_fmu(tmp_path_factory):
     return Path(FmuBuilder.build_FMU(
         ROOT / "examples" / "cosim" / "granucond_example_power_electronics.py",
         dest=tmp_path_factory.mktemp("source") / "PowerElectronics.fmu"))
-
-
-@pytest.fixture(scope="session")
-def scene(tmp_path_factory):
-    return testing.static_scene_toml(tmp_path_factory.mktemp("hosts") / "bed.toml")
 
 
 def _vrs(path):
@@ -50,7 +35,7 @@ def _libcosim():
     return pytest.importorskip("libcosimpy.CosimExecution")
 
 
-def test_libcosim_steps_the_bed(fmu_path, scene):
+def test_libcosim_steps_the_bed(fmu_path, heat_scene):
     _libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -59,7 +44,7 @@ def test_libcosim_steps_the_bed(fmu_path, scene):
     vr = _vrs(fmu_path)
     ex = CosimExecution.from_step_size(step_size=NS // 1000)
     bed = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu_path), instance_name="bed"))
-    ex.string_initial_value(bed, vr["scene_file"], str(scene))
+    ex.string_initial_value(bed, vr["scene_file"], str(heat_scene))
     ex.real_initial_value(bed, vr["lid.voltage"], 0.02)
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
@@ -73,7 +58,7 @@ def test_libcosim_steps_the_bed(fmu_path, scene):
     assert got["joule_power"] == pytest.approx(0.02 * got["lid.current"], rel=1e-7)
 
 
-def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, scene):
+def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, heat_scene):
     _libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -84,7 +69,7 @@ def test_libcosim_capacitor_discharges_through_the_bed(fmu_path, source_fmu, sce
     ex = CosimExecution.from_step_size(step_size=int(h * NS))
     bed = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu_path), instance_name="bed"))
     src = ex.add_local_slave(CosimLocalSlave(fmu_path=str(source_fmu), instance_name="bank"))
-    ex.string_initial_value(bed, vb["scene_file"], str(scene))
+    ex.string_initial_value(bed, vb["scene_file"], str(heat_scene))
     ex.real_initial_value(bed, vb["lid.voltage"], 0.0)
     C, V0, Rs = 500.0, 0.2, 2e-5
     ex.integer_initial_value(src, vs["mode"], 0)
