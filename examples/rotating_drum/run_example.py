@@ -94,7 +94,7 @@ def run(scene_path=SCENE, log=print):
         rows.append((math.degrees(w * dem.time), dem.time, ang_cm, ang_fit, rms, drive, moment))
         log(f"{rows[-1][0]:6.1f} deg  t = {dem.time:.3f} s  angle {ang_cm:5.1f} (cm) "
             f"{ang_fit:5.1f} (fit) deg  drive {drive:.3e} N m  M g x_cm {moment:.3e} N m")
-    return np.array(rows), dem.n, dem.positions(), dem._scene_order(dem.r)
+    return np.array(rows), dem.n, dem.positions(), dem.r[np.argsort(dem.tag)]  # radii, scene order
 
 
 def plot(rows, n, png, runtime=None, final=None):
