@@ -235,8 +235,9 @@ def _run_scene(args, scene=None):
 
     from granucond_fmu.io.plots import plot_all
     from granucond_fmu.io.progress import Progress
-    from granucond_fmu.io.run import resume, run
     from granucond_fmu.simulation import Simulation
+    from granucond_fmu.simulation.run_folder import run_folder
+    from granucond_fmu.simulation.run_loop import resume
 
     scene = scene_of(args.scene) if scene is None else scene
     refuse_lammps_with_petsc(scene)
@@ -247,8 +248,8 @@ def _run_scene(args, scene=None):
     # a static bed (no [simulation]) has no time to show progress over
     progress = (Progress(sim.end_time, quiet=args.quiet, t0=sim.time) if sim.end_time > 0
                 else None)
-    summary = run(sim, out, progress=progress, log=lambda s: print(s, file=sys.stderr),
-                  resume=extra)
+    summary = run_folder(sim, out, progress=progress, log=lambda s: print(s, file=sys.stderr),
+                         resume=extra)
     if progress is not None:
         progress.close()
     code = 128 + summary.signal if summary.interrupted else 0

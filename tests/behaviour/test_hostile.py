@@ -516,13 +516,14 @@ def test_netlist_output_that_cannot_be_a_file(tmp_path, capsys, target):
 
 def _deny_writes_under(monkeypatch, folder: Path):
     """Writes below `folder` raise PermissionError, as in a read-only folder: chmod when not root
-    (root writes anywhere), else a patched open (io.outputs and io.run write through open)."""
+    (root writes anywhere), else a patched open (io.outputs and the run's writers, io.probes_csv
+    and io.files, write through open)."""
     if os.geteuid() != 0:
         folder.chmod(0o555)
         return
     import builtins
 
-    from granucond_fmu.io import outputs, run
+    from granucond_fmu.io import files, outputs, probes_csv
 
     real = builtins.open
 
@@ -532,7 +533,8 @@ def _deny_writes_under(monkeypatch, folder: Path):
         return real(file, mode, *a, **kw)
 
     monkeypatch.setattr(outputs, "open", guarded, raising=False)
-    monkeypatch.setattr(run, "open", guarded, raising=False)
+    monkeypatch.setattr(probes_csv, "open", guarded, raising=False)
+    monkeypatch.setattr(files, "open", guarded, raising=False)
 
 
 @pytest.mark.parametrize("command", ["solve", "run"])
@@ -554,9 +556,9 @@ def test_read_only_output_folder(tmp_path, capsys, monkeypatch, command):
 def test_full_disk_while_writing_probes_keeps_the_rows_written(tmp_path, capsys, monkeypatch):
     """ENOSPC at the 4th probes row: one line naming probes.csv, exit 2, the header and the three
     rows before kept (finite resistances)."""
-    from granucond_fmu.io import run as io_run
+    from granucond_fmu.io import probes_csv
 
-    real_writer = io_run.csv.writer
+    real_writer = probes_csv.csv.writer
 
     class Full:
         def __init__(self, fh, *a, **kw):
@@ -568,7 +570,7 @@ def test_full_disk_while_writing_probes_keeps_the_rows_written(tmp_path, capsys,
                 raise OSError(errno.ENOSPC, "No space left on device", self.fh.name)
             return self.w.writerow(row)
 
-    monkeypatch.setattr(io_run.csv, "writer", Full)
+    monkeypatch.setattr(probes_csv.csv, "writer", Full)
     path = write_case(tmp_path, DYN, CSV, {})
     out = tmp_path / "out"
     assert main(argv_of("run", path, out)) == 2

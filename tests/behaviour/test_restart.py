@@ -24,11 +24,13 @@ from granucond_fmu import gallery
 from granucond_fmu.cli import main as cli_main
 from granucond_fmu.errors import GranuCondError
 from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
-from granucond_fmu.io import run as run_mod
+from granucond_fmu.io import files as io_files
 from granucond_fmu.io import state_file
 from granucond_fmu.io.vtk import PVDSeries
 from granucond_fmu.scene import parse_scene
 from granucond_fmu.simulation import Simulation
+from granucond_fmu.simulation.run_folder import run_folder as run_in
+from granucond_fmu.simulation.run_loop import resume
 
 SERVO = servo_motion_toml(target_force=0.5, max_velocity=0.05)
 
@@ -73,8 +75,8 @@ def run_folder(scene_path, out, *, progress=None, restart=None, duration=None):
     if duration is not None:
         sc.simulation["duration"] = duration
     sim = Simulation(sc)
-    extra = run_mod.resume(sim, restart) if restart is not None else None
-    summary = run_mod.run(sim, out, progress=progress, log=lambda s: None, resume=extra)
+    extra = resume(sim, restart) if restart is not None else None
+    summary = run_in(sim, out, progress=progress, log=lambda s: None, resume=extra)
     return sim, summary
 
 
@@ -223,7 +225,7 @@ def test_sigterm_from_outside_stops_cleanly_and_continues(tmp_path):
     assert p.returncode == 143, stderr
     assert "Traceback" not in stderr and "interrupted at t =" in stderr and "(SIGTERM)" in stderr
     sim = Simulation(parse_scene(long.read_text()))
-    extra = run_mod.resume(sim, out / "restart.granucond")
+    extra = resume(sim, out / "restart.granucond")
     assert 0.002 <= sim.time < 0.2 and extra["run"]["rows"] >= 2
     # continued into the same folder to two output intervals past the interruption (where the
     # signal lands depends on the machine's speed): the uninterrupted run to that time
@@ -394,14 +396,14 @@ def test_full_disk_keeps_the_last_good_restart_file(tmp_path, monkeypatch, capsy
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real(fd)
 
-    monkeypatch.setattr(run_mod.os, "fsync", fsync)
+    monkeypatch.setattr(io_files.os, "fsync", fsync)
     code = cli_main(["run", str(path), "--out", str(out), "--quiet", "--no-plot"])
     err = capsys.readouterr().err
     assert code == 2 and "No space left on device" in err and "last good restart" in err, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in out.iterdir() if "tmp" in p.name) == []
     sim = Simulation(parse_scene(text))
-    extra = run_mod.resume(sim, out / "restart.granucond")  # the last good one
+    extra = resume(sim, out / "restart.granucond")  # the last good one
     assert sim.time == pytest.approx(0.004, abs=sim.dem.dt)
     rows = (out / "probes.csv").read_text().splitlines()
     assert len(rows) - 1 >= extra["run"]["rows"] == 3
