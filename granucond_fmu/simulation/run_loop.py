@@ -213,6 +213,30 @@ def _schedule_for(sim, out: Path, resume: dict | None, eps: float) -> tuple[Sche
     return sched, same_folder
 
 
+def _progress_hook(progress):
+    """The on_step of Simulation.advance that shows the time, the bed's resistance [Ohm] and the
+    solves on `progress` (None: nothing shown)."""
+
+    def on_step(sim):
+        if progress is not None:
+            res = sim.result
+            progress.update(sim.time, resistance=(res.electric_resistance if res else None),
+                            solves=sim.solves)
+
+    return on_step
+
+
+def _standing_on(sched: Schedule, t: float, eps: float) -> tuple:
+    """(row, frame): t [s] for the grid row and frame of a continued run that stands on its last
+    one already (written before the restart), else None."""
+    row = frame = None
+    if sched.next_out and abs(grid_time(sched.next_out - 1, sched.dt_out) - t) <= eps:
+        row = t
+    if sched.next_vtk and abs(grid_time(sched.next_vtk - 1, sched.dt_vtk) - t) <= eps:
+        frame = t
+    return row, frame
+
+
 def run(sim, out, observers, *, progress=None, log=print, resume: dict | None = None,
         stop_note: str = "writing the row, the frame and the checkpoint of this moment"
         ) -> RunSummary:
@@ -233,8 +257,8 @@ def run(sim, out, observers, *, progress=None, log=print, resume: dict | None = 
     sim.initialize()
     first = sim.probe_values()
     end_at = end_on_grid(sched, end, eps)
-    rows_data = []
-    frames = [0]
+    rows_data = []  # the rows given by this run
+    frames = 0  # the frames given by this run
 
     def due(k, dt):
         t = grid_time(k, dt)
@@ -247,31 +271,21 @@ def run(sim, out, observers, *, progress=None, log=print, resume: dict | None = 
         rows_data.append(values)
 
     def frame():
+        nonlocal frames
         snap = sim.snapshot()
         for o in observers:
             o.on_frame(sim.time, snap)
-        frames[0] += 1
+        frames += 1
 
     def checkpoint():
         blob = sim.get_state(extra={"run": sched.plain()})
         for o in observers:
             o.on_checkpoint(sim.time, blob)
 
-    def on_step(_sim):
-        if progress is not None:
-            res = _sim.result
-            progress.update(_sim.time, resistance=(res.electric_resistance if res else None),
-                            solves=_sim.solves)
-
-    row_at = frame_at = None  # the time of the last row and frame given
+    on_step = _progress_hook(progress)
+    # the time of the last row and frame given (a run continued in its folder may stand on them)
+    row_at, frame_at = _standing_on(sched, sim.time, eps) if same_folder else (None, None)
     failed = None  # a SimulationError that stopped the run (raised after the end is written)
-    if same_folder:  # a continued run that stands on its last grid row or frame already
-        if sched.next_out and \
-                abs(grid_time(sched.next_out - 1, sched.dt_out) - sim.time) <= eps:
-            row_at = sim.time
-        if sched.next_vtk and \
-                abs(grid_time(sched.next_vtk - 1, sched.dt_vtk) - sim.time) <= eps:
-            frame_at = sim.time
     stopped = False
     caught = _Signals()
     try:
@@ -320,7 +334,7 @@ def run(sim, out, observers, *, progress=None, log=print, resume: dict | None = 
     finally:
         for o in observers:
             o.close()
-    return RunSummary(time=sim.time, rows=len(rows_data), frames=frames[0], solves=sim.solves,
+    return RunSummary(time=sim.time, rows=len(rows_data), frames=frames, solves=sim.solves,
                       seconds=time.perf_counter() - t0, interrupted=stopped,
                       files=[f for o in observers for f in o.files], first=first,
                       last=sim.probe_values(), rows_data=rows_data,
