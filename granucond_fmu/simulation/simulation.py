@@ -47,6 +47,7 @@ from granucond_fmu.network.build import update_resistivity
 from granucond_fmu.network.resistivity import ResistivityCoupling
 from granucond_fmu.simulation import dynamics, saved_state
 from granucond_fmu.simulation.probe_row import probe_row
+from granucond_fmu.simulation.snapshot import snapshot
 from granucond_fmu.simulation.electric_bed import (ElectricBed, PortOutputs, Result,
                                                     electrode_power, electrode_values)
 from granucond_fmu.simulation.ledger import EnergyLedger
@@ -96,7 +97,6 @@ class Simulation:
     solves = property(lambda self: self.electrics.solves)
     superpositions = property(lambda self: self.electrics.superpositions)
     solve_enabled = property(lambda self: self.electrics.solve_enabled)
-    want_ports = property(lambda self: self.electrics.want_ports)
 
     # --- set-up --------------------------------------------------------------------------------
     @property
@@ -325,13 +325,11 @@ class Simulation:
         return True
 
     def step(self, t_end: float, inputs=None, *, full: bool = False) -> StepOutputs:
-        """Advance to t_end [s] with the electrode values `inputs` held (None: unchanged) and
-        return what changed, by the cheapest sufficient path (stepping.StepPolicy.step)."""
+        """Advance to t_end [s] with `inputs` held (None: unchanged): what changed (stepping.py)."""
         return self.stepping.step(self, t_end, inputs, full)
 
     def outputs(self, inputs=None, *, full: bool = False) -> StepOutputs:
-        """The outputs at the current time for the electrode values `inputs` (None: the current
-        ones), by the cheapest sufficient path (stepping.StepPolicy.outputs)."""
+        """The outputs now for the electrode values `inputs` (None: the current ones; stepping.py)."""
         return self.stepping.outputs(self, inputs, full)
 
     # --- rho(T) --------------------------------------------------------------------------------
@@ -418,16 +416,14 @@ class Simulation:
             else:
                 self.set_solve_system(change)
 
-    def _set_motion(self, mesh_id, motion: dict) -> None:
+    def _set_motion(self, mesh_id, motion: dict) -> None:  # a timed change of a mesh motion
         if self.dem is None:
             raise SceneError(f"mesh {mesh_id!r} gets a motion, but the bed is static (no "
                              "[simulation], or frozen particles)", key="motion", value=mesh_id)
         self.dem.set_motion(mesh_id, dynamics.mesh_motion(motion))
 
     def advance(self, t_end: float, *, on_step=None, stop=None) -> bool:
-        """Advance to time t_end [s]: DEM steps (if anything moves), re-solves when due, heat
-        transfer, timed changes; returns True when t_end is reached.
-
+        """Advance to time t_end [s] (DEM steps, re-solves, heat, timed changes); True at t_end.
         The DEM steps on its own grid, dem.time = dem.steps * dt: an advance takes the whole
         steps up to t_end and carries the remainder, so the steps taken do not depend on how time
         is cut into advances. on_step(sim) is called after each chunk (progress); stop() is asked
@@ -520,9 +516,13 @@ class Simulation:
         """The probes.csv row now (probe_row.probe_row: its columns and units)."""
         return probe_row(self)
 
+    def snapshot(self):
+        """The bed now as plain arrays for the frame writers (snapshot.snapshot)."""
+        return snapshot(self)
+
     # --- state ---------------------------------------------------------------------------------
     def parts(self) -> dict:
-        """The objects whose state a saved state holds, by name (saved_state composes them)."""
+        """The parts whose state a saved state holds, by name (saved_state composes them)."""
         return {"electrics": self.electrics, "policy": self.policy, "timeline": self.timeline,
                 "ledger": self.ledger}
 
@@ -554,7 +554,7 @@ class Simulation:
 
     def restored_parts(self):
         """Fresh parts of this Simulation's scene, for saved_state to fill."""
-        return {"electrics": self._new_electrics(self.want_ports),
+        return {"electrics": self._new_electrics(self.electrics.want_ports),
                 "policy": ResolvePolicy(self.scene.skin_distance(), self.electrode_ids, None),
                 "timeline": Timeline(self.scene.modifications), "ledger": EnergyLedger(),
                 "resistivity": ResistivityCoupling(self.scene) if self.resistivity is not None
