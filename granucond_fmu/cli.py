@@ -13,7 +13,7 @@ import json
 import os
 import sys
 
-from granucond_fmu.errors import GranuCondError
+from granucond_fmu.errors import MPI_CONFLICT, GranuCondError
 
 
 def _fmt(v, unit=""):
@@ -222,10 +222,8 @@ def refuse_lammps_with_petsc(scene) -> None:
     LAMMPS links MPICH, Debian's PETSc Open MPI)."""
     if ((scene.simulation or {}).get("engine") == "lammps"
             and scene.conductivity.solver == "petsc"):
-        from granucond_fmu.dem.lammps_runtime import PETSC_CONFLICT
-
         raise GranuCondError(f"{scene.file or 'the scene'}: solver = 'petsc' with engine = "
-                             f"'lammps': {PETSC_CONFLICT}")
+                             f"'lammps': {MPI_CONFLICT}")
 
 
 def _run_scene(args, scene=None):

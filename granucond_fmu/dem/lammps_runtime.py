@@ -29,7 +29,6 @@ import numpy as np
 from granucond_fmu.errors import MPI_CONFLICT, SetupError
 
 INSTALL = 'pip install "granucond_fmu[lammps]"  (PyPI\'s LAMMPS 22 Jul 2025 with MPICH)'
-PETSC_CONFLICT = MPI_CONFLICT  # errors.MPI_CONFLICT: one MPI per process
 
 
 def _libmpi_candidates():
@@ -64,7 +63,7 @@ def load():
     if importlib.util.find_spec("lammps") is None:
         raise SetupError(f"engine 'lammps' needs the LAMMPS Python module: {INSTALL}")
     if "petsc4py.PETSc" in sys.modules:  # Open MPI is in this process already
-        raise SetupError(f"engine 'lammps' after solver 'petsc' in one process: {PETSC_CONFLICT}")
+        raise SetupError(f"engine 'lammps' after solver 'petsc' in one process: {MPI_CONFLICT}")
     # forced, not a default: an Open MPI choice inherited from a `petsc` process would make
     # mpi4py load Open MPI beside the MPICH that liblammps links (one MPI per process)
     os.environ["MPI4PY_MPIABI"] = "mpich"

@@ -53,17 +53,3 @@ def pair_keys(tag, i, j, ntag):
     hi = np.maximum(ti, tj)
     return lo * ntag + hi, np.where(ti < tj, 1.0, -1.0)
 
-
-@nb.njit(cache=True, parallel=True)
-def moved_beyond(x, xref, limit):
-    """Number of spheres displaced by more than `limit` [m] since xref."""
-    c = 0
-    lim2 = limit * limit
-    for p in nb.prange(x.shape[0]):
-        d0 = x[p, 0] - xref[p, 0]
-        d1 = x[p, 1] - xref[p, 1]
-        d2 = x[p, 2] - xref[p, 2]
-        if d0 * d0 + d1 * d1 + d2 * d2 > lim2:
-            c += 1
-    return c
-

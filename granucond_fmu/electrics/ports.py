@@ -1,4 +1,4 @@
-"""The electrode port relation of an unchanged network, from k basis solves (ARCHITECTURE.md).
+"""The electrode port relation of an unchanged network, from k basis solves (docs/architecture.md).
 
 The potentials are linear in the electrode values u (V for voltage electrodes, A for current ones):
 x = X u with X (n_unknowns, k) the responses to unit values. The electrodes then obey the hybrid

@@ -7,7 +7,7 @@ unknown node whose Kirchhoff row is its current balance, so the prescribed curre
 precision. Only nodes that a path of positive conductance joins to a voltage electrode are unknowns;
 the rest are floating: their potential is NaN and their currents zero.
 
-Checks reported with every solve (ARCHITECTURE.md): the per-node scaled residual
+Checks reported with every solve (docs/architecture.md): the per-node scaled residual
 max |b - A x|_u / (A_uu span), the error estimate the solver stopped on, the balance of the electrode
 currents |sum_m I_m| / max |I_m| (fails for an unconverged solve), and the power balance
 sum G dV^2 = sum V_m I_m (holds even for unconverged CG, so it certifies the bookkeeping only).

@@ -1,6 +1,6 @@
 """The contact network: electric nodes (one per conducting body) and edges with conductances.
 
-The network does not know where its contacts came from (ARCHITECTURE.md): `build_network` makes it
+The network does not know where its contacts came from (docs/architecture.md): `build_network` makes it
 from a Scene and its geometric contacts; `ContactNetwork(...)` takes arrays exported by any DEM code.
 """
 

@@ -1,7 +1,7 @@
 """Laws of one electrical contact: contact area, wire length and conductance, each a pure function.
 
 Conductance, not resistance, is the quantity carried through the code: a vanishing contact is a zero
-conductance, never an infinite resistance (ARCHITECTURE.md). All functions work elementwise on numpy
+conductance, never an infinite resistance (docs/architecture.md). All functions work elementwise on numpy
 arrays (or scalars) in SI units.
 
     G = A_c / (alpha l_c rho)                  seed, eq. (1), inverted
@@ -69,11 +69,6 @@ def wall_contact_area(r, h, ratio, hertz: bool):
     r = np.asarray(r, float)
     delta = (r - np.asarray(h, float)) * ratio
     return hertz_area(r, delta) if hertz else overlap_area_wall(r, r - delta)
-
-
-def contact_radius(area):
-    """Radius sqrt(A/pi) [m] of a circular contact of area A [m^2]."""
-    return np.sqrt(np.asarray(area, float) / np.pi)
 
 
 def conductance(area, length, alpha, rho):

@@ -60,9 +60,6 @@ def installed() -> bool:
     return importlib.util.find_spec("petsc4py") is not None
 
 
-LAMMPS_CONFLICT = MPI_CONFLICT  # errors.MPI_CONFLICT: one MPI per process
-
-
 def other_mpi_loaded() -> str | None:
     """What in this process holds an MPI other than PETSc's Open MPI (LAMMPS on MPICH, or mpi4py
     on MPICH), or None; looked up in sys.modules, nothing is imported."""
@@ -87,7 +84,7 @@ def import_petsc():
         other = other_mpi_loaded()
         if other == "LAMMPS":
             raise SetupError(f"solver 'petsc' after engine 'lammps' in one process: "
-                             f"{LAMMPS_CONFLICT}")
+                             f"{MPI_CONFLICT}")
         if other is not None:
             raise SetupError(f"solver 'petsc' in a process whose MPI is {other}: PETSc (Debian's) "
                              "links Open MPI and one process holds one MPI; use solver 'cg_amg' "

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from granucond_fmu.errors import MPI_CONFLICT
 from granucond_fmu.solvers import petsc, petsc_mpi
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -119,7 +120,7 @@ def test_solver_petsc_after_lammps_is_refused_in_one_line():
               "if why is not None:\n    print('SKIP ' + why)\n    sys.exit(0)\n")
     got = _outcome(_child(_AFTER.format(before=before)))
     assert got == ["REFUSED solver 'petsc' after engine 'lammps' in one process: "
-                   + petsc.LAMMPS_CONFLICT, "PETSC_LOADED False"]
+                   + MPI_CONFLICT, "PETSC_LOADED False"]
 
 
 def test_solver_petsc_beside_mpi4py_on_mpich_is_refused_in_one_line():

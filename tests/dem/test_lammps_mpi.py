@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from granucond_fmu.dem import lammps_runtime
+from granucond_fmu.errors import MPI_CONFLICT
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -240,7 +241,7 @@ def test_engine_lammps_with_solver_petsc_is_refused_in_one_line(tmp_path, capsys
     assert main(["run", str(scene), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     expect = (f"granucond: error: {scene}: solver = 'petsc' with engine = 'lammps': "
-              f"{lammps_runtime.PETSC_CONFLICT}")
+              f"{MPI_CONFLICT}")
     assert err == [expect]
     assert not (tmp_path / "out").exists()  # refused before anything ran
 
