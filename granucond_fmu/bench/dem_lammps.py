@@ -1,5 +1,5 @@
 """`granucond bench dem --engine granucond,lammps --ranks 1,2 --chunk 100`: the DEM coupled to the
-electrics, engine against engine, on the bench bed of bench/dem.py (the LAMMPS anchor's settled
+electrics, engine against engine, on the bench bed of bench/bed.py (the LAMMPS anchor's settled
 bed of 10,000 spheres replicated along x to --particles, its contact law and time step).
 
 Each engine advances in chunks of --chunk steps, and after every chunk does what the Simulation
@@ -29,13 +29,13 @@ import time
 
 import numpy as np
 
-from granucond_fmu.bench import dem as dem_bench
+from granucond_fmu.bench.bed import bench_scene
 
 RHO_E = 1.7e-8  # [Ohm m] the spheres' resistivity (copper's), for the network build only
 
 
 def make_engine(engine: str, rx: int):
-    scene, settings, w = dem_bench.bench_scene(rx, resistivity=RHO_E)
+    scene, settings, w = bench_scene(rx, resistivity=RHO_E)
     if engine == "lammps":
         from granucond_fmu.dem.lammps_engine import LammpsDEM
 

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from granucond_fmu.bench.dem import DMIN, E, E_REST, MU, NU, RHO, SKIN, bed
+from granucond_fmu.bench.bed import DMIN, E, E_REST, MU, NU, RHO, SKIN, bed
 from granucond_fmu.dem import DEM, DEMSettings
 from granucond_fmu.dem.contact_model import pair_forces_reference
 from granucond_fmu.dem.integrate import verlet_reference
