@@ -39,12 +39,11 @@ def given_pair_contacts(x, radius, i, j, box=None, touching=True) -> PairContact
     return PairContacts(i, j, d, shift)
 
 
-def scene_pair_contacts(scene) -> PairContacts:
-    """The sphere-sphere contacts of a static scene as it is now: the pairs another engine gave
-    (`scene.particles.pairs`, from a pair/local dump) with their geometry from the positions, or
-    else the contact search (contacts.pair_contacts), both in the scene's periodic cell."""
-    p = scene.particles
-    cell = scene.periodic_cell()
-    if getattr(p, "pairs", None) is not None:
-        return given_pair_contacts(p.x, p.radius, p.pairs[0], p.pairs[1], cell)
-    return pair_contacts(p.x, p.radius, cell)
+def static_pair_contacts(x, radius, pairs=None, box=None) -> PairContacts:
+    """The sphere-sphere contacts of spheres at rest, centres x (N, 3) [m], radii (N,) [m]: the
+    index pairs another engine gave, pairs = (i (M,), j (M,)), with their geometry from the
+    positions (given_pair_contacts), or, pairs None, the contact search (contacts.pair_contacts);
+    both in the periodic box `box` = (lo (3,) [m], hi (3,) [m], periodic (3,) bool) or None."""
+    if pairs is not None:
+        return given_pair_contacts(x, radius, pairs[0], pairs[1], box)
+    return pair_contacts(x, radius, box)

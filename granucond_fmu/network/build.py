@@ -13,7 +13,7 @@ import numpy as np
 
 from granucond_fmu.network import electrical_contact as law
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
-from granucond_fmu.geometry.given_contacts import scene_pair_contacts
+from granucond_fmu.network.scene_contacts import scene_pair_contacts
 from granucond_fmu.errors import SceneError
 from granucond_fmu.materials import (PairTable, material_indices, pair_table, resistivity_laws,
                                      sphere_resistivity)

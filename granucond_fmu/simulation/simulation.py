@@ -39,7 +39,7 @@ import numpy as np
 
 from granucond_fmu.electrics import heating, probes
 from granucond_fmu.geometry.contacts import wall_contacts
-from granucond_fmu.geometry.given_contacts import scene_pair_contacts
+from granucond_fmu.network.scene_contacts import scene_pair_contacts
 from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 from granucond_fmu.errors import SceneError, SimulationError
 from granucond_fmu.io.state_file import scene_hash
