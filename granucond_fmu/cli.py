@@ -10,10 +10,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 
 from granucond_fmu.errors import MPI_CONFLICT, GranuCondError
+
+
+class StderrLines(logging.Handler):
+    """Each record of the library's logger "granucond" as one line on stderr, the bare message:
+    the notes the library's modules log are what the command printed before they logged."""
+
+    def emit(self, record):
+        try:
+            # sys.stderr looked up per record: pytest's capsys and redirect_stderr replace it
+            print(self.format(record), file=sys.stderr)
+        except Exception:  # noqa: BLE001  (logging's contract: a failing handler reports itself)
+            self.handleError(record)
+
+
+def install_log_handler() -> None:
+    """Print the library's notes (logger "granucond", INFO and above) on stderr; once per process
+    (main may run many times in one, as in the tests)."""
+    logger = logging.getLogger("granucond")
+    logger.setLevel(logging.INFO)
+    if not any(isinstance(h, StderrLines) for h in logger.handlers):
+        logger.addHandler(StderrLines())
 
 
 def _fmt(v, unit=""):
@@ -524,6 +546,7 @@ def build_parser():
 
 
 def main(argv=None) -> int:
+    install_log_handler()
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

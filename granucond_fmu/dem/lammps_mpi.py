@@ -21,6 +21,7 @@ lammps_runtime.mpiexec()); the `petsc` solver's Open MPI is never loaded here.
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import sys
@@ -28,6 +29,8 @@ import time
 
 from granucond_fmu.dem import lammps_runtime
 from granucond_fmu.errors import GranuCondError
+
+LOG = logging.getLogger("granucond")
 
 _WAKE = 21  # tag of the wake-up messages (rank 0 -> each follower)
 
@@ -159,7 +162,7 @@ def run_distributed(fn) -> int:
         try:
             return follow(comm)
         except BaseException as e:  # a follower that fails would leave rank 0 in a collective
-            print(f"granucond: rank {comm.Get_rank()}: {type(e).__name__}: {e}", file=sys.stderr)
+            LOG.error(f"granucond: rank {comm.Get_rank()}: {type(e).__name__}: {e}")
             comm.Abort(1)
             raise
     session = Session(comm)

@@ -3,8 +3,8 @@ read or generated, particles read or inserted; the result validated."""
 
 from __future__ import annotations
 
+import logging
 import re
-import sys
 import tomllib
 from pathlib import Path
 
@@ -21,6 +21,8 @@ from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialI
                                        Particles, Probe, Scene)
 from granucond_fmu.scene.particles_csv import read_particles_csv
 from granucond_fmu.scene.particles_lammps import looks_like_dump
+
+LOG = logging.getLogger("granucond")  # the notes of what was read; the CLI prints them on stderr
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
@@ -169,8 +171,8 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
         # axis are moved in by whole periods, or the electrode plates would miss their contacts
         p.x, moved = wrap_into_box(p.x, box["box_lo"], box["box_hi"], box["periodic"])
         if moved:
-            print(f"granucond: particles: {moved} spheres moved into the periodic box by whole "
-                  "periods", file=sys.stderr)
+            LOG.info(f"granucond: particles: {moved} spheres moved into the periodic box by "
+                     "whole periods")
     return scene
 
 
@@ -232,7 +234,7 @@ def _read_dump_particles(path: Path, fmt: str, pt: dict, src, base: Path, insert
                   "type_materials = {1 = \"<name>\", ...} (per atom type)", "material")
     box = {"periodic": [bool(v) for v in d.box.periodic],
            "box_lo": [float(v) for v in d.box.lo], "box_hi": [float(v) for v in d.box.hi]}
-    print(f"granucond: particles: {d.note}", file=sys.stderr)
+    LOG.info(f"granucond: particles: {d.note}")
     pairs = None
     if pt["contacts"] is not None:
         if inserted:
@@ -252,10 +254,9 @@ def _read_dump_particles(path: Path, fmt: str, pt: dict, src, base: Path, insert
             check_box(d.box.lo, d.box.hi, d.box.periodic, 2.0 * float(d.radius.max()))
         i, j, listed, dropped = pl.contact_pairs(d.ids, d.x, d.radius, c, cpath, cell)
         pairs = (i, j)
-        print(f"granucond: particles: {cpath.name}: {len(c.id_i)} rows at timestep "
-              f"{c.timestep}, {listed} pairs, {dropped} of them not touching (within the "
-              f"neighbour cutoff only) left out: {len(i)} contacts used instead of the search",
-              file=sys.stderr)
+        LOG.info(f"granucond: particles: {cpath.name}: {len(c.id_i)} rows at timestep "
+                 f"{c.timestep}, {listed} pairs, {dropped} of them not touching (within the "
+                 f"neighbour cutoff only) left out: {len(i)} contacts used instead of the search")
     return Particles(x=d.x, radius=d.radius, material=mats, file=str(path), line=d.line,
                      pairs=pairs), box
 

@@ -14,15 +14,17 @@ rank does not spin a core while rank 0 builds the network. Imported only for sol
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import subprocess
-import sys
 import time
 
 import numpy as np
 
 from granucond_fmu.solvers import petsc as petsc_solver
+
+LOG = logging.getLogger("granucond")
 
 _TAG = 11
 
@@ -141,8 +143,8 @@ class Driver:
         n = A.shape[0]
         off = petsc_solver.ownership(n, size)
         key = time.perf_counter_ns()
-        print(f"petsc: {n} unknowns over {size} ranks, rows per rank "
-              + " ".join(str(int(c)) for c in np.diff(off)), file=sys.stderr)
+        LOG.info(f"petsc: {n} unknowns over {size} ranks, rows per rank "
+                 + " ".join(str(int(c)) for c in np.diff(off)))
         for k in range(1, size):
             comm.send(("setup", key, (n, int(off[k]), int(off[k + 1]))), dest=k, tag=_TAG)
             _send_block(comm, k, petsc_solver.row_block(A, off[k], off[k + 1]))
@@ -228,7 +230,7 @@ def run_distributed(fn) -> int:
         try:
             return serve(comm, PETSc)
         except BaseException as e:  # a worker that fails leaves rank 0 waiting in a collective
-            print(f"granucond: rank {comm.Get_rank()}: {type(e).__name__}: {e}", file=sys.stderr)
+            LOG.error(f"granucond: rank {comm.Get_rank()}: {type(e).__name__}: {e}")
             comm.Abort(1)
             raise
     petsc_solver.DRIVER = Driver(comm, PETSc)

@@ -336,7 +336,7 @@ def test_random_packing_lies_below_the_voigt_bound():
     assert np.all(e.eigenvalues > 0) and e.wrapping_components == 1
 
 
-def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp_path, capsys):
+def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp_path, notes):
     """Spheres written a period or two outside the box (an unwrapped export) are the same packing:
     moved in along the periodic axes (the electrode plates, which meet no images, would miss them),
     inside ones untouched, and sigma_eff unchanged."""
@@ -357,7 +357,7 @@ def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp
     box = (f"periodic = [true, true, true]\nbox_lo = [0.0, 0.0, 0.0]\n"
            f"box_hi = [{L!r}, {L!r}, {L!r}]\n")
     loaded = load_scene(_write_cell(tmp_path, out, r, box))
-    assert "spheres moved into the periodic box" in capsys.readouterr().err
+    assert "spheres moved into the periodic box" in notes.read()
     assert (loaded.particles.x >= 0).all() and (loaded.particles.x < L).all()
     np.testing.assert_allclose(loaded.particles.x, x, rtol=0, atol=1e-15 * L)
     sigma = Simulation(loaded).effective_conductivity().sigma

@@ -112,7 +112,7 @@ def test_non_periodic_flags_lose_the_wrap_contacts_and_raise_the_resistance(tmp_
     assert R_ff > 1.2 * R
 
 
-def test_multi_frame_dump_picks_the_last_frame_or_the_asked_timestep(tmp_path, capsys):
+def test_multi_frame_dump_picks_the_last_frame_or_the_asked_timestep(tmp_path, notes):
     gal, _ = _slab()
     x, r = gal.particles.x, gal.particles.radius
     lo, hi = np.array(gal.box["box_lo"]), np.array(gal.box["box_hi"])
@@ -120,7 +120,7 @@ def test_multi_frame_dump_picks_the_last_frame_or_the_asked_timestep(tmp_path, c
             + dump_text(x + [2e-5, 0, 0], r, lo, hi, step=1000))
     last = load_scene(write_scene(tmp_path, text))
     np.testing.assert_array_equal(last.particles.x, x + [2e-5, 0, 0])
-    assert "timestep 1000 (the last of 3 frames)" in capsys.readouterr().err
+    assert "timestep 1000 (the last of 3 frames)" in notes.read()
     mid = load_scene(write_scene(tmp_path, text, keys="timestep = 500"))
     np.testing.assert_array_equal(mid.particles.x, x)
     with pytest.raises(SceneError, match=r"timestep 7 is not in the dump \(timesteps: 0, 500, "
@@ -128,14 +128,14 @@ def test_multi_frame_dump_picks_the_last_frame_or_the_asked_timestep(tmp_path, c
         load_scene(write_scene(tmp_path, text, keys="timestep = 7"))
 
 
-def test_lammps_gzipped_run_picks_its_last_frame_or_the_asked_one(tmp_path, capsys):
+def test_lammps_gzipped_run_picks_its_last_frame_or_the_asked_one(tmp_path, notes):
     """LAMMPS's dump custom/gz of two steps of a run of the slab (tests/data/lammps/in.slab_run):
     the last frame (step 2, the spheres have moved) by default, step 0 (the slab as built, its
     closed-form R) when asked; a contact file without the picked step is refused."""
     gal, R = _slab()
     text = gzip.decompress((DATA / "bed_run.dump.gz").read_bytes()).decode()
     last = load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True))
-    assert "timestep 2 (the last of 2 frames)" in capsys.readouterr().err
+    assert "timestep 2 (the last of 2 frames)" in notes.read()
     moved = np.abs(last.particles.x - gal.particles.x).max()
     assert 1e-12 < moved < 1e-6  # 37 nm in two steps of the overlapping spheres
     first = load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True,
@@ -165,7 +165,7 @@ def test_scaled_coordinates_diameter_and_any_column_order_give_the_same_bed(tmp_
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
 
 
-def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, capsys):
+def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, notes):
     """xu yu zu: atoms that crossed the periodic faces sit whole periods outside the box; they
     are wrapped into it (where the plates meet them) and the search and the given contacts give
     the slab's R."""
@@ -185,10 +185,10 @@ def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, capsys):
                                    'contact_columns = ["c_cl[1]", "c_cl[2]"]'))
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-9)
     _compare_given_with_search(given, searched, bitwise=False)
-    assert "atoms wrapped into the periodic box" in capsys.readouterr().err
+    assert "atoms wrapped into the periodic box" in notes.read()
 
 
-def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, capsys):
+def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, notes):
     """A LIGGGHTS dump as its tutorials write it (`id type type x y z ix iy iz vx ... radius mass`,
     type named twice), gzipped, in centimetres with length_scale = 0.01: the slab's R."""
     gal, R = _slab()
@@ -199,7 +199,7 @@ def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, capsys):
     path = write_scene(tmp_path, text, name="dump0.liggghts.gz", gz=True,
                        keys='format = "liggghts"\nlength_scale = 0.01')
     scene = load_scene(path)
-    err = capsys.readouterr().err
+    err = notes.read()
     assert "LIGGGHTS dump" in err and "lengths x 0.01 (length_scale)" in err
     assert "box bounds written" not in err  # the test writes them with %.17g
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
@@ -209,7 +209,7 @@ def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, capsys):
         load_scene(write_scene(tmp_path, cgs, name="cgs.dump"))
 
 
-def test_liggghts_header_label_and_six_digit_box(tmp_path, capsys):
+def test_liggghts_header_label_and_six_digit_box(tmp_path, notes):
     """LIGGGHTS's header as its dump_custom.cpp writes it: an optional ITEM: LABEL after the
     timestep (dump_modify label) and the box bounds with %g; the note says what the 6 digits of
     the period mean for the contacts across the periodic faces."""
@@ -219,7 +219,7 @@ def test_liggghts_header_label_and_six_digit_box(tmp_path, capsys):
         lines[k] = " ".join(f"{float(v):g}" for v in lines[k].split())
     scene = load_scene(write_scene(tmp_path, "\n".join(lines) + "\n", keys='format = "liggghts"'))
     assert "box bounds written with 6 significant digits (LIGGGHTS writes %g)" in \
-        capsys.readouterr().err
+        notes.read()
     assert scene.box["box_hi"][0] == 0.00345717 and len(scene.particles.radius) == 36
 
 
@@ -247,7 +247,7 @@ def test_type_materials_map_atom_types(tmp_path):
 
 # --- contacts from pair/local --------------------------------------------------------------------
 
-def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, capsys):
+def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, notes):
     """LAMMPS's pair/local dump of the slab: the same pairs, d and shifts as the periodic search,
     the same conductances bit for bit, the same R."""
     _, R = _slab()
@@ -255,7 +255,7 @@ def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, capsys):
     (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"\n'
                                    'contact_columns = ["c_cl[1]", "c_cl[2]", "c_cp"]'))
-    assert "120 contacts used instead of the search" in capsys.readouterr().err
+    assert "120 contacts used instead of the search" in notes.read()
     assert given.particles.pairs is not None
     _compare_given_with_search(given, searched)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
@@ -278,7 +278,7 @@ def _compare_given_with_search(given, searched, bitwise=True):
 
 
 def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_network(tmp_path,
-                                                                                  capsys):
+                                                                                  notes):
     """A pair/local file in LAMMPS's layout holding, besides the 120 contacts, pairs within a
     neighbour cutoff that do not touch and every contact a second time as (j, i) (newton off):
     only the 120 touching pairs are kept, and the network is the searched one."""
@@ -293,7 +293,7 @@ def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_netwo
                                                 enumerate(rows)])
     (tmp_path / "pairs.local").write_text(text)
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"'))
-    err = capsys.readouterr().err
+    err = notes.read()
     assert "124 pairs, 4 of them not touching" in err and "120 contacts used" in err
     _compare_given_with_search(given, searched)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
@@ -316,7 +316,7 @@ def test_the_network_is_built_on_the_given_contacts_not_on_a_search(tmp_path):
     assert R_given == pytest.approx(R_open, rel=1e-12) and R_given > 1.2 * R
 
 
-def test_liggghts_pair_gran_local_contacts(tmp_path, capsys):
+def test_liggghts_pair_gran_local_contacts(tmp_path, notes):
     """LIGGGHTS's `compute cpgl all pair/gran/local pos id force` (dump local c_cpgl[1..12]:
     positions of both spheres, the two ids and a periodic flag, the force): contact_columns names
     the id columns c_cpgl[7], c_cpgl[8]; the network is the searched one."""
@@ -336,7 +336,7 @@ def test_liggghts_pair_gran_local_contacts(tmp_path, capsys):
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='format = "liggghts"\n'
                                    'contacts = "contacts.liggghts"\n'
                                    'contact_columns = ["c_cpgl[7]", "c_cpgl[8]"]'))
-    assert "120 contacts used instead of the search" in capsys.readouterr().err
+    assert "120 contacts used instead of the search" in notes.read()
     _compare_given_with_search(given, searched)
 
 
@@ -357,13 +357,13 @@ def test_fully_periodic_dump_gives_the_effective_conductivity_of_the_lattice(tmp
     np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-10)
 
 
-def test_six_digit_positions_are_said(tmp_path, capsys):
+def test_six_digit_positions_are_said(tmp_path, notes):
     """LAMMPS's default %g keeps 6 significant digits: the note says so and how to write more."""
     text = re.sub(r"(?m)^(\d+ 1) (\S+) (\S+) (\S+)",
                   lambda m: m.group(1) + " " + " ".join(f"{float(v):g}" for v in m.groups()[1:]),
                   LAMMPS_DUMP)
     load_scene(write_scene(tmp_path, text))
-    assert ("positions written with 6 significant digits" in capsys.readouterr().err)
+    assert ("positions written with 6 significant digits" in notes.read())
 
 
 def test_pair_local_of_another_frame_or_atom_is_refused(tmp_path):
