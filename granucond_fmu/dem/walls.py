@@ -447,6 +447,144 @@ _cand_pass, _cand_pass_serial = two_builds(_cand_pass)
 
 
 @nb.njit(cache=True)
+def centre_in_body_frame(px, py, pz, mk, ms):
+    """The sphere centre (px, py, pz) [m] in the body frame of mesh mk of ms (MeshArrays):
+    R^T (x - c0 - T) + c0 for a turned mesh, x - T for one that never turned."""
+    off, rot, c0 = ms.offset, ms.rot, ms.centroid0
+    if ms.turned[mk]:
+        ax = px - c0[mk, 0] - off[mk, 0]
+        ay = py - c0[mk, 1] - off[mk, 1]
+        az = pz - c0[mk, 2] - off[mk, 2]
+        qx = rot[mk, 0, 0] * ax + rot[mk, 1, 0] * ay + rot[mk, 2, 0] * az + c0[mk, 0]
+        qy = rot[mk, 0, 1] * ax + rot[mk, 1, 1] * ay + rot[mk, 2, 1] * az + c0[mk, 1]
+        qz = rot[mk, 0, 2] * ax + rot[mk, 1, 2] * ay + rot[mk, 2, 2] * az + c0[mk, 2]
+    else:
+        qx = px - off[mk, 0]
+        qy = py - off[mk, 1]
+        qz = pz - off[mk, 2]
+    return qx, qy, qz
+
+
+@nb.njit(cache=True)
+def touching_candidates(s0, s1, px, py, pz, rp, wc, ms):
+    """Mark which candidates s0..s1-1 of wc (WallList, one sphere of centre (px, py, pz) [m] and
+    radius rp [m]) touch their triangle by mesh_contacts' rule: wc.now[e] = 1, with the distance
+    h [m] in wc.dist[e] and the closest point (mesh frame) [m] in wc.cq[e]; 0 otherwise."""
+    ct, now, dist, cq = wc.ct, wc.now, wc.dist, wc.cq
+    tri, mesh_of, faces, face_edges = ms.tri, ms.mesh_of, ms.faces, ms.face_edges
+    ef_start, ef_list, vf_start, vf_list, tol = (ms.ef_start, ms.ef_list, ms.vf_start,
+                                                 ms.vf_list, ms.tol)
+    for e in range(s0, s1):
+        t = ct[e]
+        mk = mesh_of[t]
+        qx, qy, qz = centre_in_body_frame(px, py, pz, mk, ms)
+        cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
+        dx, dy, dz = cx - qx, cy - qy, cz - qz
+        d2 = dx * dx + dy * dy + dz * dz
+        now[e] = 0
+        if d2 < rp * rp and d2 > 0.0:
+            reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
+            if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
+                              vf_start, vf_list, tol[mk]) >= 0:
+                now[e] = 1
+                dist[e] = math.sqrt(d2)
+                cq[e, 0] = cx
+                cq[e, 1] = cy
+                cq[e, 2] = cz
+
+
+@nb.njit(cache=True)
+def hand_over_histories(s0, s1, wc, mesh_of):
+    """A contact of candidates s0..s1-1 (one sphere) that slides onto a neighbouring triangle of
+    the same mesh keeps its tangential and rolling history: moved from the candidate that stopped
+    touching this step to the one that started (wc.was of the old one set to 2, handed over)."""
+    ct, h, hr, was, now = wc.ct, wc.h, wc.hr, wc.was, wc.now
+    for e in range(s0, s1):
+        if now[e] == 1 and was[e] == 0:
+            for e2 in range(s0, s1):
+                if (was[e2] == 1 and now[e2] == 0 and mesh_of[ct[e2]] == mesh_of[ct[e]]):
+                    for a in range(3):
+                        h[e, a] = h[e2, a]
+                        hr[e, a] = hr[e2, a]
+                        h[e2, a] = 0.0
+                        hr[e2, a] = 0.0
+                    was[e2] = 2  # handed over
+                    break
+
+
+@nb.njit(cache=True)
+def wall_point_and_velocity(cx, cy, cz, mk, ms):
+    """(world contact point (3) [m], the wall's velocity there (3) [m/s], the point's arm about
+    the mesh's pivot (3) [m], zero for a mesh that never turned) of the closest point (cx, cy,
+    cz) [m] in the body frame of mesh mk: R (c - c0) + c0 + T and v_c + omega x (c - pivot)."""
+    off, mvel, rot, c0, piv, om = ms.offset, ms.velocity, ms.rot, ms.centroid0, ms.pivot, ms.omega
+    if ms.turned[mk]:
+        bx, by, bz = cx - c0[mk, 0], cy - c0[mk, 1], cz - c0[mk, 2]
+        cx = rot[mk, 0, 0] * bx + rot[mk, 0, 1] * by + rot[mk, 0, 2] * bz + c0[mk, 0] \
+            + off[mk, 0]
+        cy = rot[mk, 1, 0] * bx + rot[mk, 1, 1] * by + rot[mk, 1, 2] * bz + c0[mk, 1] \
+            + off[mk, 1]
+        cz = rot[mk, 2, 0] * bx + rot[mk, 2, 1] * by + rot[mk, 2, 2] * bz + c0[mk, 2] \
+            + off[mk, 2]
+        rx, ry, rz = cx - piv[mk, 0], cy - piv[mk, 1], cz - piv[mk, 2]
+        wvx = mvel[mk, 0] + (om[mk, 1] * rz - om[mk, 2] * ry)
+        wvy = mvel[mk, 1] + (om[mk, 2] * rx - om[mk, 0] * rz)
+        wvz = mvel[mk, 2] + (om[mk, 0] * ry - om[mk, 1] * rx)
+    else:
+        cx += off[mk, 0]
+        cy += off[mk, 1]
+        cz += off[mk, 2]
+        wvx, wvy, wvz = mvel[mk, 0], mvel[mk, 1], mvel[mk, 2]
+        rx = ry = rz = 0.0
+    return cx, cy, cz, wvx, wvy, wvz, rx, ry, rz
+
+
+@nb.njit(cache=True)
+def add_wall_contact(e, p, px, py, pz, rp, s, wc, ms, law, dt, fp, tp):
+    """The force and torque of touching candidate e on sphere p (centre (px, py, pz) [m], radius
+    rp [m]) added to fp, tp (N, 3) [N], [N m]; its reaction into ms.force and, for a turned mesh,
+    the torque about ms.pivot into ms.torque. law: ContactLaw, dt [s]."""
+    v, w, m, mat = s.v, s.w, s.m, s.mat
+    om, fmesh, tmesh = ms.omega, ms.force, ms.torque
+    mk = ms.mesh_of[wc.ct[e]]
+    hd = wc.dist[e]
+    cx, cy, cz, wvx, wvy, wvz, rx, ry, rz = wall_point_and_velocity(wc.cq[e, 0], wc.cq[e, 1],
+                                                                    wc.cq[e, 2], mk, ms)
+    nx = (cx - px) / hd
+    ny = (cy - py) / hd
+    nz = (cz - pz) / hd
+    delta = rp - hd
+    ox = rp * w[p, 0]
+    oy = rp * w[p, 1]
+    oz = rp * w[p, 2]
+    vx = v[p, 0] - wvx + (oy * nz - oz * ny)
+    vy = v[p, 1] - wvy + (oz * nx - ox * nz)
+    vz = v[p, 2] - wvz + (ox * ny - oy * nx)
+    a_ = mat[p]
+    b_ = ms.mat[mk]
+    fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
+        delta, nx, ny, nz, vx, vy, vz, w[p, 0] - om[mk, 0], w[p, 1] - om[mk, 1],
+        w[p, 2] - om[mk, 2], law.Estar[a_, b_],
+        law.Gstar[a_, b_], law.alpha[a_, b_], law.mu[a_, b_], law.mur[a_, b_], rp, m[p], wc.h,
+        wc.hr, e, law.rolling, dt)
+    fp[p, 0] += fx
+    fp[p, 1] += fy
+    fp[p, 2] += fz
+    arm = rp - 0.5 * delta
+    tp[p, 0] += arm * (ny * tz - nz * ty) + mx
+    tp[p, 1] += arm * (nz * tx - nx * tz) + my
+    tp[p, 2] += arm * (nx * ty - ny * tx) + mz
+    fmesh[mk, 0] -= fx
+    fmesh[mk, 1] -= fy
+    fmesh[mk, 2] -= fz
+    if ms.turned[mk]:
+        # the bed's torque on the mesh about its centre, (c - pivot) x (-f)
+        tmesh[mk, 0] -= ry * fz - rz * fy
+        tmesh[mk, 1] -= rz * fx - rx * fz
+        tmesh[mk, 2] -= rx * fy - ry * fx
+
+
+@nb.njit(cache=True)
 def wall_forces(s, wc, ms, law, dt):
     """Forces of the wall contacts among the candidates wc (WallList: cp particle, ct global
     triangle) on the spheres s (Spheres), added to chunk buffer 0 of s.fbuf, s.tbuf [N], [N m]; the
@@ -454,17 +592,13 @@ def wall_forces(s, wc, ms, law, dt):
     torque about ms.pivot into ms.torque (M, 3) [N m] (both zeroed here). wc.was/now
     (k,) int8: the candidate touched in the last / this step; wc.dist (k,), wc.cq (k, 3) scratch
     [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. law:
-    ContactLaw, dt [s]. Serial: the candidates are few against the pairs."""
-    x, v, w, r, m, mat = s.x, s.v, s.w, s.r, s.m, s.mat
+    ContactLaw, dt [s]. Serial: the candidates are few against the pairs. Per sphere (its
+    candidates are consecutive in wc): which touch, the histories handed over, the forces."""
+    x, r = s.x, s.r
     fp = s.fbuf[0]
     tp = s.tbuf[0]
-    cp, ct, h, hr, was, now, dist, cq = wc.cp, wc.ct, wc.h, wc.hr, wc.was, wc.now, wc.dist, wc.cq
-    tri, mesh_of, faces, face_edges = ms.tri, ms.mesh_of, ms.faces, ms.face_edges
-    ef_start, ef_list, vf_start, vf_list = ms.ef_start, ms.ef_list, ms.vf_start, ms.vf_list
-    tol, mmat, off, mvel, fmesh = ms.tol, ms.mat, ms.offset, ms.velocity, ms.force
-    turned, rot, c0, piv, om, tmesh = ms.turned, ms.rot, ms.centroid0, ms.pivot, ms.omega, ms.torque
-    Estar, Gstar, alpha, mu, mur, rolling = (law.Estar, law.Gstar, law.alpha, law.mu, law.mur,
-                                             law.rolling)
+    cp, h, hr, was, now = wc.cp, wc.h, wc.hr, wc.was, wc.now
+    fmesh, tmesh = ms.force, ms.torque
     for k in range(fmesh.shape[0]):
         for a in range(3):
             fmesh[k, a] = 0.0
@@ -478,46 +612,8 @@ def wall_forces(s, wc, ms, law, dt):
             s1 += 1
         px, py, pz = x[p, 0], x[p, 1], x[p, 2]
         rp = r[p]
-        for e in range(s0, s1):
-            t = ct[e]
-            mk = mesh_of[t]
-            if turned[mk]:
-                # the centre in the body frame, R^T (x - c0 - T) + c0
-                ax = px - c0[mk, 0] - off[mk, 0]
-                ay = py - c0[mk, 1] - off[mk, 1]
-                az = pz - c0[mk, 2] - off[mk, 2]
-                qx = rot[mk, 0, 0] * ax + rot[mk, 1, 0] * ay + rot[mk, 2, 0] * az + c0[mk, 0]
-                qy = rot[mk, 0, 1] * ax + rot[mk, 1, 1] * ay + rot[mk, 2, 1] * az + c0[mk, 1]
-                qz = rot[mk, 0, 2] * ax + rot[mk, 1, 2] * ay + rot[mk, 2, 2] * az + c0[mk, 2]
-            else:
-                qx = px - off[mk, 0]
-                qy = py - off[mk, 1]
-                qz = pz - off[mk, 2]
-            cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
-            dx, dy, dz = cx - qx, cy - qy, cz - qz
-            d2 = dx * dx + dy * dy + dz * dz
-            now[e] = 0
-            if d2 < rp * rp and d2 > 0.0:
-                reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
-                if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
-                           vf_start, vf_list, tol[mk]) >= 0:
-                    now[e] = 1
-                    dist[e] = math.sqrt(d2)
-                    cq[e, 0] = cx
-                    cq[e, 1] = cy
-                    cq[e, 2] = cz
-        # a contact sliding onto a neighbouring triangle of the same mesh keeps its history
-        for e in range(s0, s1):
-            if now[e] == 1 and was[e] == 0:
-                for e2 in range(s0, s1):
-                    if (was[e2] == 1 and now[e2] == 0 and mesh_of[ct[e2]] == mesh_of[ct[e]]):
-                        for a in range(3):
-                            h[e, a] = h[e2, a]
-                            hr[e, a] = hr[e2, a]
-                            h[e2, a] = 0.0
-                            hr[e2, a] = 0.0
-                        was[e2] = 2  # handed over
-                        break
+        touching_candidates(s0, s1, px, py, pz, rp, wc, ms)
+        hand_over_histories(s0, s1, wc, ms.mesh_of)
         for e in range(s0, s1):
             if now[e] == 0:
                 for a in range(3):
@@ -526,60 +622,5 @@ def wall_forces(s, wc, ms, law, dt):
                 was[e] = 0
                 continue
             was[e] = 1
-            t = ct[e]
-            mk = mesh_of[t]
-            cx, cy, cz = cq[e, 0], cq[e, 1], cq[e, 2]
-            hd = dist[e]
-            if turned[mk]:
-                # the closest point in the world, R (c - c0) + c0 + T, and the wall's velocity
-                # there, v_c + omega x (c - pivot)
-                bx, by, bz = cx - c0[mk, 0], cy - c0[mk, 1], cz - c0[mk, 2]
-                cx = rot[mk, 0, 0] * bx + rot[mk, 0, 1] * by + rot[mk, 0, 2] * bz + c0[mk, 0] \
-                    + off[mk, 0]
-                cy = rot[mk, 1, 0] * bx + rot[mk, 1, 1] * by + rot[mk, 1, 2] * bz + c0[mk, 1] \
-                    + off[mk, 1]
-                cz = rot[mk, 2, 0] * bx + rot[mk, 2, 1] * by + rot[mk, 2, 2] * bz + c0[mk, 2] \
-                    + off[mk, 2]
-                rx, ry, rz = cx - piv[mk, 0], cy - piv[mk, 1], cz - piv[mk, 2]
-                wvx = mvel[mk, 0] + (om[mk, 1] * rz - om[mk, 2] * ry)
-                wvy = mvel[mk, 1] + (om[mk, 2] * rx - om[mk, 0] * rz)
-                wvz = mvel[mk, 2] + (om[mk, 0] * ry - om[mk, 1] * rx)
-            else:
-                cx += off[mk, 0]
-                cy += off[mk, 1]
-                cz += off[mk, 2]
-                wvx, wvy, wvz = mvel[mk, 0], mvel[mk, 1], mvel[mk, 2]
-                rx = ry = rz = 0.0
-            nx = (cx - px) / hd
-            ny = (cy - py) / hd
-            nz = (cz - pz) / hd
-            delta = rp - hd
-            ox = rp * w[p, 0]
-            oy = rp * w[p, 1]
-            oz = rp * w[p, 2]
-            vx = v[p, 0] - wvx + (oy * nz - oz * ny)
-            vy = v[p, 1] - wvy + (oz * nx - ox * nz)
-            vz = v[p, 2] - wvz + (ox * ny - oy * nx)
-            a_ = mat[p]
-            b_ = mmat[mk]
-            fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
-                delta, nx, ny, nz, vx, vy, vz, w[p, 0] - om[mk, 0], w[p, 1] - om[mk, 1],
-                w[p, 2] - om[mk, 2], Estar[a_, b_],
-                Gstar[a_, b_], alpha[a_, b_], mu[a_, b_], mur[a_, b_], rp, m[p], h, hr, e, rolling,
-                dt)
-            fp[p, 0] += fx
-            fp[p, 1] += fy
-            fp[p, 2] += fz
-            arm = rp - 0.5 * delta
-            tp[p, 0] += arm * (ny * tz - nz * ty) + mx
-            tp[p, 1] += arm * (nz * tx - nx * tz) + my
-            tp[p, 2] += arm * (nx * ty - ny * tx) + mz
-            fmesh[mk, 0] -= fx
-            fmesh[mk, 1] -= fy
-            fmesh[mk, 2] -= fz
-            if turned[mk]:
-                # the bed's torque on the mesh about its centre, (c - pivot) x (-f)
-                tmesh[mk, 0] -= ry * fz - rz * fy
-                tmesh[mk, 1] -= rz * fx - rx * fz
-                tmesh[mk, 2] -= rx * fy - ry * fx
+            add_wall_contact(e, p, px, py, pz, rp, s, wc, ms, law, dt, fp, tp)
         s0 = s1
