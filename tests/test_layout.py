@@ -1,9 +1,15 @@
 """The package's layout holds: stages import only the stages below them, no import cycles, nothing
-below the CLI imports the CLI or the FMU, and no module reaches into another module's private names.
+below the CLI imports the CLI or the FMU, no module reaches into another module's private names
+(the tests included), no module is imported by name at run time (`__import__`, importlib), no
+function is longer than 120 lines nor the Simulation class than 500, and the tests are laid out
+like the package (tests/<stage>/test_<module>.py).
 
 These checks read the source with `ast` (no import is executed), so they fail on the line that breaks
 the layering, whatever the test run imports. The allowed dependencies are the README's design section
-in executable form: adding an arrow here is a design change and belongs in the README too.
+in executable form: adding an arrow here is a design change and belongs in the README too. Each rule
+is a function of a source tree (or of a list of paths), also run here on planted breakage, so that
+a rule that silently passes everything fails; the known offenders each rule still tolerates are in
+named lists, each with who removes them.
 """
 
 from __future__ import annotations
@@ -172,28 +178,289 @@ THIRD_PARTY_PRIVATE = {
 }
 
 
-@pytest.mark.parametrize("where", [PKG, "fmu_src"])
+# TEMPORARY: private names the tests still use (path, use); another helper is moving these tests
+# onto public API. Delete an entry when its use is gone, and the whole list when it is empty.
+TESTS_PRIVATE_OFFENDERS_TO_REMOVE = {
+    ("tests/behaviour/test_dynamics_trust.py", "sim._contact_signature"),
+    ("tests/behaviour/test_restart.py", "from granucond_fmu.io.state_file import _canonical"),
+    ("tests/dem/test_lammps_engine.py", "dem._verlet"),
+    ("tests/dem/test_lammps_engine.py", "dem._cell"),
+    ("tests/dem/test_lammps_engine.py", "d._cache"),
+    ("tests/dem/test_rigid_bodies.py", "dem._body_arguments"),
+    ("tests/dem/test_verlet_contacts.py", "vc_mod._largest_move2"),
+    ("tests/dem/test_walls.py", "d._build"),
+    ("tests/dem/test_walls_rotation.py", "from granucond_fmu.simulation.simulation import _motion"),
+    ("tests/dem/test_walls_rotation.py", "d._scene_order"),
+    ("tests/fmu/test_speed.py", "from granucond_fmu.electrics.ports import _unrolled"),
+    ("tests/fmu/test_speed.py", "h._stable_step"),
+    ("tests/network/test_assembly.py", "from granucond_fmu.geometry.neighbors import _cell_starts"),
+    ("tests/network/test_assembly.py", "system._edges"),
+    ("tests/network/test_assembly.py", "amg._csr_arrays"),
+    ("tests/network/test_assembly.py", "amg._strength_ser"),
+    ("tests/network/test_assembly.py", "amg._fit_candidate"),
+    ("tests/network/test_assembly.py", "be._solver_names"),
+    ("tests/simulation/test_ledger.py", "c._owed_clock"),
+    ("tests/simulation/test_ledger.py", "c._owed"),
+    ("tests/simulation/test_simulation.py", "sim._builds_solved"),
+    ("tests/simulation/test_simulation.py", "sim._x_solved"),
+    ("tests/solvers/test_registry.py", "from granucond_fmu.solvers.scaling import _scale_entries"),
+    # PySpice's internals, to be listed in THIRD_PARTY_PRIVATE with a reason or dropped
+    ("tests/spice/test_ngspice.py", "NgSpiceShared._send_char"),
+    ("tests/spice/test_ngspice.py", "type(ng)._send_char"),
+    ("tests/spice/test_ngspice.py", "ng._self_c"),
+    ("tests/spice/test_ngspice.py", "ng._error_in_stderr"),
+}
+
+
+def private_reaches(tree) -> list[tuple[int, str]]:
+    """(line, use) of every reach into another module's private names in `tree`: `from x import
+    _name` of a GranuCond module (or of the tests' own modules), or `obj._name` on anything but
+    self/cls where the module itself never defines `_name` (THIRD_PARTY_PRIVATE excepted)."""
+    own = _private_names_defined(tree)
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and (
+                node.module.startswith(PKG) or node.module.split(".")[0] == "tests"):
+            out += [(node.lineno, f"from {node.module} import {a.name}") for a in node.names
+                    if a.name.startswith("_")]
+        elif (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+              and not node.attr.startswith("__")):
+            v = node.value
+            if isinstance(v, ast.Name) and v.id in ("self", "cls"):
+                continue
+            if node.attr in own or node.attr in THIRD_PARTY_PRIVATE:
+                continue
+            out.append((node.lineno, ast.unparse(node)))
+    return out
+
+
+@pytest.mark.parametrize("where", [PKG, "fmu_src", "tests"])
 def test_no_module_uses_another_modules_private_names(where):
-    """`from x import _name` of a GranuCond module, or `obj._name` on anything but self/cls where the
-    module itself never defines `_name`, is a reach-in across modules."""
-    files = sorted((ROOT / where).rglob("*.py"))
+    """The package, the FMU sources and the tests use only public names of other modules (the
+    tests: the public API); TESTS_PRIVATE_OFFENDERS_TO_REMOVE lists what the tests still use."""
     bad = []
-    for path in files:
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        own = _private_names_defined(tree)
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(PKG):
-                bad += [f"{path.relative_to(ROOT)}:{node.lineno}: from {node.module} import "
-                        f"{a.name}" for a in node.names if a.name.startswith("_")]
-            elif (isinstance(node, ast.Attribute) and node.attr.startswith("_")
-                  and not node.attr.startswith("__")):
-                v = node.value
-                if isinstance(v, ast.Name) and v.id in ("self", "cls"):
-                    continue
-                if node.attr in own or node.attr in THIRD_PARTY_PRIVATE:
-                    continue
-                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    for path in sorted((ROOT / where).rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        bad += [f"{rel}:{line}: {use}" for line, use in
+                private_reaches(ast.parse(path.read_text(encoding="utf-8")))
+                if (rel, use) not in TESTS_PRIVATE_OFFENDERS_TO_REMOVE]
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_the_private_name_rule_fails_on_a_planted_reach():
+    planted = ast.parse("from granucond_fmu.io.state_file import _canonical\n"
+                        "from tests.support import _helper\n"
+                        "def f(sim):\n"
+                        "    self._ok = sim._x_solved\n"
+                        "    return self._ok, sim._ok, dem.__class__\n")
+    assert private_reaches(planted) == [
+        (1, "from granucond_fmu.io.state_file import _canonical"),
+        (2, "from tests.support import _helper"), (4, "sim._x_solved")]
+
+
+# --- no module imported by name at run time --------------------------------------------------
+# the import machinery's ways of importing a module by a name or a path; importlib.util.find_spec
+# (is a package installed?), importlib.resources and importlib.metadata stay allowed
+RUNTIME_IMPORTERS = {"__import__", "import_module", "spec_from_file_location", "spec_from_loader",
+                     "module_from_spec", "exec_module", "load_module"}
+# (module path, name) -> why it may
+RUNTIME_IMPORT_EXEMPTIONS = {
+    ("granucond_fmu/cli.py", "spec_from_file_location"):
+        "`granucond fmu build` loads fmu_src/build.py by its path: fmu_src is no package yet "
+        "(a later issue makes it one, then this is a plain import)",
+    ("granucond_fmu/cli.py", "module_from_spec"): "the same load of fmu_src/build.py",
+    ("granucond_fmu/cli.py", "exec_module"): "the same load of fmu_src/build.py",
+}
+
+
+def runtime_imports(tree) -> list[tuple[int, str]]:
+    """(line, name) of every use of the import machinery in `tree` (RUNTIME_IMPORTERS): a call
+    of `__import__`, importlib's import_module, spec_from_file_location / module_from_spec /
+    exec_module, as an attribute or imported by name. Such an import hides a dependency (and a
+    cycle) from the layering checks, which read only import statements."""
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name) and node.id in RUNTIME_IMPORTERS:
+            out.append((node.lineno, node.id))
+        elif isinstance(node, ast.Attribute) and node.attr in RUNTIME_IMPORTERS:
+            out.append((node.lineno, node.attr))
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("importlib"):
+            out += [(node.lineno, a.name) for a in node.names if a.name in RUNTIME_IMPORTERS]
+    return sorted(set(out))
+
+
+def test_no_module_is_imported_by_name_at_run_time():
+    bad, used = [], set()
+    for m, tree in TREES.items():
+        rel = MODULES[m].relative_to(ROOT).as_posix()
+        for line, name in runtime_imports(tree):
+            if (rel, name) in RUNTIME_IMPORT_EXEMPTIONS:
+                used.add((rel, name))
+            else:
+                bad.append(f"{rel}:{line}: {name}")
+    assert not bad, "modules imported by name (import them with an import statement):\n" + \
+        "\n".join(bad)
+    assert used == set(RUNTIME_IMPORT_EXEMPTIONS), \
+        f"exemptions no longer needed: {sorted(set(RUNTIME_IMPORT_EXEMPTIONS) - used)}"
+
+
+def test_the_runtime_import_rule_fails_on_planted_imports_and_spares_the_probes():
+    planted = ast.parse(
+        "import importlib\nimport importlib.util\nfrom importlib import import_module\n"
+        "from importlib.resources import files\nfrom importlib.metadata import version\n"
+        "m = __import__('granucond_fmu.bench.dem_lammps', fromlist=['main'])\n"
+        "n = importlib.import_module('granucond_fmu.cli')\n"
+        "spec = importlib.util.spec_from_file_location('b', 'fmu_src/build.py')\n"
+        "spec.loader.exec_module(importlib.util.module_from_spec(spec))\n"
+        "ok = importlib.util.find_spec('petsc4py') is not None\n")
+    assert runtime_imports(planted) == [
+        (3, "import_module"), (6, "__import__"), (7, "import_module"),
+        (8, "spec_from_file_location"), (9, "exec_module"), (9, "module_from_spec")]
+
+
+# --- short functions, a Simulation of at most 500 lines -------------------------------------
+FUNCTION_MAX_LINES = 120
+CLASS_MAX_LINES = {("granucond_fmu/simulation/simulation.py", "Simulation"): 500}
+# KNOWN OFFENDERS, each with the length it may not exceed while it is being split (who splits it)
+LONG_FUNCTIONS_BEING_SPLIT = {
+    ("granucond_fmu/scene/model.py", "Scene.validate"): 174,  # the scene helper splits it
+    ("granucond_fmu/scene/toml.py", "parse_scene"): 141,  # the scene helper splits it
+    ("granucond_fmu/simulation/simulation.py", "Simulation._state_from"): 125,  # the lead
+}
+LONG_CLASSES_BEING_SHRUNK = {
+    ("granucond_fmu/simulation/simulation.py", "Simulation"): 1103,  # the lead shrinks it
+}
+
+
+def definition_lengths(tree) -> dict[str, tuple[str, int]]:
+    """{qualified name: (kind "function" or "class", lines from its `def`/`class` line to its
+    last line)} of every function and class in `tree`, methods and nested ones included."""
+    out = {}
+
+    def visit(node, prefix):
+        for ch in ast.iter_child_nodes(node):
+            if isinstance(ch, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = prefix + ch.name
+                kind = "class" if isinstance(ch, ast.ClassDef) else "function"
+                out[name] = (kind, ch.end_lineno - ch.lineno + 1)
+                visit(ch, name + ".")
+            else:
+                visit(ch, prefix)
+
+    visit(tree, "")
+    return out
+
+
+def too_long(rel: str, tree) -> list[str]:
+    """The functions of `tree` (module path rel) longer than FUNCTION_MAX_LINES, and the classes
+    longer than CLASS_MAX_LINES gives them, beyond the bound a known offender has."""
+    bad = []
+    for name, (kind, n) in definition_lengths(tree).items():
+        if kind == "function":
+            limit = LONG_FUNCTIONS_BEING_SPLIT.get((rel, name), FUNCTION_MAX_LINES)
+        elif (rel, name) in CLASS_MAX_LINES:
+            limit = LONG_CLASSES_BEING_SHRUNK.get((rel, name), CLASS_MAX_LINES[(rel, name)])
+        else:
+            continue
+        if n > limit:
+            bad.append(f"{rel}: {kind} {name} has {n} lines (at most {limit})")
+    return bad
+
+
+def test_no_function_is_longer_than_120_lines_nor_the_simulation_class_than_500():
+    bad = []
+    for m, tree in TREES.items():
+        bad += too_long(MODULES[m].relative_to(ROOT).as_posix(), tree)
+    assert not bad, "too long (split it by what its parts compute):\n" + "\n".join(bad)
+    assert any(m.endswith(".simulation.simulation") for m in TREES)  # the class is where it is
+
+
+def test_the_length_rule_fails_on_a_planted_long_function_and_class():
+    body = "\n".join(f"    a{k} = {k}" for k in range(120))
+    long_fn = ast.parse(f"def f():\n{body}\n")  # 121 lines with its def line
+    assert definition_lengths(long_fn) == {"f": ("function", 121)}
+    assert too_long("granucond_fmu/x.py", long_fn) == [
+        "granucond_fmu/x.py: function f has 121 lines (at most 120)"]
+    short = "\n".join(f"    a{k} = {k}" for k in range(119))
+    assert too_long("granucond_fmu/x.py", ast.parse(f"def f():\n{short}\n")) == []  # 120: allowed
+    methods = "\n".join(f"    def m{k}(self):\n        return {k}\n" for k in range(200))
+    big = ast.parse(f"class Simulation:\n{methods}")
+    rel = "granucond_fmu/simulation/simulation.py"
+    n = definition_lengths(big)["Simulation"][1]
+    assert n > 500 and too_long("granucond_fmu/other.py", big) == []  # the rule names one class
+    limit = LONG_CLASSES_BEING_SHRUNK.get((rel, "Simulation"), 500)
+    assert too_long(rel, big) == ([] if n <= limit else
+                                  [f"{rel}: class Simulation has {n} lines (at most {limit})"])
+    assert too_long("granucond_fmu/scene/toml.py", ast.parse(
+        "def parse_scene():\n" + "\n".join(f"    a{k} = {k}" for k in range(141)) + "\n")) == [
+        "granucond_fmu/scene/toml.py: function parse_scene has 142 lines (at most 141)"]
+
+
+# --- tests laid out like the package ---------------------------------------------------------
+# test folders that are not stages: the CLI's, the runs' and the examples' behaviour, the FMU
+TEST_FOLDERS_BEYOND_STAGES = {"behaviour", "fmu"}
+# top-level test files that name no module: the package's layout as a whole (this file)
+TOP_LEVEL_TESTS_BEYOND_MODULES = {"test_layout.py"}
+# KNOWN OFFENDERS: tests of a module another branch brings (delete an entry once merged)
+TESTS_OF_MODULES_TO_COME = {
+    "simulation/test_ledger.py": "simulation/ledger.py comes with the lead's split of Simulation",
+}
+
+
+def package_modules(pkg_dir: Path) -> tuple[dict[str, set[str]], set[str]]:
+    """({stage folder: its module names}, top-level module names) of the package at pkg_dir."""
+    stages = {d.name: {p.stem for p in d.glob("*.py") if p.stem != "__init__"}
+              for d in pkg_dir.iterdir() if (d / "__init__.py").is_file()}
+    top = {p.stem for p in pkg_dir.glob("*.py") if p.stem != "__init__"}
+    return stages, top
+
+
+def misplaced_tests(test_files, stages: dict[str, set[str]], top: set[str]) -> list[str]:
+    """The test files (paths relative to tests/, as strings) not laid out like the package: each
+    is tests/<stage>/test_<module>[_<aspect>].py for a module of that stage, tests/behaviour/ or
+    tests/fmu/ (any name), or a top-level tests/test_<top-level module>.py."""
+    bad = []
+    for f in sorted(test_files):
+        parts = Path(f).parts
+        name = Path(f).stem.removeprefix("test_")
+        if len(parts) == 1:
+            if parts[0] not in TOP_LEVEL_TESTS_BEYOND_MODULES and name not in top:
+                bad.append(f"tests/{f}: names no top-level module of {PKG}")
+        elif len(parts) == 2 and parts[0] in TEST_FOLDERS_BEYOND_STAGES:
+            continue
+        elif len(parts) == 2 and parts[0] in stages and parts[0] in ALLOWED:
+            mods = stages[parts[0]]
+            if not any(name == m or name.startswith(m + "_") for m in mods):
+                bad.append(f"tests/{f}: names no module of {PKG}/{parts[0]}/ "
+                           f"(test_<module>.py or test_<module>_<aspect>.py)")
+        else:
+            bad.append(f"tests/{f}: not in a folder of a stage of the layout table")
+    return bad
+
+
+def test_the_tests_are_laid_out_like_the_package():
+    stages, top = package_modules(ROOT / PKG)
+    files = [p.relative_to(ROOT / "tests").as_posix() for p in (ROOT / "tests").rglob("test_*.py")]
+    assert "test_layout.py" in files and len(files) > 40
+    bad = misplaced_tests([f for f in files if f not in TESTS_OF_MODULES_TO_COME], stages, top)
+    assert not bad, "tests out of the package's layout:\n" + "\n".join(bad)
+
+
+def test_the_test_layout_rule_fails_on_planted_misplaced_tests():
+    stages = {"dem": {"walls", "engine"}, "scene": {"model"}}
+    top = {"cli", "materials"}
+    files = ["test_cli.py", "test_layout.py", "test_materials.py", "dem/test_walls.py",
+             "dem/test_walls_rotation.py", "behaviour/test_anything.py", "fmu/test_slave.py",
+             "test_walls.py", "dem/test_wallsrotation.py", "dem/test_model.py",
+             "misc/test_engine.py", "dem/sub/test_engine.py"]
+    assert misplaced_tests(files, stages, top) == [
+        "tests/dem/sub/test_engine.py: not in a folder of a stage of the layout table",
+        "tests/dem/test_model.py: names no module of granucond_fmu/dem/ "
+        "(test_<module>.py or test_<module>_<aspect>.py)",
+        "tests/dem/test_wallsrotation.py: names no module of granucond_fmu/dem/ "
+        "(test_<module>.py or test_<module>_<aspect>.py)",
+        "tests/misc/test_engine.py: not in a folder of a stage of the layout table",
+        "tests/test_walls.py: names no top-level module of granucond_fmu"]
 
 
 def test_every_granucond_import_in_the_repository_resolves():
