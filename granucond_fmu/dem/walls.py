@@ -446,12 +446,17 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
 _cand_pass, _cand_pass_serial = two_builds(_cand_pass)
 
 
-@nb.njit(cache=True)
-def centre_in_body_frame(px, py, pz, mk, ms):
-    """The sphere centre (px, py, pz) [m] in the body frame of mesh mk of ms (MeshArrays):
-    R^T (x - c0 - T) + c0 for a turned mesh, x - T for one that never turned."""
-    off, rot, c0 = ms.offset, ms.rot, ms.centroid0
-    if ms.turned[mk]:
+# The helpers of wall_forces take arrays, not the named tuples, and are inlined into it
+# (inline="always": numba's IR, the arithmetic as written, no fastmath): on the rotating drum's
+# 1078 candidates, an array taken out of a tuple per candidate made the kernel 5x slower
+# (reference counts), and the contact test as a called function 3x (not inlined by LLVM, it
+# stays in the loop); as here, the kernel takes the time it took in one piece (~0.1 ms a call).
+@nb.njit(cache=True, inline="always")
+def centre_in_body_frame(px, py, pz, mk, turned, rot, c0, off):
+    """The sphere centre (px, py, pz) [m] in the body frame of mesh mk (poses: turned (M,),
+    rot (M, 3, 3), start centroid c0 (M, 3) [m], offset off (M, 3) [m]): R^T (x - c0 - T) + c0
+    for a turned mesh, x - T for one that never turned."""
+    if turned[mk]:
         ax = px - c0[mk, 0] - off[mk, 0]
         ay = py - c0[mk, 1] - off[mk, 1]
         az = pz - c0[mk, 2] - off[mk, 2]
@@ -465,40 +470,11 @@ def centre_in_body_frame(px, py, pz, mk, ms):
     return qx, qy, qz
 
 
-@nb.njit(cache=True)
-def touching_candidates(s0, s1, px, py, pz, rp, wc, ms):
-    """Mark which candidates s0..s1-1 of wc (WallList, one sphere of centre (px, py, pz) [m] and
-    radius rp [m]) touch their triangle by mesh_contacts' rule: wc.now[e] = 1, with the distance
-    h [m] in wc.dist[e] and the closest point (mesh frame) [m] in wc.cq[e]; 0 otherwise."""
-    ct, now, dist, cq = wc.ct, wc.now, wc.dist, wc.cq
-    tri, mesh_of, faces, face_edges = ms.tri, ms.mesh_of, ms.faces, ms.face_edges
-    ef_start, ef_list, vf_start, vf_list, tol = (ms.ef_start, ms.ef_list, ms.vf_start,
-                                                 ms.vf_list, ms.tol)
-    for e in range(s0, s1):
-        t = ct[e]
-        mk = mesh_of[t]
-        qx, qy, qz = centre_in_body_frame(px, py, pz, mk, ms)
-        cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
-        dx, dy, dz = cx - qx, cy - qy, cz - qz
-        d2 = dx * dx + dy * dy + dz * dz
-        now[e] = 0
-        if d2 < rp * rp and d2 > 0.0:
-            reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
-            if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
-                              vf_start, vf_list, tol[mk]) >= 0:
-                now[e] = 1
-                dist[e] = math.sqrt(d2)
-                cq[e, 0] = cx
-                cq[e, 1] = cy
-                cq[e, 2] = cz
-
-
-@nb.njit(cache=True)
-def hand_over_histories(s0, s1, wc, mesh_of):
+@nb.njit(cache=True, inline="always")
+def hand_over_histories(s0, s1, ct, mesh_of, h, hr, was, now):
     """A contact of candidates s0..s1-1 (one sphere) that slides onto a neighbouring triangle of
-    the same mesh keeps its tangential and rolling history: moved from the candidate that stopped
-    touching this step to the one that started (wc.was of the old one set to 2, handed over)."""
-    ct, h, hr, was, now = wc.ct, wc.h, wc.hr, wc.was, wc.now
+    the same mesh keeps its tangential and rolling history h, hr (k, 3): moved from the candidate
+    that stopped touching this step to the one that started (was of the old one: 2, handed over)."""
     for e in range(s0, s1):
         if now[e] == 1 and was[e] == 0:
             for e2 in range(s0, s1):
@@ -512,13 +488,13 @@ def hand_over_histories(s0, s1, wc, mesh_of):
                     break
 
 
-@nb.njit(cache=True)
-def wall_point_and_velocity(cx, cy, cz, mk, ms):
+@nb.njit(cache=True, inline="always")
+def wall_point_and_velocity(cx, cy, cz, mk, turned, rot, c0, off, mvel, piv, om):
     """(world contact point (3) [m], the wall's velocity there (3) [m/s], the point's arm about
-    the mesh's pivot (3) [m], zero for a mesh that never turned) of the closest point (cx, cy,
-    cz) [m] in the body frame of mesh mk: R (c - c0) + c0 + T and v_c + omega x (c - pivot)."""
-    off, mvel, rot, c0, piv, om = ms.offset, ms.velocity, ms.rot, ms.centroid0, ms.pivot, ms.omega
-    if ms.turned[mk]:
+    the pivot (3) [m], zero for a mesh that never turned) of the closest point (cx, cy, cz) [m]
+    in the frame of mesh mk: R (c - c0) + c0 + T and v_c + omega x (c - pivot) (poses as in
+    centre_in_body_frame; velocity mvel (M, 3) [m/s], pivot piv (M, 3) [m], om (M, 3) [rad/s])."""
+    if turned[mk]:
         bx, by, bz = cx - c0[mk, 0], cy - c0[mk, 1], cz - c0[mk, 2]
         cx = rot[mk, 0, 0] * bx + rot[mk, 0, 1] * by + rot[mk, 0, 2] * bz + c0[mk, 0] \
             + off[mk, 0]
@@ -539,45 +515,22 @@ def wall_point_and_velocity(cx, cy, cz, mk, ms):
     return cx, cy, cz, wvx, wvy, wvz, rx, ry, rz
 
 
-@nb.njit(cache=True)
-def add_wall_contact(e, p, px, py, pz, rp, s, wc, ms, law, dt, fp, tp):
-    """The force and torque of touching candidate e on sphere p (centre (px, py, pz) [m], radius
-    rp [m]) added to fp, tp (N, 3) [N], [N m]; its reaction into ms.force and, for a turned mesh,
-    the torque about ms.pivot into ms.torque. law: ContactLaw, dt [s]."""
-    v, w, m, mat = s.v, s.w, s.m, s.mat
-    om, fmesh, tmesh = ms.omega, ms.force, ms.torque
-    mk = ms.mesh_of[wc.ct[e]]
-    hd = wc.dist[e]
-    cx, cy, cz, wvx, wvy, wvz, rx, ry, rz = wall_point_and_velocity(wc.cq[e, 0], wc.cq[e, 1],
-                                                                    wc.cq[e, 2], mk, ms)
-    nx = (cx - px) / hd
-    ny = (cy - py) / hd
-    nz = (cz - pz) / hd
-    delta = rp - hd
-    ox = rp * w[p, 0]
-    oy = rp * w[p, 1]
-    oz = rp * w[p, 2]
-    vx = v[p, 0] - wvx + (oy * nz - oz * ny)
-    vy = v[p, 1] - wvy + (oz * nx - ox * nz)
-    vz = v[p, 2] - wvz + (ox * ny - oy * nx)
-    a_ = mat[p]
-    b_ = ms.mat[mk]
-    fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
-        delta, nx, ny, nz, vx, vy, vz, w[p, 0] - om[mk, 0], w[p, 1] - om[mk, 1],
-        w[p, 2] - om[mk, 2], law.Estar[a_, b_],
-        law.Gstar[a_, b_], law.alpha[a_, b_], law.mu[a_, b_], law.mur[a_, b_], rp, m[p], wc.h,
-        wc.hr, e, law.rolling, dt)
+@nb.njit(cache=True, inline="always")
+def add_contact_loads(p, mk, fx, fy, fz, tx, ty, tz, mx, my, mz, nx, ny, nz, arm, rx, ry, rz,
+                      turned, fp, tp, fmesh, tmesh):
+    """Add a wall contact's force (fx, fy, fz) [N], tangential force (tx, ty, tz) [N] at lever arm
+    arm [m] along the normal n and rolling torque (mx, my, mz) [N m] to sphere p (fp, tp); its
+    reaction to mesh mk (fmesh) and, turned, the torque about the pivot at arm r [m] (tmesh)."""
     fp[p, 0] += fx
     fp[p, 1] += fy
     fp[p, 2] += fz
-    arm = rp - 0.5 * delta
     tp[p, 0] += arm * (ny * tz - nz * ty) + mx
     tp[p, 1] += arm * (nz * tx - nx * tz) + my
     tp[p, 2] += arm * (nx * ty - ny * tx) + mz
     fmesh[mk, 0] -= fx
     fmesh[mk, 1] -= fy
     fmesh[mk, 2] -= fz
-    if ms.turned[mk]:
+    if turned[mk]:
         # the bed's torque on the mesh about its centre, (c - pivot) x (-f)
         tmesh[mk, 0] -= ry * fz - rz * fy
         tmesh[mk, 1] -= rz * fx - rx * fz
@@ -594,11 +547,16 @@ def wall_forces(s, wc, ms, law, dt):
     [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. law:
     ContactLaw, dt [s]. Serial: the candidates are few against the pairs. Per sphere (its
     candidates are consecutive in wc): which touch, the histories handed over, the forces."""
-    x, r = s.x, s.r
+    x, v, w, r, m, mat = s.x, s.v, s.w, s.r, s.m, s.mat
     fp = s.fbuf[0]
     tp = s.tbuf[0]
-    cp, h, hr, was, now = wc.cp, wc.h, wc.hr, wc.was, wc.now
-    fmesh, tmesh = ms.force, ms.torque
+    cp, ct, h, hr, was, now, dist, cq = wc.cp, wc.ct, wc.h, wc.hr, wc.was, wc.now, wc.dist, wc.cq
+    tri, mesh_of, faces, face_edges = ms.tri, ms.mesh_of, ms.faces, ms.face_edges
+    ef_start, ef_list, vf_start, vf_list = ms.ef_start, ms.ef_list, ms.vf_start, ms.vf_list
+    tol, mmat, off, mvel, fmesh = ms.tol, ms.mat, ms.offset, ms.velocity, ms.force
+    turned, rot, c0, piv, om, tmesh = ms.turned, ms.rot, ms.centroid0, ms.pivot, ms.omega, ms.torque
+    Estar, Gstar, alpha, mu, mur, rolling = (law.Estar, law.Gstar, law.alpha, law.mu, law.mur,
+                                             law.rolling)
     for k in range(fmesh.shape[0]):
         for a in range(3):
             fmesh[k, a] = 0.0
@@ -612,8 +570,24 @@ def wall_forces(s, wc, ms, law, dt):
             s1 += 1
         px, py, pz = x[p, 0], x[p, 1], x[p, 2]
         rp = r[p]
-        touching_candidates(s0, s1, px, py, pz, rp, wc, ms)
-        hand_over_histories(s0, s1, wc, ms.mesh_of)
+        for e in range(s0, s1):
+            t = ct[e]
+            mk = mesh_of[t]
+            qx, qy, qz = centre_in_body_frame(px, py, pz, mk, turned, rot, c0, off)
+            cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
+            dx, dy, dz = cx - qx, cy - qy, cz - qz
+            d2 = dx * dx + dy * dy + dz * dz
+            now[e] = 0
+            if d2 < rp * rp and d2 > 0.0:
+                reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
+                if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
+                                  vf_start, vf_list, tol[mk]) >= 0:
+                    now[e] = 1
+                    dist[e] = math.sqrt(d2)
+                    cq[e, 0] = cx
+                    cq[e, 1] = cy
+                    cq[e, 2] = cz
+        hand_over_histories(s0, s1, ct, mesh_of, h, hr, was, now)
         for e in range(s0, s1):
             if now[e] == 0:
                 for a in range(3):
@@ -622,5 +596,27 @@ def wall_forces(s, wc, ms, law, dt):
                 was[e] = 0
                 continue
             was[e] = 1
-            add_wall_contact(e, p, px, py, pz, rp, s, wc, ms, law, dt, fp, tp)
+            mk = mesh_of[ct[e]]
+            hd = dist[e]
+            cx, cy, cz, wvx, wvy, wvz, rx, ry, rz = wall_point_and_velocity(
+                cq[e, 0], cq[e, 1], cq[e, 2], mk, turned, rot, c0, off, mvel, piv, om)
+            nx = (cx - px) / hd
+            ny = (cy - py) / hd
+            nz = (cz - pz) / hd
+            delta = rp - hd
+            ox = rp * w[p, 0]
+            oy = rp * w[p, 1]
+            oz = rp * w[p, 2]
+            vx = v[p, 0] - wvx + (oy * nz - oz * ny)
+            vy = v[p, 1] - wvy + (oz * nx - ox * nz)
+            vz = v[p, 2] - wvz + (ox * ny - oy * nx)
+            a_ = mat[p]
+            b_ = mmat[mk]
+            fx, fy, fz, tx, ty, tz, mx, my, mz = contact(
+                delta, nx, ny, nz, vx, vy, vz, w[p, 0] - om[mk, 0], w[p, 1] - om[mk, 1],
+                w[p, 2] - om[mk, 2], Estar[a_, b_],
+                Gstar[a_, b_], alpha[a_, b_], mu[a_, b_], mur[a_, b_], rp, m[p], h, hr, e, rolling,
+                dt)
+            add_contact_loads(p, mk, fx, fy, fz, tx, ty, tz, mx, my, mz, nx, ny, nz,
+                              rp - 0.5 * delta, rx, ry, rz, turned, fp, tp, fmesh, tmesh)
         s0 = s1
