@@ -9,6 +9,7 @@ five modules built it)."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import pytest
@@ -44,3 +45,23 @@ def static_bed_fmu(tmp_path_factory, static_bed_toml) -> Path:
     the file elsewhere copies it."""
     pytest.importorskip("pythonfmu")
     return testing.build_once(tmp_path_factory.mktemp("static_bed_fmu"), str(static_bed_toml))
+
+
+class Notes:
+    """The notes the library logged on its logger "granucond" (INFO and up), one message a line as
+    the CLI prints them on stderr; read() gives those since the last read, like capsys.readouterr."""
+
+    def __init__(self, caplog):
+        self.caplog = caplog
+
+    def read(self) -> str:
+        text = "\n".join(self.caplog.messages)
+        self.caplog.clear()
+        return text
+
+
+@pytest.fixture
+def notes(caplog):
+    """What the library's modules said while the test ran (Notes): they log, only the CLI prints."""
+    caplog.set_level(logging.INFO, logger="granucond")
+    return Notes(caplog)

@@ -456,6 +456,97 @@ def _cand_pass(x, radius, cutoff, tri, tbox, glo, h, nc, cell_lo, start, entries
 _cand_pass, _cand_pass_serial = two_builds(_cand_pass)
 
 
+# The helpers of wall_forces take arrays, not the named tuples, and are inlined into it
+# (inline="always": numba's IR, the arithmetic as written, no fastmath): on the rotating drum's
+# 1078 candidates, an array taken out of a tuple per candidate made the kernel 5x slower
+# (reference counts), and the contact test as a called function 3x (not inlined by LLVM, it
+# stays in the loop); as here, the kernel takes the time it took in one piece (~0.1 ms a call).
+@nb.njit(cache=True, inline="always")
+def centre_in_body_frame(px, py, pz, mk, turned, rot, c0, off):
+    """The sphere centre (px, py, pz) [m] in the body frame of mesh mk (poses: turned (M,),
+    rot (M, 3, 3), start centroid c0 (M, 3) [m], offset off (M, 3) [m]): R^T (x - c0 - T) + c0
+    for a turned mesh, x - T for one that never turned."""
+    if turned[mk]:
+        ax = px - c0[mk, 0] - off[mk, 0]
+        ay = py - c0[mk, 1] - off[mk, 1]
+        az = pz - c0[mk, 2] - off[mk, 2]
+        qx = rot[mk, 0, 0] * ax + rot[mk, 1, 0] * ay + rot[mk, 2, 0] * az + c0[mk, 0]
+        qy = rot[mk, 0, 1] * ax + rot[mk, 1, 1] * ay + rot[mk, 2, 1] * az + c0[mk, 1]
+        qz = rot[mk, 0, 2] * ax + rot[mk, 1, 2] * ay + rot[mk, 2, 2] * az + c0[mk, 2]
+    else:
+        qx = px - off[mk, 0]
+        qy = py - off[mk, 1]
+        qz = pz - off[mk, 2]
+    return qx, qy, qz
+
+
+@nb.njit(cache=True, inline="always")
+def hand_over_histories(s0, s1, ct, mesh_of, h, hr, was, now):
+    """A contact of candidates s0..s1-1 (one sphere) that slides onto a neighbouring triangle of
+    the same mesh keeps its tangential and rolling history h, hr (k, 3): moved from the candidate
+    that stopped touching this step to the one that started (was of the old one: 2, handed over)."""
+    for e in range(s0, s1):
+        if now[e] == 1 and was[e] == 0:
+            for e2 in range(s0, s1):
+                if (was[e2] == 1 and now[e2] == 0 and mesh_of[ct[e2]] == mesh_of[ct[e]]):
+                    for a in range(3):
+                        h[e, a] = h[e2, a]
+                        hr[e, a] = hr[e2, a]
+                        h[e2, a] = 0.0
+                        hr[e2, a] = 0.0
+                    was[e2] = 2  # handed over
+                    break
+
+
+@nb.njit(cache=True, inline="always")
+def wall_point_and_velocity(cx, cy, cz, mk, turned, rot, c0, off, mvel, piv, om):
+    """(world contact point (3) [m], the wall's velocity there (3) [m/s], the point's arm about
+    the pivot (3) [m], zero for a mesh that never turned) of the closest point (cx, cy, cz) [m]
+    in the frame of mesh mk: R (c - c0) + c0 + T and v_c + omega x (c - pivot) (poses as in
+    centre_in_body_frame; velocity mvel (M, 3) [m/s], pivot piv (M, 3) [m], om (M, 3) [rad/s])."""
+    if turned[mk]:
+        bx, by, bz = cx - c0[mk, 0], cy - c0[mk, 1], cz - c0[mk, 2]
+        cx = rot[mk, 0, 0] * bx + rot[mk, 0, 1] * by + rot[mk, 0, 2] * bz + c0[mk, 0] \
+            + off[mk, 0]
+        cy = rot[mk, 1, 0] * bx + rot[mk, 1, 1] * by + rot[mk, 1, 2] * bz + c0[mk, 1] \
+            + off[mk, 1]
+        cz = rot[mk, 2, 0] * bx + rot[mk, 2, 1] * by + rot[mk, 2, 2] * bz + c0[mk, 2] \
+            + off[mk, 2]
+        rx, ry, rz = cx - piv[mk, 0], cy - piv[mk, 1], cz - piv[mk, 2]
+        wvx = mvel[mk, 0] + (om[mk, 1] * rz - om[mk, 2] * ry)
+        wvy = mvel[mk, 1] + (om[mk, 2] * rx - om[mk, 0] * rz)
+        wvz = mvel[mk, 2] + (om[mk, 0] * ry - om[mk, 1] * rx)
+    else:
+        cx += off[mk, 0]
+        cy += off[mk, 1]
+        cz += off[mk, 2]
+        wvx, wvy, wvz = mvel[mk, 0], mvel[mk, 1], mvel[mk, 2]
+        rx = ry = rz = 0.0
+    return cx, cy, cz, wvx, wvy, wvz, rx, ry, rz
+
+
+@nb.njit(cache=True, inline="always")
+def add_contact_loads(p, mk, fx, fy, fz, tx, ty, tz, mx, my, mz, nx, ny, nz, arm, rx, ry, rz,
+                      turned, fp, tp, fmesh, tmesh):
+    """Add a wall contact's force (fx, fy, fz) [N], tangential force (tx, ty, tz) [N] at lever arm
+    arm [m] along the normal n and rolling torque (mx, my, mz) [N m] to sphere p (fp, tp); its
+    reaction to mesh mk (fmesh) and, turned, the torque about the pivot at arm r [m] (tmesh)."""
+    fp[p, 0] += fx
+    fp[p, 1] += fy
+    fp[p, 2] += fz
+    tp[p, 0] += arm * (ny * tz - nz * ty) + mx
+    tp[p, 1] += arm * (nz * tx - nx * tz) + my
+    tp[p, 2] += arm * (nx * ty - ny * tx) + mz
+    fmesh[mk, 0] -= fx
+    fmesh[mk, 1] -= fy
+    fmesh[mk, 2] -= fz
+    if turned[mk]:
+        # the bed's torque on the mesh about its centre, (c - pivot) x (-f)
+        tmesh[mk, 0] -= ry * fz - rz * fy
+        tmesh[mk, 1] -= rz * fx - rx * fz
+        tmesh[mk, 2] -= rx * fy - ry * fx
+
+
 @nb.njit(cache=True)
 def wall_forces(s, wc, ms, law, dt):
     """Forces of the wall contacts among the candidates wc (WallList: cp particle, ct global
@@ -464,7 +555,8 @@ def wall_forces(s, wc, ms, law, dt):
     torque about ms.pivot into ms.torque (M, 3) [N m] (both zeroed here). wc.was/now
     (k,) int8: the candidate touched in the last / this step; wc.dist (k,), wc.cq (k, 3) scratch
     [m]: the centre-to-mesh distance h and closest point (mesh frame) of the touching ones. law:
-    ContactLaw, dt [s]. Serial: the candidates are few against the pairs."""
+    ContactLaw, dt [s]. Serial: the candidates are few against the pairs. Per sphere (its
+    candidates are consecutive in wc): which touch, the histories handed over, the forces."""
     x, v, w, r, m, mat = s.x, s.v, s.w, s.r, s.m, s.mat
     fp = s.fbuf[0]
     tp = s.tbuf[0]
@@ -491,18 +583,7 @@ def wall_forces(s, wc, ms, law, dt):
         for e in range(s0, s1):
             t = ct[e]
             mk = mesh_of[t]
-            if turned[mk]:
-                # the centre in the body frame, R^T (x - c0 - T) + c0
-                ax = px - c0[mk, 0] - off[mk, 0]
-                ay = py - c0[mk, 1] - off[mk, 1]
-                az = pz - c0[mk, 2] - off[mk, 2]
-                qx = rot[mk, 0, 0] * ax + rot[mk, 1, 0] * ay + rot[mk, 2, 0] * az + c0[mk, 0]
-                qy = rot[mk, 0, 1] * ax + rot[mk, 1, 1] * ay + rot[mk, 2, 1] * az + c0[mk, 1]
-                qz = rot[mk, 0, 2] * ax + rot[mk, 1, 2] * ay + rot[mk, 2, 2] * az + c0[mk, 2]
-            else:
-                qx = px - off[mk, 0]
-                qy = py - off[mk, 1]
-                qz = pz - off[mk, 2]
+            qx, qy, qz = centre_in_body_frame(px, py, pz, mk, turned, rot, c0, off)
             cx, cy, cz, reg, kk, u, vv, ww = closest_on_triangle(tri, t, qx, qy, qz)
             dx, dy, dz = cx - qx, cy - qy, cz - qz
             d2 = dx * dx + dy * dy + dz * dz
@@ -510,24 +591,13 @@ def wall_forces(s, wc, ms, law, dt):
             if d2 < rp * rp and d2 > 0.0:
                 reg, kk = snap_region(tri, t, cx, cy, cz, reg, kk, u, vv, ww, tol[mk])
                 if accept_contact(tri, t, qx, qy, qz, reg, kk, faces, face_edges, ef_start, ef_list,
-                           vf_start, vf_list, tol[mk]) >= 0:
+                                  vf_start, vf_list, tol[mk]) >= 0:
                     now[e] = 1
                     dist[e] = math.sqrt(d2)
                     cq[e, 0] = cx
                     cq[e, 1] = cy
                     cq[e, 2] = cz
-        # a contact sliding onto a neighbouring triangle of the same mesh keeps its history
-        for e in range(s0, s1):
-            if now[e] == 1 and was[e] == 0:
-                for e2 in range(s0, s1):
-                    if (was[e2] == 1 and now[e2] == 0 and mesh_of[ct[e2]] == mesh_of[ct[e]]):
-                        for a in range(3):
-                            h[e, a] = h[e2, a]
-                            hr[e, a] = hr[e2, a]
-                            h[e2, a] = 0.0
-                            hr[e2, a] = 0.0
-                        was[e2] = 2  # handed over
-                        break
+        hand_over_histories(s0, s1, ct, mesh_of, h, hr, was, now)
         for e in range(s0, s1):
             if now[e] == 0:
                 for a in range(3):
@@ -536,30 +606,10 @@ def wall_forces(s, wc, ms, law, dt):
                 was[e] = 0
                 continue
             was[e] = 1
-            t = ct[e]
-            mk = mesh_of[t]
-            cx, cy, cz = cq[e, 0], cq[e, 1], cq[e, 2]
+            mk = mesh_of[ct[e]]
             hd = dist[e]
-            if turned[mk]:
-                # the closest point in the world, R (c - c0) + c0 + T, and the wall's velocity
-                # there, v_c + omega x (c - pivot)
-                bx, by, bz = cx - c0[mk, 0], cy - c0[mk, 1], cz - c0[mk, 2]
-                cx = rot[mk, 0, 0] * bx + rot[mk, 0, 1] * by + rot[mk, 0, 2] * bz + c0[mk, 0] \
-                    + off[mk, 0]
-                cy = rot[mk, 1, 0] * bx + rot[mk, 1, 1] * by + rot[mk, 1, 2] * bz + c0[mk, 1] \
-                    + off[mk, 1]
-                cz = rot[mk, 2, 0] * bx + rot[mk, 2, 1] * by + rot[mk, 2, 2] * bz + c0[mk, 2] \
-                    + off[mk, 2]
-                rx, ry, rz = cx - piv[mk, 0], cy - piv[mk, 1], cz - piv[mk, 2]
-                wvx = mvel[mk, 0] + (om[mk, 1] * rz - om[mk, 2] * ry)
-                wvy = mvel[mk, 1] + (om[mk, 2] * rx - om[mk, 0] * rz)
-                wvz = mvel[mk, 2] + (om[mk, 0] * ry - om[mk, 1] * rx)
-            else:
-                cx += off[mk, 0]
-                cy += off[mk, 1]
-                cz += off[mk, 2]
-                wvx, wvy, wvz = mvel[mk, 0], mvel[mk, 1], mvel[mk, 2]
-                rx = ry = rz = 0.0
+            cx, cy, cz, wvx, wvy, wvz, rx, ry, rz = wall_point_and_velocity(
+                cq[e, 0], cq[e, 1], cq[e, 2], mk, turned, rot, c0, off, mvel, piv, om)
             nx = (cx - px) / hd
             ny = (cy - py) / hd
             nz = (cz - pz) / hd
@@ -577,19 +627,6 @@ def wall_forces(s, wc, ms, law, dt):
                 w[p, 2] - om[mk, 2], Estar[a_, b_],
                 Gstar[a_, b_], alpha[a_, b_], mu[a_, b_], mur[a_, b_], rp, m[p], h, hr, e, rolling,
                 dt)
-            fp[p, 0] += fx
-            fp[p, 1] += fy
-            fp[p, 2] += fz
-            arm = rp - 0.5 * delta
-            tp[p, 0] += arm * (ny * tz - nz * ty) + mx
-            tp[p, 1] += arm * (nz * tx - nx * tz) + my
-            tp[p, 2] += arm * (nx * ty - ny * tx) + mz
-            fmesh[mk, 0] -= fx
-            fmesh[mk, 1] -= fy
-            fmesh[mk, 2] -= fz
-            if turned[mk]:
-                # the bed's torque on the mesh about its centre, (c - pivot) x (-f)
-                tmesh[mk, 0] -= ry * fz - rz * fy
-                tmesh[mk, 1] -= rz * fx - rx * fz
-                tmesh[mk, 2] -= rx * fy - ry * fx
+            add_contact_loads(p, mk, fx, fy, fz, tx, ty, tz, mx, my, mz, nx, ny, nz,
+                              rp - 0.5 * delta, rx, ry, rz, turned, fp, tp, fmesh, tmesh)
         s0 = s1

@@ -40,7 +40,7 @@ import numpy as np
 
 from granucond_fmu.errors import SceneError, SimulationError
 from granucond_fmu.geometry.contacts import wall_contacts
-from granucond_fmu.geometry.given_contacts import scene_pair_contacts
+from granucond_fmu.network.scene_contacts import scene_pair_contacts
 from granucond_fmu.io.state_file import scene_hash
 from granucond_fmu.network.build import ContactNetwork, build_network, electrode_trimeshes
 from granucond_fmu.network.build import update_resistivity
