@@ -175,41 +175,16 @@ THIRD_PARTY_PRIVATE = {
                        "directly to keep ngspice's own error messages",
     "_stdout": "PySpice's NgSpiceShared collects ngspice's stdout lines there; the runner reads "
                "them for the notes ngspice prints on stdout",
+    "_send_char": "PySpice's callback of ngspice's output lines, which the runner overrides to keep "
+                  "'Note:' lines out of the errors; tests/spice/test_ngspice.py calls PySpice's and "
+                  "ours on one line to show the difference",
+    "_self_c": "PySpice's C handle of its NgSpiceShared, the argument its callbacks take (the same "
+               "test calls the callbacks)",
+    "_error_in_stderr": "PySpice's flag that a line of ngspice's stderr was an error: what the "
+                        "overridden callback must leave unset for a Note (the same test)",
 }
 
 
-# TEMPORARY: private names the tests still use (path, use); another helper is moving these tests
-# onto public API. Delete an entry when its use is gone, and the whole list when it is empty.
-TESTS_PRIVATE_OFFENDERS_TO_REMOVE = {
-    ("tests/behaviour/test_dynamics_trust.py", "sim._contact_signature"),
-    ("tests/behaviour/test_restart.py", "from granucond_fmu.io.state_file import _canonical"),
-    ("tests/dem/test_lammps_engine.py", "dem._verlet"),
-    ("tests/dem/test_lammps_engine.py", "dem._cell"),
-    ("tests/dem/test_lammps_engine.py", "d._cache"),
-    ("tests/dem/test_rigid_bodies.py", "dem._body_arguments"),
-    ("tests/dem/test_verlet_contacts.py", "vc_mod._largest_move2"),
-    ("tests/dem/test_walls.py", "d._build"),
-    ("tests/dem/test_walls_rotation.py", "from granucond_fmu.simulation.simulation import _motion"),
-    ("tests/dem/test_walls_rotation.py", "d._scene_order"),
-    ("tests/fmu/test_speed.py", "from granucond_fmu.electrics.ports import _unrolled"),
-    ("tests/fmu/test_speed.py", "h._stable_step"),
-    ("tests/network/test_assembly.py", "from granucond_fmu.geometry.neighbors import _cell_starts"),
-    ("tests/network/test_assembly.py", "system._edges"),
-    ("tests/network/test_assembly.py", "amg._csr_arrays"),
-    ("tests/network/test_assembly.py", "amg._strength_ser"),
-    ("tests/network/test_assembly.py", "amg._fit_candidate"),
-    ("tests/network/test_assembly.py", "be._solver_names"),
-    ("tests/simulation/test_ledger.py", "c._owed_clock"),
-    ("tests/simulation/test_ledger.py", "c._owed"),
-    ("tests/simulation/test_simulation.py", "sim._builds_solved"),
-    ("tests/simulation/test_simulation.py", "sim._x_solved"),
-    ("tests/solvers/test_registry.py", "from granucond_fmu.solvers.scaling import _scale_entries"),
-    # PySpice's internals, to be listed in THIRD_PARTY_PRIVATE with a reason or dropped
-    ("tests/spice/test_ngspice.py", "NgSpiceShared._send_char"),
-    ("tests/spice/test_ngspice.py", "type(ng)._send_char"),
-    ("tests/spice/test_ngspice.py", "ng._self_c"),
-    ("tests/spice/test_ngspice.py", "ng._error_in_stderr"),
-}
 
 
 def private_reaches(tree) -> list[tuple[int, str]]:
@@ -237,13 +212,12 @@ def private_reaches(tree) -> list[tuple[int, str]]:
 @pytest.mark.parametrize("where", [PKG, "fmu_src", "tests"])
 def test_no_module_uses_another_modules_private_names(where):
     """The package, the FMU sources and the tests use only public names of other modules (the
-    tests: the public API); TESTS_PRIVATE_OFFENDERS_TO_REMOVE lists what the tests still use."""
+    tests test through the public API)."""
     bad = []
     for path in sorted((ROOT / where).rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()
         bad += [f"{rel}:{line}: {use}" for line, use in
-                private_reaches(ast.parse(path.read_text(encoding="utf-8")))
-                if (rel, use) not in TESTS_PRIVATE_OFFENDERS_TO_REMOVE]
+                private_reaches(ast.parse(path.read_text(encoding="utf-8")))]
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
 
 
@@ -321,15 +295,6 @@ def test_the_runtime_import_rule_fails_on_planted_imports_and_spares_the_probes(
 # --- short functions, a Simulation of at most 500 lines -------------------------------------
 FUNCTION_MAX_LINES = 120
 CLASS_MAX_LINES = {("granucond_fmu/simulation/simulation.py", "Simulation"): 500}
-# KNOWN OFFENDERS, each with the length it may not exceed while it is being split (who splits it)
-LONG_FUNCTIONS_BEING_SPLIT = {
-    ("granucond_fmu/scene/model.py", "Scene.validate"): 174,  # the scene helper splits it
-    ("granucond_fmu/scene/toml.py", "parse_scene"): 141,  # the scene helper splits it
-    ("granucond_fmu/simulation/simulation.py", "Simulation._state_from"): 125,  # the lead
-}
-LONG_CLASSES_BEING_SHRUNK = {
-    ("granucond_fmu/simulation/simulation.py", "Simulation"): 1103,  # the lead shrinks it
-}
 
 
 def definition_lengths(tree) -> dict[str, tuple[str, int]]:
@@ -353,13 +318,13 @@ def definition_lengths(tree) -> dict[str, tuple[str, int]]:
 
 def too_long(rel: str, tree) -> list[str]:
     """The functions of `tree` (module path rel) longer than FUNCTION_MAX_LINES, and the classes
-    longer than CLASS_MAX_LINES gives them, beyond the bound a known offender has."""
+    longer than CLASS_MAX_LINES gives them."""
     bad = []
     for name, (kind, n) in definition_lengths(tree).items():
         if kind == "function":
-            limit = LONG_FUNCTIONS_BEING_SPLIT.get((rel, name), FUNCTION_MAX_LINES)
+            limit = FUNCTION_MAX_LINES
         elif (rel, name) in CLASS_MAX_LINES:
-            limit = LONG_CLASSES_BEING_SHRUNK.get((rel, name), CLASS_MAX_LINES[(rel, name)])
+            limit = CLASS_MAX_LINES[(rel, name)]
         else:
             continue
         if n > limit:
@@ -388,12 +353,7 @@ def test_the_length_rule_fails_on_a_planted_long_function_and_class():
     rel = "granucond_fmu/simulation/simulation.py"
     n = definition_lengths(big)["Simulation"][1]
     assert n > 500 and too_long("granucond_fmu/other.py", big) == []  # the rule names one class
-    limit = LONG_CLASSES_BEING_SHRUNK.get((rel, "Simulation"), 500)
-    assert too_long(rel, big) == ([] if n <= limit else
-                                  [f"{rel}: class Simulation has {n} lines (at most {limit})"])
-    assert too_long("granucond_fmu/scene/toml.py", ast.parse(
-        "def parse_scene():\n" + "\n".join(f"    a{k} = {k}" for k in range(141)) + "\n")) == [
-        "granucond_fmu/scene/toml.py: function parse_scene has 142 lines (at most 141)"]
+    assert too_long(rel, big) == [f"{rel}: class Simulation has {n} lines (at most 500)"]
 
 
 # --- tests laid out like the package ---------------------------------------------------------
@@ -401,10 +361,6 @@ def test_the_length_rule_fails_on_a_planted_long_function_and_class():
 TEST_FOLDERS_BEYOND_STAGES = {"behaviour", "fmu"}
 # top-level test files that name no module: the package's layout as a whole (this file)
 TOP_LEVEL_TESTS_BEYOND_MODULES = {"test_layout.py"}
-# KNOWN OFFENDERS: tests of a module another branch brings (delete an entry once merged)
-TESTS_OF_MODULES_TO_COME = {
-    "simulation/test_ledger.py": "simulation/ledger.py comes with the lead's split of Simulation",
-}
 
 
 def package_modules(pkg_dir: Path) -> tuple[dict[str, set[str]], set[str]]:
@@ -442,7 +398,7 @@ def test_the_tests_are_laid_out_like_the_package():
     stages, top = package_modules(ROOT / PKG)
     files = [p.relative_to(ROOT / "tests").as_posix() for p in (ROOT / "tests").rglob("test_*.py")]
     assert "test_layout.py" in files and len(files) > 40
-    bad = misplaced_tests([f for f in files if f not in TESTS_OF_MODULES_TO_COME], stages, top)
+    bad = misplaced_tests(files, stages, top)
     assert not bad, "tests out of the package's layout:\n" + "\n".join(bad)
 
 

@@ -54,6 +54,11 @@ def libmpi_candidates():
 _LOADED = None
 
 
+def loaded() -> bool:
+    """True once `load` has loaded LAMMPS (and MPICH) into this process."""
+    return _LOADED is not None
+
+
 def load():
     """The `lammps` Python module, with MPICH opened first; SetupError naming the install command
     when it is missing or does not load."""

@@ -205,7 +205,7 @@ def from_plain(v):
 
 
 # --- the scene's hash --------------------------------------------------------------------------
-_SKIP_FIELDS = {"file", "line", "_src"}
+_SKIP_FIELDS = {"file", "line", "source_text"}
 
 
 _PLAIN = (bool, int, float, str, type(None))

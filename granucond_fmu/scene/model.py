@@ -135,7 +135,7 @@ class Scene:
     conductivity: ConductivitySettings
     calculate: list[Probe] = field(default_factory=list)
     file: str | None = None
-    _src: schema.SourceText = field(default_factory=lambda: schema.SourceText(None, None),
+    source_text: schema.SourceText = field(default_factory=lambda: schema.SourceText(None, None),
                                     repr=False)
     # --- the dynamic part (all optional: a scene without [simulation] is a static bed) ---------
     simulation: dict | None = None  # checked keys of [simulation] (schema.SIMULATION)
@@ -250,12 +250,12 @@ class Scene:
     def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
         """The line of `key` in occurrence `index` of [table] / [[table]] of the scene file (the
         table's header when the key is absent), None for a scene not read from a file."""
-        return self._src.line_of(table, index, key)
+        return self.source_text.line_of(table, index, key)
 
     # --- checks ---------------------------------------------------------------------------------
     def _err(self, msg, *, table, index, key, value, hint=None):
         return SceneError(msg, key=key, value=value, file=self.file,
-                          line=self._src.line_of(table, index, key), hint=hint)
+                          line=self.source_text.line_of(table, index, key), hint=hint)
 
     def validate(self) -> "Scene":
         """Check cross references and values; raise SceneError naming the key and value. The
@@ -679,7 +679,7 @@ class Scene:
                           "it (the electrode kind is fixed)", "current")
             if m.get("motion") is not None:
                 m["motion"] = schema.check_table(m["motion"], schema.MOTION, table="modify.motion",
-                                                 index=None, src=self._src)
+                                                 index=None, src=self.source_text)
         if not changes and m.get("solve_system") is None:
             raise err("changes nothing: give solve_system, or mesh with voltage, current or "
                       "motion", "time")

@@ -54,8 +54,8 @@ def parse_scene(text: str, *, file: str | None = None, base: Path | None = None)
     probes = [Probe(**t) for t in doc.array("calculate")]
     heat = doc.table("enable_heat_transfer") if "enable_heat_transfer" in doc else None
     mods = sorted(doc.array("modify"), key=lambda m: m["time"])
-    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file, _src=src,
-                  simulation=sim, heat_transfer=heat, modifications=mods,
+    scene = Scene(materials, interactions, meshes, particles, cond, probes, file=file,
+                  source_text=src, simulation=sim, heat_transfer=heat, modifications=mods,
                   frozen=bool(pt["frozen"]) if pt is not None else False,
                   box=(dump_box if dump_box is not None else
                        {k: pt[k] for k in ("periodic", "box_lo", "box_hi")}

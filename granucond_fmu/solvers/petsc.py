@@ -64,7 +64,7 @@ def other_mpi_loaded() -> str | None:
     """What in this process holds an MPI other than PETSc's Open MPI (LAMMPS on MPICH, or mpi4py
     on MPICH), or None; looked up in sys.modules, nothing is imported."""
     runtime = sys.modules.get("granucond_fmu.dem.lammps_runtime")
-    if "lammps" in sys.modules or getattr(runtime, "_LOADED", None) is not None:
+    if "lammps" in sys.modules or (runtime is not None and runtime.loaded()):
         return "LAMMPS"
     mpi = sys.modules.get("mpi4py.MPI")
     if mpi is not None and "petsc4py.PETSc" not in sys.modules:

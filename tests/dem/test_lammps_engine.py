@@ -184,9 +184,10 @@ def test_engine_key_is_checked():
 
 # --- LAMMPS against the built-in DEM --------------------------------------------------------------
 def _trajectories(make, settings, nsteps, every, meshes=None):
+    from granucond_fmu.dem.lammps_engine import LammpsDEM
+
     out = []
-    for cls in (DEM, __import__("granucond_fmu.dem.lammps_engine",
-                                fromlist=["LammpsDEM"]).LammpsDEM):
+    for cls in (DEM, LammpsDEM):
         d = cls(make(), copy.deepcopy(settings))
         rows = []
         for _ in range(nsteps // every):
