@@ -301,7 +301,7 @@ def main(argv=None):
             cols.append(f"{w:10.2f} {m:7.2f} {w / w0:6.2f} {c:8.2f} {c / c0:6.2f}")
         print(f"  {what:34s} {cols[0]}   {cols[1]:>}")
     print(f"  (sparse solves during the runs: {res['sparse_solves_during_runs']}; the fast paths "
-          "give the outputs of the reference: tests/test_fmu_speed.py)")
+          "give the outputs of the reference: tests/fmu/test_speed.py)")
     print(f"  DEM bed, 500 spheres, re-solve each step: {res['dynamic_steps_per_s']:.2f} steps/s "
           f"(h = {res['dynamic_comm_step_s']:.3g} s = 50 DEM steps, "
           f"{res['dynamic_solves_per_step']:.1f} sparse solves/step)")

@@ -2,7 +2,7 @@
 
     python benchmarks/petsc_ranks.py [--particles 100000] [--contrast 1e12] [--repeat 2]
 
-Writes the test bed of tests/test_petsc.py (an FCC bed, 30 % of the spheres at rho_Cu / contrast,
+Writes the test bed of tests/solvers/test_petsc.py (an FCC bed, 30 % of the spheres at rho_Cu / contrast,
 a floating pair beside it) at the size asked, then alternates `granucond solve --solver cg_amg`,
 `--solver petsc` and `mpirun -np 2 granucond solve --solver petsc` (Open MPI's mpirun, found by
 solvers.petsc_mpi.openmpi_launcher; as root with its two variables) `repeat` times, printing the solver setup and solve times [s] from --json, the

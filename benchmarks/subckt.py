@@ -7,7 +7,7 @@ never asserts; the README's subcircuit table).
   `granucond netlist SCENE --subckt BED -o FILE [--reduced]`: file bytes, the ngspice `.op` of
   `.include FILE / X1 0 top BED / V1 top 0 DC 1` (wall time), its resistance against
   `granucond solve`'s;
-* the cases of tests/test_subckt.py: 2 electrodes (FCC 300) against the solve, 3 electrodes
+* the cases of tests/spice/test_netlist_subckt.py: 2 electrodes (FCC 300) against the solve, 3 electrodes
   (FCC 300 + a side plate, contrast 1 and 1e12) against Simulation.port_conductances(), and the
   hand-made 1e12-contrast network against exact rational arithmetic.
 """

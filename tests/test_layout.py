@@ -15,6 +15,7 @@ named lists, each with who removes them.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -449,3 +450,35 @@ def test_every_granucond_import_in_the_repository_resolves():
                                 importlib.util.find_spec(f"{mod}.{n}") is None:
                             bad.append(f"{where_}: {mod} has no {n}")
     assert not bad, "imports that do not resolve:\n" + "\n".join(bad)
+
+
+def architecture_table(text: str) -> dict[str, set[str]]:
+    """{stage: the stages it may import} of the stage table of docs/architecture.md: its rows
+    `| \\`stage\\` | holds | a, b, c |` with one stage in the first cell ("—": none)."""
+    out = {}
+    for line in text.splitlines():
+        m = re.match(r"\|\s*`(\w+)`\s*\|[^|]*\|\s*([^|]*)\|\s*$", line)
+        if m:
+            cell = m.group(2).strip()
+            out[m.group(1)] = set() if cell in ("—", "-", "") else {
+                s.strip() for s in cell.split(",")}
+    return out
+
+
+def test_the_architecture_page_states_the_layering_this_test_checks():
+    """docs/architecture.md's stage table says what ALLOWED says: the page cannot drift from the
+    rules (a row the page leaves to this file, `gallery`, `bench`, `cli`, names several stages)."""
+    table = architecture_table((ROOT / "docs" / "architecture.md").read_text(encoding="utf-8"))
+    assert len(table) >= 10
+    wrong = {s: (deps, ALLOWED.get(s)) for s, deps in table.items() if ALLOWED.get(s) != deps
+             and "every stage above" not in deps}
+    assert not wrong, f"docs/architecture.md and ALLOWED disagree: {wrong}"
+    assert table["simulation"] == {"every stage above"} and \
+        ALLOWED["simulation"] >= set(ALLOWED) - {"simulation", "spice", "gallery", "bench", "cli"}
+
+
+def test_the_architecture_table_reader_sees_a_planted_disagreement():
+    planted = "| `scene` | the key tables | errors, geometry, solvers |\n| `errors` | x | — |\n"
+    table = architecture_table(planted)
+    assert table == {"scene": {"errors", "geometry", "solvers"}, "errors": set()}
+    assert table["scene"] != ALLOWED["scene"]

@@ -14,7 +14,7 @@ One definition of the electrode currents: H takes each basis state's own `mesh_c
 (Tellegen's sum for two voltage electrodes, a Kirchhoff sum otherwise), the one a full state
 reports, so y = H u, Y and `Simulation.probe_values()` of the superposed or directly solved state
 agree to rounding of the superposition: 1e-13 relative, tested at 1e12 conductance contrast
-(tests/test_dynamics_trust.py), where a Kirchhoff sum at the mesh was 2.2e-5 off.
+(tests/behaviour/test_dynamics_trust.py), where a Kirchhoff sum at the mesh was 2.2e-5 off.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ c - 1), integrated over the box holding every pairwise overlap in columns along 
 h x h, h = min radius / COLUMNS_PER_RADIUS (= r/160): exact chord intervals in z, the midpoint rule
 in x and y. Spheres that do not overlap are exact; overlapping ones carry the quadrature error on
 the overlaps only: two spheres r at d = 0.3 r, r, 1.5 r, 1.9 r, along z, x and a skew axis,
-against exact slices (tests/test_rigid_bodies.py): mass within 6e-6, principal moments within 2e-5
+against exact slices (tests/dem/test_rigid_bodies.py): mass within 6e-6, principal moments within 2e-5
 (the worst at d = 0.3 r).
 
 The bounding sphere places a body's electric node (network/build.py, as the seed) and sizes its

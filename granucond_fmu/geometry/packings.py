@@ -75,7 +75,7 @@ def drum_half_fill(rd: float, length: float, rp: float, seed: int = 1, packing: 
     """Centres (N, 3) [m] and radii (N,) [m] of spheres half filling a drum of radius rd [m], axis
     z from 0 to length [m], gravity along -y: radii uniform in [0.9, 1] rp, on a jittered
     hexagonal lattice of spacing 2.1 rp, the lowest N points, N from the settled packing fraction
-    `packing` (0.56, measured in the drums of tests/test_mesh_rotation.py) of half the drum's
+    `packing` (0.56, measured in the drums of tests/dem/test_walls_rotation.py) of half the drum's
     volume. The start of the rotating-drum test and example."""
     rng = np.random.default_rng(seed)
     a = 2.1 * rp

@@ -129,7 +129,7 @@ def conductance_from_shape_reference(rho_a, rho_b, s, f):
 
 # --- the same laws as one fused kernel over all particle pairs ----------------------------------
 # A million-sphere bed has six million contacts: one pass that reads each contact once replaces a
-# dozen numpy temporaries (4 s -> 0.1 s). tests/test_network.py checks it against the laws above.
+# dozen numpy temporaries (4 s -> 0.1 s). tests/network/test_build.py checks it against the laws above.
 
 import numba as _nb  # noqa: E402
 

@@ -40,7 +40,7 @@ def motion(**keys) -> dict:
 
 
 def box_text(lid_motion="", extra="", duration=0.004, lid_z=0.0037):
-    """64 softened copper spheres poured into a box die under a lid (tests/test_simulation.py)."""
+    """64 softened copper spheres poured into a box die under a lid (tests/simulation/test_simulation.py)."""
     return gallery.poured_box_toml(
         n=64, radius_min=0.45e-3, radius_max=0.45e-3, insert_half_width=0.002,
         insert_height=0.004, die_half_width=0.0021, die_height=0.01, lid_z=lid_z,

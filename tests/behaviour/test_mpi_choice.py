@@ -4,7 +4,7 @@ Open MPI ranks from such a PATH and an inherited MPI4PY_MPIABI=mpich; solver pet
 line in a process that holds LAMMPS (MPICH) or mpi4py on MPICH, through the Python API.
 
 LAMMPS and PETSc are loaded only in child processes, never in the pytest process (see
-tests/test_lammps_engine.py). Without the extras the tests skip with the install command."""
+tests/dem/test_lammps_engine.py). Without the extras the tests skip with the install command."""
 
 import os
 import stat

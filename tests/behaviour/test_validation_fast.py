@@ -1,6 +1,6 @@
 """The CI subset of the validation suite: every cross-check family against ngspice and the
 longdouble reference, at the thresholds of validation/compare.py, plus the hard cases. The full
-suite is marked slow (python -m pytest -m slow tests/test_validation_fast.py)."""
+suite is marked slow (python -m pytest -m slow tests/behaviour/test_validation_fast.py)."""
 
 import sys
 from pathlib import Path
@@ -100,7 +100,7 @@ def test_full_case(k):
 
 
 # the 12-decade 1e4 chain against the exact series sums uses no ngspice: it is in
-# tests/test_solvers.py (default backend and SuperLU), not skipped here without ngspice
+# tests/solvers/test_registry.py (default backend and SuperLU), not skipped here without ngspice
 
 
 @pytest.mark.slow

@@ -28,7 +28,7 @@ from granucond_fmu.simulation import Simulation
 
 # Every test that runs LAMMPS runs in a child process (python -m pytest on that one test): LAMMPS
 # loads MPICH's libmpi and mpi4py into its process, which would meet solver petsc's Open MPI
-# (tests/test_petsc.py) and test_fmu.py's check that the FMU keeps MPI out of its host in this one.
+# (tests/solvers/test_petsc.py) and test_fmu.py's check that the FMU keeps MPI out of its host in this one.
 _CHILD = "GRANUCOND_LAMMPS_TEST_CHILD"
 
 

@@ -184,7 +184,7 @@ def test_run_under_mpiexec_refuses_the_built_in_engine_in_one_line(tmp_path):
 
 
 def die_text(duration: float) -> str:
-    """The 64-sphere box die of tests/test_simulation.py (copper softened to E = 1 MPa, poured
+    """The 64-sphere box die of tests/simulation/test_simulation.py (copper softened to E = 1 MPa, poured
     under a lid pressed by a servo to 0.5 N, 10 mV, heating and heat transfer) with engine
     lammps."""
     from granucond_fmu.gallery import poured_box_toml, servo_motion_toml
