@@ -1,5 +1,5 @@
 """The DEM engine interface: both engines have every member of dem.interface.DEMEngine with a
-compatible signature, and the Simulation (and the run's outputs) use nothing else of an engine.
+compatible signature, and the Simulation package uses nothing else of an engine.
 
 The checks are functions of a class or a source text, each also run on a planted breakage (a class
 lacking a member, a signature that refuses the Protocol's call, a use of a non-member), so that a
@@ -23,9 +23,8 @@ DATA = sorted(DEMEngine.__annotations__)
 METHODS = sorted(n for n, v in vars(DEMEngine).items()
                  if inspect.isfunction(v) and not n.startswith("_"))
 MEMBERS = set(DATA) | set(METHODS)
-# what uses an engine: the Simulation package and the run's outputs (positions, meshes)
-USERS = sorted((ROOT / "granucond_fmu" / "simulation").rglob("*.py")) + [
-    ROOT / "granucond_fmu" / "io" / "run.py"]
+# what uses an engine: the Simulation package (the run's writers in io/ get plain snapshots)
+USERS = sorted((ROOT / "granucond_fmu" / "simulation").rglob("*.py"))
 
 
 def assigned_attributes(cls) -> set[str]:
