@@ -386,9 +386,8 @@ class GranuCondBedFMU(Fmi2Slave):
         return [float(self.values[vr]) for vr in self.input_vr]
 
     def _full(self) -> bool:
-        """The host wants the full state every step: a probes.csv row (output folder), or the
-        fast paths are off (the benchmark's and the tests' reference)."""
-        return self.out_dir is not None or not self.fast_paths
+        """The host wants the full state every step: a probes.csv row (output folder)."""
+        return self.out_dir is not None
 
     def _sync(self):
         """Bring the Simulation's full state up to the inputs (a no-op when it holds them)."""
@@ -397,7 +396,8 @@ class GranuCondBedFMU(Fmi2Slave):
     def _refresh(self, full: bool = False):
         """The outputs for the inputs at the time reached (Simulation.outputs chooses the path);
         returns them (Simulation.StepOutputs)."""
-        out = self.sim.outputs(self._inputs() if self.dirty else None, full=full or self._full())
+        out = self.sim.outputs(self._inputs() if self.dirty else None, full or self._full(),
+                               self.fast_paths)
         self._apply(out)
         return out
 
@@ -490,8 +490,8 @@ class GranuCondBedFMU(Fmi2Slave):
         # everything else, refusals included, takes the checked path below
         s = self.sim
         try:
-            if (s is not None and current_time == self.start_time + s.time
-                    and 0.0 < step_size < _INF and not self.terminated):
+            # (a terminated instance has no Simulation: terminate released it)
+            if s is not None and current_time == self.start_time + s.time and 0.0 < step_size < _INF:
                 t, h = current_time, step_size
             else:
                 t, h = float(current_time), float(step_size)
@@ -501,10 +501,11 @@ class GranuCondBedFMU(Fmi2Slave):
                              f"{why}", Fmi2Status.error)
                     return False
                 s = self.sim
-            full = self._full()
-            out = s.step(t + h - self.start_time, self._inputs() if self.dirty else None,
-                         full=full)
-            self._apply(out)
+            full = self.out_dir is not None  # (self._full(), spelled out: every step)
+            out = s.step(t + h - self.start_time, self._inputs() if self.dirty else None, full,
+                         self.fast_paths)
+            if out is not s.UNCHANGED:
+                self._apply(out)
             if full:
                 self._write_row(out.row)
             return True

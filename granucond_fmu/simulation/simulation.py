@@ -17,6 +17,7 @@ Public API (what the CLI, the FMU and the validation suite use):
     sim = Simulation(scene); sim.initialize()
     sim.advance(t_end)                 # to time t_end [s]
     sim.step(t_end, inputs)            # the FMU's step: advance + outputs, the fast path chosen here
+    sim.UNCHANGED                      # what step returns when nothing changed
     sim.outputs(inputs)                # the FMU's outputs for new inputs at the current time
     sim.set_electrode(mesh_id, value)  # V of a voltage electrode, A of a current electrode
     sim.set_electrodes(values)         # all of them at once (electrode order)
@@ -52,6 +53,7 @@ from granucond_fmu.simulation.electric_bed import (ElectricBed, PortOutputs, Res
                                                     electrode_power, electrode_values)
 from granucond_fmu.simulation.ledger import EnergyLedger
 from granucond_fmu.simulation.resolve import ResolvePolicy
+from granucond_fmu.simulation import stepping
 from granucond_fmu.simulation.stepping import StepOutputs, StepPolicy
 from granucond_fmu.simulation.timeline import Timeline
 
@@ -316,21 +318,18 @@ class Simulation:
         is returned; otherwise nothing is done and False is returned."""
         el = self.electrics
         # ports_suffice() spelled out: this runs every FMU step, one method call is 5 % of it
-        if (el.ports is None or not el.solve_enabled or self.dem is not None
-                or self.heat is not None or self.timeline.waiting() or not self.scene.is_static):
+        tl = self.timeline  # (its waiting() spelled out too)
+        if (el.ports is None or not el.solve_enabled or self.dem is not None or self.heat is not None
+                or tl.pending or tl.next < len(tl.modifications) or not self.scene.is_static):
             return False
         a = t_end if t_end >= 0.0 else -t_end  # advance's tolerance, 1e-12 max(1, |t_end|)
         if self.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):  # noqa: FURB136 (no call)
             self.time = t_end
         return True
 
-    def step(self, t_end: float, inputs=None, *, full: bool = False) -> StepOutputs:
-        """Advance to t_end [s] with `inputs` held (None: unchanged): what changed (stepping.py)."""
-        return self.stepping.step(self, t_end, inputs, full)
-
-    def outputs(self, inputs=None, *, full: bool = False) -> StepOutputs:
-        """The outputs now for the electrode values `inputs` (None: the current ones; stepping.py)."""
-        return self.stepping.outputs(self, inputs, full)
+    # the FMU's step policy, simulation/stepping.py: step(t_end, inputs, full, fast) advances and
+    # returns what changed (UNCHANGED: nothing), outputs(inputs, full, fast) at the current time
+    step, outputs, UNCHANGED = stepping.step, stepping.outputs, stepping.UNCHANGED
 
     # --- rho(T) --------------------------------------------------------------------------------
     def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> np.ndarray:

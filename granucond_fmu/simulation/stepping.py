@@ -27,54 +27,61 @@ class StepOutputs(NamedTuple):
 
 
 class StepPolicy:
-    """The port basis whose conductances the last outputs carried (so a new one is reported)."""
+    """The step policy's state: the port basis whose conductances the last outputs carried (so
+    that a new one is reported)."""
 
     def __init__(self):
         self.reported_ports = None
 
-    def step(self, sim, t_end: float, inputs=None, full: bool = False) -> StepOutputs:
-        """Advance to t_end [s] with the electrode values `inputs` (electrode order, finite: the
-        caller checks them when they are set; None: unchanged) held, and return what changed.
-        The cheapest sufficient path is taken: on an unchanged static network the port
-        relation answers (O(k^2)); with static heat transfer its quadratic form gives the heat
-        sources; otherwise the full state. full: the caller wants the full state (a probes row)
-        every step."""
-        if not full and sim.advance_idle(t_end):
-            # tuple.__new__: the NamedTuple without its Python-level __new__ (every FMU step)
-            return tuple.__new__(StepOutputs, (None if inputs is None
-                                               else sim.port_outputs(inputs), None, None, None))
-        ports = None
-        if inputs is not None and not full and sim.ports_suffice():
-            ports = sim.port_outputs(inputs)
-        elif inputs is not None and not full and sim.heat_sources_suffice():
-            ports = sim.electrics.set_port_values(list(inputs), sim.heat.source)
-        else:
-            sim.electrics.set_values(np.asarray(sim.values if inputs is None else inputs,
-                                                float))
-        sim.advance(t_end)
-        if sim.dem is not None or full or (inputs is not None and ports is None):
-            return self.outputs(sim, None, full=True)
-        temps = sim.temperature_stats() if sim.heat is not None else None
-        return StepOutputs(ports, temps, None, None)
 
-    def outputs(self, sim, inputs=None, full: bool = False) -> StepOutputs:
-        """The outputs at the current time for the electrode values `inputs` (None: the current
-        ones), by the cheapest sufficient path (see `step`); full: every column, with the port
-        conductances when the network is new (or always with a DEM)."""
-        if inputs is not None and not full:
-            if sim.ports_suffice():
-                return StepOutputs(sim.port_outputs(inputs), None, None, None)
-            if sim.heat_sources_suffice():
-                return StepOutputs(sim.electrics.set_port_values(list(inputs), sim.heat.source),
-                                   None, None, None)
-        if inputs is not None:
-            sim.electrics.set_values(np.asarray(inputs, float))
-        row = sim.probe_values()
-        Y = None
-        if sim.dem is not None or (sim.ports is not None
-                                    and sim.ports is not self.reported_ports):
-            k = len(sim.values)
-            Y = sim.port_conductances() if sim.solve_enabled else np.full((k, k), math.nan)
-            self.reported_ports = sim.ports
-        return StepOutputs(None, None, row, Y)
+UNCHANGED = StepOutputs(None, None, None, None)  # nothing changed (an idle step, inputs held)
+
+
+def step(sim, t_end: float, inputs=None, full: bool = False, fast: bool = True) -> StepOutputs:
+    """Advance to t_end [s] with the electrode values `inputs` (electrode order, finite: the
+    caller checks them when they are set; None: unchanged) held, and return what changed.
+    The cheapest sufficient path is taken: on an unchanged static network the port
+    relation answers (O(k^2)); with static heat transfer its quadratic form gives the heat
+    sources; otherwise the full state. full: the caller wants the full state (a probes row)
+    every step; fast=False: neither the idle step nor the heat sources' form (the reference
+    path of the benchmarks and tests; the outputs agree)."""
+    if fast and not full and sim.advance_idle(t_end):  # every FMU step of an unchanged bed
+        if inputs is None:
+            return UNCHANGED
+        # tuple.__new__: the NamedTuple without its Python-level __new__
+        return tuple.__new__(StepOutputs, (sim.port_outputs(inputs), None, None, None))
+    ports = None
+    if inputs is not None and not full and sim.ports_suffice():
+        ports = sim.port_outputs(inputs)
+    elif inputs is not None and not full and fast and sim.heat_sources_suffice():
+        ports = sim.electrics.set_port_values(list(inputs), sim.heat.source)
+    else:
+        sim.electrics.set_values(np.asarray(sim.values if inputs is None else inputs, float))
+    sim.advance(t_end)
+    if sim.dem is not None or full or (inputs is not None and ports is None):
+        return outputs(sim, None, True)
+    temps = sim.temperature_stats() if sim.heat is not None else None
+    return StepOutputs(ports, temps, None, None)
+
+
+def outputs(sim, inputs=None, full: bool = False, fast: bool = True) -> StepOutputs:
+    """The outputs at the current time for the electrode values `inputs` (None: the current
+    ones), by the cheapest sufficient path (see `step`); full: every column, with the port
+    conductances when the network is new (or always with a DEM)."""
+    if inputs is not None and not full:
+        if sim.ports_suffice():
+            return StepOutputs(sim.port_outputs(inputs), None, None, None)
+        if fast and sim.heat_sources_suffice():
+            return StepOutputs(sim.electrics.set_port_values(list(inputs), sim.heat.source),
+                               None, None, None)
+    if inputs is not None:
+        sim.electrics.set_values(np.asarray(inputs, float))
+    row = sim.probe_values()
+    Y = None
+    if sim.dem is not None or (sim.ports is not None
+                               and sim.ports is not sim.stepping.reported_ports):
+        k = len(sim.values)
+        Y = sim.port_conductances() if sim.solve_enabled else np.full((k, k), math.nan)
+        sim.stepping.reported_ports = sim.ports
+    return StepOutputs(None, None, row, Y)
 
