@@ -51,11 +51,13 @@ def step(sim, t_end: float, inputs=None, full: bool = False, fast: bool = True) 
         # tuple.__new__: the NamedTuple without its Python-level __new__
         return tuple.__new__(StepOutputs, (sim.port_outputs(inputs), None, None, None))
     ports = None
-    if inputs is not None and not full and sim.ports_suffice():
-        ports = sim.port_outputs(inputs)
-    elif inputs is not None and not full and fast and sim.heat_sources_suffice():
-        ports = sim.electrics.set_port_values(list(inputs), sim.heat.source)
-    else:
+    if not full and sim.ports_suffice():  # nothing but the port outputs follows the inputs
+        if inputs is not None:
+            ports = sim.port_outputs(inputs)
+    elif not full and fast and sim.heat_sources_suffice():  # and the heat sources
+        if inputs is not None:
+            ports = sim.electrics.set_port_values(list(inputs), sim.heat.source)
+    else:  # the DEM, a probes row: the full state of the inputs
         sim.electrics.set_values(np.asarray(sim.values if inputs is None else inputs, float))
     sim.advance(t_end)
     if sim.dem is not None or full or (inputs is not None and ports is None):
