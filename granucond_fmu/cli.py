@@ -14,7 +14,8 @@ import logging
 import os
 import sys
 
-from granucond_fmu.errors import MPI_CONFLICT, GranuCondError
+from granucond_fmu.errors import LOG, MPI_CONFLICT, GranuCondError
+from granucond_fmu.scene.schema import SIMULATION
 
 
 class StderrLines(logging.Handler):
@@ -32,10 +33,9 @@ class StderrLines(logging.Handler):
 def install_log_handler() -> None:
     """Print the library's notes (logger "granucond", INFO and above) on stderr; once per process
     (main may run many times in one, as in the tests)."""
-    logger = logging.getLogger("granucond")
-    logger.setLevel(logging.INFO)
-    if not any(isinstance(h, StderrLines) for h in logger.handlers):
-        logger.addHandler(StderrLines())
+    LOG.setLevel(logging.INFO)
+    if not any(isinstance(h, StderrLines) for h in LOG.handlers):
+        LOG.addHandler(StderrLines())
 
 
 def _fmt(v, unit=""):
@@ -224,7 +224,7 @@ def _run_ranks(args, ranks: int, rank: int, launcher: str) -> int:
 
     def rank0():
         scene = scene_of(args.scene)
-        engine = (scene.simulation or {}).get("engine", "granucond")
+        engine = (scene.simulation or {}).get("engine", SIMULATION["engine"].default)
         where = scene.file or "the scene"
         if engine != "lammps":
             raise GranuCondError(

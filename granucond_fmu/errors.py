@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import difflib
+import logging
 
 
 # One MPI per process: the LAMMPS engine's wheel brings MPICH, Debian's PETSc (solver "petsc") links
 # Open MPI, and a process holding both crashes (measured). The refusal's text, shared by both sides
 # (dem.lammps_runtime.load and solvers.petsc.import_petsc), which the layering keeps apart.
+# the library's one logger: its modules log notes there (what a file gave, what was adjusted),
+# never print; the CLI prints them on stderr (cli.install_log_handler)
+LOG = logging.getLogger("granucond")
+
 MPI_CONFLICT = ("this LAMMPS (on MPICH) and PETSc (Debian's, on Open MPI) cannot share a "
                 "process; with engine = 'lammps' the electrics run with a serial solver "
                 "(solver = 'auto', 'cg_amg' or 'direct'), under mpiexec on rank 0; or run solver "

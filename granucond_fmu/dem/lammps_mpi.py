@@ -21,16 +21,14 @@ lammps_runtime.mpiexec()); the `petsc` solver's Open MPI is never loaded here.
 
 from __future__ import annotations
 
-import logging
 import os
 import signal
 import sys
 import time
 
 from granucond_fmu.dem import lammps_runtime
-from granucond_fmu.errors import GranuCondError
+from granucond_fmu.errors import LOG, GranuCondError
 
-LOG = logging.getLogger("granucond")
 
 _WAKE = 21  # tag of the wake-up messages (rank 0 -> each follower)
 

@@ -3,14 +3,13 @@ read or generated, particles read or inserted; the result validated."""
 
 from __future__ import annotations
 
-import logging
 import re
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.errors import LOG, SceneError, closest
 from granucond_fmu.geometry import insertion as ins
 from granucond_fmu.geometry import primitives as mp
 from granucond_fmu.geometry.periodic import wrap_into_box
@@ -22,7 +21,6 @@ from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialI
 from granucond_fmu.scene.particles_csv import read_particles_csv
 from granucond_fmu.scene.particles_lammps import looks_like_dump
 
-LOG = logging.getLogger("granucond")  # the notes of what was read; the CLI prints them on stderr
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:

@@ -11,6 +11,7 @@ from granucond_fmu.io.probes_csv import ProbesCSV
 from granucond_fmu.io.restart_file import NAME as RESTART_NAME
 from granucond_fmu.io.restart_file import RestartFile
 from granucond_fmu.io.vtk_series import VTKSeries
+from granucond_fmu.scene.schema import SIMULATION
 from granucond_fmu.simulation import run_loop
 
 
@@ -18,7 +19,7 @@ def folder_observers(sim, outdir) -> list:
     """The writers of a run's output folder: probes.csv, the restart file and (with
     [simulation] vtk, the default) the VTK series, in that order (RunSummary.files' order)."""
     observers = [ProbesCSV(outdir), RestartFile(outdir)]
-    if (sim.scene.simulation or {}).get("vtk", True):
+    if (sim.scene.simulation or {}).get("vtk", SIMULATION["vtk"].default):
         observers.append(VTKSeries(outdir))
     return observers
 

@@ -14,7 +14,6 @@ rank does not spin a core while rank 0 builds the network. Imported only for sol
 
 from __future__ import annotations
 
-import logging
 import os
 import shutil
 import subprocess
@@ -22,9 +21,9 @@ import time
 
 import numpy as np
 
+from granucond_fmu.errors import LOG
 from granucond_fmu.solvers import petsc as petsc_solver
 
-LOG = logging.getLogger("granucond")
 
 _TAG = 11
 
