@@ -35,6 +35,7 @@ from __future__ import annotations
 import gc
 import hashlib
 import json
+import logging
 import math
 import os
 import shutil
@@ -101,6 +102,20 @@ def _import_package(resources: str | None) -> str:
     import granucond_fmu  # noqa: F401  (the import is the point: it binds the package found above)
 
     return note
+
+
+class FmiNotes(logging.Handler):
+    """The library's notes as messages of an instance's FMI logger (status ok), through a weak
+    reference (the handler must not keep the instance alive)."""
+
+    def __init__(self, slave):
+        super().__init__()
+        self.slave = weakref.ref(slave)
+
+    def emit(self, record):
+        slave = self.slave()
+        if slave is not None:
+            slave.log(record.getMessage(), Fmi2Status.ok)
 
 
 class GranuCondBedFMU(Fmi2Slave):
@@ -318,6 +333,22 @@ class GranuCondBedFMU(Fmi2Slave):
             self.log(f"GranuCond: {note}", Fmi2Status.ok)
 
     def _new_simulation(self):
+        """_make_simulation, with the library's notes while the scene loads (logger "granucond":
+        what a dump file gave, spheres moved into a periodic box) passed to the FMI logger."""
+        from granucond_fmu.errors import LOG
+
+        handler = FmiNotes(self)
+        level = LOG.level
+        LOG.addHandler(handler)
+        if LOG.getEffectiveLevel() > logging.INFO:
+            LOG.setLevel(logging.INFO)
+        try:
+            return self._make_simulation()
+        finally:
+            LOG.removeHandler(handler)
+            LOG.setLevel(level)
+
+    def _make_simulation(self):
         """The Simulation of the parameters (not initialized): the scene of scene_file, checked
         against the FMU's electrodes; parameters and inputs set by the host applied, the inputs
         the host left alone showing the scene's own values."""

@@ -480,3 +480,27 @@ def test_c_host_example_builds_and_runs(fmu_path, tmp_path):
         assert table[0, 2] == pytest.approx(bed["lid.current"], rel=1e-12)
     finally:
         bed.close()
+
+
+def test_the_librarys_notes_on_loading_reach_the_fmi_logger(tmp_path):
+    """A scene whose particles are a LAMMPS dump of two frames: the library notes which frame it
+    took (logger "granucond"); in the FMU that note is a message of the FMI logger (status ok),
+    as the CLI prints it on stderr, and no error is logged."""
+    from granucond_fmu.gallery import periodic_bcc_slab
+    from tests.scene.test_particles_lammps import dump_text, write_scene
+
+    gal, _ = periodic_bcc_slab(3, 2, 3)
+    x, r = gal.particles.x, gal.particles.radius
+    lo, hi = np.array(gal.box["box_lo"]), np.array(gal.box["box_hi"])
+    scene = write_scene(tmp_path, dump_text(x + [1e-5, 0, 0], r, lo, hi, step=0)
+                        + dump_text(x, r, lo, hi, step=500))
+    fmu = testing.build_once(tmp_path / "fmu", str(scene))
+    s = testing.Slave(fmu, instance_name="notes")
+    try:
+        s.init(scene_file=str(scene))
+        s.step(1e-3)
+        notes = [m for status, m in s.messages if status == 0 and "timestep 500" in m]
+        assert notes and "(the last of 2 frames)" in notes[0], s.messages
+        assert not s.errors()
+    finally:
+        s.close()
