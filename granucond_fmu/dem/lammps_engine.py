@@ -294,7 +294,7 @@ class LammpsDEM(EngineCommon):
         if max(float(np.einsum("ij,ij->i", d, d).max()),
                float(np.einsum("ij,ij->i", dm, dm).max(initial=0.0))) > (0.5 * self.skin) ** 2:
             # a sphere or a mesh moved by half the skin: the built-in DEM would have rebuilt its
-            # neighbour list here, which makes the network due (Simulation._needs_solve)
+            # neighbour list here, which makes the network due (ResolvePolicy.network_due)
             self.n_builds += 1
             self._xref = x
             self._mref = self.offset.copy()

@@ -602,8 +602,8 @@ class Scene:
                              "or shorten duration", table="simulation", index=None, key=key,
                              value=value)
 
-        # the intervals as io.run schedules them: output_interval default duration / 100,
-        # vtk_interval default 10 output intervals
+        # the intervals as the run loop schedules them (simulation.run_loop.schedule_of):
+        # output_interval default duration / 100, vtk_interval default 10 output intervals
         dt_out = s.get("output_interval") or end / 100.0
         vtk = s.get("vtk_interval") or 10.0 * dt_out
         for key, v, what, budget, on in (
