@@ -55,11 +55,12 @@ def make_dem(scene, timeline, user_log=None):
         from granucond_fmu.dem.lammps_engine import LammpsDEM
 
         engine = LammpsDEM
+    settings = dem_settings(scene)
     if user_log is None:
-        return engine(scene, dem_settings(scene), motions=motions, heat=heat)
+        return engine(scene, settings, motions=motions, heat=heat)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        dem = engine(scene, dem_settings(scene), motions=motions, heat=heat)
+        dem = engine(scene, settings, motions=motions, heat=heat)
     for w in caught:
         user_log(f"granucond: warning: {w.message}")
     return dem

@@ -318,7 +318,7 @@ class Simulation:
         is returned; otherwise nothing is done and False is returned."""
         el = self.electrics
         # ports_suffice() spelled out: this runs every FMU step, one method call is 5 % of it
-        tl = self.timeline  # (its waiting() spelled out too)
+        tl = self.timeline  # a change ahead: a pending motion or a [[modify]] still to come
         if (el.ports is None or not el.solve_enabled or self.dem is not None or self.heat is not None
                 or tl.pending or tl.next < len(tl.modifications) or not self.scene.is_static):
             return False

@@ -37,6 +37,21 @@ class StepPolicy:
 UNCHANGED = StepOutputs(None, None, None, None)  # nothing changed (an idle step, inputs held)
 
 
+def _cheap_inputs(sim, inputs, full: bool, fast: bool) -> tuple[bool, object]:
+    """(True, the PortOutputs of `inputs`, None without inputs) where the port relation answers
+    them: nothing but the port outputs follows the inputs (ports_suffice), or with fast those
+    and the heat sources (heat_sources_suffice: set from the relation's quadratic form); else
+    (False, None), the full state's business. Never with full (a probes row wanted)."""
+    if full:
+        return False, None
+    if sim.ports_suffice():
+        return True, (None if inputs is None else sim.port_outputs(inputs))
+    if fast and sim.heat_sources_suffice():
+        return True, (None if inputs is None
+                      else sim.electrics.set_port_values(list(inputs), sim.heat.source))
+    return False, None
+
+
 def step(sim, t_end: float, inputs=None, full: bool = False, fast: bool = True) -> StepOutputs:
     """Advance to t_end [s] with the electrode values `inputs` (electrode order, finite: the
     caller checks them when they are set; None: unchanged) held, and return what changed.
@@ -50,14 +65,8 @@ def step(sim, t_end: float, inputs=None, full: bool = False, fast: bool = True) 
             return UNCHANGED
         # tuple.__new__: the NamedTuple without its Python-level __new__
         return tuple.__new__(StepOutputs, (sim.port_outputs(inputs), None, None, None))
-    ports = None
-    if not full and sim.ports_suffice():  # nothing but the port outputs follows the inputs
-        if inputs is not None:
-            ports = sim.port_outputs(inputs)
-    elif not full and fast and sim.heat_sources_suffice():  # and the heat sources
-        if inputs is not None:
-            ports = sim.electrics.set_port_values(list(inputs), sim.heat.source)
-    else:  # the DEM, a probes row: the full state of the inputs
+    cheap, ports = _cheap_inputs(sim, inputs, full, fast)
+    if not cheap:  # the DEM, a probes row: the full state of the inputs
         sim.electrics.set_values(np.asarray(sim.values if inputs is None else inputs, float))
     sim.advance(t_end)
     if sim.dem is not None or full or (inputs is not None and ports is None):
@@ -70,13 +79,10 @@ def outputs(sim, inputs=None, full: bool = False, fast: bool = True) -> StepOutp
     """The outputs at the current time for the electrode values `inputs` (None: the current
     ones), by the cheapest sufficient path (see `step`); full: every column, with the port
     conductances when the network is new (or always with a DEM)."""
-    if inputs is not None and not full:
-        if sim.ports_suffice():
-            return StepOutputs(sim.port_outputs(inputs), None, None, None)
-        if fast and sim.heat_sources_suffice():
-            return StepOutputs(sim.electrics.set_port_values(list(inputs), sim.heat.source),
-                               None, None, None)
     if inputs is not None:
+        cheap, ports = _cheap_inputs(sim, inputs, full, fast)
+        if cheap:
+            return StepOutputs(ports, None, None, None)
         sim.electrics.set_values(np.asarray(inputs, float))
     row = sim.probe_values()
     Y = None

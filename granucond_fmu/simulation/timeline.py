@@ -20,10 +20,6 @@ class Timeline:
     def add_motion(self, start: float, mesh_id: str, motion: dict) -> None:
         self.pending.append((start, mesh_id, motion))
 
-    def waiting(self) -> bool:
-        """True while a change lies ahead."""
-        return bool(self.pending) or self.next < len(self.modifications)
-
     def next_event(self, t_end: float) -> float:
         """The time [s] of the next change, or t_end when none comes before it."""
         times = [t_end]
