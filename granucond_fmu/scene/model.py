@@ -618,6 +618,11 @@ class Scene:
             return
         dt = s.get("timestep")
         if dt is not None:
+            if end > 0 and dt > end:  # no DEM step at all: a frozen bed presented as a result
+                raise self._err(f"[simulation] timestep = {dt!r} s is longer than duration = "
+                                f"{end!r} s: the bed would take no DEM step; use a timestep "
+                                "below the duration, or \"auto\"", table="simulation",
+                                index=None, key="timestep", value=dt)
             if end / dt > STEP_BUDGET:
                 raise refuse("timestep", dt, end / dt, "DEM steps", STEP_BUDGET)
             return

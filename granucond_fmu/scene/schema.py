@@ -429,6 +429,10 @@ ELECTRICAL_CONDUCTIVITY = {
     "skin_distance": Key("positive", None, "a run re-solves the network when a sphere has moved "
                          "this far [m] since the last solve; default half of the smallest "
                          "radius"),
+    "conductance_tolerance": Key("positive", 1e-3, "a moving bed re-solves the network when a "
+                                 "contact's conductance has changed by this much (relative) "
+                                 "since the last solve, checked every 50 DEM steps [-]",
+                                 limit=0.5),
     "verbose": Key("bool", False, "a line per solve on stderr: method, iterations, residual, "
                    "error estimate, current balance, time [s]"),
     "hypre_max_iterations": Key("posint", 10000, "iteration limit of the iterative solvers [-]"),

@@ -5,10 +5,18 @@ A moving bed's network is rebuilt and solved again when
 * a contact has opened or closed (the DEM's contact signature changed: a lid loading a bed forms
   its contacts within microns, long before anything moves by a skin distance);
 * a particle has moved more than `skin_distance` [m] since the last build;
+* a contact's conductance has changed by more than `conductance_tolerance` (relative) since the
+  last build, the contacts the same (a lid pressing a bed deepens every overlap long before any
+  sphere moves by a skin distance: the resistance of a soft bed fell 13-28 % unseen);
 and, with rho(T), its conductances are made again (same contacts) when a conducting sphere's
 resistivity has moved more than `resistivity_tolerance` (relative) since they were made.
 A change of electrode values on an unchanged network is not a re-solve: the port relation gives it
 by superposition (electrics/ports.py).
+
+These triggers are checked on the DEM's grid, every CHUNK steps counted from step 0 (simulation.py
+`_advance_dem`). At a communication point (an FMU step's end, a probes row, a restart file) the
+network is built and solved again whenever the DEM has stepped since the last build (steps_solved),
+whatever the triggers say: the outputs there are those of the packing there.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ class ResolvePolicy:
         self.x_solved = None  # particle centres at the last build [m]
         self.builds_solved = -1
         self.signature_solved = None
+        self.steps_solved = None  # DEM steps at the last build (None: unknown, a static bed)
 
     def signature(self, dem):
         """The DEM's contact set that the network is built from, as three plain ints (touching
@@ -42,6 +51,7 @@ class ResolvePolicy:
         bed)."""
         self.x_solved = x
         self.builds_solved = dem.n_builds if dem is not None else 0
+        self.steps_solved = int(dem.steps) if dem is not None else None
         self.signature_solved = self.signature(dem) if dem is not None else None
 
     def network_due(self, dem) -> bool:
@@ -53,6 +63,19 @@ class ResolvePolicy:
         moved = dem.positions() - self.x_solved
         return float(np.sqrt((moved * moved).sum(axis=1)).max(initial=0.0)) > self.skin_distance
 
+    def drifted(self, old, new, tolerance: float) -> bool:
+        """True when the network `new` (ContactNetwork of the packing now) differs from `old`,
+        the one solved: other contacts, or a conductance G [S] of a pair or a wall contact
+        changed by more than `tolerance` relative to the old one. The DEM lists the contacts
+        in a fixed order (lexicographic by sphere), so the same contacts align."""
+        if not (np.array_equal(old.pi, new.pi) and np.array_equal(old.pj, new.pj)
+                and np.array_equal(old.wp, new.wp) and np.array_equal(old.wm, new.wm)):
+            return True
+        for a, b in ((old.G, new.G), (old.wG, new.wG)):
+            if len(a) and (np.abs(b - a) > tolerance * np.abs(a)).any():
+                return True
+        return False
+
     def conductances_due(self, rho: np.ndarray) -> bool:
         """True when the spheres' resistivities rho (N,) [Ohm m] have moved more than the
         resistivity tolerance since the network's conductances were made."""
@@ -62,12 +85,15 @@ class ResolvePolicy:
     # --- saved state ---------------------------------------------------------------------------
     def export_state(self) -> tuple[dict, dict]:
         values = {"builds_solved": int(self.builds_solved),
-                  "signature_solved": plain(self.signature_solved)}
+                  "signature_solved": plain(self.signature_solved),
+                  "steps_solved": self.steps_solved}
         return values, ({"x_solved": np.asarray(self.x_solved)} if self.x_solved is not None
                        else {})
 
     def import_state(self, d: dict, reader, n: int) -> None:
         self.builds_solved = reader.value(d, "builds_solved", int, "sim")
         self.signature_solved = from_plain(d.get("signature_solved"))
+        steps = d.get("steps_solved")  # absent in states written before it was kept: unknown
+        self.steps_solved = reader.value(d, "steps_solved", int, "sim") if steps is not None else None
         self.x_solved = (reader.array("x_solved", "f", shape=(n, 3), dtype=float)
                          if reader.has("x_solved") else None)

@@ -149,9 +149,10 @@ class Simulation:
         self.dem = dynamics.make_dem(self.scene, self.timeline, self.user_log)
         self.ledger.start_owed(self.dem)
         self._account_energy()  # (the ledger's thermal energy at the start: the DEM's, now)
-        if self.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
-            self._set_heat_sources(self.result.particle_heat)
-        if self.system is not None:
+        el = self.electrics
+        if el.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
+            self._set_heat_sources(el.result.particle_heat)
+        if el.system is not None:
             self.policy.built(self.dem, self.dem.positions())
         self._apply_changes(self.time)
 
@@ -172,8 +173,20 @@ class Simulation:
                                      wall_contacts(p.x, p.radius, electrode_trimeshes(self.scene)))
         return self._static_contacts
 
-    def build(self) -> ContactNetwork:
-        """Detect contacts, build the network and assemble its Kirchhoff system (no solve)."""
+    def build(self, net: ContactNetwork | None = None) -> ContactNetwork:
+        """Detect contacts, build the network and assemble its Kirchhoff system (no solve); net:
+        the network of the packing now, made already (network_now)."""
+        if net is None:
+            net = self.network_now()
+        if self.resistivity is not None:  # the resistivities its conductances were made with
+            self.resistivity.rho_solved = self.resistivity.sphere_rho(self.temperatures())
+        self.electrics.set_network(net)
+        self.policy.built(self.dem, self.dem.positions() if self.dem is not None
+                          else np.asarray(self.scene.particles.x, float))
+        return net
+
+    def network_now(self) -> ContactNetwork:
+        """The contact network of the packing now (not made the Simulation's)."""
         self.scene_hash  # noqa: B018  (taken before update_scene moves the scene's particles)
         self.scene.require_electrodes()
         t = time.perf_counter()
@@ -186,12 +199,8 @@ class Simulation:
             rho_sphere = self.resistivity.sphere_rho(T)
             self.resistivity.check(T, rho_sphere, self.time)  # no NaN resistivity into a network
             rho = {"rho_sphere": rho_sphere, "rho_mesh": self.resistivity.rho_mesh}
-            self.resistivity.rho_solved = rho_sphere
         net = build_network(self.scene, pairs, walls, **rho)
         self.timings["network"] += time.perf_counter() - t
-        self.electrics.set_network(net)
-        self.policy.built(self.dem, self.dem.positions() if self.dem is not None
-                          else np.asarray(self.scene.particles.x, float))
         return net
 
     def effective_conductivity(self):
@@ -232,16 +241,16 @@ class Simulation:
             self.initialized = True
             if self.scene.is_static:
                 self._start_static_heat()
-        if self.system is None:
+        if el.system is None:
             self.build()
         if not self.solve_enabled:
             el.result = None
             return None
-        if self.ports is not None:
+        if el.ports is not None:
             el.superpose()
         else:
             el.solve_current()
-        return self.result
+        return el.result
 
     def set_electrode(self, mesh_id, value) -> None:
         """Set the voltage [V] (voltage electrode) or current [A] (current electrode) of a mesh."""
@@ -270,7 +279,8 @@ class Simulation:
             self._set_heat_sources(None)
 
     def _ensure_ports(self):
-        """The port basis of the current network (initialized and built if need be)."""
+        """The port basis of the network of the packing now (initialized and built if need
+        be)."""
         if self.ports is None:
             if self.system is None:
                 self.initialize()
@@ -290,46 +300,12 @@ class Simulation:
             self._ensure_ports()
         return self.electrics.port_outputs(values)
 
-    def heat_sources_suffice(self) -> bool:
-        """True when a change of electrode values needs, besides the port outputs, only new Joule
-        heat sources: a solved static bed with heat transfer whose port basis is built."""
-        return (self.ports is not None and self.solve_enabled and self.dem is None
-                and self.heat is not None)
-
-    def ports_suffice(self) -> bool:
-        """True when a change of electrode values changes nothing but what `port_outputs` gives:
-        a solved static bed without heat transfer whose port basis is built."""
-        return (self.ports is not None and self.solve_enabled and self.dem is None
-                and self.heat is None)
-
-    def set_port_electrodes(self, values) -> PortOutputs:
-        """`set_electrodes(values)`, then `port_outputs(values)`; where heat_sources_suffice(),
-        at the cost of the port relation (heat sources from PortRelation.joule_form)."""
-        u = self.electrics.check_values(values).tolist()
-        if not self.heat_sources_suffice():
-            self.set_electrodes(u)
-            return self.port_outputs(u)
-        return self.electrics.set_port_values(u, self.heat.source)
-
-    # --- the FMU's step ------------------------------------------------------------------------
-    def advance_idle(self, t_end: float) -> bool:
-        """`advance(t_end)` at the cost of a few comparisons where nothing can happen before
-        t_end (ports_suffice() and no timed change pending): then only the clock moves and True
-        is returned; otherwise nothing is done and False is returned."""
-        el = self.electrics
-        # ports_suffice() spelled out: this runs every FMU step, one method call is 5 % of it
-        tl = self.timeline  # a change ahead: a pending motion or a [[modify]] still to come
-        if (el.ports is None or not el.solve_enabled or self.dem is not None or self.heat is not None
-                or tl.pending or tl.next < len(tl.modifications) or not self.scene.is_static):
-            return False
-        a = t_end if t_end >= 0.0 else -t_end  # advance's tolerance, 1e-12 max(1, |t_end|)
-        if self.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):  # noqa: FURB136 (no call)
-            self.time = t_end
-        return True
-
     # the FMU's step policy, simulation/stepping.py: step(t_end, inputs, full, fast) advances and
-    # returns what changed (UNCHANGED: nothing), outputs(inputs, full, fast) at the current time
+    # returns what changed (UNCHANGED: nothing), outputs(inputs, full, fast) at the current time;
+    # the questions it asks and its idle step are public methods too
     step, outputs, UNCHANGED = stepping.step, stepping.outputs, stepping.UNCHANGED
+    ports_suffice, heat_sources_suffice = stepping.ports_suffice, stepping.heat_sources_suffice
+    set_port_electrodes, advance_idle = stepping.set_port_electrodes, stepping.advance_idle
 
     # --- rho(T) --------------------------------------------------------------------------------
     def _follow_resistivity(self, t: float, *, rebuild_due: bool = False) -> np.ndarray:
@@ -338,16 +314,17 @@ class Simulation:
         rc = self.resistivity
         T = self.temperatures()
         rho = rc.sphere_rho(T)
-        res = self.result
+        res = self.electrics.result
         try:
             rc.check(T, rho, t, res.electric_resistance if res is not None else None)
         except SimulationError:
             self.time = t  # the run stands where it stopped: the heat (and the DEM) are at t
             raise
-        if (not rebuild_due and self.solve_enabled and self.system is not None
+        el = self.electrics
+        if (not rebuild_due and el.solve_enabled and el.system is not None
                 and self.policy.conductances_due(rho)):
             t0 = time.perf_counter()
-            net = update_resistivity(self.network, rho, rc.rho_mesh)
+            net = update_resistivity(el.network, rho, rc.rho_mesh)
             rc.rho_solved = rho
             self.timings["network"] += time.perf_counter() - t0
             self.electrics.set_network(net)
@@ -450,7 +427,8 @@ class Simulation:
 
     def _advance_static(self, t_next):
         if self.heat is not None and t_next > self.time:
-            if self.resistivity is not None and self.system is not None and self.solve_enabled:
+            if (self.resistivity is not None and self.electrics.system is not None
+                    and self.solve_enabled):
                 self._advance_static_coupled(t_next)
                 return
             t = time.perf_counter()
@@ -459,10 +437,14 @@ class Simulation:
 
     def _advance_dem(self, t_next, on_step, stop) -> bool:
         """DEM steps up to the last grid point <= t_next [s], in chunks ending on absolute
-        multiples of CHUNK steps or at t_next (so that the checks, and the solves, fall on the
-        same steps however the run is cut into advances), each followed by the re-solve checks;
-        False when stop() ended it after a chunk."""
+        multiples of CHUNK steps or at t_next. At those multiples the re-solve triggers are
+        checked (resolve.py); at t_next, a communication point, the network is that of the
+        packing there: solved again whenever the DEM has stepped since it was built, so that
+        the outputs (and the heat sources from then on: the power the host sees is the power
+        that heats) do not depend on how time was cut. False when stop() ended it after a
+        chunk."""
         dem = self.dem
+        pol = self.policy
         n_target = int(math.floor(t_next / dem.dt + 1e-6))
         while dem.steps < n_target:
             n = min(n_target, (dem.steps // CHUNK + 1) * CHUNK) - dem.steps
@@ -472,15 +454,24 @@ class Simulation:
             else:
                 self.ledger.step_with_heat(dem, n)
             self.timings["dem"] += time.perf_counter() - t
+            last = dem.steps >= n_target
             # the time at this chunk's end, when a re-solve's sources take effect: dem.time, or
             # t_next after the last chunk (the host's communication point)
-            self._inner_time = dem.time if dem.steps < n_target else t_next
-            due = self.solve_enabled and (self.system is None or self.policy.network_due(dem))
+            self._inner_time = t_next if last else dem.time
+            el = self.electrics
+            moved = pol.steps_solved != dem.steps
+            due = el.solve_enabled and (el.system is None or (moved and last)
+                                        or pol.network_due(dem))
+            net = None
+            if el.solve_enabled and moved and not due:  # the overlaps may have deepened
+                net = self.network_now()
+                due = pol.drifted(el.network, net, self.scene.conductivity.conductance_tolerance)
             if self.resistivity is not None:
                 self._follow_resistivity(dem.time, rebuild_due=due)
             if due:
-                self._rebuild_and_solve()
-            if dem.steps < n_target:
+                self.build(net)
+                self.electrics.solve_current()
+            if not last:
                 self.time = dem.time
                 if on_step is not None:
                     on_step(self)

@@ -37,6 +37,47 @@ class StepPolicy:
 UNCHANGED = StepOutputs(None, None, None, None)  # nothing changed (an idle step, inputs held)
 
 
+# --- the questions of the step policy, and its idle step (Simulation methods) ------------------
+def heat_sources_suffice(sim) -> bool:
+    """True when a change of electrode values needs, besides the port outputs, only new Joule
+    heat sources: a solved static bed with heat transfer whose port basis is built."""
+    return (sim.ports is not None and sim.solve_enabled and sim.dem is None
+            and sim.heat is not None)
+
+
+def ports_suffice(sim) -> bool:
+    """True when a change of electrode values changes nothing but what `port_outputs` gives:
+    a solved static bed without heat transfer whose port basis is built."""
+    return (sim.ports is not None and sim.solve_enabled and sim.dem is None
+            and sim.heat is None)
+
+
+def set_port_electrodes(sim, values):
+    """`set_electrodes(values)`, then `port_outputs(values)`; where heat_sources_suffice(),
+    at the cost of the port relation (heat sources from PortRelation.joule_form)."""
+    u = sim.electrics.check_values(values).tolist()
+    if not sim.heat_sources_suffice():
+        sim.set_electrodes(u)
+        return sim.port_outputs(u)
+    return sim.electrics.set_port_values(u, sim.heat.source)
+
+
+def advance_idle(sim, t_end: float) -> bool:
+    """`advance(t_end)` at the cost of a few comparisons where nothing can happen before
+    t_end (ports_suffice() and no timed change pending): then only the clock moves and True
+    is returned; otherwise nothing is done and False is returned."""
+    el = sim.electrics
+    # ports_suffice() spelled out: this runs every FMU step, one method call is 5 % of it
+    tl = sim.timeline  # a change ahead: a pending motion or a [[modify]] still to come
+    if (el.ports is None or not el.solve_enabled or sim.dem is not None or sim.heat is not None
+            or tl.pending or tl.next < len(tl.modifications) or not sim.scene.is_static):
+        return False
+    a = t_end if t_end >= 0.0 else -t_end  # advance's tolerance, 1e-12 max(1, |t_end|)
+    if sim.time < t_end - 1e-12 * (a if a > 1.0 else 1.0):  # noqa: FURB136 (no call)
+        sim.time = t_end
+    return True
+
+
 def _cheap_inputs(sim, inputs, full: bool, fast: bool) -> tuple[bool, object]:
     """(True, the PortOutputs of `inputs`, None without inputs) where the port relation answers
     them: nothing but the port outputs follows the inputs (ports_suffice), or with fast those
