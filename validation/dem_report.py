@@ -4,10 +4,12 @@ The bed of `cases.dem_scene`: polydisperse copper spheres (r 0.40-0.50 mm) poure
 a box die (floor electrode at 0 V, the die walls part of the floor mesh), a lid electrode at 1 V
 pressed by a servo to 0.5 N; Young's modulus softened (youngsModulusOriginal = the stiff 1.1e11 Pa).
 
-a) skin_distance: the electrics do not act on the mechanics, so every skin distance follows the same
-   DEM trajectory. At every sample (1 ms) the "truth" is a fresh network + solve of the current
-   contacts; the Simulation's own lid current (from its last solve) is compared with it. Reported:
-   the solves and the max / mean relative error of the lid current over samples with current.
+a) re-solve triggers (skin_distance, conductance_tolerance): the electrics do not act on the
+   mechanics, so every setting follows the same DEM trajectory. Sampled inside one advance, after
+   the chunk crossing each ms (between communication points), the "truth" is a fresh network +
+   solve of the current contacts; the Simulation's own lid current (from its last solve) is
+   compared with it. Reported: the solves and the max / mean relative error of the lid current
+   over samples with current.
 b) DEM time step: timestep_fraction (of the Rayleigh time) 0.05 ... 0.4; the bed resistance at the
    end against the smallest step.
 c) softened modulus: a 500-sphere FCC block in an insulating die pressed to 1 N (gravity off, so
@@ -43,23 +45,35 @@ def _truth(sim):
     return float(st.mesh_current[1])
 
 
-def skin_study(skins, log=print):
+def skin_study(settings, log=print):
+    """(skin_distance, conductance_tolerance, solves, list builds, max and mean relative error
+    of the lid current, seconds) per setting: one advance over DURATION, sampled after the
+    chunk of DEM steps that crosses each 1 ms (`on_step`, between communication points: the
+    network whose heat the particles get), against a fresh solve of the packing there."""
     rows = []
-    for s in skins:
+    for skin, tol in settings:
         t = time.perf_counter()
-        extra = f"skin_distance = {s!r}" if s is not None else ""
+        extra = "".join(f"{k} = {v!r}\n" for k, v in (("skin_distance", skin),
+                                                      ("conductance_tolerance", tol))
+                        if v is not None)
         sim = Simulation(dem_scene(N, duration=DURATION, extra=extra))
-        errs = []
-        for k in range(1, int(round(DURATION / 1e-3)) + 1):
-            sim.advance(1e-3 * k)
-            true = _truth(sim)
-            if abs(true) > 0:
-                errs.append(abs(sim.probe_values()["lid.current"] - true) / abs(true))
+        errs, marks = [], iter(1e-3 * np.arange(1, int(round(DURATION / 1e-3))))
+        nxt = [next(marks, None)]
+
+        def sample(s):
+            if nxt[0] is not None and s.time >= nxt[0]:
+                true = _truth(s)
+                if abs(true) > 0:
+                    errs.append(abs(s.probe_values()["lid.current"] - true) / abs(true))
+                while nxt[0] is not None and s.time >= nxt[0]:
+                    nxt[0] = next(marks, None)
+
+        sim.advance(DURATION, on_step=sample)
         e = np.array(errs) if errs else np.array([np.nan])
-        rows.append((s, sim.solves, sim.dem.n_builds, float(e.max()), float(e.mean()),
+        rows.append((skin, tol, sim.solves, sim.dem.n_builds, float(e.max()), float(e.mean()),
                      time.perf_counter() - t))
-        log(f"  dem: skin_distance {s!r}: {sim.solves} solves, lid current error max {e.max():.2e}"
-            f" mean {e.mean():.2e}")
+        log(f"  dem: skin_distance {skin!r}, conductance_tolerance {tol!r}: {sim.solves} "
+            f"solves, lid current error max {e.max():.2e} mean {e.mean():.2e}")
     return rows
 
 
@@ -109,16 +123,22 @@ def run(outdir, log=print) -> str:
           f"({DURATION} s); see validation/dem_report.py.", ""]
     t0 = time.perf_counter()
     r_min = 0.40e-3
-    skins = [1e-9, 1e-6, 1e-5, 1e-4, None]
-    rows = skin_study(skins, log)
-    md += ["### a) skin_distance against solves and lid-current error", "",
-           "| skin_distance [m] | solves | list builds | max error | mean error |",
-           "|---|---|---|---|---|"]
-    for s, solves, builds, emax, emean, _ in rows:
-        label = f"{s:g}" if s is not None else f"default ({0.5 * r_min:g}, half r_min)"
-        md.append(f"| {label} | {solves} | {builds} | {emax:.2e} | {emean:.2e} |")
-    md += ["", "Every neighbour-list rebuild also triggers a solve (as the seed), so the solves "
-           "saturate at the list builds for large skin distances.", ""]
+    settings = [(1e-9, None), (1e-6, None), (1e-5, None), (1e-4, None), (None, None),
+                (None, 1e-2), (None, 0.5)]
+    rows = skin_study(settings, log)
+    md += ["### a) re-solve triggers against solves and lid-current error", "",
+           "Sampled between communication points (after the chunk of 50 DEM steps that crosses "
+           "each ms, inside one advance): the network whose Joule heat the particles get. At a "
+           "communication point (a probes row, an FMU step's end) the network is always the "
+           "packing's (error 0).", "",
+           "| skin_distance [m] | conductance_tolerance | solves | list builds | max error | "
+           "mean error |", "|---|---|---|---|---|---|"]
+    for skin, tol, solves, builds, emax, emean, _ in rows:
+        label = f"{skin:g}" if skin is not None else f"default ({0.5 * r_min:g}, half r_min)"
+        md.append(f"| {label} | {tol if tol is not None else 'default (1e-3)'} | {solves} | "
+                  f"{builds} | {emax:.2e} | {emean:.2e} |")
+    md += ["", "Every neighbour-list rebuild also triggers a solve (as the seed), and so does a "
+           "contact conductance drifted by conductance_tolerance.", ""]
     # b) time step
     fr = [0.05, 0.1, 0.2, 0.4]
     res = [end_resistance(timestep_fraction=f) for f in fr]
