@@ -34,6 +34,7 @@ class Key:
     doc: str = ""
     choices: tuple = ()
     limit: float | None = None  # largest value allowed (what a run can hold or finish), None: any
+    path: bool = False  # a file path, relative to the scene file (scene.files finds and copies it)
 
     @property
     def required(self) -> bool:
@@ -269,7 +270,7 @@ MATERIAL_INTERACTION = {
 
 MESH = {
     "id": required("str", "mesh id"),
-    "file": Key("str", None, "STL file, relative to the scene file (or give type)"),
+    "file": Key("str", None, "STL file, relative to the scene file (or give type)", path=True),
     "type": Key("str", None, "generated primitive instead of a file", ("plate", "box", "cylinder")),
     "material": required("str", "material name"),
     "center": Key("numlist", None, "plate: centre (3) [m]; cylinder: axis (x, y) [m]"),
@@ -296,7 +297,8 @@ MESH = {
 
 PARTICLES = {
     "file": Key("str", None, "CSV with header x,y,z,radius[,material][,body], or a LAMMPS / "
-                "LIGGGHTS dump custom file (.dump, .lammpstrj, .gz) (or [[insertion]])"),
+                "LIGGGHTS dump custom file (.dump, .lammpstrj, .gz) (or [[insertion]])",
+                path=True),
     "format": Key("str", "auto", "file format: auto (a dump by its name or first line 'ITEM:'), "
                   "csv, lammps, liggghts", ("auto", "csv", "lammps", "liggghts")),
     "timestep": Key("int", None, "dump: the frame at this timestep [DEM steps of the dump]; "
@@ -307,7 +309,8 @@ PARTICLES = {
     "type_materials": Key("table", None, "dump: material of each atom type, {1 = \"copper\", "
                           "2 = \"glass\"}; default: material for every type"),
     "contacts": Key("str", None, "dump: a LAMMPS dump local file of the pairs (compute "
-                    "pair/local + property/local patom1 patom2), used instead of the search"),
+                    "pair/local + property/local patom1 patom2), used instead of the search",
+                    path=True),
     "contact_columns": Key("strlist", None, "contacts: the columns holding id i, id j [and the "
                            "distance]; default patom1 patom2 (dump_modify colname)"),
     "material": Key("str", None, "default material of rows without a material column"),
