@@ -7,17 +7,23 @@
 An FMU's variables are fixed at build time, and GranuCond's depend on the scene (one input and one
 output per electrode mesh, a k-by-k port conductance matrix): the FMU is built for one scene's
 electrodes. Without --scene that is the built-in default scene (`gallery.default_scene()`, the
-compaction die of `granucond run`). At initialization the slave checks that the scene it is given
-(parameter `scene_file`, whose start value is the build scene's file) has the same electrodes, of
-the same kinds.
+compaction die of `granucond run`). With --scene the scene and every file it names (through the
+schema's path keys: STL meshes, particle files, LAMMPS dumps, contact files) are copied into
+resources/scene/ with the paths rewritten to the copies (scene.files.bundle_scene): the FMU is one
+file that can be mailed. The parameter `scene_file` starts empty, which means the build scene
+(that copy, or the built-in default scene); at initialization the slave checks that the scene it
+is given has the same electrodes, of the same kinds.
 
 Steps: (1) the variable table of the scene (`variable_table`) is written as JSON beside the slave;
 (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
-table and `requirements.txt` as project files; (3) `modeldescription.complete` adds what pythonfmu
-cannot write (units and their definitions, min/max, InitialUnknowns) to modelDescription.xml;
-(4) `export_library` puts GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap
-corruption at exit, logged errors returned as fmi2Error) in binaries/linux64, compiled once per
-machine with its C++ compiler (where there is none, the stock binary stays, with a warning).
+table, `requirements.txt` and the scene's copy as project files; (3) `export_library` puts
+GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap corruption at exit, logged errors
+returned as fmi2Error) in binaries/linux64, compiled once per machine with its C++ compiler (where
+there is none, the stock binary stays, with a warning); (4) `_finish_archive` drops the other
+platforms pythonfmu puts in (its stock win64 DLL: the FMU is Linux x86-64 only) and adds
+documentation/ (index.html of the variables, licenses/); (5) `modeldescription.complete` adds
+what pythonfmu cannot write (units and their definitions, min/max, DefaultExperiment,
+InitialUnknowns) to modelDescription.xml.
 """
 
 from __future__ import annotations
@@ -44,7 +50,14 @@ MODEL_NAME = "GranuCond"
 WRAPPER = HERE / "wrapper"  # pythonfmu 0.7.0's C++ export library, patched (wrapper/README.md)
 WRAPPER_NOTE = "granucond_wrapper.txt"  # in the FMU resources: which binary linux64 holds
 
+SCENE_FOLDER = "scene"  # resources/scene/: a --scene FMU's copy of its scene and files
+PLATFORMS = ("linux64",)  # binaries/ kept: those whose binary is built from fmu_src/wrapper
+# documentation/licenses/<name>: the licence texts of what the FMU holds (absent: named missing)
+LICENCES = {"GranuCond-LICENSE.txt": ROOT / "LICENSE",
+            "pythonfmu-LICENSE.txt": WRAPPER / "LICENSE.PythonFMU"}
+
 sys.path.insert(0, str(HERE))
+import documentation  # noqa: E402  (fmu_src/documentation.py)
 import modeldescription  # noqa: E402  (fmu_src/modeldescription.py)
 
 sys.path.remove(str(HERE))
@@ -58,9 +71,30 @@ def _var(name, vtype, causality, variability, description, *, unit=None, start=N
             if v is not None}
 
 
-def variable_table(scene, scene_file: str = "") -> dict:
+# What an output shows where the quantity does not exist (documented in each description, in
+# documentation/index.html and the README), so that every output is finite and in its range:
+R_OPEN = 1e30  # [Ohm] electric_resistance of an open bed (no conducting path, G = 0)
+NO_TEMPERATURE = 0.0  # [K] temperature_mean/max without [enable_heat_transfer]
+NO_FORCE = 0.0  # [N] <mesh>.fx/fy/fz of a static bed (no DEM) or a mesh the scene lacks
+
+
+def default_experiment(scene) -> dict:
+    """The DefaultExperiment of a scene [s]: startTime 0, and for a scene with [simulation] its
+    duration as stopTime and its probes interval (output_interval, default duration / 100) as
+    stepSize. No tolerance: a step has no error control of its own to tune (the network solver's
+    tolerance is the parameter hypre_convergence_tolerance)."""
+    out = {"startTime": 0.0}
+    sim = scene.simulation
+    if sim is not None:
+        out["stopTime"] = float(sim["duration"])
+        out["stepSize"] = float(sim.get("output_interval") or sim["duration"] / 100.0)
+    return out
+
+
+def variable_table(scene, scene_file: str = "", bundled_scene: str | None = None) -> dict:
     """The FMU's variables for a scene: parameters, one input and one output per electrode, the
-    port conductances Y_a_b, bed probes and mesh forces/positions. Units SI."""
+    port conductances Y_a_b, bed probes and mesh forces/positions. Units SI. bundled_scene: the
+    scene's copy in the FMU resources (resources/<it>), which an empty scene_file then means."""
     from granucond_fmu.simulation import Simulation
 
     sim = Simulation(scene)  # no initialize: names and kinds only
@@ -72,8 +106,10 @@ def variable_table(scene, scene_file: str = "") -> dict:
     c = scene.conductivity
     v = [
         _var("scene_file", "String", "parameter", "fixed",
-             "Scene TOML file (as granucond solve/run read it); empty = the built-in default "
-             "scene. Its electrode meshes must be those this FMU was built for", start=scene_file),
+             "Scene TOML file (as granucond solve/run read it); empty = this FMU's build scene ("
+             + (f"its copy bundled in resources/{bundled_scene}, with the files it names"
+                if bundled_scene else "the built-in default scene") + "). Its electrode meshes "
+             "must be those this FMU was built for", start=scene_file),
         _var("output_folder", "String", "parameter", "fixed",
              "Folder for probes.csv (a row per communication point) and particles.csv (at "
              "terminate); empty = no files", start=""),
@@ -112,30 +148,41 @@ def variable_table(scene, scene_file: str = "") -> dict:
                           "were voltage-driven), for implicit coupling", unit="S", min=-1e15,
                           max=1e15, initial="calculated"))
     v += [
+        _var("electric_conductance", "Real", "output", "continuous",
+             "Bed conductance between the two electrodes, G = I_a/(V_a - V_b) = -Y_a_b of the "
+             "network (whatever the drive, 0 V too); 0 when the bed is open (no conducting "
+             "path) and unless the scene has exactly two electrodes", unit="S", min=0.0,
+             max=1e15, initial="calculated"),
         _var("electric_resistance", "Real", "output", "continuous",
-             "Bed resistance between the two electrodes (V_a - V_b)/I_a; NaN unless the scene has "
-             "two electrodes", unit="Ohm", min=0.0, max=1e300, initial="calculated"),
+             f"Bed resistance between the two electrodes, 1/electric_conductance (a property of "
+             f"the network, defined at 0 V too); {R_OPEN:g} Ohm (the maximum) when the bed is "
+             "open or the scene has not exactly two electrodes", unit="Ohm", min=0.0,
+             max=R_OPEN, initial="calculated"),
         _var("joule_power", "Real", "output", "continuous",
              "Electric power dissipated in the contacts, sum R I^2", unit="W", min=0.0,
              max=1e15, initial="calculated"),
         _var("temperature_mean", "Real", "output", "continuous",
-             "Mean particle temperature (NaN without [enable_heat_transfer])", unit="K", min=0.0,
-             max=1e5, initial="calculated"),
+             f"Mean particle temperature; {NO_TEMPERATURE:g} K without [enable_heat_transfer] "
+             "(no temperature is computed)", unit="K", min=0.0, max=1e5, initial="calculated"),
         _var("temperature_max", "Real", "output", "continuous",
-             "Maximum particle temperature (NaN without [enable_heat_transfer])", unit="K",
-             min=0.0, max=1e5, initial="calculated"),
+             f"Maximum particle temperature; {NO_TEMPERATURE:g} K without "
+             "[enable_heat_transfer] (no temperature is computed)", unit="K", min=0.0, max=1e5,
+             initial="calculated"),
     ]
     for m in scene.meshes:
         for comp in ("fx", "fy", "fz"):
             v.append(_var(f"{m.id}.{comp}", "Real", "output", "continuous",
-                          f"Force {comp[1]} of the particles on mesh {m.id!r} (NaN for a static "
-                          "bed: no DEM)", unit="N", min=-1e12, max=1e12, initial="calculated"))
+                          f"Force {comp[1]} of the particles on mesh {m.id!r} (from the DEM; "
+                          f"{NO_FORCE:g} N for a static bed, which has no DEM, and for a scene "
+                          "without this mesh)", unit="N", min=-1e12, max=1e12,
+                          initial="calculated"))
         v.append(_var(f"{m.id}.z", "Real", "output", "continuous",
-                      f"Height of mesh {m.id!r} (mean vertex z)", unit="m", min=-1e6, max=1e6,
-                      initial="calculated"))
+                      f"Height of mesh {m.id!r} (mean vertex z; 0 m for a scene without this "
+                      "mesh)", unit="m", min=-1e6, max=1e6, initial="calculated"))
     v += [
         _var("residual", "Real", "output", "continuous",
-             "Relative residual of the last network solve", unit="1", min=0.0, max=1e300,
+             "Relative residual |b - A x|/|b| of the last network solve (<= 1: x = 0 has 1; 0 "
+             "before a solve or for an open bed, b = 0)", unit="1", min=0.0, max=1.0,
              initial="calculated"),
         _var("solves", "Integer", "output", "discrete",
              "Sparse network solves so far (k per port-basis build)", min=0, max=2**31 - 1,
@@ -143,7 +190,9 @@ def variable_table(scene, scene_file: str = "") -> dict:
     ]
     return {"model_name": MODEL_NAME, "electrodes": ids, "kinds": kinds,
             "meshes": [m.id for m in scene.meshes], "main_material": mat,
-            "build_scene": str(scene.file) if scene.file else "", "variables": v}
+            "build_scene": str(scene.file) if scene.file else "",
+            "bundled_scene": bundled_scene, "default_experiment": default_experiment(scene),
+            "variables": v}
 
 
 def export_library() -> tuple[Path | None, str]:
@@ -208,24 +257,52 @@ def _install_export_library(fmu: Path, patched: bool = True) -> str:
     return note
 
 
+def _finish_archive(fmu: Path, table: dict) -> None:
+    """Rewrite the FMU archive: binaries/ only for PLATFORMS (pythonfmu also puts in its stock
+    win64 DLL, without GranuCond's fixes), and documentation/ (index.html of the variables, the
+    licence texts) added."""
+    docs = documentation.documentation_files(table, LICENCES)
+    new = fmu.with_name(fmu.name + ".tmp")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            parts = item.filename.split("/")
+            if parts[0] == "binaries" and len(parts) > 2 and parts[1] not in PLATFORMS:
+                continue
+            if item.filename in docs:
+                continue
+            zout.writestr(item, zin.read(item.filename))
+        for name, data in docs.items():
+            zout.writestr(name, data)
+    os.replace(new, fmu)
+
+
 def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path:
     """Build the FMU for the scene at scene_path (None: the built-in default scene); returns its
-    path. patched_wrapper=False keeps pythonfmu's stock binary (to measure what it does)."""
+    path. A scene file is bundled with every file it names (scene.files.bundle_scene) in
+    resources/scene/, and scene_file's start value, empty, means that copy: the FMU needs
+    nothing outside itself. patched_wrapper=False keeps pythonfmu's stock binary (to measure
+    what it does)."""
     from pythonfmu import FmuBuilder
 
     from granucond_fmu.gallery import default_scene
     from granucond_fmu.scene import load_scene
+    from granucond_fmu.scene.files import bundle_scene
 
     scene = load_scene(scene_path) if scene_path else default_scene()
     scene.require_electrodes()  # an FMU's ports are its electrodes (meshes = [] is a cell)
-    scene_file = str(Path(scene_path).resolve()) if scene_path else ""
-    table = variable_table(scene, scene_file)
     output = Path(output) if output else Path.cwd() / f"{MODEL_NAME}.fmu"
     if output.suffix != ".fmu":
         output = output / f"{MODEL_NAME}.fmu"
     output.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="granucond_fmu_build_") as tmp:
         tmp = Path(tmp)
+        bundled = None
+        project = []
+        if scene_path:
+            copy = bundle_scene(scene_path, tmp / SCENE_FOLDER)
+            bundled = f"{SCENE_FOLDER}/{copy.name}"
+            project.append(tmp / SCENE_FOLDER)
+        table = variable_table(scene, "", bundled)
         src = tmp / "src"
         src.mkdir()
         shutil.copy2(SLAVE, src / SLAVE.name)
@@ -236,13 +313,14 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path
         (tmp / "requirements.txt").write_text("\n".join(REQUIREMENTS) + "\n")
         built = FmuBuilder.build_FMU(
             src / SLAVE.name, dest=output, project_files=[pkg, tmp / LAYOUT_NAME,
-                                                          tmp / "requirements.txt"],
+                                                          tmp / "requirements.txt", *project],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
             canHandleVariableCommunicationStepSize=True)
         # pythonfmu imported the slave module to write the description: forget it, or a later
         # build in this process would reuse the old module
         sys.modules.pop(SLAVE.stem, None)
     _install_export_library(Path(built), patched_wrapper)
+    _finish_archive(Path(built), table)
     modeldescription.complete(built, table)
     return Path(built)
 

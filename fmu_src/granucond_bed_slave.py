@@ -126,7 +126,8 @@ class GranuCondBedFMU(Fmi2Slave):
     author = "GranuCond"
     description = ("DC current and Joule heating through the contact network of a granular bed "
                    "(GranuCond); electrode voltages/currents in, the other of each pair, port "
-                   "conductances, resistance, power, temperatures and forces out")
+                   "conductances, conductance, resistance, power, temperatures and forces out. "
+                   "Binary for Linux x86-64 only; see documentation/index.html")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -169,6 +170,16 @@ class GranuCondBedFMU(Fmi2Slave):
         self._real_inputs = frozenset(vr for vr in self._reals
                                       if self.spec[vr]["causality"] == "input")
         self.vr_resistance = self.index["electric_resistance"]
+        self.vr_conductance = self.index["electric_conductance"]
+        # [min, max] of every Real and Integer that declares them (inputs refused beyond them,
+        # outputs checked within them: _guard)
+        self.lo = {vr: float(v["min"]) for vr, v in enumerate(self.spec) if "min" in v}
+        self.hi = {vr: float(v["max"]) for vr, v in enumerate(self.spec) if "max" in v}
+        # the port conductance pair whose negative is the bed conductance (two electrodes)
+        self.vr_pair = ((self.index[f"Y_{self.electrodes[0]}_{self.electrodes[1]}"],
+                         self.index[f"Y_{self.electrodes[1]}_{self.electrodes[0]}"])
+                        if len(self.electrodes) == 2 else None)
+        self.r_open = float(self.spec[self.vr_resistance]["max"])
         self.vr_temperature = (self.index["temperature_mean"], self.index["temperature_max"])
         self.is_set = set()  # value references the host has set
         self.sim = None
@@ -203,6 +214,11 @@ class GranuCondBedFMU(Fmi2Slave):
             value = float(value)
             if v["causality"] == "input" and not math.isfinite(value):
                 raise ValueError(f"input {v['name']!r} = {value!r} is not finite (ignored)")
+            if not self.lo.get(vr, -_INF) <= value <= self.hi.get(vr, _INF):
+                raise ValueError(f"{v['causality']} {v['name']!r} = {value!r} {v.get('unit', '')}"
+                                 f" is outside its range [{self.lo.get(vr, -_INF):g}, "
+                                 f"{self.hi.get(vr, _INF):g}] (ignored: it keeps "
+                                 f"{self.values[vr]!r})")
         self.values[vr] = value
         self.is_set.add(vr)
         if v["causality"] == "input":
@@ -240,21 +256,22 @@ class GranuCondBedFMU(Fmi2Slave):
             return out
 
     def set_real(self, vrs, values):
-        # the fast path of a co-simulation step: Real inputs, finite values (a float x is finite
-        # when x - x == 0.0: not for inf or NaN); anything else goes through _set_many's checks
-        # and messages
+        # the fast path of a co-simulation step: Real inputs within their declared [min, max]
+        # (finite bounds: NaN and inf fail the comparison); anything else goes through
+        # _set_many's checks and messages
         try:
             if self.fast_paths and not self.terminated and len(vrs) == len(values):
+                lo, hi = self.lo, self.hi
                 if len(vrs) == 1:  # the usual case: one input a call
                     vr, x = vrs[0], float(values[0])
-                    if vr in self._real_inputs and x - x == 0.0:
+                    if vr in self._real_inputs and lo[vr] <= x <= hi[vr]:
                         self.values[vr] = x
                         self.is_set.add(vr)
                         self.dirty = True
                         return
                 elif self._real_inputs.issuperset(vrs):
                     xs = [float(x) for x in values]
-                    if all(map(math.isfinite, xs)):
+                    if all(lo[vr] <= x <= hi[vr] for vr, x in zip(vrs, xs)):
                         vals = self.values
                         for vr, x in zip(vrs, xs):
                             vals[vr] = x
@@ -321,7 +338,8 @@ class GranuCondBedFMU(Fmi2Slave):
         except Exception as e:  # noqa: BLE001
             self.failed = f"initialization failed: {e}"
             self.sim = None
-            self._error("initialization failed (every do_step will return fmi2Discard)", e)
+            self._error("initialization failed (exitInitializationMode and every later "
+                        "do_step return fmi2Error)", e)
 
     def _import(self):
         """Import granucond_fmu once per instance (see _import_package)."""
@@ -360,8 +378,14 @@ class GranuCondBedFMU(Fmi2Slave):
         path = str(self._param("scene_file") or "").strip()
         if path and not Path(path).is_file():
             raise SceneError(f"parameter scene_file: {path!r} is not a file (give a scene TOML, "
-                             "or empty for the built-in default scene)", key="scene_file",
+                             "or empty for this FMU's build scene)", key="scene_file",
                              value=path)
+        bundled = self.layout.get("bundled_scene")
+        if not path and bundled:  # the build scene's copy in the resources (build.py)
+            path = str(Path(self.resources) / bundled)
+            if not Path(path).is_file():
+                raise SceneError(f"the FMU's bundled scene {path!r} is missing (the FMU archive "
+                                 "is incomplete: build it again)", key="scene_file", value=path)
         scene = load_scene(path) if path else default_scene()
         if scene.conductivity.solver == "petsc":
             # the FMU keeps MPI out of its host's process: petsc4py would initialise MPI there
@@ -435,31 +459,83 @@ class GranuCondBedFMU(Fmi2Slave):
     def _apply(self, out):
         """Map a Simulation.StepOutputs onto the FMU's variables (None fields: unchanged)."""
         vals = self.values
+        changed = []
         if out.ports is not None:
-            y, _, _, power, resistance = out.ports
+            y, _, _, power, _ = out.ports  # (R: from the port conductances below)
             for vr, ym in zip(self.output_vr, y):
                 vals[vr] = ym
             vals[self.vr_power] = power
-            vals[self.vr_resistance] = resistance  # NaN unless two electrodes, as in probes.csv
+            changed += self.output_vr
+            changed.append(self.vr_power)
         if out.temperatures is not None:
             vals[self.vr_temperature[0]], vals[self.vr_temperature[1]] = out.temperatures
+            changed += self.vr_temperature
         row = out.row
         if row is not None:
-            for mid in self.electrodes:
-                vals[self.index[f"{mid}.voltage"]] = row[f"{mid}.voltage"]
-                vals[self.index[f"{mid}.current"]] = row[f"{mid}.current"]
-            for name in ("electric_resistance", "joule_power", "temperature_mean",
-                         "temperature_max", "residual"):
-                vals[self.index[name]] = row[name]
-            vals[self.index["solves"]] = int(row["solves"])
-            for mid in self.layout["meshes"]:  # a mesh of the build scene absent here: NaN
-                for c in ("fx", "fy", "fz", "z"):
-                    vals[self.index[f"{mid}.{c}"]] = row.get(f"{mid}.{c}", math.nan)
+            changed += self._apply_row(row)
         if out.Y is not None:
             for a, ma in enumerate(self.electrodes):
                 for b, mb in enumerate(self.electrodes):
                     vals[self.index[f"Y_{ma}_{mb}"]] = float(out.Y[a, b])
+                    changed.append(self.index[f"Y_{ma}_{mb}"])
+        if out.Y is not None or row is not None:
+            self._apply_conductance()
+            changed += (self.vr_conductance, self.vr_resistance)
         self.dirty = False
+        self._guard(changed)
+
+    def _apply_row(self, row: dict) -> list:
+        """The probes.csv row's values onto the variables, what does not exist in this run as
+        the values the descriptions name (0 K without heat transfer, 0 N without DEM, 0 for a
+        residual before any solve); returns the value references set."""
+        vals, index = self.values, self.index
+        for mid in self.electrodes:
+            vals[index[f"{mid}.voltage"]] = row[f"{mid}.voltage"]
+            vals[index[f"{mid}.current"]] = row[f"{mid}.current"]
+        vals[index["joule_power"]] = row["joule_power"]
+        for name in ("temperature_mean", "temperature_max", "residual"):
+            x = row[name]
+            vals[index[name]] = 0.0 if math.isnan(x) else x
+        vals[index["solves"]] = int(row["solves"])
+        for mid in self.layout["meshes"]:  # a mesh of the build scene absent here: 0
+            for c in ("fx", "fy", "fz", "z"):
+                x = row.get(f"{mid}.{c}", 0.0)
+                vals[index[f"{mid}.{c}"]] = 0.0 if math.isnan(x) else x
+        return [index[n] for n in ("joule_power", "temperature_mean", "temperature_max",
+                                   "residual", "solves")] + [
+            index[f"{m}.{c}"] for m in self.layout["meshes"] for c in ("fx", "fy", "fz", "z")] + [
+            index[f"{m}.{q}"] for m in self.electrodes for q in ("voltage", "current")]
+
+    def _apply_conductance(self) -> None:
+        """electric_conductance G [S] of a two-electrode bed from the port conductances (G =
+        -Y_ab, the mean of the two off-diagonal entries: a property of the network, defined at
+        0 V too; 0 when open) and electric_resistance 1/G [Ohm], R_OPEN (the declared maximum)
+        when G = 0 or the scene has not exactly two electrodes."""
+        vals = self.values
+        g = 0.0
+        if self.vr_pair is not None:
+            g = -0.5 * (vals[self.vr_pair[0]] + vals[self.vr_pair[1]])
+            g = g if g > 0.0 else 0.0  # (NaN: 0, the guard's business)
+        vals[self.vr_conductance] = g
+        vals[self.vr_resistance] = 1.0 / g if g > 1.0 / self.r_open else self.r_open
+
+    def _guard(self, vrs) -> None:
+        """Every output set is finite and within its declared [min, max]: one that is not is
+        logged with status error (fmi2Error: the value is named) and set to the nearest bound
+        (NaN: to the bound nearer 0), so that a get never returns a value outside the range."""
+        vals, lo, hi = self.values, self.lo, self.hi
+        for vr in vrs:
+            x = vals[vr]
+            if lo[vr] <= x <= hi[vr]:
+                continue
+            if math.isnan(x):
+                y = min(max(0.0, lo[vr]), hi[vr])
+            else:
+                y = lo[vr] if x < lo[vr] else hi[vr]
+            v = self.spec[vr]
+            self.log(f"GranuCond: output {v['name']!r} = {x!r} {v.get('unit', '')} is outside "
+                     f"its range [{lo[vr]:g}, {hi[vr]:g}]: set to {y!r}", Fmi2Status.error)
+            vals[vr] = int(y) if v["type"] == "Integer" else y
 
     # --- output folder -----------------------------------------------------------------------
     def _open_output(self, folder: str):
@@ -618,6 +694,7 @@ class GranuCondBedFMU(Fmi2Slave):
                     or not all(isinstance(k, int) and 0 <= k < len(names) for k in is_set)
                     or not isinstance(fmu.get("start_time"), (int, float))):
                 raise ValueError("the FMU state's variables are malformed")
+            self._check_state_values(values, fmu["start_time"], header.get("sim") is not None)
             sim = self.sim
             if header.get("sim") is not None:
                 if sim is None:  # a fresh instance: rebuild the scene, no solve
@@ -638,6 +715,29 @@ class GranuCondBedFMU(Fmi2Slave):
             self.log(f"GranuCond set FMU state: refused: {e}", Fmi2Status.error)
         except Exception as e:  # noqa: BLE001
             self._error("set FMU state", e)
+
+    def _check_state_values(self, values: list, start_time, initialized: bool) -> None:
+        """ValueError naming the first value of a saved state that this FMU would not accept
+        from a host: a start time that is not finite (it would switch off do_step's time check),
+        a value of the wrong type, a Real input or parameter that is not finite or outside its
+        declared [min, max] (as set_real refuses it), and, in the state of an initialized
+        instance, an output outside them (as _guard keeps them; before initialization the
+        outputs are NaN, not computed)."""
+        if (isinstance(start_time, bool) or not isinstance(start_time, (int, float))
+                or not math.isfinite(start_time)):
+            raise ValueError(f"the FMU state's start time {start_time!r} s is not finite")
+        for vr, (v, x) in enumerate(zip(self.spec, values)):
+            kind = v["type"]
+            number = isinstance(x, (int, float)) and not isinstance(x, bool)
+            if not (isinstance(x, str) if kind == "String" else number
+                    and (kind == "Real" or isinstance(x, int))):
+                raise ValueError(f"the FMU state's {v['name']!r} = {x!r} is not a {kind}")
+            if kind == "String" or (v["causality"] == "output" and not initialized):
+                continue
+            lo, hi = self.lo.get(vr, -_INF), self.hi.get(vr, _INF)
+            if not (math.isfinite(x) and lo <= x <= hi):
+                raise ValueError(f"the FMU state's {v['causality']} {v['name']!r} = {x!r} is "
+                                 f"not finite or outside its range [{lo:g}, {hi:g}]")
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -3,7 +3,9 @@
 pythonfmu writes names, causality, variability, initial, start values and descriptions. This adds,
 from the variable table of build.py: the unit, min and max of every Real (and min/max of every
 Integer), the <UnitDefinitions> those units refer to (SI base-unit exponents), and the
-<InitialUnknowns> of <ModelStructure> (every output is calculated at initialization), so that
+<InitialUnknowns> of <ModelStructure> (every output is calculated at initialization) and the
+<DefaultExperiment> of the scene (table["default_experiment"]: startTime, stopTime = duration,
+stepSize = output_interval), each in the FMI 2.0 schema's order, so that
 `fmpy.validation.validate_fmu` reports no problem.
 """
 
@@ -39,6 +41,24 @@ def _fmt(x) -> str:
     return f"{float(x):.16g}"
 
 
+def _insert_in_order(root, element) -> None:
+    """Insert element among root's children where the FMI 2.0 schema puts it (ORDER)."""
+    rank = ORDER.index(element.tag)
+    children = list(root)
+    pos = next((i for i, c in enumerate(children) if ORDER.index(c.tag) > rank), len(children))
+    root.insert(pos, element)
+
+
+def _default_experiment(root, experiment: dict | None) -> None:
+    """Replace pythonfmu's DefaultExperiment (if any) by experiment's ({attribute: seconds})."""
+    old = root.find("DefaultExperiment")
+    if old is not None:
+        root.remove(old)
+    if experiment:
+        _insert_in_order(root, ET.Element("DefaultExperiment",
+                                          {k: _fmt(v) for k, v in experiment.items()}))
+
+
 def complete_xml(xml: bytes, table: dict) -> bytes:
     """The completed modelDescription (bytes) for a build.py variable table."""
     root = ET.fromstring(xml)
@@ -69,10 +89,8 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
     old = root.find("UnitDefinitions")
     if old is not None:
         root.remove(old)
-    children = list(root)
-    pos = next((i for i, c in enumerate(children)
-                if ORDER.index(c.tag) > ORDER.index("UnitDefinitions")), len(children))
-    root.insert(pos, units)
+    _insert_in_order(root, units)
+    _default_experiment(root, table.get("default_experiment"))
     ms = root.find("ModelStructure")
     for tag in ("InitialUnknowns",):
         old = ms.find(tag)

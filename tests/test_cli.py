@@ -300,7 +300,7 @@ def test_fmu_build_with_scene_names_its_electrodes(tmp_path, capsys):
                             ("Y_anode_cathode", "output")):
         assert v[name].causality == causality, name
     assert not any(n.startswith(("floor.", "lid.")) for n in v)
-    assert v["scene_file"].start == str(path.resolve())
+    assert (v["scene_file"].start or "") == ""  # the scene bundled in resources/scene/
 
 
 def test_fmu_build_of_a_missing_scene_is_one_error_line_and_exit_code_2(tmp_path, capsys):

@@ -72,9 +72,23 @@ def test_module_name_is_unique(fmu_path):
 
 
 def test_build_scene_is_the_default_scene_file(fmu_path, scenes):
-    """Built with --scene: scene_file starts at that file, the inputs at its electrode values."""
+    """Built with --scene: scene_file starts empty, meaning the build scene's copy bundled in
+    resources/scene/ (the same TOML keys, paths to the bundled files), the inputs at its electrode
+    values."""
+    import tomllib
+    import zipfile
+
     v = {x.name: x for x in fmpy.read_model_description(str(fmu_path)).modelVariables}
-    assert v["scene_file"].start == str(Path(scenes["heat"]).resolve())
+    assert (v["scene_file"].start or "") == ""
+    name = Path(scenes["heat"]).name
+    with zipfile.ZipFile(fmu_path) as z:
+        copy = tomllib.loads(z.read(f"resources/scene/{name}").decode())
+        names = set(z.namelist())
+    original = tomllib.loads(Path(scenes["heat"]).read_text())
+    assert copy.keys() == original.keys()
+    for m in copy["mesh"]:
+        assert f"resources/scene/{m['file']}" in names
+    assert f"resources/scene/{copy['particles']['file']}" in names
     assert float(v["lid.voltage"].start) == 0.01 and float(v["floor.voltage"].start) == 0.0
     assert "die.fz" not in v  # the meshes of that scene, not those of the default scene
 
