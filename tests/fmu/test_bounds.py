@@ -3,7 +3,7 @@ declares, at every communication point (read from the XML, not from build.py's t
 beyond their range and crafted FMU states are refused with fmi2Error, the instance usable after.
 
 The beds: the session's static bed FMU on its heat scene and its plain scene (no heat transfer:
-temperatures 0 K), on the small dynamic bed (DEM forces), and (slow) the default scene's FMU,
+temperatures 0 K), on the small dynamic bed (DEM forces), and the default scene's FMU,
 whose bed is open for its first milliseconds (the spheres are still falling)."""
 
 from __future__ import annotations
@@ -97,7 +97,6 @@ def test_dynamic_bed_outputs_are_finite_and_in_range(fmu_path, tmp_path):
         bed.close()
 
 
-@pytest.mark.slow
 def test_default_scene_fmu_outputs_are_finite_and_in_range(tmp_path):
     """The default scene's FMU (the compaction die): its spheres fall for the first ms, so the
     bed is open: G = 0, R = R_OPEN; every output in range at each of a few steps."""
@@ -143,19 +142,21 @@ def test_an_input_beyond_its_range_is_refused(fmu_path, scenes):
 
 
 def crafted(blob: bytes, change) -> bytes:
-    """The serialized FMU state blob with change(fmu entry of its header) applied."""
+    """The serialized FMU state blob with change(the fmu entry of its header, the header's
+    Simulation entry) applied."""
     from granucond_fmu.io import state_file
 
     header, arrays = state_file.loads(blob)
     extra = state_file.from_plain(header["extra"])
-    change(extra["fmu"])
+    change(extra["fmu"], header["sim"])
     header = {k: v for k, v in header.items() if k not in ("format", "version")}
     header["extra"] = state_file.plain(extra)
     return state_file.dumps(header, arrays)
 
 
 def test_crafted_states_with_nan_are_refused(fmu_path, scenes):
-    """A serialized state whose start time or input is NaN: setFMUstate is fmi2Error naming it;
+    """A serialized state whose start time or input (the slave's or the Simulation's) is NaN:
+    setFMUstate is fmi2Error naming it;
     the instance keeps its state (the next step is that of an untouched instance) and a good
     state still restores."""
     bed = testing.Slave(fmu_path)
@@ -168,14 +169,18 @@ def test_crafted_states_with_nan_are_refused(fmu_path, scenes):
         vr = bed.vr("lid.voltage")
         assert names.index("lid.voltage") == vr  # the table's order is the value references'
 
-        def nan_time(f):
+        def nan_time(f, sim):
             f["start_time"] = math.nan
 
-        def nan_input(f):
+        def nan_input(f, sim):
             f["values"][vr] = math.nan
 
+        def nan_simulation_input(f, sim):
+            sim["values"][1] = math.nan
+
         for change, says in ((nan_time, "start time nan s is not finite"),
-                             (nan_input, "input 'lid.voltage' = nan is not finite")):
+                             (nan_input, "input 'lid.voltage' = nan is not finite"),
+                             (nan_simulation_input, "Simulation electrode value #2 nan is not")):
             bad = bed.fmu.deSerializeFMUstate(crafted(bytes(blob), change))
             with pytest.raises(FMICallException, match=ERROR):
                 bed.fmu.setFMUstate(bad)
