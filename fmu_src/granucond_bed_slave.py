@@ -8,14 +8,18 @@ resources): parameters, one input and one output per electrode mesh, the port co
 Y_a_b, probes.
 
 Life cycle: `__init__` only reads the table (pythonfmu instantiates the class at build time);
-exit_initialization_mode loads the scene (parameter scene_file; empty: the built-in default
-scene, `gallery.default_scene()`), checks it against the table, applies the parameters and inputs
+exit_initialization_mode loads the scene (parameter scene_file; empty: the build scene, its copy
+in resources/scene/ for a --scene FMU, else the built-in default scene `gallery.default_scene()`),
+checks it against the table, applies the parameters and inputs
 and initializes the Simulation (the first network solve). do_step(t, h) is `Simulation.step(t + h,
 inputs)` with the inputs held, which chooses the cheapest sufficient path itself (on an unchanged
 static network the port relation alone, O(k^2)) and returns what changed; a get after a set is
 `Simulation.outputs(inputs)`. The slave uses only the Simulation's public API (the list in
 granucond_fmu/simulation/simulation.py; tests/fmu/test_slave.py checks it). Inputs are checked
-(finite) once, when they are set.
+(finite, within their declared min/max) once, when they are set. Every output is finite and
+within its declared range: what does not exist in a run has the value its description names
+(an open bed's R = R_OPEN, 0 N forces without DEM, 0 K without heat transfer), and `_guard`
+clips, with a logged error, anything else beyond a bound.
 
 Errors: pythonfmu 0.7 turns a Python exception into fmi2Fatal and releases the Python instance, so
 no exception leaves this class. Every FMI call catches, logs the reason (with the traceback where

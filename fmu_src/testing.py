@@ -24,11 +24,16 @@ SEED = ROOT / "examples" / "seed_voltage"
 _BUILT: dict = {}
 
 
-def _build_module():
+def build_module():
+    """fmu_src/build.py as a module (it is not in a package): build(), variable_table(),
+    default_experiment(), its modeldescription."""
     spec = importlib.util.spec_from_file_location("granucond_fmu_build", HERE / "build.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+_build_module = build_module  # the name benchmarks/fmu_step.py calls
 
 
 def build_once(folder, scene_path=None, *, patched_wrapper: bool = True) -> Path:
@@ -37,7 +42,7 @@ def build_once(folder, scene_path=None, *, patched_wrapper: bool = True) -> Path
     key = (str(scene_path), patched_wrapper)
     if key not in _BUILT:
         name = "GranuCond.fmu" if patched_wrapper else "stock/GranuCond.fmu"
-        _BUILT[key] = _build_module().build(Path(folder) / name, scene_path,
+        _BUILT[key] = build_module().build(Path(folder) / name, scene_path,
                                             patched_wrapper=patched_wrapper)
     return _BUILT[key]
 

@@ -43,7 +43,7 @@ def test_a_scene_fmu_runs_after_its_scene_folder_is_deleted(tmp_path):
     folder.mkdir()
     for name in ("scene.toml", "floor.stl", "lid.stl", "particles.csv"):
         shutil.copy2(SEED / name, folder / name)
-    fmu = testing._build_module().build(tmp_path / "fmu" / "Seed.fmu", str(folder / "scene.toml"))
+    fmu = testing.build_module().build(tmp_path / "fmu" / "Seed.fmu", str(folder / "scene.toml"))
     before = run(fmu)
     shutil.rmtree(folder)
     assert run(fmu) == before
@@ -86,7 +86,7 @@ def test_default_experiment_of_a_moving_scene():
     scene: 0.12 s and its output_interval)."""
     from granucond_fmu.gallery import default_scene
 
-    build = testing._build_module()
+    build = testing.build_module()
     scene = default_scene()
     exp = build.default_experiment(scene)
     assert exp == {"startTime": 0.0, "stopTime": 0.12,
