@@ -1,6 +1,6 @@
 """The files a scene file names, and a self-contained copy of a scene (its files beside it).
 
-    named_files(path)            # [NamedFile(table, index, key, value, file)]: each path of the scene
+    named_files(path)            # [NamedFile(table, index, key, value, file)]: each path named
     bundle_scene(path, folder)   # folder/<scene>.toml + folder/files/...: the copy, paths relative
 
 Which keys hold paths is the schema's word (`Key.path` in scene.schema: mesh file, particles file
