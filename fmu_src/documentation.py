@@ -77,7 +77,8 @@ def licence_overview(texts: dict[str, str], missing: list[str]) -> str:
                                   in texts else ""),
              "- resources/pythonfmu and binaries/linux64 (pythonfmu 0.7.0 and its export library, "
              "patched by GranuCond): MIT, text: pythonfmu-LICENSE.txt", ""]
-    lines += [f"(no licence text found for: {m})" for m in missing]
+    lines += [f"({m}: no licence text at build time; the build copies the repository's LICENSE "
+              "file when there is one)" for m in missing]
     return "\n".join(lines) + "\n"
 
 
