@@ -40,8 +40,8 @@ def plain_bed_toml(static_bed_toml) -> Path:
 
 @pytest.fixture(scope="session")
 def static_bed_fmu(tmp_path_factory, static_bed_toml) -> Path:
-    """GranuCond.fmu built once per session for static_bed_toml (its scene_file starts at that
-    file; the floor and lid electrodes); skipped without pythonfmu. Read only: a test that needs
+    """GranuCond.fmu built once per session for static_bed_toml (bundled in its resources/scene,
+    scene_file empty = that copy; the floor and lid electrodes); skipped without pythonfmu. Read only: a test that needs
     the file elsewhere copies it."""
     pytest.importorskip("pythonfmu")
     return testing.build_once(tmp_path_factory.mktemp("static_bed_fmu"), str(static_bed_toml))

@@ -59,16 +59,19 @@ def test_a_scene_fmu_runs_after_its_scene_folder_is_deleted(tmp_path):
 def test_archive_metadata(fmu_path):
     """Only binaries/linux64 (the patched wrapper's platform); documentation/index.html lists
     every variable with its causality, unit and range; the licence texts (pythonfmu's MIT
-    licence verbatim); a static scene's DefaultExperiment is startTime 0 only (no duration)."""
+    licence and GranuCond's LICENSE, verbatim); a static scene's DefaultExperiment is startTime
+    0 only (no duration)."""
     with zipfile.ZipFile(fmu_path) as z:
         names = z.namelist()
         page = z.read("documentation/index.html").decode()
         lic = z.read("documentation/licenses/pythonfmu-LICENSE.txt").decode()
+        own = z.read("documentation/licenses/GranuCond-LICENSE.txt").decode()
         overview = z.read("documentation/licenses/license.txt").decode()
         root = ET.fromstring(z.read("modelDescription.xml"))
     assert {n.split("/")[1] for n in names if n.startswith("binaries/")} == {"linux64"}
     assert lic == (ROOT / "fmu_src" / "wrapper" / "LICENSE.PythonFMU").read_text()
     assert "pythonfmu-LICENSE.txt" in overview and "MIT" in overview
+    assert own == (ROOT / "LICENSE").read_text() and "GranuCond-LICENSE.txt" in overview
     for sv in root.find("ModelVariables"):
         assert f"<code>{sv.get('name')}</code></td><td>{sv.get('causality')}</td>" in page
         t = sv[0]
