@@ -1,0 +1,69 @@
+"""What cutting time into communication steps costs and changes on a moving bed (prints, never
+asserts).
+
+    python benchmarks/cut_heat.py [--pieces 1,120,12000] [--scene SCENE.toml] [--json]
+
+The scene (default: the built-in default scene, the compaction die) is advanced to its duration in
+N equal pieces, as a host stepping an FMU at duration / N would (each piece's end a communication
+point, where the network of the packing there is solved when the DEM has stepped). Per N, in one
+process: the solves, the DEM steps (the same for every N: the DEM does not see the cut), the Joule
+heat [J] from the energy ledger, the mean and maximum temperature [K], the end resistance [Ohm] and
+the wall time [s], with the heat's relative difference from the first N. The heat sources are held
+between re-solves, so a finer cut integrates them more finely: the difference is that hold's
+error, not noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+
+def run(scene_path, pieces: int) -> dict:
+    """One advance of the scene in `pieces` equal pieces; its figures."""
+    from granucond_fmu.gallery import default_scene
+    from granucond_fmu.scene import load_scene
+    from granucond_fmu.simulation import Simulation
+
+    sim = Simulation(load_scene(scene_path) if scene_path else default_scene())
+    sim.initialize()
+    t0 = time.perf_counter()
+    end = sim.end_time
+    for k in range(1, pieces + 1):
+        sim.advance(end * k / pieces)
+    e = sim.energy_balance()
+    mean, hottest = sim.temperature_stats()
+    return {"pieces": pieces, "solves": sim.solves, "dem_steps": sim.dem.steps,
+            "joule_heat_J": e["joule_heat"], "T_mean_K": mean, "T_max_K": hottest,
+            "R_end_Ohm": float(sim.result.electric_resistance),
+            "seconds": time.perf_counter() - t0}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--pieces", default="1,120,12000",
+                   help="comma-separated numbers of equal pieces (default 1,120,12000)")
+    p.add_argument("--scene", default=None, help="a moving scene (default: the default scene)")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    a = p.parse_args(argv)
+    rows = []
+    print(f"# load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} CPUs")
+    for n in (int(x) for x in a.pieces.split(",")):
+        r = run(a.scene, n)
+        r["heat_vs_first"] = (r["joule_heat_J"] / rows[0]["joule_heat_J"] - 1.0) if rows else 0.0
+        rows.append(r)
+        if not a.json:
+            print(f"pieces {n:6d}: {r['solves']:6d} solves, {r['dem_steps']} DEM steps, Joule heat "
+                  f"{r['joule_heat_J']:.6g} J ({r['heat_vs_first']:+.2e}), T mean/max "
+                  f"{r['T_mean_K']:.4f}/{r['T_max_K']:.4f} K, R {r['R_end_Ohm']:.6g} Ohm, "
+                  f"{r['seconds']:.1f} s", flush=True)
+    print(f"# load average {os.getloadavg()[0]:.1f}")
+    if a.json:
+        print(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
