@@ -201,7 +201,7 @@ def _run_noted(args, scene=None):
 
     compile_note = CompileNote(quiet=args.quiet).start()
     try:
-        return _run_scene(args, scene)
+        return _run_scene(args, scene, compiling=compile_note.seconds)
     finally:
         compile_note.stop()
 
@@ -248,9 +248,10 @@ def refuse_lammps_with_petsc(scene) -> None:
                              f"'lammps': {MPI_CONFLICT}")
 
 
-def _run_scene(args, scene=None):
+def _run_scene(args, scene=None, compiling=None):
     """`granucond run`: exit 0 at the end, 130 after SIGINT (Ctrl-C), 143 after SIGTERM (128 +
-    the signal number, as shells report it); the restart file is written in every case."""
+    the signal number, as shells report it); the restart file is written in every case.
+    compiling() -> seconds spent compiling numba kernels so far (left out of the ETA's rate)."""
     from pathlib import Path
 
     from granucond_fmu.io.plots import plot_all
@@ -266,8 +267,8 @@ def _run_scene(args, scene=None):
     # a continued run writes where its restart file is, unless told otherwise
     out = args.out or (str(Path(args.restart).parent) if args.restart else "granucond_out")
     # a static bed (no [simulation]) has no time to show progress over
-    progress = (Progress(sim.end_time, quiet=args.quiet, t0=sim.time) if sim.end_time > 0
-                else None)
+    progress = (Progress(sim.end_time, quiet=args.quiet, t0=sim.time, paused=compiling)
+                if sim.end_time > 0 else None)
     summary = run_folder(sim, out, progress=progress, log=lambda s: print(s, file=sys.stderr),
                          resume=extra)
     if progress is not None:
@@ -454,11 +455,21 @@ def write_subckt_of(sim, args) -> int:
     return 0
 
 
+DESCRIPTION = ("GranuCond: DC current and Joule heating through the contact network of a granular "
+               "bed. Run a scene in time, solve a static packing, export its contact network as "
+               "a SPICE netlist, build the FMI 2.0 co-simulation unit, run the benchmarks.")
+
+
 def build_parser():
     from granucond_fmu.solvers.registry import SOLVERS
 
-    p = argparse.ArgumentParser(prog="granucond", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    from granucond_fmu import __version__
+
+    p = argparse.ArgumentParser(prog="granucond", description=DESCRIPTION, epilog="`granucond COMMAND -h` for the options of a command; GRANUCOND_DEBUG=1 shows the "
+               "traceback of an error")
+    p.add_argument("--version", action="version", version=f"granucond {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", help="what to do")
+    p.set_defaults(helps=p)  # what a command without its subcommand prints
     s = sub.add_parser("solve", help="solve the contact network of a static packing")
     s.add_argument("scene", nargs="?", default=None,
                    help="scene file (TOML); without it, the built-in default scene")
@@ -480,7 +491,8 @@ def build_parser():
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG plots")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("fmu", help="the FMI 2.0 co-simulation unit")
-    fsub = f.add_subparsers(dest="fmu_command", required=True)
+    fsub = f.add_subparsers(dest="fmu_command", metavar="COMMAND", help="what to do")
+    f.set_defaults(helps=f)
     fb = fsub.add_parser("build",
                          help="build GranuCond.fmu with pythonfmu for a scene's electrodes")
     fb.add_argument("--scene", metavar="SCENE.toml", default=None,
@@ -490,9 +502,11 @@ def build_parser():
                     help="where to write the FMU (default ./GranuCond.fmu)")
     fb.set_defaults(func=cmd_fmu)
     b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
-    bsub = b.add_subparsers(dest="what", required=True)
+    bsub = b.add_subparsers(dest="what", metavar="WHAT", help="what to time")
+    b.set_defaults(helps=b)
     be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
-    be.add_argument("--particles", type=int, default=100_000)
+    be.add_argument("--particles", type=int, default=100_000,
+                    help="spheres of the bench bed (default 100000)")
     be.add_argument("--solver", "--solvers", dest="solver", default="all",
                     help="solvers to time on the same matrix, comma separated (" + ", ".join(SOLVERS)
                          + ", pyamg = pyamg's smoothed aggregation), or all (default: every "
@@ -500,14 +514,18 @@ def build_parser():
     be.add_argument("--ranks", default="1",
                     help="rank counts of petsc, comma separated (default 1); k > 1 runs "
                          "`mpirun -np k` after this process has freed its bed")
-    be.add_argument("--tol", type=float, default=1e-7)
+    be.add_argument("--tol", type=float, default=1e-7,
+                    help="relative tolerance of the iterative solvers: error estimate of the "
+                         "potentials / voltage span (default 1e-7)")
     be.add_argument("--contrast", type=float, default=1.0,
                     help="conductance contrast of a second material (1 = one material)")
-    be.add_argument("--json", action="store_true")
+    be.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     be.set_defaults(func=cmd_bench)
     bd = bsub.add_parser("dem", help="DEM particle-steps per second of a settled bed")
-    bd.add_argument("--particles", type=int, default=10_000)
-    bd.add_argument("--steps", type=int, default=2000)
+    bd.add_argument("--particles", type=int, default=10_000,
+                    help="spheres of the settled bed (default 10000)")
+    bd.add_argument("--steps", type=int, default=2000,
+                    help="DEM steps timed per run (default 2000)")
     bd.add_argument("--lammps", action="store_true",
                     help="run LAMMPS (lmp) beside it (the default when lmp is installed)")
     bd.add_argument("--no-lammps", action="store_true", help="our figures only")
@@ -527,7 +545,7 @@ def build_parser():
     bd.add_argument("--bodies", type=int, default=None,
                     help="time a bed of this many rigid dumbbells instead (body-steps and "
                          "sphere-steps per second, beside the same spheres as single spheres)")
-    bd.add_argument("--json", action="store_true")
+    bd.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     bd.set_defaults(func=cmd_bench)
     n = sub.add_parser("netlist", help="export the solved contact network as a SPICE netlist")
     n.add_argument("scene", nargs="?", default=None,
@@ -548,7 +566,11 @@ def build_parser():
 
 def main(argv=None) -> int:
     install_log_handler()
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:  # a bare `granucond` (or `granucond fmu`): its help
+        args.helps.print_help()
+        return 0
     try:
         return args.func(args)
     except GranuCondError as e:

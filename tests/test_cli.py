@@ -328,3 +328,45 @@ def test_netlist_of_a_scene_file(tmp_path, capsys):
     assert main(["netlist", str(path), "-o", str(out)]) == 0
     assert sum(1 for ln in out.read_text().splitlines() if ln.startswith("R")) == N + 1
     assert "resistors" in capsys.readouterr().err
+
+
+# --- the command line as people expect it -------------------------------------------------------
+def _parsers(parser):
+    """Every parser under `parser` (itself included), by its prog."""
+    import argparse
+
+    out = [parser]
+    for action in parser._actions:  # argparse has no public walk (THIRD_PARTY_PRIVATE)
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out += _parsers(sub)
+    return out
+
+
+def test_every_option_of_every_command_has_help_text():
+    """A user reads `granucond bench electrics -h`: no option without a line of help (before,
+    bench's --particles, --steps, --tol and --json had none)."""
+    from granucond_fmu.cli import build_parser
+
+    missing = [f"{p.prog} {'/'.join(a.option_strings) or a.dest}"
+               for p in _parsers(build_parser()) for a in p._actions
+               if a.help in (None, "") and a.dest != "help"]
+    assert not missing, missing
+
+
+def test_version_bare_command_and_description(capsys):
+    """`granucond --version` prints the package version; bare `granucond` (and `granucond fmu`,
+    `granucond bench`) print their help and exit 0; the description is whole sentences."""
+    from granucond_fmu import __version__
+    from granucond_fmu.cli import DESCRIPTION
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"granucond {__version__}"
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: granucond") and "netlist" in out and "run" in out
+    assert DESCRIPTION.endswith(".") and " ".join(DESCRIPTION.split()) in " ".join(out.split())
+    for cmd, sub in (("fmu", "build"), ("bench", "electrics")):
+        assert main([cmd]) == 0
+        assert f"usage: granucond {cmd}" in capsys.readouterr().out

@@ -181,6 +181,9 @@ THIRD_PARTY_PRIVATE = {
                   "ours on one line to show the difference",
     "_self_c": "PySpice's C handle of its NgSpiceShared, the argument its callbacks take (the same "
                "test calls the callbacks)",
+    "_actions": "argparse's list of a parser's arguments (it has no public accessor): "
+                "tests/test_cli.py walks every option for its help text",
+    "_SubParsersAction": "argparse's class of a group of sub-commands (the same walk)",
     "_error_in_stderr": "PySpice's flag that a line of ngspice's stderr was an error: what the "
                         "overridden callback must leave unset for a Note (the same test)",
 }
@@ -198,7 +201,7 @@ def private_reaches(tree) -> list[tuple[int, str]]:
         if isinstance(node, ast.ImportFrom) and node.module and (
                 node.module.startswith(PKG) or node.module.split(".")[0] == "tests"):
             out += [(node.lineno, f"from {node.module} import {a.name}") for a in node.names
-                    if a.name.startswith("_")]
+                    if a.name.startswith("_") and not a.name.endswith("__")]  # __version__
         elif (isinstance(node, ast.Attribute) and node.attr.startswith("_")
               and not node.attr.startswith("__")):
             v = node.value

@@ -83,12 +83,14 @@ class Progress:
     width: line width on a TTY (the terminal's width by default); longer lines are cut
     because a wrapped line can no longer be redrawn with "\\r".
     units: extra/overriding {field name: unit} entries.
+    paused: a callable giving the wall seconds so far that are not the run's (numba compiling,
+    CompileNote.seconds): left out of the rate, so that the ETA is that of the run itself.
     """
 
     BAR = 20  # characters of the bar on a TTY
 
     def __init__(self, total_time, stream=None, quiet=False, min_interval=0.2, *,
-                 clock=_time.monotonic, t0=0.0, width=None, units=None):
+                 clock=_time.monotonic, t0=0.0, width=None, units=None, paused=None):
         total_time = float(total_time)
         if not total_time > 0.0 or not math.isfinite(total_time):
             raise ValueError(f"total_time must be a positive number of seconds, got {total_time}")
@@ -103,6 +105,8 @@ class Progress:
         self.tty = bool(isatty and isatty())
         self.width = width
         self.start = clock()
+        self.paused = paused
+        self._paused0 = paused() if paused is not None else 0.0  # paused before this run
         self.last = None          # the numbers of the latest update, see _state
         self._fields = {}
         self._last_draw = None    # wall time of the last TTY redraw
@@ -116,9 +120,10 @@ class Progress:
         elapsed = now - self.start
         frac = min(max(t / self.total, 0.0), 1.0)
         done = t - self.t0
+        working = elapsed - ((self.paused() - self._paused0) if self.paused is not None else 0.0)
         eta = None
-        if done > 0.0 and elapsed > 0.0:
-            rate = done / elapsed  # simulated seconds per wall second
+        if done > 0.0 and working > 0.0:
+            rate = done / working  # simulated seconds per wall second of the run itself
             eta = max(self.total - t, 0.0) / rate
         return {"t": t, "fraction": frac, "elapsed": elapsed, "eta": eta}
 
@@ -278,6 +283,13 @@ class CompileNote:
     def _write(self, text):
         self.stream.write(text)
         self.stream.flush()
+
+    def seconds(self) -> float:
+        """Wall seconds spent compiling so far, the kernel being compiled now included."""
+        total = sum(sec for _, sec in self.kernels)
+        if self._depth > 0 and self._t0 is not None:
+            total += self.clock() - self._t0
+        return total
 
     def __enter__(self):
         return self.start()

@@ -46,6 +46,45 @@ def test_eta_numbers():
     assert r.last["eta"] is None and "ETA --:--" in r.line()
 
 
+def test_eta_leaves_out_the_time_spent_compiling():
+    """A cold first run compiles numba kernels for a minute or more while little simulated time
+    passes: its rate, and the ETA, count only the run's own wall time (paused: CompileNote.seconds);
+    before, the first run showed ETA 4:39:12 while numba compiled. Compilation before the run
+    started is not the run's either."""
+    c = Clock()
+    compiled = [5.0]  # seconds compiled before the run starts: not subtracted from its elapsed
+    p = Progress(2.0, stream=io.StringIO(), clock=c, paused=lambda: compiled[0])
+    c.now += 50.0
+    compiled[0] += 40.0  # 40 of these 50 s compiling
+    p.update(0.5)
+    # 0.5 s simulated in 10 s of running: 0.05 s/s, 1.5 s left -> 30 s (not 150 s)
+    assert p.last["elapsed"] == pytest.approx(50.0)
+    assert p.last["eta"] == pytest.approx(30.0)
+    c.now += 10.0  # compiling still, and nothing simulated meanwhile: the rate stands
+    compiled[0] += 10.0
+    p.update(0.5)
+    assert p.last["eta"] == pytest.approx(30.0)
+
+
+def test_compile_note_seconds_counts_the_kernel_being_compiled():
+    """CompileNote.seconds: the finished kernels' time plus the running compilation's."""
+    from types import SimpleNamespace
+
+    t = [0.0]
+    note = CompileNote(stream=io.StringIO(), clock=lambda: t[0], quiet=True)
+    event = SimpleNamespace(data={"dispatcher": SimpleNamespace(py_func=test_eta_numbers)})
+    for start, end in ((0.0, 2.0), (5.0, 8.0)):  # two kernels, 2 s and 3 s
+        t[0] = start
+        note.on_start(event)
+        t[0] = end
+        note.on_end(event)
+    assert note.seconds() == 5.0
+    t[0] = 10.0
+    note.on_start(event)  # a third one under way since t = 10 s
+    t[0] = 14.0
+    assert note.seconds() == 9.0
+
+
 def test_non_tty_every_ten_percent():
     c, s = Clock(), io.StringIO()
     p = Progress(1.0, stream=s, clock=c)
