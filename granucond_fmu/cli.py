@@ -315,7 +315,8 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
         from granucond_fmu.io.plots import exponent_text
 
         # the same text as compaction.png's least-squares legend
-        w(f"  compaction     {exponent_text(plots['exponent'])} (Hertz: -1/3)\n")
+        w(f"  compaction     {exponent_text(plots['exponent'])} over "
+          f"{plots['fit_points']} distinct loads (Hertz: -1/3)\n")
     if plots.get("compaction_note"):
         w(f"  plot           {plots['compaction_note']}\n")
     if summary.interrupted:

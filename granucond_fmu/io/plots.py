@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["read_probes", "plot_run", "plot_compaction", "plot_all", "hertz_fit", "exponent_text",
-           "compaction_skip_reason"]
+           "compaction_skip_reason", "load_points"]
 
 HERTZ_EXPONENT = -1.0 / 3.0
 
@@ -135,19 +135,48 @@ def plot_run(probes_csv_path, png_path, title=None) -> list:
     return panels
 
 
-def hertz_fit(x, r):
-    """Fits of R(x) for x the force [N] or pressure [Pa], on points with x, R finite and > 0.
+LOAD_FLOOR = 0.01  # loads below this fraction of the largest: the first touch, left out of fits
+LOAD_MERGE = 0.01  # loads within this relative distance are one point (a servo's plateau)
 
-    Returns (exponent, c_hertz, x_split): exponent = slope of the least-squares line through
-    (log x, log R) over all points (NaN with fewer than two distinct x); c_hertz = prefactor
-    of R = c x^(-1/3) fitted in log space (geometric mean of R x^(1/3)) on the upper half of
-    the log x range, x >= x_split = sqrt(x_min x_max): the low-load end is where contacts are
-    still being formed and the bed is not yet a fixed Hertzian network.
-    """
+
+def load_points(x, r, floor=LOAD_FLOOR, merge=LOAD_MERGE):
+    """The distinct loaded points of a compaction, (x, R) arrays sorted by x: the rows with x
+    (force [N] or pressure [Pa]) and R [Ohm] finite and > 0 and x >= floor * max x, with loads
+    within `merge` (relative) of a group's smallest merged into one point (geometric means). A
+    run's rows repeat the servo's plateau many times and start at the first touch (a contact
+    forming, R orders of magnitude above the pressed bed): a fit over the raw rows counts the
+    plateau once per row and leans on the first touch; over these points it does neither."""
     x = np.asarray(x, dtype=float)
     r = np.asarray(r, dtype=float)
     ok = _finite_positive(x, r)
-    lx, lr = np.log(x[ok]), np.log(r[ok])
+    x, r = x[ok], r[ok]
+    if not x.size:
+        return x, r
+    keep = x >= floor * x.max()
+    x, r = x[keep], r[keep]
+    order = np.argsort(x, kind="stable")
+    x, r = np.log(x[order]), np.log(r[order])
+    groups, start = [], 0
+    for i in range(1, len(x) + 1):
+        if i == len(x) or x[i] > x[start] + math.log1p(merge):
+            groups.append((x[start:i].mean(), r[start:i].mean()))
+            start = i
+    g = np.exp(np.array(groups))
+    return g[:, 0], g[:, 1]
+
+
+def hertz_fit(x, r):
+    """Fits of R(x) for x the force [N] or pressure [Pa], over the distinct loaded points of
+    `load_points` (x, R finite and > 0, the first touch left out, a plateau one point).
+
+    Returns (exponent, c_hertz, x_split): exponent = slope of the least-squares line through
+    (log x, log R) over those points (NaN with fewer than two); c_hertz = prefactor of
+    R = c x^(-1/3) fitted in log space (geometric mean of R x^(1/3)) on the upper half of
+    the log x range, x >= x_split = sqrt(x_min x_max): the low-load end is where contacts are
+    still being formed and the bed is not yet a fixed Hertzian network.
+    """
+    px, pr = load_points(x, r)
+    lx, lr = np.log(px), np.log(pr)
     if lx.size == 0:
         return math.nan, math.nan, math.nan
     exponent = math.nan
@@ -176,9 +205,10 @@ def compaction_skip_reason(probes, mesh="lid"):
         return (f"the load on {mesh} never rose above 0 N ({fcol} is 0 or empty in every row: "
                 f"nothing pressed on {mesh}, e.g. a frozen or static bed)")
     ok = loaded & np.isfinite(r) & (r > 0)
-    if len(np.unique(x[ok])) < 2:
+    if len(load_points(x, r)[0]) < 2:
         return (f"fewer than two distinct loads on {mesh} with a finite bed resistance "
-                f"({int(ok.sum())} loaded rows conduct): no curve to fit")
+                f"({int(ok.sum())} loaded rows conduct; loads within {LOAD_MERGE:.0%} are one, "
+                f"below {LOAD_FLOOR:.0%} of the largest left out): no curve to fit")
     return None
 
 
@@ -216,10 +246,14 @@ def plot_compaction(probes_csv_path, png_path, mesh="lid", area=None) -> float:
         ax.loglog(xs, c * xs ** HERTZ_EXPONENT, "--", color="C3", lw=1.6,
                   label=f"Hertz R = {c:.3g} {sym}$^{{-1/3}}$, fitted and drawn on "
                         f"{sym} $\\geq$ {xsplit:.3g} {unit} (upper half of the loaded range)")
-        k = np.polyfit(np.log(x[ok]), np.log(r[ok]), 1)[1]
-        xl = np.geomspace(x[ok].min(), x[ok].max(), 50)
+        px, pr = load_points(x, r)
+        ax.loglog(px, pr, "o", mfc="none", color="C1", ms=6,
+                  label=f"the {len(px)} distinct loads fitted ({sym} $\\geq$ "
+                        f"{LOAD_FLOOR:.0%} of the largest, within {LOAD_MERGE:.0%} merged)")
+        k = np.polyfit(np.log(px), np.log(pr), 1)[1]
+        xl = np.geomspace(px.min(), px.max(), 50)
         ax.loglog(xl, np.exp(k) * xl ** exponent, ":", color="0.3", lw=1.0,
-                  label="least squares over all rows shown: "
+                  label=f"least squares over the {len(px)} distinct loads: "
                         + exponent_text(exponent, sym).replace("^", "$^{") + "}$")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("bed resistance [Ohm]")
@@ -246,11 +280,11 @@ def plot_all(probes_csv_path, outdir, mesh="lid", area=None) -> dict:
     """run.png, and compaction.png when <mesh>.fz and electric_resistance exist and the mesh was
     loaded while the bed conducted (compaction_skip_reason), in outdir. Returns {"run": path,
     "compaction": path or None, "exponent": float or None, "compaction_note": None or why
-    compaction.png was not drawn}."""
+    compaction.png was not drawn, "fit_points": the distinct loads the exponent was fitted on}."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     out = {"run": outdir / "run.png", "compaction": None, "exponent": None,
-           "compaction_note": None}
+           "compaction_note": None, "fit_points": 0}
     plot_run(probes_csv_path, out["run"])
     with open(probes_csv_path, newline="", encoding="utf-8") as fh:
         header = [h.strip() for h in next(csv.reader(fh), [])]
@@ -261,4 +295,7 @@ def plot_all(probes_csv_path, outdir, mesh="lid", area=None) -> dict:
         else:
             out["compaction"] = outdir / "compaction.png"
             out["exponent"] = plot_compaction(probes_csv_path, out["compaction"], mesh, area)
+            p = read_probes(probes_csv_path)
+            out["fit_points"] = len(load_points(np.abs(p[f"{mesh}.fz"]),
+                                                p["electric_resistance"])[0])
     return out

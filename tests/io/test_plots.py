@@ -57,11 +57,14 @@ def test_hertz_exponent_and_pngs(tmp_path):
 
 
 def test_fit_numbers():
-    F = np.geomspace(1.0, 1000.0, 31)
+    F = np.geomspace(1.0, 1000.0, 30)  # (no point falls on the split below: 10^(3k/29))
     R = 3.0e-3 * F ** -0.5  # not Hertzian: the least-squares exponent must say so
     e, c, split = plots.hertz_fit(F, R)
-    assert e == pytest.approx(-0.5, abs=1e-12)
-    assert split == pytest.approx(math.sqrt(1000.0))
+    assert e == pytest.approx(-0.5, abs=1e-12)  # a pure power law: exact to rounding
+    # loads below 1 % of the largest (F < 10) are the first touch, not fitted: the upper half of
+    # the fitted log range starts at sqrt(F_min F_max) of the loads kept
+    kept = F[F >= 10.0]
+    assert split == pytest.approx(math.sqrt(kept.min() * kept.max()), rel=1e-12)
     up = F >= split
     # the Hertz prefactor is the geometric mean of R F^(1/3) on the upper half
     assert c == pytest.approx(np.exp(np.mean(np.log(R[up] * F[up] ** (1 / 3)))), rel=1e-12)
@@ -71,6 +74,25 @@ def test_fit_numbers():
     e, c, _ = plots.hertz_fit(F2, R2)
     assert e == pytest.approx(-1 / 3, abs=1e-12) and c == pytest.approx(5.0, rel=1e-12)
     assert math.isnan(plots.hertz_fit([2.0, 2.0], [1.0, 1.0])[0])  # one load: no slope
+
+
+def test_the_fit_is_over_distinct_loads_without_the_first_touch():
+    """A servo run's rows: the first touch (0.005 N, a contact forming: R ten times the pressed
+    bed's), a ramp of 6 loads on R = 1e-4 F^-0.5, then 14 rows of the plateau at 3.1416 N within
+    0.1 %. The fit sees 7 distinct loads (the plateau one point), not 21 rows; the slope is the
+    ramp's -0.5 to rounding, where the raw rows gave a slope set by the first touch."""
+    ramp = np.array([0.2, 0.5, 1.0, 1.8, 2.5, 3.0])
+    plateau = 3.1416 * (1 + 1e-3 * np.sin(np.arange(14)))
+    F = np.concatenate([[0.005], ramp, plateau])
+    R = 1e-4 * F ** -0.5
+    R[0] *= 10.0
+    px, pr = plots.load_points(F, R)
+    assert len(px) == 7 and px[0] == pytest.approx(0.2)
+    assert px[-1] == pytest.approx(np.exp(np.log(plateau).mean()), rel=1e-12)
+    e, _, _ = plots.hertz_fit(F, R)
+    assert e == pytest.approx(-0.5, abs=1e-9)  # the plateau's geometric means keep the law
+    raw = np.polyfit(np.log(F), np.log(R), 1)[0]
+    assert abs(raw + 0.5) > 0.05  # what fitting every row gave: the first touch pulls it off
 
 
 def test_missing_columns(tmp_path):
