@@ -208,9 +208,12 @@ def _install_export_library(fmu: Path, patched: bool = True) -> str:
     return note
 
 
-def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path:
+def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
+          cross_check=None) -> Path:
     """Build the FMU for the scene at scene_path (None: the built-in default scene); returns its
-    path. patched_wrapper=False keeps pythonfmu's stock binary (to measure what it does)."""
+    path. patched_wrapper=False keeps pythonfmu's stock binary (to measure what it does);
+    cross_check=DIR also writes it into DIR in the FMI cross-check layout and validates that
+    (fmu_src/cross_check.py)."""
     from pythonfmu import FmuBuilder
 
     from granucond_fmu.gallery import default_scene
@@ -244,7 +247,24 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True) -> Path
         sys.modules.pop(SLAVE.stem, None)
     _install_export_library(Path(built), patched_wrapper)
     modeldescription.complete(built, table)
+    if cross_check:
+        _cross_check(Path(built), cross_check, scene, None if scene_path else MODEL_NAME)
     return Path(built)
+
+
+def _cross_check(fmu: Path, root, scene, model):
+    """fmu_src/cross_check.py: the layout written, then validated (a problem is an error)."""
+    sys.path.insert(0, str(HERE))
+    import cross_check  # noqa: E402  (fmu_src/cross_check.py)
+
+    sys.path.remove(str(HERE))
+    folder = cross_check.write_layout(fmu, root, scene=scene, model=model)
+    problems = cross_check.validate(folder)
+    if problems:
+        from granucond_fmu.errors import GranuCondError
+
+        raise GranuCondError(f"cross-check validation of {folder}: " + "; ".join(problems))
+    print(f"wrote {folder} (fmpy cross-check validation: 0 problems)")
 
 
 def main(args=None):
@@ -256,8 +276,10 @@ def main(args=None):
                        help="scene whose electrodes the FMU serves (default: the built-in "
                             "default scene)")
         p.add_argument("-o", "--output", default=None, help="FMU path (default ./GranuCond.fmu)")
+        p.add_argument("--cross-check", default=None, metavar="DIR",
+                       help="also write the FMU into DIR in the FMI cross-check layout")
         args = p.parse_args()
-    path = build(args.output, args.scene)
+    path = build(args.output, args.scene, cross_check=getattr(args, "cross_check", None))
     print(f"wrote {path}")
     return 0
 

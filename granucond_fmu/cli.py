@@ -388,8 +388,8 @@ def refuse_untouched_voltage_electrodes(scene, sim, command: str) -> None:
 
 
 def cmd_fmu(args):
-    """`granucond fmu build [--scene SCENE.toml] [-o PATH]`, by fmu_src/build.py (which loads
-    the scene as scene_of does: it may not import the CLI)."""
+    """`granucond fmu build [--scene SCENE.toml] [-o PATH] [--cross-check DIR]`, by
+    fmu_src/build.py (which loads the scene as scene_of does: it may not import the CLI)."""
     import importlib.util
     from pathlib import Path
 
@@ -488,6 +488,10 @@ def build_parser():
                          "(default: the built-in default scene)")
     fb.add_argument("-o", "--output", metavar="PATH", default=None,
                     help="where to write the FMU (default ./GranuCond.fmu)")
+    fb.add_argument("--cross-check", metavar="DIR", default=None,
+                    help="also write the FMU into DIR in the layout of the FMI cross-check "
+                         "(fmus/2.0/cs/linux64/GranuCond/<version>/<model>/ with _in.csv, "
+                         "_ref.csv simulated by fmpy, _ref.opt, ReadMe.md) and validate it")
     fb.set_defaults(func=cmd_fmu)
     b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
     bsub = b.add_subparsers(dest="what", required=True)
