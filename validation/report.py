@@ -17,6 +17,9 @@ Writes DIR/report.md (markdown tables) and PNG plots:
    pulse and a buck converter, against the monolithic ngspice transient (error against the
    communication step, explicit and implicit coupling, fitted orders), and the energy balance of
    a compacting bed (ngspice_cosim_*.png). FAILED and why when it cannot run.
+7. FMI Compliance Checker (validation/fmu_conformance.py): the default and a --scene FMU at
+   several communication steps, the checker's summaries and its outputs against fmpy's; skipped
+   (saying where to get the checker) when there is none.
 
 Times are wall-clock seconds on this machine (GranuCond: the best of 3 runs of assembly + solver
 setup + solve; ngspice: one shared-library run incl. loading the netlist).
@@ -131,6 +134,13 @@ def cosim_section(outdir, log=print) -> str:
                     log)
 
 
+def conformance_section(outdir, log=print) -> str:
+    """The FMI Compliance Checker section (validation/fmu_conformance.py): skipped without a
+    checker, FAILED and why when it raises."""
+    return _section("fmu_conformance", "FMI Compliance Checker", "FMI Compliance Checker",
+                    outdir, log)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m validation.report", description=__doc__)
     p.add_argument("-o", "--output", default="validation_report", help="output directory")
@@ -139,6 +149,8 @@ def main(argv=None) -> int:
     p.add_argument("--no-dem", action="store_true", help="leave out the DEM section")
     p.add_argument("--no-cosim", action="store_true",
                    help="leave out the ngspice co-simulation section")
+    p.add_argument("--no-conformance", action="store_true",
+                   help="leave out the FMI Compliance Checker section")
     a = p.parse_args(argv)
     out = a.output
     os.makedirs(out, exist_ok=True)
@@ -244,6 +256,10 @@ def main(argv=None) -> int:
         print("6. ngspice co-simulation")
         md.append(cosim_section(out) if not a.no_cosim else "## ngspice co-simulation\n\n"
                   "left out (--no-cosim)\n")
+
+        print("7. FMI Compliance Checker")
+        md.append(conformance_section(out) if not a.no_conformance else "## FMI Compliance "
+                  "Checker\n\nleft out (--no-conformance)\n")
     except GranuCondError as e:
         print(f"validation.report: error: {e}", file=sys.stderr)
         return 2
