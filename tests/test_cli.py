@@ -303,6 +303,28 @@ def test_fmu_build_with_scene_names_its_electrodes(tmp_path, capsys):
     assert v["scene_file"].start == str(path.resolve())
 
 
+def test_fmu_build_cross_check_writes_a_valid_layout_of_the_chain(tmp_path, capsys):
+    """`granucond fmu build --scene SCENE --cross-check DIR`: the FMU and the cross-check files
+    under DIR/fmus/2.0/cs/linux64/GranuCond/<version>/scene/, which fmpy's validator passes; the
+    reference holds the chain's analytic resistance (rel. 1e-9, as `solve --json` above)."""
+    pytest.importorskip("pythonfmu")
+    pytest.importorskip("fmpy")
+    from fmpy.cross_check.validate_vendor_repo import validate_repo
+
+    import granucond_fmu
+
+    path, ex = chain(tmp_path)
+    out, xc = tmp_path / "GranuCond.fmu", tmp_path / "xc"
+    assert main(["fmu", "build", "--scene", str(path), "-o", str(out), "--cross-check",
+                 str(xc)]) == 0
+    folder = xc / "fmus/2.0/cs/linux64/GranuCond" / granucond_fmu.__version__ / "scene"
+    assert f"wrote {folder} (fmpy cross-check validation: 0 problems)" in capsys.readouterr().out
+    assert validate_repo(str(xc)) == (1, 0, [])
+    head, *rows = (ln.split(",") for ln in (folder / "scene_ref.csv").read_text().splitlines())
+    k = head.index('"electric_resistance"')
+    assert [float(r[k]) for r in rows] == pytest.approx([ex["R"]] * len(rows), rel=1e-9)
+
+
 def test_fmu_build_of_a_missing_scene_is_one_error_line_and_exit_code_2(tmp_path, capsys):
     pytest.importorskip("pythonfmu")
     out = tmp_path / "GranuCond.fmu"

@@ -140,13 +140,14 @@ def parse_log(text: str) -> dict:
 
 def run_checker(checker, fmu, label, step, stop, folder, *, input_csv=None, log_level=4,
                 timeout=1800.0) -> CheckerRun:
-    """fmuCheck -k cs -h step -s stop -n 0 on fmu, its CSV and log in folder; with nothing set
-    in the environment first, with fallback_env only when that run does not finish."""
+    """fmuCheck -k cs -h step -s stop -n 0 on fmu, its CSV, log and unpacked FMU in folder (a
+    checker killed at exit leaves that behind); with nothing set in the environment first, with
+    fallback_env only when that run does not finish."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out, log = folder / "checker.csv", folder / "checker.log"
     cmd = [str(checker), "-k", "cs", "-h", repr(step), "-s", repr(stop), "-n", "0",
-           "-l", str(log_level), "-o", str(out), "-e", str(log)]
+           "-l", str(log_level), "-o", str(out), "-e", str(log), "-t", str(folder)]
     cmd += ["-i", str(input_csv)] if input_csv else []
     why = []
     for env_name, env in (("none", clean_env()), ("fallback", fallback_env())):
