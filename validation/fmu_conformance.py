@@ -299,7 +299,9 @@ def check(outdir, log=print, *, runs=0) -> tuple[str, list]:
                 what + [n for n in run_.notes if not n.startswith("with no environment")][:3]))
     md += (["Problems:", ""] + [f"- {p}" for p in problems] + [""]) if problems else [
         "No problem reported.", ""]
-    fell_back = sorted({r.notes[0] for r, _ in rows if r.env == "fallback" and r.notes})
+    # the reasons without their folders (each run unpacks into its own)
+    fell_back = sorted({re.sub(r"/\S*/", "", r.notes[0]) for r, _ in rows
+                        if r.env == "fallback" and r.notes})
     md += ([f"Fallback environment used ({len(fell_back)} distinct reason(s)): "
             + " | ".join(fell_back), ""] if fell_back else [])
     if runs:
