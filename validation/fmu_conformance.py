@@ -38,6 +38,7 @@ import sys
 import sysconfig
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -197,8 +198,8 @@ def check_fmu(checker, fmu, label, folder, *, scene=None, steps=STEPS, log=print
     import fmpy
 
     xc = _cross_check()
-    exp = xc.experiment(fmpy.read_model_description(str(fmu)), scene)
-    de = fmpy.read_model_description(str(fmu)).defaultExperiment
+    md = fmpy.read_model_description(str(fmu))
+    exp, de = xc.experiment(md, scene), md.defaultExperiment
     hs = list(steps) + ([float(de.stepSize)] if de is not None and de.stepSize
                         and float(de.stepSize) not in steps else [])
     rows = []
@@ -222,8 +223,6 @@ def crash_count(checker, fmu, runs, folder, *, step=1e-3, stop=0.12, log=print) 
     out = dict(runs=runs, crashed=0, finished=0, env=set())
     for k in range(0, runs, 2):
         pair = [k, k + 1][:runs - k]
-        from concurrent.futures import ThreadPoolExecutor
-
         with ThreadPoolExecutor(2) as pool:
             done = list(pool.map(lambda i: run_checker(checker, fmu, "crash", step, stop,
                                                        Path(folder) / f"run{i}"), pair))
