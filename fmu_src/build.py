@@ -162,48 +162,115 @@ def export_library() -> tuple[Path | None, str]:
     sources = sorted(p for p in WRAPPER.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
     flags = ["-std=c++17", "-O2", "-fPIC", "-shared", "-DPy_LIMITED_API=0x030A0000",
              f"-I{WRAPPER}", f"-I{include}"]
-    h = hashlib.sha256(" ".join([cxx, *flags]).encode())
+    return _compile_cached("wrapper", cxx, flags, sources, WRAPPER, "libpythonfmu-export.so")
+
+
+def _compile_cached(kind: str, compiler: str, flags: list, sources: list, root: Path,
+                    name: str) -> tuple[Path | None, str]:
+    """sources (under root) compiled with flags into $GRANUCOND_FMU_CACHE/<kind>/<hash of
+    compiler, flags and sources>/<name> (default cache ~/.cache/granucond/fmu), once per machine;
+    (path, "") or (None, why not)."""
+    h = hashlib.sha256(" ".join([compiler, *flags]).encode())
     for p in sources:
-        h.update(str(p.relative_to(WRAPPER)).encode())
+        h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     base = Path(os.environ.get("GRANUCOND_FMU_CACHE")
-                or Path.home() / ".cache" / "granucond" / "fmu") / "wrapper"
-    lib = base / h.hexdigest()[:16] / "libpythonfmu-export.so"
+                or Path.home() / ".cache" / "granucond" / "fmu") / kind
+    lib = base / h.hexdigest()[:16] / name
     if lib.is_file():
         return lib, ""
     try:
         lib.parent.mkdir(parents=True, exist_ok=True)
         tmp = lib.with_name(f".{lib.name}.{os.getpid()}")
-        cmd = [cxx, *flags, *[str(p) for p in sources if p.suffix == ".cpp"], "-o", str(tmp)]
+        cmd = [compiler, *flags, *[str(p) for p in sources if p.suffix in (".c", ".cpp")], "-o",
+               str(tmp), *(["-ldl", "-lpthread"] if kind == "loader" else [])]
         out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode != 0:
-            return None, f"compiling the wrapper failed ({' '.join(cmd)}): {out.stderr[-2000:]}"
+            return None, f"compiling the {kind} failed ({' '.join(cmd)}): {out.stderr[-2000:]}"
         os.replace(tmp, lib)  # atomic: a concurrent build sees the whole file or none
     except OSError as e:
-        return None, f"cannot compile the wrapper into {lib.parent}: {e}"
+        return None, f"cannot compile the {kind} into {lib.parent}: {e}"
     return lib, ""
 
 
+PYTHON_RECORD = "granucond_python.txt"  # in the FMU resources: the build's Python (loader)
+
+
+def loader_library() -> tuple[Path | None, str]:
+    """fmu_src/wrapper/loader/granucond_loader.c compiled for this machine (C, no Python symbols:
+    the FMU's binaries/linux64/<model>.so, which finds an interpreter and loads the patched
+    wrapper beside it; wrapper/README.md), cached as export_library; (path, "") or (None, why)."""
+    if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
+        return None, f"no loader for platform {sys.platform!r} (Linux x86-64 only)"
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        return None, "no C compiler (cc, gcc or $CC)"
+    flags = ["-std=c11", "-O2", "-fPIC", "-shared", "-Wall", "-Wno-format-truncation",
+             f"-I{WRAPPER / 'fmi'}"]
+    sources = [WRAPPER / "loader" / "granucond_loader.c", *sorted((WRAPPER / "fmi").glob("*.h"))]
+    return _compile_cached("loader", cc, flags, sources, WRAPPER, "GranuCond.so")
+
+
+def python_record() -> str:
+    """resources/granucond_python.txt: the Python that runs the FMU in a host without one (the
+    loader reads it; environment variables override each line): the shared libpython of this
+    interpreter (GRANUCOND_PYTHON_LIB), its home, the prefix of its standard library
+    (GRANUCOND_PYTHONHOME), and the site-packages of this (virtual) environment, ':'-separated
+    (GRANUCOND_PYTHON_SITE). A Python built without a shared libpython records none: the FMU then
+    needs GRANUCOND_PYTHON_LIB, or a Python host."""
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    names = [sysconfig.get_config_var(k) or "" for k in ("INSTSONAME", "LDLIBRARY")]
+    lib = next((libdir / n for n in names if n.endswith(".so") or ".so." in n
+                if (libdir / n).is_file()), None)
+    paths = sysconfig.get_paths()
+    site = list(dict.fromkeys(p for p in (paths.get("purelib"), paths.get("platlib"))
+                              if p and Path(p).is_dir()))
+    return ("# the Python that runs this FMU when its host has none (fmu_src/build.py, "
+            "python_record)\n"
+            f"executable={sys.executable}\n"
+            f"library={lib or ''}\n"
+            f"home={sys.base_prefix}\n"
+            f"version={sys.version_info.major}.{sys.version_info.minor}\n"
+            f"site={':'.join(site)}\n")
+
+
 def _install_export_library(fmu: Path, patched: bool = True) -> str:
-    """Put the patched export library into the FMU as binaries/linux64/<model>.so (patched=False:
-    keep the stock one, for the before/after measurement); returns what
-    resources/granucond_wrapper.txt says (a warning is printed when the stock binary stays)."""
+    """Put the patched export library into the FMU (patched=False: keep the stock one, for the
+    before/after measurement); returns what resources/granucond_wrapper.txt says (a warning is
+    printed when the stock binary stays). With the loader compiled, binaries/linux64/<model>.so
+    is the loader and the wrapper is binaries/linux64/<model>_pythonfmu.so, and
+    resources/granucond_python.txt records the build's Python (python_record); without it the
+    wrapper is <model>.so, as pythonfmu's, and needs a host with Python."""
     lib, why = export_library() if patched else (None, "asked for (patched=False)")
+    loader, why_not = loader_library() if lib is not None else (None, "no patched wrapper")
     note = (f"patched pythonfmu 0.7.0 export library (fmu_src/wrapper, {lib.parent.name})\n"
             if lib else f"stock pythonfmu export library: {why}\n")
+    note += (f"loader fmu_src/wrapper/loader ({loader.parent.name}): the FMU finds its Python "
+             "(resources/granucond_python.txt)\n" if loader else f"no loader: {why_not}\n")
     if lib is None and patched:
         print(f"build: warning: {why}; the FMU keeps pythonfmu's stock linux64 binary (FMI "
               "errors then come back as fmi2Discard or fmi2OK, logged; see "
               "fmu_src/wrapper/README.md)", file=sys.stderr)
+    elif loader is None and patched:
+        print(f"build: warning: {why_not}; the FMU runs only in a host with Python "
+              "(fmu_src/wrapper/README.md)", file=sys.stderr)
     member = f"binaries/linux64/{MODEL_NAME}.so"
     new = fmu.with_name(fmu.name + ".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == member and lib is not None:
-                data = lib.read_bytes()
+                data = (loader or lib).read_bytes()
+                if loader is not None:  # the wrapper beside it, with the same mode and date
+                    beside = zipfile.ZipInfo(f"binaries/linux64/{MODEL_NAME}_pythonfmu.so",
+                                             item.date_time)
+                    beside.external_attr = item.external_attr
+                    beside.compress_type = item.compress_type
+                    zout.writestr(beside, lib.read_bytes())
             zout.writestr(item, data)
         zout.writestr(f"resources/{WRAPPER_NOTE}", note)
+        if loader is not None:
+            zout.writestr(f"resources/{PYTHON_RECORD}", python_record())
     os.replace(new, fmu)
     return note
 

@@ -5,7 +5,7 @@
     bed = Slave(fmu, "bed")                  # a hand-written fmpy FMU2Slave loop with a log
     bed.init(scene_file=str(scene)); bed.step(0.0, 1e-3); bed["lid.current"]
     host = c_host(folder)                    # fmu_src/c_host/host.c compiled (None: no compiler)
-    out = run_c_host(host, unzip_dir, scene, n=10, h=1e-3, lid_voltage=0.01)
+    out = run_c_host(host, unzip_dir, scene, n=10, h=1e-3, lid_voltage=0.01)  # no Python env
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -183,8 +182,9 @@ def dynamic_scene_toml(path, *, skin_distance: float = 1e-12, amplitude: float =
 
 
 def c_host(folder) -> Path | None:
-    """fmu_src/c_host/host.c (a plain C FMI 2.0 co-simulation master) compiled into folder;
-    None without a C compiler."""
+    """fmu_src/c_host/host.c (a plain C FMI 2.0 co-simulation master, libdl only: no libpython
+    linked, so the FMU has to find its interpreter) compiled into folder; None without a C
+    compiler."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
         return None
@@ -195,26 +195,35 @@ def c_host(folder) -> Path | None:
     return exe
 
 
-def libpython() -> Path:
-    """The shared libpython of this interpreter (the C host loads it, as a tool embedding a
-    pythonfmu FMU must)."""
-    return Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+# environment variables that change the numbers, not whether the FMU runs: OpenBLAS's kernel
+# choice (OPENBLAS_CORETYPE) changes the moving bed's outputs by ~0.5 % (the DEM amplifies the
+# rounding), so a host compared with an in-process run gets the same ones
+NUMERIC_ENV = ("OPENBLAS_", "OMP_", "MKL_", "NUMBA_")
+
+
+def empty_env(*, numerics: bool = False) -> dict:
+    """An empty environment, as `env -i PATH=... HOME=...`: PATH and HOME only (HOME: the numba
+    cache of the FMU's package under ~/.cache/granucond); numerics=True adds this process's
+    NUMERIC_ENV variables."""
+    env = {k: os.environ[k] for k in ("PATH", "HOME") if k in os.environ}
+    if numerics:
+        env.update({k: v for k, v in os.environ.items() if k.startswith(NUMERIC_ENV)})
+    return env
 
 
 def c_host_command(host, unzip_dir, scene_file, *, n: int = 10, h: float = 1e-3,
-                   lid_voltage: float = 0.01) -> tuple[list, dict]:
+                   lid_voltage: float = 0.01, env: dict | None = None) -> tuple[list, dict]:
     """(argv, environment) of one C host process on the extracted FMU in unzip_dir:
-    instantiate, scene_file and lid.voltage [V] set, initialize, n steps of h [s], terminate,
-    free, unload, exit; it prints `lid.current temperature_mean` of the last step ([A] [K])."""
+    instantiate, scene_file ("" = the build scene) and lid.voltage [V] set, initialize, n steps
+    of h [s], terminate, free, unload, exit; it prints `lid.current temperature_mean` of the last
+    step ([A] [K]). The environment (default empty_env(numerics=True)) names no Python: the FMU
+    finds its interpreter and packages by itself (resources/granucond_python.txt)."""
     from fmpy import read_model_description
 
     vr = {v.name: v.valueReference for v in read_model_description(str(unzip_dir)).modelVariables}
-    # the embedded interpreter finds this one's standard library and site-packages
-    env = dict(os.environ, PYTHONHOME=sys.base_prefix, PYTHONPATH=os.pathsep.join(
-        p for p in sys.path if p.endswith("site-packages")))
-    return [str(host), str(libpython()), str(unzip_dir), str(scene_file), str(vr["scene_file"]),
+    return [str(host), str(unzip_dir), str(scene_file), str(vr["scene_file"]),
             str(vr["lid.voltage"]), str(vr["lid.current"]), str(vr["temperature_mean"]), str(n),
-            repr(h), repr(lid_voltage)], env
+            repr(h), repr(lid_voltage)], (empty_env(numerics=True) if env is None else env)
 
 
 def run_c_host(host, unzip_dir, scene_file, *, timeout: float = 300.0,

@@ -1,7 +1,8 @@
-/* A plain C FMI 2.0 co-simulation host (no Python of its own): loads libpython (as a tool
- * embedding a pythonfmu FMU must) and the FMU's binary, runs instantiate, initialize, n steps,
+/* A plain C FMI 2.0 co-simulation host, no Python in it (built without libpython): loads the
+ * FMU's binary (which finds its interpreter by itself), runs instantiate, initialize, n steps,
  * terminate, free, unloads the binary and exits 0; prints the last outputs.
- * usage: host LIBPYTHON UNZIPDIR SCENE VR_SCENE VR_LID_V VR_LID_I VR_T N H V_LID */
+ * Exit 4 when a call fails (instantiate: the FMU logged why on stderr).
+ * usage: host UNZIPDIR SCENE VR_SCENE VR_LID_V VR_LID_I VR_T N H V_LID */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -12,7 +13,12 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
                    fmi2String category, fmi2String message, ...)
 {
     (void)env; (void)category;
-    fprintf(stderr, "[%s status %d] %s\n", name, (int)status, message);
+    va_list args;
+    va_start(args, message);
+    fprintf(stderr, "[%s status %d] ", name, (int)status);
+    vfprintf(stderr, message, args);
+    fputc('\n', stderr);
+    va_end(args);
 }
 
 #define LOAD(T, f) T* f = (T*)dlsym(lib, #f); if (!f) { fprintf(stderr, "no %s\n", #f); return 3; }
@@ -21,11 +27,10 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 
 int main(int argc, char** argv)
 {
-    if (argc != 11) { fprintf(stderr, "usage: see host.c\n"); return 2; }
-    if (!dlopen(argv[1], RTLD_NOW | RTLD_GLOBAL)) { fprintf(stderr, "%s\n", dlerror()); return 3; }
+    if (argc != 10) { fprintf(stderr, "usage: see host.c\n"); return 2; }
     char path[4096], uri[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/GranuCond.so", argv[2]);
-    snprintf(uri, sizeof uri, "file://%s/resources", argv[2]);
+    snprintf(path, sizeof path, "%s/binaries/linux64/GranuCond.so", argv[1]);
+    snprintf(uri, sizeof uri, "file://%s/resources", argv[1]);
     void* lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 3; }
     LOAD(fmi2InstantiateTYPE, fmi2Instantiate) LOAD(fmi2FreeInstanceTYPE, fmi2FreeInstance)
@@ -38,11 +43,11 @@ int main(int argc, char** argv)
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("bed", fmi2CoSimulation, "", uri, &cb, fmi2False, fmi2True);
     if (!c) { fprintf(stderr, "instantiate failed\n"); return 4; }
-    fmi2ValueReference vs = (fmi2ValueReference)atoi(argv[4]), vv = (fmi2ValueReference)atoi(argv[5]);
-    fmi2ValueReference out[2] = {(fmi2ValueReference)atoi(argv[6]), (fmi2ValueReference)atoi(argv[7])};
-    int n = atoi(argv[8]);
-    double h = atof(argv[9]), v = atof(argv[10]), y[2];
-    fmi2String scene = argv[3];
+    fmi2ValueReference vs = (fmi2ValueReference)atoi(argv[3]), vv = (fmi2ValueReference)atoi(argv[4]);
+    fmi2ValueReference out[2] = {(fmi2ValueReference)atoi(argv[5]), (fmi2ValueReference)atoi(argv[6])};
+    int n = atoi(argv[7]);
+    double h = atof(argv[8]), v = atof(argv[9]), y[2];
+    fmi2String scene = argv[2];
     CHECK(fmi2SetString(c, &vs, 1, &scene));
     CHECK(fmi2SetReal(c, &vv, 1, &v));
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));

@@ -1,12 +1,16 @@
-"""GranuCond.fmu's process lives to a clean exit: fresh processes run instantiate, initialize,
-steps, terminate, free and exit, in fmpy and in a plain C host (fmu_src/c_host/host.c), two at a
-time; each must exit 0 with the right outputs.
+"""GranuCond.fmu's process lives to a clean exit: fresh processes of the DEFAULT scene's FMU (the
+compaction die: a servo lid coming down on 2000 spheres, DEM with numba's parallel kernels on
+OpenMP threads) run instantiate, initialize, steps, terminate, free and exit, in fmpy and in a
+plain C host (fmu_src/c_host/host.c: no libpython linked, no Python variable in its environment),
+two at a time; each must exit 0 with the outputs of the same steps run in this process.
 
-About 1 fmpy process in 10 used to abort after its results, at exit ("corrupted double-linked
-list", exit 134): pythonfmu's binary released its global PyState twice at exit (its static
-destructor, then finalizePythonInterpreter() from _dl_fini), writing into the freed control block
-(fmu_src/wrapper/README.md), in about 1 process in 10. The default suite
-runs 5 + 5 processes; `-m slow` runs 30 + 30."""
+The C host died at exit in 5 of 6 runs of the scene's 0.12 s (SIGSEGV in free, from Py_FinalizeEx
+in pythonfmu's PyState thread, called by the library destructor from _dl_fini): by then _dl_fini
+had already run the destructors of the ~150 libraries loaded after the FMU's (libllvmlite,
+numba's runtime and OpenMP pool, libgomp, OpenBLAS), and the interpreter was finalized on top of
+them. The FMU's loader now starts the interpreter itself and never finalizes it at exit
+(fmu_src/wrapper/README.md, "The crash at exit"). The default suite runs 2 + 2 processes of a
+0.03 s run; `-m slow` runs 30 + 30 of the scene's 0.12 s."""
 
 from __future__ import annotations
 
@@ -20,72 +24,92 @@ fmpy = pytest.importorskip("fmpy")
 
 from tests.support import testing  # noqa: E402
 
-STEPS, H, V = 10, 1e-3, 0.01
+H, V = 1e-3, 0.01  # step [s], lid voltage [V]
+QUICK, FULL = 30, 120  # steps: the default suite's 0.03 s, the scene's duration 0.12 s
+# the network solve converges to a relative residual of 1e-7 (the scene's
+# hypre_convergence_tolerance): hosts whose calls differ (fmpy's simulate_fmu sets the inputs and
+# reads the outputs at each step, which re-solves from another start) agree to that
+REL = 1e-7
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory, heat_scene, fmu_path):
-    """The session's FMU and its scene, a folder of this module's own for the processes' work
-    (the C host is compiled there) and the FMU extracted once for the C host."""
+def built(tmp_path_factory):
+    """The default scene's FMU (built from this tree), a folder for the processes' work (the C
+    host is compiled there) and the FMU extracted once for the C host."""
     d = tmp_path_factory.mktemp("fmu_exit")
-    return {"dir": d, "scene": heat_scene, "fmu": fmu_path,
-            "unzip": Path(fmpy.extract(str(fmu_path)))}
+    fmu = testing.build_once(d / "fmu")
+    return {"dir": d, "fmu": fmu, "unzip": Path(fmpy.extract(str(fmu)))}
 
 
-@pytest.fixture(scope="module")
-def want(built):
-    """lid.current [A] for the lid at V, from Simulation directly (static bed: no step changes
-    it)."""
-    from granucond_fmu.scene import load_scene
-    from granucond_fmu.simulation import Simulation
-
-    sim = Simulation(load_scene(built["scene"]), want_ports=True)
-    sim.initialize()
-    sim.set_electrode("lid", V)
-    return sim.probe_values()["lid.current"]
+_WANT: dict = {}
 
 
-def check(results, want, what):
-    """Every process exited 0, printed the Simulation's lid current and the same heated bed
-    temperature as the others."""
+def want(built, steps):
+    """(lid.current [A], temperature_mean [K]) after `steps` steps of H at lid voltage V, the
+    FMU run in this process (its interpreter: this one)."""
+    if steps not in _WANT:
+        bed = testing.Slave(built["fmu"], "exit_reference", logging=False)
+        try:
+            bed.init(**{"lid.voltage": V})
+            for _ in range(steps):
+                bed.step(H)
+            _WANT[steps] = (bed["lid.current"], bed["temperature_mean"])
+        finally:
+            bed.close()
+    return _WANT[steps]
+
+
+def check(results, ref, what):
+    """Every process exited 0 and printed the reference's lid current and mean temperature."""
     bad = [(k, rc, e[-600:]) for k, (rc, o, e) in enumerate(results) if rc != 0]
     assert not bad, f"{len(bad)} of {len(results)} {what} processes died: {bad[:3]}"
-    rows = [[float(x) for x in o.split()[-2:]] for rc, o, e in results]
-    for i, T in rows:
-        assert i == pytest.approx(want, rel=1e-9)
-        assert T == rows[0][1] and T > 293.15  # deterministic, and the bed heats
+    for rc, o, e in results:
+        i, T = (float(x) for x in o.split()[-2:])
+        assert i == pytest.approx(ref[0], rel=REL) and T == pytest.approx(ref[1], rel=REL)
 
 
-def fmpy_processes(built, want, n):
-    script = testing.fmpy_script(built["fmu"], built["scene"], steps=STEPS, h=H, lid_voltage=V)
-    check(testing.run_pairs([[sys.executable, "-c", script]] * n, built["dir"]), want, "fmpy")
+def fmpy_processes(built, steps, n, env=None):
+    script = testing.fmpy_script(built["fmu"], "", steps=steps, h=H, lid_voltage=V)
+    return testing.run_pairs([[sys.executable, "-c", script]] * n, built["dir"], env=env)
 
 
-def c_host_processes(built, want, n):
+def c_host_processes(built, steps, n, env=None):
     host = testing.c_host(built["dir"])
     if host is None:
         pytest.skip("no C compiler for fmu_src/c_host/host.c")
-    cmd, env = testing.c_host_command(host, built["unzip"], built["scene"], n=STEPS, h=H,
-                                      lid_voltage=V)
-    check(testing.run_pairs([cmd] * n, built["dir"], env=env), want, "C host")
+    cmd, env = testing.c_host_command(host, built["unzip"], "", n=steps, h=H, lid_voltage=V,
+                                      env=env)
+    return testing.run_pairs([cmd] * n, built["dir"], env=env)
 
 
-def test_fmpy_processes_exit_cleanly(built, want):
-    fmpy_processes(built, want, 5)
+def test_fmpy_processes_exit_cleanly(built):
+    check(fmpy_processes(built, QUICK, 2), want(built, QUICK), "fmpy")
 
 
-def test_c_host_processes_exit_cleanly(built, want):
-    c_host_processes(built, want, 5)
+def test_c_host_processes_exit_cleanly(built):
+    check(c_host_processes(built, QUICK, 2), want(built, QUICK), "C host")
+
+
+def test_c_host_runs_in_an_empty_environment(built):
+    """`env -i PATH=... HOME=...`: no PYTHONHOME, PYTHONPATH or LD_PRELOAD, and no OpenBLAS
+    setting either, which changes the numbers (testing.NUMERIC_ENV): the C host gives the
+    outputs of an fmpy process in the same environment."""
+    env = testing.empty_env()
+    (c,) = c_host_processes(built, QUICK, 1, env=env)
+    ((rc, o, e),) = fmpy_processes(built, QUICK, 1, env=env)
+    assert rc == 0, e[-2000:]
+    check([c], [float(x) for x in o.split()[-2:]], "C host (empty environment)")
 
 
 @pytest.mark.slow
-def test_30_fmpy_processes_exit_cleanly(built, want):
-    fmpy_processes(built, want, 30)
+def test_30_fmpy_processes_exit_cleanly(built):
+    assert want(built, FULL)[1] > 293.15  # by 0.12 s the lid presses the powder: current heats it
+    check(fmpy_processes(built, FULL, 30), want(built, FULL), "fmpy")
 
 
 @pytest.mark.slow
-def test_30_c_host_processes_exit_cleanly(built, want):
-    c_host_processes(built, want, 30)
+def test_30_c_host_processes_exit_cleanly(built):
+    check(c_host_processes(built, FULL, 30), want(built, FULL), "C host")
 
 
 def test_cholmod_factor_is_never_freed_through_none():
