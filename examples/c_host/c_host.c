@@ -4,13 +4,13 @@
  *
  *   unzip -q GranuCond.fmu -d GranuCond
  *   cc -O2 -I"$(python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code" \
- *      examples/c_host/c_host.c -o c_host -Wl,--no-as-needed $(python3-config --embed --ldflags)
+ *      examples/c_host/c_host.c -o c_host -ldl
  *   ./c_host GranuCond [stop_time [step_size]]          (default 0.12 s in steps of 0.01 s)
  *
- * pythonfmu's library runs the slave in an embedded Python and does not link libpython itself:
- * the host links it (--no-as-needed keeps it although c_host calls nothing of it directly), and
- * that interpreter must find numpy, scipy, numba... (in a virtual environment: PYTHONPATH set to
- * its site-packages). See examples/c_host/README.md.
+ * No Python here: the FMU's GranuCond.so finds the interpreter and the packages recorded at its
+ * build (resources/granucond_python.txt; GRANUCOND_PYTHON_LIB, GRANUCOND_PYTHONHOME and
+ * GRANUCOND_PYTHON_SITE override them), and when it cannot, fmi2Instantiate returns NULL after
+ * logging what is missing. See examples/c_host/README.md.
  *
  * Variables are found by name in modelDescription.xml (a plain text search, enough for the
  * XML that pythonfmu writes: each ScalarVariable starts with name="..." valueReference="...").
@@ -107,8 +107,8 @@ int main(int argc, char **argv) {
         return 2;
     }
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, ident);
-    /* RTLD_GLOBAL: the FMU starts a Python interpreter whose extension modules need its symbols */
-    void *lib = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
+    /* RTLD_LOCAL, as most FMI hosts: the FMU loads its libpython itself (RTLD_GLOBAL there) */
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "c_host: %s\n", dlerror()); return 1; }
     LOAD(instantiate, fmi2InstantiateTYPE *, "fmi2Instantiate")
     LOAD(setup, fmi2SetupExperimentTYPE *, "fmi2SetupExperiment")

@@ -723,10 +723,14 @@ BOOL APIENTRY DllMain(HMODULE hModule,
     return TRUE;
 }
 #elif defined(__linux__)
-__attribute__((destructor)) void onLibraryUnload()
-{
-    finalizePythonInterpreter();
-}
+// GranuCond patch: no Py_FinalizeEx from the library destructor. The library is never unloaded
+// before the process ends (its 28 STB_GNU_UNIQUE symbols make it NODELETE), so this
+// destructor runs from _dl_fini at exit, after the destructors of every library loaded after it
+// (libllvmlite, numba's runtime and OpenMP pool, libgomp, OpenBLAS: ~150 on the default scene);
+// finalizing the interpreter on top of them crashed the host in 5 of 6 runs of a moving bed
+// (fmu_src/wrapper/README.md, "The crash at exit"). The interpreter this library started (only
+// without GranuCond's loader, which starts it itself) now lives until the process ends.
+__attribute__((destructor)) void onLibraryUnload() { }
 #else
 #    error port the code
 #endif
