@@ -58,7 +58,8 @@ static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int loaded; /* 1: W is complete */
 
 typedef struct {
-    char library[4096], home[4096], site[16384], version[32];
+    char library[4096], home[4096], executable[4096], site[16384], version[32];
+    int home_from_env;
 } Record;
 
 static int is_file(const char* p)
@@ -97,7 +98,8 @@ static void uri_to_path(const char* uri, char* out, size_t n)
     while (k > 1 && out[k - 1] == '/') out[--k] = 0;
 }
 
-/* resources/granucond_python.txt: key=value lines (library, home, site, version), '#' comments;
+/* resources/granucond_python.txt: key=value lines (library, home, executable, site, version),
+ * '#' comments;
  * then the environment overrides. 0, or -1 with msg set. */
 static int read_record(const char* resources, Record* r, char* msg)
 {
@@ -117,12 +119,17 @@ static int read_record(const char* resources, Record* r, char* msg)
             else if (!strcmp(line, "home")) snprintf(r->home, sizeof r->home, "%s", v);
             else if (!strcmp(line, "site")) snprintf(r->site, sizeof r->site, "%s", v);
             else if (!strcmp(line, "version")) snprintf(r->version, sizeof r->version, "%s", v);
+            else if (!strcmp(line, "executable"))
+                snprintf(r->executable, sizeof r->executable, "%s", v);
         }
         fclose(f);
     }
     const char* e;
     if ((e = getenv("GRANUCOND_PYTHON_LIB")) && *e) snprintf(r->library, sizeof r->library, "%s", e);
-    if ((e = getenv("GRANUCOND_PYTHONHOME")) && *e) snprintf(r->home, sizeof r->home, "%s", e);
+    if ((e = getenv("GRANUCOND_PYTHONHOME")) && *e) {
+        snprintf(r->home, sizeof r->home, "%s", e);
+        r->home_from_env = 1;
+    }
     if ((e = getenv("GRANUCOND_PYTHON_SITE"))) snprintf(r->site, sizeof r->site, "%s", e);
     if (!r->library[0]) {
         snprintf(msg, MSG, "GranuCond: no Python for the FMU: %s is missing or names no library, "
@@ -136,52 +143,43 @@ typedef int IsInitializedF(void);
 typedef void InitializeExF(int);
 typedef void* SaveThreadF(void);
 typedef wchar_t* DecodeLocaleF(const char*, size_t*);
-typedef void SetPythonHomeF(const wchar_t*);
-typedef void* ImportF(const char*);
-typedef void* GetAttrF(void*, const char*);
+typedef void SetWideF(const wchar_t*);
 typedef void* DecodeFSF(const char*);
-typedef void* CallF(void*, ...);
 typedef void DecRefF(void*);
-typedef void* ErrOccurredF(void);
-typedef void ErrPrintF(void);
 
-/* site.addsitedir(d) for each ':'-separated d of site (the GIL held); 0 or -1 */
+typedef int SysSetF(const char*, void*);
+typedef int RunF(const char*);
+
+/* site.addsitedir(d) for each ':'-separated d of site, those folders (and what their .pth files
+ * add) put first on sys.path, before the standard ones (the GIL held); 0 or -1 */
 static int add_site_dirs(void* py, const char* site, char* msg)
 {
-    ImportF* import = (ImportF*)dlsym(py, "PyImport_ImportModule");
-    GetAttrF* getattr = (GetAttrF*)dlsym(py, "PyObject_GetAttrString");
     DecodeFSF* decode = (DecodeFSF*)dlsym(py, "PyUnicode_DecodeFSDefault");
-    CallF* call = (CallF*)dlsym(py, "PyObject_CallFunctionObjArgs");
+    SysSetF* sys_set = (SysSetF*)dlsym(py, "PySys_SetObject");
+    RunF* run = (RunF*)dlsym(py, "PyRun_SimpleString");
     DecRefF* decref = (DecRefF*)dlsym(py, "Py_DecRef");
-    ErrPrintF* errprint = (ErrPrintF*)dlsym(py, "PyErr_Print");
-    if (!import || !getattr || !decode || !call || !decref || !errprint) {
+    if (!decode || !sys_set || !run || !decref) {
         snprintf(msg, MSG, "GranuCond: the loaded libpython lacks the C API the FMU needs");
         return -1;
     }
-    void* mod = import("site");
-    void* add = mod ? getattr(mod, "addsitedir") : NULL;
-    if (!add) {
-        errprint();
-        snprintf(msg, MSG, "GranuCond: the FMU's Python cannot import site.addsitedir");
+    void* s = decode(site); /* handed over through sys: no quoting of paths in Python source */
+    if (!s || sys_set("_granucond_site", s) != 0) {
+        snprintf(msg, MSG, "GranuCond: cannot pass the site-packages to the FMU's Python");
         return -1;
     }
-    char buf[16384];
-    snprintf(buf, sizeof buf, "%s", site);
-    int rc = 0;
-    for (char* d = strtok(buf, ":"); d && rc == 0; d = strtok(NULL, ":")) {
-        void* s = decode(d);
-        void* res = s ? call(add, s, NULL) : NULL;
-        if (!res) {
-            errprint();
-            snprintf(msg, MSG, "GranuCond: site.addsitedir(%s) failed in the FMU's Python", d);
-            rc = -1;
-        }
-        if (res) decref(res);
-        if (s) decref(s);
+    decref(s);
+    if (run("import site, sys\n"
+            "before = list(sys.path)\n"
+            "for d in sys.__dict__.pop('_granucond_site').split(':'):\n"
+            "    if d:\n"
+            "        site.addsitedir(d)\n"
+            "sys.path[:] = [p for p in sys.path if p not in before] + before\n"
+            "del before, d\n") != 0) {
+        snprintf(msg, MSG, "GranuCond: site.addsitedir(%s) failed in the FMU's Python (its "
+                 "traceback is on stderr)", site);
+        return -1;
     }
-    decref(add);
-    decref(mod);
-    return rc;
+    return 0;
 }
 
 /* the interpreter of the process, or the recorded one started here; 0 or -1 with msg */
@@ -194,15 +192,16 @@ static int ensure_python(const char* resources, char* msg)
     void* py = RTLD_DEFAULT;
     if (!is_init) { /* no libpython in the process: load the recorded one for all to see */
         if (!is_file(r.library)) {
-            snprintf(msg, MSG, "GranuCond: no Python for the FMU: the libpython %s ($GRANUCOND_PYTHON_LIB, "
-                     "else recorded at build in resources/%s) is not a file; set "
-                     "GRANUCOND_PYTHON_LIB to a shared libpython3.x.so", r.library, RECORD_NAME);
+            snprintf(msg, MSG, "GranuCond: no Python for the FMU: the libpython %s "
+                     "($GRANUCOND_PYTHON_LIB, else recorded at build in resources/%s) is not a "
+                     "file; set GRANUCOND_PYTHON_LIB to a shared libpython3.x.so", r.library,
+                     RECORD_NAME);
             return -1;
         }
         py = dlopen(r.library, RTLD_NOW | RTLD_GLOBAL);
         if (!py) {
-            snprintf(msg, MSG, "GranuCond: cannot load the libpython %s (GRANUCOND_PYTHON_LIB): %s",
-                     r.library, dlerror());
+            snprintf(msg, MSG, "GranuCond: cannot load the libpython %s "
+                     "(GRANUCOND_PYTHON_LIB): %s", r.library, dlerror());
             return -1;
         }
     }
@@ -211,17 +210,18 @@ static int ensure_python(const char* resources, char* msg)
     if (!r.home[0] || !r.version[0] || !is_file(os_py)) {
         snprintf(msg, MSG, "GranuCond: no Python standard library for the FMU: %s is not a file "
                  "($GRANUCOND_PYTHONHOME, else recorded at build in resources/%s); set "
-                 "GRANUCOND_PYTHONHOME to the prefix of the Python whose libpython it loads (%s)", os_py, RECORD_NAME,
-                 r.library);
+                 "GRANUCOND_PYTHONHOME to the prefix of the Python whose libpython it loads (%s)",
+                 os_py, RECORD_NAME, r.library);
         return -1;
     }
     char buf[16384];
     snprintf(buf, sizeof buf, "%s", r.site);
     for (char* d = strtok(buf, ":"); d; d = strtok(NULL, ":")) {
         if (!is_dir(d)) {
-            snprintf(msg, MSG, "GranuCond: the site-packages %s ($GRANUCOND_PYTHON_SITE, else recorded at "
-                     "build in resources/%s; with numpy, scipy and numba) is not a folder; set GRANUCOND_PYTHON_SITE to "
-                     "the ':'-separated site-packages folders", d, RECORD_NAME);
+            snprintf(msg, MSG, "GranuCond: the site-packages %s ($GRANUCOND_PYTHON_SITE, else "
+                     "recorded at build in resources/%s; with numpy, scipy and numba) is not a "
+                     "folder; set GRANUCOND_PYTHON_SITE to the ':'-separated site-packages "
+                     "folders", d, RECORD_NAME);
             return -1;
         }
     }
@@ -229,18 +229,28 @@ static int ensure_python(const char* resources, char* msg)
     InitializeExF* init = (InitializeExF*)dlsym(py, "Py_InitializeEx");
     SaveThreadF* save = (SaveThreadF*)dlsym(py, "PyEval_SaveThread");
     DecodeLocaleF* decode = (DecodeLocaleF*)dlsym(py, "Py_DecodeLocale");
-    SetPythonHomeF* set_home = (SetPythonHomeF*)dlsym(py, "Py_SetPythonHome"); /* <= 3.12 */
+    SetWideF* set_program = (SetWideF*)dlsym(py, "Py_SetProgramName"); /* <= 3.12 */
+    SetWideF* set_home = (SetWideF*)dlsym(py, "Py_SetPythonHome");      /* <= 3.12 */
     if (!is_init || !init || !save || !decode) {
         snprintf(msg, MSG, "GranuCond: %s is not a usable libpython (no Py_InitializeEx)",
                  r.library);
         return -1;
     }
-    if (set_home) {
-        wchar_t* home = decode(r.home, NULL); /* kept: Python reads it for its whole life */
-        set_home(home);
+    /* the strings are kept: Python reads them for its whole life */
+    if (!r.home_from_env && is_file(r.executable) && set_program) {
+        /* as that executable: Python finds its pyvenv.cfg, so a virtual environment is one
+         * (its site-packages, not the base interpreter's, unless the venv includes them) */
+        set_program(decode(r.executable, NULL));
+    } else if (set_home) {
+        set_home(decode(r.home, NULL));
     } else {
-        setenv("PYTHONHOME", r.home, 1); /* Python >= 3.13 has no Py_SetPythonHome */
+        setenv("PYTHONHOME", r.home, 1); /* Python >= 3.13 has neither */
     }
+    /* unbuffered sys.stdout/stderr: this interpreter is never finalized, so what a buffer held
+     * at exit would be lost (Py_UnbufferedStdioFlag up to 3.12, PYTHONUNBUFFERED after) */
+    int* unbuffered = (int*)dlsym(py, "Py_UnbufferedStdioFlag");
+    if (unbuffered) *unbuffered = 1;
+    else setenv("PYTHONUNBUFFERED", "1", 1);
     init(0); /* 0: the host's signal handlers stay */
     int rc = add_site_dirs(py, r.site, msg);
     save(); /* release the GIL: pythonfmu takes it per call (PyGILState_Ensure) */
