@@ -212,18 +212,20 @@ def empty_env(*, numerics: bool = False) -> dict:
 
 
 def c_host_command(host, unzip_dir, scene_file, *, n: int = 10, h: float = 1e-3,
-                   lid_voltage: float = 0.01, env: dict | None = None) -> tuple[list, dict]:
+                   lid_voltage: float = 0.01, env: dict | None = None,
+                   outputs=("lid.current", "temperature_mean")) -> tuple[list, dict]:
     """(argv, environment) of one C host process on the extracted FMU in unzip_dir:
     instantiate, scene_file ("" = the build scene) and lid.voltage [V] set, initialize, n steps
-    of h [s], terminate, free, unload, exit; it prints `lid.current temperature_mean` of the last
-    step ([A] [K]). The environment (default empty_env(numerics=True)) names no Python: the FMU
-    finds its interpreter and packages by itself (resources/granucond_python.txt)."""
+    of h [s], terminate, free, unload, exit; it prints the two Real outputs of the last step
+    (default `lid.current temperature_mean`, [A] [K]). The environment (default
+    empty_env(numerics=True)) names no Python: the FMU finds its interpreter and packages by
+    itself (resources/granucond_python.txt)."""
     from fmpy import read_model_description
 
     vr = {v.name: v.valueReference for v in read_model_description(str(unzip_dir)).modelVariables}
     return [str(host), str(unzip_dir), str(scene_file), str(vr["scene_file"]),
-            str(vr["lid.voltage"]), str(vr["lid.current"]), str(vr["temperature_mean"]), str(n),
-            repr(h), repr(lid_voltage)], (empty_env(numerics=True) if env is None else env)
+            str(vr["lid.voltage"]), *[str(vr[o]) for o in outputs], str(n), repr(h),
+            repr(lid_voltage)], (empty_env(numerics=True) if env is None else env)
 
 
 def run_c_host(host, unzip_dir, scene_file, *, timeout: float = 300.0,

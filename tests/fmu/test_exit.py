@@ -25,7 +25,11 @@ fmpy = pytest.importorskip("fmpy")
 from tests.support import testing  # noqa: E402
 
 H, V = 1e-3, 0.01  # step [s], lid voltage [V]
-QUICK, FULL = 30, 120  # steps: the default suite's 0.03 s, the scene's duration 0.12 s
+# the default suite's 0.03 s: spheres still falling onto the floor (the lid meets them at 0.079 s),
+# so the outputs compared are the DEM's floor force and the lid current (0); the scene's 0.12 s:
+# the lid presses the powder, current flows and heats it
+QUICK, QUICK_OUT = 30, ("floor.fz", "lid.current")
+FULL, FULL_OUT = 120, ("lid.current", "temperature_mean")
 # the network solve converges to a relative residual of 1e-7 (the scene's
 # hypre_convergence_tolerance): hosts whose calls differ (fmpy's simulate_fmu sets the inputs and
 # reads the outputs at each step, which re-solves from another start) agree to that
@@ -44,50 +48,59 @@ def built(tmp_path_factory):
 _WANT: dict = {}
 
 
-def want(built, steps):
-    """(lid.current [A], temperature_mean [K]) after `steps` steps of H at lid voltage V, the
-    FMU run in this process (its interpreter: this one)."""
+def want(built, steps, outputs):
+    """The outputs after `steps` steps of H at lid voltage V, the FMU run in this process (its
+    interpreter: this one)."""
     if steps not in _WANT:
         bed = testing.Slave(built["fmu"], "exit_reference", logging=False)
         try:
             bed.init(**{"lid.voltage": V})
             for _ in range(steps):
                 bed.step(H)
-            _WANT[steps] = (bed["lid.current"], bed["temperature_mean"])
+            _WANT[steps] = tuple(bed[o] for o in outputs)
         finally:
             bed.close()
     return _WANT[steps]
 
 
 def check(results, ref, what):
-    """Every process exited 0 and printed the reference's lid current and mean temperature."""
+    """Every process exited 0 and printed the reference's two outputs."""
     bad = [(k, rc, e[-600:]) for k, (rc, o, e) in enumerate(results) if rc != 0]
     assert not bad, f"{len(bad)} of {len(results)} {what} processes died: {bad[:3]}"
     for rc, o, e in results:
-        i, T = (float(x) for x in o.split()[-2:])
-        assert i == pytest.approx(ref[0], rel=REL) and T == pytest.approx(ref[1], rel=REL)
+        got = [float(x) for x in o.split()[-2:]]
+        assert got == pytest.approx(list(ref), rel=REL, abs=0.0), what
 
 
-def fmpy_processes(built, steps, n, env=None):
-    script = testing.fmpy_script(built["fmu"], "", steps=steps, h=H, lid_voltage=V)
+def fmpy_script(fmu, steps, outputs) -> str:
+    """A user's fmpy script: simulate_fmu of the FMU's build scene, lid.voltage V, steps of H;
+    prints the two outputs at the end; nothing done at exit."""
+    return (f"import fmpy\n"
+            f"r = fmpy.simulate_fmu({str(fmu)!r}, start_time=0.0, stop_time={steps * H!r}, "
+            f"step_size={H!r}, start_values={{'lid.voltage': {V!r}}}, output={list(outputs)!r})\n"
+            f"print(*[repr(float(r[o][-1])) for o in {list(outputs)!r}])\n")
+
+
+def fmpy_processes(built, steps, outputs, n, env=None):
+    script = fmpy_script(built["fmu"], steps, outputs)
     return testing.run_pairs([[sys.executable, "-c", script]] * n, built["dir"], env=env)
 
 
-def c_host_processes(built, steps, n, env=None):
+def c_host_processes(built, steps, outputs, n, env=None):
     host = testing.c_host(built["dir"])
     if host is None:
         pytest.skip("no C compiler for fmu_src/c_host/host.c")
     cmd, env = testing.c_host_command(host, built["unzip"], "", n=steps, h=H, lid_voltage=V,
-                                      env=env)
+                                      env=env, outputs=outputs)
     return testing.run_pairs([cmd] * n, built["dir"], env=env)
 
 
 def test_fmpy_processes_exit_cleanly(built):
-    check(fmpy_processes(built, QUICK, 2), want(built, QUICK), "fmpy")
+    check(fmpy_processes(built, QUICK, QUICK_OUT, 2), want(built, QUICK, QUICK_OUT), "fmpy")
 
 
 def test_c_host_processes_exit_cleanly(built):
-    check(c_host_processes(built, QUICK, 2), want(built, QUICK), "C host")
+    check(c_host_processes(built, QUICK, QUICK_OUT, 2), want(built, QUICK, QUICK_OUT), "C host")
 
 
 def test_c_host_runs_in_an_empty_environment(built):
@@ -95,21 +108,22 @@ def test_c_host_runs_in_an_empty_environment(built):
     setting either, which changes the numbers (testing.NUMERIC_ENV): the C host gives the
     outputs of an fmpy process in the same environment."""
     env = testing.empty_env()
-    (c,) = c_host_processes(built, QUICK, 1, env=env)
-    ((rc, o, e),) = fmpy_processes(built, QUICK, 1, env=env)
+    (c,) = c_host_processes(built, QUICK, QUICK_OUT, 1, env=env)
+    ((rc, o, e),) = fmpy_processes(built, QUICK, QUICK_OUT, 1, env=env)
     assert rc == 0, e[-2000:]
     check([c], [float(x) for x in o.split()[-2:]], "C host (empty environment)")
 
 
 @pytest.mark.slow
 def test_30_fmpy_processes_exit_cleanly(built):
-    assert want(built, FULL)[1] > 293.15  # by 0.12 s the lid presses the powder: current heats it
-    check(fmpy_processes(built, FULL, 30), want(built, FULL), "fmpy")
+    ref = want(built, FULL, FULL_OUT)
+    assert ref[1] > 293.15  # by 0.12 s the lid presses the powder: current heats it
+    check(fmpy_processes(built, FULL, FULL_OUT, 30), ref, "fmpy")
 
 
 @pytest.mark.slow
 def test_30_c_host_processes_exit_cleanly(built):
-    check(c_host_processes(built, FULL, 30), want(built, FULL), "C host")
+    check(c_host_processes(built, FULL, FULL_OUT, 30), want(built, FULL, FULL_OUT), "C host")
 
 
 def test_cholmod_factor_is_never_freed_through_none():
