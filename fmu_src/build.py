@@ -15,9 +15,11 @@ Steps: (1) the variable table of the scene (`variable_table`) is written as JSON
 (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
 table and `requirements.txt` as project files; (3) `modeldescription.complete` adds what pythonfmu
 cannot write (units and their definitions, min/max, InitialUnknowns) to modelDescription.xml;
-(4) `export_library` puts GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap
-corruption at exit, logged errors returned as fmi2Error) in binaries/linux64, compiled once per
-machine with its C++ compiler (where there is none, the stock binary stays, with a warning).
+(4) `_install_export_library` puts GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap
+corruption at exit, logged errors returned as fmi2Error; `export_library`) in binaries/linux64 as
+<model>_pythonfmu.so, and the loader (`loader_library`: <model>.so, no Python symbols) that starts
+the Python recorded in resources/granucond_python.txt (`python_record`) when the host has none;
+both compiled once per machine (without a C++ compiler the stock binary stays, with a warning).
 """
 
 from __future__ import annotations

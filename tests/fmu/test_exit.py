@@ -30,9 +30,9 @@ H, V = 1e-3, 0.01  # step [s], lid voltage [V]
 # the lid presses the powder, current flows and heats it
 QUICK, QUICK_OUT = 30, ("floor.fz", "lid.current")
 FULL, FULL_OUT = 120, ("lid.current", "temperature_mean")
-# the network solve converges to a relative residual of 1e-7 (the scene's
-# hypre_convergence_tolerance): hosts whose calls differ (fmpy's simulate_fmu sets the inputs and
-# reads the outputs at each step, which re-solves from another start) agree to that
+# each process is compared with the same calls made here (want): seen equal to the last digit;
+# REL is the network solver's relative tolerance (the scene's hypre_convergence_tolerance, 1e-7),
+# the bound the outputs are computed to
 REL = 1e-7
 
 
@@ -48,19 +48,29 @@ def built(tmp_path_factory):
 _WANT: dict = {}
 
 
-def want(built, steps, outputs):
+def want(built, steps, outputs, how="loop"):
     """The outputs after `steps` steps of H at lid voltage V, the FMU run in this process (its
-    interpreter: this one)."""
-    if steps not in _WANT:
+    interpreter: this one) by the calls of the host compared with it: how="loop" as the C host
+    (setReal, initialize, doStep(t, H) with t += H), how="simulate_fmu" as the fmpy script (its
+    own time grid and a setReal of the inputs at each step; the heat integrates the small
+    differences that makes, 2.5e-7 of the temperature at 0.12 s)."""
+    key = (steps, outputs, how)
+    if key not in _WANT:
+        if how == "simulate_fmu":
+            r = fmpy.simulate_fmu(str(built["fmu"]), start_time=0.0, stop_time=steps * H,
+                                  step_size=H, start_values={"lid.voltage": V},
+                                  output=list(outputs))
+            _WANT[key] = tuple(float(r[o][-1]) for o in outputs)
+            return _WANT[key]
         bed = testing.Slave(built["fmu"], "exit_reference", logging=False)
         try:
             bed.init(**{"lid.voltage": V})
             for _ in range(steps):
                 bed.step(H)
-            _WANT[steps] = tuple(bed[o] for o in outputs)
+            _WANT[key] = tuple(bed[o] for o in outputs)
         finally:
             bed.close()
-    return _WANT[steps]
+    return _WANT[key]
 
 
 def check(results, ref, what):
@@ -96,7 +106,8 @@ def c_host_processes(built, steps, outputs, n, env=None):
 
 
 def test_fmpy_processes_exit_cleanly(built):
-    check(fmpy_processes(built, QUICK, QUICK_OUT, 2), want(built, QUICK, QUICK_OUT), "fmpy")
+    check(fmpy_processes(built, QUICK, QUICK_OUT, 2), want(built, QUICK, QUICK_OUT, "simulate_fmu"),
+          "fmpy")
 
 
 def test_c_host_processes_exit_cleanly(built):
@@ -116,7 +127,7 @@ def test_c_host_runs_in_an_empty_environment(built):
 
 @pytest.mark.slow
 def test_30_fmpy_processes_exit_cleanly(built):
-    ref = want(built, FULL, FULL_OUT)
+    ref = want(built, FULL, FULL_OUT, "simulate_fmu")
     assert ref[1] > 293.15  # by 0.12 s the lid presses the powder: current heats it
     check(fmpy_processes(built, FULL, FULL_OUT, 30), ref, "fmpy")
 
