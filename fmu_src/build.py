@@ -215,11 +215,12 @@ def loader_library() -> tuple[Path | None, str]:
 
 def python_record() -> str:
     """resources/granucond_python.txt: the Python that runs the FMU in a host without one (the
-    loader reads it; environment variables override each line): the shared libpython of this
-    interpreter (GRANUCOND_PYTHON_LIB), its home, the prefix of its standard library
-    (GRANUCOND_PYTHONHOME), and the site-packages of this (virtual) environment, ':'-separated
-    (GRANUCOND_PYTHON_SITE). A Python built without a shared libpython records none: the FMU then
-    needs GRANUCOND_PYTHON_LIB, or a Python host."""
+    loader reads it; environment variables override lines): this interpreter's executable (the
+    loader starts Python as it, so a venv's pyvenv.cfg applies), its shared libpython
+    (GRANUCOND_PYTHON_LIB), its home, the prefix of its standard library (GRANUCOND_PYTHONHOME,
+    used instead of the executable when set), its version X.Y, and the site-packages of this
+    (virtual) environment, ':'-separated (GRANUCOND_PYTHON_SITE). A Python built without a shared
+    libpython records none: the FMU then needs GRANUCOND_PYTHON_LIB, or a Python host."""
     libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
     names = [sysconfig.get_config_var(k) or "" for k in ("INSTSONAME", "LDLIBRARY")]
     lib = next((libdir / n for n in names if n.endswith(".so") or ".so." in n

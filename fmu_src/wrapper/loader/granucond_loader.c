@@ -32,7 +32,7 @@
 
 #include "fmi2Functions.h"
 
-#define WRAPPER_NAME "GranuCond_pythonfmu.so"
+#define WRAPPER_SUFFIX "_pythonfmu.so" /* the wrapper: <this library's name>_pythonfmu.so */
 #define RECORD_NAME "granucond_python.txt"
 #define MSG 8192
 
@@ -266,10 +266,11 @@ static int load_wrapper(char* msg)
         snprintf(msg, MSG, "GranuCond: cannot find the folder of GranuCond.so (dladdr)");
         return -1;
     }
+    /* <folder>/<model>.so -> <folder>/<model>_pythonfmu.so */
     snprintf(path, sizeof path, "%s", info.dli_fname);
-    char* slash = strrchr(path, '/');
-    if (slash) slash[1] = 0; else path[0] = 0;
-    strncat(path, WRAPPER_NAME, sizeof path - strlen(path) - 1);
+    size_t k = strlen(path);
+    if (k > 3 && strcmp(path + k - 3, ".so") == 0) path[k - 3] = 0;
+    strncat(path, WRAPPER_SUFFIX, sizeof path - strlen(path) - 1);
     void* lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         snprintf(msg, MSG, "GranuCond: cannot load the FMU's pythonfmu library %s: %s", path,
