@@ -10,3 +10,8 @@ A stage imports only the stages below it (tests/test_layout.py checks this).
 """
 
 __version__ = "0.1.0"
+
+# before any stage decorates a kernel: numba's cache keyed to this version and these sources
+from granucond_fmu import numba_cache  # noqa: E402
+
+NUMBA_CACHE_DIR = numba_cache.configure(__version__)

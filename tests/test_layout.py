@@ -57,9 +57,14 @@ MODULES = {_module_name(p): p for p in sorted((ROOT / PKG).rglob("*.py"))}
 TREES = {m: ast.parse(p.read_text(encoding="utf-8"), filename=str(p)) for m, p in MODULES.items()}
 
 
+# modules of the package itself, not stages: what its __init__ needs before any stage is imported
+# (numba's cache folder, set before a kernel is decorated)
+PACKAGE_MODULES = {"numba_cache"}
+
+
 def _stage(module: str) -> str:
     parts = module.split(".")
-    return parts[1] if len(parts) > 1 else "(package)"
+    return parts[1] if len(parts) > 1 and parts[1] not in PACKAGE_MODULES else "(package)"
 
 
 def _imports(module: str):
