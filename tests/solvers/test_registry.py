@@ -88,14 +88,31 @@ def superlu(monkeypatch):
 
 
 def test_superlu_preconditioner_is_symmetric_to_rounding(superlu):
+    """z1.r2 = r1.z2 (z = M r) to the rounding of the two inner products and of the sweeps.
+
+    Where the bound comes from: the exact M = S As^-1 S is symmetric, so z1.r2 - r1.z2 is rounding
+    only. The computed z carries the sweeps' rounding, which enters each inner product as a sum of
+    n terms, so the difference is bounded by the rounding of a length-n inner product over the
+    absolute products, c eps (|z1|.|r2| + |r1|.|z2|), with c = n in the worst case (Higham, Thm
+    3.1) and c ~ sqrt(n) for rounding errors of random sign (Higham & Mary 2019, the
+    probabilistic bound with its constant ~1). A bound relative to |z1.r2| (1e-14 |a| before) is
+    not a rounding bound: z1.r2 cancels (it is 19.7 here for an absolute sum of 272), and numpy
+    2.4.6 / scipy 1.17.1 gave 6.7e-15 against 6.3e-15. Measured with c = sqrt(n) = 12 on this
+    grid over 50 seeds: the symmetric-mode factor reaches 0.48 eps-units, a factor with partial
+    pivoting (COLAMD, perm_r != perm_c, not symmetric to rounding) 485: the test tells them apart.
+    """
     A = _grounded_grid(contrast=1e12)
     s = superlu.DirectSolver(A)
     assert s.backend == "superlu"
+    n = A.shape[0]
+    eps = np.finfo(float).eps
     rng = np.random.default_rng(1)
     for _ in range(3):
-        r1, r2 = rng.standard_normal((2, A.shape[0]))
-        a, b = float(s.precondition(r1) @ r2), float(r1 @ s.precondition(r2))
-        assert abs(a - b) <= 1e-14 * abs(a)
+        r1, r2 = rng.standard_normal((2, n))
+        z1, z2 = s.precondition(r1), s.precondition(r2)
+        a, b = float(z1 @ r2), float(r1 @ z2)
+        scale = float(np.abs(z1) @ np.abs(r2) + np.abs(r1) @ np.abs(z2))
+        assert abs(a - b) <= np.sqrt(n) * eps * scale
 
 
 @pytest.mark.parametrize("seed", [0, 2])
