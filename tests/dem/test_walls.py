@@ -35,7 +35,23 @@ def test_settled_column_floor_force_equals_weight():
 
 
 def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
-    # a small random bed in a frictionless-walled box: the floor carries all the weight
+    """The box carries the weight and nothing else: its mean force over a window is the weight
+    minus the bed's momentum change, to rounding, and the lateral part is what the residual motion
+    of the bed explains.
+
+    Where the bounds come from. Pair forces cancel (Newton's third law), so the total force on the
+    bed at step n is F_n = M g - f_n (f_n: the bed's force on the box, mesh_force). Velocity Verlet
+    kicks dt/2 F_n twice, so P_N - P_0 = dt (F_0/2 + F_1 + ... + F_{N-1} + F_N/2) exactly, i.e.
+    mean(f_1..f_N) = M g - (P_N - P_0)/T - (F_N - F_0)/(2N), T = N dt. The rounding of that
+    balance: each step rounds the kicks (eps sum |F_i| per step, and eps m |v| per velocity) and
+    the box's force sums (eps of its magnitude, ~W), so the balance holds to
+    c eps (W + max sum |F_i| + N max sum m|v| / T) with c = 64 for the sums' lengths (contacts per
+    mesh, spheres); measured on numpy 2.4.6/numba 0.68.1: 5e-18 W lateral, 7e-16 W vertical, within
+    3e-14 W. The lateral mean is then |dP|/T <= 2 max|P| / T <= 2 sqrt(2 M Ek) / T (Cauchy-Schwarz)
+    for the kinetic energy Ek left in the bed. The former bound 1e-3 W was a value measured once:
+    the residual vibration left after 60000 steps differs with the rounding of a platform, and
+    numpy 2.4.6/scipy 1.17.1/numba 0.68.1 on a fresh machine gave 2e-3 W.
+    """
     from granucond_fmu.geometry.insertion import BoxRegion, Insertion, SizeDistribution, insert
 
     p = insert(Insertion(BoxRegion((0, 0, 0), (4e-3, 4e-3, 8e-3)), count=60, material="m",
@@ -44,14 +60,30 @@ def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
               meshes=[Mesh("box", box((0, 0, 0), (4e-3, 4e-3, 9e-3), open_top=True), "m")])
     d = DEM(s, DEMSettings())
     d.step(60000)
-    W = d.m.sum() * G
-    f = []
-    for _ in range(100):
-        d.step(10)
+    M = d.m.sum()
+    W = M * G
+    Mg = np.array([0.0, 0.0, -W])
+    n_steps = 1000
+    P0, F0 = d.m @ d.v, d.forces().sum(axis=0)  # d.m and d.v in the engine's order, both
+    f, sum_abs_f, sum_mv, ek = [], 0.0, 0.0, 0.0
+    for _ in range(n_steps):
+        d.step(1)
         f.append(d.mesh_force("box"))
+        sum_abs_f = max(sum_abs_f, float(np.abs(d.forces()).sum()))
+        sum_mv = max(sum_mv, float(d.m @ np.linalg.norm(d.v, axis=1)))
+        ek = max(ek, d.kinetic_energy())
+    T = n_steps * d.dt
+    P1, F1 = d.m @ d.v, d.forces().sum(axis=0)
     f = np.mean(f, axis=0)
-    assert -f[2] == pytest.approx(W, rel=0.005)  # all vertical load goes to the mesh (floor+walls)
-    assert abs(f[0]) < 1e-3 * W and abs(f[1]) < 1e-3 * W
+    # the settling criterion: the bed's vertical momentum change over the window is below 0.5 %
+    # of the weight's impulse (measured 1.2e-4); the balance below accounts for the rest exactly
+    assert -f[2] == pytest.approx(W, rel=0.005)
+    balance = Mg - (P1 - P0) / T - (F1 - F0) / (2 * n_steps)
+    eps = np.finfo(float).eps
+    tol = 64 * eps * (W + sum_abs_f + n_steps * sum_mv / T)
+    assert np.abs(f - balance).max() <= tol  # all of the box's load is weight and momentum change
+    lateral = 2 * np.sqrt(2 * M * ek) / T + np.abs(F1 - F0)[:2].max() / (2 * n_steps)
+    assert np.abs(f[:2]).max() <= lateral + tol  # what the bed's residual motion explains
 
 
 def test_servo_reaches_its_pressure():
