@@ -5,8 +5,9 @@ file that defines a kernel, so a cached kernel kept an edited callee from anothe
 checkout of another commit could run machine code compiled from different sources. `configure()`,
 called by the package's __init__ before any kernel is decorated, points numba at
 
-    $GRANUCOND_NUMBA_CACHE (default ~/.cache/granucond/numba) / <version>-<sha256 of the sources, 16>
+    $GRANUCOND_NUMBA_CACHE (default ~/.cache/granucond/numba) / <version>-<hash16>
 
+with the hash over every .py file of the package and the numba, llvmlite and numpy versions,
 unless the user set NUMBA_CACHE_DIR (then numba's choice is theirs). Any change to any .py file of
 the package makes a new folder; deleting the base folder clears every cache (it refills on the
 next run, 20-60 s of compiling).
@@ -47,9 +48,25 @@ def base_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "granucond" / "numba"
 
 
+def compiler_versions() -> str:
+    """The installed numba and numpy versions ("numba=0.68.1 numpy=2.4.6"), read from the
+    distributions' metadata (nothing imported): the machine code depends on them too."""
+    from importlib import metadata
+
+    out = []
+    for name in ("numba", "numpy", "llvmlite"):
+        try:
+            out.append(f"{name}={metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            out.append(f"{name}=none")
+    return " ".join(out)
+
+
 def keyed_dir(version: str, package: Path = PACKAGE) -> Path:
-    """The cache folder of this version of these sources: base_dir() / <version>-<hash16>."""
-    return base_dir() / f"{version}-{source_hash(package)[:16]}"
+    """The cache folder of this version of these sources, compiled by these numba, llvmlite and
+    numpy: base_dir() / <version>-<hash16>."""
+    h = hashlib.sha256((source_hash(package) + compiler_versions()).encode()).hexdigest()
+    return base_dir() / f"{version}-{h[:16]}"
 
 
 def user_choice() -> str | None:

@@ -57,7 +57,9 @@ def test_an_edited_callee_in_another_file_is_recompiled_in_a_fresh_process(tmp_p
 def test_the_folder_is_keyed_by_version_and_source_hash(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANUCOND_NUMBA_CACHE", str(tmp_path))
     d = numba_cache.keyed_dir("9.9")
-    assert d == tmp_path / f"9.9-{numba_cache.source_hash()[:16]}"
+    assert d.parent == tmp_path and d.name.startswith("9.9-") and len(d.name) == 4 + 16
+    assert d == numba_cache.keyed_dir("9.9") != numba_cache.keyed_dir("9.10")
+    assert "numba=" in numba_cache.compiler_versions()
     assert granucond_fmu.NUMBA_CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR")  # set at import
 
 
