@@ -61,3 +61,17 @@ def scene_text(duration=0.01, lid_z=0.0037, lid_motion="", conductivity="", extr
 
 
 SERVO = servo_motion_toml(target_force=0.5, max_velocity=0.05)  # the lid presses to 0.5 N
+
+
+# --- tolerances from a rounding analysis ------------------------------------------------------
+# float64 rounds each operation to (x op y)(1 + d), |d| <= EPS / 2 (Higham, Accuracy and Stability
+# of Numerical Algorithms, sec. 2.2). Two evaluations of one short formula in different orders (the
+# code's and the test's, numpy's pairwise sums, numba's reassociation) therefore differ by at most
+# one rounding per operation of each, at the magnitude of the largest intermediate.
+EPS = float(np.finfo(float).eps)  # 2^-52 [-]
+
+
+def roundings(k: int, scale=1.0) -> float:
+    """The bound on k roundings at the magnitude `scale` (a number or array: its largest |entry|):
+    k EPS/2 max|scale|, in scale's unit."""
+    return k * EPS / 2 * float(np.max(np.abs(scale)))

@@ -11,6 +11,7 @@ from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInterac
                                  Scene)
 from granucond_fmu.thermal.conduction import HeatTransfer
 from granucond_fmu.geometry.primitives import plate
+from tests.support import roundings
 
 R = 0.5e-3
 A = dict(name="a", specificElectricalResistance=1.7e-8, density=8900.0, youngsModulus=1.1e9,
@@ -49,9 +50,11 @@ def test_pair_table_matches_the_closed_forms():
             gs = 1.0 / (2 * (2 - nu[p]) * (1 + nu[p]) / E[p] + 2 * (2 - nu[q]) * (1 + nu[q]) / E[q])
             assert t.Ystar[i, j] == ys  # the DEM's numbers, bit for bit
             assert t.Gstar[i, j] == gs
-            assert t.ratio[i, j] == pytest.approx((ys / ys0) ** (2 / 3), rel=1e-15)
+            # a quotient and a power (pow is correctly rounded to < 1 ulp), each evaluated twice
+            assert t.ratio[i, j] == pytest.approx((ys / ys0) ** (2 / 3), rel=roundings(6))
             assert t.rho[i, j] == 0.5 * (rho[p] + rho[q])
-            assert t.k[i, j] == pytest.approx(2 * k[p] * k[q] / (k[p] + k[q]), rel=1e-15)
+            # the harmonic mean: 4 operations, in two orders
+            assert t.k[i, j] == pytest.approx(2 * k[p] * k[q] / (k[p] + k[q]), rel=roundings(8))
     assert t.ratio[1, 1] == 1.0  # 'b' has no softened modulus
     assert 0 < t.ratio[0, 0] < t.ratio[0, 1] < 1.0
     np.testing.assert_array_equal(t.alpha, [[1.0, 2.0], [2.0, 3.0]])

@@ -19,6 +19,7 @@ from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInterac
                                  Particles, Scene)
 
 from tests.support import R, dem_scene as scene
+from tests.support import roundings
 
 G = 9.81
 
@@ -47,8 +48,10 @@ def test_rotating_mesh_vertices_follow_rodrigues_composed_with_translation_and_c
     t = d.time
     expect = c1 + v1 * t + (v0 - c1) @ turn(w1, t).T
     assert np.abs(d.trimeshes()[0].vertices - expect).max() < 1e-12
-    assert np.abs(d.mesh_angular_velocity("m") - w1).max() < 1e-15
-    assert np.abs(d.mesh_center("m") - (c1 + v1 * t)).max() < 1e-15
+    # w = om a/|a| and c1 + v1 t: a norm (5 operations) and a scaling (2), or a product and a sum,
+    # in each evaluation, so 2 x 7 roundings at their magnitudes
+    assert np.abs(d.mesh_angular_velocity("m") - w1).max() <= roundings(14, w1)
+    assert np.abs(d.mesh_center("m") - (c1 + v1 * t)).max() <= roundings(4, c1 + v1 * t)
     assert np.abs(d.mesh_velocity("m") - v1).max() == 0.0
     # a translation from the turned pose (the rotation kept), then a second rotation about another
     # axis and centre from where the mesh is: the poses compose
@@ -135,7 +138,12 @@ def test_sphere_at_rest_on_a_spinning_disk_is_carried_at_the_disk_speed():
     # the radii in scene order: the sphere of scene index tag[k] sits in internal slot k
     ref = wall_contacts(d.positions(), d.r[np.argsort(d.tag)], d.trimeshes())
     assert len(w.h) == len(ref.h) == 1
-    assert np.abs(w.point - ref.point).max() < 1e-15 and abs(w.h[0] - ref.h[0]) < 1e-15
+    # the same closest-point formula on centres turned back vs on turned vertices: the turn's
+    # rotation (3x3 product, 5 roundings per entry) and back, ~16 roundings at the positions'
+    # magnitude (1e-15 m before: the same order, 4.5 ulps of 1e-3 m)
+    scale = np.abs(d.positions()).max()
+    assert np.abs(w.point - ref.point).max() <= roundings(16, scale)
+    assert abs(w.h[0] - ref.h[0]) <= roundings(16, scale)
     # the drive: the bed's torque on the disk about its axis is minus the rate of change of the
     # sphere's angular momentum about it, 0 in steady co-rotation (the centripetal friction points
     # at the axis), against the m g r0 of its weight's moment about a horizontal axis
@@ -381,7 +389,7 @@ motion = {kind = "rotation", axis = [0, 0, 2], center = [0.001, 0.0, 0.0], angul
     Rm = dem.mesh_rotation("disk")
     assert math.atan2(Rm[1, 0], Rm[0, 0]) == pytest.approx(3.0 * (dem.time - ts), abs=1e-12)
     c = np.array([0.001, 0.0, 0.0]) + np.array([0.0, 0.0, 0.01]) * (dem.time - ts)
-    assert np.abs(dem.mesh_center("disk") - c).max() < 1e-15
+    assert np.abs(dem.mesh_center("disk") - c).max() <= roundings(4, c)  # c0 + v t: 2 + 2
     v0 = dem.meshes.meshes[0].vertices
     expect = c + (v0 - [0.001, 0.0, 0.0]) @ turn(np.array([0.0, 0.0, 3.0]), dem.time - ts).T
     assert np.abs(dem.trimeshes()[0].vertices - expect).max() < 1e-12

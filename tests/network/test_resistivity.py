@@ -23,6 +23,7 @@ from granucond_fmu.errors import SceneError, SimulationError
 from granucond_fmu.materials import resistivity_law
 from granucond_fmu.scene import Material, MaterialInteraction
 from granucond_fmu.simulation import Simulation
+from tests.support import roundings
 
 T0 = 300.0
 
@@ -58,8 +59,9 @@ def test_linear_law_and_table():
                  temperatureCoefficientOfResistivity=0.004, referenceTemperature=293.15)
     law = resistivity_law(m)
     T = np.array([200.0, 293.15, 1000.0])
-    assert law.at(T) == pytest.approx(1.7e-8 * (1 + 0.004 * (T - 293.15)), rel=1e-15)
-    assert law.slope(T) == pytest.approx(np.full(3, 1.7e-8 * 0.004), rel=1e-15)
+    # rho0 (1 + alpha (T - T0)): 4 operations in two orders; alpha rho0: 1, twice
+    assert law.at(T) == pytest.approx(1.7e-8 * (1 + 0.004 * (T - 293.15)), rel=roundings(8))
+    assert law.slope(T) == pytest.approx(np.full(3, 1.7e-8 * 0.004), rel=roundings(2))
     assert law.range() == (293.15 - 250.0, math.inf)
     assert np.isnan(law.at(40.0))  # rho(T) <= 0: no resistivity there
     tab = resistivity_law(Material("w", resistivityTable=[[300.0, 5e-8], [1300.0, 3.5e-7],

@@ -9,6 +9,7 @@ from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.scene import schema
 from granucond_fmu.solvers import registry
 from granucond_fmu.solvers.scaling import Scaled, scale_reference
+from tests.support import roundings
 
 
 def _grounded_grid(n=12, seed=0, contrast=1e6):
@@ -49,8 +50,9 @@ def test_scaling_kernel_matches_the_two_products():
     s = 1.0 / np.sqrt(A.diagonal())
     fast = Scaled(A).As
     ref = scale_reference(A, s)
-    assert np.allclose(fast.toarray(), ref.toarray(), rtol=1e-15, atol=0)
-    assert np.allclose(fast.diagonal(), 1.0, rtol=1e-15)
+    # a_ij s_i s_j either way: two products, one rounding each, in both (4 roundings relative)
+    assert np.allclose(fast.toarray(), ref.toarray(), rtol=roundings(4), atol=0)
+    assert np.allclose(fast.diagonal(), 1.0, rtol=roundings(4))  # a_ii (1/sqrt a_ii)^2: 4 too
     assert (fast != fast.T).nnz == 0  # exactly symmetric
     # the one pass: each entry a_ij (s_i s_j) in CSR order, the kernel's arithmetic to the bit
     row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
