@@ -75,3 +75,7 @@ def roundings(k: int, scale=1.0) -> float:
     """The bound on k roundings at the magnitude `scale` (a number or array: its largest |entry|):
     k EPS/2 max|scale|, in scale's unit."""
     return k * EPS / 2 * float(np.max(np.abs(scale)))
+
+# a factorisation's solve is refined until its correction is below 64 eps of the span
+# (electrics/system.py, _refine): the potentials' error against an exact reference, over the span
+REFINE_FLOOR = 64 * EPS  # [-]

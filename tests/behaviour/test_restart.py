@@ -495,6 +495,7 @@ def test_probe_times_are_the_grid_without_rounding_noise(tmp_path):
     for k, text in enumerate(times):
         t = float(text)
         assert text == repr(float(f"{k * dt_out:.15g}")), (k, text)
+        # 15 significant digits round by <= 5e-16 relative, k dt_out once by EPS/2 (1.1e-16)
         assert abs(t - k * dt_out) <= 1e-15 * max(t, dt_out)
     assert float(times[-1]) == 0.006
 

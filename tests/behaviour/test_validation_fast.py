@@ -13,6 +13,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the top-level va
 from granucond_fmu.spice import ngspice as spice  # noqa: E402
 from validation import cases, compare, hard, reference  # noqa: E402
 
+from tests.support import REFINE_FLOOR, roundings  # noqa: E402
+
 pytestmark = pytest.mark.skipif(not spice.available(),
                                 reason="ngspice not installed (apt-get install -y ngspice "
                                        "libngspice0)")
@@ -24,8 +26,9 @@ FAST = cases.fast_cases()
 def test_fast_case_meets_its_thresholds(case):
     r = compare.run_case(case, "shared")
     assert r.passed, r.failures
-    # GranuCond (refined direct) is at rounding level against the reference on every case
-    assert r.gc["dV"] <= 1e-14
+    # GranuCond (refined direct) is at rounding level against the reference on every case: the
+    # refinement's floor, 64 eps of the span (electrics/system.py, _refine)
+    assert r.gc["dV"] <= REFINE_FLOOR
     if r.analytic_error is not None:
         assert r.analytic_error <= 1e-12 or case.name.startswith("random chain")
 
@@ -37,7 +40,7 @@ def test_ngspice_is_the_weak_side_at_1e12_contrast():
     assert r.passed
     eps_kappa = np.finfo(float).eps * r.kappa
     assert 1e-3 * eps_kappa < r.ng["dV"] <= compare.C_SAFE * eps_kappa
-    assert r.gc["dV"] < 1e-14 < 1e-6 * r.ng["dV"]
+    assert r.gc["dV"] <= REFINE_FLOOR < 1e-6 * r.ng["dV"]
 
 
 def test_batch_runner_gives_the_same_answer_as_the_shared_library():
@@ -55,11 +58,15 @@ def test_reference_agrees_with_exact_series_on_a_12_decade_chain():
     # one through a 1e15 S contact is a tiny drop beside 1 V, in the reference as in any tool
     k = int(np.argmin(c.net.G))
     I = -float(ref["cur_ld"][k])
-    assert abs(I * c.analytic["R"] - 1.0) < 1e-15
+    # the reference solves in long double (eps 1.1e-19) and rounds to float64 at the end: I and
+    # the product I R round once each (EPS/2), the long-double error is 1e3x below: 4 roundings
+    assert abs(I * c.analytic["R"] - 1.0) <= roundings(4)
     # potentials: every node against the exact partial series sums
     G = np.concatenate([[c.net.wG[0]], c.net.G])
     partial = np.cumsum(1.0 / G.astype(np.longdouble))
     v_exact = partial / np.longdouble(c.analytic["R"])  # floor 0 V, lid 1 V
+    # long double against long double partial sums of 500 terms: at most 500 roundings of eps_ld
+    # (1.1e-19) each, 5.4e-17 of the 1 V span; 1e-15 V leaves 18x
     assert np.max(np.abs(ref["phi_ld"][:500] - v_exact)) < 1e-15
 
 

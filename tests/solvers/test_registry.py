@@ -9,7 +9,7 @@ from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.scene import schema
 from granucond_fmu.solvers import registry
 from granucond_fmu.solvers.scaling import Scaled, scale_reference
-from tests.support import roundings
+from tests.support import REFINE_FLOOR, roundings
 
 
 def _grounded_grid(n=12, seed=0, contrast=1e6):
@@ -130,7 +130,7 @@ def test_default_backend_refines_a_12_decade_chain_to_rounding(seed):
 
     r = compare.run_case(cases.random_chain(10_000, 12, seed=seed), "shared", with_spice=False)
     assert r.passed, r.failures
-    assert r.gc["dV"] <= 1e-14
+    assert r.gc["dV"] <= REFINE_FLOOR  # the refinement's floor, 64 eps of the span
 
 
 @pytest.mark.parametrize("seed", [0, 2])
@@ -147,4 +147,4 @@ def test_superlu_refines_a_12_decade_chain_to_rounding(superlu, seed):
     c = cases.random_chain(10_000, 12, seed=seed)
     r = compare.run_case(c, "shared", with_spice=False)
     assert r.passed, r.failures
-    assert r.gc["dV"] <= 1e-14
+    assert r.gc["dV"] <= REFINE_FLOOR  # the refinement's floor, 64 eps of the span
