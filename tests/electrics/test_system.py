@@ -13,6 +13,7 @@ from granucond_fmu.errors import SetupError
 from granucond_fmu.network.build import ContactNetwork, build_network
 from granucond_fmu.simulation import Simulation
 from granucond_fmu.solvers.interface import SolveInfo
+from tests.support import roundings
 
 
 def solve(scene, solver="direct"):
@@ -260,7 +261,7 @@ def test_current_driven_span_is_the_drop_of_the_currents():
     net = build_network(scene)
     system = ElectricSystem(net, ["voltage", "current"])
     g_lid = net.wG[net.wm == 1].sum()
-    assert system.span([0.0, I]) == pytest.approx(I / g_lid, rel=1e-15)
+    assert system.span([0.0, I]) == pytest.approx(I / g_lid, rel=roundings(4))  # a sum and I / g
     st = system.solve([0.0, I])
     assert st.span == pytest.approx(I * R, rel=1e-12)
     assert system.span([0.0, 0.0]) == 1.0  # nothing driven: 1 V, the scale of an absolute error

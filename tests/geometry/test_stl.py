@@ -8,6 +8,7 @@ import pytest
 from granucond_fmu.errors import SceneError
 from granucond_fmu.geometry.primitives import box, cylinder, plate
 from granucond_fmu.geometry.stl import degenerate_mask, facet_normals, read_stl, write_stl
+from tests.support import roundings
 
 
 @pytest.fixture
@@ -80,7 +81,8 @@ endsolid
 def test_scale_mm(tmp_path, tri):
     p = tmp_path / "mm.stl"
     write_stl(p, tri * 1000.0, binary=False)
-    assert np.allclose(read_stl(p, scale=0.001), tri, rtol=1e-15, atol=0)
+    # x 1000 written as repr (exact), read and x 0.001: 2 roundings, and 0.001 is itself rounded
+    assert np.allclose(read_stl(p, scale=0.001), tri, rtol=roundings(4), atol=0)
 
 
 def test_missing_file(tmp_path):

@@ -20,6 +20,7 @@ from granucond_fmu.errors import SceneError
 from granucond_fmu.network import electrical_contact as law
 from granucond_fmu.network.build import build_network, update_resistivity
 from granucond_fmu.simulation import Simulation
+from tests.support import roundings
 
 R_S, DELTA, DELTA_W = 0.5e-3, 2e-6, 1e-6
 
@@ -112,9 +113,12 @@ def test_holm_kernel_equals_the_numpy_law_and_shape_factors_rebuild_G():
         assert np.allclose(s, s_ref, rtol=1e-12) and np.allclose(f, f_ref, rtol=1e-12)
         # the cheap update (numba) and its numpy reference give G back from s and f
         G2 = law.conductance_from_shape(rho_s[i], rho_s[j], s, f)
+        # G from its shape factors: a quotient by a sum of two resistivities (3 roundings) against
+        # the direct formula's few more; 1e-14 = 45 EPS/2. numba and numpy evaluate the same
+        # expression: 2 roundings each way at most (numba may contract to an FMA)
         assert np.allclose(G2, G, rtol=1e-14, atol=0) and (G2[G == 0] == 0).all()
         assert np.allclose(law.conductance_from_shape_reference(rho_s[i], rho_s[j], s, f), G2,
-                           rtol=1e-15, atol=0)
+                           rtol=roundings(4), atol=0)
 
 
 def test_update_resistivity_is_a_new_network_at_the_new_rho():
@@ -123,10 +127,12 @@ def test_update_resistivity_is_a_new_network_at_the_new_rho():
     n = len(sc.particles.radius)
     new = update_resistivity(net, np.full(n, 2 * gallery.RHO_CU), np.full(2, 2 * gallery.RHO_CU))
     assert new is not net and net.G[0] != new.G[0]
+    # a new rho through the shape factors (a product and a quotient, a sum of two resistivities,
+    # each evaluated once more than the first build): a handful of roundings, 1e-14 = 45 EPS/2
     assert new.G == pytest.approx(net.G / 2, rel=1e-14)
     assert new.wG == pytest.approx(net.wG / 2, rel=1e-14)
     same = update_resistivity(net, np.full(n, gallery.RHO_CU), np.full(2, gallery.RHO_CU))
-    assert same.G == pytest.approx(net.G, rel=1e-15)
+    assert same.G == pytest.approx(net.G, rel=roundings(4))  # the same rho: 2 roundings each way
 
 
 def test_the_wire_law_through_sphere_resistivities_is_the_pair_table_law_bit_for_bit():
