@@ -207,6 +207,8 @@ def test_a_late_oscillation_and_a_switch_by_modify_start_where_the_mesh_is():
     sim.advance(0.002 + dem.dt)
     tau = dem.time - t2
     expect = off2 + oscillation_offset(A, f, ph, (0, 0, 1), tau)
+    # offset + A sin(w tau + ph): a handful of roundings at |offset| ~ 1e-4 m (ulp 1.4e-20 m);
+    # 1e-18 m is ~70 of them, 1e-17 m after the longer run (tau's own rounding times A w)
     np.testing.assert_allclose(dem.mesh_displacement("lid"), expect, rtol=0, atol=1e-18)
     sim.advance(0.004)
     tau = dem.time - t2

@@ -160,6 +160,8 @@ def test_scaled_coordinates_diameter_and_any_column_order_give_the_same_bed(tmp_
     text = dump_text(x[perm], r[perm], lo, hi, columns="diameter vx zs type ys id xs",
                      ids=perm + 1)
     scene = load_scene(write_scene(tmp_path, text))
+    # xs back to x = lo + xs L: a product and a sum, 2 roundings at |x| <= 4.2e-3 m (9.3e-19 m);
+    # the diameter halved (exact) after printing; 1e-18 m and 1e-15 (4.5 EPS/2) cover them
     np.testing.assert_allclose(scene.particles.x, x, rtol=0, atol=1e-18)
     np.testing.assert_allclose(scene.particles.radius, r, rtol=1e-15)
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
@@ -178,6 +180,8 @@ def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, notes):
     text = dump_text(x, r, lo, hi, columns="id type x y z radius").replace(
         "ITEM: ATOMS id type x y z radius", "ITEM: ATOMS id type xu yu zu radius")
     searched = load_scene(write_scene(tmp_path, text))
+    # whole periods added and taken off again: a sum each way at |x| <= 4.2e-3 m, 2 roundings
+    # (9.3e-19 m) per period crossing
     np.testing.assert_allclose(searched.particles.x, gal.particles.x, rtol=0, atol=1e-18)
     assert Simulation(searched).solve().electric_resistance == pytest.approx(R, rel=1e-9)
     (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
