@@ -46,9 +46,9 @@ def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
     balance: each step rounds the kicks (eps sum |F_i| per step, and eps m |v| per velocity) and
     the box's force sums (eps of its magnitude, ~W), so the balance holds to
     c eps (W + max sum |F_i| + N max sum m|v| / T) with c = 64 for the sums' lengths (contacts per
-    mesh, spheres); measured on numpy 2.4.6/numba 0.68.1: 5e-18 W lateral, 7e-16 W vertical, within
-    3e-14 W. The lateral mean is then |dP|/T <= 2 max|P| / T <= 2 sqrt(2 M Ek) / T (Cauchy-Schwarz)
-    for the kinetic energy Ek left in the bed. The former bound 1e-3 W was a value measured once:
+    mesh, spheres); measured on numpy 2.4.6/numba 0.68.1: 5e-18 W lateral, 7e-16 W vertical,
+    below a bound of a few 1e-14 W. The lateral mean is then |dP|/T <= 2 max|P| / T <=
+    2 sqrt(2 M Ek) / T (Cauchy-Schwarz) for the kinetic energy Ek left in the bed. The former bound 1e-3 W was a value measured once:
     the residual vibration left after 60000 steps differs with the rounding of a platform, and
     numpy 2.4.6/scipy 1.17.1/numba 0.68.1 on a fresh machine gave 2e-3 W.
     """
