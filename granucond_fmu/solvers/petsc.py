@@ -33,9 +33,9 @@ import numpy as np
 from granucond_fmu.errors import MPI_CONFLICT, SetupError
 from granucond_fmu.solvers.interface import SolveInfo
 
-INSTALL = ("apt-get install -y libpetsc-real3.18-dev openmpi-bin && pip install numpy cython "
-           "wheel setuptools mpi4py && PETSC_DIR=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real "
-           "pip install --no-build-isolation petsc4py==3.18.5")
+INSTALL = ("apt-get install -y libpetsc-real3.18-dev openmpi-bin && bash .ci/build-petsc4py && "
+           "pip install -e \".[mpi]\" (from a source checkout: .ci/build-petsc4py builds "
+           "petsc4py 3.18.5 with setuptools<70 against Debian's PETSc and Open MPI)")
 
 # BoomerAMG settings for 3D contact networks unless PETSC_OPTIONS gives others: HMIS coarsening
 # with ext+i interpolation (truncated to 4 entries) and strong threshold 0.5 are hypre's advice for
