@@ -468,22 +468,28 @@ def test_readme_fmpy_snippet_runs_as_written(fmu_path, tmp_path, monkeypatch, ca
 
 
 def test_c_host_example_builds_and_runs(fmu_path, tmp_path):
-    """examples/c_host: built and run with the commands of its README on the session's FMU; it
-    prints the same lid current as fmpy's host."""
+    """examples/c_host: built and run with the commands of its README on the session's FMU, from
+    a copy of the repository's layout; it prints the same lid current as fmpy's host, and leaves
+    nothing but examples/c_host/out/ (git-ignored) behind."""
     import shutil
     import subprocess
 
-    if shutil.which("cc") is None or shutil.which("python3-config") is None:
-        pytest.skip("no C compiler or python3-config (python3-dev) on this machine")
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler (cc) on this machine")
     here = ROOT / "examples" / "c_host"
     script = _readme_block(here / "README.md", "bash", "c_host.c")
     lines = [ln.split("#")[0].rstrip() for ln in script.splitlines()
              if not ln.startswith("granucond fmu build")]  # the session's FMU stands for it
-    shutil.copy(fmu_path, tmp_path / "GranuCond.fmu")
-    script = "\n".join(lines).replace("examples/c_host/c_host.c", str(here / "c_host.c"))
-    r = subprocess.run(["bash", "-e", "-c", script], cwd=tmp_path, capture_output=True,
+    (tmp_path / "examples" / "c_host").mkdir(parents=True)
+    shutil.copy(here / "c_host.c", tmp_path / "examples" / "c_host" / "c_host.c")
+    out = tmp_path / "examples" / "c_host" / "out"
+    out.mkdir()
+    shutil.copy(fmu_path, out / "GranuCond.fmu")
+    r = subprocess.run(["bash", "-e", "-c", "\n".join(lines)], cwd=tmp_path, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["examples"]  # nothing in the root
+    assert {"c_host", "GranuCond", "GranuCond.fmu"} <= {p.name for p in out.iterdir()}
     rows = r.stdout.splitlines()
     assert rows[0].startswith("time [s],lid.voltage [V],lid.current [A]")
     table = np.array([[float(x) for x in row.split(",")] for row in rows[1:]])
