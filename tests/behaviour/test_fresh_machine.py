@@ -28,10 +28,10 @@ def test_fmu_packages_are_core_dependencies():
 
 
 def test_readme_contact_network_columns_are_the_written_ones(tmp_path):
-    """The README's Outputs section names the CSV headers as written (`id_i,id_j`,
-    `id_particle,id_mesh`, not the seed's `ids`)."""
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme.split("### Outputs", 1)[1].split("\n## ", 1)[0]
+    """The Outputs section of the manual's Getting started page (docs/index.md) names the CSV
+    headers as written (`id_i,id_j`, `id_particle,id_mesh`, not the seed's `ids`)."""
+    readme = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    section = readme.split("## Outputs", 1)[1].split("\n## ", 1)[0]
     section = re.sub(r"\s*\n\s*", "", section)  # a column list may wrap over lines
     write_seed_example(tmp_path / "bed", "seed_voltage")
     scene = load_scene(tmp_path / "bed" / "scene.toml")

@@ -630,7 +630,7 @@ def test_in_a_fresh_process_no_traceback_no_hang(tmp_path, command, scene, parti
 
 
 def test_limits_are_the_ones_stated():
-    """The README's error section states these limits."""
+    """The manual's error section (docs/index.md, "Solving a packing") states these limits."""
     from granucond_fmu.geometry import insertion
     from granucond_fmu.scene import model, schema
 
@@ -638,7 +638,7 @@ def test_limits_are_the_ones_stated():
     assert model.LENGTH_MAX == 1e6 and model.RADIUS_MIN == 1e-9
     assert model.STEP_BUDGET == 1e9 and model.ROW_BUDGET == 1e6 and model.FRAME_BUDGET == 1e4
     assert insertion.MAX_SPHERES == 2_000_000
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "docs" / "index.md").read_text()
     for text in ("1e20", "1e-20", "1e6 m", "1e-9 m", "1e9 DEM steps", "1e6 probes rows",
                  "1e4", "2 000 000"):
         assert text in readme, text

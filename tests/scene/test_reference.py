@@ -47,7 +47,7 @@ def test_the_command_writes_the_file(tmp_path):
 
 
 def test_the_readme_example_scene_reads(tmp_path):
-    """The example of the README's "Scene file (TOML)" section is a scene that reads and
+    """The example of the "Scene file (TOML)" section of the manual (docs/scene.md) is a scene that reads and
     validates, given its files: two plates and a column of three copper spheres of r = 1 mm."""
     import numpy as np
 
@@ -55,8 +55,8 @@ def test_the_readme_example_scene_reads(tmp_path):
     from granucond_fmu.geometry.stl import write_stl
     from granucond_fmu.scene import load_scene
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme.split("### Scene file (TOML)", 1)[1]
+    readme = (ROOT / "docs" / "scene.md").read_text(encoding="utf-8")
+    section = readme.split("## Scene file (TOML)", 1)[1]
     text = section.split("```toml\n", 1)[1].split("```", 1)[0]
     r = 1e-3
     (tmp_path / "meshes").mkdir()
