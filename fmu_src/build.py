@@ -2,7 +2,8 @@
 
     granucond fmu build --scene FILE [-o PATH]            # the FMU of that scene's electrodes
     granucond fmu build [-o PATH]                         # of the built-in default scene
-    python fmu_src/build.py [--scene FILE] [-o PATH]      # the same without the CLI
+    python -m fmu_src.build [--scene FILE] [-o PATH]      # the same without the CLI
+    python fmu_src/build.py [--scene FILE] [-o PATH]      # (in a checkout) the same
 
 An FMU's variables are fixed at build time, and GranuCond's depend on the scene (one input and one
 output per electrode mesh, a k-by-k port conductance matrix): the FMU is built for one scene's
@@ -32,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib.metadata
 import json
 import os
 import shutil
@@ -42,9 +44,16 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-PACKAGE = ROOT / "granucond_fmu"
+if __name__ == "__main__" and not __package__:
+    # `python fmu_src/build.py` in a checkout: import as `python -m fmu_src.build` would, from the
+    # folder that holds fmu_src/ and granucond_fmu/ (not from fmu_src/ itself)
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+import granucond_fmu  # noqa: E402  (the package the FMU bundles: this tree's or the installed one)
+from fmu_src import documentation, modeldescription  # noqa: E402
+
+HERE = Path(__file__).resolve().parent  # fmu_src/: in a checkout or in site-packages
+PACKAGE = Path(granucond_fmu.__file__).resolve().parent
 SLAVE = HERE / "granucond_bed_slave.py"
 LAYOUT_NAME = "granucond_bed_layout.json"
 REQUIREMENTS = ["numpy>=1.26", "scipy>=1.11", "numba>=0.59", "pyamg>=5.0", "psutil>=5.9"]
@@ -54,15 +63,29 @@ WRAPPER_NOTE = "granucond_wrapper.txt"  # in the FMU resources: which binary lin
 
 SCENE_FOLDER = "scene"  # resources/scene/: a --scene FMU's copy of its scene and files
 PLATFORMS = ("linux64",)  # binaries/ kept: those whose binary is built from fmu_src/wrapper
+
+
+def granucond_licence() -> Path:
+    """GranuCond's LICENSE file: the checkout's (beside the package, with pyproject.toml) or,
+    for an installed wheel, the one in the distribution's metadata (pyproject's license-files:
+    <dist-info>/licenses/LICENSE, or <dist-info>/LICENSE from older setuptools); a path that does
+    not exist when neither is found (the FMU's license.txt then names it missing)."""
+    checkout = PACKAGE.parent / "LICENSE"
+    if checkout.is_file() and (PACKAGE.parent / "pyproject.toml").is_file():
+        return checkout
+    try:
+        dist = importlib.metadata.distribution("granucond_fmu")
+    except importlib.metadata.PackageNotFoundError:
+        return checkout
+    for f in dist.files or ():
+        if f.name == "LICENSE" and any(part.endswith(".dist-info") for part in f.parts):
+            return Path(dist.locate_file(f))
+    return checkout
+
+
 # documentation/licenses/<name>: the licence texts of what the FMU holds (absent: named missing)
-LICENCES = {"GranuCond-LICENSE.txt": ROOT / "LICENSE",
+LICENCES = {"GranuCond-LICENSE.txt": granucond_licence(),
             "pythonfmu-LICENSE.txt": WRAPPER / "LICENSE.PythonFMU"}
-
-sys.path.insert(0, str(HERE))
-import documentation  # noqa: E402  (fmu_src/documentation.py)
-import modeldescription  # noqa: E402  (fmu_src/modeldescription.py)
-
-sys.path.remove(str(HERE))
 
 
 def _var(name, vtype, causality, variability, description, *, unit=None, start=None, min=None,
@@ -401,10 +424,8 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
 
 def _cross_check(fmu: Path, root, scene, model):
     """fmu_src/cross_check.py: the layout written, then validated (a problem is an error)."""
-    sys.path.insert(0, str(HERE))
-    import cross_check  # noqa: E402  (fmu_src/cross_check.py)
+    from fmu_src import cross_check
 
-    sys.path.remove(str(HERE))
     folder = cross_check.write_layout(fmu, root, scene=scene, model=model)
     problems = cross_check.validate(folder)
     if problems:
@@ -432,7 +453,6 @@ def main(args=None):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(ROOT))
     from granucond_fmu.errors import GranuCondError
 
     try:

@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import shutil
 import subprocess
@@ -24,12 +23,11 @@ _BUILT: dict = {}
 
 
 def build_module():
-    """fmu_src/build.py as a module (it is not in a package): build(), variable_table(),
-    default_experiment(), its modeldescription."""
-    spec = importlib.util.spec_from_file_location("granucond_fmu_build", HERE / "build.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """fmu_src/build.py as a module: build(), variable_table(), default_experiment(), its
+    modeldescription."""
+    from fmu_src import build
+
+    return build
 
 
 _build_module = build_module  # the name benchmarks/fmu_step.py calls

@@ -392,18 +392,15 @@ def refuse_untouched_voltage_electrodes(scene, sim, command: str) -> None:
 def cmd_fmu(args):
     """`granucond fmu build [--scene SCENE.toml] [-o PATH] [--cross-check DIR]`, by
     fmu_src/build.py (which loads the scene as scene_of does: it may not import the CLI)."""
-    import importlib.util
-    from pathlib import Path
-
-    # fmu_src/ sits beside the package in the source tree; it builds the FMU from there
-    src = Path(__file__).resolve().parent.parent / "fmu_src" / "build.py"
-    if not src.is_file():
-        raise GranuCondError(f"fmu_src/build.py not found beside the package ({src}): build the "
-                             "FMU from a source checkout")
-    spec = importlib.util.spec_from_file_location("granucond_fmu_build", src)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main(args)
+    try:
+        from fmu_src import build  # shipped beside the package (the wheel, a checkout)
+    except ModuleNotFoundError as e:
+        if e.name != "fmu_src":
+            raise
+        raise GranuCondError("the FMU sources (package fmu_src) are not installed beside "
+                             "granucond_fmu: reinstall GranuCond from its wheel, or with "
+                             "`pip install .` in its checkout") from None
+    return build.main(args)
 
 
 def cmd_netlist(args):

@@ -242,13 +242,7 @@ def test_the_private_name_rule_fails_on_a_planted_reach():
 RUNTIME_IMPORTERS = {"__import__", "import_module", "spec_from_file_location", "spec_from_loader",
                      "module_from_spec", "exec_module", "load_module"}
 # (module path, name) -> why it may
-RUNTIME_IMPORT_EXEMPTIONS = {
-    ("granucond_fmu/cli.py", "spec_from_file_location"):
-        "`granucond fmu build` loads fmu_src/build.py by its path: fmu_src is no package yet "
-        "(a later issue makes it one, then this is a plain import)",
-    ("granucond_fmu/cli.py", "module_from_spec"): "the same load of fmu_src/build.py",
-    ("granucond_fmu/cli.py", "exec_module"): "the same load of fmu_src/build.py",
-}
+RUNTIME_IMPORT_EXEMPTIONS: dict[tuple[str, str], str] = {}
 
 
 def runtime_imports(tree) -> list[tuple[int, str]]:
