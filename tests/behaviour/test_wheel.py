@@ -6,6 +6,7 @@ installs the wheel into a new venv and builds the FMU from it; this test only li
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -91,3 +92,24 @@ def test_wheel_and_sdist_hold_the_fmu_build_inputs_and_the_package_data(dists):
     assert {"LICENSE", "pyproject.toml", "README.md"} <= sdist
     entry = [n for n in wheel if n.endswith(".dist-info/entry_points.txt")]
     assert len(entry) == 1
+
+
+def test_fmu_build_without_fmu_src_is_one_error_line(tmp_path):
+    """An install without fmu_src (a package of another layout) makes `granucond fmu build` say
+    so in one line, exit status 2, no traceback."""
+    code = ("import sys\n"
+            "class NoFmuSrc:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] == 'fmu_src':\n"
+            "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+            "sys.meta_path.insert(0, NoFmuSrc())\n"
+            "from granucond_fmu.cli import main\n"
+            "sys.exit(main(['fmu', 'build', '-o', 'x.fmu']))\n")
+    env = {k: v for k, v in os.environ.items() if k != "GRANUCOND_DEBUG"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       cwd=tmp_path, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    (line,) = p.stderr.splitlines()
+    assert line.startswith("granucond: error: the FMU sources (package fmu_src) are not installed")
+    assert not (tmp_path / "x.fmu").exists()
