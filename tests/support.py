@@ -4,7 +4,6 @@ The session fixtures of the small static bed and its FMU are in tests/conftest.p
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +16,8 @@ from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInterac
 ROOT = Path(__file__).resolve().parents[1]
 
 # fmu_src/testing.py: the FMU's helpers (build_once, static_scene_toml, Slave, the C host), also
-# used by the benchmark and the co-simulation example; fmu_src is no package, so it is imported
-# from its folder, once for every test module (`from tests.support import testing`)
-sys.path.insert(0, str(ROOT / "fmu_src"))
-try:
-    import testing  # noqa: E402,F401
-finally:
-    sys.path.remove(str(ROOT / "fmu_src"))
+# used by the benchmark and the co-simulation example (`from tests.support import testing`)
+from fmu_src import testing  # noqa: E402,F401
 
 
 # --- the DEM unit scene: spheres of one soft material "m" (E = 1e8 Pa), no electrodes ---------

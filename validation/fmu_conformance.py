@@ -53,22 +53,16 @@ CLEARED = ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")
 
 
 def _testing():
-    """fmu_src/testing.py (beside the package, not part of it)."""
-    sys.path.insert(0, str(ROOT / "fmu_src"))
-    try:
-        import testing
-    finally:
-        sys.path.remove(str(ROOT / "fmu_src"))
+    """fmu_src/testing.py (the FMU's test helpers: build_once, the fmpy drivers)."""
+    from fmu_src import testing
+
     return testing
 
 
 def _cross_check():
     """fmu_src/cross_check.py: the fmpy child run and the CSV format."""
-    sys.path.insert(0, str(ROOT / "fmu_src"))
-    try:
-        import cross_check
-    finally:
-        sys.path.remove(str(ROOT / "fmu_src"))
+    from fmu_src import cross_check
+
     return cross_check
 
 
