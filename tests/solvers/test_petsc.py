@@ -237,5 +237,6 @@ def test_petsc_without_petsc4py_names_the_install_command(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "petsc4py", None)  # as on a machine without the extra
     with pytest.raises(SetupError, match=r"solver = 'petsc' needs petsc4py.*apt-get install -y "
-                                         r"libpetsc-real3.18-dev.*petsc4py==3.18.5"):
+                                         r"libpetsc-real3.18-dev.*bash \.ci/build-petsc4py.*"
+                                         r"\[mpi\].*petsc4py 3\.18\.5"):
         registry.make("petsc", sp.identity(3, format="csr"))
