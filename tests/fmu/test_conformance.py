@@ -16,14 +16,9 @@ fmpy = pytest.importorskip("fmpy")
 from validation import fmu_conformance as conf  # noqa: E402
 
 def cross_check():
-    """fmu_src/cross_check.py, imported as validation/fmu_conformance imports it."""
-    import sys
+    """fmu_src/cross_check.py (the package's module, as validation/fmu_conformance imports it)."""
+    from fmu_src import cross_check as mod
 
-    sys.path.insert(0, str(ROOT / "fmu_src"))
-    try:
-        import cross_check as mod
-    finally:
-        sys.path.remove(str(ROOT / "fmu_src"))
     return mod
 
 
