@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from tests.support import ROOT, testing
+from tests.support import testing
 
 fmpy = pytest.importorskip("fmpy")
 
