@@ -57,7 +57,8 @@ def test_static_bed_outputs_are_finite_and_in_range(fmu_path, scenes, scene):
         bed.init(scene_file=str(scenes[scene]))
         first = check_outputs(bed, bounds, "init")
         g = first["electric_conductance"]
-        assert g > 0.0 and first["electric_resistance"] == pytest.approx(1.0 / g, rel=1e-15)
+        # R is the slave's 1.0 / G: the same one rounding here, so equal to the last bit
+        assert g > 0.0 and first["electric_resistance"] == 1.0 / g
         assert 0.01 / first["lid.current"] == pytest.approx(first["electric_resistance"],
                                                             rel=1e-12)
         assert first["electric_conductance"] == pytest.approx(
