@@ -149,10 +149,9 @@ class Simulation:
         self.dem = dynamics.make_dem(self.scene, self.timeline, self.user_log)
         self.ledger.start_owed(self.dem)
         self._account_energy()  # (the ledger's thermal energy at the start: the DEM's, now)
-        el = self.electrics
-        if el.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
-            self._set_heat_sources(el.result.particle_heat)
-        if el.system is not None:
+        if self.result is not None:  # the solve's Joule heat goes to the DEM's heat transfer
+            self._set_heat_sources(self.result.particle_heat)
+        if self.system is not None:
             self.policy.built(self.dem, self.dem.positions())
         self._apply_changes(self.time)
 
@@ -173,27 +172,27 @@ class Simulation:
                                      wall_contacts(p.x, p.radius, electrode_trimeshes(self.scene)))
         return self._static_contacts
 
-    def build(self, net: ContactNetwork | None = None) -> ContactNetwork:
-        """Detect contacts, build the network and assemble its Kirchhoff system (no solve); net:
-        the network of the packing now, made already (network_now)."""
-        if net is None:
-            net = self.network_now()
-        if self.resistivity is not None:  # the resistivities its conductances were made with
-            self.resistivity.rho_solved = self.resistivity.sphere_rho(self.temperatures())
+    def build(self, made=None) -> ContactNetwork:
+        """Detect contacts, build the network and assemble its Kirchhoff system (no solve);
+        made: (network, sphere resistivities) of the packing now, made already (_network_now)."""
+        net, rho_sphere = made if made is not None else self._network_now()
+        if rho_sphere is not None:  # the resistivities its conductances were made with
+            self.resistivity.rho_solved = rho_sphere
         self.electrics.set_network(net)
         self.policy.built(self.dem, self.dem.positions() if self.dem is not None
                           else np.asarray(self.scene.particles.x, float))
         return net
 
-    def network_now(self) -> ContactNetwork:
-        """The contact network of the packing now (not made the Simulation's)."""
+    def _network_now(self):
+        """(the contact network of the packing now, not made the Simulation's; the spheres'
+        resistivities (N,) [Ohm m] it was made with, None without rho(T))."""
         self.scene_hash  # noqa: B018  (taken before update_scene moves the scene's particles)
         self.scene.require_electrodes()
         t = time.perf_counter()
         pairs, walls = self._contacts()
         if self.dem is not None:
             self.dem.update_scene()
-        rho = {}
+        rho, rho_sphere = {}, None
         if self.resistivity is not None:
             T = self.temperatures()
             rho_sphere = self.resistivity.sphere_rho(T)
@@ -201,7 +200,7 @@ class Simulation:
             rho = {"rho_sphere": rho_sphere, "rho_mesh": self.resistivity.rho_mesh}
         net = build_network(self.scene, pairs, walls, **rho)
         self.timings["network"] += time.perf_counter() - t
-        return net
+        return net, rho_sphere
 
     def effective_conductivity(self):
         """The effective conductivity tensor sigma_eff [S/m] of the scene's periodic cell
@@ -241,16 +240,16 @@ class Simulation:
             self.initialized = True
             if self.scene.is_static:
                 self._start_static_heat()
-        if el.system is None:
+        if self.system is None:
             self.build()
         if not self.solve_enabled:
             el.result = None
             return None
-        if el.ports is not None:
+        if self.ports is not None:
             el.superpose()
         else:
             el.solve_current()
-        return el.result
+        return self.result
 
     def set_electrode(self, mesh_id, value) -> None:
         """Set the voltage [V] (voltage electrode) or current [A] (current electrode) of a mesh."""
@@ -279,8 +278,7 @@ class Simulation:
             self._set_heat_sources(None)
 
     def _ensure_ports(self):
-        """The port basis of the network of the packing now (initialized and built if need
-        be)."""
+        """The port basis of the current network (initialized and built if need be)."""
         if self.ports is None:
             if self.system is None:
                 self.initialize()
@@ -314,17 +312,16 @@ class Simulation:
         rc = self.resistivity
         T = self.temperatures()
         rho = rc.sphere_rho(T)
-        res = self.electrics.result
+        res = self.result
         try:
             rc.check(T, rho, t, res.electric_resistance if res is not None else None)
         except SimulationError:
             self.time = t  # the run stands where it stopped: the heat (and the DEM) are at t
             raise
-        el = self.electrics
-        if (not rebuild_due and el.solve_enabled and el.system is not None
+        if (not rebuild_due and self.solve_enabled and self.system is not None
                 and self.policy.conductances_due(rho)):
             t0 = time.perf_counter()
-            net = update_resistivity(el.network, rho, rc.rho_mesh)
+            net = update_resistivity(self.network, rho, rc.rho_mesh)
             rc.rho_solved = rho
             self.timings["network"] += time.perf_counter() - t0
             self.electrics.set_network(net)
@@ -427,8 +424,7 @@ class Simulation:
 
     def _advance_static(self, t_next):
         if self.heat is not None and t_next > self.time:
-            if (self.resistivity is not None and self.electrics.system is not None
-                    and self.solve_enabled):
+            if self.resistivity is not None and self.system is not None and self.solve_enabled:
                 self._advance_static_coupled(t_next)
                 return
             t = time.perf_counter()
@@ -462,14 +458,15 @@ class Simulation:
             moved = pol.steps_solved != dem.steps
             due = el.solve_enabled and (el.system is None or (moved and last)
                                         or pol.network_due(dem))
-            net = None
+            made = None
             if el.solve_enabled and moved and not due:  # the overlaps may have deepened
-                net = self.network_now()
-                due = pol.drifted(el.network, net, self.scene.conductivity.conductance_tolerance)
+                made = self._network_now()
+                due = pol.drifted(el.network, made[0],
+                                  self.scene.conductivity.conductance_tolerance)
             if self.resistivity is not None:
                 self._follow_resistivity(dem.time, rebuild_due=due)
             if due:
-                self.build(net)
+                self.build(made)
                 self.electrics.solve_current()
             if not last:
                 self.time = dem.time
