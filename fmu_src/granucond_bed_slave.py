@@ -699,7 +699,6 @@ class GranuCondBedFMU(Fmi2Slave):
                     or not isinstance(fmu.get("start_time"), (int, float))):
                 raise ValueError("the FMU state's variables are malformed")
             self._check_state_values(values, fmu["start_time"], header.get("sim") is not None)
-            self._check_simulation_numbers(header.get("sim"))
             sim = self.sim
             if header.get("sim") is not None:
                 if sim is None:  # a fresh instance: rebuild the scene, no solve
@@ -743,22 +742,6 @@ class GranuCondBedFMU(Fmi2Slave):
             if not (math.isfinite(x) and lo <= x <= hi):
                 raise ValueError(f"the FMU state's {v['causality']} {v['name']!r} = {x!r} is "
                                  f"not finite or outside its range [{lo:g}, {hi:g}]")
-
-    @staticmethod
-    def _check_simulation_numbers(sim_header) -> None:
-        """ValueError when the Simulation part of a state holds a time or an electrode value that
-        is not a finite number (checked here, before Simulation.set_state changes anything:
-        a NaN electrode value there would reach every later step)."""
-        if not isinstance(sim_header, dict):
-            return
-        t = sim_header.get("time", 0.0)
-        vals = sim_header.get("values", [])
-        for what, x in [("time", t)] + [(f"electrode value #{k + 1}", x)
-                                         for k, x in enumerate(vals if isinstance(vals, list)
-                                                               else [vals])]:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise ValueError(f"the FMU state's Simulation {what} {x!r} is not a finite "
-                                 "number")
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -314,6 +314,10 @@ class ElectricBed:
         if values.shape != self.values.shape:
             reader.fail(f"{values.size} electrode values, the scene has {self.values.size} "
                         "electrodes")
+        for k, x in enumerate(values.tolist()):  # a NaN value would reach every later solve
+            if not math.isfinite(x):
+                reader.fail(f"Simulation electrode value #{k + 1} {x!r} is not a finite number "
+                            f"(electrode {self.electrode_ids[k]!r})")
         self.values = values
         self.solve_enabled = v(d, "solve_enabled", bool, "sim")
         self.solves = v(d, "solves", int, "sim")

@@ -11,6 +11,8 @@ part: the scene, the particle count, the time.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from granucond_fmu.io import state_file
@@ -82,7 +84,10 @@ def _restore(sim, d: dict, rd) -> dict:
     # one array: the scene's particle centres and the networks' x that were saved without one
     scene_x = rd.array("scene_x", "f", shape=(n, 3), dtype=float)
     out["electrics"].import_state(d, rd, scene_x)
-    out.update(time=v(d, "time", float, "sim"), initialized=v(d, "initialized", bool, "sim"),
+    t = v(d, "time", float, "sim")
+    if not math.isfinite(t):  # a NaN clock would never reach an end time
+        rd.fail(f"Simulation time {t!r} s is not a finite number")
+    out.update(time=t, initialized=v(d, "initialized", bool, "sim"),
                timings={str(a): float(b) for a, b in v(d, "timings", dict, "sim").items()},
                scene_x=scene_x)
     out["timeline"].import_state(d, rd)
