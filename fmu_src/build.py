@@ -17,16 +17,16 @@ is given has the same electrodes, of the same kinds.
 
 Steps: (1) the variable table of the scene (`variable_table`) is written as JSON beside the slave;
 (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
-table, `requirements.txt` and the scene's copy as project files; (3) `_install_export_library`
-puts GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap corruption at exit, logged
-errors returned as fmi2Error; `export_library`) in binaries/linux64 as <model>_pythonfmu.so, and
-the loader (`loader_library`: <model>.so, no Python symbols) that starts the Python recorded in
-resources/granucond_python.txt (`python_record`) when the host has none; both compiled once per
-machine (without a C++ compiler the stock binary stays, with a warning); (4) `_finish_archive`
-drops the other platforms pythonfmu puts in (its stock win64 DLL: the FMU is Linux x86-64 only)
-and adds documentation/ (index.html of the variables, licenses/); (5)
-`modeldescription.complete` adds what pythonfmu cannot write (units and their definitions,
-min/max, DefaultExperiment, InitialUnknowns) to modelDescription.xml.
+table, `requirements.txt` and the scene's copy as project files; (3) `_finish_archive` rewrites
+that archive once: GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap corruption at
+exit, logged errors returned as fmi2Error; `export_library`) in binaries/linux64 as
+<model>_pythonfmu.so, and the loader (`loader_library`: <model>.so, no Python symbols) that
+starts the Python recorded in resources/granucond_python.txt (`python_record`) when the host has
+none, both compiled once per machine (without a C++ compiler the stock binary stays, with a
+warning); the other platforms pythonfmu puts in dropped (its stock win64 DLL: the FMU is Linux
+x86-64 only); documentation/ added (index.html of the variables, licenses/); and what pythonfmu
+cannot write added to modelDescription.xml (`modeldescription.complete_xml`: units and their
+definitions, min/max, DefaultExperiment, InitialUnknowns).
 """
 
 from __future__ import annotations
@@ -309,13 +309,10 @@ def python_record() -> str:
             f"site={':'.join(site)}\n")
 
 
-def _install_export_library(fmu: Path, patched: bool = True) -> str:
-    """Put the patched export library into the FMU (patched=False: keep the stock one, for the
-    before/after measurement); returns what resources/granucond_wrapper.txt says (a warning is
-    printed when the stock binary stays). With the loader compiled, binaries/linux64/<model>.so
-    is the loader and the wrapper is binaries/linux64/<model>_pythonfmu.so, and
-    resources/granucond_python.txt records the build's Python (python_record); without it the
-    wrapper is <model>.so, as pythonfmu's, and needs a host with Python."""
+def _binaries(patched: bool = True) -> tuple[Path | None, Path | None, str]:
+    """(the patched export library, the loader, what resources/granucond_wrapper.txt says) for
+    this machine; patched=False: neither, pythonfmu's stock binary stays (the before/after
+    measurement). A warning is printed when the stock binary stays, or the loader is missing."""
     lib, why = export_library() if patched else (None, "asked for (patched=False)")
     loader, why_not = loader_library() if lib is not None else (None, "no patched wrapper")
     note = (f"patched pythonfmu 0.7.0 export library (fmu_src/wrapper, {lib.parent.name})\n"
@@ -329,12 +326,36 @@ def _install_export_library(fmu: Path, patched: bool = True) -> str:
     elif loader is None and patched:
         print(f"build: warning: {why_not}; the FMU runs only in a host with Python "
               "(fmu_src/wrapper/README.md)", file=sys.stderr)
+    return lib, loader, note
+
+
+def _finish_archive(fmu: Path, table: dict, patched: bool = True) -> str:
+    """Rewrite the archive pythonfmu wrote, in one pass, into GranuCond.fmu: the patched export
+    library (_binaries) in binaries/linux64, as <model>_pythonfmu.so beside the loader <model>.so
+    (without the loader: as <model>.so, pythonfmu's name, for a host with Python), with
+    resources/granucond_wrapper.txt saying which and resources/granucond_python.txt recording the
+    build's Python (python_record); binaries/ only for PLATFORMS (pythonfmu also puts in its stock
+    win64 DLL, without GranuCond's fixes); documentation/ (index.html of the variables, the
+    licence texts); modelDescription.xml completed (modeldescription.complete_xml: units,
+    min/max, DefaultExperiment, InitialUnknowns). Returns the wrapper note."""
+    lib, loader, note = _binaries(patched)
+    added = {f"resources/{WRAPPER_NOTE}": note.encode(),
+             **documentation.documentation_files(table, LICENCES)}
+    if loader is not None:
+        added[f"resources/{PYTHON_RECORD}"] = python_record().encode()
     member = f"binaries/linux64/{MODEL_NAME}.so"
     new = fmu.with_name(fmu.name + ".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == member and lib is not None:
+            name = item.filename
+            parts = name.split("/")
+            if name in added or (parts[0] == "binaries" and len(parts) > 2
+                                 and parts[1] not in PLATFORMS):
+                continue
+            data = zin.read(name)
+            if name == "modelDescription.xml":
+                data = modeldescription.complete_xml(data, table)
+            elif name == member and lib is not None:
                 data = (loader or lib).read_bytes()
                 if loader is not None:  # the wrapper beside it, with the same mode and date
                     beside = zipfile.ZipInfo(f"binaries/linux64/{MODEL_NAME}_pythonfmu.so",
@@ -343,30 +364,10 @@ def _install_export_library(fmu: Path, patched: bool = True) -> str:
                     beside.compress_type = item.compress_type
                     zout.writestr(beside, lib.read_bytes())
             zout.writestr(item, data)
-        zout.writestr(f"resources/{WRAPPER_NOTE}", note)
-        if loader is not None:
-            zout.writestr(f"resources/{PYTHON_RECORD}", python_record())
-    os.replace(new, fmu)
-    return note
-
-
-def _finish_archive(fmu: Path, table: dict) -> None:
-    """Rewrite the FMU archive: binaries/ only for PLATFORMS (pythonfmu also puts in its stock
-    win64 DLL, without GranuCond's fixes), and documentation/ (index.html of the variables, the
-    licence texts) added."""
-    docs = documentation.documentation_files(table, LICENCES)
-    new = fmu.with_name(fmu.name + ".tmp")
-    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            parts = item.filename.split("/")
-            if parts[0] == "binaries" and len(parts) > 2 and parts[1] not in PLATFORMS:
-                continue
-            if item.filename in docs:
-                continue
-            zout.writestr(item, zin.read(item.filename))
-        for name, data in docs.items():
+        for name, data in added.items():
             zout.writestr(name, data)
     os.replace(new, fmu)
+    return note
 
 
 def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
@@ -414,9 +415,7 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
         # pythonfmu imported the slave module to write the description: forget it, or a later
         # build in this process would reuse the old module
         sys.modules.pop(SLAVE.stem, None)
-    _install_export_library(Path(built), patched_wrapper)
-    _finish_archive(Path(built), table)
-    modeldescription.complete(built, table)
+    _finish_archive(Path(built), table, patched_wrapper)
     if cross_check:
         _cross_check(Path(built), cross_check, scene, None if scene_path else MODEL_NAME)
     return Path(built)

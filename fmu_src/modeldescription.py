@@ -11,10 +11,6 @@ stepSize = output_interval), each in the FMI 2.0 schema's order, so that
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-import zipfile
-from pathlib import Path
 from xml.etree import ElementTree as ET
 
 # SI base-unit exponents of the units GranuCond uses
@@ -108,17 +104,3 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
-
-def complete(fmu_path, table: dict) -> None:
-    """Rewrite modelDescription.xml inside the FMU archive (the other members unchanged)."""
-    fmu_path = Path(fmu_path)
-    with tempfile.TemporaryDirectory() as tmp:
-        new = Path(tmp) / fmu_path.name
-        with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(new, "w",
-                                                               zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = complete_xml(data, table)
-                zout.writestr(item, data)
-        shutil.move(str(new), fmu_path)
