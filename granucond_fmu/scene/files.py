@@ -63,13 +63,14 @@ def _path_keys(doc: dict):
                     yield name, index, key, t
 
 
-def named_files(path) -> list[NamedFile]:
+def named_files(path, doc: dict | None = None) -> list[NamedFile]:
     """Every file the scene file at path names through a path-valued key of the schema, in the
-    order of the schema's tables and keys; SceneError naming the key when a file is missing."""
+    order of the schema's tables and keys; SceneError naming the key when a file is missing.
+    doc: the file's TOML document, when read already."""
     path = Path(path)
     base = path.resolve().parent
     out = []
-    for table, index, key, t in _path_keys(_read(path)):
+    for table, index, key, t in _path_keys(_read(path) if doc is None else doc):
         value = t[key]
         file = (base / value) if not Path(value).is_absolute() else Path(value)
         label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
@@ -100,7 +101,7 @@ def bundle_scene(path, folder) -> Path:
     doc = _read(path)
     copies: dict[Path, str] = {}
     (folder / FILES).mkdir(parents=True, exist_ok=True)
-    named = named_files(path)
+    named = named_files(path, doc)
     for (table, index, key, t), nf in zip(_path_keys(doc), named):
         if nf.file not in copies:
             name = _free_name(nf.file.name, set(copies.values()))
@@ -130,8 +131,9 @@ def _string(s: str) -> str:
     return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
-def _value(v) -> str:
-    """A TOML value: string, bool, integer, float, array, inline table."""
+def toml_value(v) -> str:
+    """A value as a scene file spells it in TOML: string, bool, integer, float, array (a list or
+    tuple), inline table."""
     if isinstance(v, str):
         return _string(v)
     if isinstance(v, bool):
@@ -144,10 +146,10 @@ def _value(v) -> str:
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
         return repr(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"no TOML spelling for {type(v).__name__} {v!r}")
 
 
@@ -159,7 +161,7 @@ def dumps_toml(doc: dict) -> str:
                                        and all(isinstance(t, dict) for t in v))
 
     # plain keys first: after a table header they would belong to that table
-    lines = [f"{_key(k)} = {_value(v)}" for k, v in doc.items() if not is_tables(v)]
+    lines = [f"{_key(k)} = {toml_value(v)}" for k, v in doc.items() if not is_tables(v)]
     for name, v in doc.items():
         if not is_tables(v):
             continue
@@ -167,6 +169,6 @@ def dumps_toml(doc: dict) -> str:
             v, f"[[{_key(name)}]]")
         for t in tables:
             lines.append(header)
-            lines += [f"{_key(k)} = {_value(x)}" for k, x in t.items()]
+            lines += [f"{_key(k)} = {toml_value(x)}" for k, x in t.items()]
             lines.append("")
     return "\n".join(lines)

@@ -13,6 +13,7 @@ import argparse
 import sys
 
 from granucond_fmu.scene import schema
+from granucond_fmu.scene.files import toml_value
 
 # what a value of each kind of Key must be (schema._coerce checks it)
 KINDS = {
@@ -41,17 +42,6 @@ SUBTABLES = {"mesh": ("mesh.motion", schema.MOTION, "How a `[[mesh]]` moves; als
                       "the `motion` of a `[[modify]]`")}
 
 
-def _toml(v) -> str:
-    """A default as it is written in a scene file."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml(a) for a in v) + "]"
-    return repr(v)
-
-
 def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -62,7 +52,7 @@ def key_rows(keys: dict[str, schema.Key]) -> list[str]:
     for name, k in keys.items():
         kind = f"{k.kind} (<= {k.limit:g})" if k.limit is not None else k.kind
         default = ("required" if k.required else "not set" if k.default is None
-                   else f"`{_toml(k.default)}`")
+                   else f"`{toml_value(k.default)}`")
         choices = ", ".join(f"`{c}`" for c in k.choices)
         rows.append(f"| `{name}` | {kind} | {default} | {_cell(k.doc)} | {choices} |")
     return rows
