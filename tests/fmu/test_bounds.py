@@ -59,22 +59,27 @@ def test_static_bed_outputs_are_finite_and_in_range(fmu_path, scenes, scene):
         g = first["electric_conductance"]
         # R is the slave's 1.0 / G: the same one rounding here, so equal to the last bit
         assert g > 0.0 and first["electric_resistance"] == 1.0 / g
+        # a few roundings each (I = Y u, R = 1 / G, G and Y from one port relation): ~4 eps;
+        # 1e-12 = 4500 eps still catches a G taken from another state than the current
         assert 0.01 / first["lid.current"] == pytest.approx(first["electric_resistance"],
                                                             rel=1e-12)
         assert first["electric_conductance"] == pytest.approx(
-            -first["Y_lid_floor"], rel=1e-12)
+            -first["Y_lid_floor"], rel=1e-12)  # as above
         assert first["lid.fz"] == 0.0 and first["floor.fx"] == 0.0
         if scene == "plain":
             assert first["temperature_mean"] == 0.0 == first["temperature_max"]
         else:
+            # the mean of equal 293.15 K rounds by ~9 eps/2 of it (pairwise sum): 3e-13 K
             assert first["temperature_mean"] >= 293.15 - 1e-9
         for k, v in enumerate((0.01, 0.0, 0.0, -0.02, 0.01)):
             bed.set(**{"lid.voltage": v})
             bed.step(1e-3)
             now = check_outputs(bed, bounds, f"step {k} at {v} V")
+            # no rho(T) in either scene (temperature coefficient 0): the network and its port
+            # relation are kept, R is the same 1 / G (measured: equal to the bit, heat or not);
+            # 1e-15 allows one rounding more (4.5 eps)
             assert now["electric_resistance"] == pytest.approx(first["electric_resistance"],
-                                                               rel=1e-6 if scene == "heat"
-                                                               else 1e-15)
+                                                               rel=1e-15)
         assert bed.errors() == []
     finally:
         bed.close()

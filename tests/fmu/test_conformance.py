@@ -59,6 +59,7 @@ def assert_layout(folder, model, fmu):
     # two-terminal bed (floor at 0 V). Bound: the network solver's relative tolerance, 1e-7
     v_lid = next(float(v.start) for v in md.modelVariables if v.name == "lid.voltage")
     for i_f, i_l, p in zip(out["floor.current"], out["lid.current"], out["joule_power"]):
+        # bound: the solver tolerance above (the reference CSV rounds far finer)
         assert abs(i_f + i_l) <= 1e-7 * abs(i_l)
         assert abs(p - v_lid * i_l) <= 1e-7 * abs(p)
     return out

@@ -79,7 +79,7 @@ def check(results, ref, what):
     assert not bad, f"{len(bad)} of {len(results)} {what} processes died: {bad[:3]}"
     for rc, o, e in results:
         got = [float(x) for x in o.split()[-2:]]
-        assert got == pytest.approx(list(ref), rel=REL, abs=0.0), what
+        assert got == pytest.approx(list(ref), rel=REL, abs=0.0), what  # REL: see its comment
 
 
 def fmpy_script(fmu, steps, outputs) -> str:

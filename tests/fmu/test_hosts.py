@@ -52,9 +52,13 @@ def test_libcosim_steps_the_bed(fmu_path, heat_scene):
     names = ["lid.current", "floor.current", "Y_lid_lid", "electric_resistance",
              "temperature_mean", "joule_power"]
     got = dict(zip(names, obs.last_real_values(bed, [vr[n] for n in names])))
+    # I = Y u of the port relation, and I_floor = -I_lid by Tellegen's two-electrode current:
+    # a rounding or two; 1e-9 (the rho(T)-free bed never re-solves) catches a stale or lost value
     assert got["lid.current"] == pytest.approx(got["Y_lid_lid"] * 0.02, rel=1e-9)
     assert got["floor.current"] == pytest.approx(-got["lid.current"], rel=1e-9)
     assert got["temperature_mean"] > 293.15
+    # P = V I: at worst the network solver's tolerance (hypre_convergence_tolerance 1e-7); the
+    # direct solve of this bed meets it to rounding
     assert got["joule_power"] == pytest.approx(0.02 * got["lid.current"], rel=1e-7)
 
 

@@ -131,13 +131,18 @@ def test_hand_loop_superposition_matches_simulation(fmu_path, scenes):
             currents.append(bed["lid.current"])
         assert bed["solves"] == solves0  # unchanged network: no sparse solve
         row, Y = reference(scenes["plain"], 0.03)
+        # the 500-sphere bed is solved directly (auto), refined to 64 eps of the span, so the
+        # superposed outputs and the reference's solve agree to the Tellegen sums' rounding
+        # (~20 eps; measured <= 1 eps). 1e-9 (the power: the solver tolerance 1e-7, which an
+        # iterative solve would meet) still catches a superposition of a stale basis
         assert currents[-1] == pytest.approx(row["lid.current"], rel=1e-9)
         assert bed["floor.current"] == pytest.approx(row["floor.current"], rel=1e-9)
         assert bed["joule_power"] == pytest.approx(row["joule_power"], rel=1e-7)
         assert bed["electric_resistance"] == pytest.approx(row["electric_resistance"], rel=1e-9)
+        # the same basis solves: a rounding per entry; 1e-12 = 4500 eps
         assert bed["Y_lid_lid"] == pytest.approx(Y[1, 1], rel=1e-12)
         assert bed["Y_floor_lid"] == pytest.approx(Y[0, 1], rel=1e-12)
-        # linear: I = Y V
+        # linear: I = Y V, one rounding of the product (0.02 = 2 * 0.01 exactly)
         assert currents[1] == pytest.approx(2 * currents[0], rel=1e-9)
         assert currents[0] == pytest.approx(bed["Y_lid_lid"] * 0.01, rel=1e-9)
         assert bed.errors() == []
@@ -155,10 +160,16 @@ def test_simulate_fmu_with_inputs(fmu_path, scenes):
                                     "temperature_max", "Y_lid_lid", "joule_power"])
     i = res["lid.current"]
     assert np.all(np.isfinite(i))
-    assert i[-1] == pytest.approx(2 * i[0], rel=1e-6)  # input doubled
-    assert np.allclose(res["electric_resistance"], res["electric_resistance"][0], rtol=1e-9)
+    # input doubled: I = Y u on the unchanged network, a rounding (measured 0.5 eps); 1e-12 =
+    # 4500 eps catches an input applied a step late (i[-1] = i[0])
+    assert i[-1] == pytest.approx(2 * i[0], rel=1e-12)
+    # no rho(T): the same port relation throughout, R = 1 / G unchanged (measured to the bit)
+    assert np.allclose(res["electric_resistance"], res["electric_resistance"][0], rtol=1e-15,
+                       atol=0)
     T = res["temperature_mean"]
     assert T[0] == pytest.approx(293.15) and T[-1] > T[0]  # the bed heats
+    # the mean of 500 temperatures may exceed their max by its pairwise sum's rounding,
+    # ~9 eps/2 of 293 K = 3e-13 K
     assert np.all(res["temperature_max"] >= T - 1e-12)
 
 
@@ -190,7 +201,9 @@ def test_parameters_applied(fmu_path, scenes):
         bed.init(**{"scene_file": str(scenes["plain"]),
                     "main_material.specificElectricalResistance": 3.4e-8,
                     "hypre_convergence_tolerance": 1e-9})
-        assert bed["electric_resistance"] == pytest.approx(2 * R1, rel=1e-6)
+        # the wire law's G is 1 / rho times geometry: twice rho, twice R, to the direct solves'
+        # rounding (Tellegen sums, ~20 eps; measured 0); 1e-12 = 4500 eps
+        assert bed["electric_resistance"] == pytest.approx(2 * R1, rel=1e-12)
     finally:
         bed.close()
 
@@ -497,6 +510,8 @@ def test_c_host_example_builds_and_runs(fmu_path, tmp_path):
     bed = testing.Slave(fmu_path, "c_host_reference")
     try:
         bed.init()  # the build scene, as the C host runs it
+        # the same FMU, scene and calls in another process, printed with %.17g: the same
+        # arithmetic (1e-12 = 4500 eps leaves room for a BLAS of another summation order)
         assert table[0, 2] == pytest.approx(bed["lid.current"], rel=1e-12)
     finally:
         bed.close()

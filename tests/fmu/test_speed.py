@@ -64,13 +64,21 @@ def test_joule_form_is_the_superposed_heat_on_the_500_sphere_bed(heat_scene):
     for u in ([0.0, 0.01], [0.0, -0.37], [0.004, 0.01], [1.0, 1.01]):
         slow = _superposed_heat(sim.ports, u, n)
         fast = form.sources(u)
+        # bound: the module docstring of joule_form (the same products summed in another order:
+        # per sphere <= 12 contacts of k basis currents, c eps of the absolute terms, <= 2k
+        # _scale by AM-GM on |Q_ab|); 1e-12 = 4500 eps, measured 2.6 eps
         assert np.abs(fast - slow).max() <= 1e-12 * _scale(form, u), u
+        # k(k+1)/2 = 3 products per sphere, each |w_p Q_p| <= _scale: 3 eps worst case, x150
         assert np.abs(form.sources_reference(u) - fast).max() <= 1e-13 * _scale(form, u)
     # the scale of the figure: floor 0 V, lid 10 mV, the bed's total Joule heat = V I
     sim.set_electrodes([0.0, 0.01])
     q = form.sources([0.0, 0.01])
+    # u_floor = 0: q = u^2 Q_11, positive terms, no cancellation; the sums over 500 spheres
+    # and 2430 contacts round to <= n eps relative worst case (5.4e-13), below 1e-12
     assert q.sum() == pytest.approx(sim.result.heating_power, rel=1e-12)
     assert form.total([0.0, 0.01]) == pytest.approx(q.sum(), rel=1e-12)
+    # P = V I holds to the direct solve's refinement (64 eps of the span in the potentials, the
+    # power stationary in them) and the sums' n eps: ~1e-13; 1e-9 catches a wrong factor
     assert q.sum() == pytest.approx(0.01 * sim.result.state.mesh_current[1], rel=1e-9)
 
 
@@ -86,10 +94,13 @@ def test_joule_form_with_a_current_electrode_three_electrodes():
     assert len(form.pairs) == 6
     for u in ([0.0, 3e-3, 2.0], [0.5, -1e-3, 0.0], [1.0, 0.0, 1.0]):
         slow = _superposed_heat(pr, u, n)
+        # bound: as on the 500-sphere bed (joule_form's docstring), k = 3
         assert np.abs(form.sources(u) - slow).max() <= 1e-12 * _scale(form, u), u
     # floor 0 V, bridge 0 A, lid 2 V: four wall contacts of G = 1/R_wall in series carry
     # I = 2 V / R, each gives all its heat I^2 R_wall... to its sphere: sum = 2 V I
     q = form.sources([0.0, 0.0, 2.0])
+    # a direct solve of a few spheres: P = V I to ~10 eps; 1e-10 catches a contact's heat
+    # given to both spheres (a factor 2) or lost
     assert q.sum() == pytest.approx(2.0 * 2.0 / R, rel=1e-10)
 
 
@@ -110,11 +121,15 @@ def test_joule_form_is_dropped_with_the_port_relation(heat_scene):
     after = sim.set_port_electrodes(u)
     assert sim.ports.joule_form(n) is not form0
     slow = _superposed_heat(sim.ports, u, n)
+    # u_floor = 0: one positive quadratic term, so |slow| is the form's scale: bound as in the
+    # first test
     assert np.abs(sim.heat.source - slow).max() <= 1e-12 * np.abs(slow).max()
     # the bulk resistance doubled but the contact model's is not all bulk: the heat falls, and
     # the current with it, by the same factor (P = V I)
     ratio = sim.heat.source.sum() / q0.sum()
     assert ratio < 0.9
+    # P = V I on each network to the direct solves' ~1e-13 (first test); 1e-9 still tells a
+    # heat that followed the old form (ratio 1) from the new one
     assert ratio == pytest.approx(after.currents[1] / before.currents[1], rel=1e-9)
 
 
@@ -131,12 +146,25 @@ def test_heat_kernel_is_the_step_by_step_path_and_conserves_energy(heat_scene):
                                         2000, 0.0, 0.0)
     rise = np.abs(T2 - h.T).max()
     assert rise > 1.0
-    assert np.abs(T1 - T2).max() <= 1e-13 * np.abs(T2).max()  # numpy's add.at: other order
-    assert b1 == pytest.approx(b2, rel=1e-12) and t1 == pytest.approx(2000 * dt, rel=1e-13)
-    # energy: heat in = stored + to the baths, to rounding
+    eps = np.finfo(float).eps
+    # numpy's add.at sums each sphere's fluxes in another order: the paths differ by c eps of a
+    # step's increment and then by the rounding of T + increment (eps/2 |T|). The step at half
+    # the limit is a convex combination (non-expansive in max norm), so the differences add over
+    # n = 2000 steps: n eps |T| worst case, sqrt(n) eps |T| = 45 eps |T| for random-sign
+    # rounding (Higham & Mary); 1e-13 = 450 eps |T| is 10x that (measured 0.9 eps)
+    assert np.abs(T1 - T2).max() <= 1e-13 * np.abs(T2).max()
+    # the bath heat: a running sum of 2000 steps (n eps worst case, 4.4e-13) of fluxes whose T
+    # differ by the bound above
+    assert b1 == pytest.approx(b2, rel=1e-12)
+    # t = dt + dt + ...: the k-th addition rounds by <= eps/2 k dt, so |t - n dt| <= eps/4 n^2 dt:
+    # relative n eps / 4 = 1.1e-13; twice that (measured 103 eps = 2.3e-14)
+    assert t1 == pytest.approx(2000 * dt, rel=2000 * eps / 2)
+    # energy: heat in = stored + to the baths, to rounding. Each step rounds every T (eps/2 |T|,
+    # stored as C T) and the running bath sum (eps/2 |b|): over n steps the balance holds to
+    # n eps/2 (C |T| + |b|); twice that (C T is 67x the heat in here: 5.7e-13 of it)
     stored = float(h.C @ (T1 - h.T))
     heat_in = 2000 * dt * h.source.sum()
-    assert heat_in == pytest.approx(stored + b1, rel=1e-12)
+    assert abs(heat_in - stored - b1) <= 2000 * eps * (float(h.C @ np.abs(T1)) + abs(b1))
 
 
 def test_heat_advance_kernel_against_reference_with_sub_steps(heat_scene):
@@ -172,6 +200,7 @@ def test_stable_step_is_kept_per_contact_graph(heat_scene):
     assert lim == _explicit_limit(h)
     # a new graph (the contacts set again, conductances doubled): computed anew
     h.H = 2.0 * h.H
+    # rel=0: the same sums in the same order (_explicit_limit's docstring)
     assert h.stable_step() == pytest.approx(_explicit_limit(h), rel=0) and h.stable_step() < lim
     # the explicit step's limit still guards step()
     with pytest.raises(Exception, match="stability"):
@@ -187,25 +216,40 @@ def test_set_port_electrodes_and_kernel_follow_the_slow_path_over_many_steps(hea
         u = [0.0, volts[k % len(volts)]]
         po = fast.set_port_electrodes(u)
         slow.set_electrodes(u)
+        # H u (k = 2 products) against the slow path's current; both are the direct basis
+        # solves' Tellegen sums over 2430 contacts (pairwise, ~20 eps): 1e-12 = 4500 eps
         assert po.currents[1] == pytest.approx(slow.result.state.mesh_current[1], rel=1e-12)
         t += 1e-3
         fast.advance(t)
         slow.advance(t)
     rise = (slow.heat.T - 293.15).max()
-    assert rise > 1e-3
+    assert rise > 1e-3  # the bed heats by more than a rounding: the bound below means something
+    # the heat steps are the same arithmetic (kernel = step path to the bit, test above); the
+    # sources differ by the form's rounding, <= 1e-12 of their scale (first test), and T - 293.15
+    # is linear and monotone in the sources: 1e-10 of the rise leaves 100x for how far the
+    # spheres' sources spread below their scale (measured: equal to the bit)
     assert np.abs(fast.heat.T - slow.heat.T).max() <= 1e-10 * rise
-    assert fast.temperature_stats() == pytest.approx(slow.temperature_stats(), rel=1e-14)
+    # mean and max move by at most the largest difference of T, plus the mean's pairwise sum of
+    # 500 values (~9 roundings of eps/2 |T| each way)
+    stats_tol = 1e-10 * rise + 16 * np.finfo(float).eps * slow.heat.T.max()
+    # bound: stats_tol
+    assert fast.temperature_stats() == pytest.approx(slow.temperature_stats(), rel=0,
+                                                     abs=stats_tol)
     assert fast.temperature_stats() == (float(fast.heat.T.mean()), float(fast.heat.T.max()))
     # the per-contact state follows when read: the probes of the slow path
     pf, ps = fast.probe_values(), slow.probe_values()
     for key in ("lid.current", "joule_power", "electric_resistance"):
+        # as the currents in the loop: both are the direct solves' sums, ~20 eps apart
         assert pf[key] == pytest.approx(ps[key], rel=1e-12), key
     assert fast.solves == slow.solves == 2  # the two basis solves, none since
     # the energy ledger: the electric energy fed in, the Joule heat, the stored heat and the heat
     # into the floor bath as on the slow path, and balanced (beta = 1: electric = stored + baths)
     ef, es = fast.energy_balance(), slow.energy_balance()
+    # stored = C (T - T0) after ~5000 heat sub-steps, each rounding T by eps/2 |T|: <= 2.5e3 eps
+    # C T = 1.5e-10 J, 3.7e-11 of the 3.9 J fed in (C T = 263 J); 1e-9 is 27x that
     for key in ("electric", "joule_heat", "stored", "baths"):
-        assert ef[key] == pytest.approx(es[key], rel=1e-9), key
+        assert ef[key] == pytest.approx(es[key], rel=1e-9), key  # bound: the comment above
+    # the same rounding of stored against the ledger's sum of V I dt (measured 4e-14)
     assert ef["electric"] == pytest.approx(ef["stored"] + ef["baths"], rel=1e-9)
 
 
@@ -292,6 +336,8 @@ def test_fmu_fast_paths_give_the_reference_outputs(fmu_path, heat_scene, plain_b
                 if math.isnan(b[key]):
                     assert math.isnan(a[key]), key
                 else:
+                    # the slow-path bounds above: currents and power ~20 eps apart, temperatures
+                    # within 1e-10 of the rise (so of T); abs only for outputs that are 0
                     assert a[key] == pytest.approx(b[key], rel=1e-10, abs=1e-300), (k, key)
         if heat:
             assert fast["temperature_max"] > 293.15 + 1e-4
@@ -320,8 +366,12 @@ def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, plain_bed_toml):
         pair = [s.vr("floor.voltage"), s.vr("lid.voltage")]
         with pytest.raises(FMICallException, match="status 3"):
             s.fmu.setReal(pair, [0.0, math.nan])  # two at once, one of them bad
-        assert s["lid.current"] == pytest.approx(good, rel=1e-13)  # lid refused
+        # lid refused, the same u: H u against the full state's Tellegen sum (pairwise over
+        # the contacts, ~20 eps worst case; 1e-13 = 450 eps); a value taken from the NaN is NaN
+        assert s["lid.current"] == pytest.approx(good, rel=1e-13)
         s.fmu.setReal(pair, [0.0, 0.02])  # two good ones: the fast path of several values
+        # H u is linear and 0.02 = 2 * 0.01 exactly; good came from the full state, ~20 eps
+        # from H u (the Tellegen sums over the contacts): 1e-12 = 4500 eps
         assert s["lid.current"] == pytest.approx(2 * good, rel=1e-12)
         s.fmu.setReal(pair, [0.0, 0.01])
         for t, h in ((s.time, math.nan), (s.time, 0.0), (s.time, -1e-3), (s.time + 1e-3, 1e-3),
@@ -329,7 +379,8 @@ def test_fmu_fast_paths_still_refuse_hostile_calls(fmu_path, plain_bed_toml):
             with pytest.raises(FMICallException, match="status 3"):
                 s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         s.step(1e-3)  # a refused step changed nothing: the next correct one proceeds
-        assert s["lid.current"] == pytest.approx(good, rel=1e-13)  # H u against the full state
+        # H u against the full state: the same ~20 eps as above
+        assert s["lid.current"] == pytest.approx(good, rel=1e-13)
         assert len(s.errors()) == 10
     finally:
         s.close()
@@ -342,7 +393,7 @@ def test_fast_path_follows_a_temperature_dependent_resistivity(heat_scene):
     where the resistivity change reaches its tolerance, so whether a re-solve falls at the end of
     a segment or after the next is decided at rounding level: the two paths may differ by a
     re-solve, and agree to the coupling's tolerance, not to rounding."""
-    tol = 1e-3
+    tol = 1e-3  # the coupling's resistivity_tolerance, a setting; the bounds below are in it
     sims = []
     for _ in range(2):
         scene = load_scene(heat_scene)
@@ -362,6 +413,7 @@ def test_fast_path_follows_a_temperature_dependent_resistivity(heat_scene):
         fast.set_port_electrodes(u)
         # the sources are those of the network now, whichever re-solve made it
         slow_q = _superposed_heat(fast.ports, u, n)
+        # u_floor = 0: bound of the first test (joule_form's docstring), scale slow_q.max()
         assert np.abs(fast.heat.source - slow_q).max() <= 1e-12 * slow_q.max()
         forms.add(id(fast.ports.joule_form(n)))
         slow.set_electrodes(u)
