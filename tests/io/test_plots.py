@@ -49,11 +49,14 @@ def test_hertz_exponent_and_pngs(tmp_path):
     assert panels == ["resistance", "currents", "temperature"]
     assert _is_png(tmp_path / "run.png")
     e = plots.plot_compaction(f, tmp_path / "compaction.png")
-    assert abs(e - (-1.0 / 3.0)) < 1e-6
+    # a pure power law read back exactly (repr): the slope's error is the rounding of ~60 logs
+    # (|log| <= 6.2, eps/2 each) through a least-squares line over a log F spread of 6.9, a few
+    # eps (measured <= 1 eps); 1e-12 = 4500 eps, a fit that kept the first touch is off by 1e-2
+    assert abs(e - (-1.0 / 3.0)) < 1e-12
     assert _is_png(tmp_path / "compaction.png")
     # pressure instead of force: same exponent, axis in Pa
     e2 = plots.plot_compaction(f, tmp_path / "pressure.png", area=4e-4)
-    assert abs(e2 + 1.0 / 3.0) < 1e-6 and _is_png(tmp_path / "pressure.png")
+    assert abs(e2 + 1.0 / 3.0) < 1e-12 and _is_png(tmp_path / "pressure.png")  # as above
 
 
 def test_fit_numbers():
@@ -64,6 +67,8 @@ def test_fit_numbers():
     # loads below 1 % of the largest (F < 10) are the first touch, not fitted: the upper half of
     # the fitted log range starts at sqrt(F_min F_max) of the loads kept
     kept = F[F >= 10.0]
+    # exp of a mean of two logs against sqrt of a product: a few roundings at |log| <= 7,
+    # ~10 eps; 1e-12 = 4500 eps (the same for the prefactor's geometric mean below)
     assert split == pytest.approx(math.sqrt(kept.min() * kept.max()), rel=1e-12)
     up = F >= split
     # the Hertz prefactor is the geometric mean of R F^(1/3) on the upper half
@@ -72,6 +77,7 @@ def test_fit_numbers():
     F2 = np.concatenate([[0.0, 0.1], F])
     R2 = np.concatenate([[1.0, np.inf], 5.0 * F ** (-1 / 3)])
     e, c, _ = plots.hertz_fit(F2, R2)
+    # a pure power law again: rounding of the logs and the line, a few eps (measured 1 eps)
     assert e == pytest.approx(-1 / 3, abs=1e-12) and c == pytest.approx(5.0, rel=1e-12)
     assert math.isnan(plots.hertz_fit([2.0, 2.0], [1.0, 1.0])[0])  # one load: no slope
 
@@ -88,9 +94,12 @@ def test_the_fit_is_over_distinct_loads_without_the_first_touch():
     R[0] *= 10.0
     px, pr = plots.load_points(F, R)
     assert len(px) == 7 and px[0] == pytest.approx(0.2)
+    # the same mean of 14 logs, exp'd: ~14 roundings of eps/2 |log| ~ 1.1, a few eps
     assert px[-1] == pytest.approx(np.exp(np.log(plateau).mean()), rel=1e-12)
     e, _, _ = plots.hertz_fit(F, R)
-    assert e == pytest.approx(-0.5, abs=1e-9)  # the plateau's geometric means keep the law
+    # the plateau's geometric means keep the law (a mean of points on a line is on it): rounding
+    # of the logs and means only, measured 4 eps; 1e-12 = 4500 eps
+    assert e == pytest.approx(-0.5, abs=1e-12)
     raw = np.polyfit(np.log(F), np.log(R), 1)[0]
     assert abs(raw + 0.5) > 0.05  # what fitting every row gave: the first touch pulls it off
 
@@ -111,7 +120,8 @@ def test_missing_columns(tmp_path):
     assert out["compaction"] is None and _is_png(out["run"])
     out = plots.plot_all(_write_probes(tmp_path / "full.csv", _compaction_probes()),
                          tmp_path / "figs2")
-    assert abs(out["exponent"] + 1 / 3) < 1e-6 and _is_png(out["compaction"])
+    # the pure power law of the first test: its rounding bound
+    assert abs(out["exponent"] + 1 / 3) < 1e-12 and _is_png(out["compaction"])
 
 
 def test_resistance_axis_scale(tmp_path, monkeypatch):
@@ -162,11 +172,14 @@ def test_hertz_line_only_over_its_fit_range_and_exponent_as_summary(tmp_path, mo
     f = _write_probes(tmp_path / "probes.csv", cols)
     out = plots.plot_all(f, tmp_path / "figs")
     e = out["exponent"]
-    assert e == pytest.approx(-0.6, abs=1e-9) and out["compaction_note"] is None
+    # a pure power law (the unloaded rows left out): rounding only, measured 1.5 eps
+    assert e == pytest.approx(-0.6, abs=1e-12) and out["compaction_note"] is None
     ax = figs[-1].axes[0]
     _, _, xsplit = plots.hertz_fit(np.abs(cols["lid.fz"]), cols["electric_resistance"])
     hertz = [ln for ln in ax.get_lines() if ln.get_label().startswith("Hertz")]
     assert len(hertz) == 1
+    # geomspace keeps its start exactly and the CSV round trips (repr): the same x_split up to
+    # the order of the reads' sums, a few eps; 1e-12 = 4500 eps
     assert min(hertz[0].get_xdata()) == pytest.approx(xsplit, rel=1e-12)
     assert "fitted and drawn on" in hertz[0].get_label()
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
