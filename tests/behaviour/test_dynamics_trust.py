@@ -61,6 +61,9 @@ def test_a_step_7x_the_stable_limit_stops_with_the_step_and_the_limit():
         sim.advance(0.02)
     msg = str(ei.value)
     lim = sim.dem.dt_limit
+    # a bracket of +-7 % about the default scene's 1.42e-5 s (the Hertz collision time of its
+    # stiffest pair over its safety factor), not a rounding bound: a factor 2 or sqrt(2) in the
+    # limit falls outside
     assert 1.3e-5 < lim < 1.5e-5
     assert "blew up at t = " in msg and "timestep 0.0001 s" in msg
     assert f"dt_limit) {lim:.4g} s" in msg and 'timestep = "auto"' in msg
@@ -201,6 +204,8 @@ def test_a_late_oscillation_and_a_switch_by_modify_start_where_the_mesh_is():
     # the velocity motion from t1 on: z = z0 - 0.1 (t - t1), continuous at t1
     t2 = dem.time
     off2 = dem.mesh_displacement("lid")
+    # the clock and the offset are running sums of n ~ 100 steps: <= n eps relative each
+    # (2e-14); 1e-9 still catches a start a step early or late (1e-2 relative)
     assert off2[2] == pytest.approx(-0.1 * (t2 - t1), rel=1e-9, abs=0)
     assert np.all(dem.mesh_velocity("lid") == [0.0, 0.0, -0.1])
     # the switch: position continuous to the last bit, then the oscillation about it
@@ -212,10 +217,14 @@ def test_a_late_oscillation_and_a_switch_by_modify_start_where_the_mesh_is():
     np.testing.assert_allclose(dem.mesh_displacement("lid"), expect, rtol=0, atol=1e-18)
     sim.advance(0.004)
     tau = dem.time - t2
+    # bound: the comment above (1e-17 m after the longer run)
     np.testing.assert_allclose(dem.mesh_displacement("lid"),
                                off2 + oscillation_offset(A, f, ph, (0, 0, 1), tau), rtol=0,
                                atol=1e-17)
     w = 2 * math.pi * f
+    # tau carries the clock's n eps t (~1e-17 s), w tau a few eps: the phase is 4.2 rad
+    # (|tan| = 1.7), so the cosine is right to ~1e-13 relative; 1e-9 catches a velocity of the
+    # absolute time's phase
     assert dem.mesh_velocity("lid")[2] == pytest.approx(A * w * math.cos(w * tau + ph),
                                                         rel=1e-9, abs=0)
 
@@ -232,6 +241,8 @@ def test_set_motion_keeps_the_offset_and_fixed_stops_the_mesh():
     assert np.array_equal(d.mesh_displacement("lid"), before)
     t_s = d.time
     d.step(1)
+    # offset + A (sin(w tau + ph) - sin ph): a handful of roundings of eps A = 2e-20 m and of
+    # the offset's ulp; 1e-18 m is ~50 of them, a jump of the offset would be 1e-4 m
     np.testing.assert_allclose(d.mesh_displacement("lid"), before + oscillation_offset(
         1e-4, 1e3, 1.0, (1, 0, 0), d.time - t_s), rtol=0, atol=1e-18)
     d.set_motion("lid", MeshMotion("fixed"))
@@ -311,6 +322,8 @@ def test_solve_then_advance_moves_the_bed():
     ref = Simulation(parse_scene(box_text(lid_motion=gallery.servo_motion_toml(
         target_force=0.5, max_velocity=0.05))))
     ref.advance(0.004)
+    # the same steps from the same state: the same arithmetic (measured equal to the bit); 1e-12 m
+    # is rounding of the 3 mm positions (~1e4 ulps), a bed that never moved is off by > 1e-5 m
     np.testing.assert_allclose(sim.dem.positions(), ref.dem.positions(), rtol=0, atol=1e-12)
 
 
@@ -333,16 +346,23 @@ def test_port_outputs_conductances_and_probes_agree_at_1e12_contrast(want_ports)
     sim.initialize()
     net = sim.network
     g = 1.0 / math.fsum(list(1.0 / net.G) + list(1.0 / net.wG))
-    assert net.G.max() / net.G.min() > 1e11
+    assert net.G.max() / net.G.min() > 1e11  # the contrast this test is about (contrast_chain)
     u = [0.0, 1.0]
     po = sim.port_outputs(u)
     row = sim.probe_values()
     Y = sim.port_conductances()
+    # Tellegen's current I = sum G dV dpsi / V is stationary in the potentials (the solve's error
+    # enters squared); left is the rounding of the drops that carry digits (eps of 1 V against
+    # the B contacts' 0.5 V), of 6 positive products and their sum, ~16 eps, and g's fsum of the
+    # rounded 1/G, ~6 eps: 1e-13 = 450 eps (measured <= 1 eps). The Kirchhoff sums gave 2.2e-5
     tol = 1e-13
+    # abs=0 / atol=0 throughout: relative bounds only, none of these values is near 0
     np.testing.assert_allclose(Y, [[g, -g], [-g, g]], rtol=tol, atol=0)
     for k, m in enumerate(("floor", "lid")):
+        # tol: above
         assert po.currents[k] == pytest.approx(row[f"{m}.current"], rel=tol, abs=0)
         assert po.currents[k] == pytest.approx((-g, g)[k], rel=tol, abs=0)
+    # tol: above
     assert po.power == pytest.approx(row["joule_power"], rel=tol, abs=0)
     assert po.power == pytest.approx(g, rel=tol, abs=0)
     assert po.resistance == pytest.approx(row["electric_resistance"], rel=tol, abs=0)
@@ -350,6 +370,7 @@ def test_port_outputs_conductances_and_probes_agree_at_1e12_contrast(want_ports)
     po = sim.port_outputs([0.0, 0.3])
     sim.set_electrodes([0.0, 0.3])
     row = sim.probe_values()
+    # tol: above (the superposed state is Tellegen's sum again)
     assert po.currents[1] == pytest.approx(row["lid.current"], rel=tol, abs=0)
     assert po.power == pytest.approx(row["joule_power"], rel=tol, abs=0)
 
@@ -408,11 +429,13 @@ def test_the_fmu_reports_the_full_state_at_1e12_contrast(tmp_path):
     sim.initialize()
     net = sim.network
     g = 1.0 / math.fsum(list(1.0 / net.G) + list(1.0 / net.wG))
-    assert net.G.max() / net.G.min() > 1e11
+    assert net.G.max() / net.G.min() > 1e11  # the contrast this test is about (contrast_chain)
     bed = testing.Slave(testing.build_once(tmp_path, None))
+    # bound: as in the test above (Tellegen's current, ~22 eps), and H u, a rounding more
     tol = 1e-13
     try:
         bed.init(scene_file=str(scene), **{"floor.voltage": 0.0, "lid.voltage": 1.0})
+        # tol: the bound above, for the full state and for the fast path below
         assert bed["lid.current"] == pytest.approx(g, rel=tol, abs=0)
         assert bed["floor.current"] == pytest.approx(-g, rel=tol, abs=0)
         assert bed["Y_lid_lid"] == pytest.approx(g, rel=tol, abs=0)
@@ -420,6 +443,7 @@ def test_the_fmu_reports_the_full_state_at_1e12_contrast(tmp_path):
         assert bed["Y_floor_lid"] == pytest.approx(-g, rel=tol, abs=0)
         bed.set(**{"lid.voltage": 0.3})
         bed.step(1e-3)
+        # tol: as above (0.3 and 0.09 add a rounding each)
         assert bed["lid.current"] == pytest.approx(0.3 * g, rel=tol, abs=0)
         assert bed["joule_power"] == pytest.approx(0.09 * g, rel=tol, abs=0)
         assert bed["electric_resistance"] == pytest.approx(1.0 / g, rel=tol, abs=0)

@@ -55,6 +55,8 @@ def test_percolation_phi_one_equals_single_material_bed(perc):
     ref = Simulation(make_scene(x, radius, meshes=meshes)).solve()  # copper only, group "all"
     G_ref = abs(ref.state.mesh_current[ref.state.mesh_ids.index("lid")]) / perc.VOLTAGE
     assert G_ref > 0
+    # the same network, both solved directly (256 spheres: auto), refined to 64 eps of the span;
+    # G from Tellegen's sum over ~800 contacts (pairwise, ~20 eps); 1e-9 catches a lost sphere
     assert G1 == pytest.approx(G_ref, rel=1e-9)
     assert floating == ref.state.floating_nodes
     assert 4.0 < z < 8.0  # the +-1 % radius spread leaves about 6 contacts per sphere
@@ -97,7 +99,7 @@ def test_compaction_scene_holds(comp):
     assert all(t1 - t0 == pytest.approx(0.02) for t0, t1, _, _ in h)
     assert h[-1][1] == pytest.approx(scene.simulation["duration"])
     assert len(scene.particles.radius) == 600
-    assert scene.conductivity.skin_distance == pytest.approx(1e-6)
+    assert scene.conductivity.skin_distance == pytest.approx(1e-6)  # a value read: approx's 1e-6
 
 
 @pytest.mark.slow
@@ -107,6 +109,8 @@ def test_compaction_resistance_falls_with_pressure(comp):
     assert len(settled) == 2
     lo, hi = settled
     for s in settled:  # the servo has settled on its target
+        # the servo's force oscillates about the target at the bed's contact stiffness while it
+        # holds; 20 % tells a settled hold from one not reached (the other target is 4x off)
         assert s["force"] == pytest.approx(s["target_force"], rel=0.2)
         assert math.isfinite(s["resistance"]) and s["resistance"] > 0
     assert hi["resistance"] < 0.9 * lo["resistance"]
@@ -225,6 +229,8 @@ def test_effective_conductivity_compaction_makes_z_the_better_conducting_axis(ef
     rows = effc.compaction(n=250, seed=4, strains=(0.0, 0.02, 0.04), fractions=(1.0,),
                          iterations=400)
     a = [r["anisotropy"] for r in rows]
+    # isotropic by construction at zero strain; a 250-sphere cell's fabric makes the three axes
+    # differ by its finite size (~1/sqrt(contacts across a face), some 10 %): 0.3 is 3x that
     assert a[0] == pytest.approx(1.0, abs=0.3)
     assert a[1] > a[0] and a[2] > a[1] > 1.05
     assert rows[2]["szz"] > rows[0]["szz"]  # harder z contacts conduct more
@@ -241,4 +247,6 @@ def test_effective_conductivity_cell_is_a_scene_the_cli_solves(effc, tmp_path, c
     d = json.loads(capsys.readouterr().out)
     x, r, L, _ = effc.packing(250, 4, 400)
     want = effc.solve_cell(x, r, np.full(3, L), np.ones(250, bool))["sigma"]
+    # the same cell and homogenisation (direct at 250 spheres, refined to rounding) through the
+    # CLI; the JSON keeps 17 digits: tens of eps apart at most, 1e-12 = 4500 eps
     np.testing.assert_allclose(d["effective_conductivity"], want, rtol=1e-12, atol=0)

@@ -476,6 +476,8 @@ def test_a_static_solve_of_the_bed_still_solves(tmp_path, capsys):
     import json
 
     out = json.loads(capsys.readouterr().out)
+    # a bracket, not a rounding bound: the base bed conducts (R finite), and a copper bed of a few
+    # spheres is far below 10 mOhm
     assert 0 < out["electric_resistance"] < 1e-2
 
 

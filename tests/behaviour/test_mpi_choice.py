@@ -67,7 +67,7 @@ def test_bench_electrics_runs_petsc_on_two_open_mpi_ranks_with_mpich_first(tmp_p
     monkeypatch.setenv("PATH", os.pathsep.join([str(hydra), os.environ.get("PATH", "")]))
     monkeypatch.setenv("MPI4PY_MPIABI", "mpich")
     lines = []
-    tol = 1e-7
+    tol = 1e-7  # the solver's stopping tolerance, a setting; row["error"] is certified to it
     out = electrics.run(2000, "petsc", tol=tol, ranks=(2,), warm_up=False,
                         log=lambda *a: lines.append(" ".join(map(str, a))))
     row = out["solvers"]["petsc_2_ranks"]

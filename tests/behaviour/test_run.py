@@ -37,6 +37,8 @@ def test_end_to_end_run_writes_probes_vtk_restart_and_continues(tmp_path):
     last = rows[-1]
     # the lid current balances the floor current; R = dV / I
     I = float(last["lid.current"])
+    # Tellegen's two-electrode current is +-I by construction and R a rounding of dV / I;
+    # probes.csv writes repr (exact): 1e-9 catches a current of another row
     assert I > 0 and float(last["floor.current"]) == pytest.approx(-I, rel=1e-9)
     assert float(last["electric_resistance"]) == pytest.approx(0.01 / I, rel=1e-9)
     assert (out / "particles.pvd").is_file() and (out / "run.png").is_file()

@@ -30,6 +30,9 @@ def test_fast_case_meets_its_thresholds(case):
     # refinement's floor, 64 eps of the span (electrics/system.py, _refine)
     assert r.gc["dV"] <= REFINE_FLOOR
     if r.analytic_error is not None:
+        # chains of <= 13 contacts of one order: the series sum and Tellegen's sum round by n eps
+        # each, ~30 eps (measured <= 0.7 eps); 1e-12 = 4500 eps. The random chain's 2000 terms
+        # over 6-12 decades are held to compare's thr_R by r.passed
         assert r.analytic_error <= 1e-12 or case.name.startswith("random chain")
 
 
@@ -40,6 +43,8 @@ def test_ngspice_is_the_weak_side_at_1e12_contrast():
     assert r.passed
     eps_kappa = np.finfo(float).eps * r.kappa
     assert 1e-3 * eps_kappa < r.ng["dV"] <= compare.C_SAFE * eps_kappa
+    # with the bracket above, ng dV >= 1e-3 eps kappa and kappa ~ the 1e12 contrast: 1e-6 of it
+    # is ~1000 eps, above GranuCond's floor of 64 eps
     assert r.gc["dV"] <= REFINE_FLOOR < 1e-6 * r.ng["dV"]
 
 
