@@ -145,9 +145,12 @@ def test_valid_scene_round_trips_with_seed_defaults_and_solves_to_analytic_resis
         10000, 1e-7, True, False, True, False)
 
     res = Simulation(scene).solve()
+    # the overlaps are differences of centres: eps |z| / delta = 4e-13 relative (z <= 3.5 mm,
+    # delta = 2 um), half that in a ~ sqrt(R delta) and so in G; the series solve adds rounding
+    # only: ~1e-12 in all, 1e-9 catches a wrong area law (a factor) or a contact lost
     assert res.electric_resistance == pytest.approx(r_an, rel=1e-9)
     i_lid = res.state.mesh_current[res.state.mesh_ids.index("lid")]
-    assert i_lid == pytest.approx(100.0 / r_an, rel=1e-9)
+    assert i_lid == pytest.approx(100.0 / r_an, rel=1e-9)  # as R above
     assert np.isnan(res.particle_potential[N])  # the isolated sphere floats
     assert res.heating_power is None  # heating off by default
 
@@ -162,8 +165,10 @@ def test_yes_no_strings_are_bools_and_heating_uses_beta(tmp_path):
     assert c.solve_system is True and c.use_heat_conduction_area is False
     assert scene.skin_distance() == 1e-4 and c.hypre_max_iterations == 50
     res = Simulation(scene).solve()
+    # one beta = 0.5 on every contact: the same 5 positive terms scaled, a few eps; 1e-12
     assert res.heating_power == pytest.approx(0.5 * res.joule_power, rel=1e-12)
     _, _, _, r_an = chain_geometry()
+    # the overlaps' rounding as in the first solve above, ~1e-12; twice for V^2 / R: 1e-9
     assert res.joule_power == pytest.approx(100.0 ** 2 / r_an, rel=1e-9)
 
 
@@ -180,6 +185,8 @@ def test_scale_and_particle_csv_columns_material_body_id(tmp_path):
     np.testing.assert_array_equal(scene.particles.body, 10 + np.arange(N + 1))
     assert list(scene.particles.material) == ["copper"] * (N + 1)
     lid_z = scene.meshes[1].triangles[:, :, 2]
+    # the STL's float32 in mm (2^-24 = 6e-8 relative), times 0.001: 1e-6 is 17x that, and a
+    # missing scale is 1e3 off
     assert np.allclose(lid_z, z_lid, rtol=1e-6)
     res = Simulation(scene).solve()
     # the mm lid sits within float32 rounding of z_lid: its overlap differs by < 1e-9 m

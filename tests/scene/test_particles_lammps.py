@@ -97,6 +97,10 @@ def test_lammps_dump_of_a_periodic_slab_gives_the_closed_form_resistance(tmp_pat
     assert scene.box["periodic"] == [True, True, False]
     assert scene.box["box_lo"] == gal.box["box_lo"] and scene.box["box_hi"] == gal.box["box_hi"]
     np.testing.assert_array_equal(scene.particles.x, gal.particles.x)  # %.17g round-trips
+    # the overlaps are differences of centres (and of periodic images, x + L): eps |x| / delta
+    # = 4e-13 relative (|x| <= 4.2 mm, delta = 2 um), half that in a ~ sqrt(R delta), so in G and
+    # R; the direct solve adds rounding (~20 eps): ~3e-13, 1e-10 catches a missing wrap contact
+    # (R 1.2x, the next test)
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-10)
 
 
@@ -108,6 +112,8 @@ def test_non_periodic_flags_lose_the_wrap_contacts_and_raise_the_resistance(tmp_
     R_open = Simulation(open_scene).solve().electric_resistance
     text = LAMMPS_DUMP.replace("ITEM: BOX BOUNDS pp pp ff", "ITEM: BOX BOUNDS ff ff ff")
     R_ff = resistance(write_scene(tmp_path, text))
+    # the same positions and contacts, no periodic image in either: the same overlaps and the
+    # same solve, rounding of the solves' sums only (~20 eps); 1e-12 = 4500 eps
     assert R_ff == pytest.approx(R_open, rel=1e-12)
     assert R_ff > 1.2 * R
 
@@ -141,6 +147,7 @@ def test_lammps_gzipped_run_picks_its_last_frame_or_the_asked_one(tmp_path, note
     first = load_scene(write_scene(tmp_path, text, name="bed_run.dump.gz", gz=True,
                                    keys="timestep = 0"))
     np.testing.assert_array_equal(first.particles.x, gal.particles.x)
+    # bound: the first test's (the overlaps' rounding, ~3e-13)
     assert Simulation(first).solve().electric_resistance == pytest.approx(R, rel=1e-10)
     (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
     with pytest.raises(SceneError, match=r"pairs.local: timestep 2 is not in the dump "
@@ -187,6 +194,7 @@ def test_unwrapped_coordinates_across_the_periodic_faces(tmp_path, notes):
     (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS)
     given = load_scene(write_scene(tmp_path, text, keys='contacts = "pairs.local"\n'
                                    'contact_columns = ["c_cl[1]", "c_cl[2]"]'))
+    # bound: the first test's, the unwrapped positions rounding twice more (above)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-9)
     _compare_given_with_search(given, searched, bitwise=False)
     assert "atoms wrapped into the periodic box" in notes.read()
@@ -206,6 +214,7 @@ def test_liggghts_dump_gzipped_in_cgs_units(tmp_path, notes):
     err = notes.read()
     assert "LIGGGHTS dump" in err and "lengths x 0.01 (length_scale)" in err
     assert "box bounds written" not in err  # the test writes them with %.17g
+    # bound: the first test's; the x 0.01 scale rounds each coordinate once more (eps |x|)
     assert Simulation(scene).solve().electric_resistance == pytest.approx(R, rel=1e-9)
     # the same file without the scale: a cm dump read as metres is refused by its UNITS item
     cgs = "ITEM: UNITS\ncgs\n" + text
@@ -262,6 +271,7 @@ def test_pair_local_contacts_of_lammps_equal_the_search(tmp_path, notes):
     assert "120 contacts used instead of the search" in notes.read()
     assert given.particles.pairs is not None
     _compare_given_with_search(given, searched)
+    # bound: the first test's (the same overlaps)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
 
 
@@ -278,6 +288,7 @@ def _compare_given_with_search(given, searched, bitwise=True):
     if bitwise:
         np.testing.assert_array_equal(a.G[ka], b.G[kb])
     else:  # shifted by whole periods: x_j + shift - x_i rounds differently
+        # by eps |x| against delta = 2 um: 4e-13 relative in the overlap, half that in G
         np.testing.assert_allclose(a.G[ka], b.G[kb], rtol=1e-9)
 
 
@@ -300,6 +311,7 @@ def test_pair_local_with_neighbour_pairs_and_duplicates_gives_the_searched_netwo
     err = notes.read()
     assert "124 pairs, 4 of them not touching" in err and "120 contacts used" in err
     _compare_given_with_search(given, searched)
+    # bound: the first test's (the same overlaps)
     assert Simulation(given).solve().electric_resistance == pytest.approx(R, rel=1e-10)
 
 
@@ -317,6 +329,8 @@ def test_the_network_is_built_on_the_given_contacts_not_on_a_search(tmp_path):
     given = load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys='contacts = "pairs.local"'))
     assert given.periodic_cell() is not None
     R_given = Simulation(given).solve().electric_resistance
+    # the open slab's contacts, none across a side: the same overlaps as R_open's, rounding of
+    # the solves' sums (~20 eps); 1e-12 = 4500 eps
     assert R_given == pytest.approx(R_open, rel=1e-12) and R_given > 1.2 * R
 
 
@@ -358,6 +372,8 @@ def test_fully_periodic_dump_gives_the_effective_conductivity_of_the_lattice(tmp
         'contactResistancePrefactor = 1.0\n\n[particles]\nfile = "cell.lammpstrj"\n'
         'material = "copper"\n\n[enable_electrical_conductivity]\nmeshes = []\n')
     e = Simulation(load_scene(tmp_path / "scene.toml")).effective_conductivity()
+    # the overlaps' rounding of the first test (~3e-13) and a direct solve of the cell; 1e-10
+    # catches a lost wrap contact
     np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-10)
 
 
@@ -427,6 +443,7 @@ def test_cli_solve_of_a_dump_scene(tmp_path, capsys):
     path = write_scene(tmp_path, LAMMPS_DUMP)
     assert main(["solve", str(path), "--json"]) == 0
     cap = capsys.readouterr()
+    # bound: the first test's (the JSON writes repr, exact)
     assert json.loads(cap.out)["electric_resistance"] == pytest.approx(R, rel=1e-10)
     assert "bed.dump: LAMMPS dump, timestep 0 (the last frame), 36 atoms" in cap.err
     assert "box pp pp ff" in cap.err
