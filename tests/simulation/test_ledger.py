@@ -69,8 +69,8 @@ def drive(sim: Simulation, h: float, n: int, t0: float = 0.0, v0: float = 0.5,
 def test_heat_is_the_host_integral_of_the_joule_power(dem_scene, frac, steps):
     """Windows of h = frac x the DEM step, not commensurate with it (1/3, 1/7.3: several windows
     per DEM step; 2.7, 13.3: several DEM steps per window, 13.3 across a chunk's re-solve),
-    the voltage ramping: stored + baths + owed = the host's sum of P h to 1e-10 (rounding of
-    sum C T at 293 K: ~1e-12 measured); before, heat steps of dt at the latest sources missed
+    the voltage ramping: stored + baths + owed = the host's sum of P h to the rounding of sum C T
+    (below); before, heat steps of dt at the latest sources missed
     1e-3-1e-2 (stored + baths alone, without the owed term, is that far off here too)."""
     sim = Simulation(load_scene(dem_scene))
     sim.initialize()
@@ -82,12 +82,23 @@ def test_heat_is_the_host_integral_of_the_joule_power(dem_scene, frac, steps):
     assert sim.solves - solves0 >= 2  # re-solves in the run (new sources while it runs)
     e = sim.energy_balance()
     assert e["baths"] > 0.0  # the floor bath takes heat: the ledger's bath term is exercised
+    # both are sums of <= 150 positive P (b - a), each difference of clocks ~n h rounding by
+    # eps n h: <= 2 n eps = 7e-14 relative; 1e-12
     assert e["joule_heat"] == pytest.approx(E_host, rel=1e-12)
     assert e["electric"] == pytest.approx(E_host, rel=1e-12)  # beta = 1
-    assert abs(e["stored"] + e["baths"] + e["owed"] - E_host) <= 1e-10 * E_host
+    # Where the bound comes from: stored = sum C T - sum C T0 cancels (C T = 263 J against a
+    # heat of ~0.1 J). Each heat step rounds every T by eps/2 |T|, n steps n eps/2 C T; the two
+    # pairwise sums of 500 C T round by ~log2(500) eps/2 C T each, 9 eps together; the Joule and
+    # bath sums are 1e-3 of C T. So the ledger closes to (n + 12) eps C T, a heat step per DEM
+    # step at most (measured 2..4 eps C T; a bound of 1e-10 of the heat is 2x to 4x the worst
+    # case here, and fails where the heat is smaller, as after 3 DEM steps below)
+    tol = (sim.dem.steps + 12) * np.finfo(float).eps * sim.thermal_energy()
+    assert abs(e["stored"] + e["baths"] + e["owed"] - E_host) <= tol
     # only the current partial DEM step is owed: the last power in effect (a re-solve after
     # the last chunk takes effect at the window's end) over sim.time - dem.time < dt
     P = powers[-1][1]
+    # sim.time - dem.time is a difference of clocks ~n dt: eps n dt absolute, so P eps n dt ~
+    # eps E_host absolute (450 of them); relative 1e-9 where the owed time is not tiny
     assert e["owed"] == pytest.approx(P * (sim.time - sim.dem.time), rel=1e-9, abs=1e-13 * E_host)
 
 
@@ -102,13 +113,18 @@ def test_owed_is_paid_on_the_next_heat_step(dem_scene):
     E = drive(sim, 2.5 * dt, 1, powers=powers)
     e = sim.energy_balance()
     assert sim.dem.steps == 2 and e["owed"] > 0.0
+    # 2.5 dt - 2 dt on the clocks: eps 2.5 dt against 0.5 dt, ~5 eps (measured 1 eps); 1e-9
+    # catches the owed time off by a DEM step or the power of another window
     assert e["owed"] == pytest.approx(powers[-1][1] * 0.5 * dt, rel=1e-9)
     # to the grid point 3 dt with the same voltage: the window's power held, then paid in full
     E += drive(sim, 0.5 * dt, 1, t0=2.5 * dt, v0=0.5, ramp=0.0)
     e = sim.energy_balance()
     assert sim.dem.steps == 3
+    # the clocks 2.5 dt + 0.5 dt and 3 dt differ by ~eps 3 dt: P eps 3 dt ~ eps E (450 of them)
     assert abs(e["owed"]) <= 1e-13 * E
-    assert abs(e["stored"] + e["baths"] - E) <= 1e-10 * E
+    # the ledger's bound of the first test, (n + 12) eps C T (1e-10 E was 2.3x the measured here)
+    tol = (sim.dem.steps + 12) * np.finfo(float).eps * sim.thermal_energy()
+    assert abs(e["stored"] + e["baths"] - E) <= tol
     assert CHUNK > 3  # (no re-solve check in between: the chunk is not over)
 
 
@@ -133,6 +149,8 @@ def test_static_path_is_exact_durations_bit_for_bit(static_bed_toml):
     assert np.array_equal(sim.temperatures(), ref.heat.T)
     e = sim.energy_balance()
     assert e["owed"] == 0.0
+    # the first test's (n + 12) eps C T, n = 12 heat steps (h < the stable step): 1.4e-12 J
+    # against 13.6 J of heat (1e-10 of it is 1e3x that)
     assert abs(e["stored"] + e["baths"] - e["joule_heat"]) <= 1e-10 * e["joule_heat"]
 
 
@@ -174,5 +192,9 @@ def test_solve_then_advance_heats_with_the_solved_sources(dem_scene):
     P = sim.solve([0.0, 0.5]).joule_power
     sim.advance(3e-7)  # 3.8 DEM steps of 7.85e-8 s: the re-solve after them counts from 3e-7
     e = sim.energy_balance()
+    # one power over clock differences ~3e-7 s: a few eps
     assert e["joule_heat"] == pytest.approx(P * 3e-7, rel=1e-12)
-    assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= 1e-10 * e["joule_heat"]
+    # the first test's (n + 12) eps C T: 3.6e-3 J of heat against C T = 263 J, where 1e-10 of
+    # the heat was 0.6 of what this very run measured (3.7 eps C T)
+    tol = (sim.dem.steps + 12) * np.finfo(float).eps * sim.thermal_energy()
+    assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= tol

@@ -39,6 +39,8 @@ def test_resolves_follow_the_neighbour_list_and_the_skin_distance():
     moved = np.linalg.norm(sim.dem.positions() - sim.policy.x_solved, axis=1).max()
     assert moved <= sc.skin_distance() + 1e-12 or sim.dem.n_builds == sim.policy.builds_solved
     r = sim.probe_values()
+    # Tellegen's two-electrode current is (I, -I) by construction (electrics/system.py); 1e-9
+    # holds for the Kirchhoff sums too, at this bed's contrast
     assert r["lid.current"] > 0 and math.isclose(r["lid.current"], -r["floor.current"],
                                                  rel_tol=1e-9)
 
@@ -52,9 +54,13 @@ def test_static_bed_takes_no_dem_step_and_changes_values_by_superposition():
     assert sim.solves == 1
     sim.set_electrode("lid", 3.0)
     assert sim.superpositions == 1
+    # R is the closed form of the intended overlaps; the centres' rounding moves each overlap by
+    # eps |z| / delta <= 6.6e-13 (z <= 5.5 mm, delta = 2 um), G by half that: <= 3.3e-13 with
+    # the superposition's roundings (measured 136 eps = 3e-14); 1e-12
     assert sim.probe_values()["lid.current"] == pytest.approx(3.0 / R, rel=1e-12)
     solves = sim.solves
     sim.set_electrode("lid", -2.0)  # the port basis exists: no solve at all
+    # bound: as above
     assert sim.solves == solves and sim.probe_values()["lid.current"] == pytest.approx(-2.0 / R,
                                                                                        rel=1e-12)
 
@@ -67,8 +73,10 @@ def test_static_bed_heats_up_by_its_joule_power():
     E0 = sim.thermal_energy()
     sim.advance(0.5)
     P = sim.result.heating_power
+    # the overlaps' rounding as above (<= 3.3e-13) twice over V^2 / R; 1e-10 (measured 1 eps)
     assert P == pytest.approx(0.01 ** 2 / R, rel=1e-10)
-    # adiabatic meshes: the energy rises by P t exactly
+    # adiabatic meshes: the energy rises by P t exactly, to the ledger's rounding (n + 12) eps
+    # C T (tests/simulation/test_ledger.py): n = 15 heat steps, C T = 37 P t: 2.2e-13 of P t
     assert sim.thermal_energy() - E0 == pytest.approx(P * 0.5, rel=1e-9)
 
 
@@ -98,6 +106,8 @@ voltage = 0.02
     r = sim.probe_values()
     assert r["lid.voltage"] == 0.02
     fresh = sim.system.solve(sim.values)
+    # superposition against a direct solve refined to 64 eps of the span: Tellegen's sums over
+    # the bed's contacts, ~20 eps; 1e-9 catches a superposition of the old voltage
     assert r["lid.current"] == pytest.approx(fresh.mesh_current[1], rel=1e-9)
 
 

@@ -43,16 +43,23 @@ def test_port_outputs_match_the_numpy_port_relation_and_the_probes(make):
     for _ in range(4):
         u = rng.normal(size=len(sim.values))
         po = sim.port_outputs(u.tolist())
-        # the plain-Python y = H u against numpy's matrix product on the same H
+        # the plain-Python y = H u against numpy's matrix product on the same H: k products
+        # summed in two orders, each within k eps/2 of |H| |u| (Higham, Thm 3.1; y may cancel,
+        # random u, so the bound is on that scale, not relative to y)
         y = sim.ports.H @ u
+        k = len(u)
+        tol = k * np.finfo(float).eps * (np.abs(sim.ports.H) @ np.abs(u))
         kind = sim.ports.is_voltage
         v, i = np.where(kind, u, y), np.where(kind, y, u)
-        np.testing.assert_allclose(po.outputs, y, rtol=1e-13, atol=1e-300)
-        np.testing.assert_allclose(po.voltages, v, rtol=1e-13, atol=1e-300)
-        np.testing.assert_allclose(po.currents, i, rtol=1e-13, atol=1e-300)
+        assert np.all(np.abs(po.outputs - y) <= tol)
+        assert np.all(np.abs(po.voltages - v) <= tol)
+        assert np.all(np.abs(po.currents - i) <= tol)
         mv, mi = sim.ports.mesh_values(u)
         assert np.array_equal(mv, po.voltages) and np.array_equal(mi, po.currents)
-        assert po.power == pytest.approx(float(np.dot(v, i)), rel=1e-12)
+        # sum V I of k products in two orders (k eps of |v| |i|), and the computed factor of each
+        # product (i_m of a voltage electrode, v_m of a current one) within tol_m times |u_m|
+        p_tol = k * np.finfo(float).eps * float(np.abs(v) @ np.abs(i)) + float(tol @ np.abs(u))
+        assert abs(po.power - float(np.dot(v, i))) <= p_tol
         # the full superposition of the same values: probes and Joule power agree
         ref = Simulation(_direct(make()), want_ports=True)
         ref.initialize()
@@ -60,6 +67,7 @@ def test_port_outputs_match_the_numpy_port_relation_and_the_probes(make):
         st = ref.result.state
         if len(u) == 2:
             a, b = st.mesh_ids
+            # H u against the full superposed state (direct solves): Tellegen's sums, ~20 eps
             assert po.resistance == pytest.approx(probes.electric_resistance(st, a, b), rel=1e-9)
         else:
             assert math.isnan(po.resistance)
@@ -86,6 +94,8 @@ def test_set_electrodes_is_one_superposition_and_equals_set_electrode():
     b = _solved(gallery.cubic_lattice(voltage=0.3)[0])
     b.set_electrode("floor", 0.1)
     b.set_electrode("lid", -0.2)
+    # the same basis superposed, 2 products; no cancellation here (Y_lf = -Y_ll with u of
+    # opposite signs): a few eps relative, 1e-12 = 4500 eps
     np.testing.assert_allclose(a.result.state.mesh_current, b.result.state.mesh_current,
                                rtol=1e-12)
     with pytest.raises(SceneError, match="1 electrode values for the 2 electrodes floor, lid"):
@@ -155,7 +165,7 @@ def test_servo_mesh_is_the_press_of_the_default_scene():
     """The compaction summary reports the load on the first servo mesh: the die's lid, on its
     stated area (pi 5 mm^2 = 7.854e-5 m^2); a scene without a servo has none."""
     mesh, area = gallery.default_scene().servo_mesh()
-    assert mesh == "lid" and area == pytest.approx(7.854e-5)
+    assert mesh == "lid" and area == pytest.approx(7.854e-5)  # the file's number, read back
     assert gallery.cubic_lattice()[0].servo_mesh() == (None, None)
 
 

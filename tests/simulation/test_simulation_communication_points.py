@@ -97,10 +97,10 @@ def test_a_run_cut_into_small_advances_shows_the_packing_and_closes_its_ledger()
     """The poured, heated box under a servo lid (heat steps every 10 DEM steps), advanced in
     0.1 ms pieces (4 DEM steps, a twelfth of a re-solve chunk of 50) and in one piece: the DEM is
     the same bit for bit (the mechanics does not see the cut); each piece ends on the packing's
-    network; the ledger of both closes, stored + baths + owed = Joule heat to 1e-10 (rounding of
-    sum C T at 293 K, as tests/simulation/test_ledger.py derives). The Joule heat itself is
-    piecewise constant between re-solves, so a run re-solved at every piece's end integrates it
-    more finely (documented in docs/architecture.md, re-solves)."""
+    network; the ledger of both closes, stored + baths + owed = Joule heat to the rounding of
+    sum C T at 293 K, (n + 12) eps C T (tests/simulation/test_ledger.py derives it). The Joule
+    heat itself is piecewise constant between re-solves, so a run re-solved at every piece's end
+    integrates it more finely (documented in docs/architecture.md, re-solves)."""
     text = scene_text(0.004, lid_motion=SERVO)
     a = Simulation(parse_scene(text))
     a.advance(0.004)
@@ -111,7 +111,9 @@ def test_a_run_cut_into_small_advances_shows_the_packing_and_closes_its_ledger()
     assert np.array_equal(a.dem.positions(), b.dem.positions())
     for sim in (a, b):
         e = sim.energy_balance()
-        assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= 1e-10 * e["joule_heat"]
+        # bound: the docstring's; a heat step per DEM step counted (they come every 10)
+        tol = (sim.dem.steps + 12) * np.finfo(float).eps * sim.thermal_energy()
+        assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= tol
     ra, rb = a.probe_values(), b.probe_values()
     assert rb["electric_resistance"] == ra["electric_resistance"]  # the same packing, solved
 
