@@ -70,12 +70,19 @@ def test_json_matches_the_analytic_chain(tmp_path, capsys):
     assert set(s["solver"]) >= {"method", "iterations", "residual", "power_balance"}
     I = V_LID / ex["R"]
     assert s["meshes"]["lid"]["voltage"] == V_LID and s["meshes"]["floor"]["voltage"] == 0.0
+    # R is the closed form of the intended overlaps: the centres' rounding moves each overlap by
+    # eps |z| / delta <= 5e-13 (z <= 4.5 mm, delta = 2 um), G by half that, and the lid's float32
+    # plate is in ex["gl"] itself; the direct solve and the JSON (repr) add rounding: ~3e-13 in
+    # all, 1e-9 catches a lost contact or a wrong area law
     assert s["meshes"]["lid"]["current"] == pytest.approx(I, rel=1e-9)
     assert s["meshes"]["floor"]["current"] == pytest.approx(-I, rel=1e-9)
     assert s["electric_resistance"] == pytest.approx(ex["R"], rel=1e-9)
     assert s["joule_power"] == pytest.approx(V_LID * I, rel=1e-9)
     assert s["floating_particles"] == 1
     assert isinstance(s["solver"]["method"], str) and s["solver"]["iterations"] >= 1
+    # a refined direct solve's checks are rounding-level (residual: 64 eps of the span at most,
+    # power balance: sums of a few positive terms); 1e-10 is far above both and far below the
+    # 1e-7 an iterative solve stopped at its tolerance would show
     assert s["solver"]["residual"] < 1e-10 and abs(s["solver"]["power_balance"]) < 1e-10
 
 
@@ -84,6 +91,8 @@ def test_solver_override_agrees(tmp_path, capsys, solver):
     path, ex = chain(tmp_path)
     s = run_json(capsys, path, "--solver", solver)
     assert s["solver"]["method"] == solver
+    # CG stops when its error estimate is below 1e-7 of the span (hypre_convergence_tolerance);
+    # on a 5-sphere chain the true error is within a small factor of it: 1e-6
     assert s["electric_resistance"] == pytest.approx(ex["R"], rel=1e-6)
 
 
@@ -94,6 +103,7 @@ def test_summary_prints_meshes_and_resistance(tmp_path, capsys):
     assert f"electric resistance  {ex['R']:.6g} Ohm" in out
     lid = next(line for line in out.splitlines() if line.strip().startswith("lid"))
     v, i = map(float, lid.split()[1:3])
+    # the summary prints 9 significant digits (cli: .9g): <= 5e-9 relative, twice that
     assert v == V_LID and i == pytest.approx(V_LID / ex["R"], rel=1e-8)
     assert "floating         1 particles" in out
 
@@ -118,7 +128,10 @@ def test_out_dir_writes_consistent_networks(tmp_path, capsys):
     assert np.all((chain_pot >= 0.0) & (chain_pot <= V_LID))
     # V_k = I (1/G_floor + k/G_pair): the potential rises linearly up the chain
     expect = I * (1 / ex["gf"] + np.arange(N) / ex["gp"])
+    # the closed form's overlap rounding (first test, ~3e-13) and the solve's 64 eps of the
+    # 100 V span against potentials >= 16 V; 1e-9
     np.testing.assert_allclose(chain_pot, expect, rtol=1e-9)
+    # the same expression the CSV's %.17g carried in and the output writes back: 4.5 eps slack
     np.testing.assert_allclose([float(p["z"]) for p in parts[:N]],
                                R - DW + np.arange(N) * (2 * R - DELTA), rtol=1e-15)
 
@@ -127,7 +140,9 @@ def test_out_dir_writes_consistent_networks(tmp_path, capsys):
     assert sorted((int(p["id_i"]), int(p["id_j"])) for p in pairs) == [
         (k, k + 1) for k in range(N - 1)]
     for p in pairs:
+        # G of the overlap from centre differences: <= 2.5e-13 relative (first test); 1e-12
         assert float(p["electricConductance"]) == pytest.approx(ex["gp"], rel=1e-12)
+        # the current: as the first test's, 1e-9
         assert float(p["electricCurrent"]) == pytest.approx(I, rel=1e-9)
         i, j = int(p["id_i"]), int(p["id_j"])
         # signed current from i to j is G (V_i - V_j)
@@ -143,10 +158,12 @@ def test_out_dir_writes_consistent_networks(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     for m, g in (("floor", ex["gf"]), ("lid", ex["gl"])):
         total = sum(float(w["signed_current"]) for w in by_mesh[m])
+        # one contact per mesh: its Kirchhoff current against Tellegen's, the potentials' 64 eps
+        # of the 100 V span over a drop >= 16 V, <= 1e-13; 1e-12, and G as above
         assert total == pytest.approx(summary["meshes"][m]["current"], rel=1e-12)
         assert float(by_mesh[m][0]["electricConductance"]) == pytest.approx(g, rel=1e-12)
     lid_total = sum(float(w["signed_current"]) for w in by_mesh["lid"])
-    assert lid_total == pytest.approx(I, rel=1e-9)
+    assert lid_total == pytest.approx(I, rel=1e-9)  # the first test's bound
     # the wall current into sphere N-1 is G_lid (V_lid - V_{N-1})
     assert lid_total == pytest.approx(ex["gl"] * (V_LID - chain_pot[-1]), rel=1e-9)
 
@@ -216,8 +233,11 @@ def test_seed_examples_current_and_voltage_driving_are_linear(capsys):
     # seed_voltage: floor 0 V, lid 100 V
     assert sv["meshes"]["floor"]["voltage"] == 0.0 and sv["meshes"]["lid"]["voltage"] == 100.0
     i_v = sv["meshes"]["lid"]["current"]
+    # Tellegen's two-electrode currents are (I, -I) by construction
     assert i_v > 0 and sv["meshes"]["floor"]["current"] == pytest.approx(-i_v, rel=1e-9)
     r_bed = sv["electric_resistance"]
+    # R is dV / I, P = V I of the same sums: a rounding or two each (1e-12 = 4500 eps); 1e-9
+    # for the power catches a heat taken from another state
     assert r_bed == pytest.approx(100.0 / i_v, rel=1e-12)
     assert sv["probes"]["R_bed"] == pytest.approx(r_bed, rel=1e-12)
     assert sv["joule_power"] == pytest.approx(100.0 * i_v, rel=1e-9)
@@ -232,14 +252,18 @@ def test_seed_examples_current_and_voltage_driving_are_linear(capsys):
     assert r_lower < r_bed < 2 * r_nominal
     # seed_current: floor 0 V, lid current 1e-5 A
     i_c = sc["meshes"]["lid"]["current"]
+    # the prescribed value itself; the floor's is the Kirchhoff sum over its 50 contacts of a
+    # solve whose current row is met to the refinement floor (64 eps of the span): ~1e-13
     assert i_c == pytest.approx(1e-5, rel=1e-12)
     assert sc["meshes"]["floor"]["current"] == pytest.approx(-1e-5, rel=1e-9)
     assert sc["meshes"]["floor"]["voltage"] == 0.0
-    # linearity: V_lid = I R with R from the voltage example
+    # linearity: V_lid = I R with R from the voltage example (two direct solves of one network,
+    # each refined to 64 eps of its span: ~1e-13 apart; 1e-9)
     assert sc["meshes"]["lid"]["voltage"] == pytest.approx(1e-5 * r_bed, rel=1e-9)
     assert sc["electric_resistance"] == pytest.approx(r_bed, rel=1e-9)
     assert sc["joule_power"] == pytest.approx(1e-10 * r_bed, rel=1e-9)
     for s in (sv, sc):
+        # rounding-level checks of refined direct solves, as in the chain's test
         assert s["solver"]["residual"] < 1e-9 and abs(s["solver"]["power_balance"]) < 1e-9
         assert not any(math.isnan(v) for v in (s["electric_resistance"], s["joule_power"]))
 
@@ -322,6 +346,7 @@ def test_fmu_build_cross_check_writes_a_valid_layout_of_the_chain(tmp_path, caps
     assert validate_repo(str(xc)) == (1, 0, [])
     head, *rows = (ln.split(",") for ln in (folder / "scene_ref.csv").read_text().splitlines())
     k = head.index('"electric_resistance"')
+    # the closed form's bound of the first test (the reference CSV writes repr)
     assert [float(r[k]) for r in rows] == pytest.approx([ex["R"]] * len(rows), rel=1e-9)
 
 

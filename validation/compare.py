@@ -242,6 +242,9 @@ def run_case(case: Case, runner: str = "auto", *, with_spice: bool = True,
         if not geometry_error <= tol:
             out.failures.append(f"GranuCond bed resistance off the geometric formula by "
                                 f"{geometry_error:.2e} > {tol:.2e}")
+    # a floating cluster has no source: tied to 0 V through rshunt only, Sparse solves it to 0
+    # up to rounding against the span (eps-level); 1e-12 of the span is 4500 eps, and a cluster
+    # the netlist left joined to the driven nodes sits at O(1) of it
     if gvn.get("floating_V", 0.0) > 1e-12:
         out.failures.append(f"ngspice floating nodes not at 0 V with rshunt: {gvn['floating_V']:.2e}")
     if refused:

@@ -89,7 +89,7 @@ def run_one(size: str, seed: int, engine: str, rolling: bool = True) -> dict:
         rows.append((p["time"], p["lid.fz"], p["lid.z"], p["electric_resistance"]))
     wall = time.perf_counter() - t0
     a = np.array(rows)
-    hold = a[:, 0] >= end - 0.25 * (end - start) - 1e-12
+    hold = a[:, 0] >= end - 0.25 * (end - start) - 1e-12  # 1e-12 s: far above the clocks' eps t
     out = {"engine": engine, "seed": seed, "seconds": wall, "steps": sim.dem.steps,
            "time": a[:, 0].tolist(), "pressure": (a[:, 1] / area).tolist(),
            "R_t": a[:, 3].tolist(),

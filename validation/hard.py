@@ -93,17 +93,23 @@ def near_zero_areas(runner="auto", with_spice=True) -> HardResult:
         st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
         e_gc = abs(-st.current[0] * R - 1.0)  # current n0 -> n1 is negative (lid at 1 V)
         em_gc = abs(st.mesh_current[1] * R - 1.0)  # the lid current against 1/R itself
+        # the small contact carries the whole volt: its drop rounds by eps/2 of 1 V, G dV and
+        # I R once each, R is fsum-exact: ~2 eps; 1e-14 = 45 eps. The lid current I = P / dV
+        # adds the power's sum of 3 positive terms and the division: 1e-12 = 4500 eps (a
+        # Kirchhoff sum at the lid keeps no digit here)
         ok &= r.passed and e_gc <= 1e-14 and st.floating_nodes == 1
         if not em_gc <= 1e-12:  # GranuCond states I = P / dV is exact here
             issues.append("lid current")
         d = (f"G={g_small:g} S: small-contact current |I R - 1| GranuCond {e_gc:.1e}; lid "
-             f"current |I R - 1| GranuCond {em_gc:.1e}" + ("" if em_gc <= 1e-12 else " FAIL"))
+             f"current |I R - 1| GranuCond {em_gc:.1e}"
+             + ("" if em_gc <= 1e-12 else " FAIL"))  # the lid's bound above
         if with_spice:
             nl = netlist.build_netlist(net, ["voltage", "voltage"], [0.0, 1.0])
             res = spice.run(nl.text, runner)
             I_ng = (res.voltages["n1"] - res.voltages["n0"]) / nl.R[0]
             e_ng = abs(I_ng * R - 1.0)
             em_ng = abs(-res.currents[nl.vsources[1]] * R - 1.0)  # MNA branch current
+            # the same few roundings of the small contact's drop as GranuCond's (45 eps)
             ok &= e_ng <= 1e-14 and "n3" not in res.voltages
             d += f"; ngspice small-contact {e_ng:.1e}, lid i(V) {em_ng:.1e}"
         ok &= not r.failures
@@ -124,8 +130,10 @@ def floating_electrode() -> HardResult:
     st = res.state
     v_far, i_far = st.mesh("far")
     v_probe, i_probe = st.mesh("probe")
+    # R is the chain's closed form of the intended overlaps: the centres' rounding moves each by
+    # eps |z| / delta (<= 5.4e-13 at z <= 4.5 mm, delta = 2 um), G by half that: <= 2.7e-13
     ok = (i_far == 0.0 and v_far == 5.0 and math.isnan(v_probe) and i_probe == 0.0
-          and abs(st.mesh("lid")[1] * R - 1.0) < 1e-12)
+          and abs(st.mesh("lid")[1] * R - 1.0) < 1e-12)  # 1e-12: 3.7x the bound above
     nl = netlist.build_netlist(Simulation(sc))
     ok &= nl.mesh_names[3] == "" and "V2 e2 0 DC 5.0" in nl.text
     detail = (f"voltage plate touching nothing: {v_far:g} V, {i_far:g} A; zero-current plate "
@@ -214,6 +222,10 @@ def servo_overshoot(n=300) -> HardResult:
         worst_bal = max(worst_bal, res.state.current_balance)
         checked += 1
     overshoot = fmax / 0.5 - 1.0
+    # cg_amg stops when its error estimate (the preconditioned correction) is below 1e-7 of the
+    # 1 V span; the true error is at most that over 1 - rho for the AMG cycle's contraction
+    # factor rho (M^-1 A >= 1 - rho): 1e-6 allows rho up to 0.9. Two voltage electrodes: the
+    # currents are Tellegen's (I, -I), balanced to rounding, 1e-9 a loose bound of it
     ok = checked > 10 and worst <= 1e-6 and worst_bal <= 1e-9 and overshoot > 0.1
     return HardResult("bed where a servo overshoots", ok, "solved",
                       f"{n} spheres, lid force peaks {overshoot:.0%} above its 0.5 N target; "

@@ -231,6 +231,8 @@ def on_grid(t, x, grid):
     """x at the times of grid (every run lands on them: exact matches, within 1e-9 of a step)."""
     idx = np.searchsorted(t, grid - 1e-12 * max(grid[-1], 1e-30))
     idx = np.clip(idx, 0, len(t) - 1)
+    # a run's points land on the grid to the rounding of its clock (eps t, ~1e-16 of a step
+    # here); 1e-9 of a step still tells a landing from a neighbouring point a step away
     if np.max(np.abs(t[idx] - grid)) > 1e-9 * (grid[1] - grid[0]):
         raise AssertionError("a run did not land on the comparison grid")
     return x[idx]

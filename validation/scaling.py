@@ -37,6 +37,7 @@ def families(big=False):
 def point(case, runner="shared"):
     net = case.net
     t = time.perf_counter()
+    # tol: the solver's setting (a factorisation is refined to rounding whatever it is)
     st = ElectricSystem(net, case.kinds, solver="direct", tol=1e-12).solve(case.values)
     t_gc = time.perf_counter() - t
     nl = netlist.build_netlist(net, case.kinds, case.values)
