@@ -83,7 +83,8 @@ def test_percolation_sweep_monotone_and_spanning(perc):
 def test_percolation_threshold_interpolates(perc):
     rows = [dict(family="f", phi=p, spans=s) for p, s in
             [(0.1, 0), (0.1, 0), (0.2, 0), (0.2, 1), (0.3, 1), (0.3, 1)]]
-    # span fraction 0, 0.5, 1: the threshold is where it first reaches 1/2
+    # span fraction 0, 0.5, 1: the threshold is where it first reaches 1/2 (a linear
+    # interpolation: a few roundings, within approx's 1e-6)
     assert perc.threshold(rows, "f") == pytest.approx(0.2)
     rows = [dict(family="f", phi=p, spans=s) for p, s in [(0.1, 0), (0.3, 1)]]
     assert perc.threshold(rows, "f") == pytest.approx(0.2)
@@ -96,6 +97,7 @@ def test_compaction_scene_holds(comp):
     scene = load_scene(comp.SCENE)
     h = comp.holds(scene)
     assert [p for _, _, p, _ in h] == [5e3, 1e4, 2e4, 4e4, 8e4]
+    # differences of the scene's times: a rounding each, within approx's 1e-6
     assert all(t1 - t0 == pytest.approx(0.02) for t0, t1, _, _ in h)
     assert h[-1][1] == pytest.approx(scene.simulation["duration"])
     assert len(scene.particles.radius) == 600

@@ -33,6 +33,8 @@ def test_end_to_end_run_writes_probes_vtk_restart_and_continues(tmp_path):
               "temperature_mean", "temperature_max", "solves"):
         assert c in cols, c
     times = [float(r["time"]) for r in rows]
+    # the clock after n DEM steps rounds by <= n eps/4 relative (a running sum); approx's 1e-6
+    # is far above it and far below a row a step off
     assert times[0] == 0.0 and times[-1] == pytest.approx(0.006) and len(rows) == 4
     last = rows[-1]
     # the lid current balances the floor current; R = dV / I
@@ -56,7 +58,7 @@ def test_end_to_end_run_writes_probes_vtk_restart_and_continues(tmp_path):
     assert cli_main(["run", str(path), "--out", str(out), "--quiet", "--restart",
                      str(out / "restart.granucond")]) == 0
     rows2 = list(csv.DictReader(open(out / "probes.csv")))
-    assert float(rows2[-1]["time"]) == pytest.approx(0.01)
+    assert float(rows2[-1]["time"]) == pytest.approx(0.01)  # the clock's rounding, as above
     assert rows2[: len(rows)] == rows
 
 

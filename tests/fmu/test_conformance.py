@@ -75,6 +75,7 @@ def test_cross_check_layout_of_a_scene_fmu_passes_fmpy_validation(static_bed_fmu
                                         log=lambda *_: None)
     model = heat_scene.stem
     out = assert_layout(folder, model, static_bed_fmu)
+    # the clock after 100 steps: <= n eps/4 relative, within isclose's 1e-9
     assert out["time"][0] == 0.0 and math.isclose(out["time"][-1], 0.1)
     assert len(out["time"]) == 101
     assert "electric_resistance" in out and min(out["lid.current"]) > 0.0
@@ -112,7 +113,7 @@ def test_cross_check_layout_of_the_default_scene_passes_fmpy_validation(tmp_path
     folder = cross_check().write_layout(fmu, tmp_path / "xc", model="GranuCond",
                                         scene=_default_scene(), log=lambda *_: None)
     out = assert_layout(folder, "GranuCond", fmu)
-    assert math.isclose(out["time"][-1], 0.12) and len(out["time"]) == 61
+    assert math.isclose(out["time"][-1], 0.12) and len(out["time"]) == 61  # the clock, as above
     # the lid closes the bed: open at the start, conducting at the end
     assert out["lid.current"][0] == 0.0 and out["lid.current"][-1] > 0.0
 

@@ -167,6 +167,7 @@ def test_simulate_fmu_with_inputs(fmu_path, scenes):
     assert np.allclose(res["electric_resistance"], res["electric_resistance"][0], rtol=1e-15,
                        atol=0)
     T = res["temperature_mean"]
+    # the mean of equal 293.15 K: its pairwise sum's rounding (~9 eps/2), within approx's 1e-6
     assert T[0] == pytest.approx(293.15) and T[-1] > T[0]  # the bed heats
     # the mean of 500 temperatures may exceed their max by its pairwise sum's rounding,
     # ~9 eps/2 of 293 K = 3e-13 K
@@ -506,6 +507,7 @@ def test_c_host_example_builds_and_runs(fmu_path, tmp_path):
     rows = r.stdout.splitlines()
     assert rows[0].startswith("time [s],lid.voltage [V],lid.current [A]")
     table = np.array([[float(x) for x in row.split(",")] for row in rows[1:]])
+    # the host's clock, a sum of 12 steps, printed %.10g: <= 5e-10 relative, within approx's 1e-6
     assert table.shape == (13, 4) and table[-1, 0] == pytest.approx(0.12)
     bed = testing.Slave(fmu_path, "c_host_reference")
     try:

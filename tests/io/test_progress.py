@@ -26,7 +26,8 @@ def test_eta_numbers():
     p = Progress(2.0, stream=io.StringIO(), clock=c)
     c.now += 10.0
     p.update(0.5)
-    # 0.5 s simulated in 10 s wall: 0.05 s/s, 1.5 s left -> 30 s
+    # 0.5 s simulated in 10 s wall: 0.05 s/s, 1.5 s left -> 30 s (approx's default 1e-6: a few
+    # roundings of the quotients here)
     assert p.last["elapsed"] == pytest.approx(10.0)
     assert p.last["eta"] == pytest.approx(30.0)
     assert p.last["fraction"] == pytest.approx(0.25)
