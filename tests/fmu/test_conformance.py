@@ -59,6 +59,7 @@ def assert_layout(folder, model, fmu):
     # two-terminal bed (floor at 0 V). Bound: the network solver's relative tolerance, 1e-7
     v_lid = next(float(v.start) for v in md.modelVariables if v.name == "lid.voltage")
     for i_f, i_l, p in zip(out["floor.current"], out["lid.current"], out["joule_power"]):
+        # bound: the solver tolerance above (the reference CSV rounds far finer)
         assert abs(i_f + i_l) <= 1e-7 * abs(i_l)
         assert abs(p - v_lid * i_l) <= 1e-7 * abs(p)
     return out
@@ -74,6 +75,7 @@ def test_cross_check_layout_of_a_scene_fmu_passes_fmpy_validation(static_bed_fmu
                                         log=lambda *_: None)
     model = heat_scene.stem
     out = assert_layout(folder, model, static_bed_fmu)
+    # the clock after 100 steps: <= n eps/4 relative, within isclose's 1e-9
     assert out["time"][0] == 0.0 and math.isclose(out["time"][-1], 0.1)
     assert len(out["time"]) == 101
     assert "electric_resistance" in out and min(out["lid.current"]) > 0.0
@@ -111,7 +113,7 @@ def test_cross_check_layout_of_the_default_scene_passes_fmpy_validation(tmp_path
     folder = cross_check().write_layout(fmu, tmp_path / "xc", model="GranuCond",
                                         scene=_default_scene(), log=lambda *_: None)
     out = assert_layout(folder, "GranuCond", fmu)
-    assert math.isclose(out["time"][-1], 0.12) and len(out["time"]) == 61
+    assert math.isclose(out["time"][-1], 0.12) and len(out["time"]) == 61  # the clock, as above
     # the lid closes the bed: open at the start, conducting at the end
     assert out["lid.current"][0] == 0.0 and out["lid.current"][-1] > 0.0
 
