@@ -104,6 +104,11 @@ class ElectricBed:
         # state (result): made when read (catch_up) or by the next finish
         self.state_behind = False
         self.port_power = (0.0, 0.0)  # (sum V I, Joule heat) [W] of the values it set
+        # the network and power (sum V I, Joule heat) [W] whose state heats the particles: a
+        # communication point's solve reports the packing there (observe) but feeds no heat, so
+        # that the heat does not depend on how time is cut (Simulation._advance_dem)
+        self.fed_network = None
+        self.fed_power = (0.0, 0.0)
 
     # --- the network ---------------------------------------------------------------------------
     def set_network(self, net: ContactNetwork) -> None:
@@ -150,8 +155,9 @@ class ElectricBed:
             self.timings["solve"] += time.perf_counter() - t
         return self.ports
 
-    def solve_current(self) -> None:
-        """Solve the network for the current values (from the port basis when it is kept)."""
+    def solve_current(self, *, feed: bool = True) -> None:
+        """Solve the network for the current values (from the port basis when it is kept);
+        feed=False: the result is reported but the heat sources and fed power stay (finish)."""
         if self.want_ports:
             state = self.ensure_ports().state(self.values)
         else:
@@ -159,16 +165,17 @@ class ElectricBed:
             state = self.system.solve(self.values, x0=self.warm)
             self.solves += 1
             self.timings["solve"] += time.perf_counter() - t
-        self.finish(state)
+        self.finish(state, feed=feed)
 
     def superpose(self) -> None:
         """The state of the current values on the unchanged network, from its port basis."""
         self.finish(self.ensure_ports().state(self.values))
         self.superpositions += 1
 
-    def finish(self, state: ElectricState) -> None:
-        """Result, heating and heat sources of a new electric state."""
-        self.account()
+    def finish(self, state: ElectricState, *, feed: bool = True) -> None:
+        """Result, heating and (feed) heat sources and fed power of a new electric state."""
+        if feed:
+            self.account()  # the power in effect so far (it changes now)
         net = self.network
         n_particles = len(self.scene.particles.radius)
         pot = np.full(n_particles, np.nan)
@@ -188,7 +195,10 @@ class ElectricBed:
                              probes=probes.evaluate(self.scene.calculate, state),
                              timings=dict(self.timings))
         self.state_behind = False
-        self.heat_sources(qp)
+        if feed:
+            self.fed_network = net
+            self.fed_power = (float(self.result.joule_power), float(heat or 0.0))
+            self.heat_sources(qp)
 
     # --- electrode values ----------------------------------------------------------------------
     def check_values(self, values) -> np.ndarray:
@@ -252,7 +262,7 @@ class ElectricBed:
             return 0.0, 0.0
         if self.state_behind:  # set_port_values' values: the port power, the form's heat
             return self.port_power
-        return float(res.joule_power), float(res.heating_power or 0.0)
+        return self.fed_power
 
     def mesh_values(self):
         """(voltages [V], currents [A]) of the electrodes now."""
@@ -298,6 +308,11 @@ class ElectricBed:
                 if getattr(res, k) is not None:
                     arrays[f"result/{k}"] = getattr(res, k)
             d["result"] = r
+        if self.fed_network is not None:
+            fed = {"power": [float(x) for x in self.fed_power]}
+            if self.fed_network is not self.network:  # a communication point's network reported
+                fed["network"] = put("fnet/", self.fed_network)
+            d["fed"] = fed
         if self.ports is not None:
             metas, a = self.ports.export_state()
             arrays.update({"ports/" + k: v for k, v in a.items()})
@@ -342,11 +357,30 @@ class ElectricBed:
             if self.network is None:
                 reader.fail("holds an electric result without its network")
             self.result = self._import_result(v(d, "result", dict, "sim"), reader, network)
+        self._import_fed(d, reader, network)
         if "ports" in d:
             if self.system is None:
                 reader.fail("holds a port basis without its network")
             self.ports = PortRelation.import_state(from_plain(v(d, "ports", list, "sim")),
                                                    reader.sub("ports/"), self.system)
+
+    def _import_fed(self, d: dict, reader, network) -> None:
+        """The fed network and power of `export_state` (a state without them, of an older
+        GranuCond: the current network and the result's power, as that GranuCond heated)."""
+        self.fed_network = self.network
+        res = self.result
+        self.fed_power = ((float(res.joule_power), float(res.heating_power or 0.0))
+                          if res is not None else (0.0, 0.0))
+        if "fed" not in d:
+            return
+        fed = reader.value(d, "fed", dict, "sim")
+        power = reader.value(fed, "power", list, "fed")
+        if len(power) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x)
+                                      for x in power):
+            reader.fail(f"fed power {power!r} is not two finite numbers [W]")
+        self.fed_power = (float(power[0]), float(power[1]))
+        if "network" in fed:
+            self.fed_network = network(reader.value(fed, "network", dict, "fed"), "fnet/")
 
     def _import_result(self, rd: dict, reader, network) -> Result:
         n = len(self.scene.particles.radius)

@@ -13,10 +13,14 @@ resistivity has moved more than `resistivity_tolerance` (relative) since they we
 A change of electrode values on an unchanged network is not a re-solve: the port relation gives it
 by superposition (electrics/ports.py).
 
-These triggers are checked on the DEM's grid, every CHUNK steps counted from step 0 (simulation.py
-`_advance_dem`). At a communication point (an FMU step's end, a probes row, a restart file) the
-network is built and solved again whenever the DEM has stepped since the last build (steps_solved),
-whatever the triggers say: the outputs there are those of the packing there.
+The triggers are measured against the network that heats the particles (the reference: the last
+build whose solve fed the heat sources, `fed`) and checked on the DEM's grid only, every CHUNK
+steps counted from step 0 (simulation.py `_advance_dem`), so that the solves that heat, and with
+them the heat, do not depend on how a host or a run cuts time. At a communication point (an FMU
+step's end, a probes row, a restart file) the network is built and solved again whenever the DEM
+has stepped since the last build (steps_built), whatever the triggers say: the outputs there are
+those of the packing there. That solve is reported, not fed: it heats only when a host's new
+electrode values are then set on it (a change the host makes, at its time).
 """
 
 from __future__ import annotations
@@ -34,10 +38,16 @@ class ResolvePolicy:
         self.skin_distance = skin_distance  # [m]
         self.electrode_ids = list(electrode_ids)
         self.resistivity = resistivity  # network.resistivity.ResistivityCoupling, or None
-        self.x_solved = None  # particle centres at the last build [m]
+        # the reference, the build that heats: particle centres [m], neighbour-list builds,
+        # contact signature and DEM steps (None: unknown, a static bed) at that build
+        self.x_solved = None
         self.builds_solved = -1
         self.signature_solved = None
-        self.steps_solved = None  # DEM steps at the last build (None: unknown, a static bed)
+        self.steps_solved = None
+        # the last build (a communication point's, when it is not the reference), with the
+        # spheres' resistivities its conductances were made with (None without rho(T))
+        self.last = None
+        self.steps_built = None
 
     def signature(self, dem):
         """The DEM's contact set that the network is built from, as three plain ints (touching
@@ -46,13 +56,35 @@ class ResolvePolicy:
         a mesh that is no electrode (a die wall)."""
         return dem.contact_signature(self.electrode_ids)
 
-    def built(self, dem, x: np.ndarray) -> None:
-        """The network was built now, of the particles at x (N, 3) [m] (dem: None for a static
-        bed)."""
+    def built(self, dem, x: np.ndarray, rho=None) -> None:
+        """A network was built now, of the particles at x (N, 3) [m] (dem: None for a static
+        bed), its conductances of the sphere resistivities rho (N,) [Ohm m] (None: without
+        rho(T)); it becomes the reference when its solve feeds the heat (`fed`)."""
+        self.steps_built = int(dem.steps) if dem is not None else None
+        self.last = (x, dem.n_builds if dem is not None else 0, self.steps_built,
+                     self.signature(dem) if dem is not None else None, rho)
+
+    @property
+    def rho_built(self):
+        """The spheres' resistivities (N,) [Ohm m] the last build's conductances were made of
+        (None: without rho(T), or remade on the reference's contacts)."""
+        return self.last[4] if self.last is not None else None
+
+    def rebased(self) -> None:
+        """The last network is the reference's, its conductances made again (rho(T))."""
+        self.last = (self.x_solved, self.builds_solved, self.steps_solved,
+                     self.signature_solved, None)
+        self.steps_built = self.steps_solved
+
+    def fed(self) -> None:
+        """The last build's solve feeds the heat now: it is the reference from now on (and its
+        resistivities those that the resistivity tolerance is measured from)."""
+        if self.last is None:
+            return
+        x, self.builds_solved, self.steps_solved, self.signature_solved, rho = self.last
         self.x_solved = x
-        self.builds_solved = dem.n_builds if dem is not None else 0
-        self.steps_solved = int(dem.steps) if dem is not None else None
-        self.signature_solved = self.signature(dem) if dem is not None else None
+        if rho is not None and self.resistivity is not None:
+            self.resistivity.rho_solved = rho
 
     def network_due(self, dem) -> bool:
         """True when the DEM's bed has changed the network since the last build."""
@@ -87,8 +119,16 @@ class ResolvePolicy:
         values = {"builds_solved": int(self.builds_solved),
                   "signature_solved": plain(self.signature_solved),
                   "steps_solved": self.steps_solved}
-        return values, ({"x_solved": np.asarray(self.x_solved)} if self.x_solved is not None
-                       else {})
+        arrays = {"x_solved": np.asarray(self.x_solved)} if self.x_solved is not None else {}
+        if self.last is not None:
+            x, builds, steps, sig, rho = self.last
+            values["last_build"] = {"builds": int(builds), "steps": steps,
+                                    "signature": plain(sig)}
+            if x is not None:
+                arrays["x_built"] = np.asarray(x)
+            if rho is not None:
+                arrays["rho_built"] = np.asarray(rho)
+        return values, arrays
 
     def import_state(self, d: dict, reader, n: int) -> None:
         self.builds_solved = reader.value(d, "builds_solved", int, "sim")
@@ -97,3 +137,19 @@ class ResolvePolicy:
         self.steps_solved = reader.value(d, "steps_solved", int, "sim") if steps is not None else None
         self.x_solved = (reader.array("x_solved", "f", shape=(n, 3), dtype=float)
                          if reader.has("x_solved") else None)
+        # the last build (absent in an older state: the reference, as that GranuCond had it)
+        self.last = (self.x_solved, self.builds_solved, self.steps_solved,
+                     self.signature_solved, None)
+        lb = d.get("last_build")
+        if lb is not None:
+            lb = reader.value(d, "last_build", dict, "sim")
+            steps = lb.get("steps")
+            self.last = (reader.array("x_built", "f", shape=(n, 3), dtype=float)
+                         if reader.has("x_built") else None,
+                         reader.value(lb, "builds", int, "last_build"),
+                         reader.value(lb, "steps", int, "last_build") if steps is not None
+                         else None,
+                         from_plain(lb.get("signature")),
+                         reader.array("rho_built", "f", shape=(n,), dtype=float)
+                         if reader.has("rho_built") else None)
+        self.steps_built = self.last[2]

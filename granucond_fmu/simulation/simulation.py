@@ -88,7 +88,7 @@ class Simulation:
 
     def _new_electrics(self, want_ports: bool) -> ElectricBed:
         return ElectricBed(self.scene, self.timings, log=self.log, want_ports=want_ports,
-                           account=self._account_energy, heat_sources=self._set_heat_sources)
+                           account=self._account_energy, heat_sources=self._sources_fed)
 
     # --- what the electrics own, as the Simulation's public names ------------------------------
     network = property(lambda self: self.electrics.network)
@@ -153,6 +153,7 @@ class Simulation:
             self._set_heat_sources(self.result.particle_heat)
         if self.system is not None:
             self.policy.built(self.dem, self.dem.positions())
+            self.policy.fed()
         self._apply_changes(self.time)
 
     def _start_static_heat(self):
@@ -176,11 +177,9 @@ class Simulation:
         """Detect contacts, build the network and assemble its Kirchhoff system (no solve);
         made: (network, sphere resistivities) of the packing now, made already (_network_now)."""
         net, rho_sphere = made if made is not None else self._network_now()
-        if rho_sphere is not None:  # the resistivities its conductances were made with
-            self.resistivity.rho_solved = rho_sphere
         self.electrics.set_network(net)
         self.policy.built(self.dem, self.dem.positions() if self.dem is not None
-                          else np.asarray(self.scene.particles.x, float))
+                          else np.asarray(self.scene.particles.x, float), rho_sphere)
         return net
 
     def _network_now(self):
@@ -218,6 +217,12 @@ class Simulation:
     def _rebuild_and_solve(self):
         self.build()
         self.electrics.solve_current()
+
+    def _sources_fed(self, qp):
+        """A solve feeds the heat: its network is the re-solve policy's reference from now on,
+        its Joule heat qp (N,) [W] the heat sources."""
+        self.policy.fed()
+        self._set_heat_sources(qp)
 
     def _set_heat_sources(self, qp):
         """Write the Joule heat to the heat transfer (overwritten, not accumulated); zero when
@@ -321,10 +326,13 @@ class Simulation:
         if (not rebuild_due and self.solve_enabled and self.system is not None
                 and self.policy.conductances_due(rho)):
             t0 = time.perf_counter()
-            net = update_resistivity(self.network, rho, rc.rho_mesh)
+            # the network that heats (a communication point's may be current): the same
+            # conductances are remade whatever the cut
+            net = update_resistivity(self.electrics.fed_network, rho, rc.rho_mesh)
             rc.rho_solved = rho
             self.timings["network"] += time.perf_counter() - t0
             self.electrics.set_network(net)
+            self.policy.rebased()
             self.electrics.solve_current()
         return rho
 
@@ -433,14 +441,13 @@ class Simulation:
 
     def _advance_dem(self, t_next, on_step, stop) -> bool:
         """DEM steps up to the last grid point <= t_next [s], in chunks ending on absolute
-        multiples of CHUNK steps or at t_next. At those multiples the re-solve triggers are
-        checked (resolve.py); at t_next, a communication point, the network is that of the
-        packing there: solved again whenever the DEM has stepped since it was built, so that
-        the outputs (and the heat sources from then on: the power the host sees is the power
-        that heats) do not depend on how time was cut. False when stop() ended it after a
+        multiples of CHUNK steps or at t_next. At those multiples, and only there, the re-solve
+        triggers are checked against the network that heats (resolve.py) and a due solve feeds
+        the heat: the heat does not depend on how time was cut. At t_next, a communication
+        point, the network is that of the packing there: solved again, reported and not fed,
+        whenever the DEM has stepped since the last build. False when stop() ended it after a
         chunk."""
         dem = self.dem
-        pol = self.policy
         n_target = int(math.floor(t_next / dem.dt + 1e-6))
         while dem.steps < n_target:
             n = min(n_target, (dem.steps // CHUNK + 1) * CHUNK) - dem.steps
@@ -451,23 +458,16 @@ class Simulation:
                 self.ledger.step_with_heat(dem, n)
             self.timings["dem"] += time.perf_counter() - t
             last = dem.steps >= n_target
-            # the time at this chunk's end, when a re-solve's sources take effect: dem.time, or
-            # t_next after the last chunk (the host's communication point)
-            self._inner_time = t_next if last else dem.time
+            # the time a grid re-solve's sources take effect: the grid time dem.time, however
+            # far past it the communication point t_next lies
+            self._inner_time = dem.time
+            made = self._grid_check() if dem.steps % CHUNK == 0 else None
             el = self.electrics
-            moved = pol.steps_solved != dem.steps
-            due = el.solve_enabled and (el.system is None or (moved and last)
-                                        or pol.network_due(dem))
-            made = None
-            if el.solve_enabled and moved and not due:  # the overlaps may have deepened
-                made = self._network_now()
-                due = pol.drifted(el.network, made[0],
-                                  self.scene.conductivity.conductance_tolerance)
-            if self.resistivity is not None:
-                self._follow_resistivity(dem.time, rebuild_due=due)
-            if due:
-                self.build(made)
-                self.electrics.solve_current()
+            if last and el.solve_enabled and self.policy.steps_built != dem.steps:
+                first = el.system is None or el.fed_network is None  # nothing heats yet: feed
+                self._inner_time = t_next  # (where a first solve takes effect)
+                self.build(made)  # the packing of the communication point, reported
+                el.solve_current(feed=first)
             if not last:
                 self.time = dem.time
                 if on_step is not None:
@@ -475,6 +475,25 @@ class Simulation:
                 if stop is not None and stop():
                     return False
         return True
+
+    def _grid_check(self):
+        """At a multiple of CHUNK DEM steps: the triggers of resolve.py against the network that
+        heats; a due network is built and solved (fed). Returns the network of the packing now
+        (made, _network_now) when it was made and not built, else None."""
+        dem, el, pol = self.dem, self.electrics, self.policy
+        ref = el.fed_network
+        due = el.solve_enabled and (el.system is None or ref is None or pol.network_due(dem))
+        made = None
+        if el.solve_enabled and not due and pol.steps_solved != dem.steps:
+            made = self._network_now()  # the overlaps may have deepened
+            due = pol.drifted(ref, made[0], self.scene.conductivity.conductance_tolerance)
+        if self.resistivity is not None:
+            self._follow_resistivity(dem.time, rebuild_due=due)
+        if due:
+            self.build(made)
+            el.solve_current()
+            return None
+        return made
 
     # --- probes --------------------------------------------------------------------------------
     def temperatures(self) -> np.ndarray | None:

@@ -243,10 +243,13 @@ def _moving_bed_text():
 
 
 def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
-    """The DEM bed of test_simulation (64 spheres, a servo lid, heat every 10 steps): after each
-    chunk of DEM steps the conductances in use are within the (tiny) tolerance of rho(T) now, and
-    the energy ledger closes with heat steps between the solves."""
+    """The DEM bed of test_simulation (64 spheres, a servo lid, heat every 10 DEM steps): at each
+    grid check (every CHUNK DEM steps) the conductances that heat are within the (tiny) tolerance
+    of rho(T) then; at the end of the advance (a communication point inside a chunk) the network
+    reported is made of rho(T) there; and the energy ledger closes with heat steps between the
+    solves."""
     from granucond_fmu.scene import parse_scene
+    from granucond_fmu.simulation import CHUNK
 
     text = _moving_bed_text()
     solves = {}
@@ -255,7 +258,14 @@ def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
         sc.materials[0].temperatureCoefficientOfResistivity = coef or None
         sim = Simulation(sc)
         sim.initialize()
-        sim.advance(0.01)  # 425 DEM steps: 9 chunks
+        checks = []
+
+        def at_grid(s):
+            if s.resistivity is not None and s.dem.steps % CHUNK == 0:
+                rc = s.resistivity
+                checks.append(rc.change(rc.sphere_rho(s.temperatures())))
+
+        sim.advance(0.01, on_step=at_grid)  # 425 DEM steps: 8 grid checks, then 25 steps
         solves[coef] = sim.solves
         e = sim.energy_balance()
         assert e["electric"] > 0 and e["baths"] > 0
@@ -263,7 +273,9 @@ def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
         # step, every 10 DEM steps, is owed)
         assert e["stored"] + e["baths"] + e["owed"] == pytest.approx(e["electric"], rel=1e-9)
     rc = sim.resistivity
-    assert rc.change(rc.sphere_rho(sim.temperatures())) <= 1e-7
+    assert len(checks) == 8 and max(checks) <= rc.tolerance  # resistivity_tolerance, 1e-7 here
+    assert sim.dem.steps % CHUNK != 0  # the end is a communication point inside a chunk:
+    assert np.array_equal(sim.policy.rho_built, rc.sphere_rho(sim.temperatures()))  # rho(T) now
     # (here every chunk rebuilds for the moving lid's contacts anyway, at rho(T) then)
     assert solves[0.004] >= solves[0.0] > 5
 

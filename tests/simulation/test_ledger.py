@@ -1,12 +1,15 @@
 """The Joule heat put into the particles is the integral of the heat sources on the Simulation's
-(the host's) clock, for communication windows that do not fall on the DEM's grid (issue 13,
-item 4: windows shorter than the DEM step left 1.4-1.6e-3 of the circuit's energy out of the
-particles, and the ledger, on the heat's own clock, did not see it).
+(the host's) clock, for communication windows that do not fall on the DEM's grid (windows shorter
+than the DEM step once left 1.4-1.6e-3 of the circuit's energy out of the particles, and the
+ledger, on the heat's own clock, did not see it).
 
 The host side is computed here from the outputs alone: the joule_power the Simulation reports
-after each set_electrodes, held until the next set_electrodes, or until a re-solve changes it
-(reported to on_step at an intermediate chunk's end; a re-solve after an advance's last chunk
-takes effect at the advance's end, the next window's start)."""
+after a set_electrodes that changes a value, held until the next such set_electrodes, or until a
+re-solve on the DEM's grid changes it (reported to on_step at an intermediate chunk's end). The
+solve at a communication point (an advance's end after DEM steps) reports the packing there but
+does not heat (resolve.py: so that the heat does not depend on how time is cut): a set_electrodes
+of the same values keeps the power in effect.
+"""
 
 from __future__ import annotations
 
@@ -48,15 +51,21 @@ def drive(sim: Simulation, h: float, n: int, t0: float = 0.0, v0: float = 0.5,
     [W] with the time it took effect [s])."""
     E = 0.0
     t = t0
+    in_effect = powers[-1][1] if powers else None  # the power a previous drive left in effect
     for k in range(n):
-        sim.set_electrodes([0.0, v0 + ramp * k / n])
-        pieces = [(t, sim.probe_values()["joule_power"])]
+        u = [0.0, v0 + ramp * k / n]
+        changed = not np.array_equal(sim.values, u)
+        sim.set_electrodes(u)
+        if changed or in_effect is None:
+            in_effect = sim.probe_values()["joule_power"]
+        pieces = [(t, in_effect)]
 
         def seen(s, t=t, pieces=pieces):
             if s.time < t + h:  # an intermediate chunk's end: a re-solve's power from then on
                 pieces.append((s.time, s.probe_values()["joule_power"]))
 
         sim.advance(t + h, on_step=seen)
+        in_effect = pieces[-1][1]
         ends = [a for a, _ in pieces[1:]] + [t + h]
         E += sum(P * (b - a) for (a, P), b in zip(pieces, ends))
         if powers is not None:
@@ -104,7 +113,7 @@ def test_owed_is_paid_on_the_next_heat_step(dem_scene):
     assert sim.dem.steps == 2 and e["owed"] > 0.0
     assert e["owed"] == pytest.approx(powers[-1][1] * 0.5 * dt, rel=1e-9)
     # to the grid point 3 dt with the same voltage: the window's power held, then paid in full
-    E += drive(sim, 0.5 * dt, 1, t0=2.5 * dt, v0=0.5, ramp=0.0)
+    E += drive(sim, 0.5 * dt, 1, t0=2.5 * dt, v0=0.5, ramp=0.0, powers=powers)
     e = sim.energy_balance()
     assert sim.dem.steps == 3
     assert abs(e["owed"]) <= 1e-13 * E

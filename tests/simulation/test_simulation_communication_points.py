@@ -4,7 +4,7 @@ A circuit host steps an FMU at microseconds, far below one DEM step; a run write
 restart files at intervals of its own. Whatever sequence of steps leads to a time, the outputs there
 (resistance, electrode currents, port conductances) must be those of a static solve of the packing
 the DEM has reached, and the run itself (DEM, heat, the network that drives the Joule heat) must not
-depend on the cut (simulation.py `_advance_dem`, electric_bed.py `ElectricBed.observe`).
+depend on the cut (simulation.py `_advance_dem`, resolve.py).
 """
 
 import os
@@ -93,24 +93,32 @@ def test_every_communication_point_shows_the_packing_there(die_text, h):
     assert sim.dem.steps == ref.dem.steps == int(T_END / sim.dem.dt + 1e-6)
 
 
-def test_a_run_cut_into_small_advances_shows_the_packing_and_closes_its_ledger():
-    """The poured, heated box under a servo lid (heat steps every 10 DEM steps), advanced in
-    0.1 ms pieces (4 DEM steps, a twelfth of a re-solve chunk of 50) and in one piece: the DEM is
-    the same bit for bit (the mechanics does not see the cut); each piece ends on the packing's
-    network; the ledger of both closes, stored + baths + owed = Joule heat to 1e-10 (rounding of
-    sum C T at 293 K, as tests/simulation/test_ledger.py derives). The Joule heat itself is
-    piecewise constant between re-solves, so a run re-solved at every piece's end integrates it
-    more finely (documented in docs/architecture.md, re-solves)."""
+@pytest.mark.parametrize("pieces", [40, 137])
+def test_a_run_cut_into_small_advances_heats_as_the_uncut_run(pieces):
+    """The poured, heated box under a servo lid (heat steps every 10 DEM steps), advanced in one
+    piece and in 40 pieces of 0.1 ms (4 DEM steps, a twelfth of a re-solve chunk of 50) or 137
+    pieces (not commensurate with the DEM step: most communication points fall inside one). The
+    DEM is the same bit for bit (the mechanics does not see the cut); each piece ends on the
+    packing's network (a reported solve); and the heat is the uncut run's to the bit: the
+    solves that heat are those of the grid checks, which see the same packings, and take effect
+    at the same grid times, so the ledger and the heat transfer run the same floating-point
+    operations (a solve that a communication point reports feeds nothing; resolve.py). The
+    scene's direct solver makes that exact: an iterative one warm-starts from the last solve,
+    reported or not, and would agree to its tolerance instead."""
     text = scene_text(0.004, lid_motion=SERVO)
     a = Simulation(parse_scene(text))
     a.advance(0.004)
     b = Simulation(parse_scene(text))
-    for k in range(1, 41):
-        b.advance(1e-4 * k)
-        assert b.policy.steps_solved == b.dem.steps  # the packing's network at each point
+    for k in range(1, pieces + 1):
+        b.advance(0.004 * k / pieces)
+        assert b.policy.steps_built == b.dem.steps  # the packing's network at each point
+    assert b.solves > a.solves  # the communication points' solves were made, and reported
     assert np.array_equal(a.dem.positions(), b.dem.positions())
-    for sim in (a, b):
-        e = sim.energy_balance()
+    ea, eb = a.energy_balance(), b.energy_balance()
+    assert ea["joule_heat"] > 0.0 and (a.temperatures() > 293.15).any()  # it heats
+    assert eb == ea  # electric, joule_heat, stored, baths and owed, bit for bit
+    assert np.array_equal(a.temperatures(), b.temperatures())
+    for e in (ea, eb):  # and the ledger closes (rounding of sum C T at 293 K: test_ledger.py)
         assert abs(e["stored"] + e["baths"] + e["owed"] - e["joule_heat"]) <= 1e-10 * e["joule_heat"]
     ra, rb = a.probe_values(), b.probe_values()
     assert rb["electric_resistance"] == ra["electric_resistance"]  # the same packing, solved
