@@ -75,12 +75,17 @@ def test_ctrl_c_stops_cleanly_after_writing_what_was_computed(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "granucond_fmu.cli", "run", str(path), "--out",
                           str(out), "--no-plot"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
-    # wait until the run has written its first rows, then interrupt it
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if (out / "probes.csv").exists() and len((out / "probes.csv").read_text().splitlines()) > 3:
-            break
+    # wait until the run has written its first rows (header + 3), then interrupt it; the wait
+    # allows a cold numba cache compiling under a loaded machine (60 s quiet, minutes loaded)
+    deadline = time.time() + 900
+    written = 0
+    while time.time() < deadline and p.poll() is None:
+        if (out / "probes.csv").exists():
+            written = len((out / "probes.csv").read_text().splitlines())
+            if written > 3:
+                break
         time.sleep(0.2)
+    assert written > 3, f"the run wrote {written} probes.csv lines before the deadline"
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     assert p.returncode == 130, stderr
