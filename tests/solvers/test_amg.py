@@ -8,6 +8,11 @@ import scipy.sparse.linalg as spla
 from granucond_fmu.solvers.amg import (AMGPreconditioner, build_prolongation, galerkin, galerkin_reference, pcg)
 from granucond_fmu.geometry.neighbors import sphere_pairs
 from granucond_fmu.geometry.packings import fcc_block
+from tests.support import EPS, roundings
+
+# max|e| <= max|z| / (1 - rho) for an error e with preconditioned residual z = M A e, rho the V-cycle's
+# contraction (e - z = (I - M A) e): below 0.6 on these networks (test_vcycle_convergence_factor)
+Z_TO_ERROR = 1.0 / (1.0 - 0.6)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -79,6 +84,28 @@ def a_norm(A, e):
     return float(np.sqrt(e @ (A @ e)))
 
 
+def inverse_norm(A):
+    """||A^-1||_inf of a grounded Laplacian: an M-matrix, whose inverse is >= 0, so that it is the
+    largest entry of A^-1 1 (the potentials of a unit injection everywhere)."""
+    return float(spla.spsolve(A.tocsc(), np.ones(A.shape[0])).max())
+
+
+def direct_rounding(A, x):
+    """The rounding of a direct solve of A x = b [units of x]: eps kappa_inf max|x| (Higham, Thm
+    7.2; its modest constant is absorbed by the fill's random-sign accumulation)."""
+    return EPS * inverse_norm(A) * float(abs(A).sum(axis=1).max()) * float(np.abs(x).max())
+
+
+def product_rounding(A, P):
+    """The rounding of R A P (R = P^T) at one entry, evaluated in two orders: sqrt(m) EPS times the
+    largest entry of |P|^T |A| |P| (the absolute terms; the entries cancel, diagonals against the
+    off-diagonals), m the most products summed into one entry, sqrt for rounding errors of random
+    sign (Higham & Mary 2019; the worst case is m)."""
+    one = lambda M: abs(M).astype(bool).astype(float)  # noqa: E731
+    m = float((one(P).T @ one(A) @ one(P)).max())
+    return float(np.sqrt(m)) * EPS * float((abs(P).T @ abs(A) @ abs(P)).max())
+
+
 # --------------------------------------------------------------------------------------------------
 # accuracy against direct solves
 # --------------------------------------------------------------------------------------------------
@@ -92,8 +119,13 @@ def test_grid_laplacian_matches_spsolve(shape):
     y, info = pcg(As, bs, None, M, atol_z=1e-12, maxiter=100)
     assert info["converged"]
     assert info["iterations"] <= 25
-    assert np.abs(s * y - x_ref).max() < 1e-8  # span 1 V
-    assert abs(info["residual_norm"] - np.linalg.norm(bs - As @ y)) <= 1e-14 * np.linalg.norm(bs)
+    # the stop (max|z| <= atol_z in y = x / s) and the reference's own rounding, span 1 V
+    assert np.abs(s * y - x_ref).max() <= Z_TO_ERROR * 1e-12 * s.max() + direct_rounding(A, x_ref)
+    # the residual recomputed by numba and by scipy: each entry b_i - sum_j a_ij y_j of <= k terms
+    # rounds to (k + 1) EPS/2 of |b_i| + sum |a_ij y_j| either way (Higham, sec. 3.1)
+    k = int(np.diff(As.indptr).max())
+    scale = np.linalg.norm(np.abs(bs) + abs(As) @ np.abs(y))
+    assert abs(info["residual_norm"] - np.linalg.norm(bs - As @ y)) <= roundings(2 * (k + 1), scale)
 
 
 def test_fcc_network_matches_direct():
@@ -103,7 +135,9 @@ def test_fcc_network_matches_direct():
     M = AMGPreconditioner(As)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=100)
     assert info["converged"] and info["iterations"] <= 15
-    assert np.abs(s * y - x_ref).max() < 1e-8
+    # the stop at 1e-8 in y = x / s, in volts, and SuperLU's rounding of the reference
+    assert np.abs(s * y - x_ref).max() <= (Z_TO_ERROR * 1e-8 * s.max()
+                                           + direct_rounding(As, x_ref / s) * s.max())
 
 
 # --------------------------------------------------------------------------------------------------
@@ -118,12 +152,13 @@ def test_galerkin_matches_scipy_reference():
         for parallel in (True, False):
             Ac = galerkin(As, P, parallel)
             ref = galerkin_reference(As, P)
-            assert abs(Ac - ref).max() <= 1e-14 * abs(ref).max()
-            assert abs(Ac - Ac.T).max() <= 1e-14 * abs(ref).max()
+            # measured 0.4 EPS of max |P|^T|A||P| here, against sqrt(m) = 25 EPS
+            assert abs(Ac - ref).max() <= product_rounding(As, P)
+            assert abs(Ac - Ac.T).max() <= product_rounding(As, P)  # c_IJ, c_JI: two orders
         # second level, built on the coarse matrix and candidate
         P2, _, _ = build_prolongation(ref, 0.05, 2.0 / 3.0, wc)
         ref2 = galerkin_reference(ref, P2)
-        assert abs(galerkin(ref, P2) - ref2).max() <= 1e-14 * abs(ref2).max()
+        assert abs(galerkin(ref, P2) - ref2).max() <= product_rounding(ref, P2)
 
 
 def test_prolongation_reproduces_candidate():
@@ -133,7 +168,8 @@ def test_prolongation_reproduces_candidate():
     P, agg, wc = build_prolongation(As, 0.05, 0.0, 1.0 / s)
     v = P @ wc
     mask = agg >= 0
-    assert np.allclose(v[mask], (1.0 / s)[mask], rtol=1e-13)
+    # (w / ||w_agg||) ||w_agg||, one nonzero per row of P0: two roundings, (1 + u)^2 - 1 < 3 u
+    assert np.allclose(v[mask], (1.0 / s)[mask], rtol=roundings(3), atol=0)
     assert np.all(v[~mask] == 0.0)
 
 
@@ -146,10 +182,17 @@ def test_preconditioner_symmetric_positive_definite(fcc20k):
     for _ in range(3):
         u, v = rng.standard_normal((2, As.shape[0]))
         Mu, Mv = M(u), M(v)
-        scale = np.sqrt((Mu @ u) * (Mv @ v))
-        assert abs(Mu @ v - u @ Mv) <= 1e-12 * scale
+        # the exact cycle is symmetric (R = P^T, the post-smoother the pre-smoother's adjoint): the
+        # difference is rounding, of the cycle and of two length-n inner products, bounded against
+        # their absolute terms with c = sqrt(n) for random-sign errors (as the SuperLU test in
+        # test_registry; measured 0.012 EPS-units here); an unsymmetric cycle is off by O(1e-2)
+        scale = float(np.abs(Mu) @ np.abs(v) + np.abs(u) @ np.abs(Mv))
+        assert abs(Mu @ v - u @ Mv) <= np.sqrt(len(u)) * EPS * scale
         assert Mu @ u > 0.0
-        # linear: M(u + 2v) = Mu + 2 Mv
+        # linear: M(u + 2v) = Mu + 2 Mv to the cycle's rounding, about 100 roundings an entry (3
+        # levels, a forward and a backward sweep over rows of <= 13 entries, R and P) at the scale
+        # of |M(u + 2v)| <= 3 max|Mu|: 1e-12 = 4500 EPS/2 covers it (measured 5 EPS); a state kept
+        # between calls would be O(1)
         assert np.abs(M(u + 2.0 * v) - (Mu + 2.0 * Mv)).max() <= 1e-12 * np.abs(Mu).max()
         # does not modify its argument and is repeatable
         u0 = u.copy()
@@ -185,10 +228,10 @@ def test_pcg_iterations_and_history(fcc20k):
     y, info = pcg(As, bs, None, M, atol_z=1e-6 / s.max(), maxiter=100)
     assert info["converged"] and info["iterations"] <= 12
     assert len(info["history"]) == info["iterations"] + 1
-    assert info["z_inf"] == info["history"][-1] <= 1e-6 / s.max()
-    # z estimates the error: the true error is of the same order as the final z
+    assert info["z_inf"] == info["history"][-1] <= 1e-6 / s.max()  # the stopping test itself
+    # z estimates the error: max|e| <= max|z| / (1 - rho) (measured 1.2 max|z| s.max here)
     y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14 / s.max(), maxiter=100)
-    assert np.abs(s * (y - y_ref)).max() < 1e-6
+    assert np.abs(s * (y - y_ref)).max() <= Z_TO_ERROR * 1e-6
 
 
 # --------------------------------------------------------------------------------------------------
@@ -199,6 +242,7 @@ def test_warm_start(fcc20k):
     y, info = pcg(As, bs, None, M, atol_z=1e-13, maxiter=100)
     y2, info2 = pcg(As, bs, y, M, atol_z=1e-11, maxiter=100)
     assert info2["iterations"] <= 1 and info2["converged"]
+    # a start with max|z| <= 1e-13 moves by at most one step, ~ Z_TO_ERROR 1e-13 (measured: 0 steps)
     assert np.abs(y2 - y).max() < 1e-10
     # a close start needs fewer iterations than a cold one
     cold = pcg(As, bs, None, M, atol_z=1e-9, maxiter=100)[1]["iterations"]
@@ -222,19 +266,23 @@ def test_other_preconditioners():
     As, bs, s = scaled(A, b)
     x_ref = spla.spsolve(A.tocsc(), b)
     d = As.diagonal()
+    # As has a unit diagonal: z = r for both, and the error A^-1 r is at most ||As^-1||_inf atol_z
+    # in y (840 here: 8.4e-10 V), plus the reference's rounding (4e-13 V); measured 1.5e-12 V
+    bound = inverse_norm(As) * 1e-12 * s.max() + direct_rounding(A, x_ref)
     for M in (None, lambda r: r / d):
         y, info = pcg(As, bs, None, M, atol_z=1e-12, maxiter=2000)
         assert info["converged"]
-        assert np.abs(s * y - x_ref).max() < 1e-8
+        assert np.abs(s * y - x_ref).max() <= bound
 
 
 def test_weighted_stopping_test(fcc20k):
     As, bs, s, M = fcc20k
     y, info = pcg(As, bs, None, M, atol_z=1e-6, maxiter=100, z_weights=s)
-    assert info["converged"] and info["z_inf"] <= 1e-6
+    assert info["converged"] and info["z_inf"] <= 1e-6  # the stopping test itself
     y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14, maxiter=100, z_weights=s)
-    # max|z| estimates, not bounds, the error: measured 1.55e-6 V here for max|s z| <= 1e-6
-    assert np.abs(s * (y - y_ref)).max() < 3e-6
+    # max|z| estimates, not bounds, the error: measured 1.55e-6 V here for max|s z| = 0.76e-6,
+    # 2.0 max|s z| = 1 / (1 - 0.52), the asymptotic V-cycle factor; bound with rho = 0.6
+    assert np.abs(s * (y - y_ref)).max() <= Z_TO_ERROR * 1e-6
     with pytest.raises(ValueError):
         pcg(As, bs, None, M, atol_z=1e-6, maxiter=10, z_weights=s[:-1])
 
@@ -265,11 +313,15 @@ def test_contrast_1e8_within_1e6():
     1e-4 V off); the automatic candidate (one sparse LU over the weakly hung clusters) and the exact
     one (sqrt of the unscaled diagonal) both meet 1e-6 V."""
     As, bs, s, x_ref, noise = contrast_case(1e8)
+    # eps x contrast = 2.2e-8 V: the assembled diagonal rounds the weak links to that; the
+    # reference is good to 1/10 of the 1e-6 V checked
     assert noise < 1e-7
     M = AMGPreconditioner(As)
     assert M.n_clusters > 50
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
     assert info["converged"] and info["iterations"] <= 60
+    # 1e-6 V, the accuracy this case promises, is above the stop's Z_TO_ERROR 1e-8 s.max (2e-10 V;
+    # 2.5e-8 V with the test in volts below) plus the reference's noise (< 1e-7 V); measured 2e-8 V
     assert np.abs(s * y - x_ref).max() < 1e-6
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200, z_weights=s)  # test in volts
     assert info["converged"] and info["iterations"] <= 60
@@ -282,7 +334,7 @@ def test_contrast_1e8_within_1e6():
     # the test is discriminating: the constant candidate does not get there
     M = AMGPreconditioner(As, near_null=None)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=60)
-    assert np.abs(s * y - x_ref).max() > 1e-5
+    assert np.abs(s * y - x_ref).max() > 1e-5  # 10x the accepted error; measured 0.5 V
 
 
 def test_contrast_1e12_to_noise_floor():
@@ -290,11 +342,15 @@ def test_contrast_1e12_to_noise_floor():
     solves disagree by that much; rounding of a_ii ~ 1e12 G against G-sized links). The AMG-PCG
     must land within that noise of the direct solution, where the constant candidate is 5e-2 V off."""
     As, bs, s, x_ref, noise = contrast_case(1e12)
+    # eps x contrast = 2.2e-4 V (measured 2.1e-4): well above 1e-7 (the problem is ill-determined,
+    # the premise), below 1e-3 (within a factor 5 of the prediction)
     assert 1e-7 < noise < 1e-3
     M = AMGPreconditioner(As)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
     assert info["converged"] and info["iterations"] <= 80
     err = np.abs(s * y - x_ref).max()
+    # the reference and the AMG each carry about `noise` of float64 error, the AMG's stop ~2e-10 V
+    # (Z_TO_ERROR 1e-8 s.max); 1e-6 V the promised accuracy where the noise is small
     assert err < 2.0 * noise + 1e-6
     M = AMGPreconditioner(As, near_null=None)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=80)
@@ -311,4 +367,4 @@ def test_benchmark_200k_network():
     y, info = pcg(As, bs, None, M, atol_z=3.3e-7, maxiter=100, z_weights=s)
     assert info["converged"] and info["iterations"] <= 14
     y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14, maxiter=100, z_weights=s)
-    assert np.abs(s * (y - y_ref)).max() < 1e-6
+    assert np.abs(s * (y - y_ref)).max() < 1e-6  # 3.3e-7 x 2.8 (measured) = 9.2e-7 V
