@@ -325,12 +325,12 @@ def test_contrast_1e8_within_1e6():
     assert np.abs(s * y - x_ref).max() < 1e-6
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200, z_weights=s)  # test in volts
     assert info["converged"] and info["iterations"] <= 60
-    assert np.abs(s * y - x_ref).max() < 1e-6
+    assert np.abs(s * y - x_ref).max() < 1e-6  # as above
     for kw in (dict(near_null=1.0 / s), dict(keep_isolated=True)):
         M = AMGPreconditioner(As, **kw)
         y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=200)
         assert info["converged"] and info["iterations"] <= 60
-        assert np.abs(s * y - x_ref).max() < 1e-6
+        assert np.abs(s * y - x_ref).max() < 1e-6  # as above
     # the test is discriminating: the constant candidate does not get there
     M = AMGPreconditioner(As, near_null=None)
     y, info = pcg(As, bs, None, M, atol_z=1e-8, maxiter=60)

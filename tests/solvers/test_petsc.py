@@ -191,6 +191,9 @@ def test_mpirun_two_ranks_equals_the_serial_answer(tmp_path, capsys, lid_current
         assert s["residual"] <= TOL and s["current_balance"] <= 10 * TOL
         assert s["power_balance"] <= 10 * TOL
     if lid_current is not None:  # the prescribed current is met, on two ranks as on one
+        # a current electrode reports its prescribed value; the Kirchhoff sum of its contacts
+        # would carry the solve's TOL (1e-9): 1e-12 tells them apart, rounding of a sum of a few
+        # hundred contact currents (~100 EPS) aside
         assert abs(two["meshes"]["lid"]["current"] - lid_current) <= 1e-12 * lid_current
 
 

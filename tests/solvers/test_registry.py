@@ -4,12 +4,13 @@ registered solver behind the same two calls (solve, precondition)."""
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import scipy.sparse.linalg  # noqa: F401  (sp.linalg)
 
 from granucond_fmu.network.assembly import laplacian
 from granucond_fmu.scene import schema
 from granucond_fmu.solvers import registry
 from granucond_fmu.solvers.scaling import Scaled, scale_reference
-from tests.support import REFINE_FLOOR, roundings
+from tests.support import EPS, REFINE_FLOOR, roundings
 
 
 def _grounded_grid(n=12, seed=0, contrast=1e6):
@@ -69,14 +70,23 @@ def test_every_registered_solver_solves_and_preconditions(name):
     x_true = np.random.default_rng(5).random(A.shape[0])
     b = A @ x_true
     solver = registry.make(name, A)
-    x, info = solver.solve(b, None, atol=1e-10, maxiter=5000)
+    x, info = solver.solve(b, None, atol=1e-10, maxiter=5000)  # a setting: the stop [V]
     assert info.method == name and info.converged
-    assert np.max(np.abs(x - x_true)) < 1e-7
+    # what the stop max|z| <= atol [V] implies for max|x - x_true| (A is an M-matrix: A^-1 >= 0,
+    # so ||A^-1 diag(d)||_inf is the largest entry of A^-1 d): Jacobi's z = D^-1 r gives
+    # e = A^-1 D z, at most ||A^-1 D||_inf atol (7.6e-7 V here, measured 8e-12); a multigrid z is
+    # the error to the cycle's factor, 1 / (1 - 0.6) (test_amg's Z_TO_ERROR; petsc's hypre cycle is
+    # not measured here: the Jacobi bound); a factorisation leaves eps kappa_inf max|x| (1.7e-11)
+    inv = lambda d: float(sp.linalg.spsolve(A.tocsc(), d).max())  # noqa: E731
+    jacobi = inv(A.diagonal()) * 1e-10
+    bound = {"direct": EPS * inv(np.ones(len(b))) * float(abs(A).sum(axis=1).max()),
+             "cg_jacobi": jacobi, "cg_amg": 2.5e-10, "petsc": jacobi}[name]
+    assert np.max(np.abs(x - x_true)) <= bound
     z = solver.precondition(b - A @ np.zeros_like(b))
     assert z.shape == b.shape and np.all(np.isfinite(z))
     assert solver.exact == (name == "direct")
     if solver.exact:
-        assert np.allclose(z, x, rtol=0, atol=1e-12)
+        assert np.array_equal(z, x)  # both s * factor(s b): b - A 0 is b to the bit
 
 
 @pytest.fixture
