@@ -28,6 +28,14 @@ from granucond_fmu.gallery import (
 from granucond_fmu.geometry.contacts import pair_contacts
 from granucond_fmu.network.build import build_network
 from granucond_fmu.simulation import Simulation
+from tests.support import EPS, REFINE_FLOOR, roundings
+
+# The closed forms against a network built from positions: a contact's a^2 = r^2 - d^2/4 cancels by
+# r^2/a^2 = 250 (delta = 2 um), so the branch vectors' rounding (3 EPS/2 at |x| + |shift| <= 2 L,
+# L <= 6 d the cell) reaches a^2, and G ~ a or a^2/d, at ~2e-12 relative in the worst case
+# (measured 4e-14 .. 9e-14); 1e-11 is that with a factor 5. A missing face, a wrong coordination or
+# a slip in the law is 1e-2 or more.
+GEOMETRY_RTOL = 1e-11
 
 
 def _pairs_reference(x, r, lo, hi, per):
@@ -58,9 +66,12 @@ def test_periodic_pairs_match_brute_force_over_images():
     got = {(int(i), int(j)): (float(d), s) for i, j, d, s in zip(p.i, p.j, p.d, p.shift)}
     assert set(got) == set(ref) and len(got) == len(p.i) > 50
     assert any(np.any(s) for _, s in got.values())
+    # a distance |x_j + s - x_i| in two orders (the kernel's after wrapping x into the box): ~10
+    # roundings at |x| + |s| <= 1.6e-2 m, 1.8e-17 m, against d >= 7.6e-5 m: 2.3e-13 (measured 0);
+    # shifts are whole periods, k (hi - lo) in both: one rounding at 8e-3 m at most
     for k, (d, s) in got.items():
         assert d == pytest.approx(ref[k][0], rel=1e-12)
-        np.testing.assert_allclose(s, ref[k][1], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(s, ref[k][1], rtol=0, atol=roundings(2, 8e-3))
 
 
 def test_unwrap_kernel_matches_python_reference():
@@ -76,6 +87,8 @@ def test_unwrap_kernel_matches_python_reference():
         root_r, wraps_r, u_r = unwrap_components_reference(*args)
         np.testing.assert_array_equal(root, root_r)
         np.testing.assert_array_equal(wraps, wraps_r)
+        # u: sums of branch vectors along a tree of <= 125 nodes, one rounding each at |u| <= 5e-3 m
+        # (3e-17 m per step, 7e-17 m at the end of the longest path with random signs)
         np.testing.assert_allclose(u, u_r, atol=1e-15)
         seen |= set(wraps.tolist())
     assert seen == {True, False}  # both wrapping and finite clusters were classified
@@ -89,11 +102,17 @@ def test_cubic_lattices_give_the_closed_form(kind, law):
     e = Simulation(scene).effective_conductivity()
     n = len(scene.particles.radius)
     assert e.n_contacts == n * LATTICES[kind][2] // 2  # every contact across the faces found
-    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=GEOMETRY_RTOL)
     off = e.sigma - np.diag(np.diag(e.sigma))
-    assert np.abs(off).max() <= 1e-12 * s0
+    # the terms G b_x b_y cancel in +- pairs: what remains is their G's rounding, at most
+    # GEOMETRY_RTOL of sum G |b_x b_y| / V <= (s_xx + s_yy) / 2 = s0, and the sum's n EPS/2
+    # (n <= 1536: 1.7e-13); measured 8e-15. A wrong image shift is 1e-2 or more
+    assert np.abs(off).max() <= (GEOMETRY_RTOL + roundings(e.n_contacts)) * s0
     np.testing.assert_array_equal(e.sigma, e.sigma.T)
-    assert e.wrapping_components == 1 and e.flux_mismatch < 1e-12 and e.residual < 1e-12
+    # the flux and the energy forms: two sums of n terms (n EPS <= 3.4e-13 relative) that differ
+    # by w . residual, w = 0 exactly by symmetry; the residual of the factorisation's refinement:
+    # its stop, 64 EPS of |E| L (measured 2e-15 and 3e-17)
+    assert e.wrapping_components == 1 and e.flux_mismatch < 1e-12 and e.residual < REFINE_FLOOR
 
 
 def test_bond_diluted_simple_cubic_follows_emt_and_vanishes_below_threshold():
@@ -107,18 +126,26 @@ def test_bond_diluted_simple_cubic_follows_emt_and_vanishes_below_threshold():
         for seed in seeds:
             net.G = G0 * (np.random.default_rng(seed).random(len(G0)) < p)
             e = effective_conductivity(net, lo, hi)
-            assert np.all(np.linalg.eigvalsh(e.sigma) >= -1e-12 * s0)  # PSD
+            # PSD: a Gram matrix, to the rounding of its sums of n = 5184 terms, n EPS s0 at worst
+            assert np.all(np.linalg.eigvalsh(e.sigma) >= -len(G0) * EPS * s0)
             vals.append(np.trace(e.sigma) / 3 / s0)
         return float(np.mean(vals)), e
 
     for p in (0.5, 0.6, 0.8):
         emt = (p - 2 / 6) / (1 - 2 / 6)
         got, _ = mean_sigma(p)
+        # EMT's own error on the simple-cubic bond lattice, ~0.01 for p >= 0.5 (Kirkpatrick 1973,
+        # Rev. Mod. Phys. 45, 574: the simulations against EMT), plus the mean of 3 samples of
+        # 5184 bonds (one sample's spread 0.003..0.008, measured); measured |got - emt| <= 0.008.
+        # A face's contacts missing (1/12 of the bonds per axis) lowers sigma by > 0.05
         assert got == pytest.approx(emt, abs=0.02), p
     below, e = mean_sigma(0.15)  # bond percolation threshold of SC: 0.2488
     assert below == 0.0 and e.wrapping_components == 0 and e.wrapping_nodes == 0
     near, _ = mean_sigma(0.3)
-    assert 0.0 < near < 0.05  # above p_c, below EMT's threshold 1/3: EMT says 0
+    # above p_c, below EMT's threshold 1/3 (EMT says 0): the critical law c (p - p_c)^2 (3-D
+    # conductivity exponent 2.0) is 2.6e-3 c, c of order 1..10 on 12^3 cells; 0.05 is EMT at
+    # p = 0.37, a fifth of sigma(0.5); measured 0.020
+    assert 0.0 < near < 0.05
 
 
 def test_tensor_transforms_with_a_symmetry_of_the_box():
@@ -138,7 +165,10 @@ def test_tensor_transforms_with_a_symmetry_of_the_box():
     L2 = np.abs(Q) @ L
     x2 = np.mod(x2, L2)
     e2 = Simulation(make_scene(x2, r, meshes=[], box=([0] * 3, L2, [True] * 3))).effective_conductivity()
-    np.testing.assert_allclose(e2.sigma, Q @ e1.sigma @ Q.T, rtol=0, atol=1e-9 * e1.sigma.max())
+    # Q permutes exactly; np.mod rounds once at L: each cell's own GEOMETRY_RTOL (delta = 4 um:
+    # r^2/a^2 = 125) plus the factorisation's 64 EPS; measured 1.8e-15
+    np.testing.assert_allclose(e2.sigma, Q @ e1.sigma @ Q.T, rtol=0,
+                               atol=GEOMETRY_RTOL * e1.sigma.max())
 
 
 def test_periodic_slab_between_plates_has_the_closed_form_resistance():
@@ -146,7 +176,9 @@ def test_periodic_slab_between_plates_has_the_closed_form_resistance():
     without the box the contacts across the sides are missing and R is larger."""
     scene, R = periodic_bcc_slab(3, 2, 3)
     res = Simulation(scene).solve()
-    assert res.electric_resistance == pytest.approx(R, rel=1e-10)
+    # the contact radii's rounding (GEOMETRY_RTOL, the wall's a^2 = r^2 - (r - dw)^2 cancels by
+    # r / (2 dw) = 250 too); a direct solve to 64 EPS of the span, second order in R; measured 4e-15
+    assert res.electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
     open_scene, _ = periodic_bcc_slab(3, 2, 3, periodic=False)
     assert Simulation(open_scene).solve().electric_resistance > 1.2 * R
 
@@ -193,14 +225,16 @@ def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, 
     assert main(["solve", str(tmp_path / "scene.toml"), "--effective-conductivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     s = np.asarray(d["effective_conductivity"])
-    np.testing.assert_allclose(np.diag(s), s0, rtol=1e-10)
-    np.testing.assert_allclose(d["eigenvalues"], s0, rtol=1e-10)
+    # JSON writes repr (exact): the lattice's closed form as above; eigh adds ~3 EPS/2 of sigma
+    np.testing.assert_allclose(np.diag(s), s0, rtol=GEOMETRY_RTOL)
+    np.testing.assert_allclose(d["eigenvalues"], s0, rtol=GEOMETRY_RTOL)
     assert d["bulk_material"] == "copper"
-    assert d["bulk_conductivity"] == pytest.approx(1 / 1.7e-8)
+    assert d["bulk_conductivity"] == pytest.approx(1 / 1.7e-8, rel=roundings(2))  # 1 / rho
     phi = len(r) * 4 / 3 * math.pi * r[0] ** 3 / L ** 3
-    assert d["volume_fraction"] == pytest.approx(phi)
+    # the sum of 54 sphere volumes and the formula's 6 operations, in either order
+    assert d["volume_fraction"] == pytest.approx(phi, rel=roundings(2 * (len(r) + 6)))
     assert d["coordination"] == pytest.approx(8.0) and d["contacts"] == 4 * len(r)
-    assert d["eigenvalue_ratio"][0] == pytest.approx(s0 * 1.7e-8, rel=1e-10)
+    assert d["eigenvalue_ratio"][0] == pytest.approx(s0 * 1.7e-8, rel=GEOMETRY_RTOL)
     # without the flag a scene without electrodes is one error line naming the key
     assert main(["solve", str(tmp_path / "scene.toml")]) == 2
     err = capsys.readouterr().err
@@ -224,7 +258,9 @@ def test_dem_packing_in_a_periodic_box_gives_the_same_tensor():
     assert s.dem is not None and s.dem.steps > 0
     e = s.effective_conductivity()
     assert e.n_contacts == 6 * len(scene.particles.radius)
-    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=1e-8)
+    # balanced to rounding (12 EPS of a ~3 N Hertz force on 4.7e-6 kg), a sphere moves ~1e-22 m in
+    # 2e-7 s: the closed form's GEOMETRY_RTOL holds (measured 3.4e-14)
+    np.testing.assert_allclose(np.diag(e.sigma), s0, rtol=GEOMETRY_RTOL)
 
 
 def test_contact_points_across_a_periodic_face_lie_between_the_touching_images():
@@ -236,8 +272,11 @@ def test_contact_points_across_a_periodic_face_lie_between_the_touching_images()
     to_i = np.linalg.norm(net.pos - x[net.pi], axis=1)
     to_j = np.linalg.norm(net.pos - (x[net.pj] + net.pshift), axis=1)
     delta = r[net.pi] + r[net.pj] - net.pd
-    np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=1e-12)
-    np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=1e-12)
+    # the contact point x_i + (r_i - delta/2) n and its distances: ~8 roundings at the magnitude of
+    # the positions and their images (<= 2 L) either side, against r - delta/2 (measured 2e-19 m)
+    tol = roundings(16, 2 * np.abs(x).max())
+    np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=0, atol=tol)
+    np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=0, atol=tol)
 
 
 def test_iterative_solvers_agree_with_the_factorisation():
@@ -248,10 +287,14 @@ def test_iterative_solvers_agree_with_the_factorisation():
     ref = effective_conductivity(net, lo, hi, solver="direct")
     assert abs(ref.sigma[0, 1]) > 1e-4 * ref.sigma[0, 0]  # diluted: off-diagonal terms
     for name in ("cg_amg", "cg_jacobi"):
-        e = effective_conductivity(net, lo, hi, solver=name, tol=1e-9)
+        e = effective_conductivity(net, lo, hi, solver=name, tol=1e-9)  # tol: a setting
         assert e.method == name and e.iterations > 3
+        # the energy form is stationary: second order in w's error, (1e-9 L/d)^2 ~ 1e-16, plus the
+        # sums' rounding, n EPS = 2e-13 (921 contacts); measured 1.1e-15
         np.testing.assert_allclose(e.sigma, ref.sigma, rtol=0, atol=1e-12 * ref.sigma.max())
-        assert e.flux_mismatch < 1e-7  # first order in the error of w; the energy form: second
+        # the flux form: first order, tol L / d = 8e-9 for an error at the stop, which a Jacobi z
+        # underestimates (by up to ||A^-1 D||): 1e-7 allows 12x; measured 1.4e-10
+        assert e.flux_mismatch < 1e-7
 
 
 def test_a_body_split_across_the_cell_is_refused():
@@ -315,7 +358,7 @@ def test_an_unconverged_solve_is_an_error_naming_the_keys():
     net = build_network(scene)
     net.G = net.G * (np.random.default_rng(1).random(len(net.G)) < 0.7)
     with pytest.raises(SolverError, match="hypre_convergence_tolerance.*hypre_max_iterations"):
-        effective_conductivity(net, lo, hi, solver="cg_jacobi", tol=1e-12, maxiter=2)
+        effective_conductivity(net, lo, hi, solver="cg_jacobi", tol=1e-12, maxiter=2)  # settings
 
 
 def test_random_packing_lies_below_the_voigt_bound():
@@ -331,7 +374,9 @@ def test_random_packing_lies_below_the_voigt_bound():
     b = branch_vectors(net)
     voigt = (b.T * net.G) @ b / L ** 3
     gap = np.linalg.eigvalsh(voigt - e.sigma)
-    assert gap.min() > -1e-12 * np.abs(voigt).max()
+    # the Loewner order to the rounding of the two sums of n terms (n EPS |voigt| at worst, 1.5e-13)
+    assert gap.min() > -len(net.G) * EPS * np.abs(voigt).max()
+    # strictly: measured 1.6 % below; w = 0 (no fluctuation solve) would give 0 %
     assert np.trace(e.sigma) < (1 - 1e-3) * np.trace(voigt)
     assert np.all(e.eigenvalues > 0) and e.wrapping_components == 1
 
@@ -352,6 +397,7 @@ def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp
     out[1::4, 1] -= 2 * L
     xw, moved = wrap_into_box(out, lo, hi, [True, True, False])
     assert moved == len(np.flatnonzero((np.arange(len(x)) % 2 == 0) | (np.arange(len(x)) % 4 == 1)))
+    # x + L (or - 2 L), then back: two roundings at |x| <= 3 L, 3 EPS L; 1e-15 L = 4.5 EPS L
     np.testing.assert_allclose(xw, x, rtol=0, atol=1e-15 * L)
     assert np.array_equal(wrap_into_box(x, lo, hi, [True] * 3)[0], x)  # inside: bit for bit
     box = (f"periodic = [true, true, true]\nbox_lo = [0.0, 0.0, 0.0]\n"
@@ -359,6 +405,6 @@ def test_a_csv_packing_outside_its_periodic_box_is_moved_in_by_whole_periods(tmp
     loaded = load_scene(_write_cell(tmp_path, out, r, box))
     assert "spheres moved into the periodic box" in notes.read()
     assert (loaded.particles.x >= 0).all() and (loaded.particles.x < L).all()
-    np.testing.assert_allclose(loaded.particles.x, x, rtol=0, atol=1e-15 * L)
+    np.testing.assert_allclose(loaded.particles.x, x, rtol=0, atol=1e-15 * L)  # as above
     sigma = Simulation(loaded).effective_conductivity().sigma
-    np.testing.assert_allclose(np.diag(sigma), s0, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(sigma), s0, rtol=GEOMETRY_RTOL)
