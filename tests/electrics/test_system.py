@@ -13,7 +13,17 @@ from granucond_fmu.errors import SetupError
 from granucond_fmu.network.build import ContactNetwork, build_network
 from granucond_fmu.simulation import Simulation
 from granucond_fmu.solvers.interface import SolveInfo
-from tests.support import roundings
+from tests.support import EPS, roundings
+
+# A gallery closed form against the network built from positions: the network measures each overlap
+# from positions of magnitude <= 1.2e-2 m (3 roundings, 4e-18 m), which is 4e-12 of a 1 um wall
+# overlap r - h, so of the wall's a^2 = (r - h)(r + h), and 2e-12 of its G (~ a); the pairs'
+# a^2 = r^2 - d^2/4 takes 1.4e-12. Worst case ~2e-12 of R (measured 3e-14 .. 6e-14); 1e-11 is that
+# with a factor 5. A wrong law or a missing contact is 1e-2 or more. The solve adds nothing here:
+# a factorisation is refined to 64 EPS of the span, and R (Tellegen's sum) is second order in it.
+GEOMETRY_RTOL = 1e-11
+# the scenes' stop: max|z| <= tol x span (hypre_convergence_tolerance's default)
+TOL = 1e-7
 
 
 def solve(scene, solver="direct"):
@@ -25,22 +35,30 @@ def solve(scene, solver="direct"):
 def test_chain_resistance_matches_series_formula(solver):
     scene, R = gallery.chain(n=12)
     res = solve(scene, solver)
-    assert res.electric_resistance == pytest.approx(R, rel=1e-6 if solver != "direct" else 1e-12)
+    # iterative: the potentials to TOL of the span against a contact's drop of span / 13 give
+    # R to 13 TOL at first order (Tellegen's sum is second order: 2e-12); measured 4e-14 for all
+    rel = 13 * TOL if solver != "direct" else GEOMETRY_RTOL
+    assert res.electric_resistance == pytest.approx(R, rel=rel)
     st = res.state
-    # the same current through every contact of a series chain
+    # the same current through every contact of a series chain: G (dV) carries two potentials'
+    # errors (TOL span each) against its drop span / 13; measured 5e-15 (12 CG steps solve 12
+    # unknowns, the refinement goes on to rounding)
     I = st.mesh_current[1]
-    assert np.allclose(-st.current, I, rtol=1e-6)
-    assert st.mesh_current[0] == pytest.approx(-I, rel=1e-9)
+    assert np.allclose(-st.current, I, rtol=2 * 13 * TOL, atol=0)
+    assert st.mesh_current[0] == -I  # Tellegen's sum: the plates get +-I by construction
 
 
 def test_cubic_lattice_is_columns_in_parallel():
     scene, R = gallery.cubic_lattice(nx=4, ny=3, nz=6)
     res = solve(scene)
-    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+    assert res.electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
     net, st = res.network, res.state
+    # a selection: a lateral contact sits at its sphere's height (0 m off), the others 5e-4 m off
     lateral = np.abs(net.pos[:, 2] - scene.particles.x[net.pi, 2]) < 1e-9
     assert lateral.sum() > 0
-    # lateral contacts join equal potentials: no current across them
+    # lateral contacts join equal potentials: no current across them. Every column has the same z
+    # values to the bit, so the same G: the lateral drops are the solve's rounding, 2 x 64 EPS of
+    # the span, against a column contact's drop span / 7: 2e-13 (measured 3e-15)
     assert np.max(np.abs(st.current[lateral])) < 1e-12 * np.max(np.abs(st.current))
 
 
@@ -50,12 +68,15 @@ def test_current_electrode_gives_V_equal_IR_and_exact_balance():
     res = solve(scene)
     v_floor, i_floor = res.state.mesh("floor")
     v_lid, i_lid = res.state.mesh("lid")
-    assert v_lid == pytest.approx(I * R, rel=1e-12)
+    assert v_lid == pytest.approx(I * R, rel=GEOMETRY_RTOL)
     assert i_lid == I
-    # the Kirchhoff sum of the lid's contacts meets the prescribed current
+    # the Kirchhoff sum of the lid's contacts meets the prescribed current: its row is that
+    # balance, solved to 64 EPS of the span per potential, 2 of them across a wall contact whose
+    # drop is span / (R G_wall) = span / 8: 2.3e-13 (measured 4e-16); the floor's sum alike
     assert res.state.mesh_current_kirchhoff[1] == pytest.approx(I, rel=1e-12)
     assert i_floor == pytest.approx(-I, rel=1e-12)
-    assert probes.electric_resistance(res.state, "lid", "floor") == pytest.approx(R, rel=1e-12)
+    assert probes.electric_resistance(res.state, "lid", "floor") == pytest.approx(
+        R, rel=GEOMETRY_RTOL)
 
 
 def test_zero_current_electrode_bridges_two_spheres():
@@ -64,16 +85,20 @@ def test_zero_current_electrode_bridges_two_spheres():
     st = res.state
     v, i = st.mesh("bridge")
     assert i == 0.0
+    # the bridge's balance: two contact currents +-I, each to 2 x 64 EPS of the span against its
+    # drop span / 4: 1.1e-13 of I (measured 3e-16)
     assert st.mesh_current_kirchhoff[1] == pytest.approx(0.0, abs=1e-12 * abs(st.mesh_current[2]))
-    assert v == pytest.approx(0.5, rel=1e-12)  # symmetric: half the lid voltage
-    assert probes.electric_resistance(st, "lid", "floor") == pytest.approx(R, rel=1e-12)
+    # symmetric: half the lid voltage, to the contacts' geometric rounding (positions <= 2e-3 m
+    # against 1 um overlaps: 3e-13 of each G) and the solve's 64 EPS; measured 4e-16
+    assert v == pytest.approx(0.5, rel=1e-12)
+    assert probes.electric_resistance(st, "lid", "floor") == pytest.approx(R, rel=GEOMETRY_RTOL)
 
 
 def test_multisphere_body_is_one_node():
     scene, R = gallery.multisphere_dumbbell()
     res = solve(scene)
     assert res.network.n_nodes == 1
-    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+    assert res.electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
     assert res.particle_potential[0] == res.particle_potential[1] == pytest.approx(0.5)
 
 
@@ -92,7 +117,7 @@ def test_floating_clusters_are_nan_with_zero_current():
     assert np.isfinite(res.particle_potential[:5]).all()
     floating_edges = (res.network.pi >= 5)
     assert floating_edges.sum() == 2 and np.all(st.current[floating_edges] == 0.0)
-    assert res.electric_resistance == pytest.approx(R, rel=1e-12)
+    assert res.electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
 
 
 def test_unsolvable_current_electrode_is_refused_with_its_name():
@@ -110,11 +135,17 @@ def test_power_balance_and_current_balance_on_a_polydisperse_packing():
     R_I2 = float(np.sum(st.current ** 2 / res.network.G) + np.sum(st.wall_current ** 2
                                                                   / res.network.wG))
     VI = float(np.nansum(st.mesh_voltage * st.mesh_current))
-    assert R_I2 == pytest.approx(VI, rel=1e-10)
+    # sum I^2 / G and Tellegen's sum G dV^2 (= V I): n positive terms, the same up to 3 roundings
+    # each, summed in other orders: (n + 3) EPS at worst, n = 4024 + 170 contacts (measured 0)
+    sums = (len(res.network.G) + len(res.network.wG) + 3) * EPS
+    assert R_I2 == pytest.approx(VI, rel=sums)
+    # the Kirchhoff sums at the plates: 64 EPS of the span per potential times R sum G_wall (the
+    # bed's resistance over its plate contacts', < 100): < 3e-12 (measured 0)
     assert st.current_balance < 1e-10 and st.power_balance < 1e-10
-    # beta = 1: heat equals the power, and every watt lands on a particle
-    assert res.heating_power == pytest.approx(VI, rel=1e-10)
-    assert res.particle_heat.sum() == pytest.approx(res.heating_power, rel=1e-12)
+    # beta = 1: heat equals the power, and every watt lands on a particle (the same terms, halved
+    # and regrouped by particle)
+    assert res.heating_power == pytest.approx(VI, rel=sums)
+    assert res.particle_heat.sum() == pytest.approx(res.heating_power, rel=sums)
 
 
 def test_heating_split_half_to_each_particle_all_to_the_particle_at_a_mesh():
@@ -126,8 +157,10 @@ def test_heating_split_half_to_each_particle_all_to_the_particle_at_a_mesh():
     q = res.particle_heat
     # sphere 0: half of the contact 0-1 and all of the floor contact
     w0 = P_wall[net.wp == 0].sum()
-    assert q[0] == pytest.approx(0.5 * P_pair[0] + w0, rel=1e-12)
-    assert q[1] == pytest.approx(0.5 * P_pair[0] + 0.5 * P_pair[1], rel=1e-12)
+    # 0.7 I^2 / G with I = G dV against the code's beta G dV^2: ~4 roundings each, halved and summed
+    # (2 more): positive terms, so relative (measured 0)
+    assert q[0] == pytest.approx(0.5 * P_pair[0] + w0, rel=roundings(12))
+    assert q[1] == pytest.approx(0.5 * P_pair[0] + 0.5 * P_pair[1], rel=roundings(12))
 
 
 def test_no_heating_arrays_without_heating():
@@ -142,7 +175,10 @@ def test_high_contrast_packing_auto_and_amg_agree_with_direct(contrast):
     ref = solve(scene, "direct").state.potential
     for method in ("auto", "cg_amg"):
         pot = solve(scene, method).state.potential
-        assert np.nanmax(np.abs(pot - ref)) < 1e-6  # of the 1 V span
+        # the stop, TOL of the 1 V span on max|z|, which AMG's z is of the error to 1 / (1 - rho)
+        # = 2.5 (test_amg): 2.5e-7 V, 1e-6 V that with a factor 4 for these beds' cycle (measured
+        # 7.6e-8 V; auto factors them: 0)
+        assert np.nanmax(np.abs(pot - ref)) < 1e-6
 
 
 def test_high_contrast_blob_weakly_linked_is_solved_to_1e_6():
@@ -158,8 +194,9 @@ def test_high_contrast_blob_weakly_linked_is_solved_to_1e_6():
                                materials=scene.materials, material=scene.particles.material)
     ref = solve(scene, "direct").state.potential
     st = solve(scene, "cg_amg").state
-    assert np.nanmax(np.abs(st.potential - ref)) < 1e-6
-    assert np.ptp(ref[blob[np.arange(len(blob))]]) < 1e-6  # the blob is an equipotential
+    assert np.nanmax(np.abs(st.potential - ref)) < 1e-6  # as in the test above
+    # the blob is an equipotential: its own resistance is 1e-12 of the bed's, its drop ~1e-12 V
+    assert np.ptp(ref[blob[np.arange(len(blob))]]) < 1e-6
 
 
 def test_vanishing_contacts_carry_no_current_and_do_not_join_clusters():
@@ -168,7 +205,8 @@ def test_vanishing_contacts_carry_no_current_and_do_not_join_clusters():
                                     wn=[0, 1], wm=[0, 1], wG=[2.0, 3.0])
     st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
     assert st.floating_nodes == 1 and np.isnan(st.potential[2])
-    # series 1/2 + 1/1 + 1/3 Ohm
+    # series 1/2 + 1/1 + 1/3 Ohm: two unknowns refined to 64 EPS of the span against drops >= 0.18 V
+    # (8e-14), a 3-term Tellegen sum and the formula's 4 roundings (measured 1 ulp)
     assert st.mesh_current[1] == pytest.approx(1.0 / (0.5 + 1.0 + 1.0 / 3.0), rel=1e-12)
 
 
@@ -178,6 +216,8 @@ def test_tiny_and_huge_conductances_in_series():
                                     wn=[0, 3], wm=[0, 1], wG=[G[0], 1.0])
     st = ElectricSystem(net, ["voltage", "voltage"]).solve([1.0, 0.0])
     R = 1 / G[0] + 1 / G[1] + 1 / G[2] + 1 / G[3] + 1.0
+    # the two 0.5 V drops across the 1e-6 S contacts carry the current (the 1e6 S ones are
+    # contracted in Tellegen's sum): 64 EPS of the span against 0.5 V, 3e-14 (measured 0)
     assert st.mesh_current[0] == pytest.approx(1.0 / R, rel=1e-12)
 
 
@@ -191,12 +231,14 @@ def test_no_voltage_electrode_is_an_error():
 def test_warm_start_from_previous_solution_takes_fewer_iterations():
     scene = gallery.fcc_bed(2000, seed=4)
     net = build_network(scene)
-    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-9)
+    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-9)  # a setting
     first = system.solve([0.0, 1.0])
     again = system.solve([0.0, 1.0])  # warm-started from the first solution
     assert again.iterations < first.iterations
     scaled = system.solve([0.0, 2.0])
-    assert np.allclose(scaled.potential, 2 * first.potential, atol=1e-8)
+    # each solve's error: 2.5 x tol x its span (AMG's z to the error, test_amg): 2 x 2.5e-9 V for
+    # the first, doubled, and 5e-9 V for the second (measured 4.7e-10 V)
+    assert np.allclose(scaled.potential, 2 * first.potential, rtol=0, atol=2 * 2.5e-9 + 5e-9)
 
 
 def test_components_kernel_matches_scipy():
@@ -263,7 +305,7 @@ def test_current_driven_span_is_the_drop_of_the_currents():
     g_lid = net.wG[net.wm == 1].sum()
     assert system.span([0.0, I]) == pytest.approx(I / g_lid, rel=roundings(4))  # a sum and I / g
     st = system.solve([0.0, I])
-    assert st.span == pytest.approx(I * R, rel=1e-12)
+    assert st.span == pytest.approx(I * R, rel=GEOMETRY_RTOL)
     assert system.span([0.0, 0.0]) == 1.0  # nothing driven: 1 V, the scale of an absolute error
 
 
@@ -274,8 +316,10 @@ def test_electrode_values_change_without_reassembly_linearly():
     A = sim.system.A
     r2 = sim.solve([0.0, -3.0])
     assert sim.system.A is A
+    # two solves by one factorisation, each to 64 EPS of its span per potential, against the
+    # contacts' drops span / 5: 2 x 64 x 5 EPS/2 = 7e-14 (measured 4e-16)
     assert r2.state.mesh_current[1] == pytest.approx(-3.0 * r1.state.mesh_current[1], rel=1e-12)
-    assert math.isclose(r2.electric_resistance, R, rel_tol=1e-12)
+    assert math.isclose(r2.electric_resistance, R, rel_tol=GEOMETRY_RTOL)
 
 
 def test_verbose_full_output_logs_each_iteration():
@@ -294,6 +338,9 @@ def test_million_particle_network_auto_solve_certified():
     res = Simulation(scene).solve()
     st = res.state
     assert st.n_unknowns > 990_000 and st.method == "cg_amg"
+    # current balance: first order in the potentials' error, TOL x R sum G_wall (the bed's depth,
+    # ~100 contacts); power balance: the bookkeeping, pairwise sums over 6e6 contacts (log2(n) EPS)
+    # and phi . r at the stop, second order
     assert st.current_balance < 1e-5 and st.power_balance < 1e-9
     # the bed is a near-uniform conductor: potentials rise monotonically with height on average
     z = scene.particles.x[:, 2]
@@ -321,6 +368,8 @@ def test_near_zero_contact_inside_the_bed_gives_exact_mesh_currents(g_small):
                                     G=[g_small, 1e4], wn=[0, 2], wm=[0, 1], wG=[1e4, 1e4])
     st = ElectricSystem(net, ["voltage", "voltage"]).solve([0.0, 1.0])
     I = 1.0 / math.fsum([1e-4, 1.0 / g_small, 1e-4, 1e-4])
+    # the whole volt across g_small, solved to 64 EPS of the span (1.4e-14), times g_small (1
+    # rounding) over the span: 7x that margin (measured 2 ulp)
     assert st.mesh_current[1] == pytest.approx(I, rel=1e-13)
     assert st.mesh_current[0] == pytest.approx(-I, rel=1e-13)
 
@@ -332,7 +381,7 @@ def test_no_path_between_two_electrodes_gives_exactly_zero_current_with_cg():
     scene = gallery.fcc_bed(800, seed=9)
     scene.meshes[0].voltage, scene.meshes[1].voltage = 1.0, 0.0
     scene.meshes[1].triangles = scene.meshes[1].triangles + np.array([0.0, 0.0, 1e-3])
-    scene.conductivity.hypre_convergence_tolerance = 1e-3
+    scene.conductivity.hypre_convergence_tolerance = 1e-3  # a setting: a loose stop
     res = solve(scene, "cg_jacobi")
     assert np.nanmax(np.abs(res.particle_potential - 1.0)) > 1e-9  # not converged to rounding
     assert np.all(res.state.mesh_current == 0.0)
