@@ -8,6 +8,10 @@ from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.network.build import build_network
 from granucond_fmu.electrics.ports import port_relation
 
+# a gallery closed form against the network built from positions: 2e-12 of a G at worst (1 um
+# overlaps measured from positions of <= 1.2e-2 m; tests/electrics/test_system.py), 1e-11 with margin
+GEOMETRY_RTOL = 1e-11
+
 
 def _system(scene):
     kinds = ["voltage" if m.kind == "voltage" else "current" for m in scene.electrodes()]
@@ -17,8 +21,10 @@ def _system(scene):
 def test_two_plate_chain_port_matrix_is_one_over_R():
     scene, R = gallery.chain(n=6)
     pr = port_relation(_system(scene))
-    assert np.allclose(pr.H, np.array([[1, -1], [-1, 1]]) / R, rtol=1e-12)
-    assert np.allclose(pr.conductance_matrix(), pr.H, rtol=1e-12)
+    # the geometric rounding of R's contacts (GEOMETRY_RTOL above)
+    assert np.allclose(pr.H, np.array([[1, -1], [-1, 1]]) / R, rtol=GEOMETRY_RTOL, atol=0)
+    # no current electrode: Y is H reduced onto nothing, a few roundings of H's entries (measured 0)
+    assert np.allclose(pr.conductance_matrix(), pr.H, rtol=1e-12, atol=0)
 
 
 def test_bridge_port_conductances_follow_the_circuit():
@@ -27,11 +33,16 @@ def test_bridge_port_conductances_follow_the_circuit():
     g = 2.0 / R  # floor-bridge and bridge-lid: two wall contacts in series each, R = 4/G_wall
     Y = pr.conductance_matrix()
     expect = g * np.array([[1, -1, 0], [-1, 2, -1], [0, -1, 1]])
-    assert np.allclose(Y, expect, rtol=1e-10, atol=1e-12 * g)
-    assert np.allclose(Y, Y.T, rtol=1e-12) and np.allclose(Y.sum(axis=1), 0, atol=1e-9 * g)
-    # hybrid outputs: the bridge voltage for a 3 mA injection, floor 0 V, lid 2 V
+    # the zeros: entries of size <= 2 g that cancel, and each basis current to 2 x 64 EPS of the
+    # span against a contact drop span / 4 (1.1e-13 g); measured 4 EPS g
+    zero = 1e-12 * g
+    assert np.allclose(Y, expect, rtol=GEOMETRY_RTOL, atol=zero)
+    # the Schur complement of the symmetric H, and the row sums of a Laplacian: as the zeros above
+    assert np.allclose(Y, Y.T, rtol=0, atol=zero) and np.allclose(Y.sum(axis=1), 0, atol=zero)
+    # hybrid outputs: the bridge voltage for a 3 mA injection, floor 0 V, lid 2 V (the contacts'
+    # geometric rounding, 3e-13 of each G, moves it off 1 V by as much; measured 4e-16)
     v, i = pr.mesh_values([0.0, 3e-3, 2.0])
-    assert v[1] == pytest.approx(1.0 + 3e-3 / (2 * g), rel=1e-10)
+    assert v[1] == pytest.approx(1.0 + 3e-3 / (2 * g), rel=GEOMETRY_RTOL)  # as said above
     # Kirchhoff: the injection leaves through floor and lid; the sum of two ~1.5 kA currents is
     # exact to their rounding
     assert i[0] + i[2] == pytest.approx(-3e-3, abs=1e-14 * abs(i[0]))
@@ -58,11 +69,20 @@ def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrod
     # a contact current G (V_i - V_j) inherits G times the potentials' error: 1e-4 A through a
     # 1.5e4 S contact is a 7e-9 V drop on 0.3 V potentials, known to ~1e-8 of itself, not 1e-9
     G = system.net.G
+    # (the bound: 2 G dv from the potentials, the rest the relative and absolute rounding of the
+    # products G dV)
     assert (np.abs(st.current - ref.current)
             <= 1e-9 * np.abs(ref.current) + 1e-12 * np.abs(ref.current).max() + 2 * G * dv).all()
     v, i = pr.mesh_values(u)
-    assert v[1] == pytest.approx(ref.mesh_voltage[1], rel=1e-12)
-    assert i[0] == pytest.approx(-5.0, rel=1e-10)
+    assert v[1] == pytest.approx(ref.mesh_voltage[1], rel=1e-12)  # dv against 0.3 V: 2.4e-14
+    # the floor's current is a sum of G (V_i - V_floor) over its contacts, each V within dv:
+    # 2 dv sum G_floor of 5 A (1e-10 here: SuperLU's 33 EPS of 0.3 V; measured 3e-12)
+    gw = float(system.net.wG[system.net.wm == 0].sum())
+    assert i[0] == pytest.approx(-5.0, rel=2 * dv * gw / 5.0)  # the bound just derived
     Y = pr.conductance_matrix()
-    assert np.allclose(Y, Y.T, rtol=1e-9)
-    assert Y[0, 0] == pytest.approx(1.0 / (ref.mesh_voltage[1] - 0.3) * 5.0, rel=1e-9)
+    # each Y entry: a plate's Kirchhoff sum in a unit basis solve, 2 x 64 EPS per potential times
+    # R sum G_wall (~17): 5e-13 (measured 3e-16)
+    assert np.allclose(Y, Y.T, rtol=1e-11, atol=0)
+    # Y_00 against 5 A over V_lid - 0.3 V = 1.5e-4 V: a difference of potentials that carry dv each
+    drop = ref.mesh_voltage[1] - 0.3
+    assert Y[0, 0] == pytest.approx(5.0 / drop, rel=2 * dv / drop + 1e-11)  # + Y's own, above

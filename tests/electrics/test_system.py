@@ -44,7 +44,7 @@ def test_chain_resistance_matches_series_formula(solver):
     # errors (TOL span each) against its drop span / 13; measured 5e-15 (12 CG steps solve 12
     # unknowns, the refinement goes on to rounding)
     I = st.mesh_current[1]
-    assert np.allclose(-st.current, I, rtol=2 * 13 * TOL, atol=0)
+    assert np.allclose(-st.current, I, rtol=2 * 13 * TOL, atol=0)  # the bound just derived
     assert st.mesh_current[0] == -I  # Tellegen's sum: the plates get +-I by construction
 
 
@@ -186,7 +186,7 @@ def test_high_contrast_blob_weakly_linked_is_solved_to_1e_6():
     relative residual; CG-AMG stopping on its error estimate must still be within 1e-6 V."""
     scene = gallery.fcc_bed(3000, seed=2)
     c = scene.particles.x.mean(axis=0)
-    blob = np.linalg.norm(scene.particles.x - c, axis=1) < 4e-3
+    blob = np.linalg.norm(scene.particles.x - c, axis=1) < 4e-3  # a selection: the blob [m]
     scene.materials.append(gallery.copper("b", rho=gallery.RHO_CU / 1e12))
     scene.interactions = []
     scene.particles.material = np.where(blob, "b", "copper").astype(object)
