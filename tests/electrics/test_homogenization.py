@@ -70,8 +70,8 @@ def test_periodic_pairs_match_brute_force_over_images():
     # roundings at |x| + |s| <= 1.6e-2 m, 1.8e-17 m, against d >= 7.6e-5 m: 2.3e-13 (measured 0);
     # shifts are whole periods, k (hi - lo) in both: one rounding at 8e-3 m at most
     for k, (d, s) in got.items():
-        assert d == pytest.approx(ref[k][0], rel=1e-12)
-        np.testing.assert_allclose(s, ref[k][1], rtol=0, atol=roundings(2, 8e-3))
+        assert d == pytest.approx(ref[k][0], rel=1e-12)  # 2.3e-13 derived above
+        np.testing.assert_allclose(s, ref[k][1], rtol=0, atol=roundings(2, 8e-3))  # whole periods
 
 
 def test_unwrap_kernel_matches_python_reference():
@@ -275,8 +275,8 @@ def test_contact_points_across_a_periodic_face_lie_between_the_touching_images()
     # the contact point x_i + (r_i - delta/2) n and its distances: ~8 roundings at the magnitude of
     # the positions and their images (<= 2 L) either side, against r - delta/2 (measured 2e-19 m)
     tol = roundings(16, 2 * np.abs(x).max())
-    np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=0, atol=tol)
-    np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=0, atol=tol)
+    np.testing.assert_allclose(to_i, r[net.pi] - delta / 2, rtol=0, atol=tol)  # tol: above
+    np.testing.assert_allclose(to_j, r[net.pj] - delta / 2, rtol=0, atol=tol)  # tol: above
 
 
 def test_iterative_solvers_agree_with_the_factorisation():

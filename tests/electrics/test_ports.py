@@ -9,7 +9,7 @@ from granucond_fmu.network.build import build_network
 from granucond_fmu.electrics.ports import port_relation
 
 # a gallery closed form against the network built from positions: 2e-12 of a G at worst (1 um
-# overlaps measured from positions of <= 1.2e-2 m; tests/electrics/test_system.py), 1e-11 with margin
+# overlaps measured from positions of <= 1.2e-2 m; see tests/electrics/test_system.py): 1e-11
 GEOMETRY_RTOL = 1e-11
 
 
