@@ -12,6 +12,18 @@ from granucond_fmu.network.assembly import laplacian, laplacian_reference
 from granucond_fmu.network.build import build_network
 from granucond_fmu.solvers import amg
 from granucond_fmu.solvers.scaling import Scaled
+from tests.support import EPS, roundings
+
+
+def product_rounding(A, P):
+    """The rounding of R A P (R = P^T) at one entry, evaluated in two orders: sqrt(m) EPS times the
+    largest entry of |P|^T |A| |P| (the entries cancel, diagonals against off-diagonals, so a bound
+    relative to max |R A P| is none), m the most products summed into one entry, sqrt for rounding
+    errors of random sign (Higham & Mary 2019; the worst case is m); as in tests/solvers.
+    """
+    one = lambda M: abs(M).astype(bool).astype(float)  # noqa: E731
+    m = float((one(P).T @ one(A) @ one(P)).max())
+    return float(np.sqrt(m)) * EPS * float((abs(P).T @ abs(A) @ abs(P)).max())
 
 
 @pytest.mark.parametrize("dtype", [np.int32, np.int64])
@@ -29,10 +41,15 @@ def test_laplacian_of_edge_groups_equals_the_concatenated_reference(dtype):
     wg = rng.uniform(0.1, 2.0, 40)
     A = laplacian(n, eu, ev, g, more=[(wu, wv, wg)])
     R = laplacian_reference(n, np.r_[eu, wu], np.r_[ev, wv], np.r_[g, wg])
-    assert abs(A - R).max() <= 1e-13 * abs(R).max()
-    # a Laplacian with Dirichlet ends: row sums are the conductances to the Dirichlet nodes
+    # each entry sums <= m edges (m the largest degree, duplicates included) of one sign, in other
+    # orders: m roundings each way (measured 1.1 EPS of max|R|)
+    m = int(np.bincount(np.r_[eu, ev, wu, wv[wv >= 0]], minlength=n).max())
+    assert abs(A - R).max() <= roundings(2 * m, abs(R).max())
+    # a Laplacian with Dirichlet ends: row sums are the conductances to the Dirichlet nodes; the
+    # sum cancels, so its rounding is at the diagonal's scale: 2 m roundings of <= 2 max a_ii
     assert np.allclose(np.asarray(A.sum(axis=1)).ravel(),
-                       np.bincount(wu[wv < 0], weights=wg[wv < 0], minlength=n), atol=1e-12)
+                       np.bincount(wu[wv < 0], weights=wg[wv < 0], minlength=n), rtol=0,
+                       atol=roundings(2 * m, 2 * A.diagonal().max()))
 
 
 def test_plain_bed_shares_the_pair_arrays_and_solves_to_kirchhoff():
@@ -41,21 +58,29 @@ def test_plain_bed_shares_the_pair_arrays_and_solves_to_kirchhoff():
     solve still meets Kirchhoff's law at every node and the current balance at the plates."""
     net = build_network(gallery.fcc_bed(3000))
     assert net.ni is net.pi and net.nj is net.pj
-    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=1e-10)
+    tol = 1e-10  # the stop, max|z| <= tol x the 1 V span
+    system = ElectricSystem(net, ["voltage", "voltage"], solver="cg_amg", tol=tol)
     pa, pb, pg = system.edges[0]
     assert pa is net.ni and pb is net.nj and pg is net.G
     st = system.solve([0.0, 1.0])
     x = st.potential[system.unknown_nodes[system.unknown_nodes < net.n_nodes]]
     r = system.rhs([0.0, 1.0]) - system.A @ x
-    assert np.max(np.abs(r) / system.A.diagonal()) < 1e-9
-    assert st.current_balance < 1e-8
-    assert st.mesh_current[1] == pytest.approx(-st.mesh_current[0], rel=1e-8)
+    # r / a_ii = (D^-1 A) e with ||D^-1 A||_inf <= 2 (diagonally dominant), and AMG's z is the
+    # error e to 1 / (1 - 0.6) = 2.5 (test_amg): 5 tol (measured 7e-12)
+    err = 2.5 * tol
+    assert np.max(np.abs(r) / system.A.diagonal()) <= 2 * err
+    # the plates' Kirchhoff sums: each wall current G (V_m - V_i) carries err, against the plate
+    # current 1 V / R: 2 err R sum G_wall (measured 1e-11)
+    R = 1.0 / st.mesh_current[1]
+    assert st.current_balance <= 2 * err * R * float(net.wG[net.wm == 1].sum())
+    assert st.mesh_current[1] == -st.mesh_current[0]  # Tellegen's sum: +-I by construction
 
 
 def test_floating_spheres_take_the_copying_path_with_the_same_physics():
     """A sphere far from the bed floats: the system numbers only the grounded nodes (the copying
     path) and gives the same plate current as the bed without it."""
     scene = gallery.fcc_bed(2000)
+    # tol: a setting (the solve below is a factorisation, refined to rounding)
     base = ElectricSystem(build_network(scene), ["voltage", "voltage"], tol=1e-11).solve([0, 1])
     p = scene.particles
     far = np.asarray(p.x, float).max(axis=0) + 0.05  # well above the lid, inside no mesh
@@ -67,7 +92,11 @@ def test_floating_spheres_take_the_copying_path_with_the_same_physics():
     assert system.floating_nodes == 2 and system.edges[0][0] is not system.net.ni
     st = system.solve([0, 1])
     assert np.isnan(st.potential[-2:]).all()
-    assert st.mesh_current[0] == pytest.approx(base.mesh_current[0], rel=1e-9)
+    # the same grounded system, each factorised and refined to 64 EPS of the span (R second order
+    # in that); Tellegen's sums over n contacts in their orders: n EPS at worst (measured 0)
+    net = system.net
+    assert st.mesh_current[0] == pytest.approx(base.mesh_current[0],
+                                               rel=(len(net.G) + len(net.wG)) * EPS)
 
 
 def test_per_sphere_resistivity_kernel_equals_the_contact_resistivities():
@@ -112,10 +141,14 @@ def test_two_pass_prolongation_and_galerkin_equal_scipy():
         dinv = np.divide(1.0, dfil, out=np.zeros_like(dfil), where=dfil != 0.0)
         Pref = (sp.identity(As.shape[0]) - omega * sp.diags(dinv) @ Af) @ P0
         Pref.eliminate_zeros()
-        assert abs(P - Pref).max() <= 1e-14 * abs(Pref).max() and P.nnz == Pref.nnz
+        # p0_i - omega / d_i sum_j a_ij p0_j: <= k + 2 roundings (k entries a row) either way, at
+        # the scale of the absolute terms (|I| + omega |D^-1 A_f|) |P0| (measured 0.65 EPS)
+        k = int(np.diff(Af.indptr).max())
+        absP = (sp.identity(As.shape[0]) + omega * abs(sp.diags(dinv) @ Af)) @ abs(P0)
+        assert abs(P - Pref).max() <= roundings(2 * (k + 2), absP.max()) and P.nnz == Pref.nnz
         C = amg.galerkin(As, P, parallel)
         Cref = (P.T @ As @ P).tocsr()
-        assert abs(C - Cref).max() <= 1e-13 * abs(Cref).max()
+        assert abs(C - Cref).max() <= product_rounding(As, P)  # measured 0.02 of it
 
 
 def test_wall_contacts_of_the_spheres_near_a_mesh_equal_the_search_over_all():
@@ -149,10 +182,11 @@ def test_blocked_galerkin_equals_the_whole_product():
     P, _, _ = amg.build_prolongation(sc.As, 0.05, 2.0 / 3.0, 1.0 / sc.s, True)
     whole = amg.galerkin(sc.As, P, True)
     ref = amg.galerkin_reference(sc.As, P)
+    bound = product_rounding(sc.As, P)  # the blocks sum the same products in another order
     for rows in (1000, 2999, sc.As.shape[0] - 1):
         blocked = amg.galerkin(sc.As, P, True, block_rows=rows)
-        assert abs(blocked - whole).max() <= 1e-14 * abs(whole).max()
-        assert abs(blocked - ref).max() <= 1e-14 * abs(ref).max()
+        assert abs(blocked - whole).max() <= bound  # measured 0.015 of it
+        assert abs(blocked - ref).max() <= bound
 
 
 def test_counting_cell_order_is_the_stable_argsort():
