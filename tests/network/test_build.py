@@ -37,8 +37,9 @@ def test_hertz_area_and_wall_area():
     assert law.overlap_area_wall(1e-3, 0.999e-3) == pytest.approx(
         math.pi * (1e-6 - 0.999e-3 ** 2), rel=1e-12)
     # to first order the geometric intersection pi (r delta - delta^2/4) is twice Hertz's
-    # pi R* delta: the second order is delta / (4 r) = 2.5e-7 (measured), the rounding of r^2 - d^2/4 (which
-    # cancels by r / delta = 1e6) 1e6 x 4 EPS/2 = 4.4e-10; a Hertz area off by 2 gives 0.5
+    # pi R* delta: the second order is delta / (4 r) = 2.5e-7 (measured), the rounding of
+    # r^2 - d^2/4 (which cancels by r / delta = 1e6) 1e6 x 4 EPS/2 = 4.4e-10; a Hertz area off by
+    # 2 gives 0.5
     r, delta = 1e-3, 1e-9
     pair_overlap = law.overlap_area_pair(r, r, 2 * r - delta)
     assert pair_overlap == pytest.approx(2 * law.hertz_area(r / 2, delta), rel=1e-6)
