@@ -23,6 +23,11 @@ from granucond_fmu.simulation import Simulation
 from tests.support import roundings
 
 R_S, DELTA, DELTA_W = 0.5e-3, 2e-6, 1e-6
+# radii() against the network built from positions: the chain's positions (<= 4e-3 m, 3 roundings:
+# 1.3e-18 m) are 1.3e-12 of a 1 um wall overlap, so of the wall's a^2, 7e-13 of its a and G; the
+# pairs' a^2 = r^2 - d^2/4 (cancels by r^2/a^2 = 250) 1e-12. Measured 5e-14; 1e-11 is the worst
+# case with a factor 10, and a law off by a factor or a term is 1e-2 or more
+GEOMETRY_RTOL = 1e-11
 
 
 def radii():
@@ -44,12 +49,14 @@ def test_holm_closed_form_of_equal_spheres(film):
     a, aw = radii()
     rho = gallery.RHO_CU
     assert 1 / net.G == pytest.approx(np.full(3, rho / (2 * a) + film / (math.pi * a * a)),
-                                      rel=1e-12)
+                                      rel=GEOMETRY_RTOL)
     assert 1 / net.wG == pytest.approx(np.full(2, rho / (2 * aw) + film / (math.pi * aw * aw)),
-                                       rel=1e-12)
-    # and the bed: the series sum, solved
+                                       rel=GEOMETRY_RTOL)
+    # and the bed: the series sum, solved by a factorisation refined to 64 EPS of the span (R, by
+    # Tellegen's sum of 5 terms, second order in it) against the same G's: a few roundings
+    # (measured 3e-14, the two wall contacts' G differ by their own rounding)
     R = 2 / net.wG[0] + 3 / net.G[0]
-    assert Simulation(sc).solve().electric_resistance == pytest.approx(R, rel=1e-10)
+    assert Simulation(sc).solve().electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
     if film:
         assert film / (math.pi * a * a) > 0.1 * rho / (2 * a)  # the film is no rounding
 
@@ -63,12 +70,14 @@ def test_alpha_pi_over_2_maps_the_wire_law_onto_holm_for_any_materials():
     holm = build_network(chain(contact_resistance_model="holm", **kw))
     a, aw = radii()
     want = (gallery.RHO_CU + 1e-7) / (4 * a)
-    assert 1 / holm.G == pytest.approx(np.full(3, want), rel=1e-12)
+    assert 1 / holm.G == pytest.approx(np.full(3, want), rel=GEOMETRY_RTOL)
     assert (1 / holm.wG) == pytest.approx([2 * gallery.RHO_CU / (4 * aw),
-                                           (1e-7 + gallery.RHO_CU) / (4 * aw)], rel=1e-12)
+                                           (1e-7 + gallery.RHO_CU) / (4 * aw)], rel=GEOMETRY_RTOL)
     for alpha in (math.pi / 2, 1.0, 3.0):
         wire = build_network(chain(alpha=alpha, **kw))
         ratio = 2 * alpha / math.pi
+        # the same a in both laws: the ratio carries only the laws' own ~10 roundings (measured
+        # 1 ulp); 1e-12 = 4500 EPS/2
         assert (1 / wire.G) / (1 / holm.G) == pytest.approx(np.full(3, ratio), rel=1e-12)
         assert (1 / wire.wG) / (1 / holm.wG) == pytest.approx(np.full(2, ratio), rel=1e-12)
 
@@ -80,7 +89,8 @@ def test_where_the_laws_differ_central_distance():
     d = 2 * R_S - DELTA
     wire = build_network(chain(alpha=math.pi / 2, use_central_distance=True))
     holm = build_network(chain(contact_resistance_model="holm"))
-    assert holm.G / wire.G == pytest.approx(np.full(3, d / a), rel=1e-12)
+    # the network's a and d against radii()'s (measured 5e-14)
+    assert holm.G / wire.G == pytest.approx(np.full(3, d / a), rel=GEOMETRY_RTOL)
 
 
 def test_holm_kernel_equals_the_numpy_law_and_shape_factors_rebuild_G():
@@ -107,10 +117,15 @@ def test_holm_kernel_equals_the_numpy_law_and_shape_factors_rebuild_G():
             ref = law.conductance(A, d, alpha[a, b], 0.5 * (rho_s[i] + rho_s[j]))
         else:
             ref = law.conductance_contact_radius(A, alpha[a, b], 0.5 * (rho_s[i] + rho_s[j]))
+        # the kernel and numpy evaluate the same expressions (measured <= 2 ulp); 1e-12 allows a
+        # few roundings amplified by the area's cancellation r^2/a^2 (<= 2e4 here) before it
+        # flags a kernel that reorders that difference
         assert np.allclose(G, ref, rtol=1e-12, atol=0) and (G == 0).sum() > 5
         s_ref, f_ref = law.shape_factor(A, d if central else None, alpha[a, b],
                                         "holm" if holm else "wire", film[a, b])
-        assert np.allclose(s, s_ref, rtol=1e-12) and np.allclose(f, f_ref, rtol=1e-12)
+        # as G (np.allclose's default atol, 1e-8, would be 1e-6 of a film's f ~ 1e-2 Ohm)
+        assert (np.allclose(s, s_ref, rtol=1e-12, atol=0)
+                and np.allclose(f, f_ref, rtol=1e-12, atol=0))
         # the cheap update (numba) and its numpy reference give G back from s and f
         G2 = law.conductance_from_shape(rho_s[i], rho_s[j], s, f)
         # G from its shape factors: a quotient by a sum of two resistivities (3 roundings) against
