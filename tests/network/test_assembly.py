@@ -88,7 +88,7 @@ def test_floating_spheres_take_the_copying_path_with_the_same_physics():
     r = np.r_[np.asarray(p.radius, float), 0.5e-3, 0.5e-3]  # two touching floaters
     scene2 = gallery.make_scene(x, r, meshes=scene.electrodes(),
                                 materials=scene.materials)
-    system = ElectricSystem(build_network(scene2), ["voltage", "voltage"], tol=1e-11)
+    system = ElectricSystem(build_network(scene2), ["voltage", "voltage"], tol=1e-11)  # a setting
     assert system.floating_nodes == 2 and system.edges[0][0] is not system.net.ni
     st = system.solve([0, 1])
     assert np.isnan(st.potential[-2:]).all()

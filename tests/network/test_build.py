@@ -19,13 +19,14 @@ def test_overlap_area_of_equal_and_unequal_spheres():
     # equal spheres: a^2 = r^2 - (d/2)^2, which cancels by r^2/a^2 = 10: the squares' 4 roundings
     # either way at r^2, 10 x 4 EPS/2 of a^2 each, and pi's 2: 1e-14 = 45 EPS/2 (measured 0)
     r, d = 1e-3, 1.9e-3
-    assert law.overlap_area_pair(r, r, d) == pytest.approx(math.pi * (r * r - d * d / 4), rel=1e-14)
+    assert law.overlap_area_pair(r, r, d) == pytest.approx(math.pi * (r * r - d * d / 4),
+                                                           rel=1e-14)  # derived above
     # unequal: the radius of the intersection circle from the two right triangles; xi (6
     # roundings) cancels against ri by ri^2/a^2 = 16: ~16 x 16 EPS/2 = 3e-14 (measured 3e-15)
     ri, rj, d = 1e-3, 0.5e-3, 1.4e-3
     xi = (d * d + ri * ri - rj * rj) / (2 * d)
     assert law.overlap_area_pair(ri, rj, d) == pytest.approx(math.pi * (ri * ri - xi * xi),
-                                                             rel=1e-12)
+                                                             rel=1e-12)  # 3e-14 derived above
     assert law.overlap_area_pair(ri, rj, 1.6e-3) == 0.0
     assert law.overlap_area_pair(ri, rj, 0.2e-3) == pytest.approx(math.pi * rj * rj)
 
@@ -42,7 +43,7 @@ def test_hertz_area_and_wall_area():
     # 2 gives 0.5
     r, delta = 1e-3, 1e-9
     pair_overlap = law.overlap_area_pair(r, r, 2 * r - delta)
-    assert pair_overlap == pytest.approx(2 * law.hertz_area(r / 2, delta), rel=1e-6)
+    assert pair_overlap == pytest.approx(2 * law.hertz_area(r / 2, delta), rel=1e-6)  # 4x 2.5e-7
 
 
 def test_conductance_vanishes_with_the_area_without_nan():
@@ -68,7 +69,7 @@ def test_central_distance_length_is_the_centre_distance():
     assert net.G[0] == pytest.approx(A / (2 * r - delta) / gallery.RHO_CU, rel=1e-12)
     # wall: the distance from the centre to the closest point
     Aw = math.pi * (r * r - (r - 1e-6) ** 2)
-    assert np.allclose(net.wG, Aw / (r - 1e-6) / gallery.RHO_CU, rtol=1e-12, atol=0)
+    assert np.allclose(net.wG, Aw / (r - 1e-6) / gallery.RHO_CU, rtol=1e-12, atol=0)  # 5e-13
     # the contact point lies on the centre line at r - delta/2 from sphere i (a sum of three:
     # measured 1 ulp)
     assert net.pos[0, 2] == pytest.approx(scene.particles.x[0, 2] + r - delta / 2, rel=1e-12)

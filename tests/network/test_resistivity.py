@@ -28,6 +28,7 @@ from tests.support import roundings
 T0 = 300.0
 
 
+# tol: the resistivity_tolerance setting
 def one_sphere(coef=0.004, *, current=None, voltage=1.0, tol=1e-3, baths=False, table=None,
                **kw):
     """(scene, R0): one sphere between a floor (0 V) and a lid (voltage or current), heat on."""
@@ -66,9 +67,13 @@ def test_linear_law_and_table():
     assert np.isnan(law.at(40.0))  # rho(T) <= 0: no resistivity there
     tab = resistivity_law(Material("w", resistivityTable=[[300.0, 5e-8], [1300.0, 3.5e-7],
                                                           [2300.0, 7e-7]]))
+    # linear interpolation, rho_0 + (T - T_0) / (T_1 - T_0) (rho_1 - rho_0): 5 roundings, and the
+    # literals' own (measured 0)
     assert tab.at(np.array([300.0, 800.0, 1800.0, 2300.0])) == pytest.approx(
-        [5e-8, 2e-7, 5.25e-7, 7e-7], rel=1e-14)
-    assert tab.slope(np.array([800.0, 1800.0])) == pytest.approx([3e-10, 3.5e-10], rel=1e-12)
+        [5e-8, 2e-7, 5.25e-7, 7e-7], rel=roundings(6))
+    # (rho_1 - rho_0) / (T_1 - T_0): 2 roundings, and the literal's
+    assert tab.slope(np.array([800.0, 1800.0])) == pytest.approx([3e-10, 3.5e-10],
+                                                                 rel=roundings(3))
     assert np.isnan(tab.at(np.array([299.0, 2301.0]))).all()  # no extrapolation
 
 
@@ -95,6 +100,8 @@ def test_coefficient_heats_faster_under_current_slower_under_voltage(drive):
         assert rise[coef] == pytest.approx(exact, rel=5e-4 if coef else 1e-12)
         if coef:
             assert sim.solves > 20  # re-solved as rho moved, not once
+            # R is made at the last re-solve's rho, which lags the one at T now by < the tolerance
+            # 1e-3 (relative): 2e-3 is that lag twice, the rise's own 5e-4 within it
             assert sim.result.electric_resistance == pytest.approx(
                 R0 * (1 + b * rise[coef]), rel=2e-3)
     if drive == "current":
@@ -130,6 +137,8 @@ def test_table_equal_to_the_linear_law_gives_the_same_run():
     assert tab.heat.T[0] - T0 == pytest.approx(lin.heat.T[0] - T0, rel=1e-4)
     assert abs(tab.solves - lin.solves) <= 1
     T = np.linspace(250.0, 500.0, 7)
+    # the table's interpolation (5 roundings) of values the linear law's formula made (4) against
+    # that formula: 1e-14 = 45 EPS/2 (measured 1 ulp)
     assert tab.resistivity.laws[0].at(T) == pytest.approx(lin.resistivity.laws[0].at(T),
                                                           rel=1e-14)
 
@@ -148,24 +157,31 @@ def test_energy_balance_closes(drive):
     sim = heated(sc, 0.1)
     e = sim.energy_balance()
     assert sim.solves > 3 and e["baths"] > 0.05 * e["electric"] > 0
+    # per solve, sum G dV^2 = V I (Tellegen) over 6 contacts to ~10 roundings, both integrated
+    # over the same segments (measured 2e-16)
     assert e["joule_heat"] == pytest.approx(e["electric"], rel=1e-12)
-    assert e["stored"] + e["baths"] == pytest.approx(e["electric"], rel=1e-10)
+    # ~125 explicit heat steps (a segment per re-solve, 59 at most, each cut under 0.9 x the
+    # stable 0.035 s), each adding a few roundings of the energy: 125 x 4 EPS/2 = 6e-14 (measured
+    # 8e-15)
+    assert e["stored"] + e["baths"] == pytest.approx(e["electric"], rel=1e-12)
 
 
 def test_steady_state_below_and_runaway_above_the_threshold():
     """Baths at T0: b I^2 R0 = H/2 settles at dT = I^2 R0 / (H/2); b I^2 R0 = 2 H runs away and is
     reported (SimulationError naming the sphere, T, rho, time), not a NaN."""
     a = 0.04
-    sc, R0 = one_sphere(a, current=1.0, baths=True, tol=1e-2)
+    sc, R0 = one_sphere(a, current=1.0, baths=True, tol=1e-2)  # tol: a setting, as below
     probe = Simulation(sc)
     probe.initialize()
     H = float(probe.heat.wH.sum())
     b = a / 2
     I = math.sqrt(0.5 * H / (b * R0))
-    sc, _ = one_sphere(a, current=I, baths=True, tol=1e-2)
+    sc, _ = one_sphere(a, current=I, baths=True, tol=1e-2)  # tol: a setting
     sim = heated(sc, 0.6)  # ~ 8 relaxation times C / (H/2)
+    # rho lags by up to tol = 1e-2; at b I^2 R0 = H/2 the steady rise responds to the heating
+    # power with the gain 1 / (1 - 1/2) = 2: 2 tol; the transient's e^-8 = 3e-4 is within it
     assert sim.heat.T[0] - T0 == pytest.approx(I * I * R0 / (0.5 * H), rel=2e-2)
-    sc, _ = one_sphere(a, current=math.sqrt(2 * H / (b * R0)), baths=True, tol=2e-2,
+    sc, _ = one_sphere(a, current=math.sqrt(2 * H / (b * R0)), baths=True, tol=2e-2,  # a setting
                        runaway_temperature=600.0)
     sim = Simulation(sc)
     sim.initialize()
@@ -205,6 +221,8 @@ def test_constant_resistivity_runs_as_before():
     sc, R0 = one_sphere(0.0, current=60.0)
     sim = heated(sc, 0.05)
     assert sim.resistivity is None and sim.solves == 1
+    # the gallery's closed form against the network from positions (<= 1e-3 m, 3 roundings) and a
+    # 1 um wall overlap: 1.7e-13 of each G (measured 1 ulp)
     assert sim.result.electric_resistance == pytest.approx(R0, rel=1e-12)
 
 
@@ -263,6 +281,7 @@ def test_a_moving_bed_follows_rho_T_every_chunk_and_closes_its_energy():
         # step, every 10 DEM steps, is owed)
         assert e["stored"] + e["baths"] + e["owed"] == pytest.approx(e["electric"], rel=1e-9)
     rc = sim.resistivity
+    # the re-solve trigger itself: resistivity_tolerance = 1e-7 in _moving_bed_text
     assert rc.change(rc.sphere_rho(sim.temperatures())) <= 1e-7
     # (here every chunk rebuilds for the moving lid's contacts anyway, at rho(T) then)
     assert solves[0.004] >= solves[0.0] > 5
@@ -396,6 +415,7 @@ initial_temperature = 300.0
     assert "sphere 0 (material 'copper')" in err and "Traceback" not in err
     rows = np.genfromtxt(out / "probes.csv", delimiter=",", names=True)
     t_stop = float(err.split("thermal runaway at t = ")[1].split(" s")[0])
+    # the message prints t to 6 significant digits: 5e-6 relative at most
     assert rows["time"][-1] == pytest.approx(t_stop, rel=1e-5) and len(rows) >= 5
     assert rows["temperature_max"][-1] > 800.0 and np.isfinite(rows["temperature_max"]).all()
     assert (out / "restart.granucond").is_file() and len(list((out / "vtk").glob("particles_*.vtp"))) == 4
@@ -432,4 +452,4 @@ def test_a_resistivity_set_after_construction_is_used():
     sim = Simulation(sc)
     sc.override_material("copper", specificElectricalResistance=2 * gallery.RHO_CU)
     sim.initialize()
-    assert sim.result.electric_resistance == pytest.approx(2 * R0, rel=1e-12)
+    assert sim.result.electric_resistance == pytest.approx(2 * R0, rel=1e-12)  # as 1 x R0 above
