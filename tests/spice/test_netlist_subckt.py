@@ -17,6 +17,10 @@ from granucond_fmu.scene import Mesh, load_scene
 from granucond_fmu.simulation import Simulation
 from granucond_fmu.spice import netlist, ngspice as spice
 
+# Y = port_conductances(): each entry a mesh's Kirchhoff sum in a unit solve (1 V span) refined to
+# 64 EPS of the span per potential, so |dY_am| <= 64 EPS sum_a G_wall, and sum_a G_wall <= 3 max|Y|
+# on these beds (measured 1.0 .. 3.0): 4.3e-14 max|Y| per entry at worst, 1.3e-13 for a row sum
+
 needs_ngspice = pytest.mark.skipif(not spice.available(),
                                    reason="ngspice not installed (apt-get install -y ngspice "
                                           "libngspice0)")
@@ -66,13 +70,16 @@ def test_reduced_port_matrix_is_a_laplacian_and_its_resistors_realise_it():
     sc = netlist.build_subckt(sim, "BED", reduced=True)
     Y = sim.port_conductances()
     assert Y.shape == (3, 3) and (Y[~np.eye(3, dtype=bool)] < 0).all()
+    # a row sum: 1.3e-13 max|Y| at worst (above; the diagonal's max is max|Y|), measured 7e-15
     assert np.abs(Y.sum(axis=1)).max() < 1e-12 * Y.diagonal().max()
     assert set(sc.pin_R) == {(0, 1), (0, 2), (1, 2)}
     Yr = np.zeros((3, 3))
     for (a, b), R in sc.pin_R.items():
         Yr[a, b] = Yr[b, a] = -1.0 / R
     np.fill_diagonal(Yr, -Yr.sum(axis=1))
-    assert np.abs(Yr - Y).max() < 1e-13 * np.abs(Y).max()
+    # off the diagonal -1/(-1/Y_ab), 2 roundings; on it Y's row sum (1.3e-13 max|Y| at worst, which
+    # the former 1e-13 did not cover; measured 7.5e-15)
+    assert np.abs(Yr - Y).max() < 1e-12 * np.abs(Y).max()
     lines = [ln for ln in sc.text.splitlines() if ln[:1] == "R"]
     assert len(lines) == 3 and lines[0].split()[:3] == ["R0_1", "floor", "lid"]
     assert sc.text.splitlines()[-1] == ".ends BED"
@@ -90,7 +97,10 @@ def test_two_electrode_subckt_between_sources_is_the_solved_bed_resistance(reduc
                                                                sc.text.splitlines()}
     I = pin_currents(sc, [0.0, 1.0])  # X1 0-side pin on ground, 1 V on the lid
     R_spice = 1.0 / I[1]
+    # ngspice's plate currents: Kirchhoff sums of one LU solve, its potentials a few EPS of 1 V
+    # against plate-contact drops ~1/20 V: ~20 x a few EPS/2 (measured 6e-15 full, 0 reduced)
     assert I[0] == pytest.approx(-I[1], rel=1e-13)
+    # and GranuCond's R (Tellegen's sum: second order in its refinement floor)
     assert R_spice == pytest.approx(res.electric_resistance, rel=1e-12)
     assert res.electric_resistance > 0 and np.isfinite(res.electric_resistance)
 
@@ -110,6 +120,8 @@ def test_three_electrodes_port_matrix_in_ngspice_full_and_reduced(contrast):
     assert ".subckt BED floor lid side" in full.text and "*   2: side = mesh 'side'" in red.text
     Yf, Yr = spice_Y(full), spice_Y(red)
     scale = np.abs(Y).max()
+    # the reduced form's own rounding (as in the first test) and ngspice's solve of 3 resistors
+    # between sources (a few roundings); measured 34 EPS and 91 EPS of scale
     assert np.abs(Yr - Y).max() <= 1e-12 * scale
     # measured: 1e-16 at contrast 1, 1e-4 at 1e12 (ngspice's loss, not GranuCond's)
     assert np.abs(Yf - Y).max() <= (1e-12 if contrast == 1.0 else 1e-3) * scale
@@ -117,8 +129,10 @@ def test_three_electrodes_port_matrix_in_ngspice_full_and_reduced(contrast):
     v = [0.0, 1.0, 0.5]
     If, Ir = pin_currents(full, v), pin_currents(red, v)
     st = sim.solve().state
+    # Y v and a fresh solve's Kirchhoff sums: 2 x 1.3e-13 max|Y| |v| at worst (measured 106 EPS)
     assert np.abs(Ir - st.mesh_current).max() <= 1e-12 * np.abs(st.mesh_current).max()
     if contrast == 1.0:
+        # ngspice's LU of the full bed: a few EPS of 1 V on drops of ~1/20 V (measured 58 EPS)
         assert np.abs(Ir - If).max() <= 1e-12 * np.abs(If).max()
 
 
@@ -174,16 +188,25 @@ def test_contrast_network_against_exact_arithmetic_and_floating_cluster_left_out
     assert "n6" not in full.text and "RS0 n6 a 1000.0" in tied.text  # tied to the first pin
     assert tied.node_names[6] == "n6" and full.open_pins == []
     Ye = exact_Y(net)
+    # the strong series path (1e6 S contacts, Y ~ 2.5e5 S) in a handful of roundings: 1e-15 =
+    # 9 EPS/2 of max|Y| (measured 2.1 EPS/2)
     assert np.abs(red.Y - Ye).max() <= 1e-15 * np.abs(Ye).max()
-    assert red.Y[0, 2] == pytest.approx(Ye[0, 2], rel=1e-12)  # -1e-9 S-ish beside 5e5 S
+    # -1e-6 S-ish beside 2.5e5 S, to its own digits (measured 1e-15): a reduction that mixed the
+    # strong path in would keep only eps x 1e12 = 2e-4 of it
+    assert red.Y[0, 2] == pytest.approx(Ye[0, 2], rel=1e-12)
     rng = np.random.default_rng(5)
     for v in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], rng.uniform(-2, 2, 3)):
         Ie = Ye @ np.asarray(v)
         If, It, Ir = (pin_currents(s, v) for s in (full, tied, red))
+        # ngspice's 3-resistor solve between sources, sums of (V_a - V_b) / R: measured <= 114
+        # EPS/2 of max|Ie| (v up to 2 V); 1e-12 = 4500 EPS/2
         assert np.abs(Ir - Ie).max() <= 1e-12 * np.abs(Ie).max()
+        # the full form: first order in ngspice's potentials where a 1e6 S contact's current is a
+        # difference of nearly equal potentials; measured 4.6e-9 with pin c driven: 20x that
         assert np.abs(If - Ie).max() <= 1e-7 * np.abs(Ie).max()
         assert np.array_equal(It, If)  # the tie carries nothing: the same solve, bit for bit
-        assert abs(Ir.sum()) <= 1e-12 * np.abs(Ie).max()  # Kirchhoff over the pins
+        # Kirchhoff over the pins: three currents' rounding (measured 5 EPS of max|Ie|)
+        assert abs(Ir.sum()) <= 1e-12 * np.abs(Ie).max()
 
 
 @needs_ngspice
@@ -198,7 +221,9 @@ def test_pin_without_contact_is_open_in_both_forms():
         assert "loose = mesh 'loose' (open" in sc.text
         I = pin_currents(sc, [0.0, 1.0, 0.3])
         assert I[2] == 0.0
-        assert I[1] == pytest.approx(0.8, rel=1e-14)  # 1 V over 1/2 + 1/4 + 1/2 Ohm in series
+        # 1 V over 1/2 + 1/4 + 1/2 Ohm in series: exact resistances, ngspice's LU of 4 nodes (a
+        # few roundings); 1e-14 = 45 EPS/2
+        assert I[1] == pytest.approx(0.8, rel=1e-14)
     assert set(netlist.build_subckt(net, "B", reduced=True).pin_R) == {(0, 1)}
 
 
@@ -210,10 +235,10 @@ def test_pin_named_gnd_is_renamed_since_ngspice_makes_it_ground():
     sc = netlist.build_subckt(net, "B")
     assert sc.pin_nodes == ["top", "e_gnd"]
     I = pin_currents(sc, [1.0, 0.5])
-    assert I[0] == pytest.approx(0.25, rel=1e-14)  # 0.5 V over 2 Ohm
+    assert I[0] == pytest.approx(0.25, rel=1e-14)  # 0.5 V over 2 Ohm: a few roundings
     naive = sc.text.replace("e_gnd", "gnd")
     out = spice.run(wrapped(sc, [1.0, 0.5]).replace(sc.text, naive))
-    assert -out.currents["v0"] == pytest.approx(0.5, rel=1e-14)  # 1 V over 2 Ohm to ground
+    assert -out.currents["v0"] == pytest.approx(0.5, rel=1e-14)  # 1 V over 2 Ohm, as above
 
 
 def test_pin_names_are_spice_identifiers_and_unique():
@@ -269,8 +294,11 @@ def test_reduced_form_from_an_iterative_solve_is_as_good_as_its_tolerance():
         assert (f"unit solves ({solver}" in sc.text) and len(sc.pin_R) == 3
         Ys[solver] = sc.Y
     ref = Simulation(bed_with_side_electrode(300)).port_conductances()  # all voltage electrodes
+    # two factorisations' Y, 4.3e-14 max|Y| an entry each at worst (above); measured 0.7 EPS
     assert np.abs(Ys["direct"] - ref).max() <= 1e-13 * np.abs(ref).max()
     err = np.abs(Ys["cg_amg"] - ref).max() / np.abs(ref).max()
+    # first order in the potentials' error, 2.5 tol (AMG's z to the error, tests/solvers/test_amg)
+    # x sum G_wall <= 3 max|Y|: 7.5e-7 for tol = 1e-7; measured 4e-15 (the refinement overshoots)
     assert 0 < err < 1e-5
 
 
@@ -320,6 +348,8 @@ def test_cli_netlist_subckt_included_in_a_wrapper_gives_the_solved_resistance(tm
     assert cli.main(["solve", str(scene_path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["electric_resistance"] == R  # granucond solve's
     for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
+        # ngspice's LU of the bed (its currents to ~60 EPS/2, measured on the 300-sphere bed
+        # above) and the netlist's 1/G (a rounding each): 1e-12 = 4500 EPS/2
         assert cli_subckt_resistance(scene_path, tmp_path / lib, flags, capsys) == pytest.approx(
             R, rel=1e-12)
     assert cli.main(["netlist", str(scene_path), "--reduced"]) == 2
@@ -336,4 +366,4 @@ def test_cli_subckt_of_the_whole_static_bed(tmp_path, capsys):
     R = Simulation(load_scene(scene_path)).solve().electric_resistance
     for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
         assert cli_subckt_resistance(scene_path, tmp_path / lib, flags, capsys) == pytest.approx(
-            R, rel=1e-12)
+            R, rel=1e-12)  # as in the test above

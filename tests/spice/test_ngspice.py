@@ -11,6 +11,7 @@ import pytest
 from granucond_fmu import gallery
 from granucond_fmu.spice import netlist, ngspice as spice
 from granucond_fmu.simulation import Simulation
+from tests.support import REFINE_FLOOR, roundings
 
 needs_ngspice = pytest.mark.skipif(not spice.available(),
                                    reason="ngspice not installed (apt-get install -y ngspice "
@@ -35,12 +36,17 @@ def test_chain_resistance_from_ngspice_matches_series_sum_and_granucond(runner):
     assert out.runner == runner
     I_ng = -out.currents[nl.vsources[1]]  # into the bed from the lid
     I_floor = -out.currents[nl.vsources[0]]
+    # ngspice's current is a drop of 1/26 V between potentials of <= 1 V that its LU of the 27-node
+    # chain leaves within n EPS/2 of 1 V at worst: 26 x 27 EPS/2 = 7.8e-14 (measured 1.9e-14)
     assert 1.0 / I_ng == pytest.approx(R_series, rel=1e-13)
+    # GranuCond's: Tellegen's sum, second order in its potentials' error (measured 0)
     assert 1.0 / res.state.mesh_current[1] == pytest.approx(R_series, rel=1e-13)
     assert R_series == pytest.approx(R, rel=1e-11)  # geometric formula (cancellation ~eps r/delta)
-    assert I_floor == pytest.approx(-I_ng, rel=1e-13)
+    assert I_floor == pytest.approx(-I_ng, rel=1e-13)  # as ngspice's I_ng above (measured 2.4e-14)
     phi = out.potential(nl.node_names)
-    assert np.max(np.abs(phi - res.state.potential)) < 1e-14
+    # GranuCond's potentials are refined to REFINE_FLOOR of the 1 V span, ngspice's LU leaves n
+    # EPS/2 (n = 27) at worst; measured 4.2e-15 V
+    assert np.max(np.abs(phi - res.state.potential)) <= REFINE_FLOOR + roundings(27)
 
 
 @needs_ngspice
@@ -51,6 +57,8 @@ def test_current_source_pushes_current_into_the_bed(runner):
     out = spice.run(nl.text, runner)
     v_lid = out.voltages["e1"]
     assert v_lid > 0  # current enters at the lid and leaves through the grounded floor
+    # a potential itself, no drop taken: ngspice's LU of 9 nodes, ~9 EPS/2 (measured 1 ulp);
+    # GranuCond's REFINE_FLOOR of the span (1.4e-14)
     assert v_lid == pytest.approx(I * R_series, rel=1e-13)
     assert v_lid == pytest.approx(res.state.mesh_voltage[1], rel=1e-13)
     assert -out.currents["v0"] == pytest.approx(-I, rel=1e-13)  # the floor takes I out
