@@ -34,7 +34,7 @@ def test_external_source_reaches_the_circuit_and_breakpoints_land_exactly():
 
     def src(t):
         order.append((t, len(seen)))
-        return 3.0 if t > 2e-6 else 0.0
+        return 3.0 if t > 2e-6 else 0.0  # the source: 3 A from 2 us on
 
     r = run_transient(RC, sources={"ix": src}, vectors=["a"], on_accept=on_accept,
                       breakpoints=bps)
@@ -42,6 +42,9 @@ def test_external_source_reaches_the_circuit_and_breakpoints_land_exactly():
     k = np.searchsorted(r.time, bps)
     tt = bps - 2e-6
     want = np.where(tt > 0, 6.0 * (1 - np.exp(-np.maximum(tt, 0) / 2e-6)), 0.0)
+    # ngspice's integration at TMAX = tau/200 and reltol 1e-7: the trapezoid's (h/tau)^2/12 =
+    # 2e-6 per tau, restarted at first order after each breakpoint (on a cut step); measured 7e-7
+    # of 6 V, 1e-5 is 14x. A source value a step late is (h/tau) = 5e-3
     assert np.max(np.abs(r["a"][k] - want)) < 1e-5 * 6.0
     # a request for a time past breakpoint b_j only after b_j was accepted
     acc = np.array(seen)
@@ -71,23 +74,32 @@ def test_static_bed_cosim_against_the_monolithic_transient(fmus):
     """The capacitor-bank pulse into the 500-sphere bed (~19 mOhm): explicit coupling is first
     order (the error falls 10x for a 10x smaller step: fitted order 0.85..1.15, current within
     1.5 % of its peak at tau/100); the implicit (Norton, Y) coupling is the monolithic circuit to
-    ngspice's tolerance (<= 1e-5) at tau/10 and tau/100, and to 1e-10 the monolithic run with the
-    same breakpoints; no source request past a window."""
+    ngspice's tolerance (1e-5 at most) at tau/10 and tau/100, and to 1e-10 the monolithic run with
+    the same breakpoints; no source request past a window."""
     (fmu, scene), _ = fmus
     bed = nc.FMUBed(fmu, scene)
     try:
         out = nc.static_study(bed, ms=(1, 10), log=lambda *a: None)
     finally:
         bed.close()
-    assert abs(out["R_bed"] - 0.0193) < 0.001  # rho 1.6e-5 Ohm m: the study's bed
+    # rho 1.6e-5 Ohm m: the study's bed (a check of the scene, not of a computation: 5 %)
+    assert abs(out["R_bed"] - 0.0193) < 0.001
+    # the trapezoid at TMAX = tau/3000 over ~10 tau: (1/3000)^2/12 x 10 = 9e-8 (measured 3.2e-8);
+    # 1e-6 keeps the reference 10x below the implicit checks' 1e-5
     assert max(out["ref_error"]) < 1e-6
     rows = {(r["scheme"], r["m"]): r for r in out["rows"]}
     assert all(r["late"] == 0 for r in out["rows"])
     assert 0.85 < out["orders"]["explicit"][0] < 1.15
-    assert rows[("explicit", 1)]["dI"] > 0.02  # the coupling error is really there
+    # first order, C h / tau with C ~ 1 (the input held over a window of a pulse whose rate is
+    # ~ I_max / tau): measured C = 0.89, 0.089 at tau/10 (> 0.02: the coupling error is really
+    # there) and 8.3e-3 at tau/100 (< 1.5e-2: C up to 1.5)
+    assert rows[("explicit", 1)]["dI"] > 0.02
     assert rows[("explicit", 10)]["dI"] < 1.5e-2
     for m in (1, 10):
         r = rows[("implicit", m)]
+        # the Norton coupling of a linear bed is the monolithic circuit: what remains is ngspice's,
+        # its reference (< 1e-6) and the restart at first order at every breakpoint (measured
+        # 7.8e-8 at tau/100, 4e-13 at tau/10); 1e-5 is 100x ngspice's reltol
         assert max(r["dI"], r["dV"], r["dE"]) < 1e-5, r
         # against ngspice's monolithic run with the same breakpoints: the same circuit
         assert r["dI_same"] < 1e-10, r
@@ -102,8 +114,11 @@ def test_energy_delivered_is_the_joule_heat_in_the_particles(fmus):
     tau = nc.pulse_tau()
     rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 100], log=lambda *a: None)
     for r in rows:
+        # the same P h summed by the FMU's outputs and by its heat steps over <= 950 windows: n EPS
+        # = 2e-13 at worst (measured 3e-15)
         assert r["d_bed"] < 1e-12
-        assert 9.0 < r["E_heat"] < 11.0
+        assert 9.0 < r["E_heat"] < 11.0  # the docstring's ~10 J
+    # first order in h (measured 2.6e-5 at tau/10, 2.5e-6 at tau/100: the ratio 10 of the steps)
     assert rows[0]["d_circuit"] < 1e-4
     assert rows[1]["d_circuit"] < rows[0]["d_circuit"] / 5
     assert math.isclose(rows[0]["E_heat"], rows[1]["E_heat"], rel_tol=1e-4)
@@ -127,7 +142,7 @@ def test_example_writes_both_circuits(tmp_path):
     assert (tmp_path / "pulse.png").is_file() and (tmp_path / "buck.png").is_file()
     r, T = res["pulse"]
     assert r.E_circuit[-1] > 1.0
-    assert abs(r.E_circuit[-1] - r.E_bed[-1]) < 1e-2 * r.E_bed[-1]
+    assert abs(r.E_circuit[-1] - r.E_bed[-1]) < 1e-2 * r.E_bed[-1]  # the docstring's 3e-3, 3x
     assert T[-1] > T[0] + 0.5
     b, _ = res["buck"]
     I_end = b.circuit["vsense#branch"][-1]
@@ -149,6 +164,8 @@ def test_full_static_study_orders(fmus):
     assert 0.9 < oI < 1.1 and 0.9 < oE < 1.1
     for r in out["rows"]:
         if r["scheme"] == "implicit":
+            # dI_same: rounding of the same circuit (measured 5e-13); dI: the breakpoint restarts,
+            # linear in their number, 7.8e-8 at tau/100 (above): ~8e-7 at tau/1000
             assert r["dI_same"] < 1e-10 and r["dI"] < 2e-6, r
 
 
@@ -168,10 +185,15 @@ def test_compacting_bed_energy_balance(tmp_path):
     assert np.all(np.diff(R) <= 1e-12 * R[0]) and R[-1] < 0.5 * R[0]
     assert rows[0]["h"] > rows[0]["dem_dt"] > rows[1]["h"]
     for r in rows:
+        # the heat against the integral of its Joule sources on one clock: the same terms, sums
+        # over ~1e3 heat steps with random-sign rounding, sqrt(n) EPS = 7e-15 (the docstring's)
         assert r["d_ledger"] < 1e-13
         assert r["E_owed"] > 0.0  # the runs end inside a DEM step: the owed term is exercised
+    # below the DEM step every window's P h is a heat step's: as d_bed of the static bed (n EPS
+    # over <= 3e3 windows: 7e-13)
     assert rows[1]["d_bed"] < 1e-12 and rows[2]["d_bed"] < 1e-12
     assert rows[0]["d_bed"] < 1e-3  # re-solves at the 50-step chunk ends inside two windows
+    # the coupling's first-order error with R falling by half during the pulse (docstring)
     assert rows[0]["d_circuit"] < 3e-2 and rows[2]["d_circuit"] < 1e-3
 
 
