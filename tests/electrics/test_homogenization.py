@@ -233,7 +233,9 @@ def test_cli_effective_conductivity_json_and_meshes_refused_otherwise(tmp_path, 
     phi = len(r) * 4 / 3 * math.pi * r[0] ** 3 / L ** 3
     # the sum of 54 sphere volumes and the formula's 6 operations, in either order
     assert d["volume_fraction"] == pytest.approx(phi, rel=roundings(2 * (len(r) + 6)))
-    assert d["coordination"] == pytest.approx(8.0) and d["contacts"] == 4 * len(r)
+    # 2 contacts / N: one division of integers
+    assert d["coordination"] == pytest.approx(8.0, rel=roundings(2))
+    assert d["contacts"] == 4 * len(r)
     assert d["eigenvalue_ratio"][0] == pytest.approx(s0 * 1.7e-8, rel=GEOMETRY_RTOL)
     # without the flag a scene without electrodes is one error line naming the key
     assert main(["solve", str(tmp_path / "scene.toml")]) == 2

@@ -99,7 +99,8 @@ def test_multisphere_body_is_one_node():
     res = solve(scene)
     assert res.network.n_nodes == 1
     assert res.electric_resistance == pytest.approx(R, rel=GEOMETRY_RTOL)
-    assert res.particle_potential[0] == res.particle_potential[1] == pytest.approx(0.5)
+    # G_floor / (G_floor + G_lid), two 1 um wall overlaps from positions <= 2.2e-3 m: 3e-13 each
+    assert res.particle_potential[0] == res.particle_potential[1] == pytest.approx(0.5, rel=1e-12)
 
 
 def test_floating_clusters_are_nan_with_zero_current():

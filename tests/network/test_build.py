@@ -28,7 +28,8 @@ def test_overlap_area_of_equal_and_unequal_spheres():
     assert law.overlap_area_pair(ri, rj, d) == pytest.approx(math.pi * (ri * ri - xi * xi),
                                                              rel=1e-12)  # 3e-14 derived above
     assert law.overlap_area_pair(ri, rj, 1.6e-3) == 0.0
-    assert law.overlap_area_pair(ri, rj, 0.2e-3) == pytest.approx(math.pi * rj * rj)
+    assert law.overlap_area_pair(ri, rj, 0.2e-3) == pytest.approx(math.pi * rj * rj,
+                                                                  rel=roundings(4))  # pi rj^2
 
 
 def test_hertz_area_and_wall_area():

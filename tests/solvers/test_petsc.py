@@ -34,6 +34,8 @@ MPIRUN = openmpi_launcher()
 needs_mpirun = pytest.mark.skipif(not (petsc.installed() and MPIRUN),
                                   reason="needs Open MPI's mpirun (apt-get install -y openmpi-bin) "
                                          f"and petsc4py: {petsc.INSTALL}")
+# the stop: petsc (as cg_amg) stops at max|z| <= TOL/3 of the span, and z underestimates the
+# error 2.5-2.8x (docs/solvers.md): each potential within TOL of the span
 TOL = 1e-9
 
 

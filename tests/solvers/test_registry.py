@@ -53,7 +53,7 @@ def test_scaling_kernel_matches_the_two_products():
     ref = scale_reference(A, s)
     # a_ij s_i s_j either way: two products, one rounding each, in both (4 roundings relative)
     assert np.allclose(fast.toarray(), ref.toarray(), rtol=roundings(4), atol=0)
-    assert np.allclose(fast.diagonal(), 1.0, rtol=roundings(4))  # a_ii (1/sqrt a_ii)^2: 4 too
+    assert np.allclose(fast.diagonal(), 1.0, rtol=roundings(4), atol=0)  # a_ii (1/sqrt a_ii)^2: 4
     assert (fast != fast.T).nnz == 0  # exactly symmetric
     # the one pass: each entry a_ij (s_i s_j) in CSR order, the kernel's arithmetic to the bit
     row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))

@@ -121,6 +121,8 @@ def test_energy_delivered_is_the_joule_heat_in_the_particles(fmus):
     # first order in h (measured 2.6e-5 at tau/10, 2.5e-6 at tau/100: the ratio 10 of the steps)
     assert rows[0]["d_circuit"] < 1e-4
     assert rows[1]["d_circuit"] < rows[0]["d_circuit"] / 5
+    # the same pulse: the two h differ by the coupling's first-order error (2.6e-5 at tau/10;
+    # measured 1.8e-5)
     assert math.isclose(rows[0]["E_heat"], rows[1]["E_heat"], rel_tol=1e-4)
 
 
