@@ -10,8 +10,10 @@ from granucond_fmu.geometry.neighbors import sphere_pairs
 from granucond_fmu.geometry.packings import fcc_block
 from tests.support import EPS, roundings
 
-# max|e| <= max|z| / (1 - rho) for an error e with preconditioned residual z = M A e, rho the V-cycle's
-# contraction (e - z = (I - M A) e): below 0.6 on these networks (test_vcycle_convergence_factor)
+# e - z = (I - M A) e for an error e and its preconditioned residual z = M A e, so
+# ||e||_A <= ||z||_A / (1 - rho) with rho the V-cycle's A-norm contraction, below 0.6 on these
+# networks (test_vcycle_convergence_factor); taken for max|e| against max|z| it is an estimate
+# (measured 1.2 .. 2.0 on the 2e4-sphere bed; 2.8 on the 200k one, whose test allows for it)
 Z_TO_ERROR = 1.0 / (1.0 - 0.6)
 
 
@@ -91,8 +93,9 @@ def inverse_norm(A):
 
 
 def direct_rounding(A, x):
-    """The rounding of a direct solve of A x = b [units of x]: eps kappa_inf max|x| (Higham, Thm
-    7.2; its modest constant is absorbed by the fill's random-sign accumulation)."""
+    """The rounding of a direct solve of A x = b [units of x]: eps kappa_inf max|x|, the forward
+    error of a backward-stable solve (Higham, Thm 7.2) with its dimension-dependent constant taken
+    as 1 (random-sign accumulation)."""
     return EPS * inverse_norm(A) * float(abs(A).sum(axis=1).max()) * float(np.abs(x).max())
 
 
@@ -229,7 +232,7 @@ def test_pcg_iterations_and_history(fcc20k):
     assert info["converged"] and info["iterations"] <= 12
     assert len(info["history"]) == info["iterations"] + 1
     assert info["z_inf"] == info["history"][-1] <= 1e-6 / s.max()  # the stopping test itself
-    # z estimates the error: max|e| <= max|z| / (1 - rho) (measured 1.2 max|z| s.max here)
+    # z estimates the error: Z_TO_ERROR (measured 1.2 max|z| s.max here)
     y_ref, _ = pcg(As, bs, y, M, atol_z=1e-14 / s.max(), maxiter=100)
     assert np.abs(s * (y - y_ref)).max() <= Z_TO_ERROR * 1e-6
 
@@ -267,7 +270,8 @@ def test_other_preconditioners():
     x_ref = spla.spsolve(A.tocsc(), b)
     d = As.diagonal()
     # As has a unit diagonal: z = r for both, and the error A^-1 r is at most ||As^-1||_inf atol_z
-    # in y (840 here: 8.4e-10 V), plus the reference's rounding (4e-13 V); measured 1.5e-12 V
+    # in y (840 here: 4.8e-10 V with s.max), plus the reference's rounding (4e-13 V); measured
+    # 1.5e-12 V
     bound = inverse_norm(As) * 1e-12 * s.max() + direct_rounding(A, x_ref)
     for M in (None, lambda r: r / d):
         y, info = pcg(As, bs, None, M, atol_z=1e-12, maxiter=2000)
