@@ -76,7 +76,7 @@ def test_superposition_equals_a_fresh_solve_on_a_packing_with_a_current_electrod
     v, i = pr.mesh_values(u)
     assert v[1] == pytest.approx(ref.mesh_voltage[1], rel=1e-12)  # dv against 0.3 V: 2.4e-14
     # the floor's current is a sum of G (V_i - V_floor) over its contacts, each V within dv:
-    # 2 dv sum G_floor of 5 A (1e-10 here: SuperLU's 33 EPS of 0.3 V; measured 3e-12)
+    # 2 dv sum G_floor of 5 A (4.3e-11 here, dv = 4.4e-15 V; measured 3e-12; it was 1e-10)
     gw = float(system.net.wG[system.net.wm == 0].sum())
     assert i[0] == pytest.approx(-5.0, rel=2 * dv * gw / 5.0)  # the bound just derived
     Y = pr.conductance_matrix()

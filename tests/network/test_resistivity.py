@@ -67,13 +67,14 @@ def test_linear_law_and_table():
     assert np.isnan(law.at(40.0))  # rho(T) <= 0: no resistivity there
     tab = resistivity_law(Material("w", resistivityTable=[[300.0, 5e-8], [1300.0, 3.5e-7],
                                                           [2300.0, 7e-7]]))
-    # linear interpolation, rho_0 + (T - T_0) / (T_1 - T_0) (rho_1 - rho_0): 5 roundings, and the
-    # literals' own (measured 0)
+    # linear interpolation, rho_0 + (T - T_0) / (T_1 - T_0) (rho_1 - rho_0): 5 roundings at up to
+    # 1.4x the result, and the 4 literals' own: 12 (measured 0)
     assert tab.at(np.array([300.0, 800.0, 1800.0, 2300.0])) == pytest.approx(
-        [5e-8, 2e-7, 5.25e-7, 7e-7], rel=roundings(6))
-    # (rho_1 - rho_0) / (T_1 - T_0): 2 roundings, and the literal's
+        [5e-8, 2e-7, 5.25e-7, 7e-7], rel=roundings(12))
+    # (rho_1 - rho_0) / (T_1 - T_0): the quotient's rounding, and the 3 literals' at up to 2x the
+    # result: 8
     assert tab.slope(np.array([800.0, 1800.0])) == pytest.approx([3e-10, 3.5e-10],
-                                                                 rel=roundings(3))
+                                                                 rel=roundings(8))
     assert np.isnan(tab.at(np.array([299.0, 2301.0]))).all()  # no extrapolation
 
 
