@@ -35,8 +35,9 @@ def solve(scene, solver="direct"):
 def test_chain_resistance_matches_series_formula(solver):
     scene, R = gallery.chain(n=12)
     res = solve(scene, solver)
-    # iterative: the potentials to TOL of the span against a contact's drop of span / 13 give
-    # R to 13 TOL at first order (Tellegen's sum is second order: 2e-12); measured 4e-14 for all
+    # iterative: the potentials to TOL of the span (CG's finite termination: 12 steps solve the 12
+    # unknowns whatever Jacobi's z says) against a contact's drop of span / 13 give R to 13 TOL at
+    # first order (Tellegen's sum is second order: 2e-12); measured 4e-14 for all
     rel = 13 * TOL if solver != "direct" else GEOMETRY_RTOL
     assert res.electric_resistance == pytest.approx(R, rel=rel)
     st = res.state
