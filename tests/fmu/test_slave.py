@@ -541,3 +541,37 @@ def test_the_librarys_notes_on_loading_reach_the_fmi_logger(tmp_path):
         assert not s.errors()
     finally:
         s.close()
+
+
+def test_a_heated_moving_bed_gives_the_same_outputs_however_the_host_steps(fmu_path, tmp_path):
+    """The small copper bed with heat transfer, its lid oscillating on the packing (every chunk
+    of 50 DEM steps re-solves), stepped to the same time in one doStep and in 37 doSteps (not
+    commensurate with the DEM step: most end inside one): every output is the same to the bit,
+    the temperatures included. The DEM does not see the cut; the communication points' solves
+    are reported and feed no heat, so the heat sources change at the same grid times in both
+    (resolve.py); the direct solver makes each solve the same floating-point operations."""
+    text = testing.static_scene_toml(tmp_path / "heated.toml", heat=True).read_text()
+    text = text.replace('voltage = 0.01\n', 'voltage = 0.01\n\n[mesh.motion]\nkind = "oscillation"\n'
+                        'direction = [0.0, 0.0, -1.0]\namplitude = 2e-7\nfrequency = 200.0\n', 1)
+    text = text.replace('enable_electric_heating = "yes"\n',
+                        'enable_electric_heating = "yes"\nskin_distance = 1e-12\n', 1)
+    text += '\n[simulation]\nduration = 1.0\ntimestep = "auto"\ngravity = [0.0, 0.0, 0.0]\n'
+    scene = tmp_path / "heated_moving.toml"
+    scene.write_text(text)
+    outs = []
+    for n in (1, 37):
+        bed = testing.Slave(fmu_path)
+        try:
+            bed.init(scene_file=str(scene))
+            t_end = 2e-4
+            for k in range(1, n + 1):
+                bed.fmu.doStep(currentCommunicationPoint=t_end * (k - 1) / n,
+                               communicationStepSize=t_end * k / n - t_end * (k - 1) / n)
+            assert bed.errors() == []
+            outs.append((bed.reals(), bed["solves"]))
+        finally:
+            bed.close()
+    (one, solves_one), (cut, solves_cut) = outs
+    assert solves_cut > solves_one  # the 37 points were solved (and reported)
+    assert one["temperature_max"] > 293.15  # it heats
+    assert {k: (one[k], cut[k]) for k in one if not one[k] == cut[k]} == {}
