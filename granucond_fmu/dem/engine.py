@@ -28,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from granucond_fmu.dem.contact_model import build_tables, pair_chunk
-from granucond_fmu.dem.engine_common import (BLOWUP_STEP_FRACTION, EngineCommon,
+from granucond_fmu.dem.engine_common import (BLOWUP_STEP_FRACTION, EPS, EngineCommon,
                                              check_motion_ids, periodic_box, sphere_materials,
                                              verlet_skin)
 from granucond_fmu.dem.heat_stepping import step_with_heat
@@ -635,6 +635,33 @@ class DEM(EngineCommon):
         i, j, d = self.pair_geometry()
         return int(np.count_nonzero(d < self.r[i] + self.r[j])), int(np.count_nonzero(self.now))
 
+    @staticmethod
+    def _check_saved_values(reader, spheres: dict, meshes: dict, bodies: dict) -> None:
+        """Refuse (StateError naming the entry and its first bad value) a saved state whose
+        positions [m], velocities [m/s], angular velocities [rad/s], forces, torques, contact
+        histories and mesh motions are not finite, or whose body orientations are not unit
+        quaternions. spheres, meshes, bodies: {entry name: array} as read."""
+        for name, a in spheres.items():
+            if a.dtype.kind == "f":
+                reader.finite(name, a)
+        for name, a in meshes.items():
+            # (a motion's parameters may be unbounded, e.g. a servo without a force limit)
+            ok = ~np.isnan(a) if name == "mesh_par" else np.isfinite(a)
+            reader.entries(name, a, ok, "not a finite number")
+        for name, a in bodies.items():
+            reader.finite(name, a)
+        if "body_q" in bodies:
+            q = bodies["body_q"]
+            # the step divides q by its norm (4 squares, 3 sums, a sqrt, a division: each
+            # component within 2.75 eps of a unit vector's); |q|^2 computed here adds 3.5 eps:
+            # |q|^2 - 1 within 9 eps for every q the DEM writes
+            norm2 = np.einsum("bi,bi->b", q, q)
+            bad = ~(np.abs(norm2 - 1.0) <= 10 * EPS)
+            if bad.any():
+                b = int(np.argmax(bad))
+                reader.check(f"{reader.prefix}body_q[{b}]", q[b].tolist(), False,
+                             f"not a unit quaternion (|q|^2 - 1 = {norm2[b] - 1.0:.3g})")
+
     def contact_signature(self, meshes=None) -> tuple[int, int, int]:
         """(touching sphere pairs, touching sphere-triangle contacts of `meshes`, a 63-bit hash of
         the set of both) now, as plain ints; meshes: a list of mesh ids (default: every mesh).
@@ -778,6 +805,10 @@ class DEM(EngineCommon):
             B = self.rb.n_bodies
             body = {k: reader.array(f"body_{k}", "f", shape=(B, 4 if k in ("q", "pq") else 3),
                                     dtype=np.float64) for k in BODY_STATE}
+        self._check_saved_values(reader, {**per, **pair, **wall, "shifts": shifts},
+                                 {**{f"mesh_{k}": a for k, a in mesh.items()},
+                                  **{f"mesh_{k}": a for k, a in (rotation or {}).items()}},
+                                 {f"body_{k}": a for k, a in body.items()})
         # derived per-sphere arrays, in the saved internal order
         order = np.argsort(self.tag)  # scene index -> internal slot of this (fresh) DEM
         derived = ("r", "m", "minv", "I", "iinv", "mat") + (

@@ -15,6 +15,8 @@ from granucond_fmu.errors import SceneError, closest
 # at timestep = 1e-4 s (7 x its stable limit) passes 0.5 at t = 0.008 s.
 BLOWUP_STEP_FRACTION = 0.5
 
+EPS = float(np.finfo(float).eps)  # 2^-52: float64 rounds to within EPS / 2, relative
+
 
 def sphere_materials(scene):
     """(names, mat, rho, E, nu): the materials the spheres use (names, in order of first use),
@@ -109,10 +111,21 @@ class EngineCommon:
         return self.heat.T.copy()
 
     def _check_saved(self, plain: dict, reader) -> None:
-        """Refuse (reader.fail) a saved DEM state of another sphere count or time step [s]."""
+        """Refuse (reader.fail) a saved DEM state of another sphere count or time step [s], with
+        a step or build count that is not an integer >= 0, or a clock [s] that is not its step
+        count times dt (the engines keep time = steps * dt, one rounded product: a saved clock
+        further than one rounding, eps/2 |steps dt|, from it was not written by them)."""
         value = reader.value
         if value(plain, "n", int, "dem") != self.n:
             reader.fail(f"the DEM has {plain['n']} spheres, the scene {self.n}")
         dt = value(plain, "dt", float, "dem")
         if dt != self.dt:
             reader.fail(f"DEM time step {dt!r} s, the scene's is {self.dt!r} s")
+        steps = reader.number("sim.dem.steps", value(plain, "steps", int, "dem"), lo=0,
+                              why="the DEM's step count is not an integer >= 0")
+        reader.number("sim.dem.n_builds", value(plain, "n_builds", int, "dem"), lo=0,
+                      why="the DEM's neighbour-list build count is not an integer >= 0")
+        t = value(plain, "time", float, "dem")
+        grid = steps * dt
+        reader.check("sim.dem.time", t, abs(t - grid) <= EPS / 2 * grid,
+                     f"the DEM's clock [s] is not its {steps} steps of {dt!r} s ({grid!r} s)")

@@ -27,6 +27,8 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
+import re
 import zipfile
 
 import numpy as np
@@ -39,10 +41,35 @@ HEADER = "__header__"
 # [simulation] keys a continued run may change (a longer run, other output intervals)
 FREE_SIMULATION_KEYS = ("duration", "output_interval", "vtk", "vtk_interval", "restart_interval")
 _NUMERIC = "biuf"  # dtype kinds an entry may have
+# bounds on the header, checked on its bytes before json parses it (a header nested deep enough
+# makes json's recursive parser raise RecursionError; a huge one costs the memory of its objects).
+# A real header is a few kB (particle data lives in the arrays) and nests 6 levels deep.
+MAX_HEADER_BYTES = 16 * 2 ** 20
+MAX_HEADER_DEPTH = 64
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')  # a JSON string literal, escapes included
 
 
 class StateError(GranuCondError, ValueError):
     """A saved state that cannot be restored: names the file and what is wrong."""
+
+
+def refuse(source: str, field: str, value, why: str) -> StateError:
+    """The StateError of a field whose value a state cannot hold: "<source>: <field> =
+    <value>: <why>" (field: the header path, "sim.dem.steps", or the entry and index,
+    "heat/T[3]")."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        value = value.tolist()
+    return StateError(f"{source}: {field} = {value!r}: {why}")
+
+
+def header_depth(raw: bytes) -> int:
+    """The deepest nesting of arrays and objects in the JSON text `raw`, counted without parsing
+    it: brackets inside string literals are left out (a string's escapes included), every other
+    [ and { opens a level, ] and } close one."""
+    bare = np.frombuffer(_JSON_STRING.sub(b'""', raw), np.uint8)
+    step = (np.isin(bare, (ord("["), ord("{"))).astype(np.int64)
+            - np.isin(bare, (ord("]"), ord("}"))))
+    return int(np.cumsum(step).max()) if len(step) else 0
 
 
 def dumps(header: dict, arrays: dict) -> bytes:
@@ -88,10 +115,20 @@ def loads(blob: bytes, source: str = "state") -> tuple[dict, dict]:
     try:
         if raw.dtype != np.uint8 or raw.ndim != 1:
             raise ValueError("not a byte array")
+        if raw.size > MAX_HEADER_BYTES:
+            raise refuse(source, f"{HEADER} size", raw.size, f"more than the "
+                         f"{MAX_HEADER_BYTES} bytes a state's header may have")
+        depth = header_depth(raw.tobytes())
+        if depth > MAX_HEADER_DEPTH:
+            raise refuse(source, f"{HEADER} nesting depth", depth, f"deeper than the "
+                         f"{MAX_HEADER_DEPTH} levels a state's header may have")
         header = json.loads(raw.tobytes().decode("utf-8"))
         if not isinstance(header, dict):
             raise ValueError("not a JSON object")
-    except (ValueError, UnicodeDecodeError) as e:
+    except StateError:
+        raise
+    except (ValueError, UnicodeDecodeError, RecursionError) as e:
+        # (RecursionError: not reached below MAX_HEADER_DEPTH; caught so that none escapes)
         raise StateError(f"{source}: unreadable header ({e})") from None
     if header.get("format") != FORMAT:
         raise StateError(f"{source}: format {header.get('format')!r}, not {FORMAT!r}")
@@ -155,6 +192,46 @@ class Reader:
     def value(self, d: dict, key: str, types, where: str = "header"):
         """d[key] checked to be an instance of types (StateError naming the file otherwise)."""
         return value(d, key, types, self.source, where)
+
+    def check(self, field: str, x, ok: bool, why: str):
+        """x, or the StateError "<file>: <field> = <x>: <why>" when not ok."""
+        if not ok:
+            raise refuse(self.source, field, x, why)
+        return x
+
+    def number(self, field: str, x, *, lo: float = -math.inf, hi: float = math.inf,
+               lo_open: bool = False, why: str | None = None):
+        """x checked to be a finite number within [lo, hi] ((lo, hi] with lo_open): field names
+        it in the refusal (a header path, "sim.dem.steps")."""
+        ok = (x is not None and not isinstance(x, bool) and isinstance(x, (int, float))
+              and math.isfinite(x) and (x > lo if lo_open else x >= lo) and x <= hi)
+        if why is None:
+            rng = f"{'(' if lo_open else '['}{lo!r}, {hi!r}]"
+            why = "not a finite number" if math.isinf(lo) and math.isinf(hi) else \
+                f"not a finite number in {rng}"
+        return self.check(field, x, ok, why)
+
+    def entries(self, name: str, a, ok, why: str):
+        """a (the array read from entry `name`), or the StateError naming its first entry where
+        the boolean array ok (a's shape) is False: "<file>: <entry>[i, j] = <value>: <why>"."""
+        ok = np.asarray(ok, bool)
+        if ok.size and not ok.all():
+            at = np.unravel_index(int(np.argmin(ok.ravel())), ok.shape)  # the first False
+            raise refuse(self.source, f"{self.prefix + name}[{', '.join(map(str, at))}]",
+                         np.asarray(a)[at], why)
+        return a
+
+    def finite(self, name: str, a, *, lo: float | None = None, lo_open: bool = False,
+               what: str = "a finite number"):
+        """a (the array read from entry `name`) checked to hold finite numbers only, each >= lo
+        (> lo with lo_open) when lo is given; the refusal names the first entry that is not."""
+        ok = np.isfinite(a)
+        why = f"not {what}"
+        if lo is not None:
+            with np.errstate(invalid="ignore"):
+                ok &= (a > lo) if lo_open else (a >= lo)
+            why = f"not {what} {'>' if lo_open else '>='} {lo!r}"
+        return self.entries(name, a, ok, why)
 
 
 def value(d: dict, key: str, types, source: str, where: str = "header"):

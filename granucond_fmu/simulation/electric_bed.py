@@ -315,19 +315,23 @@ class ElectricBed:
             reader.fail(f"{values.size} electrode values, the scene has {self.values.size} "
                         "electrodes")
         for k, x in enumerate(values.tolist()):  # a NaN value would reach every later solve
-            if not math.isfinite(x):
-                reader.fail(f"Simulation electrode value #{k + 1} {x!r} is not a finite number "
-                            f"(electrode {self.electrode_ids[k]!r})")
+            reader.number(f"sim.values[{k}]", x, why=f"the value of electrode "
+                          f"{self.electrode_ids[k]!r} is not a finite number")
         self.values = values
         self.solve_enabled = v(d, "solve_enabled", bool, "sim")
-        self.solves = v(d, "solves", int, "sim")
-        self.superpositions = v(d, "superpositions", int, "sim")
-        self.warm = reader.array("warm", "f", ndim=1, dtype=float) if reader.has("warm") else None
+        self.solves = reader.number("sim.solves", v(d, "solves", int, "sim"), lo=0,
+                                    why="not a count >= 0")
+        self.superpositions = reader.number("sim.superpositions", v(d, "superpositions", int,
+                                                                     "sim"),
+                                            lo=0, why="not a count >= 0")
+        self.warm = (reader.finite("warm", reader.array("warm", "f", ndim=1, dtype=float))
+                     if reader.has("warm") else None)
         k = len(self.electrode_ids)
 
         def network(meta, prefix):
             net = ContactNetwork.import_state(meta, reader.sub(prefix), n, k)
             net.x = x_scene if net.x is None else net.x
+            _check_network(net, reader.sub(prefix))
             return net
 
         if "network" in d:
@@ -335,9 +339,9 @@ class ElectricBed:
             self.system = self._system(self.network, timed=False)
             sd = v(d, "system", dict, "sim")
             if v(sd, "has_solution", bool, "system"):
-                self.system.set_solution(reader.array("system/x", "f",
-                                                      shape=(self.system.n_unknowns,),
-                                                      dtype=float))
+                self.system.set_solution(reader.finite("system/x", reader.array(
+                    "system/x", "f", shape=(self.system.n_unknowns,), dtype=float),
+                    what="a finite potential [V]"))
         if "result" in d:
             if self.network is None:
                 reader.fail("holds an electric result without its network")
@@ -361,5 +365,31 @@ class ElectricBed:
                   if reader.has(f"result/{k}") else None) for k in RESULT_ARRAYS}
         if kw["particle_potential"] is None:
             reader.fail("missing entry 'result/particle_potential'")
+        for name in ("particle_heat", "pair_heat", "wall_heat"):  # G dV^2 >= 0, also rounded
+            if kw[name] is not None:
+                reader.finite(f"result/{name}", kw[name], lo=0.0, what="a Joule heat [W]")
+        # NaN: a particle no path joins to an electrode (no potential); never infinite
+        reader.entries("result/particle_potential", kw["particle_potential"],
+                       ~np.isinf(kw["particle_potential"]), "not a potential [V]")
         kw.update({k: from_plain(rd.get(k)) for k in RESULT_PLAIN})
         return Result(network=net, state=state, **kw)
+
+
+# the network's entries that hold a conductance [S] (>= 0: a vanished contact is 0)
+_CONDUCTANCES = ("G", "wG")
+
+
+def _check_network(net, reader) -> None:
+    """Refuse (StateError naming the entry) a restored network whose conductances [S] are not
+    finite and >= 0, whose radii [m] are not > 0, or whose other float arrays (positions [m],
+    contact geometry) are not finite."""
+    _, arrays = net.export_state()  # {entry: array}, the entries the state file holds
+    for name, a in arrays.items():
+        if a.dtype.kind != "f":
+            continue  # (the indices are range-checked where they are read)
+        if name in _CONDUCTANCES:
+            reader.finite(name, a, lo=0.0, what="a conductance [S]")
+        elif name == "r":
+            reader.finite(name, a, lo=0.0, lo_open=True, what="a radius [m]")
+        else:
+            reader.finite(name, a)

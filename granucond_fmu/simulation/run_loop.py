@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Protocol
 
 from granucond_fmu.errors import GranuCondError, SimulationError
+from granucond_fmu.io.restart_file import check_schedule
 
 
 class Observer(Protocol):
@@ -356,5 +357,6 @@ def resume(sim, path) -> dict:
     if "run" not in extra:
         raise GranuCondError(f"{p}: a GranuCond state without a run schedule (an FMU state?): "
                              "not a restart file of `granucond run`")
+    check_schedule(extra["run"], sim.time, sim.end_time, str(p))
     extra["source"] = str(p)
     return extra

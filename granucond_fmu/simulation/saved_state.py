@@ -7,6 +7,14 @@ timeline, the energy ledger, the DEM engine and the heat transfer. This module o
 under the header's "sim" table, whose layout is the state file format of io/state_file.py (a file
 of an earlier GranuCond of the same format version reads the same), and checks what belongs to no
 part: the scene, the particle count, the time.
+
+Every value is checked, not only its type and shape: each part checks its own fields against their
+physical range (finite positions, temperatures > 0, counts >= 0, a DEM clock of steps * dt), and
+this module checks the parts against each other and the Simulation's clock (`_check_clocks`: the
+DEM's step count is the one the Simulation's time makes, the heat transfer's clock that of its
+last step, the energy ledger's clocks not ahead of the time). A refusal is one StateError
+"<file>: <field> = <value>: <why>", and nothing of the Simulation is touched before every check
+has passed.
 """
 
 from __future__ import annotations
@@ -82,23 +90,84 @@ def _restore(sim, d: dict, rd) -> dict:
         rd.fail(f"{d['n_particles']} particles, the scene has {n}")
     out = sim.restored_parts()
     # one array: the scene's particle centres and the networks' x that were saved without one
-    scene_x = rd.array("scene_x", "f", shape=(n, 3), dtype=float)
+    scene_x = rd.finite("scene_x", rd.array("scene_x", "f", shape=(n, 3), dtype=float),
+                        what="a finite position [m]")
+    # a NaN clock would never reach an end time, a huge one would write its rows there
+    t = rd.number("sim.time", v(d, "time", float, "sim"), lo=0.0,
+                  why="the Simulation's time [s] is not a finite number >= 0")
     out["electrics"].import_state(d, rd, scene_x)
-    t = v(d, "time", float, "sim")
-    if not math.isfinite(t):  # a NaN clock would never reach an end time
-        rd.fail(f"Simulation time {t!r} s is not a finite number")
-    out.update(time=t, initialized=v(d, "initialized", bool, "sim"),
-               timings={str(a): float(b) for a, b in v(d, "timings", dict, "sim").items()},
+    timings = {str(a): rd.number(f"sim.timings.{a}", b, lo=0.0, why="not a duration [s] >= 0")
+               for a, b in v(d, "timings", dict, "sim").items()}
+    out.update(time=float(t), initialized=v(d, "initialized", bool, "sim"), timings=timings,
                scene_x=scene_x)
     out["timeline"].import_state(d, rd)
+    for j, (tm, _, _) in enumerate(out["timeline"].pending):
+        rd.number(f"sim.pending_motions[{j}][0]", tm, lo=0.0,
+                  why="the start time [s] of a motion is not a finite number >= 0")
     out["policy"].import_state(d, rd, n)
     rc = out["resistivity"]
     if rc is not None and rd.has("rho_solved"):
-        rc.rho_solved = rd.array("rho_solved", "f", shape=(n,), dtype=float)
+        rc.rho_solved = rd.finite("rho_solved", rd.array("rho_solved", "f", shape=(n,),
+                                                         dtype=float),
+                                  lo=0.0, lo_open=True, what="a resistivity [Ohm m]")
     dem, heat = _dynamics(sim, d, rd, out["initialized"], out["time"])
     out["ledger"].import_state(d, rd, dem, n)
+    _check_clocks(out, rd, dem, heat)
     out["dem"], out["heat"] = dem, (heat if dem is None else None)
     return out
+
+
+# the Simulation's time resolution (Simulation.advance: two times within it are the same time)
+_RESOLUTION = 1e-12
+# a heat transfer's clock is a float sum of its steps (HeatTransfer.step: time += dt), of relative
+# error at most (N - 1) eps / 2 after N steps (Higham, sec. 4.2); 1e-6 holds for N < 9e9 steps
+_SUM_ROUNDING = 1e-6
+
+
+def _check_clocks(out: dict, rd, dem, heat) -> None:
+    """The clocks of the restored parts against the Simulation's time t [s] (out["time"]): the
+    DEM's step count is floor(t / dt + 1e-6), the count Simulation.advance steps to (so a state
+    the Simulation wrote holds it exactly); the heat transfer's clock is that of its last step
+    (every `interval` DEM steps, or t itself for a static bed); the energy ledger has accounted
+    up to t at most; the re-solve policy's counters are not ahead of the DEM's."""
+    t = out["time"]
+    ahead = _RESOLUTION * max(1.0, t)  # [s]
+    if dem is not None:
+        q = t / dem.dt + 1e-6
+        rd.check("sim.time", t, math.isfinite(q) and dem.steps == math.floor(q),
+                 f"not the time of the DEM's clock: its {dem.steps} steps of {dem.dt!r} s end "
+                 f"at {dem.time!r} s, and the Simulation's time lies within one step after it")
+    if heat is not None and dem is None:  # a static bed's heat transfer advances with the time
+        rd.check("sim.time", t, abs(heat.time - t) <= _SUM_ROUNDING * t,
+                 f"not the heat transfer's clock, sim.heat.time = {heat.time!r} s")
+    elif heat is not None:  # a heat step every `interval` DEM steps
+        k = heat.settings.interval
+        want = (dem.steps - dem.steps % k) * dem.dt
+        rd.check("sim.heat.time", heat.time, abs(heat.time - want) <= _SUM_ROUNDING * want,
+                 f"the heat transfer's clock [s] is not the time of its last step, {want!r} s "
+                 f"(every {k} DEM steps)")
+    ledger = out["ledger"]
+    for name, x in (("clock", ledger.clock), ("owed_clock", ledger.owed_clock)):
+        rd.number(f"sim.energy.{name}", x, lo=0.0, hi=t + ahead,
+                  why=f"the energy ledger's clock [s] is not in [0, t = {t!r} s]")
+    for name in ("electric", "joule_heat"):
+        rd.number(f"sim.energy.{name}", getattr(ledger, name),
+                  why="the energy [J] is not a finite number")
+    if ledger.thermal_start is not None:
+        rd.number("sim.energy.thermal_start", ledger.thermal_start, lo=0.0,
+                  why="the thermal energy [J] is not a finite number >= 0")
+    if ledger.owed is not None:
+        rd.finite("energy/owed", ledger.owed, what="a finite heat [J]")
+    pol = out["policy"]
+    rd.number("sim.builds_solved", pol.builds_solved, lo=0,
+              hi=dem.n_builds if dem is not None else math.inf,
+              why="not a count >= 0 of the DEM's neighbour-list builds")
+    if pol.steps_solved is not None:
+        rd.number("sim.steps_solved", pol.steps_solved, lo=0,
+                  hi=dem.steps if dem is not None else math.inf,
+                  why="not a count >= 0 of the DEM's steps")
+    if pol.x_solved is not None:
+        rd.finite("x_solved", pol.x_solved, what="a finite position [m]")
 
 
 def _dynamics(sim, d: dict, rd, initialized: bool, t: float):

@@ -313,17 +313,27 @@ class HeatTransfer:
 
     def import_state(self, plain: dict, reader) -> None:
         """Restore a state of `export_state` (same scene); reader: a state_file.Reader over the
-        arrays (checked: dtypes, shapes, indices within range)."""
+        arrays (checked: dtypes, shapes, indices within range, and values: temperatures [K]
+        finite and > 0, sources [W] finite, conductances [W/K] finite and >= 0, the heat into
+        the baths [J] finite, the clock [s] finite and >= 0)."""
         n = len(self.r)
-        T = reader.array("T", "f", shape=(n,), dtype=np.float64)
-        source = reader.array("source", "f", shape=(n,), dtype=np.float64)
+        T = reader.finite("T", reader.array("T", "f", shape=(n,), dtype=np.float64), lo=0.0,
+                          lo_open=True, what="a temperature [K]")
+        source = reader.finite("source", reader.array("source", "f", shape=(n,),
+                                                      dtype=np.float64), what="a finite power [W]")
         pi = reader.index("pi", max(n, 1))
         pj = reader.index("pj", max(n, 1), length=len(pi))
-        H = reader.array("H", "f", shape=(len(pi),), dtype=np.float64)
+        H = reader.finite("H", reader.array("H", "f", shape=(len(pi),), dtype=np.float64),
+                          lo=0.0, what="a thermal conductance [W/K]")
         wp = reader.index("wp", max(n, 1))
-        wH = reader.array("wH", "f", shape=(len(wp),), dtype=np.float64)
-        wT = reader.array("wT", "f", shape=(len(wp),), dtype=np.float64)
-        self.heat_to_baths = reader.value(plain, "heat_to_baths", float, "heat")
-        self.time = reader.value(plain, "time", float, "heat")
+        wH = reader.finite("wH", reader.array("wH", "f", shape=(len(wp),), dtype=np.float64),
+                           lo=0.0, what="a thermal conductance [W/K]")
+        wT = reader.finite("wT", reader.array("wT", "f", shape=(len(wp),), dtype=np.float64),
+                           lo=0.0, lo_open=True, what="a bath temperature [K]")
+        self.heat_to_baths = reader.number("sim.heat.heat_to_baths", reader.value(
+            plain, "heat_to_baths", float, "heat"), why="the heat [J] is not a finite number")
+        self.time = reader.number("sim.heat.time", reader.value(plain, "time", float, "heat"),
+                                  lo=0.0, why="the heat transfer's clock [s] is not a finite "
+                                  "number >= 0")
         self.T, self.source = T, source
         self.pi, self.pj, self.H, self.wp, self.wH, self.wT = pi, pj, H, wp, wH, wT

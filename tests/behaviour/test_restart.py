@@ -356,9 +356,9 @@ def test_bad_restart_files_are_refused_in_one_line(saved, tmp_path, capsys):
     # numbers of the right type but not finite: the clock would never reach an end time, a
     # NaN electrode value would reach every later solve (checked by value, not only by type)
     _refused(tmp_path, path, _redump(blob, lambda h: h["sim"].update(time=math.nan)), capsys,
-             "Simulation time nan s is not a finite number")
+             "sim.time = nan: the Simulation's time [s] is not a finite number >= 0")
     _refused(tmp_path, path, _redump(blob, lambda h: h["sim"]["values"].__setitem__(1, math.inf)),
-             capsys, "Simulation electrode value #2 inf is not a finite number (electrode 'lid')")
+             capsys, "sim.values[1] = inf: the value of electrode 'lid' is not a finite number")
 
 
 def test_a_refused_state_leaves_the_simulation_as_it_was(saved):
