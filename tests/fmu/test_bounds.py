@@ -181,7 +181,7 @@ def test_crafted_states_with_nan_are_refused(fmu_path, scenes):
 
         for change, says in ((nan_time, "start time nan s is not finite"),
                              (nan_input, "input 'lid.voltage' = nan is not finite"),
-                             (nan_simulation_input, "Simulation electrode value #2 nan is not")):
+                             (nan_simulation_input, "sim.values[1] = nan: the value of electrode")):
             bad = bed.fmu.deSerializeFMUstate(crafted(bytes(blob), change))
             with pytest.raises(FMICallException, match=ERROR):
                 bed.fmu.setFMUstate(bad)
