@@ -372,6 +372,9 @@ class ElectricBed:
         reader.entries("result/particle_potential", kw["particle_potential"],
                        ~np.isinf(kw["particle_potential"]), "not a potential [V]")
         kw.update({k: from_plain(rd.get(k)) for k in RESULT_PLAIN})
+        for k in ("joule_power", "heating_power"):  # sums of G dV^2 >= 0
+            if kw[k] is not None:
+                reader.number(f"sim.result.{k}", kw[k], lo=0.0, why="not a power [W] >= 0")
         return Result(network=net, state=state, **kw)
 
 

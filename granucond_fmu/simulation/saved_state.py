@@ -100,10 +100,7 @@ def _restore(sim, d: dict, rd) -> dict:
                for a, b in v(d, "timings", dict, "sim").items()}
     out.update(time=float(t), initialized=v(d, "initialized", bool, "sim"), timings=timings,
                scene_x=scene_x)
-    out["timeline"].import_state(d, rd)
-    for j, (tm, _, _) in enumerate(out["timeline"].pending):
-        rd.number(f"sim.pending_motions[{j}][0]", tm, lo=0.0,
-                  why="the start time [s] of a motion is not a finite number >= 0")
+    _restore_timeline(out["timeline"], d, rd, t, [m.id for m in scene.meshes])
     out["policy"].import_state(d, rd, n)
     rc = out["resistivity"]
     if rc is not None and rd.has("rho_solved"):
@@ -115,6 +112,23 @@ def _restore(sim, d: dict, rd) -> dict:
     _check_clocks(out, rd, dem, heat)
     out["dem"], out["heat"] = dem, (heat if dem is None else None)
     return out
+
+
+def _restore_timeline(timeline, d: dict, rd, t: float, meshes: list) -> None:
+    """Restore the timeline and check it against the time t [s]: the [[modify]] entries applied
+    so far (mod_next of them) lie at or before t, the pending motions start at finite times
+    >= 0 on meshes of the scene (`meshes`: their ids)."""
+    timeline.import_state(d, rd)
+    done = timeline.modifications[:timeline.next]
+    if done and not done[-1]["time"] <= t + _RESOLUTION * max(1.0, t):
+        rd.check("sim.mod_next", timeline.next, False,
+                 f"[[modify]] #{timeline.next} at t = {done[-1]['time']!r} s is counted as done, "
+                 f"but the time is {t!r} s")
+    for j, (tm, mesh, _) in enumerate(timeline.pending):
+        rd.number(f"sim.pending_motions[{j}][0]", tm, lo=0.0,
+                  why="the start time [s] of a motion is not a finite number >= 0")
+        rd.check(f"sim.pending_motions[{j}][1]", mesh, mesh in meshes,
+                 "not a mesh of the scene")
 
 
 # the Simulation's time resolution (Simulation.advance: two times within it are the same time)
@@ -166,6 +180,11 @@ def _check_clocks(out: dict, rd, dem, heat) -> None:
         rd.number("sim.steps_solved", pol.steps_solved, lo=0,
                   hi=dem.steps if dem is not None else math.inf,
                   why="not a count >= 0 of the DEM's steps")
+    sig = pol.signature_solved  # (touching pairs, touching wall contacts, hash of the set)
+    if sig is not None:
+        rd.check("sim.signature_solved", sig, isinstance(sig, tuple) and len(sig) == 3 and all(
+            isinstance(c, int) and not isinstance(c, bool) for c in sig) and min(sig[:2]) >= 0,
+            "not a contact signature (two counts >= 0 and a hash)")
     if pol.x_solved is not None:
         rd.finite("x_solved", pol.x_solved, what="a finite position [m]")
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from granucond_fmu import gallery
 from granucond_fmu.cli import main as cli_main
 from granucond_fmu.io import state_file
 from granucond_fmu.scene import parse_scene
@@ -154,6 +155,17 @@ CASES = [
      "sim.steps_solved = 1000000: not a count >= 0 of the DEM's steps"),
     ("timing NaN", lambda b: redump(b, lambda h: h["sim"]["timings"].update(dem=math.nan)),
      "sim.timings.dem = nan: not a duration [s] >= 0"),
+    ("Joule power < 0", lambda b: redump(b, lambda h: h["sim"]["result"].update(
+        joule_power=-1.0)), "sim.result.joule_power = -1.0: not a power [W] >= 0"),
+    ("contact signature count < 0", lambda b: redump(b, lambda h: h["sim"].update(
+        signature_solved={"tuple": [-1, 32, 5]})),
+     "sim.signature_solved = (-1, 32, 5): not a contact signature"),
+    ("pending motion at NaN", lambda b: redump(b, lambda h: h["sim"].update(
+        pending_motions=[[math.nan, "lid", {}]])),
+     "sim.pending_motions[0][0] = nan: the start time [s] of a motion is not a finite"),
+    ("pending motion of no mesh", lambda b: redump(b, lambda h: h["sim"].update(
+        pending_motions=[[0.0025, "nowhere", {}]])),
+     "sim.pending_motions[0][1] = 'nowhere': not a mesh of the scene"),
     ("header 100 000 deep", deep, "__header__ nesting depth = 100001: deeper than the 64"),
 ]
 
@@ -229,3 +241,45 @@ def test_the_honest_state_continues_bit_for_bit_also_after_a_refused_one(saved):
         x == y or (x != x and y != y) for x, y in zip(a.probe_values().values(),
                                                      b.probe_values().values()))
     assert a.dem.steps == b.dem.steps > 0 and np.isfinite(a.temperatures()).all()
+
+
+# --- rigid bodies: orientations are unit quaternions ---------------------------------------------
+DUMBBELL = """
+[[template]]
+name = "dumbbell"
+spheres = [[0.0, 0.0, 0.0, 0.5e-3], [0.0, 0.0, 0.8e-3, 0.5e-3]]
+"""
+
+
+def dumbbells_text():
+    """6 dumbbells (two 0.5 mm spheres 0.8 mm apart, one rigid body each) poured into a die."""
+    text = gallery.poured_box_toml(
+        n=6, radius_min=0.5e-3, radius_max=0.5e-3, insert_half_width=2.5e-3,
+        insert_height=8e-3, die_half_width=3e-3, die_height=10e-3, lid_z=9.5e-3, lid_size=6e-3,
+        lid_voltage=1.0, duration=0.001, seed=5)
+    for radii in ("radius_min = 0.0005\nradius_max = 0.0005\n",
+                  "radius_min = 5e-4\nradius_max = 5e-4\n"):
+        text = text.replace(f'distribution = "uniform"\n{radii}', 'template = "dumbbell"\n')
+    assert 'template = "dumbbell"' in text
+    return text + DUMBBELL
+
+
+def test_body_orientations_that_are_not_unit_quaternions_are_refused():
+    text = dumbbells_text()
+    a = Simulation(parse_scene(text))
+    a.advance(0.0005)
+    assert a.dem.rb is not None
+    blob = a.get_state()
+    q = state_file.loads(blob)[1]["dem/body_q"]
+    # a unit quaternion scaled by 1 + 1e-12: 2e-12 off in |q|^2, far beyond the 10 eps bound of
+    # a renormalized one (and a NaN); the honest one restores
+    for scale, says in ((1.0 + 1e-12, "q.granucond: dem/body_q[2] = ["),
+                        (math.nan, "q.granucond: dem/body_q[2, 0] = nan: not a finite number")):
+        bad = redump(blob, arrays=put("dem/body_q", 2, q[2] * scale))
+        with pytest.raises(state_file.StateError) as e:
+            Simulation(parse_scene(text)).set_state(bad, source="q.granucond")
+        assert str(e.value).startswith(says), str(e.value)
+        assert math.isnan(scale) or "]: not a unit quaternion (|q|^2 - 1 = 2e-12)" in str(e.value)
+    b = Simulation(parse_scene(text))
+    b.set_state(blob, source="good")
+    assert np.array_equal(b.dem.rb.q, a.dem.rb.q)
