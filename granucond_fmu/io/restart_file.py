@@ -57,7 +57,7 @@ def check_schedule(run, t: float, end: float, source: str) -> None:
         if count_key is not None and run[count_key] > k:
             raise refuse(source, f"extra.run.{count_key}", run[count_key],
                          f"more than the {k} points of its grid before {next_key}")
-        at = k * dt
+        at = k * dt if k < 2 ** 1000 else math.inf  # (a larger int overflows the product)
         if not t - eps < at <= t + dt + eps:
             raise refuse(source, f"extra.run.{next_key}", k,
                          f"its grid point {k} x {dt!r} s = {at!r} s is not within one interval "

@@ -59,7 +59,10 @@ def refuse(source: str, field: str, value, why: str) -> StateError:
     "heat/T[3]")."""
     if isinstance(value, (np.generic, np.ndarray)):
         value = value.tolist()
-    return StateError(f"{source}: {field} = {value!r}: {why}")
+    shown = repr(value)
+    if len(shown) > 80:  # a 400-digit integer, a long string: the line stays one readable line
+        shown = f"{shown[:40]}... ({len(shown)} characters)"
+    return StateError(f"{source}: {field} = {shown}: {why}")
 
 
 def header_depth(raw: bytes) -> int:
@@ -203,8 +206,11 @@ class Reader:
                lo_open: bool = False, why: str | None = None):
         """x checked to be a finite number within [lo, hi] ((lo, hi] with lo_open): field names
         it in the refusal (a header path, "sim.dem.steps")."""
-        ok = (x is not None and not isinstance(x, bool) and isinstance(x, (int, float))
-              and math.isfinite(x) and (x > lo if lo_open else x >= lo) and x <= hi)
+        try:  # (an integer beyond float range, 10**400, overflows math.isfinite)
+            ok = (x is not None and not isinstance(x, bool) and isinstance(x, (int, float))
+                  and math.isfinite(x) and (x > lo if lo_open else x >= lo) and x <= hi)
+        except OverflowError:
+            ok = False
         if why is None:
             rng = f"{'(' if lo_open else '['}{lo!r}, {hi!r}]"
             why = "not a finite number" if math.isinf(lo) and math.isinf(hi) else \

@@ -75,7 +75,7 @@ def loads(sim, blob: bytes, source: str) -> tuple[dict, dict]:
         restored = _restore(sim, d, rd)
     except state_file.StateError:
         raise
-    except (KeyError, TypeError, ValueError, IndexError) as e:
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError) as e:
         # an inconsistent state that passed the entry checks: refused, never half applied
         rd.fail(f"inconsistent content ({type(e).__name__}: {e})")
     extra = header.get("extra", {})

@@ -89,3 +89,10 @@ def test_reader_value_checks_name_the_entry_and_its_first_bad_value():
         with pytest.raises(StateError, match="sim.n = "):
             rd.number("sim.n", bad, lo=0)
     assert rd.number("sim.n", 3, lo=0) == 3
+
+
+def test_a_huge_value_is_shown_shortened():
+    with pytest.raises(StateError) as e:
+        Reader({}, "f").number("sim.dem.steps", 10 ** 400, lo=0, why="not a count")
+    assert str(e.value) == ("f: sim.dem.steps = 1000000000000000000000000000000000000000... "
+                            "(401 characters): not a count")

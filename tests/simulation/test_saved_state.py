@@ -117,6 +117,10 @@ CASES = [
         steps=h["sim"]["dem"]["steps"] + 1,
         time=(h["sim"]["dem"]["steps"] + 1) * h["sim"]["dem"]["dt"])),
      "sim.time = 0.002: not the time of the DEM's clock"),
+    ("DEM steps 10**400", lambda b: redump(b, lambda h: h["sim"]["dem"].update(steps=10 ** 400)),
+     "sim.dem.steps = 1000000000"),
+    ("next row 10**400", lambda b: redump(b, lambda h: h["extra"]["run"].update(
+        next_out=10 ** 400)), "extra.run.next_out = 1000000000"),
     ("DEM clock NaN", lambda b: redump(b, lambda h: h["sim"]["dem"].update(time=math.nan)),
      "sim.dem.time = nan: the DEM's clock [s] is not its"),
     ("DEM builds -1", lambda b: redump(b, lambda h: h["sim"]["dem"].update(n_builds=-1)),
