@@ -283,7 +283,8 @@ def test_body_orientations_that_are_not_unit_quaternions_are_refused():
         with pytest.raises(state_file.StateError) as e:
             Simulation(parse_scene(text)).set_state(bad, source="q.granucond")
         assert str(e.value).startswith(says), str(e.value)
-        assert math.isnan(scale) or "]: not a unit quaternion (|q|^2 - 1 = 2e-12)" in str(e.value)
+        assert math.isnan(scale) or str(e.value).endswith(
+            ": not a unit quaternion (|q|^2 - 1 = 2e-12)"), str(e.value)
     b = Simulation(parse_scene(text))
     b.set_state(blob, source="good")
     assert np.array_equal(b.dem.rb.q, a.dem.rb.q)
