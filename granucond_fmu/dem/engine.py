@@ -645,7 +645,7 @@ class DEM(EngineCommon):
             if a.dtype.kind == "f":
                 reader.finite(name, a)
         for name, a in meshes.items():
-            # (a motion's parameters may be unbounded, e.g. a servo without a force limit)
+            # (a motion's parameters may be unbounded: a servo's max_velocity = inf, no limit)
             ok = ~np.isnan(a) if name == "mesh_par" else np.isfinite(a)
             reader.entries(name, a, ok, "not a finite number")
         for name, a in bodies.items():

@@ -212,9 +212,11 @@ class Reader:
         except OverflowError:
             ok = False
         if why is None:
-            rng = f"{'(' if lo_open else '['}{lo!r}, {hi!r}]"
-            why = "not a finite number" if math.isinf(lo) and math.isinf(hi) else \
-                f"not a finite number in {rng}"
+            why = "not a finite number"
+            if math.isfinite(hi):
+                why += f" in {'(' if lo_open else '['}{lo!r}, {hi!r}]"
+            elif math.isfinite(lo):
+                why += f" {'>' if lo_open else '>='} {lo!r}"
         return self.check(field, x, ok, why)
 
     def entries(self, name: str, a, ok, why: str):
