@@ -517,8 +517,14 @@ class LammpsDEM(EngineCommon):
         step0 = reader.array("mesh_step0", "iu", shape=(M,), dtype=np.int64)
         kind = reader.index("mesh_kind", 4, length=M)
         for k, a in per.items():
-            if not np.isfinite(a).all():
-                reader.fail(f"entry {k!r} is not finite")
+            reader.finite(k, a)
+        for k, a in mesh.items():
+            # (a motion's parameters may be unbounded: a servo's max_velocity = inf, no limit)
+            reader.entries(k, a, ~np.isnan(a) if k == "mesh_par" else np.isfinite(a),
+                           "not a finite number")
+        steps = value(plain, "steps", int, "dem")  # (checked >= 0 by _check_saved)
+        reader.entries("mesh_step0", step0, (step0 >= 0) & (step0 <= steps),
+                       f"not a step in [0, {steps}] (a motion starts at a step taken)")
         self.steps = value(plain, "steps", int, "dem")
         self.time = value(plain, "time", float, "dem")
         self.n_builds = value(plain, "n_builds", int, "dem")
