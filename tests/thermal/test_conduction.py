@@ -13,6 +13,8 @@ from granucond_fmu.thermal.conduction import (HeatSettings, HeatTransfer, heat_r
 from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 
+from tests.support import EPS, roundings
+
 R = 0.5e-3
 
 
@@ -36,10 +38,13 @@ def test_conductance_is_2_k_a():
     d = 2 * R - 1e-6
     a = math.sqrt((4 * R * R - d * d) / 4)
     k = 2 * 400 * 50 / 450
+    # a^2 = R^2 - d^2/4 cancels 500-fold (d = 2R - 1 um): ~8 roundings at (2R)^2 in the code's
+    # and the test's a^2 make 500 * 8 eps/2 / 2 = 2.2e-13 in a (the sqrt halves it); 1e-12 is 4x
     assert h.H[0] == pytest.approx(2 * k * a, rel=1e-12)
     hz = HeatTransfer(s, HeatSettings(contact_area="hertz", use_heat_conduction_area=False))
     hz.set_contacts(PairContacts(np.array([0]), np.array([1]), np.array([d])),
                     WallContacts.empty())
+    # the code's delta = 2R - d carries d's rounding at 1e-3, 500 eps/2 of 1e-6, halved by the sqrt
     assert hz.H[0] == pytest.approx(2 * k * math.sqrt(R / 2 * 1e-6), rel=1e-12)
 
 
@@ -53,8 +58,14 @@ def test_two_spheres_reach_common_temperature_energy_conserved():
     tau = C[0] * C[1] / (C.sum() * h.H[0])
     n = h.advance(200 * tau, safety=0.3)
     assert n > 1
-    assert abs(h.thermal_energy() - e0) / e0 < 1e-10
+    # the pair flow enters rate[i] and rate[j] with opposite signs exactly, so sum C T changes by
+    # rounding only: T + dt rate / C rounds at T (eps/2 of C T) and the increment (eps of C dT,
+    # below C T) per sphere and step, and sum C T itself twice
+    assert abs(h.thermal_energy() - e0) / e0 <= roundings(2 * n + 4)
     Tc = (C @ np.array([400.0, 300.0])) / C.sum()
+    # Euler's error decays by |1 - dt/tau| <= 0.7 per step (dt/tau = 0.3 (C0 + C1) / max C) to
+    # 0.7^n = 1e-52 (n = 338); left are the energy's rounding above (7.5e-14, spread over
+    # C.sum() / C.min() = 2) and increments below half an ulp of T that round away (a few ulps)
     np.testing.assert_allclose(h.T, Tc, rtol=1e-10)
 
 
@@ -71,8 +82,17 @@ def test_rates_kernel_matches_reference():
     q = rng.uniform(0, 1e-3, n)
     a, ba = heat_rates(T, pi, pj, H, wp, wH, wT, q)
     b, bb = heat_rates_reference(T, pi, pj, H, wp, wH, wT, q)
-    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
-    assert ba == pytest.approx(bb, rel=1e-12)
+    # the flows H (T_j - T_i) are the same products in both; the sums per sphere differ in order
+    # (the kernel edge by edge, np.add.at all i first), each within (terms - 1) eps/2 of the sum of
+    # |terms| (Higham, Thm 4.1 for recursive sums): a bound on the terms' scale, since the random
+    # flows cancel in the rates
+    flow = np.abs(H * (T[pj] - T[pi]))
+    wflow = np.abs(wH * (wT - T[wp]))
+    scale = q + np.bincount(pi, flow, n) + np.bincount(pj, flow, n) + np.bincount(wp, wflow, n)
+    terms = (1 + np.bincount(pi, minlength=n) + np.bincount(pj, minlength=n)
+             + np.bincount(wp, minlength=n))
+    assert np.all(np.abs(a - b) <= EPS * terms * scale)
+    assert abs(ba - bb) <= EPS * kw * wflow.sum()  # the kernel's sum and numpy's pairwise sum
 
 
 def test_step_above_stability_limit_raises():
@@ -100,7 +120,11 @@ def test_bath_and_sources():
         h.step(dt)
     # energy balance: gained = sources + what came out of the bath
     gained = h.thermal_energy() - e0
-    assert gained == pytest.approx(2e-3 * 100 * dt - h.heat_to_baths, rel=1e-10)
+    bound = roundings(2 * 100 + 4, e0)
+    # gained (0.18 J) is a difference of energies of 1.1 J: the bound is on their scale, the
+    # rounding of sum C T at each of the 100 steps (2 per sphere, as in the two-sphere test) and of
+    # the two energies; a bath that were not counted would miss its whole heat
+    assert gained == pytest.approx(2e-3 * 100 * dt - h.heat_to_baths, abs=bound)
     assert h.T[0] > 300.0
     with pytest.raises(SceneError):
         HeatTransfer(s, HeatSettings(mesh_temperature={"flor": 1.0}))
@@ -124,7 +148,10 @@ def test_dem_conducts_between_touching_spheres():
     d.step(2000)
     T = d.temperatures()
     assert T[0] < 400.0 and T[1] > 300.0
-    assert abs(d.thermal_energy() - e0) / e0 < 1e-12
+    # 200 heat steps (one per interval of 10): the rounding of sum C T, 2 eps/2 per step, and of e0
+    assert abs(d.thermal_energy() - e0) / e0 <= roundings(2 * 200 + 4)
     d.set_joule_heat([1e-3, 1e-3])
     d.step(1000)
-    assert d.thermal_energy() - e0 == pytest.approx(2e-3 * 1000 * d.dt, rel=1e-6)
+    bound = roundings(2 * 300 + 8, e0)
+    # 2e-3 W over 1000 steps is 4e-6 of e0: the bound is at e0's scale, 300 heat steps' rounding
+    assert d.thermal_energy() - e0 == pytest.approx(2e-3 * 1000 * d.dt, abs=bound)
