@@ -7,7 +7,19 @@ import pytest
 from granucond_fmu.geometry.mesh_contacts import (EDGE, FACE, VERTEX, TriMesh, closest_point_triangle_ref, closest_points_on_triangles, sphere_mesh_contacts, sphere_mesh_contacts_ref)
 from granucond_fmu.geometry.primitives import box, cylinder, plate
 
+from tests.support import roundings
+
+# distances |c - q| of the scenes below: coordinates <= 1, a closest point of ~10 roundings at
+# that scale, distances >= 0.1 of it: ~1e-14 relative; 1e-12 keeps 100x, and a contact counted on
+# the wrong feature (another distance) is off by > 1e-2
 REL = 1e-12
+
+
+def kappa(tri):
+    """|ab|^2 |ac|^2 / |ab x ac|^2 = 1 / sin^2 of the angle at a, per triangle (n, 3, 3): the
+    factor by which the Gram determinant of the face's 2x2 normal equations cancels."""
+    ab, ac = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    return (ab * ab).sum(1) * (ac * ac).sum(1) / (np.cross(ab, ac) ** 2).sum(1)
 
 
 def contacts(mesh, c, r, cutoff=0.0):
@@ -65,9 +77,14 @@ def test_closest_point_kernel_matches_reference():
     p = rng.normal(size=(n, 3)) * 2.0
     q, reg, k, _, _ = closest_points_on_triangles(p, tri)
     seen = set()
+    kap = kappa(tri)
     for i in range(n):
         qr, rr, kr = closest_point_triangle_ref(p[i], *tri[i])
-        assert np.allclose(q[i], qr, rtol=0, atol=1e-12 * (1 + np.abs(p[i]).max()))
+        # both methods solve the face's normal equations (dot products of ~4 roundings at the
+        # coordinates' scale), whose determinant cancels by kappa (up to 2e4 here): 2 x 8 roundings
+        # times kappa (the worst of 15000 random triangles: 2.5 kappa eps scale)
+        scale = max(np.abs(p[i]).max(), np.abs(tri[i]).max())
+        assert np.abs(q[i] - qr).max() <= roundings(32, scale) * kap[i]
         assert (reg[i], k[i]) == (rr, kr)
         seen.add((rr, kr))
     # every Voronoi region of the triangle was exercised
@@ -101,6 +118,8 @@ def test_flat_plate_one_contact(xy, region):
     assert len(c) == 1
     assert c.region[0] == region
     assert c.distance[0] == pytest.approx(0.3, rel=REL)
+    # a few roundings of the closest point at coordinates <= 0.5 (1e-15: 18 eps/2 of 0.5) and of
+    # the unit normal (1e-15: 9 eps/2)
     assert np.allclose(c.point[0], (*xy, 0.2), rtol=0, atol=1e-15)
     assert np.allclose(c.normal[0], (0, 0, 1), rtol=0, atol=1e-15)
 
@@ -115,7 +134,7 @@ def test_flat_plate_sweep_every_sphere_exactly_once():
     c = np.concatenate([c, c + rng.uniform(-1e-14, 1e-14, c.shape) * [1, 1, 0]])
     out = sphere_mesh_contacts(c, np.full(len(c), 0.15), m)
     assert np.array_equal(out.particle, np.arange(len(c)))
-    assert np.allclose(out.distance, 0.1, rtol=REL, atol=0)
+    assert np.allclose(out.distance, 0.1, rtol=REL, atol=0)  # REL: the distances' rounding
     counts = np.bincount(out.region, minlength=3)
     assert counts[EDGE] > 0 and counts[VERTEX] > 0 and counts[FACE] > 0
 
@@ -125,10 +144,12 @@ def test_free_edge_and_free_corner():
     c = contacts(m, (0.7, 0.1, 0.1), 0.3)
     assert len(c) == 1 and c.region[0] == EDGE
     assert c.distance[0] == pytest.approx(np.sqrt(0.2 ** 2 + 0.1 ** 2), rel=REL)
-    assert np.allclose(c.point[0], (0.5, 0.1, 0.0), rtol=0, atol=1e-15)
+    assert np.allclose(c.point[0], (0.5, 0.1, 0.0), rtol=0, atol=1e-15)  # 9 eps/2 at 1
     c = contacts(m, (0.7, 0.6, -0.1), 0.3)
     assert len(c) == 1 and c.region[0] == VERTEX
     assert c.distance[0] == pytest.approx(np.sqrt(0.04 + 0.01 + 0.01), rel=REL)
+    # (c - q) / |c - q|: ~5 roundings of a unit vector, and 0.7 - 0.5 etc. are themselves rounded
+    # (eps/2 of 0.7 in a difference of 0.2: 2 eps): 1e-15 is 4.5 eps
     assert np.allclose(c.normal[0], np.array([0.2, 0.1, -0.1]) / np.sqrt(0.06), atol=1e-15)
 
 
@@ -147,7 +168,7 @@ def test_convex_ridge_one_edge_contact():
     c = contacts(m, (0.05, 0.1, 0.3), 0.5)
     assert len(c) == 1 and c.region[0] == EDGE
     assert c.distance[0] == pytest.approx(np.hypot(0.05, 0.3), rel=REL)
-    assert np.allclose(c.point[0], (0, 0.1, 0), atol=1e-15)
+    assert np.allclose(c.point[0], (0, 0.1, 0), atol=1e-15)  # 9 eps/2 at coordinates <= 1
     c = contacts(m, (0.0, 0.0, 0.3), 0.5)  # above the ridge at a vertex shared by 6 triangles
     assert len(c) == 1 and c.region[0] == VERTEX
     assert c.distance[0] == pytest.approx(0.3, rel=REL)
@@ -160,18 +181,18 @@ def test_concave_valley_two_face_contacts():
     m = roof(1.0, valley=True)
     c = contacts(m, (0.0, 0.1, 0.3), 0.25)
     assert len(c) == 2 and (c.region == FACE).all()
-    assert np.allclose(c.distance, 0.3 / np.sqrt(2), rtol=REL, atol=0)
-    assert np.allclose(np.sort(c.point[:, 0]), [-0.15, 0.15], atol=1e-15)
+    assert np.allclose(c.distance, 0.3 / np.sqrt(2), rtol=REL, atol=0)  # REL: as above
+    assert np.allclose(np.sort(c.point[:, 0]), [-0.15, 0.15], atol=1e-15)  # 9 eps/2 at 1
 
 
 def test_box_concave_corners_and_convex_outside():
     m = TriMesh(box((0, 0, 0), (1, 1, 1), n=2))
     c = contacts(m, (0.1, 0.3, 0.2), 0.25)  # floor and wall x=0
     assert len(c) == 2 and (c.region == FACE).all()
-    assert np.allclose(np.sort(c.distance), [0.1, 0.2], rtol=REL, atol=0)
+    assert np.allclose(np.sort(c.distance), [0.1, 0.2], rtol=REL, atol=0)  # REL: as above
     c = contacts(m, (0.1, 0.15, 0.2), 0.25)  # box corner: floor and two walls
     assert len(c) == 3 and (c.region == FACE).all()
-    assert np.allclose(np.sort(c.distance), [0.1, 0.15, 0.2], rtol=REL, atol=0)
+    assert np.allclose(np.sort(c.distance), [0.1, 0.15, 0.2], rtol=REL, atol=0)  # REL: as above
     c = contacts(m, (0.5, 0.5, 0.3), 0.31)  # above the floor's centre vertex
     assert len(c) == 1 and c.region[0] == VERTEX and c.distance[0] == pytest.approx(0.3, rel=REL)
     c = contacts(m, (-0.1, -0.2, -0.3), 0.5)  # outside, off the corner: one vertex contact
@@ -180,7 +201,7 @@ def test_box_concave_corners_and_convex_outside():
     c = contacts(m, (-0.1, 0.3, -0.2), 0.5)  # outside, off a box edge: one edge contact
     assert len(c) == 1 and c.region[0] == EDGE
     assert c.distance[0] == pytest.approx(np.sqrt(0.05), rel=REL)
-    assert np.allclose(c.point[0], (0, 0.3, 0), atol=1e-15)
+    assert np.allclose(c.point[0], (0, 0.3, 0), atol=1e-15)  # 9 eps/2 at coordinates <= 1
 
 
 def test_cylinder_wall_inside():
@@ -190,11 +211,13 @@ def test_cylinder_wall_inside():
     rho = 0.45
     c = contacts(m, (0.1 + rho * np.cos(phi), 0.2 + rho * np.sin(phi), 0.5), 0.1)  # on a ring edge
     assert len(c) == 1 and c.region[0] == EDGE
+    # the vertices' cos and sin (an ulp each) and the closest point's ~10 roundings at 0.5, in a
+    # distance 10x smaller (0.049): ~1e-14; 1e-11 keeps 1000x, a facet's sagitta is 2e-3 of R
     assert c.distance[0] == pytest.approx(R * np.cos(np.pi / seg) - rho, rel=1e-11)
     c = contacts(m, (0.1 + rho, 0.2, 0.25), 0.1)  # towards a vertical edge, concave: two faces
     assert len(c) == 2 and (c.region == FACE).all()
     d = (R - rho) * np.cos(np.pi / seg)
-    assert np.allclose(c.distance, d, rtol=1e-11, atol=0)
+    assert np.allclose(c.distance, d, rtol=1e-11, atol=0)  # the same rounding as above
 
 
 def test_centre_on_the_mesh_and_degenerate_triangles():
@@ -267,12 +290,18 @@ def test_fast_search_matches_reference():
     assert np.array_equal(fast.particle[o], ref.particle)
     assert np.array_equal(fast.triangle[o], ref.triangle)
     assert np.array_equal(fast.region[o], ref.region)
-    assert np.allclose(fast.distance[o], ref.distance, rtol=REL, atol=1e-15)
-    assert np.allclose(fast.point[o], ref.point, rtol=0, atol=1e-13)
+    # the kernel test's bound on the closest point, 16 kappa eps of the coordinates (<= 1.2), with
+    # this mesh's worst kappa; a distance |c - q| moves by no more than q does
+    dq = roundings(32, 1.2) * kappa(m.vertices[m.faces]).max()
+    assert np.abs(fast.distance[o] - ref.distance).max() <= dq + roundings(8, 1.2)
+    assert np.abs(fast.point[o] - ref.point).max() <= dq
     # centres placed on the mesh (h ~ roundoff) have no well-defined direction: compare the rest
     ok = ref.distance > 1e-9
+    # (c - q) / |c - q| rounds |n| by a few eps: 1e-14 is 45 eps
     assert (~ok).sum() > 0 and np.allclose(np.linalg.norm(fast.normal, axis=1), 1.0, atol=1e-14)
-    assert np.allclose(fast.normal[o][ok], ref.normal[ok], rtol=0, atol=1e-9)
+    # the direction c - q of length h is turned by at most 2 dq / h (the two closest points)
+    dn = np.abs(fast.normal[o][ok] - ref.normal[ok]).max(axis=1)
+    assert np.all(dn <= 2 * dq / ref.distance[ok] + roundings(16))
     assert set(np.unique(fast.region)) == {FACE, EDGE, VERTEX}
     # every contact is a true distance below radius + cutoff
     assert (fast.distance < r[fast.particle] + 0.01).all()

@@ -73,6 +73,7 @@ endsolid
     p.write_text(text)
     out, info = read_stl(p, scale=1000.0, return_info=True)
     assert out.shape == (2, 3, 3)
+    # 1e-3 parsed (eps/2) times 1000 (eps/2) at 1: 1e-15 is 9 eps/2
     assert np.allclose(out[0], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], rtol=0, atol=1e-15)
     assert out[1, 2, 0] == 2000.0
     assert info["n_degenerate"] == 1  # the collinear second triangle is returned and counted
@@ -224,8 +225,12 @@ def test_primitive_normals_point_to_particles():
     # areas: plate 2 x 1, box surface, inscribed prism
     def area(t):
         return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+    # each area ~10 roundings (the coordinates' linspace 2, the cross product 3, the norm 5), and
+    # numpy's pairwise sum of 50 adds ~8 + log2(50 / 8): ~20 eps/2 = 2.2e-15; 1e-14 is 4.5x
     assert area(plate((0, 0, 0), 2.0, 1.0, "y", n=5)) == pytest.approx(2.0, rel=1e-14)
     assert area(b) == pytest.approx(2 * (2 + 3 + 6), rel=1e-14)
     side = 12 * 2 * 0.5 * np.sin(np.pi / 12) * 1.0
     caps = 2 * 12 * 0.5 * 0.5 ** 2 * np.sin(2 * np.pi / 12)
+    # as above, plus the vertices' cos and sin and the reference's sin: ~30 eps/2; 1e-13 is 30x,
+    # and a missing cap triangle is off by 1.4 %
     assert area(c) == pytest.approx(side + caps, rel=1e-13)
