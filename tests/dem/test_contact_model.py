@@ -16,15 +16,25 @@ from granucond_fmu.geometry.primitives import plate
 from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInteraction, Mesh, Particles, Scene)
 
 from tests.support import NU, RHO, E, R, floor, dem_scene as scene
+from tests.support import roundings
 
 ESTAR_PAIR = E / (2 * (1 - NU ** 2))
+
+
+def turned(h, n):
+    """|h| / |h - (h.n) n|: how much the re-projection of a history h onto the plane normal to n
+    (its length kept) magnifies the rounding of the projected part [-]."""
+    h = np.asarray(h, float)
+    return float(np.linalg.norm(h) / np.linalg.norm(h - (h @ n) * n))
 
 
 def test_hertz_kernel_matches_textbook_form():
     for Es, Rs, d in [(5.5e7, 2.5e-4, 1e-6), (1e11, 1e-3, 3e-7), (2e9, 1e-5, 1e-9)]:
         f, kn, a = hertz(Es, Rs, d)
-        assert f == pytest.approx(hertz_reference(Es, Rs, d), rel=1e-12)
-        assert a == pytest.approx(math.sqrt(Rs * d), rel=1e-14)
+        # the kernel's sqrt and 3 products, the reference's sqrt, pow (an ulp, 2) and 3 products:
+        # 11 roundings, 16 allowed
+        assert f == pytest.approx(hertz_reference(Es, Rs, d), rel=roundings(16))
+        assert a == pytest.approx(math.sqrt(Rs * d), rel=roundings(2))  # the same two operations
 
 
 def test_static_pair_force_is_hertz():
@@ -34,13 +44,20 @@ def test_static_pair_force_is_hertz():
     f = d.forces()
     Rs = R * r2 / (R + r2)
     expect = 4.0 / 3.0 * ESTAR_PAIR * math.sqrt(Rs) * delta ** 1.5
-    assert -f[0, 0] == pytest.approx(expect, rel=1e-12)
-    assert f[1, 0] == pytest.approx(expect, rel=1e-12)
+    # the overlap 2 um is a difference of lengths of 0.9 mm: the position's, the distance's and
+    # the radius sum's roundings (~6 at 0.9 mm) are 450x larger relative to delta, and x1.5 in
+    # delta^1.5; E*, R* and the force's products add ~16 more
+    rel = 1.5 * roundings(6, R + r2) / delta + roundings(16)
+    assert -f[0, 0] == pytest.approx(expect, rel=rel)
+    assert f[1, 0] == pytest.approx(expect, rel=rel)
     assert np.abs(f[:, 1:]).max() == 0.0
 
 
 @pytest.mark.parametrize("e", [0.3, 0.5, 0.9])
 def test_tsuji_alpha_inverts_restitution(e):
+    # brentq stops within xtol = rtol = 1e-13 of the root in alpha (|de/dalpha| < 1 there); the
+    # DOP853 integration at rtol 1e-12 makes e(alpha) a function with a global error of ~1e-11 over
+    # the ~10 time units of the collision: 1e-9 is 100x that, LAMMPS's alpha fit is 0.1 off
     assert scaled_restitution(tsuji_alpha_exact(e)) == pytest.approx(e, abs=1e-9)
 
 
@@ -61,13 +78,17 @@ def collide(e, v0, dt=5e-8, r2=R):
     return (u[1, 0] - u[0, 0]) / v0
 
 
+# The discrete collision differs from the scaled ODE that fixes alpha by where the contact starts
+# and ends inside a step, O(dt / t_c): dt = 50 ns against a Hertz contact time t_c = 2.87 (m*^2 /
+# (R* E*^2 v))^(1/5) of 67 to 110 us here, 1e-3 (5e-5 seen); 1 % keeps 10x, and LAMMPS's alpha fit
+# (e = 0.62 for 0.5, test_lammps_polynomial_is_kept_as_an_option) is 20 % off.
 @pytest.mark.parametrize("e,v0", [(0.5, 1.0), (0.5, 0.1), (0.8, 0.5)])
 def test_head_on_restitution(e, v0):
-    assert collide(e, v0) == pytest.approx(e, rel=0.01)
+    assert collide(e, v0) == pytest.approx(e, rel=0.01)  # bound: O(dt / t_c), the comment above
 
 
 def test_head_on_restitution_unequal_spheres():
-    assert collide(0.5, 0.5, r2=0.3e-3) == pytest.approx(0.5, rel=0.01)
+    assert collide(0.5, 0.5, r2=0.3e-3) == pytest.approx(0.5, rel=0.01)  # O(dt / t_c), as above
 
 
 @pytest.mark.parametrize("e", [0.5, 0.7])
@@ -76,6 +97,7 @@ def test_wall_restitution(e):
     d = DEM(scene([[0.0, 0.0, R + 1e-6]], e=e, meshes=[floor()]),
             DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=np.array([[0, 0, -0.5]])))
     d.step(4000)
+    # O(dt / t_c) as for a pair: m* = m, R* = R, t_c = 87 us at 0.5 m/s
     assert d.velocities()[0, 2] / 0.5 == pytest.approx(e, rel=0.01)
     assert d.velocities()[0, 2] > 0
 
@@ -90,9 +112,19 @@ def test_energy_conserved_without_damping():
     for _ in range(300):
         d.step(10)
         worst = max(worst, abs(d.kinetic_energy() + d.elastic_energy() - e0) / e0)
+    # in contact Verlet's energy error is (w dt)^2 / 8 of a spring of the Hertz tangent stiffness
+    # 2 E* a at the deepest overlap of 0.6 m/s (a = 62 um, w = 5.4e4 /s): 1.5e-5 (7e-6 seen)
     assert worst < 1e-4
     assert d.elastic_energy() == 0.0  # all apart at the end
-    assert abs(d.kinetic_energy() - e0) / e0 < 1e-6
+    # apart, the energy is Verlet's shadow energy again, up to the steps in which a contact starts
+    # or ends (the force is not smooth at delta = 0): each step misses at most the work of one
+    # step's overlap v dt, 8/15 E* sqrt(R*) (v dt)^(5/2), at the largest normal speed
+    # sqrt(2 e0 / m*); the two collisions here start and end 4 times
+    Rs, ms = R / 2, RHO * 4 / 3 * math.pi * R ** 3 / 2
+    v_dt = math.sqrt(2 * e0 / ms) * 2e-7
+    bound = 4 * 8 / 15 * ESTAR_PAIR * math.sqrt(Rs) * v_dt ** 2.5 / e0
+    # 3e-5 (2e-8 seen); LAMMPS's alpha fit at e = 1 (3e-4) would lose 8e-4 of each collision's
+    assert abs(d.kinetic_energy() - e0) / e0 < bound
 
 
 def incline(theta, mu, steps=20000):
@@ -117,10 +149,14 @@ def test_friction_threshold_on_an_incline():
     g = 9.81
     th = 0.6 * crit
     a, d = incline(th, mu)
-    assert a == pytest.approx(5 / 7 * g * math.sin(th), rel=0.01)
+    # the rigid 5/7 g sin holds to O(delta / R) (the contact force's lever R - delta; delta / R
+    # = 1.8e-4 under m g cos); sliding (g (sin - mu cos)) is 15 % lower
+    assert a == pytest.approx(5 / 7 * g * math.sin(th), rel=1e-3)
     th = 1.6 * crit
     a, d = incline(th, mu)
-    assert a == pytest.approx(g * (math.sin(th) - mu * math.cos(th)), rel=0.01)
+    # sliding, the force is mu times a normal force at rest on the Hertz overlap the sphere starts
+    # on (exactly the load): a is exact to the rounding of 20000 velocity increments (2e-12 of v)
+    assert a == pytest.approx(g * (math.sin(th) - mu * math.cos(th)), rel=1e-9)
 
 
 def test_rolling_resistance_stops_a_rolling_sphere():
@@ -129,9 +165,17 @@ def test_rolling_resistance_stops_a_rolling_sphere():
     d1 = DEM(scene([[0.0, 0.0, R - 1e-7]], mu=0.5, mur=0.1, meshes=[floor()]),
              DEMSettings(velocities=np.array([[0.05, 0, 0]])))
     d0.step(20000)
-    d1.step(20000)
+    d1.step(30000)
     assert d0.velocities()[0, 0] > 0.03  # rolls on (5/7 of 0.05)
-    assert abs(d1.velocities()[0, 0]) < 1e-3
+    # the limit torque mur R m g decelerates the rolling sphere by mur g / 1.4: it stops at 0.051 s
+    # (30000 steps: 0.077 s); then the EPSD2 spring holds it, swinging with a torque amplitude
+    # <= the limit: |v| <= R mlim / sqrt(k_r 7/5 m R^2), k_r = 2.25 (2 E* a) mur^2 R^2 at the
+    # Hertz overlap of m g: 4.4e-4 m/s
+    m = RHO * 4 / 3 * math.pi * R ** 3
+    a = math.sqrt(R * (3 * m * 9.81 / (4 * ESTAR_PAIR * math.sqrt(R))) ** (2 / 3))
+    k_r = 2.25 * 2 * ESTAR_PAIR * a * 0.1 ** 2 * R * R
+    swing = R * 0.1 * R * m * 9.81 / math.sqrt(k_r * 1.4 * m * R * R)
+    assert abs(d1.velocities()[0, 0]) <= 1.5 * swing  # the amplitude's estimate, 1.5x
 
 
 def test_tangential_kernel_matches_reference():
@@ -145,17 +189,25 @@ def test_tangential_kernel_matches_reference():
         kt, eta, fcrit, dt = 1e3, rng.uniform(0, 1e-3), rng.uniform(0, 2e-3), 1e-6
         out = mindlin(*h, *n, *vt, kt, eta, fcrit, dt)
         f, hh = mindlin_reference(h, n, vt, kt, eta, fcrit, dt)
-        np.testing.assert_allclose(out[:3], f, rtol=1e-12, atol=1e-20)
-        np.testing.assert_allclose(out[3:], hh, rtol=1e-12, atol=1e-20)
-        assert np.linalg.norm(out[:3]) <= fcrit * (1 + 1e-12)
+        # the two evaluations of ~20 operations each differ by <= 32 roundings at the scale of
+        # their terms (k_t |h|, eta |v_t|), the re-projection magnifying by turned(h, n) (the
+        # worst of 2000 cases: 1.1 eps of the scale); relative bounds per component would not
+        # hold, a component can cancel
+        amp = turned(h, n)
+        s_f = kt * np.linalg.norm(h) + (eta + kt * dt) * np.linalg.norm(vt)
+        s_h = s_f / kt
+        assert np.abs(out[:3] - f).max() <= roundings(32, s_f) * amp
+        assert np.abs(out[3:] - hh).max() <= roundings(32, s_h) * amp
+        assert np.linalg.norm(out[:3]) <= fcrit * (1 + 1e-12)  # the limit to a few eps of it
 
 
 def test_rolling_torque_is_limited_and_opposes_rotation():
     n = (0.0, 0.0, 1.0)
     m = epsd2(0.0, 0.0, 0.0, *n, 10.0, 0.0, 0.0, 2.0, 1.0, 1e-3)
-    assert m[0] == pytest.approx(-2.0 * 10.0 * 1e-3) and m[1] == 0.0
+    # -k_r w dt: 2 products
+    assert m[0] == pytest.approx(-2.0 * 10.0 * 1e-3, rel=roundings(4)) and m[1] == 0.0
     m = epsd2(0.0, 0.0, 0.0, *n, 1e6, 0.0, 0.0, 2.0, 1e-3, 1e-3)
-    assert m[0] == pytest.approx(-1e-3, rel=1e-12)
+    assert m[0] == pytest.approx(-1e-3, rel=roundings(8))  # the increment, its norm, the scaling
 
 
 def test_rolling_kernel_matches_reference():
@@ -170,8 +222,11 @@ def test_rolling_kernel_matches_reference():
         kr, mlim, dt = rng.uniform(0, 1e-3), rng.uniform(0, 2e-6), 1e-6
         out = np.array(epsd2(*M, *n, *w, kr, mlim, dt))
         ref = epsd2_reference(M, n, w, kr, mlim, dt)
-        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-24)
-        assert np.linalg.norm(out) <= mlim * (1 + 1e-12)
+        # as for Mindlin: <= 32 roundings at the terms' scale |M| + k_r |w| dt, magnified by the
+        # re-projection (the worst of 2000 cases: 0.9 eps of the scale)
+        scale = np.linalg.norm(M) + kr * np.linalg.norm(w) * dt
+        assert np.abs(out - ref).max() <= roundings(32, scale) * turned(M, n)
+        assert np.linalg.norm(out) <= mlim * (1 + 1e-12)  # the limit to a few eps of it
 
 
 def test_composed_contact_matches_reference():
@@ -187,14 +242,24 @@ def test_composed_contact_matches_reference():
         hr = rng.normal(size=(1, 3)) * 1e-9
         delta, alpha, mu, mur = rng.uniform(1e-8, 1e-6), rng.uniform(0, 1), 0.5, rng.uniform(0, 0.1)
         rolling = bool(rng.random() < 0.8)
+        # the scales of the terms: the Hertz force, the damping, the tangential spring (the normal
+        # force cancels when v_n < 0, so it is no scale); the Mindlin and EPSD2 bounds above on
+        # them, 64 roundings for the longer chain (the worst of 2000 cases: 1.2 eps of the scale)
+        a = math.sqrt(Rs * delta)
+        eta, kt = alpha * math.sqrt(ms * 4 / 3 * Es * a), 8 * Gs * a
+        s_f = 4 / 3 * Es * a * delta + (eta + kt * 1e-7) * np.linalg.norm(v)
+        s_f += kt * np.linalg.norm(h)
+        s_m = np.linalg.norm(hr) + 4.5 * Es * a * mur ** 2 * Rs ** 2 * np.linalg.norm(w) * 1e-7
+        s_m += mur * Rs * s_f
+        amp, amp_r = turned(h[0], n), max(turned(h[0], n), turned(hr[0], n))
         f, ft, m, h1, hr1 = contact_reference(delta, n, v, w, Es, Gs, alpha, mu, mur, Rs, ms, h[0],
                                               hr[0], rolling, 1e-7)
         out = contact(delta, *n, *v, *w, Es, Gs, alpha, mu, mur, Rs, ms, h, hr, 0, rolling, 1e-7)
-        np.testing.assert_allclose(out[0:3], f, rtol=1e-11, atol=1e-18)
-        np.testing.assert_allclose(out[3:6], ft, rtol=1e-11, atol=1e-18)
-        np.testing.assert_allclose(out[6:9], m, rtol=1e-11, atol=1e-24)
-        np.testing.assert_allclose(h[0], h1, rtol=1e-11, atol=1e-22)
-        np.testing.assert_allclose(hr[0], hr1, rtol=1e-11, atol=1e-24)
+        assert np.abs(out[0:3] - f).max() <= roundings(64, s_f) * amp
+        assert np.abs(out[3:6] - ft).max() <= roundings(64, s_f) * amp
+        assert np.abs(out[6:9] - m).max() <= roundings(64, s_m) * amp_r
+        assert np.abs(h[0] - h1).max() <= roundings(64, s_f / kt) * amp
+        assert np.abs(hr[0] - hr1).max() <= roundings(64, s_m) * amp_r
 
 
 def test_missing_youngs_modulus_is_a_scene_error():
@@ -230,6 +295,8 @@ def test_oblique_collision_matches_lammps():
               "wx1": 18.55782605, "wy1": -61.85942018, "wz1": -62.04499844, "vy2": 0.1716365682}
     ours = {"vx1": u[0, 0], "vy1": u[0, 1], "vz1": u[0, 2], "wx1": w[0, 0], "wy1": w[0, 1],
             "wz1": w[0, 2], "vy2": u[1, 1]}
+    # lmp's log prints 10 digits (half a unit of the last <= 5e-10 of the value, 2e-10 seen); the
+    # two codes' rounding orders over 30000 steps add ~30000 eps/2 = 3e-12: 1e-8 keeps 20x
     for k, ref in lammps.items():
         assert ours[k] == pytest.approx(ref, rel=1e-8), k
     np.testing.assert_allclose(w[1], w[0], rtol=1e-9)  # equal spheres: equal spins, as LAMMPS
@@ -242,4 +309,5 @@ def test_head_on_polynomial_gives_lammps_restitution():
     d = DEM(scene(x, e=0.5), DEMSettings(gravity=(0, 0, 0), timestep=1e-8, tsuji="polynomial",
                                          velocities=v))
     d.step(30000)
+    # printed to 8 digits (half a unit of the last: 1.6e-8 of it, 6e-9 seen): 1e-7 keeps 6x
     assert d.velocities()[1, 0] == pytest.approx(0.30803599, rel=1e-7)
