@@ -15,6 +15,7 @@ from granucond_fmu.geometry.primitives import box, plate
 from granucond_fmu.scene import Mesh
 
 from tests.support import NU, RHO, E, R, floor, dem_scene as scene
+from tests.support import EPS, roundings
 
 G = 9.81
 
@@ -25,13 +26,28 @@ def test_settled_column_floor_force_equals_weight():
     x[:, 2] = R + np.arange(n) * 2 * R * 1.0005
     d = DEM(scene(x, meshes=[floor()]), DEMSettings())
     d.step(60000)
-    W = d.m.sum() * G
-    fz = []
-    for _ in range(200):
-        d.step(10)
+    M = d.m.sum()
+    W = M * G
+    n_steps = 2000
+    P0, F0 = d.m @ d.v[:, 2], d.forces()[:, 2].sum()
+    fz, sum_abs_f, sum_mv, vmax = [], 0.0, 0.0, 0.0
+    for _ in range(n_steps):
+        d.step(1)
         fz.append(-d.mesh_force("floor")[2])
-    assert np.mean(fz) == pytest.approx(W, rel=0.005)
-    assert np.abs(d.velocities()).max() < 1e-4
+        sum_abs_f = max(sum_abs_f, float(np.abs(d.forces()).sum()))
+        sum_mv = max(sum_mv, float(d.m @ np.abs(d.v[:, 2])))
+        vmax = max(vmax, float(np.abs(d.v).max()))
+    T = n_steps * d.dt
+    F1 = d.forces()[:, 2].sum()
+    # the balance of test_settled_bed_in_a_box_floor_and_walls_carry_the_weight (its docstring):
+    # the mean floor force over the window is the weight minus the column's momentum change,
+    # |P_N - P_0| / T <= 2 M max|v| / T, and the end kicks' (F_N - F_0) / 2N, to the rounding of
+    # the kicks and the force sums
+    tol = 64 * EPS * (W + sum_abs_f + n_steps * sum_mv / T)
+    assert abs(np.mean(fz) - W) <= 2 * M * vmax / T + abs(F1 - F0) / (2 * n_steps) + tol
+    # settled: the drop's impact speed, sqrt(2 g 8 gaps of 0.5 um) = 9 mm/s, damped below 1 %
+    # (then the bound above is below 0.4 % of W)
+    assert vmax < 1e-4
 
 
 def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
@@ -105,9 +121,15 @@ def test_servo_reaches_its_pressure():
         d.step(10)
         f.append(d.mesh_force("lid")[2])
     area = L * L
+    # the servo's law v = v_max gain (F_t - F) / F_t makes mean F / F_t - 1 the lid's mean speed
+    # over the window against v_max (gain 1): its transient (time constant ~1 ms) has decayed for
+    # 12000 steps (31 ms) to e^-31, and 1 % of v_max bounds the bed's creep under the lid (8e-5
+    # seen); a servo pushing the wrong way stalls at F = 0
     assert np.mean(f) / area == pytest.approx(P, rel=0.01)
     assert d.mesh_displacement("lid")[2] < 0
-    assert d.mesh_position("lid")[2] == pytest.approx(2 * s0 + 0.02e-3 + d.mesh_displacement("lid")[2])
+    # the plate's centroid plus the servo's offset: a few roundings at 2 mm either way
+    z_lid = 2 * s0 + 0.02e-3 + d.mesh_displacement("lid")[2]
+    assert d.mesh_position("lid")[2] == pytest.approx(z_lid, rel=roundings(16))
 
 
 def test_oscillating_and_moving_meshes_follow_their_motion():
@@ -120,6 +142,9 @@ def test_oscillating_and_moving_meshes_follow_their_motion():
                      "mov": MeshMotion("velocity", velocity=v)})
     d.step(3000)
     t = d.time
+    # the engine's clock is the test's t; the phase 2 pi f t (0.94 rad) and its sin and cos round
+    # a few times either way, the velocity mesh's offset is a sum of 3000 steps (3000 eps/2 of it,
+    # 3.3e-13): 1e-9 keeps 3000x, and a step too many or too few is off by 3e-4
     assert d.mesh_displacement("osc")[2] == pytest.approx(A * math.sin(2 * math.pi * f * t),
                                                           rel=1e-9)
     assert d.mesh_velocity("osc")[2] == pytest.approx(A * 2 * math.pi * f
@@ -133,8 +158,13 @@ def test_moving_plate_pushes_a_sphere():
     d = DEM(scene([[0.001, 0.0, R - 1e-7]], meshes=[floor()]), DEMSettings(),
             motions={"floor": MeshMotion("velocity", velocity=(0, 0, 0.1))})
     d.step(40000)
-    assert d.velocities()[0, 2] == pytest.approx(0.1, rel=0.01)
-    assert d.positions()[0, 2] - d.mesh_displacement("floor")[2] == pytest.approx(R, rel=0.01)
+    # the sphere's bounces (e = 0.5) end within 2 (2 v / g) = 0.04 s; resting, its contact
+    # oscillation (w = 1.3e4 /s) decays with Tsuji's damping ratio ~0.2 by e^-200 over the 0.06 s
+    # left: the sphere moves with the plate to rounding (3e-13 seen), 1e-9 keeps 3000x
+    assert d.velocities()[0, 2] == pytest.approx(0.1, rel=1e-9)
+    # it rides R - delta above the plate, delta = 9.2e-8 m, the Hertz overlap of m g (1.8e-4 R);
+    # left behind, it would be off by the plate's 10 mm
+    assert d.positions()[0, 2] - d.mesh_displacement("floor")[2] == pytest.approx(R, rel=1e-3)
 
 
 def test_unknown_motion_kind_names_the_key():
@@ -181,6 +211,7 @@ def test_periodic_bed_wraps_and_keeps_contacts():
                                          box_hi=(5.9e-3, 5e-3, 5e-3)))
     d.step(6000)
     u = d.velocities()
+    # restitution to O(dt / t_c), as test_contact_model.py's head-on collisions (t_c = 92 us)
     assert u[1, 0] - u[0, 0] == pytest.approx(-0.5 * 0.2, rel=0.01)
     assert (d.positions()[:, 0] >= 0).all() and d.n_builds > 1
     assert d.kinetic_energy() < 0.5 * d.m[0] * 0.2 ** 2
@@ -220,7 +251,7 @@ def test_user_step_above_limit_warns_with_the_limit():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         d = DEM(scene([[0, 0, 0]]), DEMSettings(timestep_fraction=0.05))
-    assert d.dt == pytest.approx(0.05 * tR, rel=1e-12)
+    assert d.dt == pytest.approx(0.05 * tR, rel=roundings(4))  # the same t_R times the fraction
 
 
 def test_contacts_export_for_the_electrics():
@@ -230,10 +261,12 @@ def test_contacts_export_for_the_electrics():
     d = DEM(sc_, DEMSettings(gravity=(0, 0, 0)))
     pairs, walls = d.contacts()
     assert pairs.i.tolist() == [0] and pairs.j.tolist() == [1]
-    assert pairs.d[0] == pytest.approx(2 * R - 2e-6, rel=1e-12)
+    # the distance of centres on a line and to a plate at z = 0: |x_j - x_i| and the height, a
+    # few roundings of the closest point (0 seen)
+    assert pairs.d[0] == pytest.approx(2 * R - 2e-6, rel=roundings(4))
     assert walls.particle.tolist() == [0, 1] and walls.mesh.tolist() == [0, 0]
-    np.testing.assert_allclose(walls.h, R - 1e-6, rtol=1e-12)
-    np.testing.assert_allclose(walls.point[:, 2], 0.0, atol=1e-15)
+    np.testing.assert_allclose(walls.h, R - 1e-6, rtol=roundings(8))
+    np.testing.assert_allclose(walls.point[:, 2], 0.0, atol=roundings(8, R))
 
 
 def test_stl_mesh_wall(tmp_path):
@@ -246,4 +279,4 @@ def test_stl_mesh_wall(tmp_path):
     d = DEM(scene([[1e-3, 0.5e-3, R + 1e-6]], e=0.5, meshes=[wall]),
             DEMSettings(gravity=(0, 0, 0), timestep=5e-8, velocities=np.array([[0, 0, -0.5]])))
     d.step(4000)
-    assert d.velocities()[0, 2] / 0.5 == pytest.approx(0.5, rel=0.01)
+    assert d.velocities()[0, 2] / 0.5 == pytest.approx(0.5, rel=0.01)  # O(dt / t_c), as a plate
