@@ -47,7 +47,12 @@ def test_rotating_mesh_vertices_follow_rodrigues_composed_with_translation_and_c
     d.step(40000)  # 0.2 s: 0.6 rad
     t = d.time
     expect = c1 + v1 * t + (v0 - c1) @ turn(w1, t).T
-    assert np.abs(d.trimeshes()[0].vertices - expect).max() < 1e-12
+    # Rodrigues from the start pose at each step (no summed increments) against scipy's expm
+    # (accurate to a few eps for a skew matrix): ~16 roundings either way at the vertices' scale
+    # (0.6 eps of it seen); a turn by one step more (1.5e-5 rad) moves them by 3e-7 m
+    scale = np.abs(expect).max()
+    b1 = roundings(32, scale)
+    assert np.abs(d.trimeshes()[0].vertices - expect).max() <= b1
     # w = om a/|a| and c1 + v1 t: a norm (5 operations) and a scaling (2), or a product and a sum,
     # in each evaluation, so 2 x 7 roundings at their magnitudes
     assert np.abs(d.mesh_angular_velocity("m") - w1).max() <= roundings(14, w1)
@@ -58,7 +63,9 @@ def test_rotating_mesh_vertices_follow_rodrigues_composed_with_translation_and_c
     d.set_motion("m", MeshMotion("velocity", velocity=(0.0, 0.2, 0.0)))
     d.step(10000)
     p1 = expect + np.array([0.0, 0.2, 0.0]) * (d.time - t)
-    assert np.abs(d.trimeshes()[0].vertices - p1).max() < 1e-12
+    # the translation's offset is a sum of 10000 steps v dt: 10000 eps/2 of it in the worst case
+    b2 = b1 + roundings(10000, 0.2 * (d.time - t))
+    assert np.abs(d.trimeshes()[0].vertices - p1).max() <= b2
     assert np.abs(d.mesh_angular_velocity("m")).max() == 0.0
     t1 = d.time
     c2, w2 = np.array([0.0, 0.05, 0.0]), np.array([0.0, 0.0, -5.0])
@@ -66,17 +73,19 @@ def test_rotating_mesh_vertices_follow_rodrigues_composed_with_translation_and_c
                                  center=tuple(c2)))
     d.step(20000)
     p2 = c2 + (p1 - c2) @ turn(w2, d.time - t1).T
-    assert np.abs(d.trimeshes()[0].vertices - p2).max() < 1e-12
+    b3 = b2 + b1  # the second turn from the pose it found, its own Rodrigues against expm
+    assert np.abs(d.trimeshes()[0].vertices - p2).max() <= b3
     # the accessors: the centroid and the rotation since the start describe the same pose
     Rm = d.mesh_rotation("m")
     c0 = v0.mean(axis=0)
-    assert np.abs((v0 - c0) @ Rm.T + c0 + d.mesh_displacement("m") - p2).max() < 1e-12
-    assert np.abs(Rm @ Rm.T - np.eye(3)).max() < 1e-14
-    assert np.allclose(d.mesh_position("m"), p2.mean(axis=0), rtol=0, atol=1e-12)
+    # the composed rotation applied once more, and the centroid's mean of the vertices
+    assert np.abs((v0 - c0) @ Rm.T + c0 + d.mesh_displacement("m") - p2).max() <= b3 + b1
+    assert np.abs(Rm @ Rm.T - np.eye(3)).max() <= roundings(32)  # products of Rodrigues turns
+    assert np.allclose(d.mesh_position("m"), p2.mean(axis=0), rtol=0, atol=b3 + b1)
     # stopped: it keeps its pose and drags nothing
     d.set_motion("m", MeshMotion("fixed"))
     d.step(100)
-    assert np.abs(d.trimeshes()[0].vertices - p2).max() < 1e-12
+    assert np.abs(d.trimeshes()[0].vertices - p2).max() <= b3  # the pose it stopped in
     assert not d.mesh_angular_velocity("m").any() and not d.mesh_velocity("m").any()
 
 
@@ -123,10 +132,14 @@ def test_sphere_at_rest_on_a_spinning_disk_is_carried_at_the_disk_speed():
     ts, speed, az = np.array(ts), np.array(speed), np.unwrap(az)
     lag = omega * ts - az
     late = ts > 0.2
-    # measured: mean speed / (w r0) = 1 +- 4e-4 over 0.1 s windows (the rolling spring's rocking,
-    # +-3 % at its peaks, averages out); the lag 0.560 deg, constant to 0.002 deg after 0.1 s. The
-    # bounds: 1e-3 on the speed, a lag drift under 1e-3 rad over 0.4 s (w known to 1.3e-3
-    # relative); a sphere the disk did not carry would lag 0.8 rad.
+    # The speed is w r, at rest in the disk's frame, but for the rolling spring's rocking (period
+    # 2 pi sqrt(7/5 m R^2 / k_r) = 3.4 ms, +-2 % at t = 0.2 s and decaying): sampled every 2 ms,
+    # a sinusoid of amplitude A sums over N samples to at most A / sin(pi 2 / 3.4) = A, so the
+    # mean of N = 200 is within 2 % / 200 = 1e-4 (9e-5 seen); 1e-3 keeps 10x. The rocking moves
+    # the sphere by A w r0 P / 2 pi = 2e-7 m, a lag swing of 4e-5 rad (7e-5 rad peak to peak
+    # seen): 1e-3 rad keeps 15x; a sphere the disk did not carry would lag 0.8 rad. The start's
+    # slip (the lag 0.56 deg) moves it sideways by the lag's arc, radially by r0 lag^2 / 2 = 5e-5
+    # of r0 (2e-5 seen): 1e-3 keeps 20x.
     assert speed[late].mean() == pytest.approx(omega * r0, rel=1e-3)
     assert np.ptp(lag[late]) < 1e-3
     assert 0.0 < lag[late].mean() < math.radians(2.0)  # the start's slip: a lag, not a lead
@@ -149,7 +162,11 @@ def test_sphere_at_rest_on_a_spinning_disk_is_carried_at_the_disk_speed():
     # at the axis), against the m g r0 of its weight's moment about a horizontal axis
     tq = d.mesh_torque("disk")
     m = d.m[0]
-    assert abs(tq[2]) < 1e-2 * m * G * r0  # measured 1.3e-3 (the rocking's tangential force)
+    # the z torque is r0 times the rocking's tangential force, m A w r0 2 pi / P with A = 1.8e-3
+    # at the end: 3.3e-3 of m g r0 at its peaks (sampled each step over 10 ms); 1e-2 keeps 3x
+    assert abs(tq[2]) < 1e-2 * m * G * r0
+    # about a horizontal axis: the weight's moment m g r, r within 1e-3 of r0 (above), plus the
+    # rolling torque, at most its limit mu_r R m g = 8.3e-3 of m g r0: within 1 % in all
     assert math.hypot(tq[0], tq[1]) == pytest.approx(m * G * r0, rel=0.01)
 
 
@@ -159,7 +176,11 @@ def test_ball_on_a_turntable_rolls_on_a_circle_at_two_sevenths_of_its_spin():
     # that, v = 2 u / 7), then rolls without slipping with m dv/dt = F, I dw/dt = r x F and the
     # contact at the disk's velocity, which gives dv/dt = (2/7) w_disk x v: a circle at constant
     # speed 2 w r0 / 7 whose velocity turns at 2 w / 7 (the ball on a turntable: Weltner 1979,
-    # Am. J. Phys. 47, 984). Measured: speed to 2.6e-4, turning rate to 6.6e-5.
+    # Am. J. Phys. 47, 984). That is rigid-body rolling: the contact's lever R - delta and the
+    # Mindlin spring's compliance change it by O(delta / R) = 1.8e-4 (speed 2.6e-4, turning rate
+    # 6.6e-5 seen): 2e-3 and 1e-3 keep 8x and 5x that; sliding instead is 2/7 -> 1, 250 % off.
+    # The stick's tangential transient (w_t ~ 1e4 /s, Tsuji damping ratio ~0.2) has decayed by
+    # e^-100 after 0.05 s: the speed is constant to 1e-4 (5e-8 seen).
     omega, r0 = 2.0, 6e-3
     d = spinning_disk(omega, r0, mur=None)
     n = int(0.005 / d.dt)
@@ -200,7 +221,9 @@ def test_spinning_bar_keeps_its_candidate_list_complete():
     # swept on at about the bar's speed there, 20 rad/s x 15 mm = 0.3 m/s
     assert np.linalg.norm(d.velocities()[0]) > 0.1
     assert d.n_builds - builds > 20  # rebuilt as it turned (0.1 mm skin, 24 mm of sweep to it)
-    assert np.ptp(d.trimeshes()[1].vertices[:, 2]) == pytest.approx(2e-3, abs=1e-12)
+    # a turn about z keeps z as it was (R_zz = 1, R_zx = R_zy = 0 exactly), the centre's z taken
+    # off and put back: a few roundings of 2.2 mm
+    assert np.ptp(d.trimeshes()[1].vertices[:, 2]) == pytest.approx(2e-3, abs=roundings(8, 2.2e-3))
 
 
 # --- (b) the rotating drum ------------------------------------------------------------------------
@@ -387,12 +410,16 @@ motion = {kind = "rotation", axis = [0, 0, 2], center = [0.001, 0.0, 0.0], angul
     ts = dem.meshes.par[0, 6]
     assert abs(ts - 0.002) <= dem.dt
     Rm = dem.mesh_rotation("disk")
-    assert math.atan2(Rm[1, 0], Rm[0, 0]) == pytest.approx(3.0 * (dem.time - ts), abs=1e-12)
+    # Rodrigues at |w| tau and atan2 of its entries, a few roundings of entries ~1
+    turned = math.atan2(Rm[1, 0], Rm[0, 0])
+    assert turned == pytest.approx(3.0 * (dem.time - ts), abs=roundings(16))
     c = np.array([0.001, 0.0, 0.0]) + np.array([0.0, 0.0, 0.01]) * (dem.time - ts)
     assert np.abs(dem.mesh_center("disk") - c).max() <= roundings(4, c)  # c0 + v t: 2 + 2
     v0 = dem.meshes.meshes[0].vertices
     expect = c + (v0 - [0.001, 0.0, 0.0]) @ turn(np.array([0.0, 0.0, 3.0]), dem.time - ts).T
-    assert np.abs(dem.trimeshes()[0].vertices - expect).max() < 1e-12
+    # the first test's Rodrigues-against-expm bound, plus the centre's
+    bound = roundings(32, np.abs(expect).max()) + roundings(4, c)
+    assert np.abs(dem.trimeshes()[0].vertices - expect).max() <= bound
     text = (tmp_path / "s.toml").read_text().replace('kind = "rotation"', 'kind = "rotaton"')
     (tmp_path / "s.toml").write_text(text)
     with pytest.raises(SceneError, match="rotation"):
