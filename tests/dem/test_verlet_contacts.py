@@ -10,6 +10,8 @@ from granucond_fmu.dem import verlet_contacts as vc_mod
 from granucond_fmu.dem.verlet_contacts import VerletContacts, largest_move_reference
 from granucond_fmu.geometry.contacts import pair_contacts
 
+from tests.support import roundings
+
 R = 0.5e-3  # [m]
 
 
@@ -82,5 +84,8 @@ def test_largest_move_kernel_against_the_numpy_reference():
     y[:, [0, 2]] = np.mod(y[:, [0, 2]], hi[[0, 2]])  # wrapped across the periodic faces
     side = np.where(box[2], hi - lo, 0.0)
     m = np.sqrt(vc_mod.largest_move2(y, x, side, box[2]))
-    assert m == pytest.approx(largest_move_reference(y, x, box), rel=1e-12)
+    # a move of ~1e-4 m taken from coordinates up to 3e-2 m, the wrap subtracted or not in each:
+    # 4 roundings at 3e-2 relative to m, and the squares, the sum and the sqrt
+    rel = roundings(4, 3e-2) / m + roundings(8)
+    assert m == pytest.approx(largest_move_reference(y, x, box), rel=rel)
     assert m < 1e-3  # the wrap was taken off (a box side is 1e-2 m)
