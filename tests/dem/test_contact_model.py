@@ -122,7 +122,7 @@ def test_energy_conserved_without_damping():
     # sqrt(2 e0 / m*); the two collisions here start and end 4 times
     Rs, ms = R / 2, RHO * 4 / 3 * math.pi * R ** 3 / 2
     v_dt = math.sqrt(2 * e0 / ms) * 2e-7
-    bound = 4 * 8 / 15 * ESTAR_PAIR * math.sqrt(Rs) * v_dt ** 2.5 / e0
+    bound = 4 * 8 / 15 * ESTAR_PAIR * math.sqrt(Rs) * v_dt ** 2.5 / e0  # 4 events' work, / e0
     # 3e-5 (2e-8 seen); LAMMPS's alpha fit at e = 1 (3e-4) would lose 8e-4 of each collision's
     assert abs(d.kinetic_energy() - e0) / e0 < bound
 
@@ -298,7 +298,7 @@ def test_oblique_collision_matches_lammps():
     # lmp's log prints 10 digits (half a unit of the last <= 5e-10 of the value, 2e-10 seen); the
     # two codes' rounding orders over 30000 steps add ~30000 eps/2 = 3e-12: 1e-8 keeps 20x
     for k, ref in lammps.items():
-        assert ours[k] == pytest.approx(ref, rel=1e-8), k
+        assert ours[k] == pytest.approx(ref, rel=1e-8), k  # the printed digits, above
     np.testing.assert_allclose(w[1], w[0], rtol=1e-9)  # equal spheres: equal spins, as LAMMPS
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from tests.support import R, floor, dem_scene as scene
 from tests.support import SERVO, scene_text
+from tests.support import REFINE_FLOOR, roundings
 
 from granucond_fmu.dem import DEM, DEMSettings, MeshMotion, lammps_runtime, lammps_setup
 from granucond_fmu.dem.contact_model import build_tables
@@ -102,20 +103,24 @@ def test_setup_text_reproduces_the_contact_law_of_the_built_in_dem():
     assert len(pc) == 1
     c = _parse_words(pc[0].split(None, 3)[3])
     E, nu = c["E"], c["nu"]
-    assert E / (2 * (1 - nu * nu)) == pytest.approx(tab.Estar[0, 0], rel=1e-12)
-    assert E / (4 * (2 - nu) * (1 + nu)) == pytest.approx(tab.Gstar[0, 0], rel=1e-12)
-    assert tsuji_alpha_polynomial(c["e"]) == pytest.approx(tab.alpha[0, 0], rel=1e-10)
+    # written as repr (exact); (E, nu) from (Y*, G*) by nu = (1 - 4 r) / (1 - 2 r), r = G* / Y*,
+    # whose numerator cancels 6x, and back: ~16 roundings, the cancellation's 6x on 4 of them
+    assert E / (2 * (1 - nu * nu)) == pytest.approx(tab.Estar[0, 0], rel=roundings(32))
+    assert E / (4 * (2 - nu) * (1 + nu)) == pytest.approx(tab.Gstar[0, 0], rel=roundings(32))
+    # brentq stops within xtol = rtol = 1e-15 of e, |d alpha / de| < 10 there; the polynomial's
+    # terms (|sum| ~5, alternating) round at 10 eps: ~1e-14 of alpha, 1e-12 keeps 100x
+    assert tsuji_alpha_polynomial(c["e"]) == pytest.approx(tab.alpha[0, 0], rel=1e-12)
     assert c["e"] != pytest.approx(0.3, abs=1e-3)  # the exact alpha of e = 0.3 is not LAMMPS's
     assert c["mu"] == 0.4 and c["mu_roll"] == 0.1
     # EPSD2's rolling stiffness at the reference overlap
     Rs = 0.5 * float(np.mean(sc.particles.radius))
     a_ref = math.sqrt(Rs * lammps_setup.ROLL_OVERLAP_FRACTION * Rs)
-    assert c["k_roll"] == pytest.approx(4.5 * tab.Estar[0, 0] * 0.1 ** 2 * a_ref, rel=1e-12)
+    assert c["k_roll"] == pytest.approx(4.5 * tab.Estar[0, 0] * 0.1 ** 2 * a_ref, rel=roundings(8))
     # tsuji = "polynomial": LAMMPS gets the scene's restitution itself
     lp = lammps_setup.setup_lines(sc, data_file="d", dt=2e-6, skin=9e-5, gravity=(0, 0, 0),
                                   periodic=(False,) * 3, tsuji="polynomial")
     pc = next(s for s in lp if s.startswith("pair_coeff"))
-    assert _parse_words(pc.split(None, 3)[3])["e"] == pytest.approx(0.3, rel=1e-12)
+    assert _parse_words(pc.split(None, 3)[3])["e"] == pytest.approx(0.3, rel=roundings(2))  # repr
     assert not any("gravity" in s for s in lp)
 
 
@@ -128,11 +133,13 @@ def test_wall_shapes_of_the_generated_meshes():
     assert sh.args == ((-1e-3, -2e-3, 0.0), (1e-3, 2e-3, 5e-3))
     sh = lammps_setup.wall_shape(Mesh("c", cylinder((1e-3, 0), 5e-3, 0.0, 0.02, segments=48),
                                       "m"))
-    # the equal-area radius of the 48-gon, open ends
+    # the equal-area radius of the 48-gon, open ends: its area a sum over 48 facets of a few
+    # roundings each (the vertices' cos and sin among them), halved by the sqrt; the centre the
+    # mean of the vertices (~6e-3 m): 96 eps/2 of them is 6e-17 m
     assert sh.kind == "cylinder" and sh.open_faces == (1, 2)
     assert sh.args[1] == pytest.approx(5e-3 * math.sqrt(48 * math.sin(2 * math.pi / 48)
-                                                        / (2 * math.pi)), rel=1e-12)
-    assert sh.args[0] == pytest.approx((1e-3, 0.0), abs=1e-15)
+                                                        / (2 * math.pi)), rel=roundings(4 * 48))
+    assert sh.args[0] == pytest.approx((1e-3, 0.0), abs=1e-15)  # the vertices' mean, above
     shc = lammps_setup.wall_shape(Mesh("c", cylinder((0, 0), 5e-3, 0.0, 0.02, caps=True), "m"))
     assert shc.kind == "cylinder" and shc.open_faces == ()
     # a tilted plate is none of them
@@ -229,10 +236,11 @@ def test_oblique_pair_collision_follows_the_built_in_trajectory():
     vel = ta[:, 3 * n: 6 * n]
     assert np.abs(vel - tb[:, 3 * n: 6 * n]).max() < 0.01 * 0.5
     assert np.abs(ta[:, : 3 * n] - tb[:, : 3 * n]).max() < 0.01 * R
-    # momentum is conserved by both (equal masses)
+    # momentum is conserved by both (equal masses): each step adds opposite increments dt F / m,
+    # rounded at |v| <= 0.5 m/s, over 2000 steps
     for t in (ta, tb):
         p = t[:, 3 * n: 6 * n].reshape(-1, n, 3).sum(axis=1)
-        assert np.abs(p).max() < 1e-9
+        assert np.abs(p).max() <= roundings(2 * 2000, 0.5)
 
 
 @pytest.fixture(scope="module")
@@ -277,21 +285,27 @@ def test_small_die_runs_in_lammps_like_the_built_in_engine(settled_lammps):
     b.advance(0.01)
     ra, rb = a.probe_values(), b.probe_values()
     assert a.dem.steps == b.dem.steps
-    # the lid force (the servo on its way to 0.5 N), its height and the heating: within 1 %
-    # (measured 0.45 %, 0.03 %, 0.1 %)
+    # The two engines' beds diverge (their roundings differ, LAMMPS's region walls are not the
+    # meshes), so these are averages over different packings of one pour, bounded by their
+    # spread over packings, not by rounding: the lid force (the servo on its way to 0.5 N), its
+    # height and the heating within 1 %, 0.2 %, 2 % (0.45 %, 0.03 %, 0.1 % seen), against a
+    # wrong law (e.g. LAMMPS's Tsuji fit, e 0.62 for 0.5) that changes them by 10 % or more
     assert ra["lid.fz"] == pytest.approx(rb["lid.fz"], rel=0.01) and ra["lid.fz"] > 0.05
     assert ra["lid.z"] == pytest.approx(rb["lid.z"], rel=0.002)
     assert ra["temperature_max"] - 293.15 == pytest.approx(rb["temperature_max"] - 293.15,
                                                            rel=0.02)
     # the bed resistance of the final packing (a fresh network: the last re-solve of each run
     # falls on another step, as their triggers fire on their own displacements), within 1 %
-    # (measured 0.15 %)
+    # (0.15 % seen), the packings' spread as above
     a.build()
     b.build()
-    assert a.solve().electric_resistance == pytest.approx(b.solve().electric_resistance, rel=0.01)
-    # the bed's weight on the floor and lid: the floor carries weight + lid force
+    ra_, rb_ = a.solve().electric_resistance, b.solve().electric_resistance
+    assert ra_ == pytest.approx(rb_, rel=0.01)  # the packings' spread, as above
+    # the bed's weight on the floor and lid: the floor carries weight + lid force, less what the
+    # die's walls hold by friction (Janssen, for a bed two spheres high a few %) and the bed's
+    # momentum change while the servo moves: 10 %
     W = float(a.dem.m.sum()) * 9.81
-    assert -ra["floor.fz"] == pytest.approx(W + ra["lid.fz"], rel=0.1)
+    assert -ra["floor.fz"] == pytest.approx(W + ra["lid.fz"], rel=0.1)  # walls' friction, above
 
 
 @needs_lammps
@@ -308,8 +322,14 @@ def test_cli_run_with_engine_lammps_writes_probes_and_continues(tmp_path):
     assert float(rows[-1]["time"]) == pytest.approx(0.004) and len(rows) == 3
     last = rows[-1]
     current = float(last["lid.current"])
-    assert current > 0 and float(last["floor.current"]) == pytest.approx(-current, rel=1e-9)
-    assert float(last["electric_resistance"]) == pytest.approx(0.01 / current, rel=1e-9)
+    # probes.csv writes repr (exact). Kirchhoff holds to the solve's refinement: potentials within
+    # REFINE_FLOOR of the span move each electrode contact's current by G REFINE_FLOOR span,
+    # summed over the electrodes' contacts against the bed's current I = G_bed span; their
+    # conductance over the bed's is below 1e3 for 64 spheres: 1e3 REFINE_FLOOR = 1.4e-11
+    assert current > 0 and float(last["floor.current"]) == pytest.approx(-current,
+                                                                         rel=1e3 * REFINE_FLOOR)
+    # the span over the current
+    assert float(last["electric_resistance"]) == pytest.approx(0.01 / current, rel=roundings(4))
     assert float(last["lid.z"]) < 0.0037  # the servo moved the lid down
     assert sorted((out / "vtk").glob("particles_*.vtp"))
     path.write_text(text.replace("duration = 0.004", "duration = 0.006"))
@@ -335,16 +355,19 @@ def test_restart_continues_in_lammps_close_to_the_uninterrupted_run():
     b.advance(0.008)
     assert b.dem.steps == a.dem.steps
     # the contact histories come back with LAMMPS's restart data; not bit for bit (the moving
-    # lid's wall velocity in the first step, see lammps_engine.py): measured 6.9e-9 m = 1.5e-5
-    # radii after 170 steps, the lid force 3e-5 relative. Without the histories (a data file of
-    # the same spheres) the positions differed by 2.5e-6 m and the lid force by 2.7 %.
+    # lid's wall velocity in the first step, see lammps_engine.py): 6.9e-9 m = 1.5e-5 radii after
+    # 170 steps, the lid force 3e-5 relative. Without the histories (a data file of the same
+    # spheres) the positions differ by 2.5e-6 m and the lid force by 2.7 %. The divergence a
+    # one-step difference seeds in a dense bed is chaotic, bounded by no rounding analysis: the
+    # bounds sit between the two, 4.5e-8 m (6.5x the one, 1/55 of the other), 1e-3 of the force
+    # (33x, 1/27), and 1e-4 of the conductance, whose overlaps move with the positions.
     ra, rb = a.probe_values(), b.probe_values()
     dx = np.abs(a.dem.positions() - b.dem.positions()).max()
-    assert dx < 1e-4 * 0.45e-3
-    assert rb["lid.fz"] == pytest.approx(ra["lid.fz"], rel=1e-3)
+    assert dx < 1e-4 * 0.45e-3  # between the two differences, above
+    assert rb["lid.fz"] == pytest.approx(ra["lid.fz"], rel=1e-3)  # likewise
     ga, gb = a.build(), b.build()
     assert np.array_equal(ga.pi, gb.pi) and np.array_equal(ga.wp, gb.wp)
-    assert gb.G.sum() == pytest.approx(ga.G.sum(), rel=1e-4)
+    assert gb.G.sum() == pytest.approx(ga.G.sum(), rel=1e-4)  # likewise, above
     # a damaged LAMMPS part of the state is refused by name, the Simulation left as it was
     from granucond_fmu.io import state_file
 
@@ -373,9 +396,11 @@ def test_velocity_and_oscillation_motions_move_the_lammps_walls():
         "floor": MeshMotion("velocity", velocity=(0.0, 0.0, 0.1)),
         "lid": MeshMotion("oscillation", direction=(0, 0, 1), amplitude=1e-4, frequency=50.0)})
     d.step(1000)
-    assert d.mesh_displacement("floor")[2] == pytest.approx(0.1 * 1e-3, rel=1e-12)
+    # the clock and the velocity offset are sums of 1000 steps (1000 eps/2 each of t = 1e-3 s,
+    # against the test's exact 1e-3), and the sine of 0.31 rad moves by about its argument's error
+    assert d.mesh_displacement("floor")[2] == pytest.approx(0.1 * 1e-3, rel=roundings(2016))
     assert d.mesh_displacement("lid")[2] == pytest.approx(1e-4 * math.sin(2 * math.pi * 50 * 1e-3),
-                                                          rel=1e-12)
+                                                          rel=roundings(2016))
     # the floor rising at 0.1 m/s from z = 0 reaches the sphere (bottom at 1.5 mm) at 15 ms and
     # pushes it up
     d.step(16000)
@@ -404,10 +429,11 @@ def test_engines_agree_within_the_seed_scatter_on_the_ci_die():
     for m in METRICS:
         row = res["summary"][m]
         assert row["agree"], (m, row)
-    # and the servo held its 40 kPa in both
+    # and the servo held its 40 kPa in both: by its law mean F / F_t - 1 is the lid's speed over
+    # v_max, the bed's creep at the end, 2 % (a servo that did not act is off by 100 %)
     for r in res["runs"]:
         assert r["lid_force"] == pytest.approx(r["target_pressure"] * math.pi * 0.0025 ** 2,
-                                               rel=0.02)
+                                               rel=0.02)  # the lid's creep, above
 
 
 @needs_lammps
@@ -435,9 +461,11 @@ def test_fmu_steps_a_lammps_bed_and_rolls_it_back(static_bed_fmu, tmp_path):
         bed.step(h)
         again = bed.reals()
         # rolled back with the contact histories: the same values up to the first step's wall
-        # velocity of the moving lid (measured: floor.fz 1.2e-5 relative, the rest equal)
+        # velocity of the moving lid (floor.fz 1.2e-5 relative, the rest equal); as in the
+        # restart test the bound sits between that and the histories' loss (2.7 % of the lid
+        # force): 1e-4 is 8x the one, 1/270 of the other; abs for the values that are 0
         for k, v in after.items():
-            assert again[k] == pytest.approx(v, rel=1e-4, abs=1e-12, nan_ok=True), k
+            assert again[k] == pytest.approx(v, rel=1e-4, abs=1e-12, nan_ok=True), k  # above
         bed.fmu.freeFMUstate(s)
     finally:
         bed.close()
@@ -459,8 +487,9 @@ def test_periodic_collision_through_the_image_in_lammps():
     assert len(pairs.i) == 1 and pairs.shift is not None and abs(pairs.shift[0, 0]) == 5.9e-3
     d.step(5700)
     u = d.velocities()
+    # restitution to O(dt / t_c), as test_contact_model.py's head-on collisions
     assert u[1, 0] - u[0, 0] == pytest.approx(-0.5 * 0.2, rel=0.01)
-    assert (d.positions()[:, 0] >= 0).all() and (d.positions()[:, 0] < 5.9e-3).all()
+    assert (d.positions()[:, 0] >= 0).all() and (d.positions()[:, 0] < 5.9e-3).all()  # wrapped
 
 
 @needs_lammps
@@ -533,6 +562,7 @@ def test_blow_up_check_reads_the_largest_speed_reduced_by_lammps():
                 d.step(1)
         else:
             d.step(3)
-            assert d.positions()[2, 2] == pytest.approx(3 * dt * f * vmax, rel=1e-9)
+            # free flight: 3 drifts of v dt, ~2 roundings each
+            assert d.positions()[2, 2] == pytest.approx(3 * dt * f * vmax, rel=roundings(8))
             assert "v" not in d.gathered  # the velocities were not gathered
         d.close()

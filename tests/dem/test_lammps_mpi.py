@@ -146,6 +146,14 @@ def test_two_ranks_gather_the_positions_of_one_rank(tmp_path):
     d = a["x"] - b["x"]
     d[:, :2] -= 0.0099 * np.round(d[:, :2] / 0.0099)  # a sphere on the periodic seam may wrap
     assert np.max(np.abs(d)) <= POS_TOL
+    # Only the order of the force sums can differ between the ranks (here they did not: positions
+    # and velocities came out equal). A rounding-level difference grows through the 4 ms of
+    # collisions chaotically, which no rounding analysis bounds, so the bounds sit far below what
+    # a decomposition error gives (a sphere lost or doubled at the seam, a ghost's force missing:
+    # O(r) in a position, O(0.3 m/s) in a velocity) and far above rounding: 1e-6 of a diameter
+    # (POS_TOL) and of the largest speed. KE is a sum of 243 positive terms reduced over the
+    # ranks, 244 eps/2 = 2.7e-14 of it when the states agree (8e-16 seen); 1e-8 is tighter than
+    # the velocities' bound implies (2e-6): it holds while the states agree, as they do here.
     assert np.max(np.abs(a["v"] - b["v"])) <= 1e-6 * np.max(np.abs(a["v"]))
     assert abs(float(a["ke"]) - float(b["ke"])) <= 1e-8 * float(a["ke"])
 

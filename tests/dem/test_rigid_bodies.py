@@ -55,7 +55,7 @@ def test_mass_properties_of_separate_spheres_are_exact():
     assert m == pytest.approx(mk.sum(), rel=roundings(8))
     np.testing.assert_allclose(com, com_ref, rtol=0, atol=roundings(8, c))
     scale = mk.sum() * (np.abs(c).max() ** 2 + r.max() ** 2)
-    np.testing.assert_allclose(inertia, ref, rtol=0, atol=roundings(32, scale))
+    np.testing.assert_allclose(inertia, ref, rtol=0, atol=roundings(32, scale))  # as above
 
 
 def _union_of_two_reference(r, d):
@@ -127,6 +127,7 @@ def test_mass_properties_of_overlapping_spheres_count_the_lens_once(d, axis):
     vol, zc, axial, trans = _union_of_two_reference(R0, d)
     dV = _lens_quadrature_bound(c, [R0, R0])
     assert abs(m / RHO / vol - 1) <= dV / vol
+    # r dV / V, the docstring
     np.testing.assert_allclose(com, 1e-3 + np.array(axis) * zc, rtol=0, atol=R0 * dV / vol)
     ev, R = principal_frame(inertia)
     assert abs(ev[0] / RHO - axial) <= R0 ** 2 * dV
@@ -151,9 +152,11 @@ def test_rigid_copies_reuse_their_mass_properties():
     dV = _lens_quadrature_bound(c2, rad)
     lever = np.linalg.norm(c2 - com, axis=1).max() + rad.max()
     assert abs(dem.rb.M[1] / m - 1) <= 2 * RHO * dV / m + roundings(16)
+    # the lever times dV / V, twice
     np.testing.assert_allclose(dem.rb.X[1], com, rtol=0,
                                atol=2 * lever * RHO * dV / m + roundings(32, c2))
     ev = principal_frame(inertia)[0]
+    # the lever^2 times dV, twice
     np.testing.assert_allclose(dem.rb.Ip[1], ev, rtol=0,
                                atol=2 * lever ** 2 * RHO * dV + roundings(64, ev))
 
@@ -224,8 +227,8 @@ def test_free_body_conserves_energy_and_angular_momentum():
     E0, L0 = dem.kinetic_energy(), dem.rb.angular_momentum()
     dem.step(10000)
     E1, L1 = dem.kinetic_energy(), dem.rb.angular_momentum()
-    assert abs(E1 / E0 - 1) < 1e-6
-    assert np.abs(L1 - L0).max() < 1e-12 * np.linalg.norm(L0)
+    assert abs(E1 / E0 - 1) < 1e-6  # bound: the docstring's (w dt)^2 / 4
+    assert np.abs(L1 - L0).max() < 1e-12 * np.linalg.norm(L0)  # the docstring's 1.1e-13, 9x
     x1 = dem.positions()
     for a, b in ((0, 1), (0, 2), (1, 2)):
         assert np.linalg.norm(x1[a] - x1[b]) == pytest.approx(np.linalg.norm(x0[a] - x0[b]),
@@ -260,13 +263,14 @@ def test_free_body_follows_eulers_equations():
         return np.r_[dq, dw]
 
     wb0 = rotation_matrix(*q0).T @ W0
+    # a setting: the reference's error is far below the bound (the docstring)
     sol = solve_ivp(rhs, (0, n * dt), np.r_[q0, wb0], rtol=1e-11, atol=1e-13, method="RK45")
     Rref = rotation_matrix(*(sol.y[:4, -1] / np.linalg.norm(sol.y[:4, -1])))
     Rdem = rotation_matrix(*dem.rb.q[0])
     angle = np.arccos(np.clip((np.trace(Rref.T @ Rdem) - 1) / 2, -1, 1))
     turned = np.arccos(np.clip((np.trace(rotation_matrix(*q0).T @ Rdem) - 1) / 2, -1, 1))
     assert turned > 0.5
-    assert angle < 1e-5
+    assert angle < 1e-5  # bound: the docstring's c (w dt)^2 w T
 
 
 def test_body_force_reduction_matches_reference():
@@ -442,16 +446,16 @@ def test_template_insertion_makes_rigid_bodies():
     # members at centre + R offset: ~16 roundings at the coordinates (5 mm) over 0.8 mm
     for k in range(12):
         m = np.flatnonzero(b == k)
-        assert np.linalg.norm(x[m[0]] - x[m[1]]) == pytest.approx(0.8e-3,
+        assert np.linalg.norm(x[m[0]] - x[m[1]]) == pytest.approx(0.8e-3,  # as above
                                                                  rel=roundings(16, x) / 0.8e-3)
     # spheres of different bodies do not overlap (the insertion's distances and these round
     # differently, a few eps of the 5 mm coordinates: 1e-15 m allowed); orientations differ
     # (random, from the seed: the axes' z spread ~0.8 of their 0.8 mm, 0 for one orientation)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     other = b[:, None] != b[None]
-    assert (d[other] >= 1e-3 * (1 - 1e-12)).all()
+    assert (d[other] >= 1e-3 * (1 - 1e-12)).all()  # 1e-15 m: the rounding above
     axes = x[1::2] - x[::2]
-    assert np.ptp(axes[:, 2]) > 1e-4
+    assert np.ptp(axes[:, 2]) > 1e-4  # random orientations, above
     np.testing.assert_array_equal(parse_scene(_poured()).particles.x, x)  # reproducible
 
 

@@ -96,7 +96,7 @@ def test_settled_bed_in_a_box_floor_and_walls_carry_the_weight():
     assert -f[2] == pytest.approx(W, rel=0.005)
     balance = Mg - (P1 - P0) / T - (F1 - F0) / (2 * n_steps)
     eps = np.finfo(float).eps
-    tol = 64 * eps * (W + sum_abs_f + n_steps * sum_mv / T)
+    tol = 64 * eps * (W + sum_abs_f + n_steps * sum_mv / T)  # the docstring's rounding
     assert np.abs(f - balance).max() <= tol  # all of the box's load is weight and momentum change
     lateral = 2 * np.sqrt(2 * M * ek) / T + np.abs(F1 - F0)[:2].max() / (2 * n_steps)
     assert np.abs(f[:2]).max() <= lateral + tol  # what the bed's residual motion explains
@@ -148,8 +148,9 @@ def test_oscillating_and_moving_meshes_follow_their_motion():
     assert d.mesh_displacement("osc")[2] == pytest.approx(A * math.sin(2 * math.pi * f * t),
                                                           rel=1e-9)
     assert d.mesh_velocity("osc")[2] == pytest.approx(A * 2 * math.pi * f
-                                                      * math.cos(2 * math.pi * f * t), rel=1e-9)
-    assert d.mesh_displacement("mov")[0] == pytest.approx(0.01 * t, rel=1e-9)
+                                                      * math.cos(2 * math.pi * f * t),
+                                                      rel=1e-9)  # as above
+    assert d.mesh_displacement("mov")[0] == pytest.approx(0.01 * t, rel=1e-9)  # as above
 
 
 def test_moving_plate_pushes_a_sphere():

@@ -193,9 +193,10 @@ def test_ball_on_a_turntable_rolls_on_a_circle_at_two_sevenths_of_its_spin():
     late = ts > 0.05
     speed = np.linalg.norm(vs[late], axis=1)
     heading = np.unwrap(np.arctan2(vs[late, 1], vs[late, 0]))
-    assert speed.mean() == pytest.approx(2.0 / 7.0 * omega * r0, rel=2e-3)
-    assert speed.std() < 1e-4 * speed.mean()
-    assert np.polyfit(ts[late], heading, 1)[0] == pytest.approx(2.0 / 7.0 * omega, rel=1e-3)
+    assert speed.mean() == pytest.approx(2.0 / 7.0 * omega * r0, rel=2e-3)  # O(delta / R), above
+    assert speed.std() < 1e-4 * speed.mean()  # the stick's transient decayed, above
+    assert np.polyfit(ts[late], heading, 1)[0] == pytest.approx(2.0 / 7.0 * omega,
+                                                                rel=1e-3)  # O(delta / R)
 
 
 def test_spinning_bar_keeps_its_candidate_list_complete():
