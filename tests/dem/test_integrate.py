@@ -18,6 +18,10 @@ from granucond_fmu.scene import (ConductivitySettings, Material, MaterialInterac
                                  Scene)
 
 STEPS = 100
+# the kernels sum each sphere's pair forces in another order than the reference (a few eps/2 of
+# the force sum per step), carried over 100 steps: ~1e-13 of the largest entry (3e-13 seen on
+# the serial cut); 1e-10 leaves 300x for the contact network's growth of a perturbation over
+# the 100 steps (5 Rayleigh times, about one contact time), and a wrong force law is off at O(1)
 TOL = 1e-10
 
 
