@@ -124,6 +124,7 @@ def test_energy_conserved_without_damping():
     v_dt = math.sqrt(2 * e0 / ms) * 2e-7
     bound = 4 * 8 / 15 * ESTAR_PAIR * math.sqrt(Rs) * v_dt ** 2.5 / e0  # 4 events' work, / e0
     # 3e-5 (2e-8 seen); LAMMPS's alpha fit at e = 1 (3e-4) would lose 8e-4 of each collision's
+    # energy
     assert abs(d.kinetic_energy() - e0) / e0 < bound
 
 
@@ -150,7 +151,7 @@ def test_friction_threshold_on_an_incline():
     th = 0.6 * crit
     a, d = incline(th, mu)
     # the rigid 5/7 g sin holds to O(delta / R) (the contact force's lever R - delta; delta / R
-    # = 1.8e-4 under m g cos); sliding (g (sin - mu cos)) is 15 % lower
+    # = 1.8e-4 under m g cos); sliding there (g (sin - mu cos)) would be 28 % lower
     assert a == pytest.approx(5 / 7 * g * math.sin(th), rel=1e-3)
     th = 1.6 * crit
     a, d = incline(th, mu)

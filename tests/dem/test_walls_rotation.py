@@ -134,7 +134,7 @@ def test_sphere_at_rest_on_a_spinning_disk_is_carried_at_the_disk_speed():
     late = ts > 0.2
     # The speed is w r, at rest in the disk's frame, but for the rolling spring's rocking (period
     # 2 pi sqrt(7/5 m R^2 / k_r) = 3.4 ms, +-2 % at t = 0.2 s and decaying): sampled every 2 ms,
-    # a sinusoid of amplitude A sums over N samples to at most A / sin(pi 2 / 3.4) = A, so the
+    # a sinusoid of amplitude A sums over N samples to at most A / sin(pi 2 / 3.4) = 1.04 A, so the
     # mean of N = 200 is within 2 % / 200 = 1e-4 (9e-5 seen); 1e-3 keeps 10x. The rocking moves
     # the sphere by A w r0 P / 2 pi = 2e-7 m, a lag swing of 4e-5 rad (7e-5 rad peak to peak
     # seen): 1e-3 rad keeps 15x; a sphere the disk did not carry would lag 0.8 rad. The start's
@@ -178,7 +178,7 @@ def test_ball_on_a_turntable_rolls_on_a_circle_at_two_sevenths_of_its_spin():
     # speed 2 w r0 / 7 whose velocity turns at 2 w / 7 (the ball on a turntable: Weltner 1979,
     # Am. J. Phys. 47, 984). That is rigid-body rolling: the contact's lever R - delta and the
     # Mindlin spring's compliance change it by O(delta / R) = 1.8e-4 (speed 2.6e-4, turning rate
-    # 6.6e-5 seen): 2e-3 and 1e-3 keep 8x and 5x that; sliding instead is 2/7 -> 1, 250 % off.
+    # 6.6e-5 seen): 2e-3 and 1e-3 keep 8x and 5x that; a ball carried at w r0 is 3.5x as fast.
     # The stick's tangential transient (w_t ~ 1e4 /s, Tsuji damping ratio ~0.2) has decayed by
     # e^-100 after 0.05 s: the speed is constant to 1e-4 (5e-8 seen).
     omega, r0 = 2.0, 6e-3
