@@ -325,7 +325,8 @@ def energy_balance(fmu_path, scene_file, *, hs, scheme="implicit", circuit=None,
     d_bed = |E_bed - E_heat| / E_heat (the FMU against its own outputs), d_circuit =
     |E_circuit - E_heat| / E_heat (that and the coupling's error), d_ledger = |joule_heat -
     E_heat| / E_heat (the heat against the integral of the Joule sources on the FMU's clock,
-    which also sees a re-solve inside a window)."""
+    which also sees a re-solve inside a window); P_max [W], the largest joule_power the FMU
+    reported."""
     circuit = circuit or pulse_circuit()
     t_end = t_end or PULSE["t_end"]
     C, dem_dt = heat_capacity(scene_file)
@@ -343,7 +344,7 @@ def energy_balance(fmu_path, scene_file, *, hs, scheme="implicit", circuit=None,
         row = dict(h=h, E_circuit=float(r.E_circuit[-1]), E_bed=float(r.E_bed[-1]),
                    E_heat=float(E_heat), E_stored=float(E_stored), E_owed=float(led["owed"]),
                    ledger=led, dT=float(E_stored / C), scheme=scheme, run=r,
-                   R=np.array(bed.resistance[1:]), dem_dt=dem_dt)
+                   R=np.array(bed.resistance[1:]), dem_dt=dem_dt, P_max=float(np.max(r.P)))
         row["d_circuit"] = abs(row["E_circuit"] - row["E_heat"]) / row["E_heat"]
         row["d_bed"] = abs(row["E_bed"] - row["E_heat"]) / row["E_heat"]
         row["d_ledger"] = abs(led["joule_heat"] - row["E_heat"]) / row["E_heat"]
@@ -636,12 +637,11 @@ def run(outdir, log=print, *, full_subckt_tmax=None) -> str:
     md += ["", "The heat in the particles is the integral of the Joule sources on the FMU's "
            "clock to rounding at every h (last column): the sources in effect since the last "
            "DEM step are owed and paid into the next one (Simulation.energy_balance). Against "
-           "the FMU's own outputs (sum P h) it is at rounding level whenever every re-solve "
-           "falls on a communication point (h below the DEM step: a re-solve after an "
-           "advance's last chunk takes effect at its end); for h above the DEM step the windows "
-           "that contain a 50-step chunk end (steps 50 and 100 here) re-solve inside the "
-           "window, where the host cannot see it. E_circuit against E_heat is the coupling's "
-           "error, falling with h."]
+           "the FMU's own outputs (sum P h) it differs by the grid re-solves of the 50-step "
+           "checks (steps 50 and 100 here) that fall inside a window: they heat from their "
+           "grid time, so that the heat does not depend on how the host cuts time, where the "
+           "host, holding the window's outputs, cannot see them; the difference shrinks with "
+           "h. E_circuit against E_heat is the coupling's error, falling with h."]
     md += ["", "![dynamic](ngspice_cosim_dynamic.png)", "",
            "### Buck converter feeding the static bed", "",
            f"Reference: the monolithic run, TMAX = T/1000 (T = {1e6 * bk['T']:.0f} us, the "

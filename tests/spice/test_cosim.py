@@ -176,8 +176,10 @@ def test_compacting_bed_energy_balance(tmp_path):
     """The compacting die (DEM, side walls, lid at 5 cm/s): R falls monotonically by over half
     during the pulse; the heat in the particles (sum(m c) dT_mean + the owed heat of the partial
     DEM step, from the FMU's serialized ledger) is the integral of its Joule sources to 1e-13 at
-    every h, and the sum of its own joule_power x h to 1e-12 for h below the DEM step (it was
-    1.4-1.6e-3 short there); the circuit's energy meets it within the coupling's error."""
+    every h (it was 1.4-1.6e-3 short below the DEM step, before the owed heat); the sum of its own
+    joule_power x h meets it but for the grid re-solves that fall inside a window (they heat from
+    their grid time, which the host, holding the window's outputs, does not see); the circuit's
+    energy meets it within the coupling's error."""
     fmu, scene = nc.dynamic_bed_fmu(tmp_path)
     tau = nc.pulse_tau()
     rows = nc.energy_balance(fmu, scene, hs=[tau / 10, tau / 100, tau / 300], t_end=1.2e-3,
@@ -191,10 +193,15 @@ def test_compacting_bed_energy_balance(tmp_path):
         # over ~1e3 heat steps with random-sign rounding, sqrt(n) EPS = 7e-15 (the docstring's)
         assert r["d_ledger"] < 1e-13
         assert r["E_owed"] > 0.0  # the runs end inside a DEM step: the owed term is exercised
-    # below the DEM step every window's P h is a heat step's: as d_bed of the static bed (n EPS
-    # over <= 3e3 windows: 7e-13)
-    assert rows[1]["d_bed"] < 1e-12 and rows[2]["d_bed"] < 1e-12
-    assert rows[0]["d_bed"] < 1e-3  # re-solves at the 50-step chunk ends inside two windows
+    # sum P h against the heat: a set of new inputs heats from the window's start, as the host
+    # holds it; only a grid re-solve (every CHUNK DEM steps) inside a window heats from its grid
+    # time, a power change of at most P_max (powers >= 0; 2 P_max for the inputs' move within
+    # the window) for at most h: d_bed <= n_grid 2 P_max h / E_heat
+    from granucond_fmu.simulation import CHUNK
+
+    for r in rows:
+        n_grid = int(1.2e-3 / (CHUNK * r["dem_dt"]))
+        assert 0 < r["d_bed"] <= n_grid * 2 * r["P_max"] * r["h"] / r["E_heat"], r["d_bed"]
     # the coupling's first-order error with R falling by half during the pulse (docstring)
     assert rows[0]["d_circuit"] < 3e-2 and rows[2]["d_circuit"] < 1e-3
 
