@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import difflib
 import logging
+import os
+import stat
 
 
 # One MPI per process: the LAMMPS engine's wheel brings MPICH, Debian's PETSc (solver "petsc") links
@@ -59,6 +61,45 @@ class SimulationError(GranuCondError):
         super().__init__(message)
         self.sphere, self.temperature, self.time = sphere, temperature, time
         self.resistivity = resistivity
+
+
+def file_problem(path) -> str | None:
+    """What keeps `path` from being read as an input file, in the words of a message ("not
+    found", "is a directory", "is not a regular file (a character device)", ...), or None for a
+    regular file. Only the file's kind is looked at (os.stat, no byte read): a device such as
+    /dev/zero or a FIFO would never end, or block, a reader that opened it."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return ("not found (a symbolic link to a missing file)" if os.path.islink(path)
+                else "not found")
+    except NotADirectoryError:
+        return "not found (a part of the path is a file, not a folder)"
+    except OSError as e:
+        return f"cannot be read: {e.strerror or e}"
+    if stat.S_ISREG(st.st_mode):
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return "is a directory, not a file"
+    kind = ("a character device" if stat.S_ISCHR(st.st_mode) else
+            "a block device" if stat.S_ISBLK(st.st_mode) else
+            "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else
+            "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")
+    return f"is not a regular file ({kind})"
+
+
+def not_utf8(data: bytes, e: UnicodeDecodeError) -> tuple[int, str]:
+    """(line, words) of the first byte of `data` (a whole text file) that UTF-8 refuses, as the
+    UnicodeDecodeError `e` of decoding it found: the 1-based line, and e.g. "byte 0xff at column 3
+    is not UTF-8 text"."""
+    start = data.rfind(b"\n", 0, e.start) + 1
+    return data.count(b"\n", 0, e.start) + 1, not_utf8_words(data[start:], e.start - start)
+
+
+def not_utf8_words(line: bytes, at: int) -> str:
+    """The words for the byte at offset `at` of one line that UTF-8 refuses: which byte and
+    which column (1-based, in bytes)."""
+    return f"byte 0x{line[at]:02x} at column {at + 1} is not UTF-8 text"
 
 
 def closest(name: str, choices) -> str | None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import SceneError
+from granucond_fmu.errors import SceneError, file_problem
 
 _BINARY_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 assert _BINARY_RECORD.itemsize == 50
@@ -50,10 +50,11 @@ def read_stl(path, scale: float = 1.0, *, return_info: bool = False):
     """
     path = Path(path)
     fname = str(path)
+    problem = file_problem(path)
+    if problem:  # looked at before opening: /dev/zero would never end
+        raise SceneError(f"STL file {problem}", key="stl", value=fname, file=fname)
     try:
         data = path.read_bytes()
-    except FileNotFoundError:
-        raise SceneError("STL file not found", key="stl", value=fname, file=fname) from None
     except OSError as exc:
         raise SceneError(f"cannot read STL file: {exc.strerror or exc}", key="stl", value=fname,
                          file=fname) from None

@@ -23,7 +23,7 @@ import tomllib
 from pathlib import Path
 from typing import NamedTuple
 
-from granucond_fmu.errors import SceneError
+from granucond_fmu.errors import SceneError, file_problem
 from granucond_fmu.scene import schema
 
 FILES = "files"  # the folder of the copied files, beside the copied TOML
@@ -41,6 +41,9 @@ class NamedFile(NamedTuple):
 
 
 def _read(path: Path) -> dict:
+    problem = file_problem(path)
+    if problem:  # before opening it: /dev/zero would never end
+        raise SceneError(f"scene file {problem}: {path}", key="scene", value=str(path))
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
@@ -74,9 +77,11 @@ def named_files(path, doc: dict | None = None) -> list[NamedFile]:
         value = t[key]
         file = (base / value) if not Path(value).is_absolute() else Path(value)
         label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
-        if not file.is_file():
-            raise SceneError(f"{label} {key}: file not found: {file}", key=key, value=value,
-                             file=str(path), hint="the path is relative to the scene file")
+        problem = file_problem(file)
+        if problem:
+            raise SceneError(f"{label} {key}: file {problem}: {file}", key=key, value=value,
+                             file=str(path), hint="the path is relative to the scene file"
+                             if problem.startswith("not found") else None)
         out.append(NamedFile(table, index, key, value, file.resolve()))
     return out
 

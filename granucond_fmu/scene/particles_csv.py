@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import SceneError, closest
+from granucond_fmu.errors import SceneError, closest, file_problem, not_utf8
 from granucond_fmu.scene.model import Particles
 
 
@@ -33,15 +33,41 @@ def _csv_number(text: str, column: str, path: Path, line: int, integer: bool = F
 def read_particles_csv(path: Path, default_material: str | None) -> Particles:
     """Read spheres from a CSV with header x,y,z,radius and optional material, body, id columns.
     Lengths in metres. Blank lines are skipped; every error names the file, line, column and value."""
-    if not path.is_file():
-        raise SceneError(f"particle file not found: {path}", key="particles.file", value=str(path),
-                         hint="the path is relative to the scene file")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise SceneError(f"particle file is not UTF-8 text: {e}", key="particles.file",
-                         value=str(path), file=str(path)) from None
+    text = _csv_text(path)
     rows = csv.reader(text.splitlines())
+    try:
+        return _read_rows(rows, path, default_material)
+    except csv.Error as e:  # a field beyond csv's size limit, a quote left open
+        raise SceneError(f"not a readable CSV row: {e}", key="particles.file", value=str(path),
+                         file=str(path), line=rows.line_num) from None
+
+
+def _csv_text(path: Path) -> str:
+    """The text of a particle CSV file (UTF-8, an optional byte-order mark dropped); SceneError
+    for a path that is no regular file (checked before opening: /dev/zero never ends), a gzip
+    file, or a byte that is not UTF-8 (its line and column)."""
+    problem = file_problem(path)
+    if problem:
+        raise SceneError(f"particle file {problem}: {path}", key="particles.file",
+                         value=str(path), hint="the path is relative to the scene file"
+                         if problem.startswith("not found") else None)
+    data = path.read_bytes()
+    if data[:2] == b"\x1f\x8b":
+        raise SceneError("the particle file is gzip-compressed; the CSV reader reads plain text",
+                         key="particles.file", value=str(path), file=str(path),
+                         hint="gunzip it, or give format = \"lammps\" for a LAMMPS dump.gz")
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a spreadsheet's byte-order mark
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line, words = not_utf8(data, e)
+        raise SceneError(f"the particle file is not UTF-8 text: {words}", key="particles.file",
+                         value=str(path), file=str(path), line=line) from None
+
+
+def _read_rows(rows, path: Path, default_material: str | None) -> Particles:
+    """The Particles of the rows of a csv.reader over the file at `path` (see
+    read_particles_csv)."""
     header, header_no = None, None
     for header in rows:
         header_no = rows.line_num

@@ -33,13 +33,15 @@ from __future__ import annotations
 
 import gzip
 import math
+from fractions import Fraction
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import SceneError
+from granucond_fmu.errors import SceneError, file_problem, not_utf8_words
 from granucond_fmu.geometry.given_contacts import given_pair_contacts
 from granucond_fmu.geometry.periodic import wrap_into_box
 
@@ -56,15 +58,24 @@ POSITIONS = ((("x", "y", "z"), False), (("xu", "yu", "zu"), False), (("xs", "ys"
 # id columns of a contact file that need no `contact_columns` (dump_modify colname, or the names
 # a user gives by hand)
 CONTACT_ID_NAMES = (("patom1", "patom2"), ("id1", "id2"), ("atom1", "atom2"), ("i", "j"))
+# 2^53: the integers a float64 holds exactly lie below it
+FLOAT_EXACT = float(2 ** 53)
+GZIP_MAGIC = b"\x1f\x8b"
+# how far looks_like_dump reads for the first non-blank line: lines, and bytes of a line
+_LOOK_LINES, _LOOK_BYTES = 100, 4096
 
 
-def _open_text(path: Path):
-    """The file as text lines; gzip when it starts with gzip's magic bytes (LAMMPS `dump ... x.gz`)."""
+def _open_bytes(path: Path):
+    """The file as a binary stream, decompressed when it starts with gzip's magic bytes (LAMMPS
+    `dump ... x.gz`, whatever its name); SceneError for a path that is no regular file, looked at
+    before opening it (a directory, /dev/zero: a reader of it would never end)."""
+    problem = file_problem(path)
+    if problem:
+        raise SceneError(f"the file {problem}", key="particles.file", value=str(path),
+                         file=str(path))
     with open(path, "rb") as f:
         magic = f.read(2)
-    if magic == b"\x1f\x8b":
-        return gzip.open(path, "rt", encoding="utf-8", errors="strict")
-    return open(path, encoding="utf-8", errors="strict")
+    return gzip.open(path, "rb") if magic == GZIP_MAGIC else open(path, "rb")
 
 
 def looks_like_dump(path: Path) -> bool:
@@ -74,12 +85,16 @@ def looks_like_dump(path: Path) -> bool:
     if any(name.endswith(s) for s in DUMP_SUFFIXES):
         return True
     try:
-        with _open_text(path) as f:
-            for line in f:
+        with _open_bytes(path) as f:
+            # a bounded look: a CSV's first line is its header
+            for _ in range(_LOOK_LINES):
+                line = f.readline(_LOOK_BYTES)
+                if not line:
+                    return False
                 if line.strip():
-                    return line.lstrip().startswith("ITEM:")
-                # a bounded look: a CSV's first line is its header
-    except (OSError, UnicodeDecodeError, EOFError, gzip.BadGzipFile):
+                    return line.lstrip().startswith(b"ITEM:")
+    except (OSError, EOFError, zlib.error, SceneError):
+        # not readable as a dump: the CSV reader, which takes it next, says why
         return False
     return False
 
@@ -111,7 +126,9 @@ class Frame:
 
 
 class _Lines:
-    """Numbered lines of a text file, with one line of look-ahead."""
+    """Numbered text lines of a binary stream (a dump, decompressed), with one line of look-ahead.
+    Each line is decoded by itself, so that a byte UTF-8 refuses, or the end of a truncated gzip
+    stream, is reported at its own line (a text stream decodes ahead in blocks)."""
 
     def __init__(self, f, path):
         self.f, self.path, self.no, self._peek = f, path, 0, None
@@ -119,15 +136,26 @@ class _Lines:
     def next(self):
         if self._peek is not None:
             line, self._peek = self._peek, None
-        else:
-            line = self.f.readline()
-        if line == "":
+            self.no += 1
+            return line
+        try:
+            raw = self.f.readline()
+        except EOFError:
+            self.fail("the gzip stream ends before its end marker (a truncated .gz: was the run "
+                      "killed while writing it?)", line=self.no + 1, value=str(self.path))
+        except (gzip.BadGzipFile, zlib.error) as e:
+            self.fail(f"the gzip data is corrupt ({e})", line=self.no + 1, value=str(self.path))
+        if raw == b"":
             return None
         self.no += 1
-        return line.rstrip("\r\n")
+        try:
+            return raw.decode("utf-8").rstrip("\r\n")
+        except UnicodeDecodeError as e:
+            self.fail(f"{not_utf8_words(raw, e.start)} (a dump is text: a corrupt or binary "
+                      "file?)", value=str(self.path))
 
     def push(self, line):
-        self._peek = line + "\n"
+        self._peek = line
         self.no -= 1
 
     def fail(self, msg, line=None, key="particles.file", value=None, hint=None):
@@ -199,7 +227,7 @@ def iter_frames(path: Path, kind: str = "ATOMS", want=None):
     whose label dump_modify may have renamed). Rows are kept only for frames with `want(timestep)`
     true (others are skipped line by line); every header is checked."""
     count_item = "NUMBER OF ATOMS" if kind == "ATOMS" else "NUMBER OF "
-    with _open_text(path) as f:
+    with _open_bytes(path) as f:
         rd = _Lines(f, path)
         units = None
         while True:
@@ -339,12 +367,38 @@ def _column(fr: Frame, a: np.ndarray, name: str, path: Path):
 
 
 def _integers(v: np.ndarray, name: str, fr: Frame, path: Path, order=None) -> np.ndarray:
+    """Column `name` (values v, parsed as floats; row k of v is file row order[k], or k) as int64:
+    each value an integer >= 1 and below 2^63 (LAMMPS numbers atoms and atom types from 1; its
+    tagint is at most 64 bits), else SceneError at its line. A value of 2^53 or more, beyond the
+    integers a float holds exactly, is read again exactly from its text."""
+    def fail(k, text, why):
+        row = k if order is None else int(order[k])
+        raise SceneError(f"column {name!r}: {text} {why}", key=name, value=text, file=str(path),
+                         line=fr.first_line + row)
+
+    def text_of(k):
+        row = k if order is None else int(order[k])
+        return fr.rows[row].split()[fr.columns.index(name)]
+
     bad = np.flatnonzero(v != np.round(v))
     if len(bad):
-        k = int(bad[0]) if order is None else int(order[bad[0]])
-        raise SceneError(f"column {name!r}: {v[bad[0]]!r} is not an integer", key=name,
-                         value=float(v[bad[0]]), file=str(path), line=fr.first_line + k)
-    return v.astype(np.int64)
+        fail(int(bad[0]), text_of(int(bad[0])), "is not an integer")
+    bad = np.flatnonzero(v < 1)
+    if len(bad):
+        fail(int(bad[0]), text_of(int(bad[0])), f"is not >= 1 ({name} numbers start at 1 in "
+             "LAMMPS and LIGGGHTS)")
+    out = np.zeros(len(v), np.int64)
+    exact = v < FLOAT_EXACT
+    out[exact] = v[exact]
+    for k in np.flatnonzero(~exact).tolist():
+        t = text_of(k)
+        q = Fraction(t)  # exact: the text, not its float
+        if q.denominator != 1:
+            fail(k, t, "is not an integer")
+        if q >= 2 ** 63:
+            fail(k, t, "is beyond the 64-bit integers (< 2^63) of a LAMMPS id")
+        out[k] = int(q)
+    return out
 
 
 def _digits(fr: Frame, names) -> int:
@@ -448,10 +502,10 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
         raise SceneError(f"column 'id': atom id {ids[dup[0]]} is given twice in the frame at "
                          f"timestep {fr.timestep}", key="id", value=int(ids[dup[0]]),
                          file=str(path), line=fr.first_line + k)
+    typ = _column(fr, a, "type", path)  # in file order: a mismatch of two type columns
+    types = _integers(typ, "type", fr, path)[order] if typ is not None else None
     a = a[order]
     line = fr.first_line + order.astype(np.int64)
-    typ = _column(fr, a, "type", path)
-    types = _integers(typ, "type", fr, path, order) if typ is not None else None
     box = fr.box
     xyz = np.stack([_column(fr, a, c, path) for c in pos[0]], axis=1)
     if pos[1]:

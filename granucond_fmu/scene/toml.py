@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granucond_fmu.errors import LOG, SceneError, closest
+from granucond_fmu.errors import LOG, SceneError, closest, file_problem, not_utf8
 from granucond_fmu.geometry import insertion as ins
 from granucond_fmu.geometry import primitives as mp
 from granucond_fmu.geometry.periodic import wrap_into_box
@@ -21,13 +21,15 @@ from granucond_fmu.scene.model import (ConductivitySettings, Material, MaterialI
 from granucond_fmu.scene.particles_csv import read_particles_csv
 from granucond_fmu.scene.particles_lammps import looks_like_dump
 
+_RELATIVE = "the path is relative to the scene file"
 
 
 def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
-    if not path.is_file():
-        raise SceneError(f"[[mesh]] #{index + 1} file: mesh file not found: {path}", key="file",
+    problem = file_problem(path)
+    if problem:
+        raise SceneError(f"[[mesh]] #{index + 1} file: mesh file {problem}: {path}", key="file",
                          value=str(path), file=src.file, line=src.line_of("mesh", index, "file"),
-                         hint="the path is relative to the scene file")
+                         hint=_RELATIVE if problem.startswith("not found") else None)
     return read_stl(path, scale=scale)
 
 
@@ -155,11 +157,12 @@ def _particles(doc: _SceneTables, pt: dict | None, insertions: list[dict], sim: 
     if pt is not None and pt["file"] is not None:
         ppath = Path(pt["file"])
         ppath = ppath if ppath.is_absolute() else (base / ppath)
-        if not ppath.is_file():
-            raise SceneError(f"[particles] file: particle file not found: {ppath}", key="file",
+        problem = file_problem(ppath)
+        if problem:
+            raise SceneError(f"[particles] file: particle file {problem}: {ppath}", key="file",
                              value=pt["file"], file=file,
                              line=src.line_of("particles", None, "file"),
-                             hint="the path is relative to the scene file")
+                             hint=_RELATIVE if problem.startswith("not found") else None)
         fmt = pt["format"]
         if fmt == "auto":
             fmt = "lammps" if looks_like_dump(ppath) else "csv"
@@ -287,9 +290,10 @@ def _read_dump_particles(path: Path, fmt: str, pt: dict, src, base: Path, insert
                       "contacts", pt["contacts"], hint="drop contacts or the insertions")
         cpath = Path(pt["contacts"])
         cpath = cpath if cpath.is_absolute() else base / cpath
-        if not cpath.is_file():
-            raise err(f"contact file not found: {cpath}", "contacts", pt["contacts"],
-                      hint="the path is relative to the scene file")
+        problem = file_problem(cpath)
+        if problem:
+            raise err(f"contact file {problem}: {cpath}", "contacts", pt["contacts"],
+                      hint=_RELATIVE if problem.startswith("not found") else None)
         c = pl.read_contacts(cpath, timestep=d.timestep, columns=pt["contact_columns"],
                              length_scale=_scale_of(pt))
         cell = ((d.box.lo, d.box.hi, d.box.periodic) if d.box.periodic.any() else None)
@@ -422,11 +426,17 @@ def _join_particles(parts: list) -> Particles:
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene file (TOML); paths inside are relative to the file."""
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"scene file not found: {path}", key="scene", value=str(path))
+    problem = file_problem(path)
+    if problem:
+        raise SceneError(f"scene file {problem}: {path}", key="scene", value=str(path))
+    data = path.read_bytes()
     try:
-        text = path.read_text(encoding="utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise SceneError(f"scene file is not UTF-8 text: {e}", key="scene", value=str(path),
-                         file=str(path)) from None
+        line, words = not_utf8(data, e)
+        raise SceneError(f"the scene file is not UTF-8 text: {words}", key="scene",
+                         value=str(path), file=str(path), line=line,
+                         hint="a scene file is TOML, UTF-8 text") from None
+    # universal newlines, as read_text gives them: TOML takes a lone CR for no line end
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
     return parse_scene(text, file=str(path), base=path.parent)

@@ -12,6 +12,7 @@ steps 0 and 2 of a short run of it (dump custom/gz)."""
 from __future__ import annotations
 
 import gzip
+import warnings
 import json
 import re
 from pathlib import Path
@@ -430,3 +431,119 @@ def test_cli_solve_of_a_dump_scene(tmp_path, capsys):
     assert json.loads(cap.out)["electric_resistance"] == pytest.approx(R, rel=1e-10)
     assert "bed.dump: LAMMPS dump, timestep 0 (the last frame), 36 atoms" in cap.err
     assert "box pp pp ff" in cap.err
+
+
+# --- dumps that a killed or broken run leaves: one line with file:line each ---------------------
+
+def _bad_bytes_at_row(text: str, row_start: str, bad: bytes) -> bytes:
+    """text as bytes with `bad` inserted at the start of the row beginning with row_start."""
+    b = text.encode()
+    i = b.index(("\n" + row_start).encode()) + 1
+    return b[:i] + bad + b[i:]
+
+
+def test_truncated_gzip_dump_is_refused_at_the_line_where_it_ends(tmp_path):
+    """A dump custom/gz cut off mid-stream (a killed run): the gzip stream ends before its end
+    marker; the error names the first line the stream does not hold whole, not an EOFError."""
+    text = gzip.decompress((DATA / "bed_run.dump.gz").read_bytes()).decode()
+    path = write_scene(tmp_path, text, name="run.dump.gz", gz=True)
+    whole = (tmp_path / "run.dump.gz").read_bytes()
+    (tmp_path / "run.dump.gz").write_bytes(whole[:len(whole) - 20])  # the trailer and a bit
+    with pytest.raises(SceneError, match=r"run.dump.gz:(\d+): the gzip stream ends before its "
+                                         r"end marker") as e:
+        load_scene(path)
+    # the line named is one the file's text has (the stream holds the lines before it whole)
+    assert 1 <= e.value.line <= len(text.splitlines()) + 1
+    # the frame at timestep 0 ends before the cut: asked for, it is read
+    first = load_scene(write_scene(tmp_path, text, name="run.dump.gz", gz=True,
+                                   keys="timestep = 0"))
+    assert len(first.particles.radius) == 36
+
+
+def test_corrupt_gzip_data_is_refused_with_its_line(tmp_path):
+    path = write_scene(tmp_path, LAMMPS_DUMP, name="bed.dump.gz", gz=True)
+    whole = bytearray((tmp_path / "bed.dump.gz").read_bytes())
+    for k in range(40, 80):  # inside the deflate stream, past the 10-byte header
+        whole[k] ^= 0xFF
+    (tmp_path / "bed.dump.gz").write_bytes(bytes(whole))
+    with pytest.raises(SceneError, match=r"bed.dump.gz:\d+: the gzip (data is corrupt|stream)"):
+        load_scene(path)
+
+
+def test_bytes_that_are_not_utf8_in_a_dump_row_name_the_line_and_column(tmp_path):
+    path = write_scene(tmp_path, LAMMPS_DUMP)
+    (tmp_path / "bed.dump").write_bytes(_bad_bytes_at_row(LAMMPS_DUMP, "5 1 ", b"\xff\xfe"))
+    # row of atom 5: line 9 is the ATOMS header, atoms 1.. follow in file order
+    row = LAMMPS_DUMP.splitlines().index(next(r for r in LAMMPS_DUMP.splitlines()
+                                              if r.startswith("5 1 "))) + 1
+    with pytest.raises(SceneError, match=rf"bed.dump:{row}: byte 0xff at column 1 is not UTF-8"):
+        load_scene(path)
+    # the same in a gzipped dump: the line is the decompressed text's
+    gz = write_scene(tmp_path, "", name="bed.dump.gz", gz=True)
+    (tmp_path / "bed.dump.gz").write_bytes(gzip.compress(_bad_bytes_at_row(LAMMPS_DUMP, "5 1 ",
+                                                                           b"\xff\xfe")))
+    with pytest.raises(SceneError, match=rf"bed.dump.gz:{row}: byte 0xff at column 1"):
+        load_scene(gz)
+
+
+@pytest.mark.parametrize("atom_id, why", [
+    ("1e19", r"1e19 is beyond the 64-bit integers"),
+    ("9223372036854775808", r"9223372036854775808 is beyond the 64-bit integers"),  # 2^63
+    ("-3", r"-3 is not >= 1"),
+    ("0", r"0 is not >= 1"),
+    ("5.5", r"5.5 is not an integer"),
+    ("9007199254740993.5", r"9007199254740993.5 is not an integer"),  # beyond 2^53: exact text
+])
+def test_atom_ids_beyond_int64_negative_or_not_integers_are_refused(tmp_path, atom_id, why):
+    """LAMMPS numbers its atoms from 1 in a tagint of at most 64 bits: an id outside 1 .. 2^63 - 1
+    or with a fraction is refused at its line (no cast to int64, no numpy warning)."""
+    text = LAMMPS_DUMP.replace("\n5 1 ", f"\n{atom_id} 1 ")
+    row = text.splitlines().index(next(r for r in text.splitlines()
+                                       if r.startswith(f"{atom_id} 1 "))) + 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a numpy cast warning would fail here
+        with pytest.raises(SceneError, match=rf"bed.dump:{row}: column 'id': {why}"):
+            load_scene(write_scene(tmp_path, text))
+
+
+def test_ids_beyond_2_to_53_are_read_exactly_and_sorted_last(tmp_path):
+    """Ids 2^53 and 2^53 + 1 are one float64 apart from nothing (both round to 2^53): read from
+    their text they stay two atoms, and sort after the small ids as the documented id order says;
+    2^63 - 1, the largest int64, is accepted."""
+    big = [2 ** 53, 2 ** 53 + 1, 2 ** 63 - 1]
+    text = LAMMPS_DUMP
+    for old, new in zip(("\n5 1 ", "\n6 1 ", "\n7 1 "), big):
+        text = text.replace(old, f"\n{new} 1 ")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene = load_scene(write_scene(tmp_path, text))
+    from granucond_fmu.scene.particles_lammps import read_dump
+
+    d = read_dump(tmp_path / "bed.dump")
+    assert d.ids.tolist()[-3:] == big and d.ids.tolist()[:4] == [1, 2, 3, 4]
+    assert len(scene.particles.radius) == 36
+
+
+def test_contact_ids_beyond_int64_are_refused_naming_the_column(tmp_path):
+    (tmp_path / "pairs.local").write_text(LAMMPS_PAIRS.replace("\n2 1 8 ", "\n2 1 1e19 "))
+    keys = 'contacts = "pairs.local"\ncontact_columns = ["c_cl[1]", "c_cl[2]", "c_cp"]'
+    with pytest.raises(SceneError, match=r"pairs.local:11: column 'c_cl\[2\]': 1e19 is beyond"):
+        load_scene(write_scene(tmp_path, LAMMPS_DUMP, keys=keys))
+
+
+@pytest.mark.parametrize("where", ["particles", "contacts"])
+def test_a_directory_or_device_as_dump_or_contact_file_is_named_as_such(tmp_path, where):
+    """A folder or /dev/zero named as the dump or the contact file: "is a directory" / "is not a
+    regular file", looked at before reading (a read of /dev/zero would never end)."""
+    (tmp_path / "sub").mkdir()
+    for target, words in (("sub", "is a directory"), ("/dev/zero", "is not a regular file")):
+        if where == "particles":
+            path = write_scene(tmp_path, LAMMPS_DUMP)
+            path.write_text(path.read_text().replace('file = "bed.dump"', f'file = "{target}"\n'
+                                                     'format = "lammps"'))
+            label = r"\[particles\] file: particle file"
+        else:
+            path = write_scene(tmp_path, LAMMPS_DUMP, keys=f'contacts = "{target}"')
+            label = r"\[particles\] contacts: contact file"
+        with pytest.raises(SceneError, match=rf"scene.toml:\d+: {label} {words}"):
+            load_scene(path)
