@@ -14,7 +14,8 @@ The bed as a subcircuit for the user's own circuit (`.include` it, then `X1 <nod
 [enable_electrical_conductivity] meshes, the order of the FMU's Y_a_b>` ... `.ends NAME`, no
 sources inside. Pins are named after the mesh ids (`pin_names`: other characters than letters,
 digits and `_` become `_`; `e_` in front of a name that would not start with a letter or would be
-an internal node n<k> or ground, 0 or gnd); the original ids are listed in the header comments.
+an internal node n<k>, ground (0 or gnd) or temper, which crashes ngspice); the original ids are
+listed in the header comments.
 Full form: the contact resistors below, the pins as electrode nodes. "Floating" in a subcircuit
 means no path of positive conductance to any pin (no voltage electrode is inside): those clusters
 are left out, or with rshunt kept and tied to the first pin. Reduced form (reduced=True): the
@@ -298,9 +299,17 @@ def write_netlist(source, file, kinds=None, values=None, *, rshunt=None, title=N
 # the bed as a subcircuit
 # --------------------------------------------------------------------------------------------------
 SPICE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-# pin names that would not be a pin of their own: the subcircuit's internal nodes n<k>, and
-# ngspice's aliases of the global ground (`gnd` is node 0 even as a subcircuit pin: measured)
-_RESERVED_PIN = re.compile(r"(n\d+|gnd|0)\Z", re.IGNORECASE)
+# names ngspice does not take as a name of their own, any case (ngspice-39, measured): `gnd` is
+# the global ground node 0 wherever a node or a subcircuit name stands (`X1 0 top gnd` fails with
+# 'Too few parameters for subcircuit type "0"'); `temper`, its temperature variable, crashes it
+# (a segmentation fault) as a subcircuit name or a pin
+NGSPICE_RESERVED = {"gnd": "ngspice reads gnd as the ground node 0, so `X1 ... gnd` would name "
+                           "no subcircuit",
+                    "temper": "ngspice crashes (a segmentation fault, ngspice-39) on a subcircuit "
+                              "named temper, its temperature variable"}
+# pin names that would not be a pin of their own: the subcircuit's internal nodes n<k>, ground
+# (0, gnd) and the names ngspice cannot take (NGSPICE_RESERVED)
+_RESERVED_PIN = re.compile(r"(n\d+|0|" + "|".join(NGSPICE_RESERVED) + r")\Z", re.IGNORECASE)
 
 
 @dataclass
@@ -328,19 +337,30 @@ class Subckt(ContactMap):
 
 
 def check_spice_name(value: str, what: str = "subcircuit name") -> str:
-    """`value` if it is a SPICE identifier every dialect reads alike (a letter, then letters,
-    digits and underscores), else a GranuCondError naming it."""
+    """`value` if it is a subcircuit name every SPICE dialect reads alike (a letter, then
+    letters, digits and underscores: not empty, no blank, not starting with a digit) and ngspice
+    takes as a name (not gnd or temper in any case: NGSPICE_RESERVED), else a GranuCondError
+    naming it and why.
+
+    A name is refused, not renamed as a pin is: the user writes it in the instance line of their
+    own deck (`X1 <nodes> NAME`), so a subcircuit written under another name would not be the one
+    their line calls, and `gnd` there is ground whatever the file holds. Pins are named by the
+    export (from mesh ids) and listed in its header, so renaming them costs the user nothing."""
     if not isinstance(value, str) or not SPICE_NAME.match(value):
         raise GranuCondError(f"{what} {value!r} is not a SPICE identifier: use a letter followed "
                              "by letters, digits and underscores (e.g. BED)")
+    why = NGSPICE_RESERVED.get(value.lower())
+    if why is not None:
+        raise GranuCondError(f"{what} {value!r} cannot name a subcircuit: {why}; choose another "
+                             "name (e.g. BED)")
     return value
 
 
 def pin_names(mesh_ids) -> list:
     """A SPICE pin name per mesh id: the id with every character other than a letter, digit or
     underscore replaced by `_`, prefixed `e_` when it does not start with a letter or would be
-    an internal node (n<k>) or ground (0, gnd); made unique case-insensitively (SPICE folds case)
-    by a suffix _<index>."""
+    an internal node (n<k>), ground (0, gnd) or a name ngspice cannot take (temper); made unique
+    case-insensitively (SPICE folds case) by a suffix _<index>."""
     out, used = [], set()
     for m, mid in enumerate(mesh_ids):
         p = re.sub(r"[^A-Za-z0-9_]", "_", str(mid))

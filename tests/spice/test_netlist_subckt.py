@@ -337,3 +337,49 @@ def test_cli_subckt_of_the_whole_static_bed(tmp_path, capsys):
     for flags, lib in (([], "bed.lib"), (["--reduced"], "bed_r.lib")):
         assert cli_subckt_resistance(scene_path, tmp_path / lib, flags, capsys) == pytest.approx(
             R, rel=1e-12)
+
+
+# --- subcircuit names ngspice cannot take -------------------------------------------------------
+
+@needs_ngspice
+@pytest.mark.parametrize("name", ["gnd", "GND", "Gnd", "temper", "TEMPER"])
+def test_subckt_named_gnd_or_temper_is_refused_naming_it(name):
+    """`gnd` is ground to ngspice wherever a name stands: `X1 0 top gnd` names no subcircuit
+    (ngspice: 'Too few parameters for subcircuit type "0"'); `temper` crashes ngspice-39. The
+    name is the user's (their instance line calls it), so it is refused, not renamed; the same
+    bed under a legal name, instanced in a deck, gives the bed's resistance in ngspice."""
+    scene = gallery.fcc_bed(108, jitter=2e-6, seed=2)
+    sim = Simulation(scene)
+    R = sim.solve().electric_resistance
+    with pytest.raises(GranuCondError, match=rf"subcircuit name '{name}' cannot name a "
+                                             "subcircuit: ngspice"):
+        netlist.build_subckt(sim, name)
+    sc = netlist.build_subckt(sim, "BED")
+    I = pin_currents(sc, [0.0, 1.0])
+    # one solve of the same conductances in ngspice's LU: rounding only (the two-electrode test)
+    assert 1.0 / I[1] == pytest.approx(R, rel=1e-12)
+    if name.lower() == "gnd":
+        # what the refusal spares: the subcircuit written under that name fails in ngspice
+        deck = wrapped(sc, [0.0, 1.0]).replace(" BED", f" {name}")
+        with pytest.raises(spice.SpiceError, match=r"(?i)(too few parameters|unknown subckt)"):
+            spice.run_batch(deck)
+
+
+@needs_ngspice
+def test_pin_named_temper_is_renamed_since_it_crashes_ngspice():
+    """A mesh id `temper` (any case) gets the pin e_temper, which ngspice runs: 1 V over the two
+    1 Ohm contacts in series gives 0.5 A (exact in binary)."""
+    net = ContactNetwork.from_edges(1, ["Temper", "lid"], [], [], [], [0, 0], [0, 1], [1.0, 1.0])
+    sc = netlist.build_subckt(net, "B")
+    assert sc.pin_nodes == ["e_Temper", "lid"]
+    I = pin_currents(sc, [1.0, 0.0])
+    assert I[0] == 0.5
+    assert netlist.pin_names(["temper", "TEMPER", "temperature"]) == ["e_temper", "e_TEMPER_1",
+                                                                      "temperature"]
+
+
+def test_cli_netlist_refuses_a_subckt_named_gnd_in_one_line(tmp_path, capsys):
+    assert cli.main(["netlist", "--subckt", "gnd", "-o", str(tmp_path / "bed.lib")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("granucond: error: --subckt 'gnd' cannot name")
+    assert not (tmp_path / "bed.lib").exists()
