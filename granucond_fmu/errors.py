@@ -83,7 +83,7 @@ def file_problem(path) -> str | None:
         return "is a directory, not a file"
     kind = ("a character device" if stat.S_ISCHR(st.st_mode) else
             "a block device" if stat.S_ISBLK(st.st_mode) else
-            "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else
+            "a named pipe" if stat.S_ISFIFO(st.st_mode) else
             "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")
     return f"is not a regular file ({kind})"
 

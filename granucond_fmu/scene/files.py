@@ -46,7 +46,7 @@ def _read(path: Path) -> dict:
         raise SceneError(f"scene file {problem}: {path}", key="scene", value=str(path))
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+    except (OSError, ValueError, RecursionError) as e:  # ValueError: TOML's, UTF-8's, an int's
         raise SceneError(f"scene file {str(path)!r} cannot be read: {e}", key="scene",
                          value=str(path)) from None
 

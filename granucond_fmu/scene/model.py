@@ -336,6 +336,8 @@ class Scene:
                                 f"({m.current} A); an electrode takes one of them: remove the other",
                                 table="mesh", index=k, key="current", value=m.current)
             self._validate_mesh_triangles(k, m)
+            if m.motion is not None:
+                self._validate_motion(m.motion, m, f"[[mesh]] #{k + 1} {m.id!r}", "mesh", k)
             for key in ("voltage", "current"):
                 v = getattr(m, key)
                 if v is not None and not (math.isfinite(v) and abs(v) <= schema.MAGNITUDE_MAX):
@@ -368,6 +370,44 @@ class Scene:
                             f"{tri[0].tolist()}); a mesh needs triangles of nonzero area",
                             table="mesh", index=k, key="file" if m.file else "size",
                             value=m.file)
+
+    def _validate_motion(self, motion: dict, mesh: Mesh, label: str, table: str, index: int):
+        """The checked keys of a mesh's motion (schema.MOTION) that the DEM could only refuse
+        without a file and line: a rotation's axis (finite, nonzero) and center (given), an
+        oscillation's or servo's direction (nonzero), a servo's one target and, for a pressure
+        without `area`, a mesh whose area projected along the direction is > 0 [m^2]."""
+        kind = motion.get("kind")
+
+        def refuse(key, msg):
+            return self._err(f"{label} motion.{key}: {msg}", table=table, index=index,
+                             key="motion", value=motion.get(key))
+
+        def nonzero(key):
+            v = np.asarray(motion.get(key), float)
+            if not (np.isfinite(v).all() and np.linalg.norm(v) > 0):
+                raise refuse(key, f"the {kind} needs a nonzero {key} vector, got "
+                                  f"{motion.get(key)!r}")
+            return v / np.linalg.norm(v)
+
+        if kind == "rotation":
+            nonzero("axis")
+            if motion.get("center") is None:
+                raise refuse("center", "a rotation needs center = [x, y, z] [m], a point of its "
+                                       "axis")
+        if kind in ("oscillation", "servo"):
+            d = nonzero("direction")
+        if kind != "servo":
+            return
+        if (motion.get("target_force") is None) == (motion.get("target_pressure") is None):
+            raise refuse("target_force", "a servo needs exactly one of target_force [N] and "
+                                         "target_pressure [Pa]")
+        if motion.get("target_pressure") is not None and motion.get("area") is None:
+            t = np.asarray(mesh.triangles, float)
+            c = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+            if not 0.5 * float(np.abs(c @ d).sum()) > 0:
+                raise refuse("area", f"mesh {mesh.id!r} has no area across the direction "
+                                     f"{motion.get('direction')}: target_pressure needs area = "
+                                     "... [m^2]")
 
     def _validate_electrodes(self, ids) -> list[Mesh]:
         """[enable_electrical_conductivity] meshes: known ids, none twice, not just one, at least
@@ -405,8 +445,20 @@ class Scene:
                 raise self._err(f"[{tab}] particle_group must be 'all' or a list of material "
                                 f"names, got {c.particle_group!r}", table=tab, index=None,
                                 key="particle_group", value=c.particle_group)
+            if not c.particle_group:
+                # no sphere would conduct: the first electrode would then be blamed for
+                # touching none
+                raise self._err(f"[{tab}] particle_group = []: no material conducts, so no "
+                                "current can flow; name the conducting materials or give 'all'",
+                                table=tab, index=None, key="particle_group", value=[])
             for name in c.particle_group:
                 self._need_material(name, names, tab, None, "particle_group")
+            made_of = sorted(set(np.asarray(self.particles.material, dtype=object).tolist()))
+            if made_of and not set(made_of) & set(c.particle_group):
+                raise self._err(f"[{tab}] particle_group = {c.particle_group}: no sphere is made "
+                                f"of these materials (the spheres are {', '.join(made_of)}), so "
+                                "no current can flow through the bed", table=tab, index=None,
+                                key="particle_group", value=c.particle_group)
         if not 0.0 < c.hypre_convergence_tolerance < 1.0:
             raise self._err(f"[{tab}] hypre_convergence_tolerance must lie in (0, 1) (an error "
                             f"estimate relative to the voltage span), got "
@@ -683,8 +735,12 @@ class Scene:
                 raise err(f"mesh {mesh.id!r} is a voltage electrode; a current cannot be set on "
                           "it (the electrode kind is fixed)", "current")
             if m.get("motion") is not None:
-                m["motion"] = schema.check_table(m["motion"], schema.MOTION, table="modify.motion",
-                                                 index=None, src=self.source_text)
+                m["motion"] = schema.check_table(
+                    m["motion"], schema.MOTION, table="modify.motion", index=None,
+                    src=self.source_text, within=(f"[[modify]] #{k + 1} motion",
+                                                  self.line_of("modify", k, "motion")))
+                self._validate_motion(m["motion"], mesh, f"[[modify]] #{k + 1} at t = "
+                                      f"{m['time']} s", "modify", k)
         if not changes and m.get("solve_system") is None:
             raise err("changes nothing: give solve_system, or mesh with voltage, current or "
                       "motion", "time")

@@ -239,6 +239,9 @@ def iter_frames(path: Path, kind: str = "ATOMS", want=None):
                 continue
             if s.startswith("ITEM: UNITS"):
                 units = _need(rd, "the units style").strip()
+                if not units or units.startswith("ITEM:"):
+                    rd.fail(f"ITEM: UNITS needs the units style on the next line, got "
+                            f"{units[:60]!r}", value=units[:60], hint="e.g. ITEM: UNITS, then si")
                 continue
             if s.startswith("ITEM: TIME") and not s.startswith("ITEM: TIMESTEP"):
                 _need(rd, "the time")
@@ -520,7 +523,8 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
         rname = "diameter / 2"
     bad = np.flatnonzero(~(r > 0))
     if len(bad):
-        raise SceneError(f"column {rname.split()[0]!r}: {r[bad[0]]!r} is not > 0", key="radius",
+        raise SceneError(f"column {rname.split()[0]!r}: {float(r[bad[0]])!r} is not > 0",
+                         key="radius",
                          value=float(r[bad[0]]), file=str(path), line=int(line[bad[0]]))
     f, unit_note = length_factor(fr.units, length_scale, path, name)
     xyz = xyz * f

@@ -78,6 +78,17 @@ class SourceText:
         return header_line
 
 
+class _OneLine(SourceText):
+    """The source of a nested table: every key of it at one line (its parent key's)."""
+
+    def __init__(self, file: str | None, line: int | None):
+        super().__init__(None, file)
+        self.line = line
+
+    def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
+        return self.line
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -201,10 +212,16 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple,
 
 
 def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | None,
-                src: SourceText) -> dict:
+                src: SourceText, within: tuple | None = None) -> dict:
     """Check one table against its keys: unknown keys (with the closest known name), missing required
-    keys, types and ranges. Returns the table with defaults filled in."""
+    keys, types and ranges. Returns the table with defaults filled in. within: for a table that is
+    the value of a key of another one (a mesh's motion), (label, line) of that key, e.g.
+    ("[[mesh]] #2 motion", 14): errors name it and its line (an inline table has no lines of its
+    own, and [[mesh]] #2's [mesh.motion] is not the first table of that name)."""
     label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+    if within is not None:
+        label = within[0]
+        src = _OneLine(src.file, within[1])
     if not isinstance(raw, dict):
         raise SceneError(f"{label} must be a table, got {raw!r}", key=table, value=raw,
                          file=src.file, line=src.line_of(table, index, None))

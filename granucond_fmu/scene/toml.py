@@ -81,6 +81,17 @@ def _load_toml(text: str, src: schema.SourceText) -> dict:
                          value=bad, file=file, line=line,
                          hint="keys are written key = value, strings in quotes, tables as "
                               "[table] or [[table]]") from None
+    except RecursionError:
+        line = _deepest_line(text)
+        raise SceneError("not valid TOML for a scene: arrays or inline tables nested too deep "
+                         "for the reader (a scene's values nest a few levels)", key=None,
+                         value=None, file=file, line=line) from None
+    except ValueError:  # an integer of more digits than Python converts (4300)
+        m = re.search(r"\d{1000,}", text)
+        line = text.count("\n", 0, m.start()) + 1 if m else None
+        raise SceneError("not valid TOML for a scene: an integer of thousands of digits, more "
+                         "than the reader converts (a scene's numbers fit a float64)", key=None,
+                         value=None, file=file, line=line) from None
     for name, value in doc.items():
         if name not in schema.TABLES:
             raise SceneError(f"unknown table [{name}]", key=name, value=None, file=file,
@@ -95,6 +106,34 @@ def _load_toml(text: str, src: schema.SourceText) -> dict:
             raise SceneError(f"[[{name}]] must be a single table: write [{name}]", key=name,
                              value=None, file=file, line=src.line_of(name, 0, None))
     return doc
+
+
+def _deepest_line(text: str) -> int | None:
+    """The first line (1-based) at which arrays and inline tables nest deepest, counting the
+    brackets outside strings and comments (closely enough for naming a line)."""
+    depth, best, best_line, line, quote = 0, 0, None, 1, None
+    k = 0
+    while k < len(text):
+        ch = text[k]
+        if ch == "\n":
+            line += 1
+        elif quote is not None:
+            if ch == "\\" and quote == '"':
+                k += 1
+            elif ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            k = text.find("\n", k) - 1 if "\n" in text[k:] else len(text)
+        elif ch in "[{":
+            depth += 1
+            if depth > best:
+                best, best_line = depth, line
+        elif ch in "]}":
+            depth -= 1
+        k += 1
+    return best_line
 
 
 class _SceneTables:
@@ -126,7 +165,8 @@ def _mesh(k: int, t: dict, src: schema.SourceText, base: Path) -> Mesh:
     motion = None
     if t["motion"] is not None:
         motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
-                                    src=src)
+                                    src=src, within=(f"[[mesh]] #{k + 1} {t['id']!r} motion",
+                                                     src.line_of("mesh", k, "motion")))
     if (t["file"] is None) == (t["type"] is None):
         raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
                          "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",
