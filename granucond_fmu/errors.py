@@ -90,8 +90,8 @@ def file_problem(path) -> str | None:
 
 def not_utf8(data: bytes, e: UnicodeDecodeError) -> tuple[int, str]:
     """(line, words) of the first byte of `data` (a whole text file) that UTF-8 refuses, as the
-    UnicodeDecodeError `e` of decoding it found: the 1-based line, and e.g. "byte 0xff at column 3
-    is not UTF-8 text"."""
+    UnicodeDecodeError `e` of decoding it found: the 1-based line, and e.g. "byte 0xff at column
+    3"."""
     start = data.rfind(b"\n", 0, e.start) + 1
     return data.count(b"\n", 0, e.start) + 1, not_utf8_words(data[start:], e.start - start)
 
@@ -99,7 +99,7 @@ def not_utf8(data: bytes, e: UnicodeDecodeError) -> tuple[int, str]:
 def not_utf8_words(line: bytes, at: int) -> str:
     """The words for the byte at offset `at` of one line that UTF-8 refuses: which byte and
     which column (1-based, in bytes)."""
-    return f"byte 0x{line[at]:02x} at column {at + 1} is not UTF-8 text"
+    return f"byte 0x{line[at]:02x} at column {at + 1}"
 
 
 def closest(name: str, choices) -> str | None:

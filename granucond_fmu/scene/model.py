@@ -379,8 +379,9 @@ class Scene:
         kind = motion.get("kind")
 
         def refuse(key, msg):
-            return self._err(f"{label} motion.{key}: {msg}", table=table, index=index,
-                             key="motion", value=motion.get(key))
+            return SceneError(f"{label} motion.{key}: {msg}", key=key, value=motion.get(key),
+                              file=self.file, line=schema.nested_line_of(
+                                  self.source_text, table, index, "motion", key))
 
         def nonzero(key):
             v = np.asarray(motion.get(key), float)
@@ -737,8 +738,8 @@ class Scene:
             if m.get("motion") is not None:
                 m["motion"] = schema.check_table(
                     m["motion"], schema.MOTION, table="modify.motion", index=None,
-                    src=self.source_text, within=(f"[[modify]] #{k + 1} motion",
-                                                  self.line_of("modify", k, "motion")))
+                    src=self.source_text, within=(f"[[modify]] #{k + 1} motion", "modify", k,
+                                                  "motion"))
                 self._validate_motion(m["motion"], mesh, f"[[modify]] #{k + 1} at t = "
                                       f"{m['time']} s", "modify", k)
         if not changes and m.get("solve_system") is None:

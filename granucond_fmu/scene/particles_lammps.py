@@ -151,8 +151,8 @@ class _Lines:
         try:
             return raw.decode("utf-8").rstrip("\r\n")
         except UnicodeDecodeError as e:
-            self.fail(f"{not_utf8_words(raw, e.start)} (a dump is text: a corrupt or binary "
-                      "file?)", value=str(self.path))
+            self.fail(f"not UTF-8 text: {not_utf8_words(raw, e.start)} (a dump is text: a "
+                      "corrupt or binary file?)", value=str(self.path))
 
     def push(self, line):
         self._peek = line

@@ -78,15 +78,45 @@ class SourceText:
         return header_line
 
 
-class _OneLine(SourceText):
-    """The source of a nested table: every key of it at one line (its parent key's)."""
+class _Nested(SourceText):
+    """The source of a table nested in key `sub` of occurrence `index` of [table] / [[table]]:
+    a key's line in its own [table.sub] header table when written so, else the line of `sub`
+    (an inline table `sub = {...}` has no lines of its own), else the parent's header."""
 
-    def __init__(self, file: str | None, line: int | None):
-        super().__init__(None, file)
-        self.line = line
+    def __init__(self, src: SourceText, table: str, index: int | None, sub: str):
+        super().__init__(None, src.file)
+        self.lines, self.parent = src.lines, (table, index, sub)
 
     def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
-        return self.line
+        parent, pindex, sub = self.parent
+        fallback = SourceText.line_of(self, parent, pindex, sub)
+        if not self.lines or key is None:
+            return fallback
+        key_re = re.compile(r"^\s*[\"']?" + re.escape(key) + r"[\"']?\s*=")
+        seen, state = -1, None  # state: None before the parent, "parent", "sub"
+        for n, line in enumerate(self.lines, start=1):
+            m = self._header.match(line)
+            if m:
+                if m.group(2) == parent:
+                    if state is not None:
+                        break
+                    seen += 1
+                    state = "parent" if pindex is None or seen == pindex else None
+                elif state is not None:
+                    if m.group(2) != f"{parent}.{sub}":
+                        break
+                    state = "sub"
+                continue
+            if state == "sub" and key_re.match(line):
+                return n
+        return fallback
+
+
+def nested_line_of(src: SourceText, table: str, index: int | None, sub: str,
+                   key: str) -> int | None:
+    """The line of `key` of the table nested in key `sub` of [table] / [[table]] #index+1 (its
+    [table.sub] header table, or the line of `sub = {...}`); None without the text."""
+    return _Nested(src, table, index, sub).line_of(table, index, key)
 
 
 def _is_number(v) -> bool:
@@ -215,13 +245,13 @@ def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | Non
                 src: SourceText, within: tuple | None = None) -> dict:
     """Check one table against its keys: unknown keys (with the closest known name), missing required
     keys, types and ranges. Returns the table with defaults filled in. within: for a table that is
-    the value of a key of another one (a mesh's motion), (label, line) of that key, e.g.
-    ("[[mesh]] #2 motion", 14): errors name it and its line (an inline table has no lines of its
-    own, and [[mesh]] #2's [mesh.motion] is not the first table of that name)."""
+    the value of a key of another one (a mesh's motion), (label, parent table, its index, the
+    key), e.g. ("[[mesh]] #2 'lid' motion", "mesh", 1, "motion"): errors name it and the line of
+    the key in [mesh.motion] below [[mesh]] #2, or of `motion = {...}` (_Nested)."""
     label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
     if within is not None:
         label = within[0]
-        src = _OneLine(src.file, within[1])
+        src = _Nested(src, *within[1:])
     if not isinstance(raw, dict):
         raise SceneError(f"{label} must be a table, got {raw!r}", key=table, value=raw,
                          file=src.file, line=src.line_of(table, index, None))

@@ -166,7 +166,7 @@ def _mesh(k: int, t: dict, src: schema.SourceText, base: Path) -> Mesh:
     if t["motion"] is not None:
         motion = schema.check_table(t["motion"], schema.MOTION, table="mesh.motion", index=None,
                                     src=src, within=(f"[[mesh]] #{k + 1} {t['id']!r} motion",
-                                                     src.line_of("mesh", k, "motion")))
+                                                     "mesh", k, "motion"))
     if (t["file"] is None) == (t["type"] is None):
         raise SceneError(f"[[mesh]] #{k + 1} {t['id']!r}: give either file = \"x.stl\" or "
                          "type = \"plate\" | \"box\" | \"cylinder\", not both or neither",

@@ -94,3 +94,18 @@ def test_dumps_toml_round_trips_the_value_types():
                  "t": {"1": "copper", "x y": [[1, 2], [3, 4]]}},
            "arr": [{"k": 1}, {"k": 2, "m": {"kind": "servo"}}]}
     assert tomllib.loads(dumps_toml(doc)) == doc
+
+
+def test_named_files_says_a_directory_or_device_is_one(tmp_path):
+    scene = seed_copy(tmp_path / "a")
+    (tmp_path / "a" / "sub").mkdir()
+    text = scene.read_text()
+    scene.write_text(text.replace('"lid.stl"', '"sub"'))
+    with pytest.raises(SceneError, match=r"\[\[mesh\]\] #2 file: file is a directory, not a "
+                                         r"file: "):
+        named_files(scene)
+    scene.write_text(text.replace('"lid.stl"', '"/dev/zero"'))
+    with pytest.raises(SceneError, match=r"\[\[mesh\]\] #2 file: file is not a regular file"):
+        named_files(scene)
+    with pytest.raises(SceneError, match=r"scene file is not a regular file"):
+        bundle_scene("/dev/zero", tmp_path / "copy")

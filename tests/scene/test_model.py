@@ -540,3 +540,125 @@ def test_stl_round_trip_keeps_the_plate(tmp_path):
     tri = read_stl(tmp_path / "lid.stl")
     assert tri.shape == (2, 3, 3) and np.all(tri[:, :, 2] == z_lid)
     assert RHO_CU == 1.7e-8
+
+
+# --- messages that name the real cause ----------------------------------------------------------
+
+def test_empty_particle_group_is_refused_at_its_key_not_blamed_on_an_electrode(tmp_path):
+    """particle_group = [] makes no sphere conduct: refused at its own line, before any electrode
+    could be reported as touching nothing."""
+    text = edit('meshes = ["floor", "lid"]', 'meshes = ["floor", "lid"]\nparticle_group = []')
+    e = raises_at(write_files(tmp_path, text), "particle_group = []: no material conducts",
+                  line=line_no(text, "particle_group"))
+    assert "floor" not in str(e) and e.key == "particle_group"
+
+
+def test_particle_group_of_materials_no_sphere_is_made_of_is_refused(tmp_path):
+    text = edit('meshes = ["floor", "lid"]', 'meshes = ["floor", "lid"]\nparticle_group = '
+                '["brass"]') + '\n[[material]]\nname = "brass"\nspecificElectricalResistance = ' \
+                               '7e-8\n'
+    raises_at(write_files(tmp_path, text), "particle_group = ['brass']: no sphere is made of",
+              "the spheres are copper", line=line_no(text, "particle_group"))
+
+
+@pytest.mark.parametrize("kind, where", [("directory", "is a directory"),
+                                         ("device", "is not a regular file (a character device)")])
+@pytest.mark.parametrize("key", ["mesh", "particles"])
+def test_a_directory_or_device_is_named_as_such_not_as_missing(tmp_path, kind, where, key):
+    """A folder or /dev/zero given as the STL or the particle file: the message says what the
+    path is (looked at before opening it: a read of /dev/zero would never end)."""
+    (tmp_path / "sub").mkdir()
+    target = "sub" if kind == "directory" else "/dev/zero"
+    old = 'file = "lid.stl"' if key == "mesh" else 'file = "particles.csv"'
+    text = edit(old, f'file = "{target}"')
+    e = raises_at(write_files(tmp_path, text), where, line=line_no(text, f'"{target}"'))
+    assert "not found" not in str(e) and "relative to the scene file" not in str(e)
+
+
+def test_a_directory_or_device_as_the_scene_file_is_named_as_such(tmp_path):
+    with pytest.raises(SceneError, match=r"scene file is a directory, not a file: "):
+        load_scene(tmp_path)
+    with pytest.raises(SceneError, match=r"scene file is not a regular file \(a character "
+                                         r"device\): /dev/zero"):
+        load_scene("/dev/zero")
+
+
+def test_bytes_that_are_not_utf8_in_the_scene_or_the_csv_name_line_and_column(tmp_path):
+    path = write_files(tmp_path)
+    data = path.read_bytes()
+    at = data.index(b'id = "lid"')
+    path.write_bytes(data[:at + 6] + b"\xff\xfe" + data[at + 6:])
+    raises_at(path, "the scene file is not UTF-8 text: byte 0xff at column 7",
+              line=line_no(SCENE, 'id = "lid"'))
+    path.write_bytes(data)
+    csv = csv_text().encode()
+    second = csv.index(b"\n", csv.index(b"\n") + 1) + 1  # the start of line 3
+    (tmp_path / "particles.csv").write_bytes(b"\xef\xbb\xbf" + csv[:second] + b"0\xff"
+                                             + csv[second + 1:])
+    with pytest.raises(SceneError, match=r"particles.csv:3: the particle file is not UTF-8 "
+                                         r"text: byte 0xff at column 2"):
+        load_scene(path)
+
+
+def test_a_gzipped_csv_and_an_oversized_csv_field_are_one_line(tmp_path):
+    import gzip
+
+    path = write_files(tmp_path)
+    (tmp_path / "particles.csv").write_bytes(gzip.compress(csv_text().encode()))
+    with pytest.raises(SceneError, match=r"particles.csv: the particle file is gzip-compressed"):
+        load_scene(path)
+    rows = csv_text().splitlines()
+    (tmp_path / "particles.csv").write_text("\n".join(rows[:2] + ['"' + "1" * 200_000 + '",0,0,1']
+                                                      + rows[2:]) + "\n")
+    with pytest.raises(SceneError, match=r"particles.csv:3: not a readable CSV row: field larger"):
+        load_scene(path)
+
+
+MOTION_BASE = ('[simulation]\nduration = 1e-3\n\n', 'voltage = 100.0\n')
+
+
+@pytest.mark.parametrize("motion, words", [
+    ('{kind = "rotation", axis = [0.0, 0.0, 0.0], center = [0.0, 0.0, 0.0]}',
+     "motion.axis: the rotation needs a nonzero axis vector, got [0.0, 0.0, 0.0]"),
+    ('{kind = "rotation", axis = [0.0, 0.0, 1.0]}',
+     "motion.center: a rotation needs center = [x, y, z] [m]"),
+    ('{kind = "oscillation", direction = [0.0, 0.0, 0.0], amplitude = 1e-4, frequency = 10.0}',
+     "motion.direction: the oscillation needs a nonzero direction vector"),
+    ('{kind = "servo", target_force = 1.0, target_pressure = 1e3}',
+     "motion.target_force: a servo needs exactly one of target_force [N] and target_pressure"),
+    ('{kind = "servo", target_pressure = 1e3, direction = [1.0, 0.0, 0.0]}',
+     "motion.area: mesh 'lid' has no area across the direction [1.0, 0.0, 0.0]"),
+    ('{kind = "rotation", axis = [nan, 0.0, 1.0], center = [0.0, 0.0, 0.0]}',
+     "[[mesh]] #2 'lid' motion axis: must hold finite numbers"),
+])
+def test_mesh_motion_refusals_name_the_file_and_line(tmp_path, motion, words):
+    """What the DEM could only refuse without a place (a rotation about a zero axis or without a
+    centre, ...) is refused when the scene is read, at the line of the mesh's motion."""
+    text = MOTION_BASE[0] + edit(MOTION_BASE[1], MOTION_BASE[1] + f"motion = {motion}\n")
+    raises_at(write_files(tmp_path, text), words, line=line_no(text, "motion = "))
+
+
+def test_modify_motion_refusal_names_the_file_and_line(tmp_path):
+    text = (MOTION_BASE[0] + SCENE + '\n[[modify]]\ntime = 5e-4\nmesh = "lid"\nmotion = '
+            '{kind = "rotation", axis = [0.0, 0.0, 0.0], center = [0.0, 0.0, 0.0]}\n')
+    raises_at(write_files(tmp_path, text), "[[modify]] #1 at t = 0.0005 s motion.axis",
+              line=line_no(text, "motion = "))
+
+
+@pytest.mark.parametrize("value, words", [
+    ("[" * 5000 + "]" * 5000, "nested too deep"),
+    ("1" + "0" * 5000, "an integer of thousands of digits"),
+])
+def test_toml_the_parser_cannot_take_is_one_line_with_its_line(tmp_path, value, words):
+    text = edit("voltage = 100.0", f"voltage = {value}")
+    raises_at(write_files(tmp_path, text), "not valid TOML for a scene", words,
+              line=line_no(text, "voltage = " + value[:5]))
+
+
+def test_motion_written_as_a_subtable_of_the_second_mesh_is_named_at_its_key(tmp_path):
+    """[mesh.motion] under [[mesh]] #2 (not the first table of that name in the file): the
+    refusal names the line of its axis key."""
+    text = MOTION_BASE[0] + edit(MOTION_BASE[1], MOTION_BASE[1] + '\n[mesh.motion]\nkind = '
+                                 '"rotation"\ncenter = [0.0, 0.0, 0.0]\naxis = [0.0, 0.0, 0.0]\n')
+    raises_at(write_files(tmp_path, text), "[[mesh]] #2 'lid' motion.axis",
+              line=line_no(text, "axis = "))
