@@ -80,8 +80,9 @@ class SourceText:
 
 class _Nested(SourceText):
     """The source of a table nested in key `sub` of occurrence `index` of [table] / [[table]]:
-    a key's line in its own [table.sub] header table when written so, else the line of `sub`
-    (an inline table `sub = {...}` has no lines of its own), else the parent's header."""
+    a key's line in its own [table.sub] header table when written so (the header when the key
+    is absent), else the line of `sub` (an inline table `sub = {...}` has no lines of its own),
+    else the parent's header."""
 
     def __init__(self, src: SourceText, table: str, index: int | None, sub: str):
         super().__init__(None, src.file)
@@ -93,7 +94,7 @@ class _Nested(SourceText):
         if not self.lines or key is None:
             return fallback
         key_re = re.compile(r"^\s*[\"']?" + re.escape(key) + r"[\"']?\s*=")
-        seen, state = -1, None  # state: None before the parent, "parent", "sub"
+        seen, state, header = -1, None, None  # state: None before the parent, "parent", "sub"
         for n, line in enumerate(self.lines, start=1):
             m = self._header.match(line)
             if m:
@@ -105,11 +106,11 @@ class _Nested(SourceText):
                 elif state is not None:
                     if m.group(2) != f"{parent}.{sub}":
                         break
-                    state = "sub"
+                    state, header = "sub", n
                 continue
             if state == "sub" and key_re.match(line):
                 return n
-        return fallback
+        return header or fallback  # a key it lacks: the [table.sub] header, or the parent's
 
 
 def nested_line_of(src: SourceText, table: str, index: int | None, sub: str,
