@@ -34,7 +34,9 @@ def read_particles_csv(path: Path, default_material: str | None) -> Particles:
     """Read spheres from a CSV with header x,y,z,radius and optional material, body, id columns.
     Lengths in metres. Blank lines are skipped; every error names the file, line, column and value."""
     text = _csv_text(path)
-    rows = csv.reader(text.splitlines())
+    # lines end at \n, \r\n or \r only, as an editor counts them (splitlines would also end
+    # one at a form feed or U+2028 and shift every line number after it)
+    rows = csv.reader(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"))
     try:
         return _read_rows(rows, path, default_material)
     except csv.Error as e:  # a field beyond csv's size limit, a quote left open

@@ -662,3 +662,13 @@ def test_motion_written_as_a_subtable_of_the_second_mesh_is_named_at_its_key(tmp
                                  '"rotation"\ncenter = [0.0, 0.0, 0.0]\naxis = [0.0, 0.0, 0.0]\n')
     raises_at(write_files(tmp_path, text), "[[mesh]] #2 'lid' motion.axis",
               line=line_no(text, "axis = "))
+
+
+def test_csv_line_numbers_count_only_line_ends(tmp_path):
+    """A form feed inside a row neither splits it nor shifts the line named for a later row."""
+    rows = csv_text().splitlines()
+    rows[1] = rows[1].replace(",", ",\x0c", 1)  # float() takes the form feed for a blank
+    rows[3] = rows[3].replace(rows[3].split(",")[0], "abc", 1)
+    path = write_files(tmp_path, csv="\n".join(rows) + "\n")
+    with pytest.raises(SceneError, match=r"particles.csv:4: column 'x': 'abc' is not a number"):
+        load_scene(path)
