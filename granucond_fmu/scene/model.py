@@ -269,6 +269,7 @@ class Scene:
         self._validate_heating_prefactors(grains, electrodes)
         self._validate_particles(set(names), names)
         self._validate_box()
+        self._validate_dem_box()
         conducting = grains | {m.material for m in electrodes}
         self._validate_resistivity_laws(conducting, electrodes, grains)
         self._validate_material_values(conducting)
@@ -819,6 +820,44 @@ class Scene:
         except SceneError as e:
             raise self._err(f"[particles] {e.args[0] if e.args else e}", table="particles",
                             index=None, key="box_hi", value=list(b["box_hi"])) from None
+
+    def _validate_dem_box(self):
+        """[simulation] periodic, box_lo, box_hi of a moving scene: both corners for a periodic
+        axis, hi > lo, and each periodic side at least twice the DEM's pair reach 2 r_max + skin
+        (its Verlet list meets no two images of a sphere; skin: the setting, or 0.2 of the mean
+        radius, the DEM's default), refused here at the key rather than by the DEM without a
+        place."""
+        s = self.simulation
+        if s is None or self.is_static or not any(s.get("periodic") or ()):
+            return
+        per = [bool(v) for v in s["periodic"]]
+        for key in ("box_lo", "box_hi"):
+            if s.get(key) is None:
+                raise self._err(f"[simulation] periodic = {str(per).lower()} needs box_lo and "
+                                "box_hi [m], the corners of the periodic box", table="simulation",
+                                index=None, key=key if s.get("box_lo") is not None else "periodic",
+                                value=None)
+        lo, hi = np.asarray(s["box_lo"], float), np.asarray(s["box_hi"], float)
+        bad = np.flatnonzero(~(hi > lo))
+        if len(bad):
+            a = int(bad[0])
+            raise self._err(f"[simulation] box_hi must exceed box_lo on every axis: along "
+                            f"{'xyz'[a]} box_lo = {float(lo[a])!r}, box_hi = {float(hi[a])!r} m",
+                            table="simulation", index=None, key="box_hi", value=hi.tolist())
+        r = np.asarray(self.particles.radius, float)
+        if not len(r):
+            return
+        skin = s.get("skin") or 0.2 * float(r.mean())
+        reach = 2.0 * float(r.max()) + skin
+        side = hi - lo
+        short = np.flatnonzero(np.asarray(per) & ~(side >= 2.0 * reach))
+        if len(short):
+            a = int(short[0])
+            raise self._err(f"[simulation] box: the periodic side along {'xyz'[a]} is "
+                            f"{side[a]:.6g} m, less than twice the DEM's pair reach 2 r_max + "
+                            f"skin = {reach:.6g} m (no pair may meet two images of a sphere); "
+                            "widen the box", table="simulation", index=None, key="box_hi",
+                            value=hi.tolist())
 
     def _validate_nested(self, x, r, where):
         """Refuse two spheres of different bodies of which one lies inside the other (or that

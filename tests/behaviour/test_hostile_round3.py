@@ -146,6 +146,21 @@ CASES = [
      {}, ["motion.axis", "nonzero axis", "[0.0, 0.0, 0.0]"], ("scene.toml", "axis = ")),
     ("rotation_without_centre", "run", rotation("axis = [0.0, 0.0, 1.0]"), {},
      ["motion.center", "a rotation needs center"], ("scene.toml", "[mesh.motion]")),
+    ("dem_periodic_without_box", "run",
+     sub(DYN, "vtk = false", "vtk = false\nperiodic = [true, false, false]"), {},
+     ["[simulation] periodic = [true, false, false] needs box_lo and box_hi"],
+     ("scene.toml", "periodic = ")),
+    ("dem_box_inverted", "run",
+     sub(DYN, "vtk = false", "vtk = false\nperiodic = [true, false, false]\n"
+         "box_lo = [0.01, -1.0, -1.0]\nbox_hi = [-0.01, 1.0, 1.0]"), {},
+     ["box_hi must exceed box_lo", "along x box_lo = 0.01, box_hi = -0.01"],
+     ("scene.toml", "box_hi = ")),
+    # 2 r_max + skin = 1e-3 + 1e-4 m (skin: 0.2 of the mean radius 5e-4 m): a 2e-3 m side is short
+    ("dem_box_short", "run",
+     sub(DYN, "vtk = false", "vtk = false\nperiodic = [true, false, false]\n"
+         "box_lo = [-0.001, -1.0, -1.0]\nbox_hi = [0.001, 1.0, 1.0]"), {},
+     ["periodic side along x is 0.002 m, less than twice", "= 0.0011 m"],
+     ("scene.toml", "box_hi = ")),
     ("toml_nested_deep", "solve", sub(BASE, "voltage = 1.0", "voltage = " + "[" * 3000
                                       + "]" * 3000), {},
      ["nested too deep"], ("scene.toml", "voltage = [[")),
