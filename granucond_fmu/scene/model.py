@@ -824,9 +824,9 @@ class Scene:
     def _validate_dem_box(self):
         """[simulation] periodic, box_lo, box_hi of a moving scene: both corners for a periodic
         axis, hi > lo, and each periodic side at least twice the DEM's pair reach 2 r_max + skin
-        (its Verlet list meets no two images of a sphere; skin: the setting, or 0.2 of the mean
-        radius, the DEM's default), refused here at the key rather than by the DEM without a
-        place."""
+        (the built-in engine's Verlet list meets no two images of a sphere; skin: the setting, or
+        0.2 of the mean radius, its default), refused here at the key rather than by the DEM
+        without a place."""
         s = self.simulation
         if s is None or self.is_static or not any(s.get("periodic") or ()):
             return
@@ -845,8 +845,8 @@ class Scene:
                             f"{'xyz'[a]} box_lo = {float(lo[a])!r}, box_hi = {float(hi[a])!r} m",
                             table="simulation", index=None, key="box_hi", value=hi.tolist())
         r = np.asarray(self.particles.radius, float)
-        if not len(r):
-            return
+        if not len(r) or s.get("engine", _SIM["engine"].default) != "granucond":
+            return  # LAMMPS keeps ghost images of its own: its box is its to check
         skin = s.get("skin") or 0.2 * float(r.mean())
         reach = 2.0 * float(r.max()) + skin
         side = hi - lo
