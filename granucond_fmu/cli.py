@@ -14,7 +14,7 @@ import logging
 import os
 import sys
 
-from granucond_fmu.errors import LOG, MPI_CONFLICT, GranuCondError
+from granucond_fmu.errors import LOG, MPI_CONFLICT, GranuCondError, file_problem
 from granucond_fmu.scene.schema import SIMULATION
 
 
@@ -260,6 +260,9 @@ def _run_scene(args, scene=None, compiling=None):
     from granucond_fmu.simulation.run_folder import run_folder
     from granucond_fmu.simulation.run_loop import resume
 
+    problem = file_problem(args.restart) if args.restart else None
+    if problem:  # looked at before any read: a directory or /dev/zero is not "not found"
+        raise GranuCondError(f"restart file {problem}: {args.restart}")
     scene = scene_of(args.scene) if scene is None else scene
     refuse_lammps_with_petsc(scene)
     sim = Simulation(scene, log=lambda s: print(s, file=sys.stderr))

@@ -268,3 +268,19 @@ def test_in_a_fresh_process_no_traceback_no_warning(tmp_path, name):
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("granucond: error: "), p.stderr
     assert all(w in lines[0] for w in words), lines[0]
+
+
+@pytest.mark.parametrize("target, words", [
+    ("sub", "restart file is a directory, not a file"),
+    ("/dev/zero", "restart file is not a regular file (a character device)"),
+])
+def test_restart_that_is_a_directory_or_device_is_named_as_such(tmp_path, capsys, no_hang,
+                                                                 target, words):
+    path = write_case(tmp_path, DYN, {"sub/": b""})
+    restart = tmp_path / target if target == "sub" else Path(target)
+    out = tmp_path / "out"
+    before = earlier_output(out)
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-plot", "--restart",
+                 str(restart)]) == 2
+    assert error_line(capsys) == f"granucond: error: {words}: {restart}"
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -476,13 +476,15 @@ def test_bytes_that_are_not_utf8_in_a_dump_row_name_the_line_and_column(tmp_path
     # row of atom 5: line 9 is the ATOMS header, atoms 1.. follow in file order
     row = LAMMPS_DUMP.splitlines().index(next(r for r in LAMMPS_DUMP.splitlines()
                                               if r.startswith("5 1 "))) + 1
-    with pytest.raises(SceneError, match=rf"bed.dump:{row}: not UTF-8 text: byte 0xff at column 1 "):
+    with pytest.raises(SceneError,
+                       match=rf"bed.dump:{row}: not UTF-8 text: byte 0xff at column 1 "):
         load_scene(path)
     # the same in a gzipped dump: the line is the decompressed text's
     gz = write_scene(tmp_path, "", name="bed.dump.gz", gz=True)
     (tmp_path / "bed.dump.gz").write_bytes(gzip.compress(_bad_bytes_at_row(LAMMPS_DUMP, "5 1 ",
                                                                            b"\xff\xfe")))
-    with pytest.raises(SceneError, match=rf"bed.dump.gz:{row}: not UTF-8 text: byte 0xff at column 1"):
+    with pytest.raises(SceneError,
+                       match=rf"bed.dump.gz:{row}: not UTF-8 text: byte 0xff at column 1"):
         load_scene(gz)
 
 
