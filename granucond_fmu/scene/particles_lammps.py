@@ -32,6 +32,7 @@ the touching ones: `contact_pairs` keeps those that overlap.
 from __future__ import annotations
 
 import gzip
+import io
 import math
 from fractions import Fraction
 import warnings
@@ -75,7 +76,10 @@ def _open_bytes(path: Path):
                          file=str(path))
     with open(path, "rb") as f:
         magic = f.read(2)
-    return gzip.open(path, "rb") if magic == GZIP_MAGIC else open(path, "rb")
+    if magic != GZIP_MAGIC:
+        return open(path, "rb")
+    # buffered in C: GzipFile.readline, a Python call per line, took a third longer here
+    return io.BufferedReader(gzip.GzipFile(path, "rb"), buffer_size=1 << 16)
 
 
 def looks_like_dump(path: Path) -> bool:
