@@ -34,10 +34,10 @@ from __future__ import annotations
 import gzip
 import io
 import math
-from fractions import Fraction
 import warnings
 import zlib
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np

@@ -86,12 +86,14 @@ def _load_toml(text: str, src: schema.SourceText) -> dict:
         raise SceneError("not valid TOML for a scene: arrays or inline tables nested too deep "
                          "for the reader (a scene's values nest a few levels)", key=None,
                          value=None, file=file, line=line) from None
-    except ValueError:  # an integer of more digits than Python converts (4300)
-        m = re.search(r"\d{1000,}", text)
-        line = text.count("\n", 0, m.start()) + 1 if m else None
+    except ValueError as e:  # an integer of more digits than Python converts (4300)
+        m = re.search(r"\d{4300,}", text)
+        if m is None:
+            raise SceneError(f"not valid TOML for a scene: {e}", key=None, value=None,
+                             file=file) from None
         raise SceneError("not valid TOML for a scene: an integer of thousands of digits, more "
                          "than the reader converts (a scene's numbers fit a float64)", key=None,
-                         value=None, file=file, line=line) from None
+                         value=None, file=file, line=text.count("\n", 0, m.start()) + 1) from None
     for name, value in doc.items():
         if name not in schema.TABLES:
             raise SceneError(f"unknown table [{name}]", key=name, value=None, file=file,
