@@ -87,7 +87,7 @@ def _load_toml(text: str, src: schema.SourceText) -> dict:
                          "for the reader (a scene's values nest a few levels)", key=None,
                          value=None, file=file, line=line) from None
     except ValueError as e:  # an integer of more digits than Python converts (4300)
-        m = re.search(r"\d{4300,}", text)
+        m = re.search(r"\d{4301,}", text)
         if m is None:
             raise SceneError(f"not valid TOML for a scene: {e}", key=None, value=None,
                              file=file) from None
