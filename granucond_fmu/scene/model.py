@@ -269,6 +269,7 @@ class Scene:
         self._validate_heating_prefactors(grains, electrodes)
         self._validate_particles(set(names), names)
         self._validate_box()
+        self._validate_dem_box()
         conducting = grains | {m.material for m in electrodes}
         self._validate_resistivity_laws(conducting, electrodes, grains)
         self._validate_material_values(conducting)
@@ -336,6 +337,8 @@ class Scene:
                                 f"({m.current} A); an electrode takes one of them: remove the other",
                                 table="mesh", index=k, key="current", value=m.current)
             self._validate_mesh_triangles(k, m)
+            if m.motion is not None:
+                self._validate_motion(m.motion, m, f"[[mesh]] #{k + 1} {m.id!r}", "mesh", k)
             for key in ("voltage", "current"):
                 v = getattr(m, key)
                 if v is not None and not (math.isfinite(v) and abs(v) <= schema.MAGNITUDE_MAX):
@@ -368,6 +371,45 @@ class Scene:
                             f"{tri[0].tolist()}); a mesh needs triangles of nonzero area",
                             table="mesh", index=k, key="file" if m.file else "size",
                             value=m.file)
+
+    def _validate_motion(self, motion: dict, mesh: Mesh, label: str, table: str, index: int):
+        """The checked keys of a mesh's motion (schema.MOTION) that the DEM could only refuse
+        without a file and line: a rotation's axis (finite, nonzero) and center (given), an
+        oscillation's or servo's direction (nonzero), a servo's one target and, for a pressure
+        without `area`, a mesh whose area projected along the direction is > 0 [m^2]."""
+        kind = motion.get("kind")
+
+        def refuse(key, msg):
+            return SceneError(f"{label} motion.{key}: {msg}", key=key, value=motion.get(key),
+                              file=self.file, line=schema.nested_line_of(
+                                  self.source_text, table, index, "motion", key))
+
+        def nonzero(key):
+            v = np.asarray(motion.get(key), float)
+            if not (np.isfinite(v).all() and np.linalg.norm(v) > 0):
+                raise refuse(key, f"the {kind} needs a nonzero {key} vector, got "
+                                  f"{motion.get(key)!r}")
+            return v / np.linalg.norm(v)
+
+        if kind == "rotation":
+            nonzero("axis")
+            if motion.get("center") is None:
+                raise refuse("center", "a rotation needs center = [x, y, z] [m], a point of its "
+                                       "axis")
+        if kind in ("oscillation", "servo"):
+            d = nonzero("direction")
+        if kind != "servo":
+            return
+        if (motion.get("target_force") is None) == (motion.get("target_pressure") is None):
+            raise refuse("target_force", "a servo needs exactly one of target_force [N] and "
+                                         "target_pressure [Pa]")
+        if motion.get("target_pressure") is not None and motion.get("area") is None:
+            t = np.asarray(mesh.triangles, float)
+            c = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+            if not 0.5 * float(np.abs(c @ d).sum()) > 0:
+                raise refuse("area", f"mesh {mesh.id!r} has no area across the direction "
+                                     f"{motion.get('direction')}: target_pressure needs area = "
+                                     "... [m^2]")
 
     def _validate_electrodes(self, ids) -> list[Mesh]:
         """[enable_electrical_conductivity] meshes: known ids, none twice, not just one, at least
@@ -405,8 +447,20 @@ class Scene:
                 raise self._err(f"[{tab}] particle_group must be 'all' or a list of material "
                                 f"names, got {c.particle_group!r}", table=tab, index=None,
                                 key="particle_group", value=c.particle_group)
+            if not c.particle_group:
+                # no sphere would conduct: the first electrode would then be blamed for
+                # touching none
+                raise self._err(f"[{tab}] particle_group = []: no material conducts, so no "
+                                "current can flow; name the conducting materials or give 'all'",
+                                table=tab, index=None, key="particle_group", value=[])
             for name in c.particle_group:
                 self._need_material(name, names, tab, None, "particle_group")
+            made_of = sorted(set(np.asarray(self.particles.material, dtype=object).tolist()))
+            if made_of and not set(made_of) & set(c.particle_group):
+                raise self._err(f"[{tab}] particle_group = {c.particle_group}: no sphere is made "
+                                f"of these materials (the spheres are {', '.join(made_of)}), so "
+                                "no current can flow through the bed", table=tab, index=None,
+                                key="particle_group", value=c.particle_group)
         if not 0.0 < c.hypre_convergence_tolerance < 1.0:
             raise self._err(f"[{tab}] hypre_convergence_tolerance must lie in (0, 1) (an error "
                             f"estimate relative to the voltage span), got "
@@ -683,8 +737,12 @@ class Scene:
                 raise err(f"mesh {mesh.id!r} is a voltage electrode; a current cannot be set on "
                           "it (the electrode kind is fixed)", "current")
             if m.get("motion") is not None:
-                m["motion"] = schema.check_table(m["motion"], schema.MOTION, table="modify.motion",
-                                                 index=None, src=self.source_text)
+                m["motion"] = schema.check_table(
+                    m["motion"], schema.MOTION, table="modify.motion", index=None,
+                    src=self.source_text, within=(f"[[modify]] #{k + 1} motion", "modify", k,
+                                                  "motion"))
+                self._validate_motion(m["motion"], mesh, f"[[modify]] #{k + 1} at t = "
+                                      f"{m['time']} s", "modify", k)
         if not changes and m.get("solve_system") is None:
             raise err("changes nothing: give solve_system, or mesh with voltage, current or "
                       "motion", "time")
@@ -762,6 +820,44 @@ class Scene:
         except SceneError as e:
             raise self._err(f"[particles] {e.args[0] if e.args else e}", table="particles",
                             index=None, key="box_hi", value=list(b["box_hi"])) from None
+
+    def _validate_dem_box(self):
+        """[simulation] periodic, box_lo, box_hi of a moving scene: both corners for a periodic
+        axis, hi > lo, and each periodic side at least twice the DEM's pair reach 2 r_max + skin
+        (the built-in engine's Verlet list meets no two images of a sphere; skin: the setting, or
+        0.2 of the mean radius, its default), refused here at the key rather than by the DEM
+        without a place."""
+        s = self.simulation
+        if s is None or self.is_static or not any(s.get("periodic") or ()):
+            return
+        per = [bool(v) for v in s["periodic"]]
+        for key in ("box_lo", "box_hi"):
+            if s.get(key) is None:
+                raise self._err(f"[simulation] periodic = {str(per).lower()} needs box_lo and "
+                                "box_hi [m], the corners of the periodic box", table="simulation",
+                                index=None, key=key if s.get("box_lo") is not None else "periodic",
+                                value=None)
+        lo, hi = np.asarray(s["box_lo"], float), np.asarray(s["box_hi"], float)
+        bad = np.flatnonzero(~(hi > lo))
+        if len(bad):
+            a = int(bad[0])
+            raise self._err(f"[simulation] box_hi must exceed box_lo on every axis: along "
+                            f"{'xyz'[a]} box_lo = {float(lo[a])!r}, box_hi = {float(hi[a])!r} m",
+                            table="simulation", index=None, key="box_hi", value=hi.tolist())
+        r = np.asarray(self.particles.radius, float)
+        if not len(r) or s.get("engine", _SIM["engine"].default) != "granucond":
+            return  # LAMMPS keeps ghost images of its own: its box is its to check
+        skin = s.get("skin") or 0.2 * float(r.mean())
+        reach = 2.0 * float(r.max()) + skin
+        side = hi - lo
+        short = np.flatnonzero(np.asarray(per) & ~(side >= 2.0 * reach))
+        if len(short):
+            a = int(short[0])
+            raise self._err(f"[simulation] box: the periodic side along {'xyz'[a]} is "
+                            f"{side[a]:.6g} m, less than twice the DEM's pair reach 2 r_max + "
+                            f"skin = {reach:.6g} m (no pair may meet two images of a sphere); "
+                            "widen the box", table="simulation", index=None, key="box_hi",
+                            value=hi.tolist())
 
     def _validate_nested(self, x, r, where):
         """Refuse two spheres of different bodies of which one lies inside the other (or that

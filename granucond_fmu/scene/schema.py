@@ -78,6 +78,48 @@ class SourceText:
         return header_line
 
 
+class _Nested(SourceText):
+    """The source of a table nested in key `sub` of occurrence `index` of [table] / [[table]]:
+    a key's line in its own [table.sub] header table when written so (the header when the key
+    is absent), else the line of `sub` (an inline table `sub = {...}` has no lines of its own),
+    else the parent's header."""
+
+    def __init__(self, src: SourceText, table: str, index: int | None, sub: str):
+        super().__init__(None, src.file)
+        self.lines, self.parent = src.lines, (table, index, sub)
+
+    def line_of(self, table: str, index: int | None, key: str | None) -> int | None:
+        parent, pindex, sub = self.parent
+        fallback = SourceText.line_of(self, parent, pindex, sub)
+        if not self.lines or key is None:
+            return fallback
+        key_re = re.compile(r"^\s*[\"']?" + re.escape(key) + r"[\"']?\s*=")
+        seen, state, header = -1, None, None  # state: None before the parent, "parent", "sub"
+        for n, line in enumerate(self.lines, start=1):
+            m = self._header.match(line)
+            if m:
+                if m.group(2) == parent:
+                    if state is not None:
+                        break
+                    seen += 1
+                    state = "parent" if pindex is None or seen == pindex else None
+                elif state is not None:
+                    if m.group(2) != f"{parent}.{sub}":
+                        break
+                    state, header = "sub", n
+                continue
+            if state == "sub" and key_re.match(line):
+                return n
+        return header or fallback  # a key it lacks: the [table.sub] header, or the parent's
+
+
+def nested_line_of(src: SourceText, table: str, index: int | None, sub: str,
+                   key: str) -> int | None:
+    """The line of `key` of the table nested in key `sub` of [table] / [[table]] #index+1 (its
+    [table.sub] header table, or the line of `sub = {...}`); None without the text."""
+    return _Nested(src, table, index, sub).line_of(table, index, key)
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -201,10 +243,16 @@ def _coerce(kind: str, v, say: Callable[[str], SceneError], choices: tuple,
 
 
 def check_table(raw: dict, keys: dict[str, Key], *, table: str, index: int | None,
-                src: SourceText) -> dict:
+                src: SourceText, within: tuple | None = None) -> dict:
     """Check one table against its keys: unknown keys (with the closest known name), missing required
-    keys, types and ranges. Returns the table with defaults filled in."""
+    keys, types and ranges. Returns the table with defaults filled in. within: for a table that is
+    the value of a key of another one (a mesh's motion), (label, parent table, its index, the
+    key), e.g. ("[[mesh]] #2 'lid' motion", "mesh", 1, "motion"): errors name it and the line of
+    the key in [mesh.motion] below [[mesh]] #2, or of `motion = {...}` (_Nested)."""
     label = f"[[{table}]] #{index + 1}" if index is not None else f"[{table}]"
+    if within is not None:
+        label = within[0]
+        src = _Nested(src, *within[1:])
     if not isinstance(raw, dict):
         raise SceneError(f"{label} must be a table, got {raw!r}", key=table, value=raw,
                          file=src.file, line=src.line_of(table, index, None))
