@@ -364,7 +364,7 @@ def test_the_length_rule_fails_on_a_planted_long_function_and_class():
 TEST_FOLDERS_BEYOND_STAGES = {"behaviour", "fmu"}
 # top-level test files that name no module: the package's layout as a whole (this file) and the
 # manual (test_docs.py: mkdocs.yml, docs/, README.md)
-TOP_LEVEL_TESTS_BEYOND_MODULES = {"test_layout.py", "test_docs.py"}
+TOP_LEVEL_TESTS_BEYOND_MODULES = {"test_layout.py", "test_docs.py", "test_tolerance_sources.py"}
 
 
 def package_modules(pkg_dir: Path) -> tuple[dict[str, set[str]], set[str]]:

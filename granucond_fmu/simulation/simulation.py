@@ -441,12 +441,9 @@ class Simulation:
 
     def _advance_dem(self, t_next, on_step, stop) -> bool:
         """DEM steps up to the last grid point <= t_next [s], in chunks ending on absolute
-        multiples of CHUNK steps or at t_next. At those multiples, and only there, the re-solve
-        triggers are checked against the network that heats (resolve.py) and a due solve feeds
-        the heat: the heat does not depend on how time was cut. At t_next, a communication
-        point, the network is that of the packing there: solved again, reported and not fed,
-        whenever the DEM has stepped since the last build. False when stop() ended it after a
-        chunk."""
+        multiples of CHUNK steps (there only, the re-solve triggers: _grid_check) or at t_next,
+        a communication point: there the packing's network is solved, reported and not fed,
+        whenever the DEM has stepped since the last build. False when stop() ended it."""
         dem = self.dem
         n_target = int(math.floor(t_next / dem.dt + 1e-6))
         while dem.steps < n_target:
@@ -478,8 +475,7 @@ class Simulation:
 
     def _grid_check(self):
         """At a multiple of CHUNK DEM steps: the triggers of resolve.py against the network that
-        heats; a due network is built and solved (fed). Returns the network of the packing now
-        (made, _network_now) when it was made and not built, else None."""
+        heats; a due one is built and solved (fed); else the packing's network made (or None)."""
         dem, el, pol = self.dem, self.electrics, self.policy
         ref = el.fed_network
         due = el.solve_enabled and (el.system is None or ref is None or pol.network_due(dem))
