@@ -324,6 +324,9 @@ def _print_run_summary(scene, sim, summary, mesh, area, plots):
 
 
 def cmd_bench(args):
+    from granucond_fmu.bench.report import command_line
+
+    args.command = command_line()  # the command as run, for the block of --markdown
     if args.what == "dem":
         from granucond_fmu.bench import dem as dem_bench
 
@@ -507,8 +510,9 @@ def build_parser():
     bsub = b.add_subparsers(dest="what", metavar="WHAT", help="what to time")
     b.set_defaults(helps=b)
     be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
-    be.add_argument("--particles", type=int, default=100_000,
-                    help="spheres of the bench bed (default 100000)")
+    be.add_argument("--particles", default="100000",
+                    help="spheres of the bench bed, or a comma list of sizes run one after the "
+                         "other in this process (default 100000)")
     be.add_argument("--solver", "--solvers", dest="solver", default="all",
                     help="solvers to time on the same matrix, comma separated (" + ", ".join(SOLVERS)
                          + ", pyamg = pyamg's smoothed aggregation), or all (default: every "
@@ -522,6 +526,11 @@ def build_parser():
     be.add_argument("--contrast", type=float, default=1.0,
                     help="conductance contrast of a second material (1 = one material)")
     be.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    be.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                    help="also write the figures as the block `electrics` of this Markdown file "
+                         "(between its <!-- figures: electrics ... --> markers, with the date, "
+                         "the machine and the command; a new file holds the block alone); "
+                         "may be given more than once")
     be.set_defaults(func=cmd_bench)
     bd = bsub.add_parser("dem", help="DEM particle-steps per second of a settled bed")
     bd.add_argument("--particles", type=int, default=10_000,
@@ -548,6 +557,12 @@ def build_parser():
                     help="time a bed of this many rigid dumbbells instead (body-steps and "
                          "sphere-steps per second, beside the same spheres as single spheres)")
     bd.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    bd.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                    help="also write the figures as a block of this Markdown file, with the "
+                         "date, the machine and the command: block `dem`, with --bodies "
+                         "`dem-bodies`, with --engine `dem-coupling` (between its <!-- figures: "
+                         "NAME ... --> markers; a new file holds the block alone); may be given "
+                         "more than once")
     bd.set_defaults(func=cmd_bench)
     n = sub.add_parser("netlist", help="export the solved contact network as a SPICE netlist")
     n.add_argument("scene", nargs="?", default=None,

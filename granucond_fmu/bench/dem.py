@@ -16,6 +16,7 @@ import os
 import resource
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from granucond_fmu.bench import dem_lammps
+from granucond_fmu.bench import dem_lammps, report
 from granucond_fmu.bench.bed import anchor_dir, bench_scene
 
 
@@ -221,14 +222,59 @@ def _thread_counts(arg) -> list:
     return ks
 
 
+def markdown(out: dict) -> str:
+    """The figures of `compare` as the Markdown of the block `dem` (bench.report)."""
+    rows = []
+    for c in out["cases"]:
+        g = c["granucond_psteps"]
+        row = [c["threads"], f"{g['median'] / 1e6:.2f} M/s ({g['min'] / 1e6:.2f}-"
+                             f"{g['max'] / 1e6:.2f})"]
+        if c.get("lammps"):
+            lm, ra = c["lammps_psteps"], c["ratio"]
+            row += [f"{lm['median'] / 1e6:.2f} M/s", f"**{ra['median']:.2f}** ("
+                    + ", ".join(f"{v:.2f}" for v in ra["values"]) + ")"]
+        else:
+            row += ["-", "-"]
+        rows.append(row)
+    text = report.table(["threads (= LAMMPS ranks)", "GranuCond particle-steps/s, median (min-max)",
+                         "LAMMPS", "ratio, median (per run)"], rows)
+    lammps = (f"LAMMPS {out['lammps_version']}" if "lammps_version" in out
+              else out.get("lammps_note", ""))
+    text += (f"\n{out['particles']} spheres, {out['steps']} timed steps after 1000 warm-up, "
+             f"{out['repeats']} repeats alternating the engines; {lammps}; numba threading layer "
+             f"{out['threading_layer']}, OMP_WAIT_POLICY {out['omp_wait_policy']}.")
+    if "seconds_per_step" in out:
+        text += (f" Parts of a step on {out['profile_threads']} thread(s): "
+                 + ", ".join(f"{k} {s * 1e3:.3f} ms" for k, s in out["seconds_per_step"].items())
+                 + ".")
+    text += (f" Memory: {out['peak_memory_bytes_per_particle']:.0f} B per particle (RSS growth; "
+             f"arrays {out['array_bytes_per_particle']:.0f} B).\n")
+    return text
+
+
+def markdown_bodies(r: dict) -> str:
+    """The figures of `--bodies` as the Markdown of the block `dem-bodies` (bench.report)."""
+    return report.table(
+        ["dumbbells (spheres)", "steps", "threads", "body-steps/s", "sphere-steps/s",
+         "as single spheres", "bodies / singles"],
+        [[f"{r['bodies']} ({r['spheres']})", r["steps"],
+          f"{r['threads']}{' (parallel build)' if r['parallel'] else ' (serial build)'}",
+          f"{r['body_steps_per_s'] / 1e6:.3f} M", f"{r['sphere_steps_per_s'] / 1e6:.3f} M",
+          f"{r['single_sphere_steps_per_s'] / 1e6:.3f} M", f"{r['bodies_over_singles']:.2f}"]])
+
+
 def main(args) -> int:
     if getattr(args, "engine", None):  # the coupled bench, engine against engine
         return dem_lammps.main(args)
     if getattr(args, "bodies", None):  # a bed of rigid dumbbells: its own figure
         return _main_bodies(args)
     threads = _thread_counts(getattr(args, "threads", None))
+    report.check_writable(getattr(args, "markdown", None), "dem")
+    run_info = report.Run(getattr(args, "command", None))
     out = compare(args.particles, args.steps, args.repeats, threads,
                   lammps=not getattr(args, "no_lammps", False))
+    report.write_all(getattr(args, "markdown", None), "dem", run_info, markdown(out),
+                     log=lambda s: print(s, file=sys.stderr))
     if args.json:
         print(json.dumps(out))
         return 0
@@ -272,9 +318,13 @@ def _main_bodies(args) -> int:
     (bench/dem_bodies.py), beside the same spheres stepped as single spheres in the same run."""
     from granucond_fmu.bench.dem_bodies import run_bodies
 
+    report.check_writable(getattr(args, "markdown", None), "dem-bodies")
+    run_info = report.Run(getattr(args, "command", None))
     r = run_bodies(args.bodies, args.steps)
     r.pop("dem", None)
     r["load"] = os.getloadavg()[0]
+    report.write_all(getattr(args, "markdown", None), "dem-bodies", run_info,
+                     markdown_bodies(r), log=lambda s: print(s, file=sys.stderr))
     if args.json:
         print(json.dumps(r))
         return 0

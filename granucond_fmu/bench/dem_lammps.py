@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 
+from granucond_fmu.bench import report
 from granucond_fmu.bench.bed import bench_scene
 
 RHO_E = 1.7e-8  # [Ohm m] the spheres' resistivity (copper's), for the network build only
@@ -180,6 +181,29 @@ def _line(r: dict) -> str:
             f"{100 * r['coupling_fraction']:6.2f} % {100 * r['coupling_with_network_fraction']:6.2f} %")
 
 
+def markdown(out: dict) -> str:
+    """The figures of the coupled bench as the Markdown of the block `dem-coupling` (bench.report):
+    a row per engine and rank count, times per chunk [ms] and the coupling share of the stepping."""
+    rows = []
+    for r in out["rows"]:
+        if "engine" not in r:
+            rows.append(["lammps", r.get("skipped") or "failed"] + [""] * 7)
+            continue
+        ms = {k: f"{v * 1e3:.1f}" for k, v in r["seconds_per_chunk"].items()}
+        who = (f"lammps, {r['ranks']} rank(s)" if r["engine"] == "lammps"
+               else f"granucond, {r.get('threads', '?')} thread(s)")
+        rows.append([who, f"{r['particle_steps_per_s'] / 1e6:.2f}", ms["step"], ms["gather"],
+                     ms["contacts"], ms["triggers"], ms["network"],
+                     f"{100 * r['coupling_fraction']:.2f} %", r.get("pair_list_builds", "-")])
+    good = [r for r in out["rows"] if "engine" in r]
+    head = (f"{good[0]['particles']} spheres, {good[0]['steps']} steps in chunks of "
+            f"{good[0]['chunk']} (a re-solve after each; the solve not timed).\n\n" if good else "")
+    return head + report.table(
+        ["engine", "M particle-steps/s", "step ms/chunk", "gather", "contacts", "triggers",
+         "network", "coupling share (gather + contacts + triggers) / step",
+         "candidate-list builds"], rows)
+
+
 def main(args) -> int:
     """`granucond bench dem --engine ...`: the engines and rank counts asked for, in one run."""
     engines = [e.strip() for e in args.engine.split(",") if e.strip()]
@@ -191,6 +215,8 @@ def main(args) -> int:
                              "granucond, lammps or granucond,lammps)")
     ranks = [int(k) for k in str(args.ranks).split(",") if k.strip()]
     chunk = int(args.chunk)
+    report.check_writable(getattr(args, "markdown", None), "dem-coupling")
+    run_info = report.Run(getattr(args, "command", None))
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     warm = chunk
     rows = []
@@ -207,6 +233,8 @@ def main(args) -> int:
             "stepping": r["particle_steps_per_s"] / ref["particle_steps_per_s"],
             "coupled": r["coupled_particle_steps_per_s"] / ref["coupled_particle_steps_per_s"]}
             for r in good if r["engine"] == "lammps"}
+    report.write_all(getattr(args, "markdown", None), "dem-coupling", run_info, markdown(out),
+                     log=lambda s: print(s, file=sys.stderr))
     if args.json:
         print(json.dumps(out))
         return 0

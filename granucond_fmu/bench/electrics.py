@@ -420,14 +420,73 @@ def _mpi_child(n: int, tol: float, contrast: float, ref_file: str) -> int:
     return petsc_mpi.run_distributed(drive)
 
 
+def particle_counts(arg) -> list[int]:
+    """The bed sizes of `--particles`: one count or a comma list (2e4 and 20000 alike)."""
+    try:
+        counts = [int(float(k)) for k in str(arg).split(",") if k.strip()]
+    except ValueError:
+        raise SystemExit(f"--particles {arg!r}: give a count or a comma list, e.g. 20000,200000")
+    if not counts or min(counts) < 1:
+        raise SystemExit(f"--particles {arg!r}: give a count or a comma list, e.g. 20000,200000")
+    return counts
+
+
+_LABELS = {"pyamg": "pyamg SA (baseline)", "petsc": "petsc, 1 rank"}
+_RATIOS = {"build_over_cg_amg": "network build / cg_amg (setup + solve)",
+           "cg_amg_over_petsc": "cg_amg / serial PETSc (setup + solve)",
+           "cg_amg_over_pyamg": "cg_amg / pyamg SA (setup + solve)"}
+
+
+def markdown(runs: list[dict]) -> str:
+    """The figures of one or more runs as the Markdown of a figure block (bench.report): a row per
+    bed and solver, then the ratios and what the error was measured against."""
+    rows, notes = [], []
+    for out in runs:
+        first = True
+        for name, r in out["solvers"].items():
+            label = _LABELS.get(name, name)
+            if name.startswith("petsc_"):
+                label = f"petsc, {name.split('_')[1]} ranks"
+            head = ([out["particles"], out["contacts"],
+                     f"{out['network_build_seconds']:.3f}"] if first else ["", "", ""])
+            first = False
+            if "setup_seconds" not in r:
+                rows.append(head + [label, r.get("skipped", "failed"), "", "", "", ""])
+                continue
+            peak = f"{r['peak_gb']:.2f} GB"
+            if "rank_peaks_gb" in r:
+                peak += " (" + " + ".join(f"{g:.2f}" for g in r["rank_peaks_gb"]) + ")"
+            rows.append(head + [label, f"{r['setup_seconds']:.3f}", f"{r['solve_seconds']:.3f}",
+                                r["iterations"], f"{r['error']:.1e}", peak])
+        ratios = [f"{_RATIOS[k]} {v}" for k, v in out.items() if k in _RATIOS]
+        notes.append(f"{out['particles']} spheres: build {out['network_build_seconds']:.3f} s "
+                     f"= contacts {out['contacts_seconds']:.3f} + conductances "
+                     f"{out['conductances_seconds']:.3f} + assembly {out['assembly_seconds']:.3f}"
+                     f"; error against {out.get('reference', '-')}"
+                     + ("; " + ", ".join(ratios) if ratios else ""))
+    from granucond_fmu.bench.report import table
+
+    return (table(["spheres", "contacts", "network build s", "solver", "setup s", "solve s",
+                   "iterations", "error / span", "peak RSS"], rows)
+            + "\n" + "\n".join(f"* {n}" for n in notes) + "\n")
+
+
 def main(args) -> int:
     if args.what != "electrics":
         raise SystemExit(f"unknown benchmark {args.what!r}")
+    from granucond_fmu.bench import report
+
+    counts = particle_counts(args.particles)
+    report.check_writable(getattr(args, "markdown", None), "electrics")
+    run_info = report.Run(getattr(args, "command", None))
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     ranks = tuple(int(k) for k in str(getattr(args, "ranks", "1")).split(","))
-    out = run(args.particles, args.solver, args.tol, args.contrast, log=log, ranks=ranks)
+    runs = [run(n, args.solver, args.tol, args.contrast, log=log, ranks=ranks) for n in counts]
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(runs[0] if len(runs) == 1 else runs))
+    for path in getattr(args, "markdown", None) or ():
+        report.write(path, "electrics", run_info, markdown(runs))
+        log(f"figures written into {path} (block electrics)")
     return 0
 
 
