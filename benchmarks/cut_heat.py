@@ -18,7 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
+
+from granucond_fmu.bench import report
 
 
 def run(scene_path, pieces: int) -> dict:
@@ -47,7 +50,13 @@ def main(argv=None) -> int:
                    help="comma-separated numbers of equal pieces (default 1,120,12000)")
     p.add_argument("--scene", default=None, help="a moving scene (default: the default scene)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                   help="also write the rows as the block `cut-heat` of this Markdown file "
+                        "(between its <!-- figures: cut-heat ... --> markers, with the date, the "
+                        "machine and the command; a new file holds the block alone)")
     a = p.parse_args(argv)
+    report.check_writable(a.markdown, "cut-heat")
+    run_info = report.Run()
     rows = []
     print(f"# load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} CPUs")
     for n in (int(x) for x in a.pieces.split(",")):
@@ -60,10 +69,20 @@ def main(argv=None) -> int:
                   f"{r['T_mean_K']:.4f}/{r['T_max_K']:.4f} K, R {r['R_end_Ohm']:.6g} Ohm, "
                   f"{r['seconds']:.1f} s", flush=True)
     print(f"# load average {os.getloadavg()[0]:.1f}")
+    report.write_all(a.markdown, "cut-heat", run_info, report.table(
+        ["pieces", "solves", "DEM steps", "Joule heat J", "vs one piece", "T mean / max K",
+         "R at the end Ohm", "wall s"],
+        [[r["pieces"], r["solves"], r["dem_steps"], f"{r['joule_heat_J']:.6g}",
+          f"{r['heat_vs_first']:+.2e}", f"{r['T_mean_K']:.4f} / {r['T_max_K']:.4f}",
+          f"{r['R_end_Ohm']:.6g}", f"{r['seconds']:.1f}"] for r in rows]))
     if a.json:
         print(json.dumps(rows, indent=1))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except report.BlockError as e:
+        print(f"granucond: error: {e}", file=sys.stderr)
+        raise SystemExit(2)

@@ -48,6 +48,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "fmu_src"))
 import testing  # noqa: E402
 
+from granucond_fmu.bench import report  # noqa: E402
+
 TRIVIAL = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
@@ -229,13 +231,41 @@ def exit_runs(n: int, patched: bool) -> dict:
     return res
 
 
+def markdown(res: dict) -> str:
+    """The figures as the Markdown of the block `fmu-step` (granucond_fmu.bench.report)."""
+    rows = []
+    for name, (what, *_) in CASES.items():
+        row = [what.strip()]
+        for kind in ("step", "set_step_get"):
+            w, w0 = res[f"{name}_{kind}_us"], res[f"trivial_{kind}_us"]
+            row += [f"{w:.3g} us", f"{w / w0:.3g}"]
+        rows.append(row)
+    text = report.table(["FMU, unchanged network", "do_step", "vs trivial", "set + do_step + get",
+                         "vs trivial"], rows)
+    text += (f"\nMedians of {res['repeats']} rounds of {res['steps']} steps (the heat bed a tenth, "
+             f"fast paths off a hundredth). A 500-sphere DEM bed re-solving every step (h = "
+             f"{res['dynamic_comm_step_s']:.3g} s = 50 DEM steps, "
+             f"{res['dynamic_solves_per_step']:.1f} sparse solves a step): "
+             f"{res['dynamic_steps_per_s']:.1f} steps/s.")
+    for k in ("cold", "warm"):
+        if f"latency_{k}_s" in res:
+            L = res[f"latency_{k}_s"]
+            text += (f" First start with a {k} numba cache: instantiate {L['instantiate']:.2f} s, "
+                     f"initialize {L['initialize']:.2f} s, first step {L['first_step']:.3f} s.")
+    return text + "\n"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=10000, help="steps per unchanged-network round")
     p.add_argument("--repeats", type=int, default=11, help="rounds of the unchanged-network runs")
     p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
     p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                   help="also write the figures as the block `fmu-step` of this Markdown file "
+                        "(between its <!-- figures: fmu-step ... --> markers, with the date, the "
+                        "machine and the command; a new file holds the block alone)")
     p.add_argument("--exit-runs", type=int, default=0, metavar="N",
                    help="only count the exit codes of N fresh fmpy processes")
     p.add_argument("--stock-wrapper", action="store_true",
@@ -243,6 +273,8 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.exit_runs:
         return exit_runs(a.exit_runs, not a.stock_wrapper)
+    report.check_writable(a.markdown, "fmu-step")
+    run_info = report.Run()
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -282,6 +314,7 @@ def main(argv=None):
         res["dynamic_steps_per_s"] = a.dynamic_steps / dt
         res["dynamic_solves_per_step"] = (dyn["solves"] - s0) / a.dynamic_steps
         dyn.close()
+    report.write_all(a.markdown, "fmu-step", run_info, markdown(res), log=lambda s: print(s, file=sys.stderr))
     if a.json:
         print(json.dumps(res, indent=1))
         return res
@@ -314,4 +347,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except report.BlockError as e:
+        print(f"granucond: error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -1,6 +1,6 @@
 """Solver petsc on 1 and 2 MPI ranks against cg_amg, through `granucond solve` as a user runs it.
 
-    python benchmarks/petsc_ranks.py [--particles 100000] [--contrast 1e12] [--repeat 2]
+    python benchmarks/petsc_ranks.py [--particles 100000] [--contrast 1e12] [--repeat 2] [--markdown FILE]
 
 Writes the test bed of tests/solvers/test_petsc.py (an FCC bed, 30 % of the spheres at rho_Cu / contrast,
 a floating pair beside it) at the size asked, then alternates `granucond solve --solver cg_amg`,
@@ -19,20 +19,31 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "solvers"))
 
 import test_petsc  # the bed writer of the tests (after the path above)
 
+from granucond_fmu.bench import report
 from granucond_fmu.solvers.petsc_mpi import OPENMPI_INSTALL, openmpi_launcher
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--particles", type=int, default=100_000)
-    ap.add_argument("--contrast", type=float, default=1e12)
-    ap.add_argument("--tolerance", type=float, default=1e-7)
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--particles", type=int, default=100_000,
+                    help="spheres of the test bed (default 100000)")
+    ap.add_argument("--contrast", type=float, default=1e12,
+                    help="resistivity contrast of the second material (default 1e12)")
+    ap.add_argument("--tolerance", type=float, default=1e-7,
+                    help="relative tolerance of the solvers (default 1e-7)")
+    ap.add_argument("--repeat", type=int, default=2, help="rounds of the three commands (default 2)")
+    ap.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                    help="also write the rounds as the block `petsc-ranks` of this Markdown file "
+                         "(between its <!-- figures: petsc-ranks ... --> markers, with the date, "
+                         "the machine and the command; a new file holds the block alone)")
     a = ap.parse_args()
+    report.check_writable(a.markdown, "petsc-ranks")
+    run_info = report.Run()
+    rows = []
     # Open MPI's launcher (Debian's PETSc links Open MPI): with the lammps extra the first
     # `mpirun` on PATH is MPICH's hydra, which rejects --oversubscribe
     mpirun = openmpi_launcher()
@@ -60,13 +71,23 @@ def main() -> int:
             total = t["solver_setup"] + t["solve"]
             base = total if label == "cg_amg" else base
             ratio = f"  {total / base:.2f} x cg_amg" if base else ""
+            rows.append([k + 1, label, s["unknowns"], f"{t['solver_setup']:.3f}",
+                         f"{t['solve']:.3f}", s["iterations"], f"{s['error_estimate']:.1e}",
+                         f"{d['electric_resistance']:.10g}", f"{total / base:.2f}" if base else ""])
             print(f"round {k + 1}  {label:<14} {s['unknowns']} unknowns  setup "
                   f"{t['solver_setup']:.3f} s  solve {t['solve']:.3f} s  {s['iterations']} it  "
                   f"estimate {s['error_estimate']:.1e}  R {d['electric_resistance']:.10g} Ohm"
                   + ratio, flush=True)
     print(f"load {os.getloadavg()[0]:.2f}")
+    report.write_all(a.markdown, "petsc-ranks", run_info, report.table(
+        ["round", "solver", "unknowns", "setup s", "solve s", "iterations", "error estimate",
+         "R Ohm", "time / cg_amg's"], rows))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except report.BlockError as e:
+        print(f"granucond: error: {e}", file=sys.stderr)
+        sys.exit(2)

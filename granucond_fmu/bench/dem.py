@@ -238,10 +238,10 @@ def markdown(out: dict) -> str:
         rows.append(row)
     text = report.table(["threads (= LAMMPS ranks)", "GranuCond particle-steps/s, median (min-max)",
                          "LAMMPS", "ratio, median (per run)"], rows)
-    lammps = (f"LAMMPS {out['lammps_version']}" if "lammps_version" in out
+    lammps = (f"{out['lammps_version']} ({out['lmp']})" if "lammps_version" in out
               else out.get("lammps_note", ""))
     text += (f"\n{out['particles']} spheres, {out['steps']} timed steps after 1000 warm-up, "
-             f"{out['repeats']} repeats alternating the engines; {lammps}; numba threading layer "
+             f"{out['repeats']} round(s) alternating the engines; {lammps}; numba threading layer "
              f"{out['threading_layer']}, OMP_WAIT_POLICY {out['omp_wait_policy']}.")
     if "seconds_per_step" in out:
         text += (f" Parts of a step on {out['profile_threads']} thread(s): "
