@@ -10,7 +10,8 @@ process: the solves, the DEM steps (the same for every N: the DEM does not see t
 heat [J] from the energy ledger, the mean and maximum temperature [K], the end resistance [Ohm] and
 the wall time [s], with the heat's relative difference from the first N. The heat sources are held
 between re-solves, so a finer cut integrates them more finely: the difference is that hold's
-error, not noise.
+error, not noise. A short advance of the scene first, not reported, loads (or compiles) the numba
+kernels, so that no row's wall time holds the compiling.
 """
 
 from __future__ import annotations
@@ -44,6 +45,18 @@ def run(scene_path, pieces: int) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
+def warm_up(scene_path) -> None:
+    """A tenth of the scene's duration in a Simulation of its own: every kernel the rows use is
+    loaded or compiled before the first row is timed."""
+    from granucond_fmu.gallery import default_scene
+    from granucond_fmu.scene import load_scene
+    from granucond_fmu.simulation import Simulation
+
+    sim = Simulation(load_scene(scene_path) if scene_path else default_scene())
+    sim.initialize()
+    sim.advance(0.1 * sim.end_time)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pieces", default="1,120,12000",
@@ -58,6 +71,7 @@ def main(argv=None) -> int:
     report.check_writable(a.markdown, "cut-heat")
     run_info = report.Run()
     rows = []
+    warm_up(a.scene)
     print(f"# load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} CPUs")
     for n in (int(x) for x in a.pieces.split(",")):
         r = run(a.scene, n)

@@ -168,10 +168,13 @@ def write(path, name: str, run: Run, body: str) -> None:
             raise BlockError(f"{p}: unknown figure block {name!r} (known: {', '.join(BLOCKS)})")
         p.write_text(block, encoding="utf-8")
         return
-    text = p.read_text(encoding="utf-8")
+    # newline="": the file's line ends (CRLF or LF) are kept as they are, not translated
+    with open(p, encoding="utf-8", newline="") as f:
+        text = f.read()
     new = replace_block(text, name, block, where=str(p))
     tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(new, encoding="utf-8")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(new)
     os.replace(tmp, p)  # the old file stays whole until the new one is complete
 
 
