@@ -46,7 +46,8 @@ def run(scene_path, pieces: int) -> dict:
 
 
 def warm_up(scene_path) -> None:
-    """A tenth of the scene's duration in a Simulation of its own: every kernel the rows use is
+    """Three quarters of the scene's duration (the default scene's lid touches the powder before)
+    in a Simulation of its own: every kernel the rows use is
     loaded or compiled before the first row is timed."""
     from granucond_fmu.gallery import default_scene
     from granucond_fmu.scene import load_scene
@@ -54,7 +55,7 @@ def warm_up(scene_path) -> None:
 
     sim = Simulation(load_scene(scene_path) if scene_path else default_scene())
     sim.initialize()
-    sim.advance(0.1 * sim.end_time)
+    sim.advance(0.75 * sim.end_time)
 
 
 def main(argv=None) -> int:
