@@ -1,5 +1,6 @@
 """The manual: README.md is a short front page, every page the nav of mkdocs.yml names exists,
-every relative link of README.md and docs/ reaches a file, and `mkdocs build --strict` (which
+every relative link of README.md and docs/ reaches a file, every figure block names a command that
+exists and carries the date and the machine it was made on, and `mkdocs build --strict` (which
 fails on any warning: a link to a missing page or anchor, a page left out of the nav) passes."""
 
 from __future__ import annotations
@@ -11,6 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from granucond_fmu import cli
+from granucond_fmu.bench import report
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -70,6 +74,63 @@ def test_the_link_finder_sees_a_planted_broken_link(tmp_path):
     assert relative_links(text) == ["no_such_page.md#a", "img/none.png"]
     assert nav_pages("site_name: x\nnav:\n  - Home: index.md\n  - a.md\ntheme:\n  name: m\n") == [
         "index.md", "a.md"]
+
+
+def bench_subcommands() -> set[str]:
+    """The WHAT of `granucond bench WHAT`, as the parser has them."""
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    bench = sub.choices["bench"]
+    what = next(a for a in bench._actions if isinstance(a, argparse._SubParsersAction))
+    return set(what.choices)
+
+
+def command_exists(command: str) -> bool:
+    """`granucond bench X ...` with X a bench subcommand, or `python benchmarks/NAME.py ...` with
+    that file in the repository."""
+    words = command.split()
+    if words[:2] == ["granucond", "bench"] and len(words) > 2:
+        return words[2] in bench_subcommands()
+    if words[:1] == ["python"] and len(words) > 1 and words[1].startswith("benchmarks/"):
+        return (ROOT / words[1]).is_file()
+    return False
+
+
+def test_every_figure_block_names_its_command_and_carries_date_and_machine():
+    found, bad = 0, []
+    for md in markdown_files():
+        text = md.read_text(encoding="utf-8")
+        where = md.relative_to(ROOT)
+        opened = len(re.findall(r"<!-- figures: ", text))
+        if opened != len(report.blocks(text)):
+            bad.append(f"{where}: a figure marker not of the form "
+                       f"{report.begin_marker('NAME', 'COMMAND')!r}")
+        for name, command, body in report.blocks(text):
+            found += 1
+            if report.end_marker(name) not in text:
+                bad.append(f"{where}: block {name} has no {report.end_marker(name)!r}")
+            if name not in report.BLOCKS or not command.startswith(report.BLOCKS[name]):
+                bad.append(f"{where}: block {name}: {command!r} is not the command that writes it")
+            if not command_exists(command):
+                bad.append(f"{where}: block {name}: {command!r} names no bench subcommand or "
+                           "benchmarks/ file")
+            first = body.split("\n", 1)[0]
+            if not report.DATE_RE.match(first) or f"command: `{command}`." not in first:
+                bad.append(f"{where}: block {name}: its first line is not the date, machine and "
+                           f"command line of a generated block: {first[:80]!r}")
+    assert found, "no figure block found in README.md and docs/"
+    assert not bad, "\n".join(bad)
+
+
+def test_the_block_checker_knows_the_commands():
+    assert {"electrics", "dem"} <= bench_subcommands()
+    assert command_exists("granucond bench dem --bodies 300")
+    assert command_exists("python benchmarks/fmu_step.py --markdown docs/benchmarks.md")
+    assert not command_exists("granucond bench nothing")
+    assert not command_exists("python benchmarks/no_such_script.py")
+    assert not command_exists("granucond run")
 
 
 def test_mkdocs_builds_warning_free(tmp_path):

@@ -39,6 +39,9 @@ BLOCKS = {
     "subckt": "python benchmarks/subckt.py",
     "cut-heat": "python benchmarks/cut_heat.py",
     "default-run": "python benchmarks/default_run.py",
+    "lattices": "python benchmarks/homogenization.py",
+    "homogenization-cost": "python benchmarks/homogenization.py",
+    "resistivity-tolerance": "python benchmarks/resistivity_tolerance.py",
 }
 
 _NAME = r"[a-z0-9][a-z0-9-]*"
