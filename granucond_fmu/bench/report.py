@@ -189,6 +189,8 @@ def check_writable(paths, name: str) -> None:
             replace_block(p.read_text(encoding="utf-8"), name, "", where=str(p))
         elif name not in BLOCKS:
             raise BlockError(f"{p}: unknown figure block {name!r} (known: {', '.join(BLOCKS)})")
+        elif not p.parent.is_dir():
+            raise BlockError(f"{p}: cannot write figure block {name!r}: no folder {p.parent}")
 
 
 def blocks(text: str) -> list[tuple[str, str, str]]:

@@ -93,3 +93,8 @@ def test_the_bench_refuses_a_file_without_its_block_before_it_runs(tmp_path, cap
     assert code == 2 and len(err) == 1
     assert err[0].startswith("granucond: error: ") and str(page) in err[0] and "'electrics'" in err[0]
     assert page.read_text(encoding="utf-8") == "# no markers\n"
+
+
+def test_a_file_in_a_missing_folder_is_refused_before_the_run(tmp_path):
+    with pytest.raises(report.BlockError, match="no folder"):
+        report.check_writable([tmp_path / "none" / "page.md"], "dem")
