@@ -3,8 +3,9 @@ run shows (prints, never asserts; the figures of README.md, docs/index.md and do
 
     python benchmarks/default_run.py [--runs cold,warm] [--markdown FILE ...]
 
-Each run is a fresh process, `granucond run --no-plot --out DIR` of the built-in default scene (the
-compaction die, granucond_fmu/data/default_scene.toml), as a user starts it. `cold` runs with an
+Each run is a fresh process, `granucond run --out DIR` of the built-in default scene (the
+compaction die, granucond_fmu/data/default_scene.toml), as a user starts it (plots included: the
+compaction exponent comes from the compaction plot's fit). `cold` runs with an
 empty numba cache (GRANUCOND_NUMBA_CACHE pointing at a new folder), so it compiles every kernel the
 scene needs; `warm` runs again on the cache the cold run filled (without a cold run before it: on
 the machine's own cache). Per run: the wall time of the process, the seconds and kernels that
@@ -38,7 +39,7 @@ def run_once(out: Path, cache: Path | None) -> dict:
     if cache is not None:
         env["GRANUCOND_NUMBA_CACHE"] = str(cache)
         env.pop("NUMBA_CACHE_DIR", None)  # a NUMBA_CACHE_DIR set would be used as it is
-    cmd = [sys.executable, "-m", "granucond_fmu.cli", "run", "--no-plot", "--out", str(out)]
+    cmd = [sys.executable, "-m", "granucond_fmu.cli", "run", "--out", str(out)]
     t = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     wall = time.perf_counter() - t
