@@ -232,16 +232,21 @@ def exit_runs(n: int, patched: bool) -> dict:
 
 
 def markdown(res: dict) -> str:
-    """The figures as the Markdown of the block `fmu-step` (granucond_fmu.bench.report)."""
+    """The figures as the Markdown of the block `fmu-step` (granucond_fmu.bench.report): wall clock
+    and process CPU time per call, each with its ratio to the trivial FMU's."""
+    def us(v):
+        return f"{v:.3g} us" if v < 1000 else f"{v:.0f} us"
+
     rows = []
     for name, (what, *_) in CASES.items():
         row = [what.strip()]
         for kind in ("step", "set_step_get"):
             w, w0 = res[f"{name}_{kind}_us"], res[f"trivial_{kind}_us"]
-            row += [f"{w:.3g} us", f"{w / w0:.3g}"]
+            c, c0 = res[f"{name}_{kind}_cpu_us"], res[f"trivial_{kind}_cpu_us"]
+            row += [f"{us(w)} ({w / w0:.3g})", f"{us(c)} ({c / c0:.3g})"]
         rows.append(row)
-    text = report.table(["FMU, unchanged network", "do_step", "vs trivial", "set + do_step + get",
-                         "vs trivial"], rows)
+    text = report.table(["FMU, unchanged network", "do_step, wall (vs trivial)", "CPU (vs trivial)",
+                         "set + do_step + get, wall", "CPU"], rows)
     text += (f"\nMedians of {res['repeats']} rounds of {res['steps']} steps (the heat bed a tenth, "
              f"fast paths off a hundredth). A 500-sphere DEM bed re-solving every step (h = "
              f"{res['dynamic_comm_step_s']:.3g} s = 50 DEM steps, "
