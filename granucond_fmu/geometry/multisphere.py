@@ -1,14 +1,22 @@
 """Geometry of multisphere clumps (rigid bodies made of spheres): the mass properties of the union
 of the spheres, its principal frame, and the smallest sphere enclosing them.
 
-Mass properties of the union (overlaps counted once): the analytic sums of the spheres (mass, first
-and second moments) minus the multiply covered volume (where c >= 2 spheres cover a point, weight
-c - 1), integrated over the box holding every pairwise overlap in columns along z of section
-h x h, h = min radius / COLUMNS_PER_RADIUS (= r/160): exact chord intervals in z, the midpoint rule
-in x and y. Spheres that do not overlap are exact; overlapping ones carry the quadrature error on
-the overlaps only: two spheres r at d = 0.3 r, r, 1.5 r, 1.9 r, along z, x and a skew axis,
-against exact slices (tests/dem/test_rigid_bodies.py): mass within 6e-6, principal moments within 2e-5
-(the worst at d = 0.3 r).
+Mass properties of the union (overlaps counted once), by inclusion-exclusion:
+
+    union = sum of the spheres - sum of the pairs' lenses + (n - 1)(n - 2)/2 where n >= 3 overlap
+
+The spheres' and lenses' moments are closed forms (geometry/sphere_overlaps.py: caps cut by the
+radical plane), exact to rounding; a body whose members overlap at most in pairs (a dumbbell, any
+size ratio) takes no quadrature at all. The last term lives only where three or more spheres
+overlap and is integrated there (geometry/triple_overlaps.py: exact in z, adaptive Gauss-Legendre
+in x and Gauss-Kronrod in y, split at the outlines, intersection circles and triple points), to an
+absolute tolerance TOLERANCE per unit area in units of the largest radius: measured against
+exact slices of collinear clumps of three and four spheres to 1e-15 of the mass and the moments.
+The work depends on how many triples overlap, not on the radii's ratio.
+`mass_properties_columns`, an independent reference for the tests, integrates the multiply
+covered volume in columns along z of section h x h, h = r_min / COLUMNS_PER_RADIUS = r_min/160,
+exact chords in z, the midpoint rule in x and y: mass within 6e-6, principal moments within 2e-5
+on two spheres 0.3 r - 1.9 r apart; work ~ (r_max / r_min)^2.
 
 The bounding sphere places a body's electric node (network/build.py, as the seed) and sizes its
 insertion (geometry/insertion.py).
@@ -21,7 +29,13 @@ import math
 import numba as nb
 import numpy as np
 
-# column step of the overlap integration: h = smallest member radius / COLUMNS_PER_RADIUS
+from granucond_fmu.geometry.sphere_overlaps import lens_moments, sphere_moments
+from granucond_fmu.geometry.triple_overlaps import higher_overlap_moments
+
+# absolute tolerance of the triple-overlap quadrature, per unit length and area in units of the
+# largest radius (triple_overlaps.higher_overlap_moments)
+TOLERANCE = 1e-10
+# column step of the reference column integration: h = smallest member radius / COLUMNS_PER_RADIUS
 COLUMNS_PER_RADIUS = 160
 
 
@@ -86,10 +100,51 @@ def _overlap_moments(c, r, lo, n, h):
     return w0, w1, w2
 
 
-def mass_properties(c, r, density, columns_per_radius=COLUMNS_PER_RADIUS):
+def mass_properties(c, r, density, tol=TOLERANCE):
     """(mass [kg], centre of mass (3,) [m], inertia tensor (3, 3) [kg m^2] about it) of the union
-    of the spheres c (k, 3) [m], r (k,) [m] at one density [kg/m^3]: analytic sphere sums minus the
-    multiply covered volume integrated in columns (module docstring; exact without overlaps)."""
+    of the spheres c (k, 3) [m], r (k,) [m] at one density [kg/m^3]: the spheres' moments minus
+    their lenses' (exact) plus the triple-overlap weight's (adaptive, absolute tolerance tol in
+    units of the largest radius; module docstring)."""
+    c = np.ascontiguousarray(c, float).reshape(-1, 3)
+    r = np.ascontiguousarray(r, float).reshape(-1)
+    x0 = c.mean(0)  # moments about the members' mean: no digits lost to a far origin
+    V, S1, S2 = union_moments(c - x0, r, tol)
+    return _mass_of_moments(V, S1, S2, density, x0)
+
+
+def union_moments(c, r, tol=TOLERANCE):
+    """(V [m^3], S1 (3,) [m^4], S2 (3, 3) [m^5]) of the union of the balls c (k, 3), r (k,) [m]
+    about the origin: inclusion-exclusion to pairs, exact (sphere_overlaps), plus the weight
+    (n - 1)(n - 2)/2 where n >= 3 balls overlap (triple_overlaps.higher_overlap_moments)."""
+    V = 0.0
+    S1 = np.zeros(3)
+    S2 = np.zeros((3, 3))
+    for ck, rk in zip(c, r):
+        v, s1, s2 = sphere_moments(ck, rk)
+        V, S1, S2 = V + v, S1 + s1, S2 + s2
+    k = len(r)
+    for a in range(k):
+        for b in range(a + 1, k):
+            if np.sum((c[a] - c[b]) ** 2) < (r[a] + r[b]) ** 2:
+                v, s1, s2 = lens_moments(c[a], r[a], c[b], r[b])
+                V, S1, S2 = V - v, S1 - s1, S2 - s2
+    v, s1, s2, _, _ = higher_overlap_moments(c, r, tol)
+    return V + v, S1 + s1, S2 + s2
+
+
+def _mass_of_moments(V, S1, S2, density, x0):
+    """(mass, centre, inertia about the centre) of volume moments V, S1, S2 taken about x0."""
+    com = S1 / V
+    C = S2 / V - np.outer(com, com)  # second central moment per unit volume [m^2]
+    mass = density * V
+    inertia = mass * (np.trace(C) * np.eye(3) - C)
+    return float(mass), com + x0, inertia
+
+
+def mass_properties_columns(c, r, density, columns_per_radius=COLUMNS_PER_RADIUS):
+    """mass_properties by the column integration of the multiply covered volume (module
+    docstring, the slow reference: columns of section (r_min / columns_per_radius)^2 over the box
+    of all pairwise overlaps, work ~ (r_max / r_min)^2)."""
     c = np.ascontiguousarray(c, float).reshape(-1, 3)
     r = np.ascontiguousarray(r, float).reshape(-1)
     vol = 4.0 / 3.0 * np.pi * r ** 3
@@ -110,11 +165,7 @@ def mass_properties(c, r, density, columns_per_radius=COLUMNS_PER_RADIUS):
         n = np.ceil((hi[:2] - lo[:2]) / h).astype(np.int64)
         o0, o1, o2 = _overlap_moments(c, r, lo[:2].copy(), n, h)
         V, S1, S2 = V - o0, S1 - o1, S2 - o2
-    com = S1 / V
-    C = S2 / V - np.outer(com, com)  # second central moment per unit volume [m^2]
-    mass = density * V
-    inertia = mass * (np.trace(C) * np.eye(3) - C)
-    return float(mass), com, inertia
+    return _mass_of_moments(V, S1, S2, density, np.zeros(3))
 
 
 def principal_frame(inertia):
