@@ -11,7 +11,7 @@ size ratio) takes no quadrature at all. The last term lives only where three or 
 overlap and is integrated there (geometry/triple_overlaps.py: exact in z, adaptive Gauss-Legendre
 in x and Gauss-Kronrod in y, split at the outlines, intersection circles and triple points), to an
 absolute tolerance TOLERANCE per unit area in units of the largest radius: measured against
-exact slices of collinear clumps of three and four spheres to 1e-15 of the mass and the moments.
+exact slices of collinear clumps of three and four spheres to 4e-15 of the mass and the moments.
 The work depends on how many triples overlap, not on the radii's ratio.
 `mass_properties_columns`, an independent reference for the tests, integrates the multiply
 covered volume in columns along z of section h x h, h = r_min / COLUMNS_PER_RADIUS = r_min/160,

@@ -183,7 +183,7 @@ def test_a_1um_satellite_on_a_1mm_sphere_is_exact_and_quick(small):
 def test_collinear_clumps_match_exact_slices(z, r):
     """Spheres centred on one skew axis: the union is a solid of revolution whose slices are
     single discs (exact reference to quad's 1e-13). The quadrature's own error estimate bounds the
-    difference (units of the largest radius: volume est L^3); measured 1e-15 of the mass."""
+    difference (units of the largest radius: volume est L^3); measured 4e-15 of the mass."""
     c = np.outer(z, SKEW) + 1e-3
     r = np.asarray(r)
     t = time.perf_counter()
