@@ -21,11 +21,19 @@ exactly known, so that each piece integrated is smooth:
   absolute tolerance tol) with break points at the spheres' y extents, the y extents of the
   pairs' intersection circles, the triple points (where three surfaces meet), the crossings of
   the outlines of two overlapping spheres.
+Between two breaks of a row the chords present and the order of their ends do not change, so a
+piece whose midpoint no three chords cover is skipped, exactly.
 Only the triples of pairwise overlapping spheres and the boxes of their intersections are visited
 (a point in three balls lies in the intersection of their bounding boxes), in coordinates centred
 on those boxes and scaled by the largest radius, so the work depends on the arrangement and on
 tol, not on the radii's ratio: a triple region a thousand times smaller than the body costs what a
 large one does, and is integrated to the same absolute tolerance in units of the largest radius.
+
+The breaks grow with the overlapping pairs and triples, and the rows' work with their product: a
+clump so dense that this estimate passes ADAPTIVE_BUDGET columns (tens of spheres, hundreds of
+triples) is integrated on a grid of columns instead when that is cheaper (grid_moments: exact in
+z, the midpoint rule in x and y at step r_min/160 over the triple boxes; 2e-6 - 4e-6 of the
+weight's volume and moments on random clumps of 30 and 60 spheres against the adaptive rule).
 """
 
 from __future__ import annotations
@@ -40,6 +48,15 @@ _GL_N = 10
 _GL_T, _GL_W = np.polynomial.legendre.leggauss(_GL_N)
 GL_T = 0.5 * (_GL_T + 1.0)
 GL_W = 0.5 * _GL_W
+# the grid alternative (grid_moments), for clumps so dense that the adaptive rule's work, estimated
+# as ADAPTIVE_COLUMNS_PER_BREAK columns per y break and per sphere or pair (15 rows of
+# Gauss-Kronrod, 30 columns a piece), exceeds ADAPTIVE_BUDGET columns (a few seconds) and the
+# grid's: column step r_min / GRID_COLUMNS_PER_RADIUS; GRID_ERROR its relative error on the
+# weight's volume (measured, tests/geometry/test_multisphere.py)
+GRID_COLUMNS_PER_RADIUS = 160
+ADAPTIVE_COLUMNS_PER_BREAK = 450
+ADAPTIVE_BUDGET = 2e7
+GRID_ERROR = 1e-4
 # a row piece is split at most this deep (2^-40 of it: far below any tolerance in use)
 MAX_DEPTH = 40
 
@@ -209,7 +226,8 @@ def _row_breaks(py, c, r, pa, pb, ranges):
 def row_moments(py, c, r, pa, pb, boxes, tol):
     """(6,) row moments int (L0, x L0, x^2 L0, L1, x L1, L2) dx at y = py of the weight's column
     integrals (column_weight), over the x ranges of the triple boxes (B, 2, 3: lo, hi) that the row
-    crosses, split at _row_breaks; and the number of columns evaluated."""
+    crosses, split at _row_breaks, on the pieces that three chords cover; and the number of
+    columns evaluated."""
     acc = np.zeros(6)
     ranges = _row_ranges(py, boxes)
     # the spheres the row crosses (the others cover none of its columns)
@@ -228,9 +246,45 @@ def row_moments(py, c, r, pa, pb, boxes, tol):
         xm = 0.5 * (x0 + x1)
         while j < ranges.shape[0] and ranges[j, 1] < xm:
             j += 1
-        if x1 > x0 and j < ranges.shape[0] and ranges[j, 0] <= xm:
+        if not (x1 > x0 and j < ranges.shape[0] and ranges[j, 0] <= xm):
+            continue
+        # between two breaks the chords present and the order of their ends are fixed, so
+        # the weight's pattern along z is too: no triple cover at the midpoint, none on the piece
+        cols += 1
+        if column_weight(xm, py, ca, ra, ev, sg)[0] > 0.0:
             cols += _piece(x0, x1, py, ca, ra, tol, ev, sg, acc)
     return acc, cols
+
+
+@nb.njit(cache=True)
+def grid_moments(c, r, lo, n, h):
+    """The 10 moments (V, Sx, Sy, Sz, Sxx, Syy, Szz, Sxy, Sxz, Syz) of the weight over columns of
+    section h x h centred on lo (2,) + (i + 1/2) h, n (2,) columns: exact in z (column_weight),
+    the midpoint rule in x and y (plus the h^2/12 of a column's spread in x and y), and the
+    number of columns."""
+    k = c.shape[0]
+    ev = np.empty(2 * k)
+    sg = np.empty(2 * k)
+    out = np.zeros(10)
+    a2 = h * h
+    for a in range(n[0]):
+        px = lo[0] + (a + 0.5) * h
+        for b in range(n[1]):
+            py = lo[1] + (b + 0.5) * h
+            L0, L1, L2 = column_weight(px, py, c, r, ev, sg)
+            if L0 == 0.0:
+                continue
+            out[0] += a2 * L0
+            out[1] += a2 * px * L0
+            out[2] += a2 * py * L0
+            out[3] += a2 * L1
+            out[4] += a2 * (px * px + a2 / 12.0) * L0
+            out[5] += a2 * (py * py + a2 / 12.0) * L0
+            out[6] += a2 * L2
+            out[7] += a2 * px * py * L0
+            out[8] += a2 * px * L1
+            out[9] += a2 * py * L1
+    return out, n[0] * n[1]
 
 
 def overlap_structure(c, r):
@@ -307,8 +361,6 @@ def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
     triples, boxes, keep, _ = overlap_structure(c, r)
     if not triples:
         return 0.0, np.zeros(3), np.zeros((3, 3)), 0.0, 0
-    from scipy.integrate import quad_vec
-
     L = float(r.max())
     x0 = 0.5 * (boxes[:, 0].min(0) + boxes[:, 1].max(0))
     cs = (c[keep] - x0) / L
@@ -322,6 +374,31 @@ def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
     ylo, yhi = float(bx[:, 0, 1].min()), float(bx[:, 1, 1].max())
     ys = _y_breaks(cs, rs, tri, over)
     ys = np.unique(ys[(ys > ylo) & (ys < yhi)])
+    area = float(np.prod(bx[:, 1, :2] - bx[:, 0, :2], axis=1).sum())
+    h = float(rs.min()) / GRID_COLUMNS_PER_RADIUS
+    span = bx[:, 1, :2].max(0) - bx[:, 0, :2].min(0)
+    adaptive = ADAPTIVE_COLUMNS_PER_BREAK * len(ys) * (len(rs) + len(pa))  # its work, estimated
+    if adaptive > ADAPTIVE_BUDGET and np.prod(span) / h ** 2 < adaptive:
+        res, cols = grid_moments(cs, rs, bx[:, 0, :2].min(0), np.ceil(span / h).astype(np.int64), h)
+        err = GRID_ERROR * abs(res[0])
+    else:
+        res, err, cols = _adaptive(cs, rs, pa, pb, bx, ys, tol, limit)
+        err += tol * area
+    V = res[0] * L ** 3
+    s1 = res[1:4] * L ** 4
+    s2 = np.array([[res[4], res[7], res[8]], [res[7], res[5], res[9]], [res[8], res[9], res[6]]])
+    s2 = s2 * L ** 5
+    # back to the caller's origin: p = x0 + L p'
+    S1 = s1 + V * x0
+    S2 = s2 + np.outer(x0, s1) + np.outer(s1, x0) + V * np.outer(x0, x0)
+    return V, S1, S2, float(err), cols
+
+
+def _adaptive(cs, rs, pa, pb, bx, ys, tol, limit):
+    """The 10 moments of the weight by rows (row_moments) integrated over y by quad_vec with the
+    break points ys; its error estimate and the number of columns."""
+    from scipy.integrate import quad_vec
+
     columns = [0]
 
     def f(y):
@@ -331,14 +408,7 @@ def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
         return np.array([m[0], m[1], y * m[0], m[3], m[2], y * y * m[0], m[5], y * m[1], m[4],
                          y * m[3]])
 
-    res, err = quad_vec(f, ylo, yhi, epsabs=tol, epsrel=0.0, norm="max", limit=limit,
-                        quadrature="gk15", points=list(ys) or None)
-    area = float(np.prod(bx[:, 1, :2] - bx[:, 0, :2], axis=1).sum())
-    V = res[0] * L ** 3
-    s1 = res[1:4] * L ** 4
-    s2 = np.array([[res[4], res[7], res[8]], [res[7], res[5], res[9]], [res[8], res[9], res[6]]])
-    s2 = s2 * L ** 5
-    # back to the caller's origin: p = x0 + L p'
-    S1 = s1 + V * x0
-    S2 = s2 + np.outer(x0, s1) + np.outer(s1, x0) + V * np.outer(x0, x0)
-    return V, S1, S2, float(err + tol * area), columns[0]
+    res, err = quad_vec(f, float(bx[:, 0, 1].min()), float(bx[:, 1, 1].max()), epsabs=tol,
+                        epsrel=0.0, norm="max", limit=limit, quadrature="gk15",
+                        points=list(ys) or None)
+    return res, err, columns[0]

@@ -296,3 +296,40 @@ def test_templates_agree_with_the_column_integration(name):
     np.testing.assert_allclose(com, com0, rtol=0, atol=1e-5 * r.max())
     np.testing.assert_allclose(principal_frame(inertia)[0], principal_frame(inertia0)[0],
                                rtol=3e-5)
+
+
+def _dense_clump(k=30, seed=5):
+    """k spheres of 0.3-0.7 mm with centres in a 2 mm cube: 181 overlapping triples for k = 30."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1e-3, 1e-3, (k, 3)), rng.uniform(0.3e-3, 0.7e-3, k)
+
+
+def test_a_dense_clump_is_integrated_in_seconds():
+    """30 spheres, 181 overlapping triples: past the adaptive budget the weight is integrated on
+    columns (measured 1 s; the adaptive rows took 10 s); the union agrees with the column
+    integration of the whole union to that one's stated error (mass 1e-5, moments 3e-5)."""
+    c, r = _dense_clump()
+    t = time.perf_counter()
+    m, com, inertia = mass_properties(c, r, RHO)
+    assert time.perf_counter() - t < 15.0  # 1 s measured at load 7 on 2 cores
+    m0, com0, inertia0 = mass_properties_columns(c, r, RHO)
+    assert abs(m / m0 - 1) < 1e-5
+    np.testing.assert_allclose(com, com0, rtol=0, atol=1e-5 * r.max())
+    np.testing.assert_allclose(principal_frame(inertia)[0], principal_frame(inertia0)[0],
+                               rtol=3e-5)
+
+
+@pytest.mark.slow
+def test_the_grid_of_a_dense_clump_agrees_with_the_adaptive_rule(monkeypatch):
+    """The grid's weight moments against the adaptive rule's (forced; 10 s) on the dense clump:
+    within GRID_ERROR of the weight's volume (measured 4e-6)."""
+    from granucond_fmu.geometry import triple_overlaps
+
+    c, r = _dense_clump()
+    V, S1, S2, est, _ = higher_overlap_moments(c, r)
+    assert est == pytest.approx(triple_overlaps.GRID_ERROR * V / r.max() ** 3)  # the grid's
+    monkeypatch.setattr(triple_overlaps, "ADAPTIVE_BUDGET", math.inf)
+    Va, S1a, S2a, esta, _ = higher_overlap_moments(c, r)
+    assert esta < 1e-7  # the adaptive rule's own estimate, in units of r_max^3
+    assert abs(V / Va - 1) < triple_overlaps.GRID_ERROR
+    np.testing.assert_allclose(S2, S2a, rtol=0, atol=triple_overlaps.GRID_ERROR * np.abs(S2a).max())
