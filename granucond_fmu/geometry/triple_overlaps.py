@@ -33,7 +33,11 @@ The breaks grow with the overlapping pairs and triples, and the rows' work with 
 clump so dense that this estimate passes ADAPTIVE_BUDGET columns (tens of spheres, hundreds of
 triples) is integrated on a grid of columns instead when that is cheaper (grid_moments: exact in
 z, the midpoint rule in x and y at step r_min/160 over the triple boxes; 2e-6 - 4e-6 of the
-weight's volume and moments on random clumps of 30 and 60 spheres against the adaptive rule).
+weight's volume and moments on random clumps of 30 and 60 spheres against the adaptive rule, 7e-5
+on the small triple region of three spheres). Members smaller than GRID_SMALLEST of the largest
+stay with the adaptive rows there: the grid takes W(n_big), the n_big members of the others, and
+the rows take W(n) - W(n_big) inside the small members' own boxes, so a tiny member costs what it
+costs alone.
 """
 
 from __future__ import annotations
@@ -51,30 +55,34 @@ GL_W = 0.5 * _GL_W
 # the grid alternative (grid_moments), for clumps so dense that the adaptive rule's work, estimated
 # as ADAPTIVE_COLUMNS_PER_BREAK columns per y break and per sphere or pair (15 rows of
 # Gauss-Kronrod, 30 columns a piece), exceeds ADAPTIVE_BUDGET columns (a few seconds) and the
-# grid's: column step r_min / GRID_COLUMNS_PER_RADIUS; GRID_ERROR its relative error on the
-# weight's volume (measured, tests/geometry/test_multisphere.py)
+# grid's: column step r_min / GRID_COLUMNS_PER_RADIUS; GRID_ERROR bounds its relative error on the
+# weight's moments (measured 2e-6 - 4e-6 on clumps of 30 and 60 spheres, 7e-5 on the small triple
+# region of three spheres, tests/geometry/test_multisphere.py)
 GRID_COLUMNS_PER_RADIUS = 160
 ADAPTIVE_COLUMNS_PER_BREAK = 450
 ADAPTIVE_BUDGET = 2e7
-GRID_ERROR = 1e-4
+# members smaller than this fraction of the largest stay with the adaptive rows in a dense clump
+GRID_SMALLEST = 0.1
+GRID_ERROR = 1e-3
 # a row piece is split at most this deep (2^-40 of it: far below any tolerance in use)
 MAX_DEPTH = 40
 
 
 @nb.njit(cache=True)
-def column_weight(px, py, c, r, ev, sg):
+def column_weight(px, py, c, r, big, ev, sg):
     """(int w dz, int w z dz, int w z^2 dz) along the column (px, py) through the spheres c (k, 3),
-    r (k,) (units of the caller), w = (n - 1)(n - 2) / 2 where n chords cover z; ev, sg (2k,)
-    are scratch arrays."""
+    r (k,) (units of the caller), w = W(n) - W(n_big), W(n) = (n - 1)(n - 2) / 2 for n >= 3 and 0
+    below, where n chords cover z, n_big of them of spheres with big = 1 (k,) (all big = 0: the
+    weight W(n) itself); ev, sg (2k,) are scratch arrays."""
     m = 0
     for s in range(c.shape[0]):
         q = r[s] * r[s] - (px - c[s, 0]) ** 2 - (py - c[s, 1]) ** 2
         if q > 0.0:
             half = math.sqrt(q)
             ev[m] = c[s, 2] - half
-            sg[m] = 1.0
+            sg[m] = 1.0 + big[s]  # |sg| = 2: a big sphere's chord
             ev[m + 1] = c[s, 2] + half
-            sg[m + 1] = -1.0
+            sg[m + 1] = -1.0 - big[s]
             m += 2
     if m < 6:
         return 0.0, 0.0, 0.0
@@ -88,13 +96,18 @@ def column_weight(px, py, c, r, ev, sg):
         ev[j + 1] = e
         sg[j + 1] = g
     n = 0.0
+    nb_ = 0.0
     L0 = 0.0
     L1 = 0.0
     L2 = 0.0
     for i in range(m - 1):
-        n += sg[i]
+        n += 1.0 if sg[i] > 0 else -1.0
+        if abs(sg[i]) == 2.0:
+            nb_ += 1.0 if sg[i] > 0 else -1.0
         if n >= 3.0:
             w = 0.5 * (n - 1.0) * (n - 2.0)
+            if nb_ >= 3.0:
+                w -= 0.5 * (nb_ - 1.0) * (nb_ - 2.0)
             z0 = ev[i]
             z1 = ev[i + 1]
             dz = z1 - z0
@@ -105,7 +118,7 @@ def column_weight(px, py, c, r, ev, sg):
 
 
 @nb.njit(cache=True)
-def _piece_sum(x0, x1, t0, t1, py, c, r, ev, sg, out):
+def _piece_sum(x0, x1, t0, t1, py, c, r, big, ev, sg, out):
     """Adds the 10-point Gauss-Legendre sums over t in [t0, t1] of the row moments (int L0, x L0,
     x^2 L0, L1, x L1, L2 dx) on the piece [x0, x1] mapped by x = x0 + (x1 - x0)(3t^2 - 2t^3)."""
     for i in range(out.shape[0]):
@@ -114,7 +127,7 @@ def _piece_sum(x0, x1, t0, t1, py, c, r, ev, sg, out):
         t = t0 + (t1 - t0) * GL_T[q]
         x = x0 + (x1 - x0) * t * t * (3.0 - 2.0 * t)
         w = (t1 - t0) * GL_W[q] * (x1 - x0) * 6.0 * t * (1.0 - t)
-        L0, L1, L2 = column_weight(x, py, c, r, ev, sg)
+        L0, L1, L2 = column_weight(x, py, c, r, big, ev, sg)
         out[0] += w * L0
         out[1] += w * x * L0
         out[2] += w * x * x * L0
@@ -124,7 +137,7 @@ def _piece_sum(x0, x1, t0, t1, py, c, r, ev, sg, out):
 
 
 @nb.njit(cache=True)
-def _piece(x0, x1, py, c, r, tol, ev, sg, acc):
+def _piece(x0, x1, py, c, r, big, tol, ev, sg, acc):
     """Adds the row moments over [x0, x1] to acc (6,), adaptive: a t-interval is accepted when its
     10-point sum and the sum of its halves agree to tol * (its x length); returns the number of
     columns evaluated."""
@@ -135,15 +148,15 @@ def _piece(x0, x1, py, c, r, tol, ev, sg, acc):
     left = np.empty(6)
     right = np.empty(6)
     st0[0], st1[0], sd[0] = 0.0, 1.0, 0
-    _piece_sum(x0, x1, 0.0, 1.0, py, c, r, ev, sg, sw[0])
+    _piece_sum(x0, x1, 0.0, 1.0, py, c, r, big, ev, sg, sw[0])
     top = 1
     cols = GL_T.shape[0]
     while top > 0:
         top -= 1
         t0, t1, depth = st0[top], st1[top], sd[top]
         tm = 0.5 * (t0 + t1)
-        _piece_sum(x0, x1, t0, tm, py, c, r, ev, sg, left)
-        _piece_sum(x0, x1, tm, t1, py, c, r, ev, sg, right)
+        _piece_sum(x0, x1, t0, tm, py, c, r, big, ev, sg, left)
+        _piece_sum(x0, x1, tm, t1, py, c, r, big, ev, sg, right)
         cols += 2 * GL_T.shape[0]
         span = (x1 - x0) * (t1 * t1 * (3.0 - 2.0 * t1) - t0 * t0 * (3.0 - 2.0 * t0))
         err = 0.0
@@ -223,7 +236,7 @@ def _row_breaks(py, c, r, pa, pb, ranges):
 
 
 @nb.njit(cache=True)
-def row_moments(py, c, r, pa, pb, boxes, tol):
+def row_moments(py, c, r, big, pa, pb, boxes, tol):
     """(6,) row moments int (L0, x L0, x^2 L0, L1, x L1, L2) dx at y = py of the weight's column
     integrals (column_weight), over the x ranges of the triple boxes (B, 2, 3: lo, hi) that the row
     crosses, split at _row_breaks, on the pieces that three chords cover; and the number of
@@ -236,6 +249,7 @@ def row_moments(py, c, r, pa, pb, boxes, tol):
         return acc, 0
     ca = c[act]
     ra = r[act]
+    ba = big[act]
     ev = np.empty(2 * act.shape[0])
     sg = np.empty(2 * act.shape[0])
     pts = _row_breaks(py, c, r, pa, pb, ranges)
@@ -251,13 +265,13 @@ def row_moments(py, c, r, pa, pb, boxes, tol):
         # between two breaks the chords present and the order of their ends are fixed, so
         # the weight's pattern along z is too: no triple cover at the midpoint, none on the piece
         cols += 1
-        if column_weight(xm, py, ca, ra, ev, sg)[0] > 0.0:
-            cols += _piece(x0, x1, py, ca, ra, tol, ev, sg, acc)
+        if column_weight(xm, py, ca, ra, ba, ev, sg)[0] > 0.0:
+            cols += _piece(x0, x1, py, ca, ra, ba, tol, ev, sg, acc)
     return acc, cols
 
 
 @nb.njit(cache=True)
-def grid_moments(c, r, lo, n, h):
+def grid_moments(c, r, big, lo, n, h):
     """The 10 moments (V, Sx, Sy, Sz, Sxx, Syy, Szz, Sxy, Sxz, Syz) of the weight over columns of
     section h x h centred on lo (2,) + (i + 1/2) h, n (2,) columns: exact in z (column_weight),
     the midpoint rule in x and y (plus the h^2/12 of a column's spread in x and y), and the
@@ -271,7 +285,7 @@ def grid_moments(c, r, lo, n, h):
         px = lo[0] + (a + 0.5) * h
         for b in range(n[1]):
             py = lo[1] + (b + 0.5) * h
-            L0, L1, L2 = column_weight(px, py, c, r, ev, sg)
+            L0, L1, L2 = column_weight(px, py, c, r, big, ev, sg)
             if L0 == 0.0:
                 continue
             out[0] += a2 * L0
@@ -374,15 +388,10 @@ def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
     ylo, yhi = float(bx[:, 0, 1].min()), float(bx[:, 1, 1].max())
     ys = _y_breaks(cs, rs, tri, over)
     ys = np.unique(ys[(ys > ylo) & (ys < yhi)])
-    area = float(np.prod(bx[:, 1, :2] - bx[:, 0, :2], axis=1).sum())
-    h = float(rs.min()) / GRID_COLUMNS_PER_RADIUS
-    span = bx[:, 1, :2].max(0) - bx[:, 0, :2].min(0)
-    adaptive = ADAPTIVE_COLUMNS_PER_BREAK * len(ys) * (len(rs) + len(pa))  # its work, estimated
-    if adaptive > ADAPTIVE_BUDGET and np.prod(span) / h ** 2 < adaptive:
-        res, cols = grid_moments(cs, rs, bx[:, 0, :2].min(0), np.ceil(span / h).astype(np.int64), h)
-        err = GRID_ERROR * abs(res[0])
-    else:
-        res, err, cols = _adaptive(cs, rs, pa, pb, bx, ys, tol, limit)
+    res, err, cols = _dense(cs, rs, pa, pb, bx, tri, ys, tol, limit)
+    if res is None:
+        area = float(np.prod(bx[:, 1, :2] - bx[:, 0, :2], axis=1).sum())
+        res, err, cols = _adaptive(cs, rs, np.zeros(len(rs)), pa, pb, bx, ys, tol, limit)
         err += tol * area
     V = res[0] * L ** 3
     s1 = res[1:4] * L ** 4
@@ -394,15 +403,45 @@ def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
     return V, S1, S2, float(err), cols
 
 
-def _adaptive(cs, rs, pa, pb, bx, ys, tol, limit):
-    """The 10 moments of the weight by rows (row_moments) integrated over y by quad_vec with the
-    break points ys; its error estimate and the number of columns."""
+def _dense(cs, rs, pa, pb, bx, tri, ys, tol, limit):
+    """(10 moments, error estimate, columns) of a clump so dense that the adaptive rows' work
+    would pass ADAPTIVE_BUDGET, when a grid is cheaper: the spheres of radius >= GRID_SMALLEST
+    times the largest on a grid (grid_moments, step r_min / GRID_COLUMNS_PER_RADIUS among them),
+    the smaller ones' share W(n) - W(n_big) by the adaptive rows within their own boxes (so a
+    tiny member costs what it costs alone); (None, None, None) when the adaptive rule is taken."""
+    adaptive = ADAPTIVE_COLUMNS_PER_BREAK * len(ys) * (len(rs) + len(pa))  # its work, estimated
+    bigm = rs >= GRID_SMALLEST * rs.max()
+    tb = np.array([bigm[list(t)].all() for t in tri])
+    if adaptive <= ADAPTIVE_BUDGET or not tb.any():
+        return None, None, None
+    h = float(rs[bigm].min()) / GRID_COLUMNS_PER_RADIUS
+    lo, span = bx[tb, 0, :2].min(0), bx[tb, 1, :2].max(0) - bx[tb, 0, :2].min(0)
+    if np.prod(span) / h ** 2 >= adaptive:
+        return None, None, None
+    res, cols = grid_moments(cs[bigm], rs[bigm], np.zeros(int(bigm.sum())), lo,
+                             np.ceil(span / h).astype(np.int64), h)
+    err = GRID_ERROR * abs(res[0])
+    small = np.flatnonzero(~bigm)
+    if len(small):
+        sb = np.stack([cs[small] - rs[small, None], cs[small] + rs[small, None]], axis=1)
+        ins = np.any((ys[:, None] > sb[None, :, 0, 1]) & (ys[:, None] < sb[None, :, 1, 1]), axis=1)
+        res2, err2, cols2 = _adaptive(cs, rs, bigm * 1.0, pa, pb, sb, ys[ins], tol, limit)
+        res = res + res2
+        err += err2 + tol * float(np.prod(sb[:, 1, :2] - sb[:, 0, :2], axis=1).sum())
+        cols += cols2
+    return res, err, cols
+
+
+def _adaptive(cs, rs, big, pa, pb, bx, ys, tol, limit):
+    """The 10 moments of the weight (column_weight with big) by rows (row_moments) over the boxes
+    bx, integrated over y by quad_vec with the break points ys; its error estimate and the number
+    of columns."""
     from scipy.integrate import quad_vec
 
     columns = [0]
 
     def f(y):
-        m, cols = row_moments(y, cs, rs, pa, pb, bx, tol)
+        m, cols = row_moments(y, cs, rs, big, pa, pb, bx, tol)
         columns[0] += cols
         # V, Sx, Sy, Sz, Sxx, Syy, Szz, Sxy, Sxz, Syz
         return np.array([m[0], m[1], y * m[0], m[3], m[2], y * y * m[0], m[5], y * m[1], m[4],

@@ -319,10 +319,26 @@ def test_a_dense_clump_is_integrated_in_seconds():
                                rtol=3e-5)
 
 
+def test_a_dense_clump_with_a_1um_member_is_integrated_in_seconds():
+    """The dense clump and a 1 um member where three of its spheres overlap: the grid takes the
+    30, the rows the member's share (the adaptive rows alone took 18 s, a grid at 1 um / 160
+    would need 1e14 columns). The member lies inside the union, so the body is unchanged: the
+    same grid for the 30, and the member's sphere, lens and triple terms cancel to rounding."""
+    c, r = _dense_clump()
+    inside = np.sum((c[None] - c[:, None]) ** 2, axis=2) < (r[None] ** 2)  # [i, s]: c_i in s
+    p = c[np.flatnonzero(inside.sum(1) >= 3)[0]]  # a centre that three spheres cover
+    t = time.perf_counter()
+    m1, _, _ = mass_properties(np.vstack([c, p]), np.r_[r, 1e-6], RHO)
+    assert time.perf_counter() - t < 15.0  # 1 s measured at load 7
+    m0, _, _ = mass_properties(c, r, RHO)
+    # the member's terms (1e-18 m^3) against a union of 1e-8 m^3: rounding of the union's sums
+    assert abs(m1 / m0 - 1) < 1e-14
+
+
 @pytest.mark.slow
 def test_the_grid_of_a_dense_clump_agrees_with_the_adaptive_rule(monkeypatch):
     """The grid's weight moments against the adaptive rule's (forced; 10 s) on the dense clump:
-    within GRID_ERROR of the weight's volume (measured 4e-6)."""
+    within GRID_ERROR of the weight's moments (measured 4e-6)."""
     from granucond_fmu.geometry import triple_overlaps
 
     c, r = _dense_clump()
@@ -332,4 +348,27 @@ def test_the_grid_of_a_dense_clump_agrees_with_the_adaptive_rule(monkeypatch):
     Va, S1a, S2a, esta, _ = higher_overlap_moments(c, r)
     assert esta < 1e-7  # the adaptive rule's own estimate, in units of r_max^3
     assert abs(V / Va - 1) < triple_overlaps.GRID_ERROR
+    np.testing.assert_allclose(S2, S2a, rtol=0, atol=triple_overlaps.GRID_ERROR * np.abs(S2a).max())
+
+
+def test_a_small_member_of_a_dense_clump_keeps_the_adaptive_rule(monkeypatch):
+    """Forced onto the grid (budget 0), the triangle's three spheres go on the grid and a member
+    of 0.05 r at the centre of their triple region stays with the adaptive rows: its share, W(4)
+    - W(3) = 2 times its volume, over the grid's result for the three alone (the same grid: the
+    same boxes), to the rows' tolerance; the whole within the grid's error (measured 7e-5 of the
+    triple term) of the adaptive rule's."""
+    from granucond_fmu.geometry import triple_overlaps
+
+    tri, rt = _triangle(0.6e-3, R0)
+    c = np.vstack([tri, tri.mean(0)])
+    r = np.r_[rt, 0.05 * R0]
+    share = 2 * 4 / 3 * math.pi * (0.05 * R0) ** 3
+    Va, S1a, S2a, _, _ = higher_overlap_moments(c, r)
+    V3 = higher_overlap_moments(tri, rt)[0]
+    assert Va - V3 == pytest.approx(share, rel=1e-9)  # tol 1e-10 R0^3 over a share of 1e-3 R0^3
+    monkeypatch.setattr(triple_overlaps, "ADAPTIVE_BUDGET", 0.0)
+    V, S1, S2, est, _ = higher_overlap_moments(c, r)
+    Vg3 = higher_overlap_moments(tri, rt)[0]
+    assert V - Vg3 == pytest.approx(share, rel=1e-9)
+    assert abs(V - Va) < triple_overlaps.GRID_ERROR * V3
     np.testing.assert_allclose(S2, S2a, rtol=0, atol=triple_overlaps.GRID_ERROR * np.abs(S2a).max())
