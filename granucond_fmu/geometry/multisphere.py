@@ -14,7 +14,8 @@ absolute tolerance TOLERANCE per unit area in units of the largest radius: measu
 exact slices of collinear clumps of three and four spheres to 4e-15 of the mass and the moments.
 The work depends on how many triples overlap, not on the radii's ratio; a clump so dense that the
 adaptive rows would take more than a few seconds is integrated on a grid of columns instead
-(triple_overlaps.grid_moments, 2e-6 - 4e-6 of the triple term).
+(triple_overlaps.grid_moments, 2e-6 - 7e-5 of the triple term), its small members still by
+the adaptive rows.
 `mass_properties_columns`, an independent reference for the tests, integrates the multiply
 covered volume in columns along z of section h x h, h = r_min / COLUMNS_PER_RADIUS = r_min/160,
 exact chords in z, the midpoint rule in x and y: mass within 6e-6, principal moments within 2e-5
