@@ -35,9 +35,9 @@ triples) is integrated on a grid of columns instead when that is cheaper (grid_m
 z, the midpoint rule in x and y at step r_min/160 over the triple boxes; 2e-6 - 4e-6 of the
 weight's volume and moments on random clumps of 30 and 60 spheres against the adaptive rule, 7e-5
 on the small triple region of three spheres). Members smaller than GRID_SMALLEST of the largest
-stay with the adaptive rows there: the grid takes W(n_big), the n_big members of the others, and
-the rows take W(n) - W(n_big) inside the small members' own boxes, so a tiny member costs what it
-costs alone.
+stay with the adaptive rows there: the grid takes W(n_big), n_big counting the larger members
+only, and the rows take W(n) - W(n_big) inside the small members' own boxes, so a tiny member
+costs what it costs alone.
 """
 
 from __future__ import annotations
@@ -367,9 +367,9 @@ def _y_breaks(c, r, triples, over):
 def higher_overlap_moments(c, r, tol=1e-10, limit=4000):
     """(V [m^3], S1 (3,) [m^4], S2 (3, 3) [m^5], error estimate, columns evaluated) of the weight
     (n - 1)(n - 2) / 2 over the spheres c (k, 3), r (k,) [m] (module docstring); the error estimate
-    bounds each moment's error in units of L^3, L^4, L^5 (L the largest radius) by quad_vec's
-    estimate plus the rows' tolerance times the boxes' area; tol is per unit length and area in
-    those units."""
+    is in units of L^3, L^4, L^5 (L the largest radius): quad_vec's estimate plus the rows'
+    tolerance times the boxes' area (tol per unit length and area in those units), plus on the
+    grid of a dense clump GRID_ERROR of its volume."""
     c = np.asarray(c, float).reshape(-1, 3)
     r = np.asarray(r, float).reshape(-1)
     triples, boxes, keep, _ = overlap_structure(c, r)
