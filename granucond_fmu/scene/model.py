@@ -455,12 +455,8 @@ class Scene:
                                 table=tab, index=None, key="particle_group", value=[])
             for name in c.particle_group:
                 self._need_material(name, names, tab, None, "particle_group")
-            made_of = sorted(set(np.asarray(self.particles.material, dtype=object).tolist()))
-            if made_of and not set(made_of) & set(c.particle_group):
-                raise self._err(f"[{tab}] particle_group = {c.particle_group}: no sphere is made "
-                                f"of these materials (the spheres are {', '.join(made_of)}), so "
-                                "no current can flow through the bed", table=tab, index=None,
-                                key="particle_group", value=c.particle_group)
+            # (a group no sphere is made of is a bed that does not conduct, as a mixture sweep's
+            # phi = 0 is: an open bed, not an error)
         if not 0.0 < c.hypre_convergence_tolerance < 1.0:
             raise self._err(f"[{tab}] hypre_convergence_tolerance must lie in (0, 1) (an error "
                             f"estimate relative to the voltage span), got "

@@ -560,12 +560,14 @@ def test_empty_particle_group_is_refused_at_its_key_not_blamed_on_an_electrode(t
     assert "floor" not in str(e) and e.key == "particle_group"
 
 
-def test_particle_group_of_materials_no_sphere_is_made_of_is_refused(tmp_path):
+def test_particle_group_of_materials_no_sphere_is_made_of_is_an_insulating_bed(tmp_path):
+    """Not an error: a mixture sweep at phi = 0 has no sphere of the conducting material
+    (examples/percolation); the scene loads and its bed is open."""
     text = edit('meshes = ["floor", "lid"]', 'meshes = ["floor", "lid"]\nparticle_group = '
                 '["brass"]') + '\n[[material]]\nname = "brass"\nspecificElectricalResistance = ' \
                                '7e-8\n'
-    raises_at(write_files(tmp_path, text), "particle_group = ['brass']: no sphere is made of",
-              "the spheres are copper", line=line_no(text, "particle_group"))
+    sc = load_scene(write_files(tmp_path, text))
+    assert sc.conductivity.particle_group == ["brass"]
 
 
 @pytest.mark.parametrize("kind, where", [("directory", "is a directory"),
