@@ -4,6 +4,7 @@
     granucond fmu build [-o PATH]                         # of the built-in default scene
     python -m fmu_src.build [--scene FILE] [-o PATH]      # the same without the CLI
     python fmu_src/build.py [--scene FILE] [-o PATH]      # (in a checkout) the same
+    granucond fmu build --fmi 3 [--scene FILE] [-o PATH]  # GranuCond3.fmu, FMI 3.0 (build3.py)
 
 An FMU's variables are fixed at build time, and GranuCond's depend on the scene (one input and one
 output per electrode mesh, a k-by-k port conductance matrix): the FMU is built for one scene's
@@ -15,9 +16,10 @@ file that can be mailed. The parameter `scene_file` starts empty, which means th
 (that copy, or the built-in default scene); at initialization the slave checks that the scene it
 is given has the same electrodes, of the same kinds.
 
-Steps: (1) the variable table of the scene (`variable_table`) is written as JSON beside the slave;
-(2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package `granucond_fmu`, the
-table, `requirements.txt` and the scene's copy as project files; (3) `_finish_archive` rewrites
+Steps: (1) `stage`: the variable table of the scene (`variable_table`) is written as JSON beside
+the slave; (2) pythonfmu builds the FMU from `granucond_bed_slave.py`, with the package
+`granucond_fmu`, the slaves' shared `granucond_bed_core.py`, the table, `requirements.txt` and the
+scene's copy as project files; (3) `_finish_archive` rewrites
 that archive once: GranuCond's patched pythonfmu binary (fmu_src/wrapper: no heap corruption at
 exit, logged errors returned as fmi2Error; `export_library`) in binaries/linux64 as
 <model>_pythonfmu.so, and the loader (`loader_library`: <model>.so, no Python symbols) that
@@ -55,6 +57,7 @@ from fmu_src import documentation, modeldescription  # noqa: E402
 HERE = Path(__file__).resolve().parent  # fmu_src/: in a checkout or in site-packages
 PACKAGE = Path(granucond_fmu.__file__).resolve().parent
 SLAVE = HERE / "granucond_bed_slave.py"
+CORE = HERE / "granucond_bed_core.py"  # BedCore, shared by the FMI 2.0 and 3.0 slaves
 LAYOUT_NAME = "granucond_bed_layout.json"
 REQUIREMENTS = ["numpy>=1.26", "scipy>=1.11", "numba>=0.59", "pyamg>=5.0", "psutil>=5.9"]
 MODEL_NAME = "GranuCond"
@@ -371,45 +374,33 @@ def _finish_archive(fmu: Path, table: dict, patched: bool = True) -> str:
 
 
 def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
-          cross_check=None) -> Path:
+          cross_check=None, fmi: int = 2) -> Path:
     """Build the FMU for the scene at scene_path (None: the built-in default scene); returns its
     path. A scene file is bundled with every file it names (scene.files.bundle_scene) in
     resources/scene/, and scene_file's start value, empty, means that copy: the FMU needs
     nothing outside itself. patched_wrapper=False keeps pythonfmu's stock binary (to measure
     what it does); cross_check=DIR also writes it into DIR in the FMI cross-check layout and
-    validates that (fmu_src/cross_check.py)."""
+    validates that (fmu_src/cross_check.py). fmi=3: GranuCond3.fmu, the FMI 3.0 FMU of the
+    same scene (fmu_src/build3.py, pythonfmu3)."""
+    if fmi == 3:
+        from fmu_src import build3
+
+        if cross_check:
+            from granucond_fmu.errors import GranuCondError
+
+            raise GranuCondError("--cross-check is for the FMI 2.0 FMU (fmus/2.0/cs/...): "
+                                 "build the FMI 3.0 one without it")
+        return build3.build3(output, scene_path)
+    if fmi != 2:
+        from granucond_fmu.errors import GranuCondError
+
+        raise GranuCondError(f"--fmi {fmi!r}: give 2 (FMI 2.0, the default) or 3 (FMI 3.0)")
     from pythonfmu import FmuBuilder
 
-    from granucond_fmu.gallery import default_scene
-    from granucond_fmu.scene import load_scene
-    from granucond_fmu.scene.files import bundle_scene
-
-    scene = load_scene(scene_path) if scene_path else default_scene()
-    scene.require_electrodes()  # an FMU's ports are its electrodes (meshes = [] is a cell)
-    output = Path(output) if output else Path.cwd() / f"{MODEL_NAME}.fmu"
-    if output.suffix != ".fmu":
-        output = output / f"{MODEL_NAME}.fmu"
-    output.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="granucond_fmu_build_") as tmp:
-        tmp = Path(tmp)
-        bundled = None
-        project = []
-        if scene_path:
-            copy = bundle_scene(scene_path, tmp / SCENE_FOLDER)
-            bundled = f"{SCENE_FOLDER}/{copy.name}"
-            project.append(tmp / SCENE_FOLDER)
-        table = variable_table(scene, "", bundled)
-        src = tmp / "src"
-        src.mkdir()
-        shutil.copy2(SLAVE, src / SLAVE.name)
-        pkg = tmp / "granucond_fmu"
-        shutil.copytree(PACKAGE, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc",
-                                                                     "*.nbi", "*.nbc"))
-        (tmp / LAYOUT_NAME).write_text(json.dumps(table, indent=1))
-        (tmp / "requirements.txt").write_text("\n".join(REQUIREMENTS) + "\n")
+        scene, table, project, output = stage(tmp, scene_path, output, MODEL_NAME, SLAVE)
         built = FmuBuilder.build_FMU(
-            src / SLAVE.name, dest=output, project_files=[pkg, tmp / LAYOUT_NAME,
-                                                          tmp / "requirements.txt", *project],
+            Path(tmp) / "src" / SLAVE.name, dest=output, project_files=project,
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
             canHandleVariableCommunicationStepSize=True)
         # pythonfmu imported the slave module to write the description: forget it, or a later
@@ -419,6 +410,45 @@ def build(output=None, scene_path=None, *, patched_wrapper: bool = True,
     if cross_check:
         _cross_check(Path(built), cross_check, scene, None if scene_path else MODEL_NAME)
     return Path(built)
+
+
+def stage(tmp, scene_path, output, model_name: str, slave: Path, extend=None):
+    """What both FMUs' builders take, written into the folder tmp: the scene (scene_path, None:
+    the built-in default scene; a file is bundled with the files it names into tmp/scene/), its
+    variable table (variable_table, then extend(table) if given) as granucond_bed_layout.json,
+    the slave script in tmp/src/, the shared BedCore (granucond_bed_core.py), the package and
+    requirements.txt. Returns (scene, table, project files, the FMU's output folder or path)."""
+    from granucond_fmu.gallery import default_scene
+    from granucond_fmu.scene import load_scene
+    from granucond_fmu.scene.files import bundle_scene
+
+    scene = load_scene(scene_path) if scene_path else default_scene()
+    scene.require_electrodes()  # an FMU's ports are its electrodes (meshes = [] is a cell)
+    output = Path(output) if output else Path.cwd() / f"{model_name}.fmu"
+    if output.suffix != ".fmu":
+        output = output / f"{model_name}.fmu"
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tmp)
+    bundled = None
+    project = []
+    if scene_path:
+        copy = bundle_scene(scene_path, tmp / SCENE_FOLDER)
+        bundled = f"{SCENE_FOLDER}/{copy.name}"
+        project.append(tmp / SCENE_FOLDER)
+    table = variable_table(scene, "", bundled)
+    if extend is not None:
+        table = extend(table)
+    src = tmp / "src"
+    src.mkdir()
+    shutil.copy2(slave, src / slave.name)
+    shutil.copy2(CORE, tmp / CORE.name)
+    pkg = tmp / "granucond_fmu"
+    shutil.copytree(PACKAGE, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc",
+                                                                 "*.nbi", "*.nbc"))
+    (tmp / LAYOUT_NAME).write_text(json.dumps(table, indent=1))
+    (tmp / "requirements.txt").write_text("\n".join(REQUIREMENTS) + "\n")
+    project += [pkg, tmp / CORE.name, tmp / LAYOUT_NAME, tmp / "requirements.txt"]
+    return scene, table, project, output
 
 
 def _cross_check(fmu: Path, root, scene, model):
@@ -445,8 +475,11 @@ def main(args=None):
         p.add_argument("-o", "--output", default=None, help="FMU path (default ./GranuCond.fmu)")
         p.add_argument("--cross-check", default=None, metavar="DIR",
                        help="also write the FMU into DIR in the FMI cross-check layout")
+        p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                       help="FMI version: 2 (GranuCond.fmu, default) or 3 (GranuCond3.fmu)")
         args = p.parse_args()
-    path = build(args.output, args.scene, cross_check=getattr(args, "cross_check", None))
+    path = build(args.output, args.scene, cross_check=getattr(args, "cross_check", None),
+                 fmi=getattr(args, "fmi", 2))
     print(f"wrote {path}")
     return 0
 

@@ -104,3 +104,43 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
+
+
+def complete_xml3(xml: bytes, table: dict) -> bytes:
+    """pythonfmu3's modelDescription.xml (FMI 3.0) completed for a build3 variable table
+    (table["fmi3"]): the description, min and max of every Float64 and Int32 (of an array: of
+    each element), the units and the <UnitDefinitions> they refer to, the scene's
+    <DefaultExperiment>."""
+    root = ET.fromstring(xml)
+    spec = {v["name"]: v for v in table["fmi3"]}
+    used = set()
+    for var in root.find("ModelVariables"):
+        v = spec.get(var.get("name"))
+        if v is None:
+            raise ValueError(f"variable {var.get('name')!r} of the slave is not in the table")
+        if v.get("description"):
+            var.set("description", v["description"])
+        if var.tag == "Float64" and v.get("unit"):
+            var.set("unit", v["unit"])
+            used.add(v["unit"])
+        if var.tag in ("Float64", "Int32"):
+            for key in ("min", "max"):
+                if key in v:
+                    var.set(key, _fmt(v[key]) if var.tag == "Float64" else str(int(v[key])))
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    units = ET.Element("UnitDefinitions")
+    for u in sorted(used):
+        ue = ET.SubElement(units, "Unit", name=u)
+        ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
+    if used:
+        _insert_in_order(root, units)
+    _default_experiment(root, table.get("default_experiment"))
+    for el in root.iter():
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)

@@ -3,6 +3,7 @@
     fmu = build_once(folder)                 # GranuCond.fmu, built once per process
     scene = static_scene_toml(path)          # a small static bed (500 spheres) as a scene file
     bed = Slave(fmu, "bed")                  # a hand-written fmpy FMU2Slave loop with a log
+    bed3 = Slave3(fmu3, "bed3")              # the same through FMU3Slave (GranuCond3.fmu)
     bed.init(scene_file=str(scene)); bed.step(0.0, 1e-3); bed["lid.current"]
     host = c_host(folder)                    # fmu_src/c_host/host.c compiled (None: no compiler)
     out = run_c_host(host, unzip_dir, scene, n=10, h=1e-3, lid_voltage=0.01)  # no Python env
@@ -155,6 +156,88 @@ class Slave:
     def step(self, h):
         self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
         self.time += h
+
+    def errors(self):
+        return [m for s, m in self.messages if s >= 3]
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()
+
+
+class Slave3:
+    """One FMI 3.0 instance (GranuCond3.fmu) driven by hand through fmpy's FMU3Slave, its log
+    kept in .messages [(status, message)]; values by name, an array as a list (row-major)."""
+
+    def __init__(self, fmu_path, instance_name="bed3", *, unzip_dir=None, logging=True):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md = read_model_description(str(fmu_path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.unzip_dir = unzip_dir or extract(str(fmu_path))
+        self.messages: list = []
+
+        def logger(env, status, category, message):
+            self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(loggingOn=logging, logMessage=logger)
+        self.time = 0.0
+
+    def size(self, name) -> int:
+        """The number of elements of a variable (1 for a scalar; an array's from the start
+        values of its structural parameters)."""
+        n = 1
+        for d in self.vars[name].dimensions:
+            n *= int(d.start) if d.start is not None else int(
+                next(v for v in self.md.modelVariables
+                     if v.valueReference == d.valueReference).start)
+        return n
+
+    def set_values(self, values: dict):
+        for name, x in values.items():
+            v = self.vars[name]
+            if v.type == "Float64":
+                xs = [float(y) for y in (x if isinstance(x, (list, tuple)) else [x])]
+                self.fmu.setFloat64([v.valueReference], xs)
+            elif v.type == "Int32":
+                self.fmu.setInt32([v.valueReference], [int(x)])
+            elif v.type == "UInt64":
+                self.fmu.setUInt64([v.valueReference], [int(x)])
+            else:
+                self.fmu.setString([v.valueReference], [str(x)])
+
+    def __getitem__(self, name):
+        v = self.vars[name]
+        n = self.size(name)
+        if v.type == "Float64":
+            out = self.fmu.getFloat64([v.valueReference], n)
+        elif v.type == "Int32":
+            out = self.fmu.getInt32([v.valueReference], n)
+        elif v.type == "UInt64":
+            out = self.fmu.getUInt64([v.valueReference], n)
+        else:
+            out = [x.decode() if isinstance(x, bytes) else x
+                   for x in self.fmu.getString([v.valueReference], n)]
+        return out if v.dimensions else out[0]
+
+    def init(self, **values):
+        self.set_values(values)
+        self.fmu.enterInitializationMode(startTime=0.0)
+        self.fmu.exitInitializationMode()
+        self.time = 0.0
+
+    def step(self, h):
+        """fmi3DoStep(time, h); returns fmpy's (eventHandlingNeeded, terminateSimulation,
+        earlyReturn, lastSuccessfulTime)."""
+        out = self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+        return out
 
     def errors(self):
         return [m for s, m in self.messages if s >= 3]

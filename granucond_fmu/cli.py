@@ -393,7 +393,7 @@ def refuse_untouched_voltage_electrodes(scene, sim, command: str) -> None:
 
 
 def cmd_fmu(args):
-    """`granucond fmu build [--scene SCENE.toml] [-o PATH] [--cross-check DIR]`, by
+    """`granucond fmu build [--scene SCENE.toml] [-o PATH] [--fmi 2|3] [--cross-check DIR]`, by
     fmu_src/build.py (which loads the scene as scene_of does: it may not import the CLI)."""
     try:
         from fmu_src import build  # shipped beside the package (the wheel, a checkout)
@@ -491,7 +491,7 @@ def build_parser():
                         "--out is given)")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG plots")
     r.set_defaults(func=cmd_run)
-    f = sub.add_parser("fmu", help="the FMI 2.0 co-simulation unit")
+    f = sub.add_parser("fmu", help="the FMI 2.0 (or 3.0) co-simulation unit")
     fsub = f.add_subparsers(dest="fmu_command", metavar="COMMAND", help="what to do")
     f.set_defaults(helps=f)
     fb = fsub.add_parser("build",
@@ -500,7 +500,11 @@ def build_parser():
                     help="the scene whose electrodes the FMU serves and which it runs by default "
                          "(default: the built-in default scene)")
     fb.add_argument("-o", "--output", metavar="PATH", default=None,
-                    help="where to write the FMU (default ./GranuCond.fmu)")
+                    help="where to write the FMU (default ./GranuCond.fmu, with --fmi 3 "
+                         "./GranuCond3.fmu)")
+    fb.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                    help="FMI version: 2 (GranuCond.fmu, pythonfmu; the default) or 3 "
+                         "(GranuCond3.fmu, pythonfmu3: the ports and Y as arrays)")
     fb.add_argument("--cross-check", metavar="DIR", default=None,
                     help="also write the FMU into DIR in the layout of the FMI cross-check "
                          "(fmus/2.0/cs/linux64/GranuCond/<version>/<model>/ with _in.csv, "

@@ -10,7 +10,9 @@ import re
 
 from tests.support import ROOT
 
-SLAVE = ROOT / "fmu_src" / "granucond_bed_slave.py"
+# the slaves and the BedCore they share (which holds the Simulation)
+SLAVES = [ROOT / "fmu_src" / n for n in ("granucond_bed_core.py", "granucond_bed_slave.py",
+                                         "granucond_bed_slave3.py")]
 CORE = ROOT / "granucond_fmu" / "simulation" / "simulation.py"
 
 
@@ -50,11 +52,14 @@ def test_the_public_api_block_lists_the_step_calls():
 
 def test_the_slave_uses_only_public_simulation_names():
     api = public_api()
-    used = simulation_names_used(SLAVE.read_text(encoding="utf-8"))
-    assert used, "the checker found no Simulation use in the slave: it reads the wrong thing"
-    bad = {n: line for n, line in used.items() if n not in api}
-    assert not bad, "the slave uses Simulation names outside its public API: " + ", ".join(
-        f"{SLAVE.name}:{line}: {n}" for n, line in sorted(bad.items(), key=lambda x: x[1]))
+    bad = []
+    for slave in SLAVES:
+        used = simulation_names_used(slave.read_text(encoding="utf-8"))
+        if slave.name == "granucond_bed_core.py":
+            assert used, "the checker found no Simulation use in BedCore: it reads the wrong thing"
+        bad += [f"{slave.name}:{line}: {n}" for n, line in sorted(used.items(), key=lambda x: x[1])
+                if n not in api]
+    assert not bad, "the slave uses Simulation names outside its public API: " + ", ".join(bad)
 
 
 def test_the_check_fails_on_a_planted_reach_in():
