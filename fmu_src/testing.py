@@ -2,6 +2,7 @@
 
     fmu = build_once(folder)                 # GranuCond.fmu, built once per process
     scene = static_scene_toml(path)          # a small static bed (500 spheres) as a scene file
+    three = three_electrode_scene_toml(path)  # the same with a third (current) electrode
     bed = Slave(fmu, "bed")                  # a hand-written fmpy FMU2Slave loop with a log
     bed3 = Slave3(fmu3, "bed3")              # the same through FMU3Slave (GranuCond3.fmu)
     bed.init(scene_file=str(scene)); bed.step(0.0, 1e-3); bed["lid.current"]
@@ -80,6 +81,22 @@ def static_scene_toml(path, *, heat: bool = True, lid_voltage: float = 0.01,
     path = Path(path)
     path.write_text(small_copper_bed_toml(SEED, heat=heat, lid_voltage=lid_voltage,
                                           floor_temperature=floor_temperature))
+    return path
+
+
+def three_electrode_scene_toml(path, *, side_current: float = 1e-3) -> Path:
+    """The small static bed of static_scene_toml (floor 0 V, lid 10 mV, heat transfer) with a
+    third electrode: the plate "side" (normal x, 8 mm square) touching the spheres of the x = 0
+    face by 50 nm, a current electrode of side_current [A]; written to path."""
+    path = static_scene_toml(path)
+    side = ('[[mesh]]\nid = "side"\ntype = "plate"\nnormal = "x"\n'
+            # the seed's spheres of radius 0.5 mm have centres from x = -3e-7 m: the face at
+            # -0.49995 mm overlaps those of the x = 0 column
+            'center = [-0.00049995, 0.0032, 0.0035]\nsize = [0.008, 0.008]\n'
+            f'material = "copper"\ncurrent = {side_current!r}\n\n')
+    text = path.read_text().replace("[particles]", side + "[particles]", 1)
+    text = text.replace('meshes = ["floor", "lid"]', 'meshes = ["floor", "lid", "side"]', 1)
+    path.write_text(text)
     return path
 
 
