@@ -223,3 +223,27 @@ def test_the_cli_builds_the_fmi3_fmu_of_the_default_scene(tmp_path, capsys):
     # the default scene (the compaction die) has the floor and lid electrodes: Y is 2 x 2
     assert [int(next(v for v in md.modelVariables if v.valueReference == d.valueReference)
                 .start) for d in y.dimensions] == [2, 2]
+
+
+def test_fmpy_simulate_fmu_runs_it_and_the_process_exits_cleanly(fmus, tmp_path):
+    """fmpy's FMI 3.0 simulate_fmu in a fresh process (the array output recorded whole); the
+    process exits with 0 (pythonfmu3's stock binary imports the slave once: none of pythonfmu
+    0.7's stock exit crash, fmu_src/wrapper/README.md)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "sim3.py"
+    script.write_text(
+        "import fmpy\n"
+        f"r = fmpy.simulate_fmu({str(fmus['static'][1])!r}, start_time=0.0, stop_time=0.005, "
+        "step_size=1e-3, output=['voltage_electrodes.current', 'joule_power'])\n"
+        "i = r['voltage_electrodes.current'][-1]\n"
+        "print(repr(float(i[0])), repr(float(i[1])), repr(float(r['joule_power'][-1])))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=600, cwd=tmp_path, env=testing.empty_env(numerics=True))
+    assert out.returncode == 0, out.stderr[-2000:]
+    floor, lid, power = map(float, out.stdout.strip().splitlines()[-1].split())
+    # the lid at 10 mV drives the current into the bed, the floor takes it out; P = V I of the
+    # lid's port (the floor at 0 V), to the direct solve's refinement (~1e-13: test_speed.py)
+    assert lid > 0.0 and floor < 0.0
+    assert power == pytest.approx(0.01 * lid, rel=1e-9)
