@@ -121,6 +121,9 @@ class BedCore:
     fast_paths = True
     Status = None  # the slave's FMI status enum (ok, warning, discard, error, fatal = 0..4)
     PRINTF_LOG = True  # the FMI logger takes the message as a printf format ('%' doubled)
+    # the slave's FMI version, as its messages name it and its functions
+    FMI, FMI_PREFIX = "FMI 2.0", "fmi2"
+    FAILED_INIT = "exitInitializationMode and every later do_step return fmi2Error"
 
     def init_core(self):
         """Read the variable table from the resources (build.py's granucond_bed_layout.json) and
@@ -212,7 +215,8 @@ class BedCore:
                 names = ", ".join(repr(self.spec[vr]["name"]) if 0 <= vr < len(self.spec)
                                   else str(vr) for vr in vrs)
                 raise RuntimeError(f"set {names} = {list(values)!r} refused: the FMU is "
-                                   "terminated (FMI 2.0 allows only get* after fmi2Terminate)")
+                                   f"terminated ({self.FMI} allows only get* after "
+                                   f"{self.FMI_PREFIX}Terminate)")
             for vr, x in zip(vrs, values):
                 if self.spec[vr]["type"] != kind:
                     raise TypeError(f"value reference {vr} ({self.spec[vr]['name']!r}) is not "
@@ -243,8 +247,8 @@ class BedCore:
     # --- initialization ----------------------------------------------------------------------
     def _refuse_after_terminate(self, call: str) -> None:
         if self.terminated:
-            raise RuntimeError(f"{call} refused: the FMU is terminated (fmi2Reset or a new "
-                               "instance starts again)")
+            raise RuntimeError(f"{call} refused: the FMU is terminated ({self.FMI_PREFIX}Reset "
+                               "or a new instance starts again)")
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         try:
@@ -268,8 +272,7 @@ class BedCore:
         except Exception as e:  # noqa: BLE001
             self.failed = f"initialization failed: {e}"
             self.sim = None
-            self._error("initialization failed (exitInitializationMode and every later "
-                        "do_step return fmi2Error)", e)
+            self._error(f"initialization failed ({self.FAILED_INIT})", e)
 
     def _import(self):
         """Import granucond_fmu once per instance (see _import_package)."""
@@ -504,8 +507,8 @@ class BedCore:
         is the end of the last step (the start time before the first, the saved time after a
         set FMU state), within twice the Simulation's time resolution, 2e-12 max(1 s, |t|)."""
         if self.terminated:
-            return "the FMU is terminated (after fmi2Terminate only get*, FMU states, reset " \
-                   "and freeInstance are allowed)"
+            return (f"the FMU is terminated (after {self.FMI_PREFIX}Terminate only get*, FMU "
+                    "states, reset and freeInstance are allowed)")
         if self.sim is None:
             return "the FMU is not initialized" + (f" ({self.failed})" if self.failed else "")
         if not math.isfinite(t):
@@ -516,7 +519,7 @@ class BedCore:
         if abs(t - expected) > 2e-12 * max(1.0, abs(expected)):
             way = "goes back" if t < expected else "skips ahead"
             return (f"currentCommunicationPoint = {t!r} s {way}: the last step ended at "
-                    f"{expected!r} s (FMI 2.0: a step starts where the last one ended; roll "
+                    f"{expected!r} s ({self.FMI}: a step starts where the last one ended; roll "
                     "back with an FMU state)")
         return None
 

@@ -38,6 +38,9 @@ _SCALAR = {"Float64": "Real", "Int32": "Integer", "String": "String"}  # the tab
 class GranuCondBed3FMU(BedCore, Fmi3Slave):
     Status = Fmi3Status
     PRINTF_LOG = False  # pythonfmu3 passes the message to the FMI 3.0 logger as it is
+    FMI, FMI_PREFIX = "FMI 3.0", "fmi3"
+    # (pythonfmu3's stock fmi3ExitInitializationMode returns fmi3OK whatever the slave logged)
+    FAILED_INIT = "every later do_step returns fmi3Error"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -207,6 +207,17 @@ def test_a_refused_step_and_a_failed_initialization_return_fmi3_error(fmus):
         assert e.value.status == 3
     finally:
         bed.close()
+    bed = testing.Slave3(fmu3, "done3")
+    try:
+        bed.init()
+        bed.step(1e-3)
+        bed.fmu.terminate()
+        with pytest.raises(FMICallException) as e:  # FMI 3.0: no step after fmi3Terminate
+            bed.step(1e-3)
+        assert e.value.status == 3
+        assert any("after fmi3Terminate only get*" in m for m in bed.errors()), bed.messages
+    finally:
+        bed.fmu.freeInstance()
 
 
 def test_the_cli_builds_the_fmi3_fmu_of_the_default_scene(tmp_path, capsys):
