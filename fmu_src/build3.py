@@ -6,8 +6,8 @@ The same scene staging as the FMI 2.0 FMU (build.stage: the bundled scene, the p
 shared BedCore, the variable table), with the table's FMI 3.0 grouping (variables3.fmi3_variables:
 the electrodes' ports and Y as arrays) in table["fmi3"]; pythonfmu3 builds the archive from
 granucond_bed_slave3.py, and `_finish_archive3` completes its modelDescription.xml
-(modeldescription.complete_xml3: min/max, units) and drops what the FMU does not run on (the
-platforms other than x86_64-linux). The model is GranuCond3 (binaries/x86_64-linux/GranuCond3.so),
+(modeldescription.complete_xml3: min/max, units), adds documentation/ (documentation3.py) and
+drops what the FMU does not run on (the platforms other than x86_64-linux). The model is GranuCond3 (binaries/x86_64-linux/GranuCond3.so),
 another model identifier than the FMI 2.0 FMU's, so that both can be loaded in one process and
 sit in one folder. Its binary is pythonfmu3's stock one (fmu_src/granucond_bed_slave3.py says
 what that means for error statuses).
@@ -21,7 +21,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from fmu_src import build, modeldescription, variables3
+from fmu_src import build, documentation3, modeldescription, variables3
 
 MODEL_NAME = "GranuCond3"
 SLAVE = build.HERE / "granucond_bed_slave3.py"
@@ -35,17 +35,24 @@ def with_fmi3(table: dict) -> dict:
 
 def _finish_archive3(fmu: Path, table: dict) -> None:
     """Rewrite pythonfmu3's archive once: modelDescription.xml completed
-    (modeldescription.complete_xml3), binaries/ only for PLATFORMS."""
+    (modeldescription.complete_xml3), binaries/ only for PLATFORMS, documentation/ added
+    (documentation3: index.html of the variables, the licence texts)."""
+    added = documentation3.documentation_files3(table, {
+        "GranuCond-LICENSE.txt": build.granucond_licence(),
+        "pythonfmu3-LICENSE.txt": documentation3.pythonfmu3_licence()})
     new = fmu.with_name(fmu.name + ".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(new, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             parts = item.filename.split("/")
-            if parts[0] == "binaries" and len(parts) > 2 and parts[1] not in PLATFORMS:
+            if item.filename in added or (parts[0] == "binaries" and len(parts) > 2
+                                          and parts[1] not in PLATFORMS):
                 continue
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = modeldescription.complete_xml3(data, table)
             zout.writestr(item, data)
+        for name, data in added.items():
+            zout.writestr(name, data)
     os.replace(new, fmu)
 
 

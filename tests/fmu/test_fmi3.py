@@ -103,6 +103,24 @@ def test_fmpy_validation_reports_nothing(fmus, scene):
 
 
 @pytest.mark.parametrize("scene", ["static", "three"])
+def test_documentation_lists_every_variable_and_the_licences(fmus, scene):
+    import html
+    import zipfile
+
+    with zipfile.ZipFile(fmus[scene][1]) as z:
+        names = set(z.namelist())
+        index = z.read("documentation/index.html").decode()
+        table = json.loads(z.read("resources/granucond_bed_layout.json"))
+        overview = z.read("documentation/licenses/license.txt").decode()
+    assert all(f"<code>{html.escape(v['name'])}</code>" in index for v in table["fmi3"])
+    assert {"documentation/licenses/GranuCond-LICENSE.txt",
+            "documentation/licenses/pythonfmu3-LICENSE.txt"} <= names
+    assert "pythonfmu3" in overview and "no licence text" not in overview
+    assert not any(n.startswith("binaries/") and not n.startswith("binaries/x86_64-linux/")
+                   for n in names)
+
+
+@pytest.mark.parametrize("scene", ["static", "three"])
 def test_outputs_equal_the_fmi2_fmus_at_every_point_with_state_round_trips(fmus, scene):
     fmu2, fmu3 = fmus[scene]
     bed2, bed3 = testing.Slave(fmu2, "ref2"), testing.Slave3(fmu3, "bed3")
