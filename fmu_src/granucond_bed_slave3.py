@@ -51,6 +51,7 @@ class GranuCondBed3FMU(BedCore, Fmi3Slave):
             "(GranuCond), FMI 3.0: electrode voltages/currents in and out as arrays, the port "
             "conductance matrix Y, conductance, resistance, power, temperatures and forces out. "
             "Binary for Linux x86-64 only; see documentation/index.html")
+        self.worst = Fmi3Status.ok  # the worst status logged during the current do_step
         self.init_core()
         ex = self.layout.get("default_experiment") or {}
         self.default_experiment = DefaultExperiment(ex.get("startTime"), ex.get("stopTime"),
@@ -72,12 +73,13 @@ class GranuCondBed3FMU(BedCore, Fmi3Slave):
                 kw["unit"] = g["unit"]
             if g["type"] == STRUCTURAL_TYPE:
                 kw["start"] = int(g["start"])
-            self.register_variable(_TYPES[g["type"]](g["name"], **kw), nested=False)
-            var = self.vars[vr]
+            var = _TYPES[g["type"]](g["name"], **kw)
+            self.register_variable(var, nested=False)
             # (the getters are pythonfmu3's way to the start values in modelDescription.xml)
             var.getter = self._getter(vr, g)
             var.setter = None
-        self.worst = Fmi3Status.ok  # the worst status logged during the current do_step
+            # pythonfmu3 numbers the variables in registration order: the group's index
+            assert var.value_reference == vr, (var.name, var.value_reference, vr)
 
     def _getter(self, vr: int, g: dict):
         """The pythonfmu3 getter of variable vr, through a weak reference (as the FMI 2.0
