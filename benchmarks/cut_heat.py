@@ -8,9 +8,9 @@ N equal pieces, as a host stepping an FMU at duration / N would (each piece's en
 point, where the network of the packing there is solved when the DEM has stepped). Per N, in one
 process: the solves, the DEM steps (the same for every N: the DEM does not see the cut), the Joule
 heat [J] from the energy ledger, the mean and maximum temperature [K], the end resistance [Ohm] and
-the wall time [s], with the heat's relative difference from the first N. The heat sources are held
-between re-solves, so a finer cut integrates them more finely: the difference is that hold's
-error, not noise. A short advance of the scene first, not reported, loads (or compiles) the numba
+the wall time [s], with the heat's relative difference from the first N. A communication point's
+solve is reported and feeds no heat (simulation/resolve.py), so the heat is the same for every N
+to rounding: a difference beyond a few ulps is a defect, not the hold's error. A short advance of the scene first, not reported, loads (or compiles) the numba
 kernels, so that no row's wall time holds the compiling.
 """
 
