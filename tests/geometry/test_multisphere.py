@@ -65,7 +65,7 @@ def test_one_sphere_is_exact():
     m, com, inertia = mass_properties(c, r, RHO)
     m_ref = RHO * 4 / 3 * math.pi * R0 ** 3
     assert m == pytest.approx(m_ref, rel=1e-15)  # rounding of a few products
-    np.testing.assert_allclose(com, c[0], rtol=0, atol=1e-18)
+    np.testing.assert_allclose(com, c[0], rtol=0, atol=1e-18)  # S1 / V: a few eps of |c| ~ 4e-3
     # the moments are taken about the member mean (here the centre): no cancellation
     np.testing.assert_allclose(inertia, 0.4 * m_ref * R0 ** 2 * np.eye(3), rtol=1e-14,
                                atol=1e-14 * 0.4 * m_ref * R0 ** 2)
@@ -76,8 +76,9 @@ def test_spheres_apart_are_the_parallel_axis_theorem():
     r = np.array([0.5e-3, 0.3e-3, 1e-6])
     m, com, inertia = mass_properties(c, r, RHO)
     m_ref, com_ref, ref = _inertia_of_spheres(c, r, RHO)
+    # rounding: a sum of 3 sphere terms, each a few products (~10 eps)
     assert m == pytest.approx(m_ref, rel=1e-14)
-    np.testing.assert_allclose(com, com_ref, rtol=0, atol=1e-15 * 2e-3)
+    np.testing.assert_allclose(com, com_ref, rtol=0, atol=1e-15 * 2e-3)  # ~5 eps of |c| <= 2 mm
     # S2 / V - com com^T loses the digits of |c|^2 / (radius of gyration)^2 ~ 10: 1e-14
     np.testing.assert_allclose(inertia, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
 
@@ -85,11 +86,13 @@ def test_spheres_apart_are_the_parallel_axis_theorem():
 def test_cap_moments_of_a_hemisphere_and_a_sphere():
     R = 2.0
     V, M1, M2, X2 = cap_moments(R, R)
+    # rounding: each closed form is a handful of products and one sum of same-sign terms (< 5 eps)
     assert V == pytest.approx(2 / 3 * math.pi * R ** 3, rel=1e-15)
     assert M1 / V == pytest.approx(3 * R / 8, rel=1e-15)  # the hemisphere's centroid
     assert M2 == pytest.approx(2 * math.pi * R ** 5 / 15, rel=1e-15)
     assert X2 == pytest.approx(2 * math.pi * R ** 5 / 15, rel=1e-15)
     V, M1, M2, X2 = cap_moments(R, 2 * R)
+    # rounding, as above
     assert (V, M1) == (pytest.approx(4 / 3 * math.pi * R ** 3, rel=1e-15), 0.0)
     assert M2 == pytest.approx(4 * math.pi * R ** 5 / 15, rel=1e-15)
     assert X2 == pytest.approx(4 * math.pi * R ** 5 / 15, rel=1e-15)
@@ -109,6 +112,7 @@ def test_lens_closed_form_matches_slices(a, b, d):
     V, S1, S2 = lens_moments(ca, a, cb, b)
     Vr, S1r, S2r = lens_moments_reference(ca, a, cb, b)
     L = max(a, np.abs(ca).max(), np.abs(cb).max())
+    # bound: quad's 1e-13 relative per slice integral, x100 for the thin caps' t^2 terms (docstring)
     assert V == pytest.approx(Vr, rel=1e-11)
     np.testing.assert_allclose(S1, S1r, rtol=0, atol=1e-11 * Vr * L)
     np.testing.assert_allclose(S2, S2r, rtol=0, atol=1e-11 * Vr * L * L)
@@ -143,6 +147,8 @@ def test_nested_and_coincident_members_are_exact():
                  (np.zeros((3, 3)), np.array([R0, 0.3e-3, 0.2e-3]))]:
         m, com, inertia = mass_properties(c + 1e-3, r, RHO)
         m_ref = RHO * 4 / 3 * math.pi * R0 ** 3
+        # rounding: the pair and triple terms cancel the extra spheres exactly up to ~10 sums of
+        # terms of the sphere's size, ~1e-14; the inertia about the mean carries ~10x more
         assert m == pytest.approx(m_ref, rel=1e-13)
         np.testing.assert_allclose(com, 1e-3, rtol=0, atol=1e-13 * R0)
         np.testing.assert_allclose(inertia, 0.4 * m_ref * R0 ** 2 * np.eye(3), rtol=0,
@@ -163,6 +169,7 @@ def test_a_1um_satellite_on_a_1mm_sphere_is_exact_and_quick(small):
     (Va, S1a, _), (Vb, S1b, _) = sphere_moments(c[0], R), sphere_moments(c[1], small)
     Vl, S1l, _ = lens_moments(c[0], R, c[1], small)
     V = Va + Vb - Vl
+    # rounding: the same three closed-form terms summed (a few eps of Va)
     assert m == pytest.approx(RHO * V, rel=1e-14)
     np.testing.assert_allclose(com, (S1a + S1b - S1l) / V, rtol=0, atol=1e-14 * R)
     # the satellite's share outside the big sphere (about 0.8 of it here), against slices
@@ -195,10 +202,12 @@ def test_collinear_clumps_match_exact_slices(z, r):
     assert est < 1e-8  # the stated tolerance 1e-10 per unit area over boxes of area <= 4 L^2
     bound = est * L ** 3 / vol + 1e-12  # + the reference's and the closed forms' rounding
     assert abs(m / vol - 1) < bound
-    np.testing.assert_allclose(com, 1e-3 + SKEW * zc, rtol=0, atol=bound * L)
+    np.testing.assert_allclose(com, 1e-3 + SKEW * zc, rtol=0, atol=bound * L)  # bound: above
     ev, R = principal_frame(inertia)
     assert abs(ev[0] / axial - 1) < 5 * bound  # moments carry L^5 / (V r_g^2) ~ 5 times more
     assert abs(ev[1] / trans - 1) < 5 * bound and abs(ev[2] / trans - 1) < 5 * bound
+    # the axis of a solid of revolution whose two other moments differ by O(1): eigh's
+    # eigenvector error is eps / gap ~ 1e-15; 1e-9 catches a wrong axis (cos < 1 - 1e-3)
     assert abs(abs(R[:, 0] @ SKEW) - 1) < 1e-9
     assert elapsed < 5.0  # measured 0.01-0.5 s once the kernels are compiled
 
@@ -220,14 +229,17 @@ def test_symmetric_clumps_have_the_symmetric_inertia():
         assert higher_overlap_moments(c, r)[0] > 0  # the test is about higher overlaps
         m, com, inertia = mass_properties(c, r, RHO)
         scale = np.abs(inertia).max()
+        # bound: the docstring's (closed forms ~1e-14 over 10 terms, quadrature 1e-15)
         np.testing.assert_allclose(com, c.mean(0), rtol=0, atol=1e-13 * R0)
         ev, R = principal_frame(inertia)
         if kind == "isotropic":
+            # bound: the docstring's
             np.testing.assert_allclose(inertia, ev.mean() * np.eye(3), rtol=0, atol=1e-12 * scale)
         else:
             assert abs(ev[1] - ev[0]) < 1e-12 * scale  # the in-plane pair; the normal is largest
-            assert abs(abs(R[:, 2] @ [0, 0, 1]) - 1) < 1e-9
+            assert abs(abs(R[:, 2] @ [0, 0, 1]) - 1) < 1e-9  # eps / gap, as in the test above
         m2, com2, inertia2 = mass_properties(c @ rot.T + 1e-3, r, RHO)
+        # bound: the docstring's, the rotated centres adding a few eps of R0
         assert m2 == pytest.approx(m, rel=1e-12)
         np.testing.assert_allclose(com2, com @ rot.T + 1e-3, rtol=0, atol=1e-13 * R0)
         np.testing.assert_allclose(inertia2, rot @ inertia @ rot.T, rtol=0, atol=1e-12 * scale)
@@ -292,6 +304,7 @@ def test_templates_agree_with_the_column_integration(name):
     c, r = np.asarray(TEMPLATES[name][0], float), np.asarray(TEMPLATES[name][1], float)
     m, com, inertia = mass_properties(c, r, RHO)
     m0, com0, inertia0 = mass_properties_columns(c, r, RHO)
+    # bound: the column integration's stated error (the docstring's), the new rule's far below
     assert abs(m / m0 - 1) < 1e-5
     np.testing.assert_allclose(com, com0, rtol=0, atol=1e-5 * r.max())
     np.testing.assert_allclose(principal_frame(inertia)[0], principal_frame(inertia0)[0],
@@ -313,6 +326,7 @@ def test_a_dense_clump_is_integrated_in_seconds():
     m, com, inertia = mass_properties(c, r, RHO)
     assert time.perf_counter() - t < 15.0  # 1 s measured at load 7 on 2 cores
     m0, com0, inertia0 = mass_properties_columns(c, r, RHO)
+    # bound: the column integration's stated error (the docstring's), the new rule's far below
     assert abs(m / m0 - 1) < 1e-5
     np.testing.assert_allclose(com, com0, rtol=0, atol=1e-5 * r.max())
     np.testing.assert_allclose(principal_frame(inertia)[0], principal_frame(inertia0)[0],
@@ -347,6 +361,7 @@ def test_the_grid_of_a_dense_clump_agrees_with_the_adaptive_rule(monkeypatch):
     monkeypatch.setattr(triple_overlaps, "ADAPTIVE_BUDGET", math.inf)
     Va, S1a, S2a, esta, _ = higher_overlap_moments(c, r)
     assert esta < 1e-7  # the adaptive rule's own estimate, in units of r_max^3
+    # bound: the grid's stated error GRID_ERROR (the docstring's)
     assert abs(V / Va - 1) < triple_overlaps.GRID_ERROR
     np.testing.assert_allclose(S2, S2a, rtol=0, atol=triple_overlaps.GRID_ERROR * np.abs(S2a).max())
 
@@ -369,6 +384,7 @@ def test_a_small_member_of_a_dense_clump_keeps_the_adaptive_rule(monkeypatch):
     monkeypatch.setattr(triple_overlaps, "ADAPTIVE_BUDGET", 0.0)
     V, S1, S2, est, _ = higher_overlap_moments(c, r)
     Vg3 = higher_overlap_moments(tri, rt)[0]
-    assert V - Vg3 == pytest.approx(share, rel=1e-9)
+    assert V - Vg3 == pytest.approx(share, rel=1e-9)  # the rows' tolerance, as above
+    # bound: the grid's stated error GRID_ERROR (the docstring's)
     assert abs(V - Va) < triple_overlaps.GRID_ERROR * V3
     np.testing.assert_allclose(S2, S2a, rtol=0, atol=triple_overlaps.GRID_ERROR * np.abs(S2a).max())
