@@ -88,13 +88,16 @@ def bench_subcommands() -> set[str]:
 
 
 def command_exists(command: str) -> bool:
-    """`granucond bench X ...` with X a bench subcommand, or `python benchmarks/NAME.py ...` with
-    that file in the repository."""
+    """`granucond bench X ...` with X a bench subcommand, `python benchmarks/NAME.py ...` with
+    that file in the repository, or `python -m validation.NAME ...` with validation/NAME.py."""
     words = command.split()
     if words[:2] == ["granucond", "bench"] and len(words) > 2:
         return words[2] in bench_subcommands()
     if words[:1] == ["python"] and len(words) > 1 and words[1].startswith("benchmarks/"):
         return (ROOT / words[1]).is_file()
+    if words[:2] == ["python", "-m"] and len(words) > 2 and words[2].startswith("validation."):
+        name = words[2].split(".", 1)[1]
+        return name.isidentifier() and (ROOT / "validation" / f"{name}.py").is_file()
     return False
 
 
@@ -114,8 +117,8 @@ def test_every_figure_block_names_its_command_and_carries_date_and_machine():
             if name not in report.BLOCKS or not command.startswith(report.BLOCKS[name]):
                 bad.append(f"{where}: block {name}: {command!r} is not the command that writes it")
             if not command_exists(command):
-                bad.append(f"{where}: block {name}: {command!r} names no bench subcommand or "
-                           "benchmarks/ file")
+                bad.append(f"{where}: block {name}: {command!r} names no bench subcommand, "
+                           "benchmarks/ file or validation/ module")
             first = body.split("\n", 1)[0]
             if not report.DATE_RE.match(first) or f"command: `{command}`." not in first:
                 bad.append(f"{where}: block {name}: its first line is not the date, machine and "
@@ -130,6 +133,8 @@ def test_the_block_checker_knows_the_commands():
     assert command_exists("python benchmarks/fmu_step.py --markdown docs/benchmarks.md")
     assert not command_exists("granucond bench nothing")
     assert not command_exists("python benchmarks/no_such_script.py")
+    assert command_exists("python -m validation.crosscheck --markdown docs/validation.md")
+    assert not command_exists("python -m validation.no_such_module")
     assert not command_exists("granucond run")
 
 

@@ -1,8 +1,10 @@
-"""`python -m validation.crosscheck [--full] [--runner shared|batch|auto] [-o FILE.md] [--json FILE]`
+"""`python -m validation.crosscheck [--full] [--runner shared|batch|auto] [-o FILE.md] [--json FILE]
+[--markdown FILE]`
 
 Runs the cross-check cases (validation.cases: the fast CI subset, or with --full the whole suite)
 against ngspice and the high-precision reference, prints the markdown table and exits 1 if any
 case misses its threshold. Thresholds and their reasons: validation/compare.py, README.md.
+`--markdown FILE` writes the figure blocks `crosscheck` (the cases) and `hard-cases` into FILE.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import time
 from granucond_fmu.spice import ngspice as spice
 from granucond_fmu.errors import GranuCondError
 
-from . import cases, compare, hard
+from . import blocks, cases, compare, hard
 
 
 def run(full=False, runner="auto", log=print, with_hard=True):
@@ -38,7 +40,12 @@ def main(argv=None) -> int:
     p.add_argument("--runner", default="auto", choices=["auto", "shared", "batch"])
     p.add_argument("-o", "--output", help="write the markdown table to this file")
     p.add_argument("--json", help="write all figures as JSON to this file")
+    blocks.add_markdown_option(p)
     a = p.parse_args(argv)
+    try:
+        run_info = blocks.start("crosscheck", argv, a.markdown, ("crosscheck", "hard-cases"))
+    except GranuCondError as e:
+        return blocks.refuse(e)
     try:
         spice.ngspice_binary() if a.runner == "batch" else None
         if not spice.available():
@@ -49,11 +56,13 @@ def main(argv=None) -> int:
         print(f"validation: error: {e}", file=sys.stderr)
         return 2
     notes = "".join(f"- {r.name}: {r.known}\n" for r in results if r.known)
-    text = ("## Cross-check against ngspice and the high-precision reference\n\n"
-            + compare.table(results) + "\n\n" + (f"Notes (known failures):\n\n{notes}\n" if notes
-                                                   else "")
+    cases_md = compare.table(results) + "\n\n" + (f"Notes (known failures):\n\n{notes}\n"
+                                                   if notes else "")
+    text = ("## Cross-check against ngspice and the high-precision reference\n\n" + cases_md
             + "## Hard cases\n\n" + hard.table(hard_results) + "\n")
     print(text)
+    blocks.write(a.markdown, run_info, {"crosscheck": cases_md,
+                                        "hard-cases": hard.table(hard_results) + "\n"})
     if a.output:
         with open(a.output, "w") as fh:
             fh.write(text)

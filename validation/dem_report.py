@@ -1,4 +1,7 @@
-"""DEM-dependent section of the report (needs granucond_fmu.dem; run from validation.report).
+"""DEM-dependent section of the report (needs granucond_fmu.dem): section 5 of validation.report,
+or alone `python -m validation.dem_report [-o DIR] [--markdown FILE]` (its markdown printed, its
+plot into DIR; `--markdown` writes a), b) and c) as the figure blocks `dem-triggers`,
+`dem-timestep` and `dem-modulus` of FILE).
 
 The bed of `cases.dem_scene`: polydisperse copper spheres (r 0.40-0.50 mm) poured under gravity into
 a box die (floor electrode at 0 V, the die walls part of the floor mesh), a lid electrode at 1 V
@@ -20,7 +23,10 @@ c) softened modulus: a 500-sphere FCC block in an insulating die pressed to 1 N 
 
 from __future__ import annotations
 
+import argparse
 import os
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -28,8 +34,10 @@ import numpy as np
 from granucond_fmu import gallery
 from granucond_fmu.electrics.system import ElectricSystem
 from granucond_fmu.network.build import build_network
+from granucond_fmu.errors import GranuCondError
 from granucond_fmu.simulation import Simulation
 
+from . import blocks
 from .cases import dem_scene
 
 N = 300
@@ -189,3 +197,31 @@ def run(outdir, log=print) -> str:
     md += ["", f"![softened modulus]({os.path.basename(path)})", "",
            f"(section 5 took {time.perf_counter() - t0:.0f} s)", ""]
     return "\n".join(md)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m validation.dem_report",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("-o", "--output", default=None,
+                   help="folder for dem_report.md and its plot (default: a temporary folder)")
+    blocks.add_markdown_option(p)
+    a = p.parse_args(argv)
+    names = {"dem-triggers": "a)", "dem-timestep": "b)", "dem-modulus": "c)"}
+    try:
+        run_info = blocks.start("dem_report", argv, a.markdown, names)
+    except GranuCondError as e:
+        return blocks.refuse(e)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = a.output or tmp
+        os.makedirs(out, exist_ok=True)
+        md = run(out)
+        if a.output:
+            with open(os.path.join(out, "dem_report.md"), "w") as f:
+                f.write(md)
+    print(md)
+    blocks.write(a.markdown, run_info, {n: blocks.section(md, h) for n, h in names.items()})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

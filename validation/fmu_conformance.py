@@ -1,6 +1,9 @@
 """GranuCond.fmu through the FMI Compliance Checker, at several step sizes, against fmpy.
 
-    python -m validation.fmu_conformance [-o DIR] [--runs N]     # ~3 min (+ ~30 s a run)
+    python -m validation.fmu_conformance [-o DIR] [--runs N] [--markdown FILE]   # ~3 min (+ ~30 s a run)
+
+`--markdown FILE` writes the section (the table, its problems, the crash count) as the figure
+block `fmu-conformance` of FILE.
 
 The checker (fmuCheck.linux64 of https://github.com/modelica-tools/FMUComplianceChecker, found at
 $GRANUCOND_FMUCHK or on PATH; without it every check is skipped and says where to get it) runs two
@@ -41,6 +44,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from granucond_fmu.errors import GranuCondError
+
+from . import blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER_ENV = "GRANUCOND_FMUCHK"
@@ -320,10 +327,16 @@ def main(argv=None) -> int:
                         "(default: a temporary folder, conformance.md printed)")
     p.add_argument("--runs", type=int, default=0,
                    help="also count crashes over this many fresh checker runs of the default FMU")
+    blocks.add_markdown_option(p)
     a = p.parse_args(argv)
+    try:
+        run_info = blocks.start("fmu_conformance", argv, a.markdown, ("fmu-conformance",))
+    except GranuCondError as e:
+        return blocks.refuse(e)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(a.output or tmp)
         md, problems = check(out, runs=a.runs)
+        blocks.write(a.markdown, run_info, {"fmu-conformance": blocks.without_title(md)})
         if a.output:
             (out / "conformance.md").write_text(md)
             print(f"written {out / 'conformance.md'}")

@@ -1,7 +1,10 @@
 """The bed inside a power-electronics circuit: GranuCond.fmu co-simulated with ngspice
 (granucond_fmu/spice/cosim.py) against ngspice's monolithic transient of the same circuit.
 
-    python -m validation.ngspice_cosim [-o DIR]      # the study, its table and plots (~3 min)
+    python -m validation.ngspice_cosim [-o DIR] [--markdown FILE]   # the study, tables, plots
+
+`--markdown FILE` writes its three tables as the figure blocks `cosim-static`, `cosim-die` and
+`cosim-buck` of FILE.
 
 Circuits (SI units; the bed between node `bt` and ground, its current measured by `vsense`):
 
@@ -34,8 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
+from granucond_fmu.errors import GranuCondError
 from granucond_fmu.spice.cosim import cosimulate
 from granucond_fmu.spice.transient import run_transient
+
+from . import blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 RHO_BED = 1.6e-5  # Ohm m: the particles' resistivity in the study's scene, bed ~19 mOhm
@@ -659,10 +665,18 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m validation.ngspice_cosim",
                                 description=__doc__.splitlines()[0])
     p.add_argument("-o", "--output", default="ngspice_cosim_report", help="output directory")
+    blocks.add_markdown_option(p)
     a = p.parse_args(argv)
+    names = {"cosim-static": "Static bed", "cosim-die": "Compacting die",
+             "cosim-buck": "Buck converter"}
+    try:
+        run_info = blocks.start("ngspice_cosim", argv, a.markdown, names)
+    except GranuCondError as e:
+        return blocks.refuse(e)
     md = run(a.output)
     Path(a.output, "ngspice_cosim.md").write_text(md)
     print(md)
+    blocks.write(a.markdown, run_info, {n: blocks.section(md, h) for n, h in names.items()})
     print(f"written {a.output}/ngspice_cosim.md and its PNG plots")
     return 0
 

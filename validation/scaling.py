@@ -1,6 +1,7 @@
 """ngspice (Sparse 1.3) and GranuCond time against network size, per network family.
 
-`python -m validation.scaling [--big]` prints the table; the report (validation.report) plots it.
+`python -m validation.scaling [--big] [--markdown FILE]` prints the table (and writes it as the
+figure block `scaling` into FILE); the report (validation.report) plots it.
 Every point is one run of each tool on the same network (GranuCond: direct solve incl. assembly
 and factorisation; ngspice: the shared-library run incl. loading the netlist), with the largest
 potential difference between the two, so that the time is known at the accuracy it bought.
@@ -17,7 +18,9 @@ import numpy as np
 from granucond_fmu.spice import netlist, ngspice as spice
 from granucond_fmu.electrics.system import ElectricSystem
 
-from . import cases, compare
+from granucond_fmu.errors import GranuCondError
+
+from . import blocks, cases, compare
 
 
 def families(big=False):
@@ -89,9 +92,15 @@ def table(res) -> str:
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m validation.scaling", description=__doc__)
     p.add_argument("--big", action="store_true", help="add FCC 2000 (~1 min) and a 2D 140x140")
+    blocks.add_markdown_option(p)
     a = p.parse_args(argv)
+    try:
+        run_info = blocks.start("scaling", argv, a.markdown, ("scaling",))
+    except GranuCondError as e:
+        return blocks.refuse(e)
     res = run(a.big)
     print(table(res))
+    blocks.write(a.markdown, run_info, {"scaling": table(res) + "\n"})
     return 0
 
 

@@ -26,8 +26,8 @@ from pathlib import Path
 
 from granucond_fmu.errors import GranuCondError
 
-# Each block's name and the command that writes it: `granucond bench ...` subcommands, or the
-# scripts of benchmarks/ (a path relative to the repository root). tests/test_docs.py checks that
+# Each block's name and the command that writes it: `granucond bench ...` subcommands, the
+# scripts of benchmarks/ (a path relative to the repository root), or the validation commands. tests/test_docs.py checks that
 # every block of the manual is one of these and names its command.
 BLOCKS = {
     "electrics": "granucond bench electrics",
@@ -42,6 +42,17 @@ BLOCKS = {
     "lattices": "python benchmarks/homogenization.py",
     "homogenization-cost": "python benchmarks/homogenization.py",
     "resistivity-tolerance": "python benchmarks/resistivity_tolerance.py",
+    # the validation commands (validation/NAME.py, run from the repository root)
+    "crosscheck": "python -m validation.crosscheck",
+    "hard-cases": "python -m validation.crosscheck",
+    "scaling": "python -m validation.scaling",
+    "cosim-static": "python -m validation.ngspice_cosim",
+    "cosim-die": "python -m validation.ngspice_cosim",
+    "cosim-buck": "python -m validation.ngspice_cosim",
+    "dem-triggers": "python -m validation.dem_report",
+    "dem-timestep": "python -m validation.dem_report",
+    "dem-modulus": "python -m validation.dem_report",
+    "fmu-conformance": "python -m validation.fmu_conformance",
 }
 
 _NAME = r"[a-z0-9][a-z0-9-]*"
