@@ -188,8 +188,6 @@ def fast_cases():
 KNOWN_REFINE = ("1e5 nodes in series over 12 decades: GranuCond's direct solve + refinement does "
                 "not reach the 1e-12 asked and says so (SolverError, error estimate ~1e-8 of the "
                 "span) rather than return a wrong answer")
-KNOWN_REFINE_BED = ("GranuCond's refinement at 1e12 contrast (settled-like 2048) ended at 9e-12 of "
-                    "the span against the 1e-12 asked before electrics commit 6d2774e")
 
 
 def _known(case, why):
