@@ -45,6 +45,7 @@ import numpy as np
 from granucond_fmu.errors import SceneError, file_problem, not_utf8_words
 from granucond_fmu.geometry.given_contacts import given_pair_contacts
 from granucond_fmu.geometry.periodic import wrap_into_box
+from granucond_fmu.scene.model import LENGTH_MAX
 
 DUMP_SUFFIXES = (".dump", ".lammpstrj", ".liggghts", ".lammps", ".lmp")
 ENGINE = {"lammps": "LAMMPS", "liggghts": "LIGGGHTS"}
@@ -517,6 +518,15 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
     xyz = np.stack([_column(fr, a, c, path) for c in pos[0]], axis=1)
     if pos[1]:
         xyz = box.lo + xyz * (box.hi - box.lo)
+    f, unit_note = length_factor(fr.units, length_scale, path, name)
+    # refused as the file has it: moved by whole periods, 1e300 comes out as rounding noise
+    # (1.5e284 for 1e300 in a 2.3 mm period) and NaN as "wrapped"
+    big = np.flatnonzero(~(np.abs(xyz * f) <= LENGTH_MAX).all(axis=1))
+    if len(big):
+        k = int(big[0])
+        raise SceneError(f"atom {int(ids[k])}: position {xyz[k].tolist()} is not finite or beyond "
+                         f"the limit |x| <= {LENGTH_MAX:g} m of a coordinate", key="x",
+                         value=xyz[k].tolist(), file=str(path), line=int(line[k]))
     # unwrapped xu, or x a little outside between two re-neighbourings
     xyz, wrapped = wrap_into_box(xyz, box.lo, box.hi, box.periodic)
     if "radius" in cols:
@@ -530,7 +540,6 @@ def read_dump(path: Path, *, timestep: int | None = None, length_scale: float | 
         raise SceneError(f"column {rname.split()[0]!r}: {float(r[bad[0]])!r} is not > 0",
                          key="radius",
                          value=float(r[bad[0]]), file=str(path), line=int(line[bad[0]]))
-    f, unit_note = length_factor(fr.units, length_scale, path, name)
     xyz = xyz * f
     r = r * (f * radius_scale)
     mbox = Box(box.lo * f, box.hi * f, box.periodic, box.flags)
