@@ -3,6 +3,7 @@ read or generated, particles read or inserted; the result validated."""
 
 from __future__ import annotations
 
+import logging
 import re
 import tomllib
 from pathlib import Path
@@ -33,10 +34,36 @@ def _read_mesh_triangles(path: Path, scale: float, src, index) -> np.ndarray:
     return read_stl(path, scale=scale)
 
 
+class _HeldNotes(logging.Filter):
+    """Holds the records of the "granucond" logger back (in .records) instead of printing them."""
+
+    def __init__(self):
+        super().__init__()
+        self.records = []
+
+    def filter(self, record):
+        self.records.append(record)
+        return False
+
+
 def parse_scene(text: str, *, file: str | None = None, base: Path | None = None) -> Scene:
     """Build and validate a Scene from TOML text; relative paths are taken from `base`. The steps
     run in the order of the file's dependencies: the TOML and its table shapes, materials,
-    meshes, particles (read or inserted), the remaining tables, the Scene's validation."""
+    meshes, particles (read or inserted), the remaining tables, the Scene's validation. The notes
+    the reading logs (a dump's frame and units, spheres wrapped into the box) are printed once
+    the scene is valid: a refused scene answers with its one error line."""
+    held = _HeldNotes()
+    LOG.addFilter(held)
+    try:
+        scene = _parse_scene(text, file, base)
+    finally:
+        LOG.removeFilter(held)
+    for record in held.records:
+        LOG.handle(record)
+    return scene
+
+
+def _parse_scene(text: str, file: str | None, base: Path | None) -> Scene:
     src = schema.SourceText(text, file)
     base = base or Path(".")
     doc = _SceneTables(_load_toml(text, src), src)
