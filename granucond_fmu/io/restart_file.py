@@ -37,13 +37,16 @@ def check_schedule(run, t: float, end: float, source: str) -> None:
     run of end time `end` [s]: an interval that is not finite and > 0 (dt_restart may be None:
     no restart grid), a next index or count that is not an integer >= 0, more rows or frames
     than grid points passed, a next grid point k dt not in (t, t + dt] (to the resolution), a
-    time beyond the end."""
+    time beyond the end; an output folder (out) that is not a path (None: unknown)."""
     if not isinstance(run, dict):
         return  # (no schedule: resume refuses the file as not a restart file)
     eps = RESOLUTION * max(1.0, end, t)
     if t > end + eps:
         raise refuse(source, "sim.time", t, f"after the end of the run, duration = {end!r} s "
                      "(a continued run goes on from its time: raise [simulation] duration)")
+    folder = run.get("out")
+    if folder is not None and not (isinstance(folder, str) and folder and "\0" not in folder):
+        raise refuse(source, "extra.run.out", folder, "not the path of an output folder")
     for dt_key, next_key, count_key in _GRIDS:
         dt, k = run.get(dt_key), run.get(next_key)
         for key, x in ((next_key, k), (count_key, run.get(count_key))):
