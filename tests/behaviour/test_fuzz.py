@@ -32,13 +32,14 @@ value perturbations' job; in the zip and gzip files any XOR mask).
 The slow fuzz (`-m slow`) runs FUZZ_EXAMPLES cases (default 300; the environment's
 GRANUCOND_FUZZ_EXAMPLES), derandomized: the same cases each run, so CI reproduces them;
 GRANUCOND_FUZZ_RANDOM=1 draws new ones. The examples in tests/behaviour/fuzz_db (hypothesis's
-database, in the repository) are replayed first; it is read-only but when exploring
-(GRANUCOND_FUZZ_RANDOM=1), when a case found is saved there (hypothesis deletes a replayed example
-that passes, so a fixed case would leave it). The cases found so far are listed in FOUND below,
-run in the default suite and stored in fuzz_db by `python -m tests.behaviour.test_fuzz`. Another
-slow case runs a sample of 8 in a fresh process each (a crash there is an exit code, not the end
-of pytest). The count of cases run and their outcomes is printed at the end (`-s` shows it). One
-fast smoke case runs 4 examples in the default suite.
+database, in the repository) are replayed first. It is read-only (hypothesis deletes a replayed
+example that passes: a fixed case would leave it); a case found while exploring is saved in
+hypothesis's local database (.hypothesis/) and replayed from there, and once understood goes into
+FOUND below, which runs in the default suite, and into fuzz_db with
+`python -m tests.behaviour.test_fuzz`. Another slow case runs a sample of 8 in a fresh process
+each (a crash there is an exit code, not the end of pytest). The count of cases run and their
+outcomes is printed at the end (`-s` shows it). One fast smoke case runs 4 examples in the
+default suite.
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ import pytest
 from hypothesis import HealthCheck, given, note, settings  # noqa: E402
 from hypothesis.control import currently_in_test_context  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from hypothesis.database import (DirectoryBasedExampleDatabase, ReadOnlyDatabase,  # noqa: E402
-                                 choices_to_bytes)
+from hypothesis.database import (DirectoryBasedExampleDatabase,  # noqa: E402
+                                 MultiplexedDatabase, ReadOnlyDatabase, choices_to_bytes)
 from hypothesis.internal.reflection import function_digest  # noqa: E402
 
 from granucond_fmu.cli import main  # noqa: E402
@@ -79,10 +80,13 @@ HERE = Path(__file__).resolve().parent
 DATA = HERE.parent / "data" / "lammps"
 FUZZ_EXAMPLES = int(os.environ.get("GRANUCOND_FUZZ_EXAMPLES", "300"))
 RANDOM = os.environ.get("GRANUCOND_FUZZ_RANDOM") == "1"
-# hypothesis deletes a replayed example that passes: the repository's copy is read-only unless
-# the fuzz explores (GRANUCOND_FUZZ_RANDOM=1), when what it finds is saved there to commit
+# hypothesis deletes a replayed example that passes, so the repository's database is read-only
+# (a fixed case stays in it); exploring, a case found is saved in hypothesis's local database as
+# well (.hypothesis/, replayed on the next run), to be added to FOUND
 REPO_DB = DirectoryBasedExampleDatabase(str(HERE / "fuzz_db"))
-DB = REPO_DB if RANDOM else ReadOnlyDatabase(REPO_DB)
+DB = ReadOnlyDatabase(REPO_DB)
+if RANDOM:
+    DB = MultiplexedDatabase(DB, DirectoryBasedExampleDatabase(".hypothesis/examples"))
 BOUND_FACTOR = 20  # the time bound over the honest run's time (module docstring)
 # [s] the honest time the bound is taken over at least: below it a run's time is the scheduler's
 # noise on a machine shared by several jobs (a process waits for a core for several time slices
@@ -124,7 +128,19 @@ class Honest:
     def __init__(self, kind, folder: Path, argv, target: str):
         self.kind, self.folder, self.argv, self.target = kind, folder, argv, target
         self.out = folder / "out"
+        self.pristine = None  # a fixed output folder's files, restored before each run
         self.seconds = math.inf
+
+    def output_folder(self, case_dir: Path) -> Path:
+        """The output folder of a run on the files in case_dir, holding the honest run's files:
+        a copy in case_dir, or (a continuation) the fixed folder restored from its copy."""
+        if self.pristine is None:
+            if case_dir != self.folder:
+                shutil.copytree(self.out, case_dir / "out")
+            return case_dir / "out"
+        shutil.rmtree(self.out)
+        shutil.copytree(self.pristine, self.out)
+        return self.out
 
     def argv_for(self, case_dir: Path, out: Path) -> list:
         """The command run on the case's copy of the files in case_dir, writing into out."""
@@ -166,23 +182,23 @@ def make_inputs(root: Path, kinds=INPUTS, runner=None) -> dict:
     # the restart: the moving scene's 2 ms run, continued to 4 ms from its restart file
     add("restart", {"scene.toml": support.scene_text(duration=0.004)},
         run + ["--restart", "{dir}/restart.granucond"], "restart.granucond")
+    # the first run's folder, where a continuation continues its files (the restart file records
+    # it): each case restores it from a copy and continues into it
     first = inputs["restart"].folder / "first"
     if "restart" in kinds:
         assert quiet_main(["run", str(inputs["moving_scene"].folder / "scene.toml"), "--out",
                            str(first), "--quiet", "--no-plot"])[0] == 0
         shutil.copy(first / "restart.granucond", inputs["restart"].folder / "restart.granucond")
+        shutil.copytree(first, inputs["restart"].folder / "pristine")
+        inputs["restart"].out, inputs["restart"].pristine = first, first.parent / "pristine"
     inputs = {k: inputs[k] for k in kinds}
     for h in inputs.values():
         for k in range(2):
-            out = h.out if h.kind != "restart" else h.folder / f"run{k}"
-            if h.kind == "restart":
-                shutil.copytree(first, out)
+            out = h.output_folder(h.folder)
             t0 = time.perf_counter()
             rc, _, err = runner(h.argv_for(h.folder, out))
             h.seconds = time.perf_counter() - t0
             assert rc == 0, (h.kind, err)
-        if h.kind == "restart":
-            h.out = first  # the folder a continuation writes into: the first run's
     return inputs
 
 
@@ -356,19 +372,31 @@ CASES = st.tuples(st.sampled_from(INPUTS), st.sampled_from(MUTATIONS),
 NOT_FINITE = re.compile(r"(?<![\w.])[-+]?(?:nan|inf|infinity)(?![\w.])", re.I)
 
 
-def non_finite_in_text(text: str) -> list:
-    """The lines of printed text holding NaN or an infinity (an `electric resistance` line may
-    hold +inf: the bed is open)."""
-    return [ln for ln in text.splitlines() if NOT_FINITE.search(ln)
-            and not ("resistance" in ln and not re.search(r"(?i)nan|-inf", ln))]
+def non_finite_in_text(text: str, equal: bool) -> list:
+    """The lines of printed text holding NaN or an infinity that documented() does not allow
+    (equal: the electrodes are at one voltage)."""
+    bad = []
+    for ln in text.splitlines():
+        for m in NOT_FINITE.finditer(ln):
+            if not documented(ln if "resistance" in ln else "", float(m.group()), equal):
+                bad.append(ln)
+    return bad
 
 
-def documented(name: str, x: float) -> bool:
-    """A non-finite number the outputs document: +inf as an open bed's electric resistance
-    (R = 1/G, G = 0), NaN as a floating particle's potential (docs/model.md: a cluster without a
-    path to a voltage electrode has none)."""
-    return (("resistance" in name and x == math.inf)
-            or (name.endswith("_potential") and math.isnan(x)))
+def documented(name: str, x: float, equal: bool = False) -> bool:
+    """A non-finite number the outputs document: an electric resistance of +inf when no current
+    flows across a voltage (an open bed) and NaN when the electrodes are at one voltage (`equal`:
+    0/0, electrics/probes.resistance); NaN as a floating particle's potential (docs/model.md: a
+    cluster without a path to a voltage electrode has none)."""
+    if "resistance" in name:
+        return x == math.inf or (math.isnan(x) and equal)
+    return name.endswith("_potential") and math.isnan(x)
+
+
+def equal_voltages(values) -> bool:
+    """The electrode voltages `values` (texts or numbers) are one value."""
+    values = [float(v) for v in values]
+    return len(values) > 0 and all(v == values[0] for v in values)
 
 
 def non_finite_in_file(path: Path) -> list:
@@ -376,6 +404,10 @@ def non_finite_in_file(path: Path) -> list:
     ((file, column, value))."""
     bad = []
     if path.suffix == ".json":
+        d = json.loads(path.read_text())
+        equal = isinstance(d, dict) and equal_voltages(
+            m["voltage"] for m in (d.get("meshes") or {}).values())
+
         def walk(v, key=""):
             if isinstance(v, dict):
                 for k, x in v.items():
@@ -383,21 +415,23 @@ def non_finite_in_file(path: Path) -> list:
             elif isinstance(v, list):
                 for x in v:
                     walk(x, key)
-            elif isinstance(v, float) and not math.isfinite(v) and not documented(key, v):
+            elif isinstance(v, float) and not math.isfinite(v) and not documented(key, v, equal):
                 bad.append((path.name, key, v))
 
-        walk(json.loads(path.read_text()))
+        walk(d)
         return bad
     with path.open(newline="") as f:
         rows = csv.reader(f)
         names = next(rows, [])
+        volts = [k for k, n in enumerate(names) if n.endswith(".voltage")]
         for row in rows:
+            equal = len(row) == len(names) and equal_voltages(row[k] for k in volts)
             for name, cell in zip(names, row):
                 try:
                     x = float(cell)
                 except ValueError:
                     continue
-                if not math.isfinite(x) and not documented(name, x):
+                if not math.isfinite(x) and not documented(name, x, equal):
                     bad.append((path.name, name, cell))
     return bad
 
@@ -435,6 +469,16 @@ def alarm(seconds: float):
         signal.signal(signal.SIGALRM, old)
 
 
+def recorded_folder(blob: bytes):
+    """The output folder a restart file records (extra.run.out), None when it cannot be read."""
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+            header = json.loads(z[state_file.HEADER].tobytes().decode())
+        return header["extra"]["run"]["out"]
+    except Exception:  # noqa: BLE001  (a corrupt file: the run refused it, or nothing to compare)
+        return None
+
+
 def attempt(honest: Honest, data: bytes, runner) -> tuple:
     """Run the honest input's command on a copy of its files with the target replaced by data,
     in a fresh folder whose output folder holds the honest run's files; asserts the contract
@@ -445,8 +489,7 @@ def attempt(honest: Honest, data: bytes, runner) -> tuple:
             if p.is_file():
                 shutil.copy(p, d / p.name)
         (d / honest.target).write_bytes(data)
-        out = d / "out"
-        shutil.copytree(honest.out, out)
+        out = honest.output_folder(d)
         before = listing(out)
         t0 = time.perf_counter()
         with alarm(HANG):
@@ -460,11 +503,18 @@ def attempt(honest: Honest, data: bytes, runner) -> tuple:
             assert len(lines) == 1 and lines[0].startswith("granucond: error: "), err
             assert listing(out) == before, "the earlier output folder changed"
         else:
-            assert not non_finite_in_text(printed), non_finite_in_text(printed)
+            summary = out / "summary.json"
+            equal = summary.exists() and equal_voltages(
+                m["voltage"] for m in json.loads(summary.read_text())["meshes"].values())
+            assert not non_finite_in_text(printed, equal), non_finite_in_text(printed, equal)
             for p in sorted(out.iterdir()):
                 if p.suffix in (".csv", ".json"):
                     assert not non_finite_in_file(p), non_finite_in_file(p)
             assert floating_rows_match(out), "NaN potentials that are not floating particles"
+            if "--restart" in honest.argv and recorded_folder(data) == str(out.resolve()):
+                # continued in its own folder: the rows before the restart's time stay as written
+                # (another folder, as a perturbed extra.run.out names, gets its files anew)
+                assert (out / "probes.csv").read_bytes().startswith(before["probes.csv"])
     return rc, seconds
 
 
@@ -569,6 +619,12 @@ FOUND = [
     # 1.487e284, then refused naming that value, after the dump's note on stderr (two lines)
     (("dump", "huge", 35, 0), ["bed.dump:14: ", "atom 5: position", "1e+300", "|x| <= 1e+06 m"]),
     (("dump_gz", "huge", 35, 0), ["bed.dump.gz:14: ", "atom 5: position", "1e+300"]),
+    # a restart file's output folder (extra.run.out) NaN: a TypeError traceback from pathlib
+    (("restart", "nan", 146, 0), ["restart.granucond: extra.run.out = nan: not the path of an "
+                                  "output folder"]),
+    # the lid at 0 V like the floor: exit 0 with electric resistance NaN (0 V / 0 A), as
+    # electrics/probes.resistance documents; the one non-finite output the fuzz allows per row
+    (("static_scene", "zero", 128, 0), None),
 ]
 
 
