@@ -43,7 +43,8 @@ from granucond_fmu.errors import GranuCondError, SceneError, closest
 from granucond_fmu.geometry.builds import PARALLEL_MIN, two_builds
 from granucond_fmu.geometry.contacts import PairContacts, WallContacts, wall_contacts
 from granucond_fmu.geometry.mesh_contacts import TriMesh
-from granucond_fmu.scene.schema import SIMULATION
+from granucond_fmu.scene.model import LENGTH_MAX
+from granucond_fmu.scene.schema import MAGNITUDE_MAX, SIMULATION
 from granucond_fmu.scene.settings import scene_key, table_values
 
 # BLOWUP_STEP_FRACTION (engine_common.py): the step's displacement, in smallest radii, that is a
@@ -639,11 +640,16 @@ class DEM(EngineCommon):
     def _check_saved_values(reader, spheres: dict, meshes: dict, bodies: dict) -> None:
         """Refuse (StateError naming the entry and its first bad value) a saved state whose
         positions [m], velocities [m/s], angular velocities [rad/s], forces, torques, contact
-        histories and mesh motions are not finite, or whose body orientations are not unit
+        histories and mesh motions are not finite (the spheres' also beyond a scene's limits:
+        1e6 m for positions, 1e20 for the rest), or whose body orientations are not unit
         quaternions. spheres, meshes, bodies: {entry name: array} as read."""
         for name, a in spheres.items():
             if a.dtype.kind == "f":
                 reader.finite(name, a)
+                # bounded as a scene's numbers are: 1e300 N or m is finite but no state of a run
+                big, what = ((LENGTH_MAX, "m of a position") if name == "x"
+                             else (MAGNITUDE_MAX, "of a number in SI units"))
+                reader.entries(name, a, np.abs(a) <= big, f"beyond the limit |x| <= {big:g} {what}")
         for name, a in meshes.items():
             # (a motion's parameters may be unbounded: a servo's max_velocity = inf, no limit)
             ok = ~np.isnan(a) if name == "mesh_par" else np.isfinite(a)
