@@ -622,6 +622,11 @@ FOUND = [
     # a restart file's output folder (extra.run.out) NaN: a TypeError traceback from pathlib
     (("restart", "nan", 146, 0), ["restart.granucond: extra.run.out = nan: not the path of an "
                                   "output folder"]),
+    # a sphere's position 1e300 m in a restart file: accepted (exit 0, numpy's "invalid value
+    # encountered in cast" twice on stderr); a force of 1e300 N: "the DEM blew up ... use
+    # timestep = auto" and the output folder changed
+    (("restart", "huge", 232, 1), ["dem/x[", "beyond the limit |x| <= 1e+06 m of a position"]),
+    (("restart", "huge", 104, 1), ["dem/f[", "beyond the limit |x| <= 1e+20"]),
     # the lid at 0 V like the floor: exit 0 with electric resistance NaN (0 V / 0 A), as
     # electrics/probes.resistance documents; the one non-finite output the fuzz allows per row
     (("static_scene", "zero", 128, 0), None),
