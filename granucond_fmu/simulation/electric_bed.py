@@ -24,6 +24,7 @@ from granucond_fmu.electrics.system import ElectricState, ElectricSystem
 from granucond_fmu.errors import SceneError
 from granucond_fmu.io.state_file import from_plain, plain
 from granucond_fmu.network.build import ContactNetwork
+from granucond_fmu.scene.schema import MAGNITUDE_MAX
 
 
 class PortOutputs(NamedTuple):
@@ -330,8 +331,10 @@ class ElectricBed:
             reader.fail(f"{values.size} electrode values, the scene has {self.values.size} "
                         "electrodes")
         for k, x in enumerate(values.tolist()):  # a NaN value would reach every later solve
-            reader.number(f"sim.values[{k}]", x, why=f"the value of electrode "
-                          f"{self.electrode_ids[k]!r} is not a finite number")
+            # (and 1e300 V overflows P = G dV^2: bounded as the scene bounds it)
+            reader.number(f"sim.values[{k}]", x, lo=-MAGNITUDE_MAX, hi=MAGNITUDE_MAX,
+                          why=f"the value of electrode {self.electrode_ids[k]!r} is not a finite "
+                              f"number within |x| <= {MAGNITUDE_MAX:g}")
         self.values = values
         self.solve_enabled = v(d, "solve_enabled", bool, "sim")
         self.solves = reader.number("sim.solves", v(d, "solves", int, "sim"), lo=0,
