@@ -627,6 +627,9 @@ FOUND = [
     # timestep = auto" and the output folder changed
     (("restart", "huge", 232, 1), ["dem/x[", "beyond the limit |x| <= 1e+06 m of a position"]),
     (("restart", "huge", 104, 1), ["dem/f[", "beyond the limit |x| <= 1e+20"]),
+    # an electrode value of 1e300 V in a restart file: accepted, numpy's overflow warnings on
+    # stderr (P = G dV^2)
+    (("restart", "huge", 17928, 0), ["sim.values[0] = 1e+300", "within |x| <= 1e+20"]),
     # the lid at 0 V like the floor: exit 0 with electric resistance NaN (0 V / 0 A), as
     # electrics/probes.resistance documents; the one non-finite output the fuzz allows per row
     (("static_scene", "zero", 128, 0), None),
