@@ -611,7 +611,8 @@ def test_fuzz_smoke(honest_fast, stats, case):
 
 
 # --- the cases the fuzz found, kept as regression tests -----------------------------------------
-# (case, words the error line must hold; None: exit 0). Each broke the contract when found;
+# (case, words the error line must hold; None: exit 0). Each failed the fuzz when found (all
+# but the last broke the contract; the last, the fuzz's own check);
 # `python -m tests.behaviour.test_fuzz` stores them in fuzz_db as well, where the slow fuzz
 # replays them before it draws new ones.
 FOUND = [
