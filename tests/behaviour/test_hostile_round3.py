@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import gzip
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -24,51 +23,9 @@ import pytest
 
 from granucond_fmu.cli import main
 
-BASE = """\
-[[material]]
-name = "copper"
-density = 8900.0
-youngsModulus = 1.1e9
-poissonsRatio = 0.34
-specificElectricalResistance = 1.7e-8
+# the scene, its particles and the case helpers of the earlier hostile rounds
+from tests.behaviour.test_hostile import BASE, CSV, DYN, argv_of, no_hang, sub  # noqa: F401
 
-[[material_interaction]]
-materials = ["copper", "copper"]
-contactResistancePrefactor = 1.0
-coefficientRestitution = 0.5
-coefficientFriction = 0.5
-
-[[mesh]]
-id = "floor"
-type = "plate"
-center = [0.0, 0.0, 0.0]
-size = [0.004, 0.004]
-material = "copper"
-voltage = 0.0
-
-[[mesh]]
-id = "lid"
-type = "plate"
-center = [0.0, 0.0, 0.002996]
-size = [0.004, 0.004]
-flip = true
-material = "copper"
-voltage = 1.0
-
-[particles]
-file = "particles.csv"
-material = "copper"
-
-[enable_electrical_conductivity]
-meshes = ["floor", "lid"]
-"""
-DYN = BASE + """
-[simulation]
-duration = 1e-4
-output_interval = 1e-5
-vtk = false
-"""
-CSV = "x,y,z,radius\n0,0,0.000499,0.0005\n0,0,0.001498,0.0005\n0,0,0.002497,0.0005\n"
 # the same three spheres as LAMMPS writes them (dump custom id type x y z radius), in processor
 # order; line 10 is atom 2's row, line 11 atom 1's
 DUMP = """\
@@ -86,11 +43,6 @@ ITEM: ATOMS id type x y z radius
 3 1 0 0 0.002497 0.0005
 """
 ON_DUMP = BASE.replace('file = "particles.csv"', 'file = "bed.dump.gz"')
-
-
-def sub(text, old, new):
-    assert old in text, old
-    return text.replace(old, new, 1)
 
 
 def truncated_gz(text: str) -> bytes:
@@ -170,19 +122,6 @@ CASES = [
 ]
 
 
-@pytest.fixture
-def no_hang():
-    """Fail a case that runs past 60 s (a read of /dev/zero never ends) instead of hanging."""
-    def stop(signum, frame):
-        raise TimeoutError("the case ran past 60 s: it must be refused, not read")
-
-    old = signal.signal(signal.SIGALRM, stop)
-    signal.alarm(60)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
-
-
 def write_case(d: Path, scene: str, files: dict) -> Path:
     (d / "scene.toml").write_text(scene)
     (d / "particles.csv").write_text(CSV)
@@ -192,12 +131,6 @@ def write_case(d: Path, scene: str, files: dict) -> Path:
         else:
             (d / name).write_bytes(data)
     return d / "scene.toml"
-
-
-def argv_of(command, scene: Path, out: Path):
-    if command == "solve":
-        return ["solve", str(scene), "--out", str(out)]
-    return ["run", str(scene), "--out", str(out), "--quiet", "--no-plot"]
 
 
 def earlier_output(out: Path) -> dict:
