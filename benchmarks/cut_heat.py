@@ -64,10 +64,7 @@ def main(argv=None) -> int:
                    help="comma-separated numbers of equal pieces (default 1,120,12000)")
     p.add_argument("--scene", default=None, help="a moving scene (default: the default scene)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the rows as the block `cut-heat` of this Markdown file "
-                        "(between its <!-- figures: cut-heat ... --> markers, with the date, the "
-                        "machine and the command; a new file holds the block alone)")
+    report.markdown_option(p, "`cut-heat`")
     a = p.parse_args(argv)
     report.check_writable(a.markdown, "cut-heat")
     run_info = report.Run()
@@ -96,8 +93,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        raise SystemExit(2)
+    sys.exit(report.script_main(main))

@@ -95,11 +95,7 @@ def main(argv=None) -> int:
     p.add_argument("--runs", default="cold,warm",
                    help="the runs, in order: cold (an empty numba cache), warm (the cache "
                         "filled); comma separated (default cold,warm)")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the figures as the block `default-run` of this Markdown file "
-                        "(between its <!-- figures: default-run ... --> markers, with the date, "
-                        "the machine and the command; a new file holds the block alone); may be "
-                        "given more than once")
+    report.markdown_option(p, "`default-run`")
     a = p.parse_args(argv)
     kinds = [k.strip() for k in a.runs.split(",") if k.strip()]
     bad = [k for k in kinds if k not in ("cold", "warm")]
@@ -127,8 +123,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

@@ -267,10 +267,7 @@ def main(argv=None):
     p.add_argument("--dynamic-steps", type=int, default=20, help="re-solving steps")
     p.add_argument("--no-latency", action="store_true", help="skip the fresh-process latency")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the figures as the block `fmu-step` of this Markdown file "
-                        "(between its <!-- figures: fmu-step ... --> markers, with the date, the "
-                        "machine and the command; a new file holds the block alone)")
+    report.markdown_option(p, "`fmu-step`")
     p.add_argument("--exit-runs", type=int, default=0, metavar="N",
                    help="only count the exit codes of N fresh fmpy processes")
     p.add_argument("--stock-wrapper", action="store_true",
@@ -352,8 +349,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

@@ -79,10 +79,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--particles", type=int, default=8000,
                    help="spheres of the jammed cell of the cost figures (default 8000)")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the figures as the blocks `lattices` and `homogenization-cost` "
-                        "of this Markdown file (between their <!-- figures: NAME ... --> markers, "
-                        "with the date, the machine and the command)")
+    report.markdown_option(p, "`lattices` and `homogenization-cost`")
     a = p.parse_args(argv)
     for name in ("lattices", "homogenization-cost"):
         report.check_writable(a.markdown, name)
@@ -95,8 +92,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

@@ -36,10 +36,7 @@ def main() -> int:
     ap.add_argument("--tolerance", type=float, default=1e-7,
                     help="relative tolerance of the solvers (default 1e-7)")
     ap.add_argument("--repeat", type=int, default=2, help="rounds of the three commands (default 2)")
-    ap.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                    help="also write the rounds as the block `petsc-ranks` of this Markdown file "
-                         "(between its <!-- figures: petsc-ranks ... --> markers, with the date, "
-                         "the machine and the command; a new file holds the block alone)")
+    report.markdown_option(ap, "`petsc-ranks`")
     a = ap.parse_args()
     report.check_writable(a.markdown, "petsc-ranks")
     run_info = report.Run()
@@ -86,8 +83,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

@@ -29,10 +29,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tolerances", default="3e-2,1e-2,3e-3,1e-3",
                    help="resistivity_tolerance values, comma separated (default 3e-2,1e-2,3e-3,1e-3)")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the table as the block `resistivity-tolerance` of this "
-                        "Markdown file (between its <!-- figures: resistivity-tolerance ... --> "
-                        "markers, with the date, the machine and the command)")
+    report.markdown_option(p, "`resistivity-tolerance`")
     a = p.parse_args(argv)
     report.check_writable(a.markdown, "resistivity-tolerance")
     run_info = report.Run()
@@ -55,8 +52,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

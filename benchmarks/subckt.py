@@ -48,10 +48,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--no-static-bed", action="store_true",
                    help="skip the 2048-sphere bed (its full form takes ngspice tens of seconds)")
-    p.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                   help="also write the figures as the block `subckt` of this Markdown file "
-                        "(between its <!-- figures: subckt ... --> markers, with the date, the "
-                        "machine and the command; a new file holds the block alone)")
+    report.markdown_option(p, "`subckt`")
     a = p.parse_args(argv)
     report.check_writable(a.markdown, "subckt")
     run_info = report.Run()
@@ -108,8 +105,4 @@ FORM = {False: "full", True: "reduced"}
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except report.BlockError as e:
-        print(f"granucond: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(report.script_main(main))

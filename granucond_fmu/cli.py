@@ -464,6 +464,62 @@ DESCRIPTION = ("GranuCond: DC current and Joule heating through the contact netw
                "a SPICE netlist, build the FMI 2.0 co-simulation unit, run the benchmarks.")
 
 
+def _add_bench_parser(sub) -> None:
+    """`granucond bench electrics | dem`: their options."""
+    from granucond_fmu.bench import report  # (no numba: the module writes Markdown only)
+    from granucond_fmu.solvers.registry import SOLVERS
+
+    b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
+    bsub = b.add_subparsers(dest="what", metavar="WHAT", help="what to time")
+    b.set_defaults(helps=b)
+    be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
+    be.add_argument("--particles", default="100000",
+                    help="spheres of the bench bed, or a comma list of sizes run one after the "
+                         "other in this process (default 100000)")
+    be.add_argument("--solver", "--solvers", dest="solver", default="all",
+                    help="solvers to time on the same matrix, comma separated (" + ", ".join(SOLVERS)
+                         + ", pyamg = pyamg's smoothed aggregation), or all (default: every "
+                         "solver but petsc, and pyamg)")
+    be.add_argument("--ranks", default="1",
+                    help="rank counts of petsc, comma separated (default 1); k > 1 runs "
+                         "`mpirun -np k` after this process has freed its bed")
+    be.add_argument("--tol", type=float, default=1e-7,
+                    help="relative tolerance of the iterative solvers: error estimate of the "
+                         "potentials / voltage span (default 1e-7)")
+    be.add_argument("--contrast", type=float, default=1.0,
+                    help="conductance contrast of a second material (1 = one material)")
+    be.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    report.markdown_option(be, "`electrics`")
+    be.set_defaults(func=cmd_bench)
+    bd = bsub.add_parser("dem", help="DEM particle-steps per second of a settled bed")
+    bd.add_argument("--particles", type=int, default=10_000,
+                    help="spheres of the settled bed (default 10000)")
+    bd.add_argument("--steps", type=int, default=2000,
+                    help="DEM steps timed per run (default 2000)")
+    bd.add_argument("--lammps", action="store_true",
+                    help="run LAMMPS (lmp) beside it (the default when lmp is installed)")
+    bd.add_argument("--no-lammps", action="store_true", help="our figures only")
+    bd.add_argument("--repeats", type=int, default=3,
+                    help="runs of each engine and thread count, alternating (default 3)")
+    bd.add_argument("--threads", default=None,
+                    help="thread counts (= LAMMPS ranks), comma separated (default 1,2)")
+    bd.add_argument("--engine", default=None,
+                    help="the DEM coupled to the electrics (bench/dem_lammps.py): granucond, lammps "
+                         "or granucond,lammps in one run, stepped in --chunk steps with the "
+                         "coupling's gather, contacts, triggers and network build after each")
+    bd.add_argument("--ranks", default="1",
+                    help="with --engine lammps: rank counts, comma separated (k > 1: MPICH's "
+                         "mpiexec -np k)")
+    bd.add_argument("--chunk", type=int, default=100,
+                    help="with --engine: steps between two re-solves (default 100)")
+    bd.add_argument("--bodies", type=int, default=None,
+                    help="time a bed of this many rigid dumbbells instead (body-steps and "
+                         "sphere-steps per second, beside the same spheres as single spheres)")
+    bd.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    report.markdown_option(bd, "`dem` (with --bodies `dem-bodies`, with --engine `dem-coupling`)")
+    bd.set_defaults(func=cmd_bench)
+
+
 def build_parser():
     from granucond_fmu.solvers.registry import SOLVERS
 
@@ -513,64 +569,7 @@ def build_parser():
                          "(fmus/2.0/cs/linux64/GranuCond/<version>/<model>/ with _in.csv, "
                          "_ref.csv simulated by fmpy, _ref.opt, ReadMe.md) and validate it")
     fb.set_defaults(func=cmd_fmu)
-    b = sub.add_parser("bench", help="benchmarks (print figures, never assert)")
-    bsub = b.add_subparsers(dest="what", metavar="WHAT", help="what to time")
-    b.set_defaults(helps=b)
-    be = bsub.add_parser("electrics", help="network build and solver times on a perturbed FCC bed")
-    be.add_argument("--particles", default="100000",
-                    help="spheres of the bench bed, or a comma list of sizes run one after the "
-                         "other in this process (default 100000)")
-    be.add_argument("--solver", "--solvers", dest="solver", default="all",
-                    help="solvers to time on the same matrix, comma separated (" + ", ".join(SOLVERS)
-                         + ", pyamg = pyamg's smoothed aggregation), or all (default: every "
-                         "solver but petsc, and pyamg)")
-    be.add_argument("--ranks", default="1",
-                    help="rank counts of petsc, comma separated (default 1); k > 1 runs "
-                         "`mpirun -np k` after this process has freed its bed")
-    be.add_argument("--tol", type=float, default=1e-7,
-                    help="relative tolerance of the iterative solvers: error estimate of the "
-                         "potentials / voltage span (default 1e-7)")
-    be.add_argument("--contrast", type=float, default=1.0,
-                    help="conductance contrast of a second material (1 = one material)")
-    be.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    be.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                    help="also write the figures as the block `electrics` of this Markdown file "
-                         "(between its <!-- figures: electrics ... --> markers, with the date, "
-                         "the machine and the command; a new file holds the block alone); "
-                         "may be given more than once")
-    be.set_defaults(func=cmd_bench)
-    bd = bsub.add_parser("dem", help="DEM particle-steps per second of a settled bed")
-    bd.add_argument("--particles", type=int, default=10_000,
-                    help="spheres of the settled bed (default 10000)")
-    bd.add_argument("--steps", type=int, default=2000,
-                    help="DEM steps timed per run (default 2000)")
-    bd.add_argument("--lammps", action="store_true",
-                    help="run LAMMPS (lmp) beside it (the default when lmp is installed)")
-    bd.add_argument("--no-lammps", action="store_true", help="our figures only")
-    bd.add_argument("--repeats", type=int, default=3,
-                    help="runs of each engine and thread count, alternating (default 3)")
-    bd.add_argument("--threads", default=None,
-                    help="thread counts (= LAMMPS ranks), comma separated (default 1,2)")
-    bd.add_argument("--engine", default=None,
-                    help="the DEM coupled to the electrics (bench/dem_lammps.py): granucond, lammps "
-                         "or granucond,lammps in one run, stepped in --chunk steps with the "
-                         "coupling's gather, contacts, triggers and network build after each")
-    bd.add_argument("--ranks", default="1",
-                    help="with --engine lammps: rank counts, comma separated (k > 1: MPICH's "
-                         "mpiexec -np k)")
-    bd.add_argument("--chunk", type=int, default=100,
-                    help="with --engine: steps between two re-solves (default 100)")
-    bd.add_argument("--bodies", type=int, default=None,
-                    help="time a bed of this many rigid dumbbells instead (body-steps and "
-                         "sphere-steps per second, beside the same spheres as single spheres)")
-    bd.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    bd.add_argument("--markdown", metavar="FILE", action="append", default=None,
-                    help="also write the figures as a block of this Markdown file, with the "
-                         "date, the machine and the command: block `dem`, with --bodies "
-                         "`dem-bodies`, with --engine `dem-coupling` (between its <!-- figures: "
-                         "NAME ... --> markers; a new file holds the block alone); may be given "
-                         "more than once")
-    bd.set_defaults(func=cmd_bench)
+    _add_bench_parser(sub)
     n = sub.add_parser("netlist", help="export the solved contact network as a SPICE netlist")
     n.add_argument("scene", nargs="?", default=None,
                    help="scene file (TOML); default: the built-in default scene")

@@ -223,3 +223,24 @@ def write_all(paths, name: str, run: Run, body: str, log=print) -> None:
     for path in paths or ():
         write(path, name, run, body)
         log(f"figures written into {path} (block {name})")
+
+
+def markdown_option(parser, blocks: str) -> None:
+    """The repeatable `--markdown FILE` option of a benchmark script writing `blocks` (the
+    names, as the help says them)."""
+    parser.add_argument("--markdown", metavar="FILE", action="append", default=None,
+                        help=f"also write the figures as the block(s) {blocks} of this Markdown "
+                             "file (between its <!-- figures: NAME ... --> markers, with the "
+                             "date, the machine and the command; a new file holds the block "
+                             "alone)")
+
+
+def script_main(main) -> int:
+    """Run a benchmark script's main() and return its exit code: a block that cannot be written
+    is one line `granucond: error: ...` and 2, as the CLI's refusals are."""
+    try:
+        return main() or 0
+    except BlockError as e:
+        print(f"granucond: error: {e}", file=sys.stderr)
+        return 2
+

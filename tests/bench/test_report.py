@@ -98,3 +98,15 @@ def test_the_bench_refuses_a_file_without_its_block_before_it_runs(tmp_path, cap
 def test_a_file_in_a_missing_folder_is_refused_before_the_run(tmp_path):
     with pytest.raises(report.BlockError, match="no folder"):
         report.check_writable([tmp_path / "none" / "page.md"], "dem")
+
+
+def test_a_script_that_cannot_write_its_block_exits_2_with_one_line(capsys):
+    """report.script_main, the benchmarks' entry: a BlockError is one `granucond: error:` line
+    and exit code 2; a main that returns None is 0."""
+    def refused():
+        raise report.BlockError("docs/x.md: no block `cut-heat` in it")
+
+    assert report.script_main(refused) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["granucond: error: docs/x.md: no block `cut-heat` in it"]
+    assert report.script_main(lambda: None) == 0
