@@ -55,6 +55,25 @@ def _default_experiment(root, experiment: dict | None) -> None:
                                           {k: _fmt(v) for k, v in experiment.items()}))
 
 
+def _annotate(var, typ, spec: dict, used: set, *, real: str, integer: str) -> None:
+    """The description of the variable element `var` and the unit, min and max of its type
+    element `typ` (FMI 2.0: the child, FMI 3.0: the element itself) from the variable table
+    `spec` by name; the units it uses are added to `used`. real / integer: the tags of the
+    version's float and integer types."""
+    v = spec.get(var.get("name"))
+    if v is None:
+        raise ValueError(f"variable {var.get('name')!r} of the slave is not in the table")
+    if v.get("description"):
+        var.set("description", v["description"])
+    if typ.tag == real and v.get("unit"):
+        typ.set("unit", v["unit"])
+        used.add(v["unit"])
+    if typ.tag in (real, integer):
+        for key in ("min", "max"):
+            if key in v:
+                typ.set(key, _fmt(v[key]) if typ.tag == real else str(int(v[key])))
+
+
 def complete_xml(xml: bytes, table: dict) -> bytes:
     """The completed modelDescription (bytes) for a build.py variable table."""
     root = ET.fromstring(xml)
@@ -63,19 +82,7 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
     mv = root.find("ModelVariables")
     outputs = []
     for index, sv in enumerate(mv.findall("ScalarVariable"), start=1):
-        v = spec.get(sv.get("name"))
-        if v is None:
-            raise ValueError(f"variable {sv.get('name')!r} of the slave is not in the table")
-        if v.get("description"):
-            sv.set("description", v["description"])
-        typ = sv[0]
-        if typ.tag == "Real" and v.get("unit"):
-            typ.set("unit", v["unit"])
-            used.add(v["unit"])
-        if typ.tag in ("Real", "Integer"):
-            for key in ("min", "max"):
-                if key in v:
-                    typ.set(key, _fmt(v[key]) if typ.tag == "Real" else str(int(v[key])))
+        _annotate(sv, sv[0], spec, used, real="Real", integer="Integer")
         if sv.get("causality") == "output":
             outputs.append(index)
     units = ET.Element("UnitDefinitions")
@@ -115,18 +122,7 @@ def complete_xml3(xml: bytes, table: dict) -> bytes:
     spec = {v["name"]: v for v in table["fmi3"]}
     used = set()
     for var in root.find("ModelVariables"):
-        v = spec.get(var.get("name"))
-        if v is None:
-            raise ValueError(f"variable {var.get('name')!r} of the slave is not in the table")
-        if v.get("description"):
-            var.set("description", v["description"])
-        if var.tag == "Float64" and v.get("unit"):
-            var.set("unit", v["unit"])
-            used.add(v["unit"])
-        if var.tag in ("Float64", "Int32"):
-            for key in ("min", "max"):
-                if key in v:
-                    var.set(key, _fmt(v[key]) if var.tag == "Float64" else str(int(v[key])))
+        _annotate(var, var, spec, used, real="Float64", integer="Int32")
     old = root.find("UnitDefinitions")
     if old is not None:
         root.remove(old)
