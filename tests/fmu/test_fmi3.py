@@ -257,9 +257,10 @@ def test_the_cli_builds_the_fmi3_fmu_of_the_default_scene(tmp_path, capsys):
 def test_fmpy_simulate_fmu_runs_it_and_the_process_exits_cleanly(fmus, tmp_path):
     """fmpy's FMI 3.0 simulate_fmu in a fresh process (the array output recorded whole): the
     outputs it prints are the physics; then the process must exit with 0. Known defect, marked
-    as an expected failure (only that last part): pythonfmu3's stock binary aborted at exit
-    ("corrupted double-linked list") in 1 of 1 CI run with the mpi, lammps and cholmod extras
-    installed, 0 of 12 without (docs/fmu.md, FMI 3.0)."""
+    as an expected failure (only that last part): pythonfmu3's stock binary releases its global
+    PyState twice at exit (the static destructor, then finalizePythonInterpreter from _dl_fini),
+    which aborts about 1 fresh process in 8 ("corrupted double-linked list"; docs/fmu.md, FMI
+    3.0; the 2.0 wrapper's patch, fmu_src/wrapper/README.md, is the fix)."""
     import subprocess
     import sys
 
