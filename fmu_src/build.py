@@ -239,10 +239,10 @@ def export_library() -> tuple[Path | None, str]:
     sources = sorted(p for p in WRAPPER.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
     flags = ["-std=c++17", "-O2", "-fPIC", "-shared", "-DPy_LIMITED_API=0x030A0000",
              f"-I{WRAPPER}", f"-I{include}"]
-    return _compile_cached("wrapper", cxx, flags, sources, WRAPPER, "libpythonfmu-export.so")
+    return compile_cached("wrapper", cxx, flags, sources, WRAPPER, "libpythonfmu-export.so")
 
 
-def _compile_cached(kind: str, compiler: str, flags: list, sources: list, root: Path,
+def compile_cached(kind: str, compiler: str, flags: list, sources: list, root: Path,
                     name: str) -> tuple[Path | None, str]:
     """sources (under root) compiled with flags into $GRANUCOND_FMU_CACHE/<kind>/<hash of
     compiler, flags and sources>/<name> (default cache ~/.cache/granucond/fmu), once per machine;
@@ -285,7 +285,7 @@ def loader_library() -> tuple[Path | None, str]:
     flags = ["-std=c11", "-O2", "-fPIC", "-shared", "-Wall", "-Wno-format-truncation",
              f"-I{WRAPPER / 'fmi'}"]
     sources = [WRAPPER / "loader" / "granucond_loader.c", *sorted((WRAPPER / "fmi").glob("*.h"))]
-    return _compile_cached("loader", cc, flags, sources, WRAPPER, "GranuCond.so")
+    return compile_cached("loader", cc, flags, sources, WRAPPER, "GranuCond.so")
 
 
 def python_record() -> str:

@@ -9,14 +9,18 @@ granucond_bed_slave3.py, and `_finish_archive3` completes its modelDescription.x
 (modeldescription.complete_xml3: min/max, units), adds documentation/ (documentation3.py) and
 drops what the FMU does not run on (the platforms other than x86_64-linux). The model is GranuCond3 (binaries/x86_64-linux/GranuCond3.so),
 another model identifier than the FMI 2.0 FMU's, so that both can be loaded in one process and
-sit in one folder. Its binary is pythonfmu3's stock one (fmu_src/granucond_bed_slave3.py says
-what that means for error statuses).
+sit in one folder. Its binary is pythonfmu3 0.3.4's export library compiled from fmu_src/wrapper3/
+with one patch (the PyState released once at exit: wrapper3/README.md) where this machine has a
+C++ compiler and the Python headers, else pythonfmu3's stock one (fmu_src/granucond_bed_slave3.py
+says what the binary means for error statuses).
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -26,6 +30,25 @@ from fmu_src import build, documentation3, modeldescription, variables3
 MODEL_NAME = "GranuCond3"
 SLAVE = build.HERE / "granucond_bed_slave3.py"
 PLATFORMS = ("x86_64-linux",)  # binaries/ kept: the one the FMU's package runs on
+WRAPPER3 = build.HERE / "wrapper3"  # pythonfmu3 0.3.4's C++ export library, patched
+
+
+def export_library3() -> tuple[Path | None, str]:
+    """The patched pythonfmu3 export library (fmu_src/wrapper3/) compiled for this machine
+    (Linux x86-64, this interpreter's Python headers), cached as build.export_library's;
+    (path, "") or (None, why not)."""
+    if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
+        return None, f"no patched wrapper for platform {sys.platform!r} (Linux x86-64 only)"
+    include = sysconfig.get_paths().get("include") or ""
+    if not (Path(include) / "Python.h").is_file():
+        return None, f"Python.h not found in {include!r} (install the Python headers)"
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
+    if not cxx:
+        return None, "no C++ compiler (c++, g++ or $CXX)"
+    sources = sorted(p for p in WRAPPER3.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
+    flags = ["-std=c++17", "-O2", "-fPIC", "-shared", f"-I{WRAPPER3}", f"-I{include}"]
+    return build.compile_cached("wrapper3", cxx, flags, sources, WRAPPER3,
+                                "libpythonfmu3-export.so")
 
 
 def with_fmi3(table: dict) -> dict:
@@ -33,9 +56,10 @@ def with_fmi3(table: dict) -> dict:
     return dict(table, model_name=MODEL_NAME, fmi3=variables3.fmi3_variables(table))
 
 
-def _finish_archive3(fmu: Path, table: dict) -> None:
+def _finish_archive3(fmu: Path, table: dict, binary: Path | None) -> None:
     """Rewrite pythonfmu3's archive once: modelDescription.xml completed
-    (modeldescription.complete_xml3), binaries/ only for PLATFORMS, documentation/ added
+    (modeldescription.complete_xml3), binaries/ only for PLATFORMS, the x86_64-linux binary
+    replaced by `binary` (the patched library; None: the stock one stays), documentation/ added
     (documentation3: index.html of the variables, the licence texts)."""
     added = documentation3.documentation_files3(table, {
         "GranuCond-LICENSE.txt": build.granucond_licence(),
@@ -50,6 +74,8 @@ def _finish_archive3(fmu: Path, table: dict) -> None:
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = modeldescription.complete_xml3(data, table)
+            elif item.filename == f"binaries/x86_64-linux/{MODEL_NAME}.so" and binary is not None:
+                data = binary.read_bytes()  # the patched library in place of the stock one
             zout.writestr(item, data)
         for name, data in added.items():
             zout.writestr(name, data)
@@ -77,7 +103,11 @@ def build3(output=None, scene_path=None) -> Path:
     built = Path(built)
     if built != output:
         os.replace(built, output)
-    _finish_archive3(output, table)
+    binary, why = export_library3()
+    if binary is None:
+        print(f"granucond: note: GranuCond3.fmu keeps pythonfmu3's stock binary, which may abort "
+              f"its host at exit: {why}", file=sys.stderr)
+    _finish_archive3(output, table, binary)
     return output
 
 

@@ -33,9 +33,10 @@ def _tree_files(folder: str) -> set[str]:
 
 def fmu_inputs() -> set[str]:
     """fmu_src's files that the FMU build or its tests read: modules, the slave, the C/C++
-    sources and headers, READMEs, pythonfmu's licence."""
+    sources and headers, READMEs, pythonfmu's and pythonfmu3's licences."""
     return {f for f in _tree_files("fmu_src")
-            if Path(f).suffix in FMU_INPUT_SUFFIXES or Path(f).name == "LICENSE.PythonFMU"}
+            if Path(f).suffix in FMU_INPUT_SUFFIXES
+            or Path(f).name in ("LICENSE.PythonFMU", "LICENSE.pythonfmu3")}
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +72,10 @@ def test_the_fmu_inputs_are_the_files_build_py_reads():
     named = {build.SLAVE, build.WRAPPER / "LICENSE.PythonFMU",
              build.WRAPPER / "loader" / "granucond_loader.c",
              *build.WRAPPER.glob("fmi/*.h"), *build.WRAPPER.glob("pythonfmu/*.?pp")}
+    from fmu_src import build3
+
+    named |= {build3.WRAPPER3 / "LICENSE.pythonfmu3", *build3.WRAPPER3.glob("*/*.?pp"),
+              *build3.WRAPPER3.glob("fmi/*.h")}
     names = {p.resolve().relative_to(ROOT).as_posix() for p in named}
     assert len(names) >= 12 and names <= fmu_inputs()
     assert {"fmu_src/__init__.py", "fmu_src/modeldescription.py", "fmu_src/documentation.py",

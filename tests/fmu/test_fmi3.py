@@ -256,11 +256,9 @@ def test_the_cli_builds_the_fmi3_fmu_of_the_default_scene(tmp_path, capsys):
 
 def test_fmpy_simulate_fmu_runs_it_and_the_process_exits_cleanly(fmus, tmp_path):
     """fmpy's FMI 3.0 simulate_fmu in a fresh process (the array output recorded whole): the
-    outputs it prints are the physics; then the process must exit with 0. Known defect, marked
-    as an expected failure (only that last part): pythonfmu3's stock binary releases its global
-    PyState twice at exit (the static destructor, then finalizePythonInterpreter from _dl_fini),
-    which aborts about 1 fresh process in 8 ("corrupted double-linked list"; docs/fmu.md, FMI
-    3.0; the 2.0 wrapper's patch, fmu_src/wrapper/README.md, is the fix)."""
+    outputs it prints are the physics; then the process exits with 0. The FMU's binary is the
+    patched library of fmu_src/wrapper3 (not pythonfmu3's stock one, which releases its PyState
+    twice at exit and aborted about 1 fresh process in 8: wrapper3/README.md)."""
     import subprocess
     import sys
 
@@ -278,6 +276,25 @@ def test_fmpy_simulate_fmu_runs_it_and_the_process_exits_cleanly(fmus, tmp_path)
     # lid's port (the floor at 0 V), to the direct solve's refinement (~1e-13: test_speed.py)
     assert lid > 0.0 and floor < 0.0
     assert power == pytest.approx(0.01 * lid, rel=1e-9)
-    if out.returncode != 0 and "corrupted" in out.stderr:
-        pytest.xfail(f"the known exit abort of pythonfmu3's stock binary: {out.stderr[-200:]}")
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_the_fmu_carries_the_patched_binary(fmus):
+    """GranuCond3.fmu's x86_64-linux binary is fmu_src/wrapper3 compiled here (build3
+    .export_library3), not pythonfmu3's stock library."""
+    import zipfile
+    from pathlib import Path
+
+    import pythonfmu3
+
+    from fmu_src import build3
+
+    lib, why = build3.export_library3()
+    if lib is None:
+        pytest.skip(f"no patched binary on this machine: {why}")
+    with zipfile.ZipFile(fmus["static"][1]) as z:
+        binary = z.read("binaries/x86_64-linux/GranuCond3.so")
+    stock = (Path(pythonfmu3.__file__).parent / "resources" / "binaries" / "x86_64-linux"
+             / "libpythonfmu-export.so").read_bytes()
+    assert binary == lib.read_bytes() and binary != stock
+
