@@ -228,6 +228,14 @@ def export_library() -> tuple[Path | None, str]:
     (Linux x86-64, the Python C headers of this interpreter, limited API 3.10, so it serves any
     CPython >= 3.10), cached under $GRANUCOND_FMU_CACHE/wrapper/<hash of sources and flags>
     (default ~/.cache/granucond/fmu); (path, "") or (None, why not)."""
+    return compiled_wrapper(WRAPPER, "wrapper", "libpythonfmu-export.so",
+                            ["-DPy_LIMITED_API=0x030A0000"])
+
+
+def compiled_wrapper(root: Path, kind: str, name: str, defines: list) -> tuple[Path | None, str]:
+    """The C++ sources under root (a pythonfmu export library) compiled for this machine with
+    this interpreter's Python headers and the extra `defines`, cached as compile_cached does
+    under <kind>/; (path, "") or (None, why not: not Linux x86-64, no Python.h, no compiler)."""
     if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
         return None, f"no patched wrapper for platform {sys.platform!r} (Linux x86-64 only)"
     include = sysconfig.get_paths().get("include") or ""
@@ -236,10 +244,9 @@ def export_library() -> tuple[Path | None, str]:
     cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
     if not cxx:
         return None, "no C++ compiler (c++, g++ or $CXX)"
-    sources = sorted(p for p in WRAPPER.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
-    flags = ["-std=c++17", "-O2", "-fPIC", "-shared", "-DPy_LIMITED_API=0x030A0000",
-             f"-I{WRAPPER}", f"-I{include}"]
-    return compile_cached("wrapper", cxx, flags, sources, WRAPPER, "libpythonfmu-export.so")
+    sources = sorted(p for p in root.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
+    flags = ["-std=c++17", "-O2", "-fPIC", "-shared", *defines, f"-I{root}", f"-I{include}"]
+    return compile_cached(kind, cxx, flags, sources, root, name)
 
 
 def compile_cached(kind: str, compiler: str, flags: list, sources: list, root: Path,

@@ -18,9 +18,7 @@ says what the binary means for error statuses).
 from __future__ import annotations
 
 import os
-import shutil
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -37,18 +35,7 @@ def export_library3() -> tuple[Path | None, str]:
     """The patched pythonfmu3 export library (fmu_src/wrapper3/) compiled for this machine
     (Linux x86-64, this interpreter's Python headers), cached as build.export_library's;
     (path, "") or (None, why not)."""
-    if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
-        return None, f"no patched wrapper for platform {sys.platform!r} (Linux x86-64 only)"
-    include = sysconfig.get_paths().get("include") or ""
-    if not (Path(include) / "Python.h").is_file():
-        return None, f"Python.h not found in {include!r} (install the Python headers)"
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
-    if not cxx:
-        return None, "no C++ compiler (c++, g++ or $CXX)"
-    sources = sorted(p for p in WRAPPER3.rglob("*") if p.suffix in (".cpp", ".hpp", ".h"))
-    flags = ["-std=c++17", "-O2", "-fPIC", "-shared", f"-I{WRAPPER3}", f"-I{include}"]
-    return build.compile_cached("wrapper3", cxx, flags, sources, WRAPPER3,
-                                "libpythonfmu3-export.so")
+    return build.compiled_wrapper(WRAPPER3, "wrapper3", "libpythonfmu3-export.so", [])
 
 
 def with_fmi3(table: dict) -> dict:

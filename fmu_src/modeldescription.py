@@ -74,6 +74,32 @@ def _annotate(var, typ, spec: dict, used: set, *, real: str, integer: str) -> No
                 typ.set(key, _fmt(v[key]) if typ.tag == real else str(int(v[key])))
 
 
+def _set_unit_definitions(root, used: set, *, keep_empty: bool) -> None:
+    """<UnitDefinitions> of the units in `used` (UNITS: their SI base-unit exponents) in place of
+    pythonfmu's; keep_empty: written even when no variable has a unit (FMI 2.0 as built so far),
+    else left out."""
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    units = ET.Element("UnitDefinitions")
+    for u in sorted(used):
+        ue = ET.SubElement(units, "Unit", name=u)
+        ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
+    if used or keep_empty:
+        _insert_in_order(root, units)
+
+
+def _indented(root) -> bytes:
+    """The XML document of root, pythonfmu's pretty-printing dropped and indented anew."""
+    for el in root.iter():
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
 def complete_xml(xml: bytes, table: dict) -> bytes:
     """The completed modelDescription (bytes) for a build.py variable table."""
     root = ET.fromstring(xml)
@@ -85,14 +111,7 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
         _annotate(sv, sv[0], spec, used, real="Real", integer="Integer")
         if sv.get("causality") == "output":
             outputs.append(index)
-    units = ET.Element("UnitDefinitions")
-    for u in sorted(used):
-        ue = ET.SubElement(units, "Unit", name=u)
-        ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
-    old = root.find("UnitDefinitions")
-    if old is not None:
-        root.remove(old)
-    _insert_in_order(root, units)
+    _set_unit_definitions(root, used, keep_empty=True)
     _default_experiment(root, table.get("default_experiment"))
     ms = root.find("ModelStructure")
     for tag in ("InitialUnknowns",):
@@ -103,14 +122,7 @@ def complete_xml(xml: bytes, table: dict) -> bytes:
         iu = ET.SubElement(ms, "InitialUnknowns")
         for i in outputs:
             ET.SubElement(iu, "Unknown", index=str(i))
-    for el in root.iter():  # drop pythonfmu's pretty-printing before indenting anew
-        if el.text is not None and not el.text.strip():
-            el.text = None
-        if el.tail is not None and not el.tail.strip():
-            el.tail = None
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
+    return _indented(root)
 
 
 def complete_xml3(xml: bytes, table: dict) -> bytes:
@@ -123,20 +135,6 @@ def complete_xml3(xml: bytes, table: dict) -> bytes:
     used = set()
     for var in root.find("ModelVariables"):
         _annotate(var, var, spec, used, real="Float64", integer="Int32")
-    old = root.find("UnitDefinitions")
-    if old is not None:
-        root.remove(old)
-    units = ET.Element("UnitDefinitions")
-    for u in sorted(used):
-        ue = ET.SubElement(units, "Unit", name=u)
-        ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
-    if used:
-        _insert_in_order(root, units)
+    _set_unit_definitions(root, used, keep_empty=False)
     _default_experiment(root, table.get("default_experiment"))
-    for el in root.iter():
-        if el.text is not None and not el.text.strip():
-            el.text = None
-        if el.tail is not None and not el.tail.strip():
-            el.tail = None
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    return _indented(root)

@@ -379,7 +379,7 @@ CASES = [
 ]
 
 
-def _line(path: Path, marker: str) -> int:
+def line_of(path: Path, marker: str) -> int:
     text = path.read_text()
     k = text.rindex(marker)
     return text.count("\n", 0, k) + 1
@@ -444,7 +444,7 @@ def test_hostile_input_is_one_error_line_and_exit_code_2(tmp_path, capsys, no_ha
         assert w in line, (w, line)
     if where is not None:
         f, marker = where
-        prefix = f"granucond: error: {tmp_path / f}:{_line(tmp_path / f, marker)}: "
+        prefix = f"granucond: error: {tmp_path / f}:{line_of(tmp_path / f, marker)}: "
         assert line.startswith(prefix), line
     nothing_non_finite_written(out)
 

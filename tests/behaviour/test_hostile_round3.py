@@ -24,7 +24,8 @@ import pytest
 from granucond_fmu.cli import main
 
 # the scene, its particles and the case helpers of the earlier hostile rounds
-from tests.behaviour.test_hostile import BASE, CSV, DYN, argv_of, no_hang, sub  # noqa: F401
+from tests.behaviour.test_hostile import (  # noqa: F401
+    BASE, CSV, DYN, argv_of, line_of, no_hang, sub)
 
 # the same three spheres as LAMMPS writes them (dump custom id type x y z radius), in processor
 # order; line 10 is atom 2's row, line 11 atom 1's
@@ -150,11 +151,6 @@ def error_line(capsys) -> str:
     assert len(lines) == 1, cap.err
     assert lines[0].startswith("granucond: error: "), lines[0]
     return lines[0]
-
-
-def line_of(path: Path, marker: str) -> int:
-    text = path.read_text()
-    return text.count("\n", 0, text.rindex(marker)) + 1
 
 
 @pytest.mark.parametrize("name,command,scene,files,words,where", CASES, ids=[c[0] for c in CASES])
