@@ -73,3 +73,33 @@ def roundings(k: int, scale=1.0) -> float:
 # a factorisation's solve is refined until its correction is below 64 eps of the span
 # (electrics/system.py, _refine): the potentials' error against an exact reference, over the span
 REFINE_FLOOR = 64 * EPS  # [-]
+
+
+# --- saved states edited by hand (the hostile-state tests of the restart file and the FMU) ----
+def redump(blob: bytes, header=None, arrays=None) -> bytes:
+    """A state file's bytes with header(h) and arrays(a) applied to its header and arrays,
+    written again (io.state_file: the format and version are added anew)."""
+    from granucond_fmu.io import state_file
+
+    h, a = state_file.loads(blob)
+    if header:
+        header(h)
+    if arrays:
+        arrays(a)
+    for k in ("format", "version"):
+        h.pop(k)
+    return state_file.dumps(h, a)
+
+
+def deep(blob: bytes) -> bytes:
+    """A state file's bytes with a value nested 100 000 deep added to its header."""
+    import io
+    import json
+
+    from granucond_fmu.io import state_file
+
+    h, a = state_file.loads(blob)
+    text = json.dumps(h)[:-1] + ', "deep": ' + "[" * 100_000 + "]" * 100_000 + "}"
+    buf = io.BytesIO()
+    np.savez(buf, __header__=np.frombuffer(text.encode(), np.uint8), **a)
+    return buf.getvalue()

@@ -7,8 +7,6 @@ outputs of a step from the state it had, to the last bit. Before: the -50 K stat
 
 from __future__ import annotations
 
-import io
-import json
 import math
 
 import numpy as np
@@ -19,31 +17,13 @@ pytest.importorskip("fmpy")
 
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
-from granucond_fmu.io import state_file  # noqa: E402
-from tests.support import testing  # noqa: E402
+from tests.support import deep, redump, testing  # noqa: E402
 
 ERROR = r"failed with status 3 \(error\)"  # fmpy's message for fmi2Error
 
 
-def redump(blob: bytes, header=None, arrays=None) -> bytes:
-    h, a = state_file.loads(blob)
-    if header:
-        header(h)
-    if arrays:
-        arrays(a)
-    return state_file.dumps({k: v for k, v in h.items() if k not in ("format", "version")}, a)
-
-
 def cold(a):
     a["heat/T"] = np.full_like(a["heat/T"], -50.0)
-
-
-def deep(blob: bytes) -> bytes:
-    h, a = state_file.loads(blob)
-    text = json.dumps(h)[:-1] + ', "deep": ' + "[" * 100_000 + "]" * 100_000 + "}"
-    buf = io.BytesIO()
-    np.savez(buf, __header__=np.frombuffer(text.encode(), np.uint8), **a)
-    return buf.getvalue()
 
 
 CASES = [

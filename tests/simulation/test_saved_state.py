@@ -9,8 +9,6 @@ blown-up DEM. The honest state continues bit for bit, also after a refused one."
 
 from __future__ import annotations
 
-import io
-import json
 import math
 import shutil
 
@@ -26,6 +24,7 @@ from granucond_fmu.simulation.run_folder import run_folder
 from granucond_fmu.simulation.run_loop import resume
 
 from tests import support
+from tests.support import deep, redump
 
 DURATION = 0.002  # [s] of the saved run; its continuation runs to CONTINUED
 CONTINUED = 0.003
@@ -52,18 +51,6 @@ def saved(tmp_path_factory):
     return d, (d / "out" / "restart.granucond").read_bytes(), longer
 
 
-def redump(blob, header=None, arrays=None) -> bytes:
-    """blob with header(h) and arrays(a) applied to its header and arrays, written again."""
-    h, a = state_file.loads(blob)
-    if header:
-        header(h)
-    if arrays:
-        arrays(a)
-    for k in ("format", "version"):
-        h.pop(k)
-    return state_file.dumps(h, a)
-
-
 def put(entry, at, value):
     """An arrays edit: entry[at] = value."""
     def edit(a):
@@ -71,15 +58,6 @@ def put(entry, at, value):
         x[at] = value
         a[entry] = x
     return edit
-
-
-def deep(blob) -> bytes:
-    """blob with a value nested 100 000 deep added to its header."""
-    h, a = state_file.loads(blob)
-    text = json.dumps(h)[:-1] + ', "deep": ' + "[" * 100_000 + "]" * 100_000 + "}"
-    buf = io.BytesIO()
-    np.savez(buf, __header__=np.frombuffer(text.encode(), np.uint8), **a)
-    return buf.getvalue()
 
 
 # (case id, edit of the restart file's bytes, what the refusal says: field = value: why)
